@@ -1,0 +1,433 @@
+"""Initial guesses for the collocation NLP.
+
+Ipopt only finds a local optimum, and from a straight line through the obstacles it often
+finds a poor one or none. :func:`route_guess` therefore starts every vehicle on the shortest
+collision-free route to the goal, found on a visibility graph around the (inflated) obstacles;
+:func:`straight_guess` is the textbook straight line, kept as a baseline and second candidate.
+
+A guess only has to be close to a good solution, not consistent with the kinematics
+(``xdot = V cos(steering) cos(yaw)``, ``ydot = V cos(steering) sin(yaw)``,
+``yawdot = (V / L) sin(steering)``, ROS convention): the positions follow the route at a
+constant pace while yaw and steering are smoothed versions of its heading. Everything here is
+deterministic, so the same scenario always gives the same guess.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+
+from collocation_planner.scenario import Circle, Pose, Scenario
+
+__all__ = [
+    "DEFAULT_CLEARANCE",
+    "InitialGuess",
+    "NoRouteError",
+    "route_guess",
+    "shortest_route",
+    "straight_guess",
+]
+
+#: Clearance [m] the route keeps beyond every obstacle radius + margin. The optimiser moves the
+#: path anyway; this only keeps guess nodes well away from the constraint boundaries, where
+#: the inverse-square penalty and the constraint Jacobians are steep.
+DEFAULT_CLEARANCE = 0.6
+
+#: Sides of the regular polygon circumscribed around each inflated obstacle. 16 keeps a detour
+#: within ~2 % of the true tangent-arc-tangent length at a modest graph size.
+_POLYGON_SIDES = 16
+
+#: The route is cut where it enters this fraction of the goal radius: inside the goal with some
+#: room to spare, and without spending time on the last, useless part of the goal circle.
+_GOAL_CUT = 0.8
+
+#: Tolerance [m] for "touching" an inflated circle: polygon edges are tangent to their circle.
+_EPS = 1e-7
+
+#: Final time margin over "route length / V": turning slows a car-like vehicle down.
+_TIME_FACTOR = 1.05
+
+#: Share of the route over which the turn from the start yaw to the route heading is spread.
+_RAMP_SHARE = 0.25
+
+
+@dataclass(frozen=True)
+class InitialGuess:
+    """A (not necessarily dynamically consistent) guess for every vehicle at the N nodes.
+
+    Attributes:
+        final_time: shared final time tf [s]; node k is at time k * tf / (N - 1).
+        x: x position [m], shape (vehicles, nodes).
+        y: y position [m], shape (vehicles, nodes).
+        yaw: heading [rad], CCW from +x, unwrapped along each row; ``yaw[:, 0]`` is the start
+            yaw exactly.
+        steering: steering angle [rad], + = left, within +-max_steering.
+        label: ``"route"`` or ``"straight"``, the guess that produced it.
+    """
+
+    final_time: float
+    x: np.ndarray
+    y: np.ndarray
+    yaw: np.ndarray
+    steering: np.ndarray
+    label: str
+
+
+class NoRouteError(ValueError):
+    """No collision-free route from a vehicle's start to the goal circle.
+
+    Attributes:
+        vehicle: the vehicle's name, or None when the caller did not name one.
+    """
+
+    def __init__(self, vehicle: str | None, message: str) -> None:
+        self.vehicle = vehicle
+        super().__init__(message)
+
+
+# ---------------------------------------------------------------------------------------------
+# Shortest route
+# ---------------------------------------------------------------------------------------------
+
+
+def _segment_distances(
+    sources: np.ndarray, targets: np.ndarray, centres: np.ndarray
+) -> np.ndarray:
+    """Distance [m] from every centre to every segment source -> target, shape (S, T, M)."""
+    d = targets[None, :, :] - sources[:, None, :]  # (S, T, 2)
+    f = centres[None, :, :] - sources[:, None, :]  # (S, M, 2)
+    dd = d[..., 0] ** 2 + d[..., 1] ** 2
+    ff = f[..., 0] ** 2 + f[..., 1] ** 2
+    df = (
+        d[..., 0][:, :, None] * f[..., 0][:, None, :]
+        + d[..., 1][:, :, None] * f[..., 1][:, None, :]
+    )
+    # A zero-length segment is a point; its parameter is irrelevant, so avoid 0 / 0.
+    t = np.clip(df / np.where(dd > 0.0, dd, 1.0)[:, :, None], 0.0, 1.0)
+    # |f - t d|^2 expanded, so no (S, T, M, 2) array is ever built.
+    squared = ff[:, None, :] - t * (2.0 * df - t * dd[:, :, None])
+    return np.sqrt(np.maximum(squared, 0.0))
+
+
+def _polygon_vertices(centres: np.ndarray, radii: np.ndarray) -> np.ndarray:
+    """Vertices of the polygons circumscribed around the circles that lie in free space."""
+    if len(radii) == 0:
+        return np.zeros((0, 2))
+    angles = 2.0 * np.pi * np.arange(_POLYGON_SIDES) / _POLYGON_SIDES
+    unit = np.stack([np.cos(angles), np.sin(angles)], axis=1)  # (P, 2)
+    # Circumscribed, so every edge (tangent at its midpoint) stays outside its circle.
+    outer = radii / math.cos(math.pi / _POLYGON_SIDES)
+    vertices = (centres[:, None, :] + outer[:, None, None] * unit[None, :, :]).reshape(-1, 2)
+    gap = vertices[:, None, :] - centres[None, :, :]
+    inside = np.sqrt(np.einsum("vmk,vmk->vm", gap, gap)) < radii[None, :] - _EPS
+    return vertices[~inside.any(axis=1)]
+
+
+def _rings(centre: np.ndarray, rings: Sequence[tuple[float, int]]) -> np.ndarray:
+    """Points on circles around ``centre``: (radius [m], point count) per circle."""
+    points = []
+    for radius, count in rings:
+        angles = 2.0 * np.pi * np.arange(count) / count
+        points.append(centre + radius * np.stack([np.cos(angles), np.sin(angles)], axis=1))
+    return np.concatenate(points)
+
+
+def _goal_targets(
+    goal: Circle, cut_radius: float, centres: np.ndarray, radii: np.ndarray
+) -> np.ndarray:
+    """Points inside the goal circle outside every inflated obstacle, centre first."""
+    centre = np.array([goal.x, goal.y])
+    overlapping = np.hypot(*(centres - centre).T) < radii + goal.radius
+    if not overlapping.any():
+        # The goal disc is convex and free: reaching its centre is reaching it at all.
+        return centre[None, :]
+    # Rings of samples find the free part of a goal that obstacles partly cover; inside the
+    # shrunk circle first, and only if that is all covered, out towards the goal's edge.
+    inner = [(share * cut_radius, count) for share, count in ((0.25, 8), (0.5, 12), (0.75, 16))]
+    outer = [(share * goal.radius, 48) for share in (0.85, 0.9, 0.95, 0.98)]
+    for candidates in (
+        np.concatenate([centre[None, :], _rings(centre, [*inner, (cut_radius, 24)])]),
+        _rings(centre, outer),
+    ):
+        gap = candidates[:, None, :] - centres[overlapping][None, :, :]
+        free = np.sqrt(np.einsum("cmk,cmk->cm", gap, gap)) >= radii[overlapping] + _EPS
+        if free.all(axis=1).any():
+            return candidates[free.all(axis=1)]
+    return np.zeros((0, 2))
+
+
+def _dijkstra(weights: np.ndarray, source: int) -> tuple[np.ndarray, np.ndarray]:
+    """Distances and predecessors from ``source`` on a dense graph (inf = no edge)."""
+    count = weights.shape[0]
+    distance = np.full(count, np.inf)
+    previous = np.full(count, -1)
+    distance[source] = 0.0
+    done = np.zeros(count, dtype=bool)
+    for _ in range(count):
+        # A dense O(n^2) scan beats a heap in Python for the ~100-300 nodes we have.
+        node = int(np.argmin(np.where(done, np.inf, distance)))
+        if done[node] or not np.isfinite(distance[node]):
+            break
+        done[node] = True
+        candidate = distance[node] + weights[node]
+        better = (candidate < distance) & ~done
+        distance[better] = candidate[better]
+        previous[better] = node
+    return distance, previous
+
+
+def _cut_at_circle(route: np.ndarray, centre: np.ndarray, radius: float) -> np.ndarray:
+    """The route up to where it first enters the circle (the whole route if it never does)."""
+    start = route[:-1]
+    d = route[1:] - start
+    f = start - centre
+    a = np.einsum("sk,sk->s", d, d)
+    b = 2.0 * np.einsum("sk,sk->s", f, d)
+    c = np.einsum("sk,sk->s", f, f) - radius**2
+    discriminant = b * b - 4.0 * a * c
+    with np.errstate(divide="ignore", invalid="ignore"):
+        entry = (-b - np.sqrt(np.maximum(discriminant, 0.0))) / (2.0 * a)
+    hits = np.flatnonzero((a > 0.0) & (discriminant >= 0.0) & (entry >= 0.0) & (entry <= 1.0))
+    if len(hits) == 0:
+        return route
+    i = int(hits[0])
+    return np.concatenate([route[: i + 1], (start[i] + entry[i] * d[i])[None, :]])
+
+
+def shortest_route(
+    start: tuple[float, float],
+    goal: Circle,
+    obstacles: Sequence[Circle],
+    clearance: float,
+) -> np.ndarray:
+    """Shortest polyline from ``start`` into the goal circle that keeps clear of the obstacles.
+
+    Each obstacle is inflated by ``clearance`` and approximated by a circumscribed regular
+    polygon; the route is the shortest path on the visibility graph of the start, the polygon
+    vertices in free space and target points in the goal. It aims at the goal centre (or, if an
+    obstacle covers the centre, at the free point of the goal nearest to it along the way) and is
+    cut where it first enters a circle of 0.8 x the goal radius.
+
+    If the start lies within ``clearance`` of an obstacle (but outside it), the route may leave
+    that zone but never go deeper into it.
+
+    Args:
+        start: start position (x, y) [m].
+        goal: the goal circle [m].
+        obstacles: obstacle discs [m]; add any safety margin to ``clearance``.
+        clearance: distance [m] every segment keeps beyond each obstacle radius (>= 0).
+
+    Returns:
+        Array (K, 2) [m]: ``route[0]`` is the start, ``route[-1]`` is inside the goal circle.
+        Just ``[start]`` if the start is already inside the goal circle.
+
+    Raises:
+        NoRouteError: (with ``vehicle`` None) the goal cannot be reached, e.g. it is enclosed.
+    """
+    origin = np.array(start, dtype=float)
+    centre = np.array([goal.x, goal.y], dtype=float)
+    if np.hypot(*(origin - centre)) < goal.radius:
+        return origin[None, :]
+    cut_radius = _GOAL_CUT * goal.radius
+    centres = np.array([[o.x, o.y] for o in obstacles], dtype=float).reshape(-1, 2)
+    radii = np.array([o.radius + clearance for o in obstacles], dtype=float)
+
+    vertices = _polygon_vertices(centres, radii)
+    targets = _goal_targets(goal, cut_radius, centres, radii)
+    if len(targets) == 0:
+        raise NoRouteError(None, f"no free point inside the goal circle at {tuple(centre)}")
+    sources = np.concatenate([origin[None, :], vertices])
+    nodes = np.concatenate([sources, targets])
+
+    lengths = np.hypot(*(nodes[None, :, :] - sources[:, None, :]).transpose(2, 0, 1))
+    limits = np.broadcast_to(radii, (len(sources), len(radii))).copy()
+    # From a start inside an inflated circle, forbid only going deeper than the start already is.
+    limits[0] = np.minimum(radii, np.hypot(*(centres - origin).T))
+    if len(radii):
+        distances = _segment_distances(sources, nodes, centres)
+        visible = (distances >= limits[:, None, :] - _EPS).all(axis=2)
+    else:
+        visible = np.ones(lengths.shape, dtype=bool)
+    weights = np.full((len(nodes), len(nodes)), np.inf)
+    weights[: len(sources)] = np.where(visible, lengths, np.inf)
+    np.fill_diagonal(weights, np.inf)
+
+    distance, previous = _dijkstra(weights, 0)
+    target_index = np.arange(len(sources), len(nodes))
+    # Path length plus the straight rest to the centre: prefer the target that gets furthest in.
+    score = distance[target_index] + np.hypot(*(targets - centre).T)
+    if not np.isfinite(score).any():
+        raise NoRouteError(
+            None,
+            f"no collision-free route from {tuple(origin)} to the goal at {tuple(centre)} "
+            "(enclosed by obstacles?)",
+        )
+    node = int(target_index[np.argmin(score)])
+    path = [node]
+    while previous[node] >= 0:
+        node = int(previous[node])
+        path.append(node)
+    route = nodes[path[::-1]]
+    return _cut_at_circle(route, centre, cut_radius)
+
+
+# ---------------------------------------------------------------------------------------------
+# Guesses
+# ---------------------------------------------------------------------------------------------
+
+
+def _resample(route: np.ndarray, nodes: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """N points equally spaced in arc length along the route; their arc lengths [m] too."""
+    steps = np.hypot(*np.diff(route, axis=0).T)
+    keep = np.concatenate([[True], steps > 0.0])
+    route = route[keep]
+    arc = np.concatenate([[0.0], np.cumsum(steps[steps > 0.0])])
+    s = np.linspace(0.0, arc[-1], nodes)
+    if len(route) == 1:
+        return np.full(nodes, route[0, 0]), np.full(nodes, route[0, 1]), s
+    return np.interp(s, arc, route[:, 0]), np.interp(s, arc, route[:, 1]), s
+
+
+def _route_yaw(route: np.ndarray, s: np.ndarray, yaw0: float, wheelbase: float) -> np.ndarray:
+    """Heading [rad] at arc lengths ``s`` along the route: corners smoothed, from ``yaw0``."""
+    delta = np.diff(route, axis=0)
+    steps = np.hypot(*delta.T)
+    delta, steps = delta[steps > 0.0], steps[steps > 0.0]
+    if len(steps) == 0:
+        return np.full(len(s), yaw0)
+    heading = np.unwrap(np.arctan2(delta[:, 1], delta[:, 0]))
+    # Take the turn from the start yaw to the first leg the short way round.
+    heading += 2.0 * np.pi * np.round((yaw0 - heading[0]) / (2.0 * np.pi))
+    length = float(steps.sum())
+    arc = np.concatenate([[0.0], np.cumsum(steps)])
+    integral = np.concatenate([[0.0], np.cumsum(heading * steps)])
+    # A moving average over a window of about two wheelbases turns each corner into an arc.
+    half = 0.5 * min(2.0 * wheelbase, 0.2 * length)
+    low = np.clip(s - half, 0.0, length)
+    high = np.clip(s + half, 0.0, length)
+    smooth = (np.interp(high, arc, integral) - np.interp(low, arc, integral)) / (high - low)
+    # Blend the start yaw in with a cosine ramp, so the first turn is spread, not a step.
+    ramp_length = _RAMP_SHARE * length
+    share = np.clip(s / ramp_length, 0.0, 1.0)
+    yaw = smooth + (yaw0 - smooth[0]) * 0.5 * (1.0 + np.cos(np.pi * share))
+    yaw[0] = yaw0
+    return yaw
+
+
+def _steering(yaw: np.ndarray, dt: float, scenario: Scenario) -> np.ndarray:
+    """Steering [rad] that gives the yaw rate of ``yaw`` (per vehicle row), clipped to limits."""
+    vehicle = scenario.vehicle
+    rate = np.gradient(yaw, dt, axis=1) if yaw.shape[1] > 1 else np.zeros_like(yaw)
+    bound = math.sin(vehicle.max_steering)
+    steering = np.arcsin(np.clip(vehicle.wheelbase * rate / vehicle.speed, -bound, bound))
+    return np.clip(steering, -vehicle.max_steering, vehicle.max_steering)
+
+
+def _minimum_final_time(scenario: Scenario) -> float:
+    """Final time [s] when every vehicle is already in the goal: half a wheelbase of travel."""
+    return 0.5 * scenario.vehicle.wheelbase / scenario.vehicle.speed
+
+
+def _route_for(scenario: Scenario, name: str, pose: Pose, clearance: float) -> np.ndarray:
+    """Shortest route for one vehicle, easing the clearance where it closes a gap or the goal."""
+    margin = scenario.obstacle_margin
+    # Retry with less clearance: the extra clearance is a nicety, the margin is a constraint.
+    attempts = [clearance * share for share in (1.0, 0.5, 0.25, 0.1)] + [min(clearance, 0.01)]
+    for attempt in attempts:
+        try:
+            return shortest_route(
+                (pose.x, pose.y), scenario.goal, scenario.obstacles, margin + attempt
+            )
+        except NoRouteError:
+            continue
+    raise NoRouteError(
+        name, f"{name}: no collision-free route to the goal (enclosed by obstacles?)"
+    )
+
+
+def route_guess(
+    scenario: Scenario, nodes: int | None = None, *, clearance: float = DEFAULT_CLEARANCE
+) -> InitialGuess:
+    """Every vehicle on its shortest collision-free route to the goal, at a constant pace.
+
+    The route keeps ``obstacle_margin + clearance`` from every obstacle (less if that closes
+    the only way through). Nodes are equally spaced in arc length and share the time grid
+    [0, tf], with tf = 1.05 x the longest route / V; a vehicle with a shorter route simply moves
+    slower. A vehicle that starts in the goal stays at its start.
+
+    Args:
+        scenario: the problem.
+        nodes: number of nodes N (>= 2); default ``scenario.nodes``.
+        clearance: preferred extra distance [m] beyond each obstacle radius + margin.
+
+    Raises:
+        NoRouteError: a vehicle cannot reach the goal; the message and ``vehicle`` name it.
+    """
+    count = scenario.nodes if nodes is None else nodes
+    routes = [
+        _route_for(scenario, name, pose, clearance)
+        for name, pose in zip(scenario.vehicle_names, scenario.starts, strict=True)
+    ]
+    lengths = [float(np.hypot(*np.diff(r, axis=0).T).sum()) for r in routes]
+    final_time = max(
+        _TIME_FACTOR * max(lengths) / scenario.vehicle.speed, _minimum_final_time(scenario)
+    )
+    xs, ys, yaws = [], [], []
+    for route, pose in zip(routes, scenario.starts, strict=True):
+        x, y, s = _resample(route, count)
+        xs.append(x)
+        ys.append(y)
+        yaws.append(_route_yaw(route, s, pose.yaw, scenario.vehicle.wheelbase))
+    yaw = np.array(yaws)
+    return InitialGuess(
+        final_time=final_time,
+        x=np.array(xs),
+        y=np.array(ys),
+        yaw=yaw,
+        steering=_steering(yaw, final_time / (count - 1), scenario),
+        label="route",
+    )
+
+
+def straight_guess(scenario: Scenario, nodes: int | None = None) -> InitialGuess:
+    """Every vehicle on the straight line from its start to the goal centre, steering 0.
+
+    tf is the longest distance / V. Yaw is the bearing to the goal (taken within pi of the start
+    yaw), except at node 0, which keeps the start yaw to match the start constraint.
+
+    Args:
+        scenario: the problem.
+        nodes: number of nodes N (>= 2); default ``scenario.nodes``.
+    """
+    count = scenario.nodes if nodes is None else nodes
+    goal = np.array([scenario.goal.x, scenario.goal.y])
+    share = np.linspace(0.0, 1.0, count)
+    xs, ys, yaws, distances = [], [], [], []
+    for pose in scenario.starts:
+        start = np.array([pose.x, pose.y])
+        delta = goal - start
+        distances.append(float(np.hypot(*delta)))
+        xs.append(start[0] + share * delta[0])
+        ys.append(start[1] + share * delta[1])
+        if distances[-1] > 0.0:
+            bearing = math.atan2(delta[1], delta[0])
+            bearing += 2.0 * math.pi * round((pose.yaw - bearing) / (2.0 * math.pi))
+        else:
+            bearing = pose.yaw
+        yaw = np.full(count, bearing)
+        yaw[0] = pose.yaw
+        yaws.append(yaw)
+    final_time = max(distances) / scenario.vehicle.speed
+    if final_time <= 0.0:
+        final_time = _minimum_final_time(scenario)
+    return InitialGuess(
+        final_time=final_time,
+        x=np.array(xs),
+        y=np.array(ys),
+        yaw=np.array(yaws),
+        steering=np.zeros((scenario.vehicle_count, count)),
+        label="straight",
+    )
