@@ -1,0 +1,7 @@
+"""``python -m collocation_planner``: the offline CLI."""
+
+import sys
+
+from .cli import main
+
+sys.exit(main())

@@ -1,0 +1,106 @@
+"""The paper's path constraints and cost terms, as CasADi expressions.
+
+Everything here works on the clearance points the transcription hands over (positions of each
+vehicle at nodes and between them) so that constraints and penalties see the same points.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import casadi as ca
+
+__all__ = ["Clearances", "clearance_constraints", "objective", "squared_distances"]
+
+#: Keeps 1 / d^2 finite when two released vehicles share a point [m^2].
+_PENALTY_EPSILON = 1e-6
+
+
+@dataclass(frozen=True)
+class Clearances:
+    """Squared distances [m^2] at every clearance point.
+
+    Attributes:
+        obstacle: per (vehicle, obstacle), a column of squared distances to the centre.
+        pair: per vehicle pair, a column of squared centre distances.
+    """
+
+    obstacle: list[list[ca.SX]]
+    pair: list[ca.SX]
+
+
+def squared_distances(
+    points_x: list[ca.SX], points_y: list[ca.SX], obstacles: ca.SX, pairs: list[tuple[int, int]]
+) -> Clearances:
+    """Squared distances from each vehicle's points to each obstacle centre (``obstacles`` is
+    3 x M: x, y, radius) and between the vehicles of each pair."""
+    obstacle = [
+        [
+            (px - obstacles[0, o]) ** 2 + (py - obstacles[1, o]) ** 2
+            for o in range(obstacles.shape[1])
+        ]
+        for px, py in zip(points_x, points_y)
+    ]
+    pair = [
+        (points_x[a] - points_x[b]) ** 2 + (points_y[a] - points_y[b]) ** 2 for a, b in pairs
+    ]
+    return Clearances(obstacle, pair)
+
+
+def clearance_constraints(
+    clearances: Clearances, obstacles: ca.SX, min_separation: ca.SX, separation_mask: ca.SX
+) -> tuple[ca.SX, ca.SX]:
+    """(obstacle rows, separation rows), each required >= 0.
+
+    Obstacle rows are d^2 - R^2, vehicle-major then obstacle then point. Separation rows are
+    mask * (d^2 - d_min^2), pair-major then point; the mask is 0 where the separation is
+    released near the goal.
+    """
+    obstacle_rows = [
+        d2 - obstacles[2, o] ** 2 for per_vehicle in clearances.obstacle
+        for o, d2 in enumerate(per_vehicle)
+    ]
+    points = clearances.pair[0].numel() if clearances.pair else 0
+    separation_rows = [
+        separation_mask[i * points : (i + 1) * points] * (d2 - min_separation**2)
+        for i, d2 in enumerate(clearances.pair)
+    ]
+    return ca.vertcat(*obstacle_rows), ca.vertcat(*separation_rows)
+
+
+def objective(
+    final_time: ca.SX,
+    final_x: ca.SX,
+    final_y: ca.SX,
+    goal: ca.SX,
+    steering: ca.SX,
+    clearances: Clearances,
+    penalty_radius: ca.SX,
+    min_separation: ca.SX,
+    weights: ca.SX,
+) -> ca.SX:
+    """J = alpha1 tf + alpha2 sum |p_i(tf) - goal|^2 + alpha3 sum dphi^2 + beta J_p.
+
+    The paper's penalty is beta / r^2 once a distance r falls below its limit and 0 above,
+    which jumps at the limit; a gradient-based solver needs it continuous, so J_p sums
+    max(0, 1 / r^2 - 1 / limit^2) over every clearance point (obstacles and vehicle pairs).
+    It only acts where the hard constraints allow r below the limit: separations released
+    near the goal, or obstacle penalty radii larger than the constraint radii.
+    """
+    time_cost = final_time
+    goal_cost = ca.sum1((final_x - goal[0]) ** 2 + (final_y - goal[1]) ** 2)
+    control_cost = ca.sumsqr(steering[:, 1:] - steering[:, :-1])
+    penalty = 0
+    for per_vehicle in clearances.obstacle:
+        for o, d2 in enumerate(per_vehicle):
+            penalty += ca.sum1(ca.fmax(0, 1 / d2 - 1 / penalty_radius[o] ** 2))
+    for d2 in clearances.pair:
+        penalty += ca.sum1(
+            ca.fmax(0, 1 / (d2 + _PENALTY_EPSILON) - 1 / (min_separation**2 + _PENALTY_EPSILON))
+        )
+    return (
+        weights[0] * time_cost
+        + weights[1] * goal_cost
+        + weights[2] * control_cost
+        + weights[3] * penalty
+    )

@@ -1,0 +1,495 @@
+"""The validated, frozen description of one planning problem.
+
+A scenario is read from a ROS 2 parameters file (the ``/**:`` -> ``ros__parameters`` section),
+so the CLI, the planner node, the simulator node and the tests all see the same values. Every
+length is in metres, every angle in radians, yaw per REP-103 (counter-clockwise from +x) and
+steering positive to the left.
+
+Validation happens once, here: anything that is not a finite, in-range value raises
+:class:`ScenarioError`, which names the parameter and the offending value.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import yaml
+
+__all__ = [
+    "Circle",
+    "Pose",
+    "Scenario",
+    "ScenarioError",
+    "SolverSettings",
+    "VehicleParams",
+    "Weights",
+    "load_scenario",
+    "scenario_from_parameters",
+    "scenario_to_parameters",
+]
+
+
+class ScenarioError(ValueError):
+    """A scenario parameter is missing, malformed or out of range.
+
+    Attributes:
+        field: the dotted parameter name, e.g. ``"goal.radius"``.
+        value: the rejected value, as given.
+    """
+
+    def __init__(self, field: str, value: Any, reason: str) -> None:
+        self.field = field
+        self.value = value
+        self.reason = reason
+        super().__init__(f"invalid parameter '{field}' = {value!r}: {reason}")
+
+
+@dataclass(frozen=True)
+class Pose:
+    """A planar pose: position ``x``, ``y`` [m] and ``yaw`` [rad], CCW from +x."""
+
+    x: float
+    y: float
+    yaw: float
+
+
+@dataclass(frozen=True)
+class Circle:
+    """A disc with centre ``x``, ``y`` [m] and ``radius`` [m]."""
+
+    x: float
+    y: float
+    radius: float
+
+
+@dataclass(frozen=True)
+class VehicleParams:
+    """Kinematic limits shared by every vehicle.
+
+    Attributes:
+        speed: commanded speed V [m/s]; the ground speed is V cos(steering).
+        wheelbase: distance L between the axles [m].
+        max_steering: largest steering magnitude [rad], at most pi/2.
+    """
+
+    speed: float = 0.2
+    wheelbase: float = 2.0
+    max_steering: float = math.pi / 2
+
+
+@dataclass(frozen=True)
+class Weights:
+    """Cost weights, the paper's alpha1, alpha2, alpha3 and beta (all >= 0).
+
+    Attributes:
+        time: weight on the shared final time [1/s].
+        goal: weight on the squared final distance to the goal centre [1/m^2].
+        control: weight on the squared steering change between nodes [1/rad^2].
+        penalty: inverse-square penalty weight on clearances below their limit [m^2].
+    """
+
+    time: float = 1.0
+    goal: float = 0.0
+    control: float = 0.0
+    penalty: float = 0.0
+
+
+@dataclass(frozen=True)
+class SolverSettings:
+    """How the NLP is solved.
+
+    Attributes:
+        max_iterations: Ipopt iteration limit.
+        max_solve_time: wall-clock limit for one plan [s].
+        tolerance: Ipopt convergence tolerance.
+        initial_guess: ``"best"`` (solve from the route and straight-line guesses, keep the
+            better), ``"route"`` (shortest route around the obstacles) or ``"straight"``.
+        verify: re-simulate every plan and tighten the internal clearance margin until the
+            simulated paths respect the obstacles and the separation.
+    """
+
+    max_iterations: int = 3000
+    max_solve_time: float = 120.0
+    tolerance: float = 1e-8
+    initial_guess: str = "best"
+    verify: bool = True
+
+
+INITIAL_GUESSES = ("best", "route", "straight")
+
+
+@dataclass(frozen=True)
+class Scenario:
+    """Everything the planner needs to know about one problem.
+
+    Attributes:
+        vehicle_names: vehicle names, in order; ROS topics are ``/<name>/...``.
+        starts: start pose of each vehicle, in the same order.
+        vehicle: kinematic limits shared by all vehicles.
+        goal: the shared goal circle; every vehicle must end inside it.
+        obstacles: circular obstacles.
+        min_separation: smallest allowed centre distance between two vehicles [m].
+        separation_release_radius: no separation constraint while a vehicle is this close to
+            the goal centre [m] (the paper uses 5.0; 0.0 keeps it everywhere).
+        obstacle_margin: extra clearance added to every obstacle radius [m].
+        nodes: number of collocation nodes N (>= 3).
+        weights: cost weights.
+        solver: solver settings.
+        frame_id: frame of every published pose.
+    """
+
+    vehicle_names: tuple[str, ...]
+    starts: tuple[Pose, ...]
+    goal: Circle
+    vehicle: VehicleParams = field(default_factory=VehicleParams)
+    obstacles: tuple[Circle, ...] = ()
+    min_separation: float = 2.25
+    separation_release_radius: float = 0.0
+    obstacle_margin: float = 0.0
+    nodes: int = 65
+    weights: Weights = field(default_factory=Weights)
+    solver: SolverSettings = field(default_factory=SolverSettings)
+    frame_id: str = "map"
+
+    def __post_init__(self) -> None:
+        _validate(self)
+
+    @property
+    def vehicle_count(self) -> int:
+        return len(self.vehicle_names)
+
+    def replace(self, **changes: Any) -> Scenario:
+        """A copy with some fields changed, validated again."""
+        return dataclasses.replace(self, **changes)
+
+    def with_starts(self, starts: Sequence[Pose]) -> Scenario:
+        return self.replace(starts=tuple(starts))
+
+
+# ---------------------------------------------------------------------------------------------
+# Validation
+# ---------------------------------------------------------------------------------------------
+
+
+def _finite(name: str, value: Any) -> float:
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        raise ScenarioError(name, value, "must be a number")
+    if not math.isfinite(value):
+        raise ScenarioError(name, value, "must be finite")
+    return float(value)
+
+
+def _positive(name: str, value: Any) -> float:
+    value_f = _finite(name, value)
+    if value_f <= 0.0:
+        raise ScenarioError(name, value, "must be > 0")
+    return value_f
+
+
+def _non_negative(name: str, value: Any) -> float:
+    value_f = _finite(name, value)
+    if value_f < 0.0:
+        raise ScenarioError(name, value, "must be >= 0")
+    return value_f
+
+
+def _validate(s: Scenario) -> None:
+    if not s.vehicle_names:
+        raise ScenarioError("vehicles", list(s.vehicle_names), "needs at least one vehicle")
+    for name in s.vehicle_names:
+        if not isinstance(name, str) or not name.isidentifier():
+            raise ScenarioError(
+                "vehicles", name, "each name must be a ROS name token (letters, digits, '_')"
+            )
+    if len(set(s.vehicle_names)) != len(s.vehicle_names):
+        raise ScenarioError("vehicles", list(s.vehicle_names), "names must be unique")
+    if len(s.starts) != len(s.vehicle_names):
+        raise ScenarioError(
+            "start",
+            len(s.starts),
+            f"needs one start pose per vehicle ({len(s.vehicle_names)})",
+        )
+    for name, pose in zip(s.vehicle_names, s.starts):
+        for axis in ("x", "y", "yaw"):
+            _finite(f"start.{axis} ({name})", getattr(pose, axis))
+    _positive("vehicle.speed", s.vehicle.speed)
+    _positive("vehicle.wheelbase", s.vehicle.wheelbase)
+    steer = _positive("vehicle.max_steering", s.vehicle.max_steering)
+    if steer > math.pi / 2 + 1e-12:
+        raise ScenarioError("vehicle.max_steering", steer, "must be <= pi/2")
+    _finite("goal.x", s.goal.x)
+    _finite("goal.y", s.goal.y)
+    _positive("goal.radius", s.goal.radius)
+    for i, obstacle in enumerate(s.obstacles):
+        _finite(f"obstacles.x[{i}]", obstacle.x)
+        _finite(f"obstacles.y[{i}]", obstacle.y)
+        _positive(f"obstacles.radius[{i}]", obstacle.radius)
+    _non_negative("min_separation", s.min_separation)
+    _non_negative("separation_release_radius", s.separation_release_radius)
+    _non_negative("obstacle_margin", s.obstacle_margin)
+    if isinstance(s.nodes, bool) or not isinstance(s.nodes, int) or s.nodes < 3:
+        raise ScenarioError("collocation.nodes", s.nodes, "must be an integer >= 3")
+    for name in ("time", "goal", "control", "penalty"):
+        _non_negative(f"weights.{name}", getattr(s.weights, name))
+    if s.weights.time <= 0.0 and s.weights.goal <= 0.0:
+        raise ScenarioError(
+            "weights.time", s.weights.time, "weights.time or weights.goal must be > 0"
+        )
+    if (
+        isinstance(s.solver.max_iterations, bool)
+        or not isinstance(s.solver.max_iterations, int)
+        or s.solver.max_iterations < 1
+    ):
+        raise ScenarioError("solver.max_iterations", s.solver.max_iterations, "must be >= 1")
+    _positive("max_solve_time", s.solver.max_solve_time)
+    _positive("solver.tolerance", s.solver.tolerance)
+    if s.solver.initial_guess not in INITIAL_GUESSES:
+        raise ScenarioError(
+            "solver.initial_guess", s.solver.initial_guess, f"must be one of {INITIAL_GUESSES}"
+        )
+    if not isinstance(s.frame_id, str) or not s.frame_id:
+        raise ScenarioError("frame_id", s.frame_id, "must be a non-empty string")
+    _validate_world(s)
+
+
+def _validate_world(s: Scenario) -> None:
+    """Reject worlds that no plan can satisfy, naming the vehicle or obstacle at fault."""
+    for name, pose in zip(s.vehicle_names, s.starts):
+        for i, obstacle in enumerate(s.obstacles):
+            limit = obstacle.radius + s.obstacle_margin
+            if math.hypot(pose.x - obstacle.x, pose.y - obstacle.y) < limit:
+                raise ScenarioError(
+                    f"start ({name})",
+                    (pose.x, pose.y),
+                    f"starts inside obstacle {i} at ({obstacle.x}, {obstacle.y}) "
+                    f"with radius {obstacle.radius} + margin {s.obstacle_margin}",
+                )
+    for i, obstacle in enumerate(s.obstacles):
+        limit = obstacle.radius + s.obstacle_margin
+        if math.hypot(s.goal.x - obstacle.x, s.goal.y - obstacle.y) + s.goal.radius <= limit:
+            raise ScenarioError(
+                "goal",
+                (s.goal.x, s.goal.y, s.goal.radius),
+                f"the whole goal circle lies inside obstacle {i} at ({obstacle.x}, {obstacle.y})",
+            )
+
+
+# ---------------------------------------------------------------------------------------------
+# Parameters <-> Scenario
+# ---------------------------------------------------------------------------------------------
+
+#: Dotted ROS parameter name -> default value. The names are a contract (issue #2); add, never
+#: rename. Obstacle arrays default to empty, meaning "no obstacles".
+PARAMETER_DEFAULTS: dict[str, Any] = {
+    "vehicles": [],
+    "start.x": [],
+    "start.y": [],
+    "start.yaw": [],
+    "vehicle.speed": VehicleParams.speed,
+    "vehicle.wheelbase": VehicleParams.wheelbase,
+    "vehicle.max_steering": VehicleParams.max_steering,
+    "goal.x": 0.0,
+    "goal.y": 0.0,
+    "goal.radius": 1.0,
+    "obstacles.x": [],
+    "obstacles.y": [],
+    "obstacles.radius": [],
+    "min_separation": 2.25,
+    "separation_release_radius": 0.0,
+    "obstacle_margin": 0.0,
+    "collocation.nodes": 65,
+    "weights.time": Weights.time,
+    "weights.goal": Weights.goal,
+    "weights.control": Weights.control,
+    "weights.penalty": Weights.penalty,
+    "max_solve_time": SolverSettings.max_solve_time,
+    "solver.max_iterations": SolverSettings.max_iterations,
+    "solver.tolerance": SolverSettings.tolerance,
+    "solver.initial_guess": SolverSettings.initial_guess,
+    "solver.verify": SolverSettings.verify,
+    "frame_id": "map",
+}
+
+REQUIRED_PARAMETERS = ("vehicles", "start.x", "start.y", "start.yaw", "goal.x", "goal.y")
+
+
+def flatten_parameters(tree: Mapping[str, Any], prefix: str = "") -> dict[str, Any]:
+    """Nested ``{"goal": {"x": 1}}`` -> dotted ``{"goal.x": 1}``, as ROS names parameters."""
+    flat: dict[str, Any] = {}
+    for key, value in tree.items():
+        name = f"{prefix}{key}"
+        if isinstance(value, Mapping):
+            flat.update(flatten_parameters(value, prefix=f"{name}."))
+        else:
+            flat[name] = value
+    return flat
+
+
+def _number_list(params: Mapping[str, Any], name: str) -> list[float]:
+    value = params.get(name, PARAMETER_DEFAULTS[name])
+    if isinstance(value, (int, float)) and not isinstance(value, bool):
+        value = [value]
+    if not isinstance(value, Sequence) or isinstance(value, str):
+        raise ScenarioError(name, value, "must be a list of numbers")
+    return [_finite(f"{name}[{i}]", v) for i, v in enumerate(value)]
+
+
+def _get(params: Mapping[str, Any], name: str) -> Any:
+    return params.get(name, PARAMETER_DEFAULTS[name])
+
+
+def scenario_from_parameters(parameters: Mapping[str, Any]) -> Scenario:
+    """Build a validated scenario from ROS parameters, nested or dotted.
+
+    Raises:
+        ScenarioError: naming the first parameter that is missing or invalid.
+    """
+    params = flatten_parameters(parameters)
+    # Names this module does not know (the simulator's rate, time_scale) share the file.
+    for name in REQUIRED_PARAMETERS:
+        if name not in params:
+            raise ScenarioError(name, None, "is required")
+    names = params["vehicles"]
+    if isinstance(names, str):
+        names = [names]
+    if not isinstance(names, Sequence):
+        raise ScenarioError("vehicles", names, "must be a list of names")
+    names = list(names)
+    columns = {axis: _number_list(params, f"start.{axis}") for axis in ("x", "y", "yaw")}
+    for axis, values in columns.items():
+        if len(values) != len(names):
+            raise ScenarioError(
+                f"start.{axis}",
+                values,
+                f"has {len(values)} entries for {len(names)} vehicles {names}",
+            )
+    obstacle_columns = {
+        axis: _number_list(params, f"obstacles.{axis}") for axis in ("x", "y", "radius")
+    }
+    lengths = {axis: len(v) for axis, v in obstacle_columns.items()}
+    if len(set(lengths.values())) != 1:
+        raise ScenarioError(
+            "obstacles", lengths, "obstacles.x, obstacles.y and obstacles.radius differ in length"
+        )
+    nodes = _get(params, "collocation.nodes")
+    if isinstance(nodes, float) and nodes.is_integer():
+        nodes = int(nodes)
+    iterations = _get(params, "solver.max_iterations")
+    if isinstance(iterations, float) and iterations.is_integer():
+        iterations = int(iterations)
+    verify = _get(params, "solver.verify")
+    if not isinstance(verify, bool):
+        raise ScenarioError("solver.verify", verify, "must be true or false")
+    return Scenario(
+        vehicle_names=tuple(names),
+        starts=tuple(
+            Pose(x, y, yaw) for x, y, yaw in zip(columns["x"], columns["y"], columns["yaw"])
+        ),
+        vehicle=VehicleParams(
+            speed=_get(params, "vehicle.speed"),
+            wheelbase=_get(params, "vehicle.wheelbase"),
+            max_steering=_get(params, "vehicle.max_steering"),
+        ),
+        goal=Circle(_get(params, "goal.x"), _get(params, "goal.y"), _get(params, "goal.radius")),
+        obstacles=tuple(
+            Circle(x, y, r)
+            for x, y, r in zip(
+                obstacle_columns["x"], obstacle_columns["y"], obstacle_columns["radius"]
+            )
+        ),
+        min_separation=_get(params, "min_separation"),
+        separation_release_radius=_get(params, "separation_release_radius"),
+        obstacle_margin=_get(params, "obstacle_margin"),
+        nodes=nodes,
+        weights=Weights(
+            time=_get(params, "weights.time"),
+            goal=_get(params, "weights.goal"),
+            control=_get(params, "weights.control"),
+            penalty=_get(params, "weights.penalty"),
+        ),
+        solver=SolverSettings(
+            max_iterations=iterations,
+            max_solve_time=_get(params, "max_solve_time"),
+            tolerance=_get(params, "solver.tolerance"),
+            initial_guess=_get(params, "solver.initial_guess"),
+            verify=verify,
+        ),
+        frame_id=_get(params, "frame_id"),
+    )
+
+
+def scenario_to_parameters(s: Scenario) -> dict[str, Any]:
+    """The scenario as dotted ROS parameters (the inverse of :func:`scenario_from_parameters`)."""
+    return {
+        "vehicles": list(s.vehicle_names),
+        "start.x": [p.x for p in s.starts],
+        "start.y": [p.y for p in s.starts],
+        "start.yaw": [p.yaw for p in s.starts],
+        "vehicle.speed": s.vehicle.speed,
+        "vehicle.wheelbase": s.vehicle.wheelbase,
+        "vehicle.max_steering": s.vehicle.max_steering,
+        "goal.x": s.goal.x,
+        "goal.y": s.goal.y,
+        "goal.radius": s.goal.radius,
+        "obstacles.x": [o.x for o in s.obstacles],
+        "obstacles.y": [o.y for o in s.obstacles],
+        "obstacles.radius": [o.radius for o in s.obstacles],
+        "min_separation": s.min_separation,
+        "separation_release_radius": s.separation_release_radius,
+        "obstacle_margin": s.obstacle_margin,
+        "collocation.nodes": s.nodes,
+        "weights.time": s.weights.time,
+        "weights.goal": s.weights.goal,
+        "weights.control": s.weights.control,
+        "weights.penalty": s.weights.penalty,
+        "max_solve_time": s.solver.max_solve_time,
+        "solver.max_iterations": s.solver.max_iterations,
+        "solver.tolerance": s.solver.tolerance,
+        "solver.initial_guess": s.solver.initial_guess,
+        "solver.verify": s.solver.verify,
+        "frame_id": s.frame_id,
+    }
+
+
+def read_parameters_file(path: str | Path) -> dict[str, Any]:
+    """The dotted parameters of a ROS 2 parameters file's ``/**`` section.
+
+    Raises:
+        ScenarioError: the file cannot be read or is not a ROS 2 parameters file.
+    """
+    try:
+        text = Path(path).read_text(encoding="utf-8")
+    except OSError as error:
+        raise ScenarioError("file", str(path), f"cannot be read ({error.strerror})") from None
+    try:
+        document = yaml.safe_load(text)
+    except yaml.YAMLError as error:
+        raise ScenarioError("file", str(path), f"is not valid YAML ({error})") from None
+    if not isinstance(document, Mapping):
+        raise ScenarioError("file", str(path), "is not a ROS 2 parameters file")
+    section = None
+    for key in ("/**", "**"):
+        if isinstance(document.get(key), Mapping):
+            section = document[key]
+            break
+    if section is None and len(document) == 1:
+        section = next(iter(document.values()))
+    if not isinstance(section, Mapping) or not isinstance(section.get("ros__parameters"), Mapping):
+        raise ScenarioError(
+            "file", str(path), "needs a '/**:' section with 'ros__parameters' inside"
+        )
+    return flatten_parameters(section["ros__parameters"])
+
+
+def load_scenario(path: str | Path) -> Scenario:
+    """Read and validate a scenario from a ROS 2 parameters file.
+
+    Raises:
+        ScenarioError: naming the parameter and value at fault.
+    """
+    return scenario_from_parameters(read_parameters_file(path))

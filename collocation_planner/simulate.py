@@ -1,0 +1,170 @@
+"""Replay planned steering through the kinematics with a real integrator, and check the result.
+
+This is the paper's "system vs fmincon" comparison: integrate the vehicle equations from the
+start pose with the planned steering, linearly interpolated between nodes exactly as the
+transcription assumed, and measure how far the simulated path is from the planned one and
+whether it still meets the goal, obstacle and separation requirements.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import asdict, dataclass
+
+import numpy as np
+from scipy.integrate import solve_ivp
+
+from .dynamics import ros_rates
+from .scenario import Pose, Scenario, VehicleParams
+from .trajectory import VehiclePlan
+
+__all__ = ["PlanChecks", "SimulatedPath", "check_paths", "integrate_steering", "simulate_plan"]
+
+#: Integrator tolerances: far below the 1e-3 m the checks resolve.
+RELATIVE_TOLERANCE = 1e-10
+ABSOLUTE_TOLERANCE = 1e-10
+
+
+@dataclass(frozen=True)
+class SimulatedPath:
+    """A vehicle's integrated motion sampled at times ``t`` [s]: x, y [m], yaw [rad]."""
+
+    name: str
+    t: np.ndarray
+    x: np.ndarray
+    y: np.ndarray
+    yaw: np.ndarray
+
+
+@dataclass(frozen=True)
+class PlanChecks:
+    """What the simulation shows about a plan.
+
+    Attributes:
+        goal_reached: every simulated vehicle ends inside the goal circle.
+        min_obstacle_clearance: smallest distance from a simulated position to an obstacle's
+            surface (its ``radius``; the margin is not subtracted) [m]; +inf without obstacles.
+        min_separation: smallest centre distance between two simulated vehicles where the
+            separation applies (outside ``separation_release_radius``) [m]; +inf for one
+            vehicle.
+        max_plan_deviation: largest distance between simulated and planned positions [m].
+    """
+
+    goal_reached: bool
+    min_obstacle_clearance: float
+    min_separation: float
+    max_plan_deviation: float
+
+    def to_dict(self) -> dict:
+        """JSON-ready dict (infinite values become None)."""
+        return {
+            key: (None if isinstance(v, float) and not math.isfinite(v) else v)
+            for key, v in asdict(self).items()
+        }
+
+
+def integrate_steering(
+    start: Pose,
+    node_times: np.ndarray,
+    node_steering: np.ndarray,
+    vehicle: VehicleParams,
+    sample_times: np.ndarray,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Integrate the kinematics from ``start`` under steering linear between nodes.
+
+    Args:
+        start: initial pose.
+        node_times: strictly increasing command times [s], from 0.
+        node_steering: steering at those times [rad], + = left.
+        vehicle: speed and wheelbase.
+        sample_times: where to report the state [s], within [node_times[0], node_times[-1]].
+
+    Returns:
+        x [m], y [m], yaw [rad] at ``sample_times``.
+    """
+    node_times = np.asarray(node_times, dtype=float)
+    node_steering = np.asarray(node_steering, dtype=float)
+    sample_times = np.asarray(sample_times, dtype=float)
+
+    def rhs(t: float, state: np.ndarray) -> list[float]:
+        steering = float(np.interp(t, node_times, node_steering))
+        return list(ros_rates(state[2], steering, vehicle.speed, vehicle.wheelbase))
+
+    out = np.empty((3, sample_times.size))
+    state = np.array([start.x, start.y, start.yaw], dtype=float)
+    # The steering has a kink at every node; integrating node to node keeps the error
+    # controller from stepping across one.
+    for k in range(node_times.size - 1):
+        t0, t1 = node_times[k], node_times[k + 1]
+        last = k == node_times.size - 2
+        inside = (sample_times >= t0) & ((sample_times <= t1) if last else (sample_times < t1))
+        if t1 <= t0:
+            out[:, inside] = state[:, None]
+            continue
+        solution = solve_ivp(
+            rhs,
+            (t0, t1),
+            state,
+            method="DOP853",
+            rtol=RELATIVE_TOLERANCE,
+            atol=ABSOLUTE_TOLERANCE,
+            dense_output=bool(inside.any()),
+        )
+        if inside.any():
+            out[:, inside] = solution.sol(sample_times[inside])
+        state = solution.y[:, -1]
+    if node_times.size == 1:
+        out[:] = state[:, None]
+    return out[0], out[1], out[2]
+
+
+def simulate_plan(
+    scenario: Scenario, plans: Sequence[VehiclePlan], samples_per_interval: int = 20
+) -> tuple[SimulatedPath, ...]:
+    """Integrate every vehicle's planned steering; sample densely between nodes."""
+    paths = []
+    for start, plan in zip(scenario.starts, plans):
+        times = plan.dense_times(samples_per_interval)
+        x, y, yaw = integrate_steering(start, plan.t, plan.steering, scenario.vehicle, times)
+        paths.append(SimulatedPath(plan.name, times, x, y, yaw))
+    return tuple(paths)
+
+
+def check_paths(
+    scenario: Scenario,
+    simulated: Sequence[SimulatedPath],
+    plans: Sequence[VehiclePlan] | None = None,
+) -> PlanChecks:
+    """Goal, clearance, separation and plan-deviation checks of simulated paths.
+
+    All paths must share their sample times (as :func:`simulate_plan` makes them).
+    Without ``plans`` the deviation is reported as NaN.
+    """
+    goal = scenario.goal
+    goal_reached = all(
+        math.hypot(p.x[-1] - goal.x, p.y[-1] - goal.y) <= goal.radius for p in simulated
+    )
+    clearance = math.inf
+    for path in simulated:
+        for obstacle in scenario.obstacles:
+            distance = np.hypot(path.x - obstacle.x, path.y - obstacle.y) - obstacle.radius
+            clearance = min(clearance, float(distance.min()))
+    separation = math.inf
+    release = scenario.separation_release_radius
+    for a in range(len(simulated)):
+        for b in range(a + 1, len(simulated)):
+            pa, pb = simulated[a], simulated[b]
+            distance = np.hypot(pa.x - pb.x, pa.y - pb.y)
+            applies = (np.hypot(pa.x - goal.x, pa.y - goal.y) >= release) & (
+                np.hypot(pb.x - goal.x, pb.y - goal.y) >= release
+            )
+            if applies.any():
+                separation = min(separation, float(distance[applies].min()))
+    deviation = math.nan
+    if plans is not None:
+        deviation = 0.0
+        for path, plan in zip(simulated, plans):
+            px, py, _ = plan.states_at(path.t, scenario.vehicle)
+            deviation = max(deviation, float(np.hypot(path.x - px, path.y - py).max()))
+    return PlanChecks(goal_reached, clearance, separation, deviation)

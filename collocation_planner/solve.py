@@ -1,0 +1,576 @@
+"""Plan: turn a scenario into a verified multi-vehicle trajectory.
+
+:class:`Planner` keeps one built NLP per problem shape (vehicles, obstacles, nodes) and reuses
+it, so replanning costs a solve, not a rebuild. Every plan is proved by simulation
+(:mod:`.simulate`); when the simulated paths, which follow the cubic only up to the
+collocation error, dip into an obstacle, come too close to each other or end outside the goal,
+the planner tightens an internal margin by the measured shortfall and solves again from the
+previous solution. A failed solve is a :class:`PlanResult` with ``success = False`` and the
+reason, never an exception.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+import threading
+import time
+import traceback
+from collections.abc import Callable
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from .guess import InitialGuess, NoRouteError, route_guess, straight_guess
+from .scenario import Scenario
+from .simulate import PlanChecks, check_paths, simulate_plan
+from .transcription import ProblemShape, Transcription, WorldParameters
+from .trajectory import VehiclePlan
+
+__all__ = ["PlanResult", "Planner", "Progress", "plan"]
+
+_LOG = logging.getLogger(__name__)
+
+#: Ipopt statuses that mean a usable optimum.
+_CONVERGED = ("Solve_Succeeded", "Solved_To_Acceptable_Level")
+
+#: Verification targets [m]: stricter than the 1e-3 m users check against, so a plan that
+#: passes here passes there.
+_CLEARANCE_TARGET = -2e-4
+_VERIFY_ROUNDS = 4
+_MARGIN_BUFFER = 2e-3
+
+_DEFAULT_SOLVER_OPTIONS = {
+    "ipopt.linear_solver": "mumps",
+    # MUMPS's permuting scaling (MC64) made single iterations on this KKT system take up to
+    # 0.4 s instead of 7 ms (158 iterations: 61 s vs 1.1 s on the seed scenario).
+    "ipopt.mumps_permuting_scaling": 0,
+    "ipopt.max_iter": 3000,
+    "ipopt.tol": 1e-8,
+}
+
+
+@dataclass(frozen=True)
+class Progress:
+    """One Ipopt iteration, as reported to a progress callback.
+
+    Attributes:
+        candidate: which initial guess is being solved ("route", "straight", "warm").
+        iteration: Ipopt iteration number within this solve.
+        objective: current cost.
+        infeasibility: largest constraint violation (defects in m or rad, clearances in m^2).
+        elapsed_s: wall time since the plan started [s].
+    """
+
+    candidate: str
+    iteration: int
+    objective: float
+    infeasibility: float
+    elapsed_s: float
+
+
+@dataclass(frozen=True)
+class PlanResult:
+    """The outcome of one plan; serialises to the CLI's RESULT.json.
+
+    Attributes:
+        success: a plan was found and it passed the simulation checks.
+        status: Ipopt's return status, or "timeout", "cancelled", "no_route", "error",
+            "verification_failed".
+        message: a sentence for humans: what happened, and why a failure failed.
+        final_time: shared arrival time tf [s] (NaN when there is no trajectory).
+        nodes: collocation nodes N.
+        iterations: Ipopt iterations, all candidates and verification rounds together.
+        build_time_s: time spent building NLPs for this plan (0 when reused) [s].
+        solve_time_s: time spent in everything else: guesses, solves, simulations [s].
+        vehicles: per-vehicle node trajectories (empty when the solve never started).
+        checks: simulation checks of the returned trajectory.
+        objective: final cost value.
+        initial_guess: the candidate that produced the plan.
+    """
+
+    success: bool
+    status: str
+    message: str
+    final_time: float
+    nodes: int
+    iterations: int
+    build_time_s: float
+    solve_time_s: float
+    vehicles: tuple[VehiclePlan, ...] = ()
+    checks: PlanChecks | None = None
+    objective: float = math.nan
+    initial_guess: str = ""
+    #: Decision vector of the solution, for warm starts with the same problem shape.
+    decision: np.ndarray | None = field(default=None, repr=False, compare=False)
+
+    def to_dict(self) -> dict:
+        """The RESULT.json document (issue #2); NaN and inf become None."""
+
+        def number(value: float) -> float | None:
+            return float(value) if math.isfinite(value) else None
+
+        return {
+            "success": self.success,
+            "status": self.status,
+            "message": self.message,
+            "final_time": number(self.final_time),
+            "nodes": self.nodes,
+            "iterations": self.iterations,
+            "build_time_s": self.build_time_s,
+            "solve_time_s": self.solve_time_s,
+            "initial_guess": self.initial_guess,
+            "objective": number(self.objective),
+            "vehicles": [
+                {
+                    "name": v.name,
+                    "t": v.t.tolist(),
+                    "x": v.x.tolist(),
+                    "y": v.y.tolist(),
+                    "yaw": v.yaw.tolist(),
+                    "steering": v.steering.tolist(),
+                }
+                for v in self.vehicles
+            ],
+            "checks": self.checks.to_dict() if self.checks is not None else None,
+        }
+
+
+class _Stopped(Exception):
+    """The iteration hook asked Ipopt to stop (cancel or time limit)."""
+
+
+@dataclass
+class _Session:
+    """State of the plan in progress, read by the iteration hook."""
+
+    started: float
+    deadline: float
+    cancel: threading.Event | None
+    progress: Callable[[Progress], None] | None
+    candidate: str = ""
+    stop_reason: str = ""
+
+
+@dataclass
+class _Solution:
+    status: str
+    decision: np.ndarray
+    objective: float
+    iterations: int
+    vehicles: tuple[VehiclePlan, ...]
+    checks: PlanChecks | None
+    world: WorldParameters
+    parameters: np.ndarray
+    label: str
+    verified: bool = False
+    note: str = ""
+
+
+class Planner:
+    """Plans scenarios, reusing one built NLP per problem shape.
+
+    Args:
+        solver_options: extra CasADi/Ipopt options (``"ipopt.<name>": value``).
+        checks_per_interval: clearance points enforced inside every collocation interval.
+
+    A Planner runs one plan at a time; use one per thread.
+    """
+
+    def __init__(self, solver_options: dict | None = None, checks_per_interval: int = 1) -> None:
+        self._solver_options = {**_DEFAULT_SOLVER_OPTIONS, **(solver_options or {})}
+        self._checks_per_interval = checks_per_interval
+        self._transcriptions: dict[ProblemShape, Transcription] = {}
+        self._session: _Session | None = None
+
+    def shape_for(self, scenario: Scenario) -> ProblemShape:
+        return ProblemShape(
+            scenario.vehicle_count, len(scenario.obstacles), scenario.nodes,
+            self._checks_per_interval,
+        )
+
+    def transcription(self, shape: ProblemShape) -> tuple[Transcription, float]:
+        """The built NLP for ``shape`` and the time spent building it now [s] (0 if cached)."""
+        if shape in self._transcriptions:
+            return self._transcriptions[shape], 0.0
+        started = time.perf_counter()
+        built = Transcription(shape, self._solver_options, on_iteration=self._on_iteration)
+        self._transcriptions[shape] = built
+        return built, time.perf_counter() - started
+
+    # -----------------------------------------------------------------------------------------
+
+    def plan(
+        self,
+        scenario: Scenario,
+        *,
+        warm_start: PlanResult | None = None,
+        progress: Callable[[Progress], None] | None = None,
+        cancel: threading.Event | None = None,
+    ) -> PlanResult:
+        """Plan every vehicle of ``scenario`` to the goal; never raises for a valid scenario.
+
+        Args:
+            scenario: the problem.
+            warm_start: a previous plan of the same shape; its solution is the first guess.
+            progress: called with a :class:`Progress` at every Ipopt iteration.
+            cancel: set it from another thread to stop the solve ("cancelled").
+        """
+        started = time.perf_counter()
+        self._session = _Session(
+            started=started,
+            deadline=started + scenario.solver.max_solve_time,
+            cancel=cancel,
+            progress=progress,
+        )
+        build_time = 0.0
+        try:
+            transcription, build_time = self.transcription(self.shape_for(scenario))
+            return self._plan(scenario, transcription, warm_start, started, build_time)
+        except Exception as error:  # a planner in a robot's stack answers, it does not crash
+            _LOG.error("plan failed with an exception:\n%s", traceback.format_exc())
+            return PlanResult(
+                success=False,
+                status="error",
+                message=f"internal error: {type(error).__name__}: {error}",
+                final_time=math.nan,
+                nodes=scenario.nodes,
+                iterations=0,
+                build_time_s=build_time,
+                solve_time_s=time.perf_counter() - started - build_time,
+            )
+        finally:
+            self._session = None
+
+    def _plan(
+        self,
+        scenario: Scenario,
+        transcription: Transcription,
+        warm_start: PlanResult | None,
+        started: float,
+        build_time: float,
+    ) -> PlanResult:
+        candidates: list[tuple[str, np.ndarray]] = []
+        if (
+            warm_start is not None
+            and warm_start.decision is not None
+            and warm_start.decision.size == transcription.variable_count
+        ):
+            candidates.append(("warm", warm_start.decision))
+        else:
+            try:
+                candidates += self._guess_candidates(scenario, transcription)
+            except NoRouteError as error:
+                return self._failure(scenario, "no_route", str(error), started, build_time, 0)
+
+        solutions: list[_Solution] = []
+        iterations = 0
+        for label, z0 in candidates:
+            solution = self._solve_verified(scenario, transcription, label, z0)
+            iterations += solution.iterations
+            solutions.append(solution)
+            if solution.status in ("timeout", "cancelled"):
+                break
+        good = [s for s in solutions if s.verified]
+        best = min(good, key=lambda s: s.objective) if good else solutions[-1]
+        if not good and len(solutions) > 1:
+            # Report the candidate that came closest: a converged-but-unverified one first.
+            best = next((s for s in solutions if s.status in _CONVERGED), solutions[-1])
+        elapsed = time.perf_counter() - started
+        message = best.note or self._describe(best, scenario)
+        return PlanResult(
+            success=best.verified,
+            status=best.status,
+            message=message,
+            final_time=float(best.vehicles[0].final_time) if best.vehicles else math.nan,
+            nodes=scenario.nodes,
+            iterations=iterations,
+            build_time_s=build_time,
+            solve_time_s=elapsed - build_time,
+            vehicles=best.vehicles,
+            checks=best.checks.public() if best.checks is not None else None,
+            objective=best.objective,
+            initial_guess=best.label,
+            decision=best.decision,
+        )
+
+    def _guess_candidates(
+        self, scenario: Scenario, transcription: Transcription
+    ) -> list[tuple[str, np.ndarray]]:
+        mode = scenario.solver.initial_guess
+        guesses: list[InitialGuess] = []
+        if mode in ("best", "route"):
+            guesses.append(route_guess(scenario))
+        if mode in ("best", "straight"):
+            guesses.append(straight_guess(scenario))
+        return [
+            (
+                g.label,
+                transcription.initial_point(g.final_time, g.x, g.y, g.yaw, g.steering),
+            )
+            for g in guesses
+        ]
+
+    # -----------------------------------------------------------------------------------------
+
+    def _world(
+        self,
+        scenario: Scenario,
+        transcription: Transcription,
+        obstacle_extra: float,
+        separation_extra: float,
+        goal_shrink: float,
+        mask: np.ndarray,
+    ) -> WorldParameters:
+        radius = np.array([o.radius + scenario.obstacle_margin for o in scenario.obstacles])
+        w = scenario.weights
+        return WorldParameters(
+            starts=np.array([[p.x, p.y, p.yaw] for p in scenario.starts]),
+            goal=np.array(
+                [scenario.goal.x, scenario.goal.y, max(scenario.goal.radius - goal_shrink, 1e-3)]
+            ),
+            obstacles=np.array(
+                [[o.x, o.y, r + obstacle_extra] for o, r in zip(scenario.obstacles, radius)]
+            ).reshape(-1, 3),
+            min_separation=scenario.min_separation + separation_extra,
+            separation_mask=mask,
+            speed=scenario.vehicle.speed,
+            wheelbase=scenario.vehicle.wheelbase,
+            weights=np.array([w.time, w.goal, w.control, w.penalty]),
+            penalty_obstacle_radius=radius,
+        )
+
+    def _separation_mask(
+        self, scenario: Scenario, transcription: Transcription, z: np.ndarray
+    ) -> np.ndarray:
+        """1 where the separation applies at each clearance point of ``z``'s trajectory."""
+        shape = transcription.shape
+        mask = np.ones((len(shape.pairs), shape.points))
+        release = scenario.separation_release_radius
+        if release <= 0.0 or not shape.pairs:
+            return mask.ravel()
+        vehicles = self._vehicle_plans(scenario, transcription, z)
+        times = transcription.point_times(vehicles[0].final_time)
+        near = []
+        for plan in vehicles:
+            x, y, _ = plan.states_at(times, scenario.vehicle)
+            near.append(np.hypot(x - scenario.goal.x, y - scenario.goal.y) < release)
+        for i, (a, b) in enumerate(shape.pairs):
+            mask[i, near[a] | near[b]] = 0.0
+        return mask.ravel()
+
+    def _vehicle_plans(
+        self, scenario: Scenario, transcription: Transcription, z: np.ndarray
+    ) -> tuple[VehiclePlan, ...]:
+        starts = np.array([[p.x, p.y, p.yaw] for p in scenario.starts])
+        tf, x, y, yaw, steering = transcription.unpack(z, starts)
+        t = np.linspace(0.0, tf, scenario.nodes)
+        return tuple(
+            VehiclePlan(name, t, x[v], y[v], np.unwrap(yaw[v]), steering[v])
+            for v, name in enumerate(scenario.vehicle_names)
+        )
+
+    def _solve_verified(
+        self, scenario: Scenario, transcription: Transcription, label: str, z0: np.ndarray
+    ) -> _Solution:
+        """Solve from ``z0``; tighten margins until the simulation agrees with the plan."""
+        obstacle_extra = separation_extra = goal_shrink = 0.0
+        z = z0
+        mask = self._separation_mask(scenario, transcription, z)
+        iterations = 0
+        solution: _Solution | None = None
+        for _ in range(_VERIFY_ROUNDS):
+            world = self._world(
+                scenario, transcription, obstacle_extra, separation_extra, goal_shrink, mask
+            )
+            solution = self._solve_once(scenario, transcription, label, z, world)
+            iterations += solution.iterations
+            solution.iterations = iterations
+            if solution.status not in _CONVERGED:
+                return solution
+            z = solution.decision
+            new_mask = self._separation_mask(scenario, transcription, z)
+            mask_changed = not np.array_equal(new_mask, mask)
+            mask = new_mask
+            if not scenario.solver.verify:
+                solution.verified = not mask_changed
+                if mask_changed:
+                    continue
+                return solution
+            checks = solution.checks
+            assert checks is not None
+            clearance_gap = _CLEARANCE_TARGET - checks.min_obstacle_clearance_inflated
+            separation_gap = (scenario.min_separation + _CLEARANCE_TARGET) - checks.min_separation
+            goal_gap = checks.final_goal_distance - scenario.goal.radius
+            if clearance_gap <= 0 and separation_gap <= 0 and goal_gap <= 0 and not mask_changed:
+                solution.verified = True
+                return solution
+            if clearance_gap > 0:
+                obstacle_extra += clearance_gap + _MARGIN_BUFFER
+            if separation_gap > 0:
+                separation_extra += separation_gap + _MARGIN_BUFFER
+            if goal_gap > 0:
+                goal_shrink += goal_gap + _MARGIN_BUFFER
+        assert solution is not None
+        solution.status = "verification_failed"
+        solution.note = (
+            "the simulated paths still violate the constraints after "
+            f"{_VERIFY_ROUNDS} tightened solves: " + self._describe_checks(scenario, solution)
+        )
+        return solution
+
+    def _solve_once(
+        self,
+        scenario: Scenario,
+        transcription: Transcription,
+        label: str,
+        z0: np.ndarray,
+        world: WorldParameters,
+    ) -> _Solution:
+        session = self._session
+        assert session is not None
+        session.candidate = label
+        session.stop_reason = ""
+        p = transcription.pack(world)
+        lbx, ubx = transcription.bounds(scenario.vehicle.max_steering)
+        z0 = np.clip(z0, lbx, ubx)
+        result = transcription.solver(
+            x0=z0, p=p, lbx=lbx, ubx=ubx, lbg=transcription.lbg, ubg=transcription.ubg
+        )
+        stats = transcription.solver.stats()
+        status = session.stop_reason or str(stats.get("return_status", "unknown"))
+        z = np.asarray(result["x"]).ravel()
+        vehicles = self._vehicle_plans(scenario, transcription, z)
+        checks = None
+        if np.all(np.isfinite(z)):
+            simulated = simulate_plan(scenario, vehicles)
+            checks = _VerifiedChecks.of(scenario, simulated, vehicles)
+        return _Solution(
+            status=status,
+            decision=z,
+            objective=float(result["f"]),
+            iterations=int(stats.get("iter_count", 0)),
+            vehicles=vehicles,
+            checks=checks,
+            world=world,
+            parameters=p,
+            label=label,
+        )
+
+    def _on_iteration(self, iteration: int, objective: float, infeasibility: float) -> bool:
+        session = self._session
+        if session is None:
+            return False
+        now = time.perf_counter()
+        if session.progress is not None:
+            try:
+                session.progress(
+                    Progress(
+                        session.candidate, iteration, objective, infeasibility,
+                        now - session.started,
+                    )
+                )
+            except Exception:  # a broken progress sink must not break the plan
+                _LOG.exception("progress callback failed")
+        if session.cancel is not None and session.cancel.is_set():
+            session.stop_reason = "cancelled"
+            return True
+        if now > session.deadline:
+            session.stop_reason = "timeout"
+            return True
+        return False
+
+    # -----------------------------------------------------------------------------------------
+
+    def _failure(
+        self, scenario: Scenario, status: str, message: str, started: float, build: float,
+        iterations: int,
+    ) -> PlanResult:
+        return PlanResult(
+            success=False,
+            status=status,
+            message=message,
+            final_time=math.nan,
+            nodes=scenario.nodes,
+            iterations=iterations,
+            build_time_s=build,
+            solve_time_s=time.perf_counter() - started - build,
+        )
+
+    def _describe(self, solution: _Solution, scenario: Scenario) -> str:
+        if solution.verified:
+            tf = solution.vehicles[0].final_time
+            return f"planned {scenario.vehicle_count} vehicles to the goal in {tf:.2f} s"
+        if solution.status == "timeout":
+            return (
+                f"timeout: no plan within max_solve_time = {scenario.solver.max_solve_time} s"
+            )
+        if solution.status == "cancelled":
+            return "cancelled: the solve was stopped on request"
+        return f"solver failed ({solution.status}): " + self._describe_violations(
+            solution, scenario
+        )
+
+    def _describe_violations(self, solution: _Solution, scenario: Scenario) -> str:
+        transcription, _ = self.transcription(self.shape_for(scenario))
+        tf = solution.vehicles[0].final_time if solution.vehicles else 0.0
+        worst = transcription.violations(solution.decision, solution.parameters, tf)
+        if not worst:
+            return "no constraint is violated at the last iterate"
+        names = scenario.vehicle_names
+        parts = []
+        for amount, kind, indices, at in worst[:3]:
+            if kind == "separation":
+                who = f"{names[indices[0]]} separation from {names[indices[1]]}"
+            elif kind == "obstacle":
+                who = f"{names[indices[0]]} inside obstacle {indices[1]}"
+            else:
+                who = f"{names[indices[0]]} {kind}"
+            parts.append(f"{who} at t = {at:.1f} s (by {amount:.3g})")
+        return "most violated: " + "; ".join(parts)
+
+    def _describe_checks(self, scenario: Scenario, solution: _Solution) -> str:
+        c = solution.checks
+        if c is None:
+            return "no trajectory"
+        return (
+            f"min obstacle clearance {c.min_obstacle_clearance:.4f} m, min separation "
+            f"{c.min_separation:.4f} m (need {scenario.min_separation}), goal reached "
+            f"{c.goal_reached}"
+        )
+
+
+@dataclass(frozen=True)
+class _VerifiedChecks(PlanChecks):
+    """PlanChecks plus what the verification loop needs: clearance to the inflated radius and
+    the largest final distance to the goal centre."""
+
+    min_obstacle_clearance_inflated: float = math.inf
+    final_goal_distance: float = 0.0
+
+    @classmethod
+    def of(cls, scenario: Scenario, simulated, plans) -> _VerifiedChecks:
+        base = check_paths(scenario, simulated, plans)
+        final = max(
+            math.hypot(p.x[-1] - scenario.goal.x, p.y[-1] - scenario.goal.y) for p in simulated
+        )
+        inflated = base.min_obstacle_clearance - scenario.obstacle_margin
+        return cls(
+            goal_reached=base.goal_reached,
+            min_obstacle_clearance=base.min_obstacle_clearance,
+            min_separation=base.min_separation,
+            max_plan_deviation=base.max_plan_deviation,
+            min_obstacle_clearance_inflated=inflated,
+            final_goal_distance=final,
+        )
+
+    def public(self) -> PlanChecks:
+        return PlanChecks(
+            self.goal_reached, self.min_obstacle_clearance, self.min_separation,
+            self.max_plan_deviation,
+        )
+
+
+def plan(scenario: Scenario, **kwargs) -> PlanResult:
+    """Plan ``scenario`` with a fresh :class:`Planner` (see :meth:`Planner.plan`)."""
+    return Planner().plan(scenario, **kwargs)

@@ -1,0 +1,353 @@
+"""Hermite-Simpson transcription of the multi-vehicle minimum-time problem into one NLP.
+
+The NLP is built once per *shape* (number of vehicles, obstacles and nodes) and solved many
+times: everything that describes the world (start poses, goal, obstacles, separation, weights,
+speed, wheelbase) enters as NLP parameters, so replanning after a pose, obstacle or goal
+update costs one Ipopt solve and no symbolic work.
+
+Decision variables: the shared final time tf, the states (x, y, yaw) of every vehicle at nodes
+1..N-1 (node 0 is the start pose, a parameter) and the steering at all N nodes.
+
+Per interval [t_i, t_i+1] of length h = tf / (N - 1), the state is the cubic that matches the
+node states and their kinematic derivatives f_i, f_i+1; its midpoint is
+
+    x_c = (x_i + x_i+1) / 2 + h / 8 (f_i - f_i+1)
+
+(the seed paper writes x_c = (x_i + x_i+1) / 2, which is not the cubic's midpoint) and the
+defect x_i+1 - x_i - h / 6 (f_i + 4 f(x_c, u_c) + f_i+1) must vanish, u_c being the mean of the
+two node controls (linear control). Obstacle clearance and separation are required at every
+node *and* at ``checks_per_interval`` points of the cubic inside every interval, because the
+paper's node-only constraints let paths cut through obstacles between nodes.
+"""
+
+from __future__ import annotations
+
+import itertools
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import casadi as ca
+import numpy as np
+
+from .constraints import clearance_constraints, objective, squared_distances
+from .dynamics import ros_rates
+from .trajectory import hermite_basis
+
+__all__ = ["ProblemShape", "Transcription", "WorldParameters"]
+
+
+@dataclass(frozen=True)
+class ProblemShape:
+    """What fixes the NLP's structure; anything else is a parameter.
+
+    Attributes:
+        vehicles: number of vehicles.
+        obstacles: number of circular obstacles.
+        nodes: collocation nodes N.
+        checks_per_interval: points inside each interval where clearances are enforced.
+    """
+
+    vehicles: int
+    obstacles: int
+    nodes: int
+    checks_per_interval: int = 1
+
+    @property
+    def pairs(self) -> list[tuple[int, int]]:
+        return list(itertools.combinations(range(self.vehicles), 2))
+
+    @property
+    def check_fractions(self) -> np.ndarray:
+        """Normalised times inside an interval where clearances are enforced."""
+        c = self.checks_per_interval
+        return np.arange(1, c + 1) / (c + 1)
+
+    @property
+    def points(self) -> int:
+        """Clearance points per vehicle: nodes 1..N-1 and the checks inside every interval."""
+        return (self.nodes - 1) * (1 + self.checks_per_interval)
+
+
+@dataclass(frozen=True)
+class WorldParameters:
+    """Numeric values of the NLP parameters for one solve (see :meth:`Transcription.pack`).
+
+    Attributes:
+        starts: (vehicles, 3) start x [m], y [m], yaw [rad].
+        goal: goal centre x, y [m] and the radius the final positions must be within [m].
+        obstacles: (obstacles, 3) centre x, y [m] and the radius to stay out of [m].
+        min_separation: centre distance every constrained pair must keep [m].
+        separation_mask: (pairs, points) 1 where separation is enforced, 0 where released.
+        speed: V [m/s].
+        wheelbase: L [m].
+        weights: time, goal, control, penalty weights.
+        penalty_obstacle_radius: (obstacles,) radius below which the penalty starts [m].
+    """
+
+    starts: np.ndarray
+    goal: np.ndarray
+    obstacles: np.ndarray
+    min_separation: float
+    separation_mask: np.ndarray
+    speed: float
+    wheelbase: float
+    weights: np.ndarray
+    penalty_obstacle_radius: np.ndarray
+
+
+class Transcription:
+    """The symbolic NLP of one :class:`ProblemShape` and its Ipopt solver."""
+
+    def __init__(
+        self,
+        shape: ProblemShape,
+        solver_options: dict | None = None,
+        on_iteration: Callable[[int, float, float], bool] | None = None,
+    ) -> None:
+        self.shape = shape
+        nv, m, n = shape.vehicles, shape.obstacles, shape.nodes
+        self._tf = ca.SX.sym("tf")
+        self._states = ca.SX.sym("states", 3 * nv, n - 1)
+        self._steering = ca.SX.sym("steering", nv, n)
+        z = ca.vertcat(self._tf, ca.vec(self._states), ca.vec(self._steering))
+
+        p_starts = ca.SX.sym("starts", 3 * nv)
+        p_goal = ca.SX.sym("goal", 3)
+        p_obstacles = ca.SX.sym("obstacles", 3 * m)
+        p_separation = ca.SX.sym("min_separation")
+        p_mask = ca.SX.sym("separation_mask", len(shape.pairs) * shape.points)
+        p_speed = ca.SX.sym("speed")
+        p_wheelbase = ca.SX.sym("wheelbase")
+        p_weights = ca.SX.sym("weights", 4)
+        p_penalty_radius = ca.SX.sym("penalty_radius", m)
+        p = ca.vertcat(
+            p_starts,
+            p_goal,
+            p_obstacles,
+            p_separation,
+            p_mask,
+            p_speed,
+            p_wheelbase,
+            p_weights,
+            p_penalty_radius,
+        )
+        self._parameter_count = p.numel()
+
+        h = self._tf / (n - 1)
+        fractions = shape.check_fractions
+        basis = [np.array(b) for b in hermite_basis(fractions)]
+        defects = []
+        points_x, points_y = [], []
+        for v in range(nv):
+            start = p_starts[3 * v : 3 * v + 3]
+            px = ca.horzcat(start[0], self._states[3 * v, :])
+            py = ca.horzcat(start[1], self._states[3 * v + 1, :])
+            pyaw = ca.horzcat(start[2], self._states[3 * v + 2, :])
+            u = self._steering[v, :]
+            fx, fy, fyaw = ros_rates(pyaw, u, p_speed, p_wheelbase)
+            node_values = (px, py, pyaw)
+            node_rates = (fx, fy, fyaw)
+            mid = [
+                0.5 * (q[:, :-1] + q[:, 1:]) + h / 8 * (dq[:, :-1] - dq[:, 1:])
+                for q, dq in zip(node_values, node_rates)
+            ]
+            u_mid = 0.5 * (u[:, :-1] + u[:, 1:])
+            fmid = ros_rates(mid[2], u_mid, p_speed, p_wheelbase)
+            for q, dq, dqm in zip(node_values, node_rates, fmid):
+                defects.append(
+                    q[:, 1:] - q[:, :-1] - h / 6 * (dq[:, :-1] + 4 * dqm + dq[:, 1:])
+                )
+
+            # Clearance points: node k (k >= 1), then the checks inside interval k-1..k.
+            def cubic(q: ca.SX, dq: ca.SX, j: int) -> ca.SX:
+                h00, h10, h01, h11 = (b[j] for b in basis)
+                return (
+                    h00 * q[:, :-1] + h10 * h * dq[:, :-1] + h01 * q[:, 1:] + h11 * h * dq[:, 1:]
+                )
+
+            rows_x = [cubic(px, fx, j) for j in range(len(fractions))] + [px[:, 1:]]
+            rows_y = [cubic(py, fy, j) for j in range(len(fractions))] + [py[:, 1:]]
+            # Column-major vec of (checks + 1, N - 1) keeps each interval's points in time order.
+            points_x.append(ca.vec(ca.vertcat(*rows_x)))
+            points_y.append(ca.vec(ca.vertcat(*rows_y)))
+        self._point_times = np.concatenate(
+            [(k + np.append(fractions, 1.0)) / (n - 1) for k in range(n - 1)]
+        )
+
+        obstacles = ca.reshape(p_obstacles, 3, m) if m else ca.SX(3, 0)
+        clearances = squared_distances(points_x, points_y, obstacles, shape.pairs)
+        obstacle_rows, separation_rows = clearance_constraints(
+            clearances, obstacles, p_separation, p_mask
+        )
+        final_x = ca.vertcat(*[self._states[3 * v, -1] for v in range(nv)])
+        final_y = ca.vertcat(*[self._states[3 * v + 1, -1] for v in range(nv)])
+        goal_gap = (final_x - p_goal[0]) ** 2 + (final_y - p_goal[1]) ** 2 - p_goal[2] ** 2
+        cost = objective(
+            self._tf, final_x, final_y, p_goal, self._steering, clearances,
+            p_penalty_radius, p_separation, p_weights,
+        )
+
+        defect_vector = ca.vertcat(*[ca.vec(d) for d in defects])
+        g = ca.vertcat(defect_vector, goal_gap, obstacle_rows, separation_rows)
+        self._labels = self._constraint_labels()
+        self.lbg = np.concatenate(
+            [
+                np.zeros(defect_vector.numel()),
+                np.full(nv, -np.inf),
+                np.zeros(obstacle_rows.numel() + separation_rows.numel()),
+            ]
+        )
+        self.ubg = np.concatenate(
+            [
+                np.zeros(defect_vector.numel()),
+                np.zeros(nv),
+                np.full(obstacle_rows.numel() + separation_rows.numel(), np.inf),
+            ]
+        )
+        self._g_function = ca.Function("g", [z, p], [g])
+        self.variable_count = z.numel()
+        self.constraint_count = g.numel()
+
+        options = {
+            "print_time": False,
+            "ipopt.print_level": 0,
+            "ipopt.sb": "yes",
+            **(solver_options or {}),
+        }
+        self._monitor = None
+        if on_iteration is not None:
+            self._monitor = _IterationMonitor(
+                self.variable_count, self.constraint_count, self._parameter_count,
+                self.lbg, self.ubg, on_iteration,
+            )
+            options["iteration_callback"] = self._monitor
+        self.solver = ca.nlpsol(
+            "collocation", "ipopt", {"x": z, "p": p, "f": cost, "g": g}, options
+        )
+
+    # -----------------------------------------------------------------------------------------
+
+    def _constraint_labels(self) -> list[tuple[str, tuple[int, ...], float]]:
+        """(kind, indices, time fraction of tf) for every row of g, to explain violations."""
+        nv, n = self.shape.vehicles, self.shape.nodes
+        labels: list[tuple[str, tuple[int, ...], float]] = []
+        for v in range(nv):
+            for axis in ("x", "y", "yaw"):
+                labels += [(f"{axis} defect", (v,), (k + 0.5) / (n - 1)) for k in range(n - 1)]
+        labels += [("goal", (v,), 1.0) for v in range(nv)]
+        for v in range(nv):
+            for o in range(self.shape.obstacles):
+                labels += [("obstacle", (v, o), f) for f in self._point_times]
+        for a, b in self.shape.pairs:
+            labels += [("separation", (a, b), f) for f in self._point_times]
+        return labels
+
+    def pack(self, world: WorldParameters) -> np.ndarray:
+        """The NLP parameter vector for ``world``."""
+        return np.concatenate(
+            [
+                np.ravel(world.starts),
+                np.ravel(world.goal),
+                np.ravel(world.obstacles),
+                [world.min_separation],
+                np.ravel(world.separation_mask),
+                [world.speed, world.wheelbase],
+                np.ravel(world.weights),
+                np.ravel(world.penalty_obstacle_radius),
+            ]
+        ).astype(float)
+
+    def point_times(self, final_time: float) -> np.ndarray:
+        """Times [s] of the clearance points (separation mask columns)."""
+        return self._point_times * final_time
+
+    def initial_point(
+        self, final_time: float, x: np.ndarray, y: np.ndarray, yaw: np.ndarray,
+        steering: np.ndarray,
+    ) -> np.ndarray:
+        """Decision vector from node values, each (vehicles, nodes); node 0 states unused."""
+        states = np.stack([x[:, 1:], y[:, 1:], yaw[:, 1:]], axis=1).reshape(
+            3 * self.shape.vehicles, self.shape.nodes - 1
+        )
+        return np.concatenate(
+            [[final_time], states.ravel(order="F"), np.asarray(steering).ravel(order="F")]
+        )
+
+    def unpack(
+        self, z: np.ndarray, starts: np.ndarray
+    ) -> tuple[float, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """(tf [s], x, y, yaw, steering), each (vehicles, nodes), from a decision vector."""
+        nv, n = self.shape.vehicles, self.shape.nodes
+        z = np.asarray(z, dtype=float).ravel()
+        states = z[1 : 1 + 3 * nv * (n - 1)].reshape(3 * nv, n - 1, order="F")
+        steering = z[1 + 3 * nv * (n - 1) :].reshape(nv, n, order="F")
+        starts = np.asarray(starts, dtype=float).reshape(nv, 3)
+        node = [
+            np.hstack([starts[:, axis : axis + 1], states[axis::3, :]]) for axis in range(3)
+        ]
+        return float(z[0]), node[0], node[1], node[2], steering
+
+    def bounds(self, max_steering: float) -> tuple[np.ndarray, np.ndarray]:
+        """(lbx, ubx): tf >= 0.01 s, |steering| <= max_steering [rad]."""
+        nv, n = self.shape.vehicles, self.shape.nodes
+        lbx = np.full(self.variable_count, -np.inf)
+        ubx = np.full(self.variable_count, np.inf)
+        lbx[0] = 1e-2
+        lbx[1 + 3 * nv * (n - 1) :] = -max_steering
+        ubx[1 + 3 * nv * (n - 1) :] = max_steering
+        return lbx, ubx
+
+    def violations(
+        self, z: np.ndarray, p: np.ndarray, final_time: float
+    ) -> list[tuple[float, str, tuple[int, ...], float]]:
+        """Violated constraints, worst first: (amount, kind, indices, time [s])."""
+        g = np.asarray(self._g_function(z, p)).ravel()
+        amount = np.maximum(self.lbg - g, 0.0) + np.maximum(g - self.ubg, 0.0)
+        worst = np.argsort(-amount)
+        return [
+            (float(amount[i]), *self._labels[i][:2], self._labels[i][2] * final_time)
+            for i in worst
+            if amount[i] > 1e-6
+        ]
+
+
+class _IterationMonitor(ca.Callback):
+    """Ipopt iteration callback: reports (iteration, objective, infeasibility) and lets the
+    caller stop the solve (cancel, time limit) by returning True."""
+
+    def __init__(
+        self, nx: int, ng: int, np_: int, lbg: np.ndarray, ubg: np.ndarray,
+        on_iteration: Callable[[int, float, float], bool],
+    ) -> None:
+        ca.Callback.__init__(self)
+        self._sizes = {"x": nx, "lam_x": nx, "g": ng, "lam_g": ng, "lam_p": np_, "f": 1}
+        self._lbg, self._ubg = lbg, ubg
+        self.on_iteration = on_iteration
+        self.iteration = 0
+        self.construct("iteration_monitor", {})
+
+    def get_n_in(self) -> int:
+        return ca.nlpsol_n_out()
+
+    def get_n_out(self) -> int:
+        return 1
+
+    def get_name_in(self, i: int) -> str:
+        return ca.nlpsol_out(i)
+
+    def get_name_out(self, i: int) -> str:
+        return "ret"
+
+    def get_sparsity_in(self, i: int) -> ca.Sparsity:
+        size = self._sizes.get(ca.nlpsol_out(i), 0)
+        return ca.Sparsity.dense(size, 1) if size else ca.Sparsity(0, 0)
+
+    def eval(self, arg: list) -> list:
+        g = np.asarray(arg[ca.nlpsol_out().index("g")]).ravel()
+        infeasibility = float(
+            np.max(np.maximum(self._lbg - g, 0.0) + np.maximum(g - self._ubg, 0.0), initial=0.0)
+        )
+        objective = float(arg[ca.nlpsol_out().index("f")])
+        stop = self.on_iteration(self.iteration, objective, infeasibility)
+        self.iteration += 1
+        return [1 if stop else 0]
