@@ -27,7 +27,7 @@ from .scenario import (
     scenario_to_parameters,
 )
 from .simulate import PlanChecks, SimulatedPath, check_paths, integrate_steering, simulate_plan
-from .solve import PlanResult, Planner, Progress, plan
+from .solve import Planner, PlanResult, Progress, plan
 from .trajectory import VehiclePlan
 
 __all__ = [

@@ -24,8 +24,8 @@ import numpy as np
 from .guess import InitialGuess, NoRouteError, route_guess, straight_guess
 from .scenario import Scenario
 from .simulate import PlanChecks, check_paths, simulate_plan
-from .transcription import ProblemShape, Transcription, WorldParameters
 from .trajectory import VehiclePlan
+from .transcription import ProblemShape, Transcription, WorldParameters
 
 __all__ = ["PlanResult", "Planner", "Progress", "plan"]
 

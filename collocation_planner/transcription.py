@@ -25,6 +25,7 @@ from __future__ import annotations
 import itertools
 from collections.abc import Callable
 from dataclasses import dataclass
+from typing import Any
 
 import casadi as ca
 import numpy as np
@@ -33,7 +34,13 @@ from .constraints import clearance_constraints, objective, squared_distances
 from .dynamics import ros_rates
 from .trajectory import hermite_basis
 
-__all__ = ["ProblemShape", "Transcription", "WorldParameters"]
+__all__ = [
+    "ProblemShape",
+    "Transcription",
+    "WorldParameters",
+    "cubic_midpoint",
+    "simpson_defect",
+]
 
 
 @dataclass(frozen=True)
@@ -95,6 +102,20 @@ class WorldParameters:
     penalty_obstacle_radius: np.ndarray
 
 
+def cubic_midpoint(q0: Any, q1: Any, dq0: Any, dq1: Any, h: Any) -> Any:
+    """Value at the interval midpoint of the cubic through (q0, dq0) and (q1, dq1) [units of q].
+
+    Works on NumPy arrays and CasADi expressions alike; ``h`` is the interval length [s].
+    """
+    return 0.5 * (q0 + q1) + h / 8 * (dq0 - dq1)
+
+
+def simpson_defect(q0: Any, q1: Any, dq0: Any, dq_mid: Any, dq1: Any, h: Any) -> Any:
+    """Hermite-Simpson defect: zero exactly when the cubic's midpoint slope equals
+    ``dq_mid``, the dynamics evaluated at the cubic's midpoint state."""
+    return q1 - q0 - h / 6 * (dq0 + 4 * dq_mid + dq1)
+
+
 class Transcription:
     """The symbolic NLP of one :class:`ProblemShape` and its Ipopt solver."""
 
@@ -148,14 +169,14 @@ class Transcription:
             node_values = (px, py, pyaw)
             node_rates = (fx, fy, fyaw)
             mid = [
-                0.5 * (q[:, :-1] + q[:, 1:]) + h / 8 * (dq[:, :-1] - dq[:, 1:])
+                cubic_midpoint(q[:, :-1], q[:, 1:], dq[:, :-1], dq[:, 1:], h)
                 for q, dq in zip(node_values, node_rates)
             ]
             u_mid = 0.5 * (u[:, :-1] + u[:, 1:])
             fmid = ros_rates(mid[2], u_mid, p_speed, p_wheelbase)
             for q, dq, dqm in zip(node_values, node_rates, fmid):
                 defects.append(
-                    q[:, 1:] - q[:, :-1] - h / 6 * (dq[:, :-1] + 4 * dqm + dq[:, 1:])
+                    simpson_defect(q[:, :-1], q[:, 1:], dq[:, :-1], dqm, dq[:, 1:], h)
                 )
 
             # Clearance points: node k (k >= 1), then the checks inside interval k-1..k.
@@ -297,11 +318,16 @@ class Transcription:
         ubx[1 + 3 * nv * (n - 1) :] = max_steering
         return lbx, ubx
 
+    def constraints(self, z: np.ndarray, p: np.ndarray) -> np.ndarray:
+        """The constraint vector g at ``z`` (defects first, one row per vehicle, axis and
+        interval, in that order)."""
+        return np.asarray(self._g_function(z, p)).ravel()
+
     def violations(
         self, z: np.ndarray, p: np.ndarray, final_time: float
     ) -> list[tuple[float, str, tuple[int, ...], float]]:
         """Violated constraints, worst first: (amount, kind, indices, time [s])."""
-        g = np.asarray(self._g_function(z, p)).ravel()
+        g = self.constraints(z, p)
         amount = np.maximum(self.lbg - g, 0.0) + np.maximum(g - self.ubg, 0.0)
         worst = np.argsort(-amount)
         return [

@@ -1,0 +1,125 @@
+"""Command line: ``python -m collocation_planner solve|study|bench ...``.
+
+Exit codes of ``solve``: 0 a plan was made and passed its simulation checks, 1 the solver
+failed (RESULT.json is still written, with the reason), 2 invalid input (the message names the
+parameter and its value; nothing is written).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from collections.abc import Sequence
+from pathlib import Path
+
+from .scenario import Scenario, ScenarioError, load_scenario
+
+EXIT_OK = 0
+EXIT_PLAN_FAILED = 1
+EXIT_INVALID_INPUT = 2
+
+
+def _parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="python -m collocation_planner",
+        description="Minimum-time collocation planning for several car-like vehicles.",
+    )
+    commands = parser.add_subparsers(dest="command", required=True)
+
+    solve = commands.add_parser("solve", help="plan a scenario, check it by simulation")
+    solve.add_argument("scenario", type=Path, help="ROS 2 parameters file (/**: section)")
+    solve.add_argument("--output", type=Path, required=True, help="RESULT.json to write")
+    solve.add_argument("--plot", type=Path, help="figure to write (PNG, PDF, SVG)")
+    solve.add_argument("--nodes", type=int, help="collocation nodes N (overrides the file)")
+
+    study = commands.add_parser("study", help="the paper's node and control-weight studies")
+    study.add_argument("kind", choices=("nodes", "weights"))
+    study.add_argument("scenario", type=Path)
+    study.add_argument("--output", type=Path, default=Path("out"), help="directory")
+    study.add_argument(
+        "--values", help="comma-separated N (nodes) or control weights (weights)"
+    )
+
+    bench = commands.add_parser("bench", help="speed benchmark against textbook baselines")
+    bench.add_argument("args", nargs=argparse.REMAINDER, help="see 'bench --help'")
+    return parser
+
+
+def _load(path: Path, nodes: int | None = None) -> Scenario:
+    scenario = load_scenario(path)
+    if nodes is not None:
+        try:
+            scenario = scenario.replace(nodes=nodes)
+        except ScenarioError as error:
+            raise ScenarioError("--nodes", nodes, error.reason) from None
+    return scenario
+
+
+def _solve(args: argparse.Namespace) -> int:
+    from .simulate import simulate_plan
+    from .solve import Planner
+
+    scenario = _load(args.scenario, args.nodes)
+    result = Planner().plan(scenario)
+    document = result.to_dict()
+    args.output.parent.mkdir(parents=True, exist_ok=True)
+    args.output.write_text(json.dumps(document, indent=2) + "\n", encoding="utf-8")
+    checks = result.checks
+    print(
+        f"{'OK' if result.success else 'FAILED'} [{result.status}] {result.message}; "
+        f"N = {result.nodes}, {result.iterations} iterations, "
+        f"build {result.build_time_s:.2f} s + solve {result.solve_time_s:.2f} s"
+    )
+    if checks is not None:
+        print(
+            f"simulation: goal reached {checks.goal_reached}, min obstacle clearance "
+            f"{checks.min_obstacle_clearance:.4f} m, min separation "
+            f"{checks.min_separation:.4f} m, max plan deviation "
+            f"{checks.max_plan_deviation:.2e} m"
+        )
+    if args.plot is not None:
+        from .plotting import plot_plan
+
+        simulated = simulate_plan(scenario, result.vehicles) if result.vehicles else None
+        args.plot.parent.mkdir(parents=True, exist_ok=True)
+        plot_plan(scenario, result, simulated).savefig(args.plot, dpi=120)
+        print(f"figure: {args.plot}")
+    print(f"result: {args.output}")
+    return EXIT_OK if result.success else EXIT_PLAN_FAILED
+
+
+def _study(args: argparse.Namespace) -> int:
+    from .study import run_study
+
+    scenario = _load(args.scenario)
+    values = None
+    if args.values:
+        try:
+            values = [float(v) for v in args.values.split(",")]
+        except ValueError:
+            raise ScenarioError(
+                "--values", args.values, "must be comma-separated numbers"
+            ) from None
+    rows = run_study(args.kind, scenario, args.output, values)
+    return EXIT_OK if all(row.get("success") for row in rows) else EXIT_PLAN_FAILED
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Run the CLI; returns the exit code."""
+    args = _parser().parse_args(argv)
+    try:
+        if args.command == "solve":
+            return _solve(args)
+        if args.command == "study":
+            return _study(args)
+        from .bench import main as bench_main
+
+        return bench_main(args.args)
+    except ScenarioError as error:
+        print(f"error: {error}", file=sys.stderr)
+        return EXIT_INVALID_INPUT
+
+
+if __name__ == "__main__":
+    sys.exit(main())
