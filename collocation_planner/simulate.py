@@ -21,6 +21,10 @@ from .trajectory import VehiclePlan
 
 __all__ = ["PlanChecks", "SimulatedPath", "check_paths", "integrate_steering", "simulate_plan"]
 
+#: A simulated end this far outside the goal circle still counts as inside [m]: the
+#: integrator's own error is of this order, the planner's end point lies on the circle.
+GOAL_TOLERANCE = 1e-6
+
 #: Integrator tolerances: far below the 1e-3 m the checks resolve.
 RELATIVE_TOLERANCE = 1e-10
 ABSOLUTE_TOLERANCE = 1e-10
@@ -42,7 +46,8 @@ class PlanChecks:
     """What the simulation shows about a plan.
 
     Attributes:
-        goal_reached: every simulated vehicle ends inside the goal circle.
+        goal_reached: every simulated vehicle ends inside the goal circle (within
+            ``GOAL_TOLERANCE``).
         min_obstacle_clearance: smallest distance from a simulated position to an obstacle's
             surface (its ``radius``; the margin is not subtracted) [m]; +inf without obstacles.
         min_separation: smallest centre distance between two simulated vehicles where the
@@ -143,7 +148,8 @@ def check_paths(
     """
     goal = scenario.goal
     goal_reached = all(
-        math.hypot(p.x[-1] - goal.x, p.y[-1] - goal.y) <= goal.radius for p in simulated
+        math.hypot(p.x[-1] - goal.x, p.y[-1] - goal.y) <= goal.radius + GOAL_TOLERANCE
+        for p in simulated
     )
     clearance = math.inf
     for path in simulated:

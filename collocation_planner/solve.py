@@ -23,7 +23,7 @@ import numpy as np
 
 from .guess import InitialGuess, NoRouteError, route_guess, straight_guess
 from .scenario import Scenario
-from .simulate import PlanChecks, check_paths, simulate_plan
+from .simulate import GOAL_TOLERANCE, PlanChecks, check_paths, simulate_plan
 from .trajectory import VehiclePlan
 from .transcription import ProblemShape, Transcription, WorldParameters
 
@@ -38,7 +38,7 @@ _CONVERGED = ("Solve_Succeeded", "Solved_To_Acceptable_Level")
 #: passes here passes there.
 _CLEARANCE_TARGET = -2e-4
 _VERIFY_ROUNDS = 4
-_MARGIN_BUFFER = 2e-3
+_MARGIN_BUFFER = 5e-4
 
 _DEFAULT_SOLVER_OPTIONS = {
     "ipopt.linear_solver": "mumps",
@@ -401,7 +401,7 @@ class Planner:
             assert checks is not None
             clearance_gap = _CLEARANCE_TARGET - checks.min_obstacle_clearance_inflated
             separation_gap = (scenario.min_separation + _CLEARANCE_TARGET) - checks.min_separation
-            goal_gap = checks.final_goal_distance - scenario.goal.radius
+            goal_gap = checks.final_goal_distance - scenario.goal.radius - GOAL_TOLERANCE
             if clearance_gap <= 0 and separation_gap <= 0 and goal_gap <= 0 and not mask_changed:
                 solution.verified = True
                 return solution

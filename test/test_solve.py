@@ -1,0 +1,143 @@
+"""Planning against known optima and against re-simulation."""
+
+import math
+import threading
+import time
+
+import numpy as np
+import pytest
+
+from collocation_planner.scenario import Circle, Pose, Scenario, SolverSettings
+from collocation_planner.simulate import check_paths, simulate_plan
+from collocation_planner.solve import Planner
+
+
+def _straight_scenario(**changes) -> Scenario:
+    goal = Circle(20.0, 10.0, 2.0)
+    yaw = math.atan2(goal.y - 1.0, goal.x - 2.0)
+    base = dict(
+        vehicle_names=("solo",),
+        starts=(Pose(2.0, 1.0, yaw),),
+        goal=goal,
+        nodes=15,
+    )
+    base.update(changes)
+    return Scenario(**base)
+
+
+def test_straight_run_takes_the_analytic_time(planner):
+    scenario = _straight_scenario()
+    result = planner.plan(scenario)
+    assert result.success, result.message
+    distance = math.hypot(20.0 - 2.0, 10.0 - 1.0) - 2.0
+    assert result.final_time == pytest.approx(distance / 0.2, rel=1e-6)
+    np.testing.assert_allclose(result.vehicles[0].steering, 0.0, atol=1e-6)
+
+
+def test_two_vehicles_share_one_final_time(planner, seed_scenario):
+    result = planner.plan(seed_scenario.replace(nodes=33))
+    assert result.success, result.message
+    assert [v.name for v in result.vehicles] == ["rover1", "rover2"]
+    assert result.vehicles[0].t[-1] == result.vehicles[1].t[-1] == result.final_time
+
+
+def test_seed_scenario_holds_in_simulation(planner, seed_scenario):
+    result = planner.plan(seed_scenario)
+    assert result.success, result.message
+    assert result.nodes == 65
+    checks = check_paths(
+        seed_scenario, simulate_plan(seed_scenario, result.vehicles, 50), result.vehicles
+    )
+    assert checks.goal_reached
+    assert checks.min_separation >= seed_scenario.min_separation - 1e-3
+    assert checks.min_obstacle_clearance >= -1e-3
+    assert checks.max_plan_deviation <= 0.05
+    # Steering within its limit, start poses kept.
+    for vehicle, start in zip(result.vehicles, seed_scenario.starts):
+        assert np.abs(vehicle.steering).max() <= seed_scenario.vehicle.max_steering + 1e-9
+        assert (vehicle.x[0], vehicle.y[0], vehicle.yaw[0]) == (start.x, start.y, start.yaw)
+
+
+def test_near_goal_vehicle_waits_for_its_partner(planner, near_goal_scenario):
+    result = planner.plan(near_goal_scenario)
+    assert result.success, result.message
+    near, far = result.vehicles
+    direct = math.hypot(30.0 - 25.0, 15.0 - 15.0) - near_goal_scenario.goal.radius
+    # Both arrive at tf, which the far vehicle needs; the near one spends the difference.
+    assert result.final_time > 10 * direct / near_goal_scenario.vehicle.speed
+    path = np.hypot(np.diff(near.x), np.diff(near.y)).sum()
+    idle = result.final_time * near_goal_scenario.vehicle.speed - path
+    assert idle > 0.5 * result.final_time * near_goal_scenario.vehicle.speed or path > 5 * direct
+    assert result.checks.goal_reached
+
+
+def test_clearance_holds_between_nodes_where_node_only_constraints_cut():
+    # Coarse nodes, one obstacle straddling the straight line: with the paper's node-only
+    # constraints the path cuts through the obstacle between nodes.
+    obstacle = Circle(11.0, 5.5, 2.0)
+    scenario = _straight_scenario(obstacles=(obstacle,), nodes=9)
+    paper_like = Planner(checks_per_interval=0).plan(
+        scenario.replace(solver=SolverSettings(verify=False, initial_guess="straight"))
+    )
+    dense_paper = check_paths(scenario, simulate_plan(scenario, paper_like.vehicles, 100))
+    assert dense_paper.min_obstacle_clearance < -0.05
+
+    ours = Planner().plan(scenario)
+    assert ours.success, ours.message
+    dense = check_paths(scenario, simulate_plan(scenario, ours.vehicles, 100), ours.vehicles)
+    assert dense.min_obstacle_clearance >= -1e-3
+    assert dense.goal_reached
+
+
+def test_unreachable_goal_is_a_failed_result_not_an_exception(planner):
+    goal = Circle(20.0, 10.0, 1.0)
+    ring = tuple(
+        Circle(goal.x + 4.0 * math.cos(a), goal.y + 4.0 * math.sin(a), 1.5)
+        for a in np.linspace(0, 2 * math.pi, 12, endpoint=False)
+    )
+    result = planner.plan(_straight_scenario(goal=goal, obstacles=ring))
+    assert not result.success
+    assert result.status == "no_route"
+    assert "solo" in result.message
+
+
+def test_cancel_stops_a_running_solve_within_a_second(seed_scenario):
+    cancel = threading.Event()
+    planner = Planner()
+    planner.transcription(planner.shape_for(seed_scenario))  # build outside the timing
+    timer = threading.Timer(0.3, cancel.set)
+    started = time.perf_counter()
+    timer.start()
+    result = planner.plan(seed_scenario, cancel=cancel)
+    stopped_after = time.perf_counter() - started - 0.3
+    assert result.status == "cancelled" and not result.success
+    assert stopped_after < 1.0
+
+
+def test_time_limit_ends_a_long_solve(seed_scenario):
+    limited = seed_scenario.replace(solver=SolverSettings(max_solve_time=0.2))
+    result = Planner().plan(limited)
+    assert result.status == "timeout" and not result.success
+    assert "max_solve_time" in result.message
+
+
+def test_progress_reports_every_iteration(planner):
+    seen = []
+    result = planner.plan(_straight_scenario(), progress=seen.append)
+    assert result.success
+    assert len(seen) >= result.iterations
+    assert all(math.isfinite(p.objective) for p in seen)
+    assert seen[-1].infeasibility < 1e-6
+
+
+def test_warm_replan_reuses_the_built_nlp(planner, seed_scenario):
+    scenario = seed_scenario.replace(nodes=33)
+    first = planner.plan(scenario)
+    moved = scenario.with_starts(
+        Pose(p.x + 0.5 * math.cos(p.yaw), p.y + 0.5 * math.sin(p.yaw), p.yaw)
+        for p in scenario.starts
+    )
+    again = planner.plan(moved, warm_start=first)
+    assert again.success, again.message
+    assert again.build_time_s == 0.0
+    assert again.final_time < first.final_time  # half a metre closer
