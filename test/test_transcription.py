@@ -34,7 +34,8 @@ def test_midpoint_is_the_cubics_midpoint_and_defect_vanishes_on_a_cubic():
     )
     assert defect == pytest.approx(0.0, abs=1e-13)
     # A wrong midpoint slope leaves a defect: the constraint can fail.
-    assert abs(simpson_defect(cubic(t0), cubic(t1), cubic_slope(t0), 0.0, cubic_slope(t1), h)) > 0.1
+    wrong = simpson_defect(cubic(t0), cubic(t1), cubic_slope(t0), 0.0, cubic_slope(t1), h)
+    assert abs(wrong) > 0.1
 
 
 def _one_vehicle(nodes: int) -> tuple[Transcription, callable]:

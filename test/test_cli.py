@@ -1,0 +1,86 @@
+"""The offline CLI: exit codes, RESULT.json, figure, clear errors and no traceback."""
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import yaml
+
+ROOT = Path(__file__).resolve().parent.parent
+SEED = ROOT / "config" / "seed_scenario.yaml"
+
+
+def run_cli(*args: str) -> subprocess.CompletedProcess:
+    return subprocess.run(
+        [sys.executable, "-m", "collocation_planner", *args],
+        cwd=ROOT, capture_output=True, text=True, timeout=300,
+    )
+
+
+def write_scenario(tmp_path: Path, **changes) -> Path:
+    document = yaml.safe_load(SEED.read_text())
+    document["/**"]["ros__parameters"].update(changes)
+    path = tmp_path / "scenario.yaml"
+    path.write_text(yaml.safe_dump(document))
+    return path
+
+
+def test_solve_writes_the_documented_result_and_figure(tmp_path):
+    result_path, figure = tmp_path / "result.json", tmp_path / "fig.png"
+    done = run_cli("solve", str(SEED), "--output", str(result_path), "--plot", str(figure),
+                   "--nodes", "37")
+    assert done.returncode == 0, done.stderr
+    result = json.loads(result_path.read_text())
+    for key, kind in [("success", bool), ("status", str), ("message", str),
+                      ("final_time", float), ("nodes", int), ("iterations", int),
+                      ("build_time_s", float), ("solve_time_s", float)]:
+        assert isinstance(result[key], kind), key
+    assert result["success"] and result["nodes"] == 37
+    assert [v["name"] for v in result["vehicles"]] == ["rover1", "rover2"]
+    for vehicle in result["vehicles"]:
+        for key in ("t", "x", "y", "yaw", "steering"):
+            assert len(vehicle[key]) == 37
+        assert vehicle["t"][-1] == result["final_time"]
+    checks = result["checks"]
+    assert checks["goal_reached"] is True
+    assert checks["min_obstacle_clearance"] >= -1e-3
+    assert checks["min_separation"] >= 2.25 - 1e-3
+    assert set(checks) == {"goal_reached", "min_obstacle_clearance", "min_separation",
+                           "max_plan_deviation"}
+    assert figure.stat().st_size > 10_000
+    assert "Traceback" not in done.stderr
+
+
+def test_invalid_scenario_exits_2_naming_the_parameter_and_writes_nothing(tmp_path):
+    bad = write_scenario(tmp_path, goal={"x": 25.0, "y": 15.0, "radius": -2.5})
+    out = tmp_path / "result.json"
+    done = run_cli("solve", str(bad), "--output", str(out))
+    assert done.returncode == 2
+    assert "goal.radius" in done.stderr and "-2.5" in done.stderr
+    assert "Traceback" not in done.stderr
+    assert not out.exists()
+
+
+def test_unequal_vehicle_lists_and_bad_nodes_exit_2(tmp_path):
+    bad = write_scenario(tmp_path, start={"x": [0.0, 0.0], "y": [0.0], "yaw": [0.0, 0.0]})
+    done = run_cli("solve", str(bad), "--output", str(tmp_path / "r.json"))
+    assert done.returncode == 2 and "start.y" in done.stderr
+    done = run_cli("solve", str(SEED), "--output", str(tmp_path / "r.json"), "--nodes", "2")
+    assert done.returncode == 2 and "--nodes" in done.stderr and "2" in done.stderr
+
+
+def test_unreachable_goal_exits_1_with_the_reason_in_the_result(tmp_path):
+    ring = [(25.0 + 4.5 * c, 15.0 + 4.5 * s) for c, s in
+            [(1, 0), (0.7071, 0.7071), (0, 1), (-0.7071, 0.7071), (-1, 0),
+             (-0.7071, -0.7071), (0, -1), (0.7071, -0.7071)]]
+    enclosed = write_scenario(
+        tmp_path,
+        obstacles={"x": [p[0] for p in ring], "y": [p[1] for p in ring], "radius": [2.0] * 8},
+    )
+    out = tmp_path / "result.json"
+    done = run_cli("solve", str(enclosed), "--output", str(out))
+    assert done.returncode == 1
+    result = json.loads(out.read_text())
+    assert result["success"] is False and result["status"] == "no_route"
+    assert "rover1" in result["message"]
