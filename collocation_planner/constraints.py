@@ -48,16 +48,24 @@ def squared_distances(
 
 
 def clearance_constraints(
-    clearances: Clearances, obstacles: ca.SX, min_separation: ca.SX, separation_mask: ca.SX
+    clearances: Clearances,
+    obstacles: ca.SX,
+    min_separation: ca.SX,
+    separation_mask: ca.SX,
+    half_chord: ca.SX,
 ) -> tuple[ca.SX, ca.SX]:
     """(obstacle rows, separation rows), each required >= 0.
 
-    Obstacle rows are d^2 - R^2, vehicle-major then obstacle then point. Separation rows are
-    mask * (d^2 - d_min^2), pair-major then point; the mask is 0 where the separation is
-    released near the goal.
+    Obstacle rows are d^2 - (R^2 + c^2), vehicle-major then obstacle then point, with
+    ``half_chord`` c half the largest distance a vehicle covers between two clearance points:
+    if both ends of a straight chord of length 2c lie at sqrt(R^2 + c^2) from the centre, no
+    point of it is closer than R, so the path cannot cut the circle between the points.
+    Separation rows are mask * (d^2 - d_min^2), pair-major then point; the mask is 0 where
+    the separation is released near the goal.
     """
     obstacle_rows = [
-        d2 - obstacles[2, o] ** 2 for per_vehicle in clearances.obstacle
+        d2 - (obstacles[2, o] ** 2 + half_chord**2)
+        for per_vehicle in clearances.obstacle
         for o, d2 in enumerate(per_vehicle)
     ]
     points = clearances.pair[0].numel() if clearances.pair else 0
@@ -74,7 +82,7 @@ def objective(
     final_y: ca.SX,
     goal: ca.SX,
     steering: ca.SX,
-    clearances: Clearances,
+    clearances: Clearances | None,
     penalty_radius: ca.SX,
     min_separation: ca.SX,
     weights: ca.SX,
@@ -85,16 +93,17 @@ def objective(
     which jumps at the limit; a gradient-based solver needs it continuous, so J_p sums
     max(0, 1 / r^2 - 1 / limit^2) over every clearance point (obstacles and vehicle pairs).
     It only acts where the hard constraints allow r below the limit: separations released
-    near the goal, or obstacle penalty radii larger than the constraint radii.
+    near the goal, or obstacle penalty radii larger than the constraint radii. Without
+    ``clearances`` the penalty term is left out.
     """
     time_cost = final_time
     goal_cost = ca.sum1((final_x - goal[0]) ** 2 + (final_y - goal[1]) ** 2)
     control_cost = ca.sumsqr(steering[:, 1:] - steering[:, :-1])
     penalty = 0
-    for per_vehicle in clearances.obstacle:
+    for per_vehicle in clearances.obstacle if clearances is not None else ():
         for o, d2 in enumerate(per_vehicle):
             penalty += ca.sum1(ca.fmax(0, 1 / d2 - 1 / penalty_radius[o] ** 2))
-    for d2 in clearances.pair:
+    for d2 in clearances.pair if clearances is not None else ():
         penalty += ca.sum1(
             ca.fmax(0, 1 / (d2 + _PENALTY_EPSILON) - 1 / (min_separation**2 + _PENALTY_EPSILON))
         )

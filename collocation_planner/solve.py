@@ -40,6 +40,11 @@ _CLEARANCE_TARGET = -2e-4
 _VERIFY_ROUNDS = 4
 _MARGIN_BUFFER = 5e-4
 
+#: Nodes of the coarse mesh on which every initial guess is screened first.
+_COARSE_NODES = 17
+#: Candidates whose coarse cost is within this fraction of the best get a fine solve.
+_SCREEN_TOLERANCE = 0.01
+
 _DEFAULT_SOLVER_OPTIONS = {
     "ipopt.linear_solver": "mumps",
     # MUMPS's permuting scaling (MC64) made single iterations on this KKT system take up to
@@ -150,6 +155,8 @@ class _Session:
     progress: Callable[[Progress], None] | None
     candidate: str = ""
     stop_reason: str = ""
+    iterations: int = 0
+    build_time: float = 0.0
 
 
 @dataclass
@@ -157,7 +164,6 @@ class _Solution:
     status: str
     decision: np.ndarray
     objective: float
-    iterations: int
     vehicles: tuple[VehiclePlan, ...]
     checks: PlanChecks | None
     world: WorldParameters
@@ -185,8 +191,11 @@ class Planner:
 
     def shape_for(self, scenario: Scenario) -> ProblemShape:
         return ProblemShape(
-            scenario.vehicle_count, len(scenario.obstacles), scenario.nodes,
+            scenario.vehicle_count,
+            len(scenario.obstacles),
+            scenario.nodes,
             self._checks_per_interval,
+            penalty=scenario.weights.penalty > 0.0,
         )
 
     def transcription(self, shape: ProblemShape) -> tuple[Transcription, float]:
@@ -196,7 +205,10 @@ class Planner:
         started = time.perf_counter()
         built = Transcription(shape, self._solver_options, on_iteration=self._on_iteration)
         self._transcriptions[shape] = built
-        return built, time.perf_counter() - started
+        elapsed = time.perf_counter() - started
+        if self._session is not None:
+            self._session.build_time += elapsed
+        return built, elapsed
 
     # -----------------------------------------------------------------------------------------
 
@@ -223,21 +235,13 @@ class Planner:
             cancel=cancel,
             progress=progress,
         )
-        build_time = 0.0
         try:
-            transcription, build_time = self.transcription(self.shape_for(scenario))
-            return self._plan(scenario, transcription, warm_start, started, build_time)
+            transcription, _ = self.transcription(self.shape_for(scenario))
+            return self._plan(scenario, transcription, warm_start, started)
         except Exception as error:  # a planner in a robot's stack answers, it does not crash
             _LOG.error("plan failed with an exception:\n%s", traceback.format_exc())
-            return PlanResult(
-                success=False,
-                status="error",
-                message=f"internal error: {type(error).__name__}: {error}",
-                final_time=math.nan,
-                nodes=scenario.nodes,
-                iterations=0,
-                build_time_s=build_time,
-                solve_time_s=time.perf_counter() - started - build_time,
+            return self._failure(
+                scenario, "error", f"internal error: {type(error).__name__}: {error}", started
             )
         finally:
             self._session = None
@@ -248,45 +252,48 @@ class Planner:
         transcription: Transcription,
         warm_start: PlanResult | None,
         started: float,
-        build_time: float,
     ) -> PlanResult:
-        candidates: list[tuple[str, np.ndarray]] = []
+        session = self._session
+        assert session is not None
         if (
             warm_start is not None
             and warm_start.decision is not None
             and warm_start.decision.size == transcription.variable_count
         ):
-            candidates.append(("warm", warm_start.decision))
+            candidates = [("warm", warm_start.decision)]
         else:
             try:
-                candidates += self._guess_candidates(scenario, transcription)
+                guesses = self._guesses(scenario)
             except NoRouteError as error:
-                return self._failure(scenario, "no_route", str(error), started, build_time, 0)
+                return self._failure(scenario, "no_route", str(error), started)
+            candidates = self._screen(scenario, transcription, guesses)
 
         solutions: list[_Solution] = []
-        iterations = 0
         for label, z0 in candidates:
-            solution = self._solve_verified(scenario, transcription, label, z0)
-            iterations += solution.iterations
-            solutions.append(solution)
-            if solution.status in ("timeout", "cancelled"):
+            if session.stop_reason:
                 break
+            solutions.append(self._solve_verified(scenario, transcription, label, z0))
+            if solutions[-1].status in ("timeout", "cancelled"):
+                break
+        if not solutions:
+            reason = session.stop_reason
+            return self._failure(scenario, reason, self._stop_message(reason, scenario), started)
         good = [s for s in solutions if s.verified]
-        best = min(good, key=lambda s: s.objective) if good else solutions[-1]
-        if not good and len(solutions) > 1:
+        if good:
+            best = min(good, key=lambda s: s.objective)
+        else:
             # Report the candidate that came closest: a converged-but-unverified one first.
             best = next((s for s in solutions if s.status in _CONVERGED), solutions[-1])
         elapsed = time.perf_counter() - started
-        message = best.note or self._describe(best, scenario)
         return PlanResult(
             success=best.verified,
             status=best.status,
-            message=message,
+            message=best.note or self._describe(best, scenario),
             final_time=float(best.vehicles[0].final_time) if best.vehicles else math.nan,
             nodes=scenario.nodes,
-            iterations=iterations,
-            build_time_s=build_time,
-            solve_time_s=elapsed - build_time,
+            iterations=session.iterations,
+            build_time_s=session.build_time,
+            solve_time_s=elapsed - session.build_time,
             vehicles=best.vehicles,
             checks=best.checks.public() if best.checks is not None else None,
             objective=best.objective,
@@ -294,22 +301,74 @@ class Planner:
             decision=best.decision,
         )
 
-    def _guess_candidates(
-        self, scenario: Scenario, transcription: Transcription
-    ) -> list[tuple[str, np.ndarray]]:
+    def _guesses(self, scenario: Scenario, nodes: int | None = None) -> list[InitialGuess]:
         mode = scenario.solver.initial_guess
         guesses: list[InitialGuess] = []
         if mode in ("best", "route"):
-            guesses.append(route_guess(scenario))
+            guesses.append(route_guess(scenario, nodes))
         if mode in ("best", "straight"):
-            guesses.append(straight_guess(scenario))
-        return [
-            (
-                g.label,
-                transcription.initial_point(g.final_time, g.x, g.y, g.yaw, g.steering),
-            )
+            guesses.append(straight_guess(scenario, nodes))
+        return guesses
+
+    def _screen(
+        self, scenario: Scenario, transcription: Transcription, guesses: list[InitialGuess]
+    ) -> list[tuple[str, np.ndarray]]:
+        """Fine-mesh starting points of the candidates worth a full solve.
+
+        Each guess is first solved on a coarse mesh: that settles which side of each obstacle
+        it takes at a fraction of the cost, the coarse optimum is a far better start for the
+        fine mesh than the raw guess, and candidates whose coarse cost is clearly worse than
+        the best are dropped.
+        """
+        fine = [
+            (g.label, transcription.initial_point(g.final_time, g.x, g.y, g.yaw, g.steering))
             for g in guesses
         ]
+        if scenario.nodes < 1.5 * _COARSE_NODES:
+            return fine
+        coarse_scenario = scenario.replace(nodes=_COARSE_NODES)
+        coarse, _ = self.transcription(self.shape_for(coarse_scenario))
+        screened: list[tuple[float, str, np.ndarray]] = []
+        for guess in self._guesses(coarse_scenario, _COARSE_NODES):
+            if self._session is not None and self._session.stop_reason:
+                break
+            z0 = coarse.initial_point(
+                guess.final_time, guess.x, guess.y, guess.yaw, guess.steering
+            )
+            mask = self._separation_mask(coarse_scenario, coarse, z0)
+            world = self._world(coarse_scenario, coarse, 0.0, 0.0, 0.0, mask)
+            solution = self._solve_once(
+                coarse_scenario, coarse, f"{guess.label} (coarse)", z0, world, simulate=False
+            )
+            if solution.status in _CONVERGED:
+                screened.append(
+                    (solution.objective, guess.label, self._refine(scenario, transcription,
+                                                                    solution.vehicles))
+                )
+        if not screened:
+            return fine
+        best = min(cost for cost, _, _ in screened)
+        return [
+            (label, z)
+            for cost, label, z in sorted(screened, key=lambda c: c[0])
+            if cost <= best + _SCREEN_TOLERANCE * abs(best)
+        ]
+
+    def _refine(
+        self, scenario: Scenario, transcription: Transcription,
+        vehicles: tuple[VehiclePlan, ...],
+    ) -> np.ndarray:
+        """Fine-mesh decision vector that interpolates a coarse solution."""
+        final_time = vehicles[0].final_time
+        times = np.linspace(0.0, final_time, scenario.nodes)
+        states = [v.states_at(times, scenario.vehicle) for v in vehicles]
+        return transcription.initial_point(
+            final_time,
+            np.array([x for x, _, _ in states]),
+            np.array([y for _, y, _ in states]),
+            np.array([yaw for _, _, yaw in states]),
+            np.array([v.steering_at(times) for v in vehicles]),
+        )
 
     # -----------------------------------------------------------------------------------------
 
@@ -377,15 +436,12 @@ class Planner:
         obstacle_extra = separation_extra = goal_shrink = 0.0
         z = z0
         mask = self._separation_mask(scenario, transcription, z)
-        iterations = 0
         solution: _Solution | None = None
         for _ in range(_VERIFY_ROUNDS):
             world = self._world(
                 scenario, transcription, obstacle_extra, separation_extra, goal_shrink, mask
             )
             solution = self._solve_once(scenario, transcription, label, z, world)
-            iterations += solution.iterations
-            solution.iterations = iterations
             if solution.status not in _CONVERGED:
                 return solution
             z = solution.decision
@@ -426,11 +482,12 @@ class Planner:
         label: str,
         z0: np.ndarray,
         world: WorldParameters,
+        simulate: bool = True,
     ) -> _Solution:
+        """One Ipopt solve from ``z0``; with ``simulate``, the result's simulation checks."""
         session = self._session
         assert session is not None
         session.candidate = label
-        session.stop_reason = ""
         p = transcription.pack(world)
         lbx, ubx = transcription.bounds(scenario.vehicle.max_steering)
         z0 = np.clip(z0, lbx, ubx)
@@ -438,18 +495,18 @@ class Planner:
             x0=z0, p=p, lbx=lbx, ubx=ubx, lbg=transcription.lbg, ubg=transcription.ubg
         )
         stats = transcription.solver.stats()
+        session.iterations += int(stats.get("iter_count", 0))
         status = session.stop_reason or str(stats.get("return_status", "unknown"))
         z = np.asarray(result["x"]).ravel()
         vehicles = self._vehicle_plans(scenario, transcription, z)
         checks = None
-        if np.all(np.isfinite(z)):
+        if simulate and np.all(np.isfinite(z)):
             simulated = simulate_plan(scenario, vehicles)
             checks = _VerifiedChecks.of(scenario, simulated, vehicles)
         return _Solution(
             status=status,
             decision=z,
             objective=float(result["f"]),
-            iterations=int(stats.get("iter_count", 0)),
             vehicles=vehicles,
             checks=checks,
             world=world,
@@ -483,30 +540,33 @@ class Planner:
     # -----------------------------------------------------------------------------------------
 
     def _failure(
-        self, scenario: Scenario, status: str, message: str, started: float, build: float,
-        iterations: int,
+        self, scenario: Scenario, status: str, message: str, started: float
     ) -> PlanResult:
+        session = self._session
+        build = session.build_time if session is not None else 0.0
         return PlanResult(
             success=False,
             status=status,
             message=message,
             final_time=math.nan,
             nodes=scenario.nodes,
-            iterations=iterations,
+            iterations=session.iterations if session is not None else 0,
             build_time_s=build,
             solve_time_s=time.perf_counter() - started - build,
         )
+
+    @staticmethod
+    def _stop_message(reason: str, scenario: Scenario) -> str:
+        if reason == "timeout":
+            return f"timeout: no plan within max_solve_time = {scenario.solver.max_solve_time} s"
+        return "cancelled: the solve was stopped on request"
 
     def _describe(self, solution: _Solution, scenario: Scenario) -> str:
         if solution.verified:
             tf = solution.vehicles[0].final_time
             return f"planned {scenario.vehicle_count} vehicles to the goal in {tf:.2f} s"
-        if solution.status == "timeout":
-            return (
-                f"timeout: no plan within max_solve_time = {scenario.solver.max_solve_time} s"
-            )
-        if solution.status == "cancelled":
-            return "cancelled: the solve was stopped on request"
+        if solution.status in ("timeout", "cancelled"):
+            return self._stop_message(solution.status, scenario)
         return f"solver failed ({solution.status}): " + self._describe_violations(
             solution, scenario
         )

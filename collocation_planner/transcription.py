@@ -52,12 +52,15 @@ class ProblemShape:
         obstacles: number of circular obstacles.
         nodes: collocation nodes N.
         checks_per_interval: points inside each interval where clearances are enforced.
+        penalty: include the inverse-square penalty term; it is a large expression (about
+            half of the Lagrangian's Hessian), so it is only built when its weight is > 0.
     """
 
     vehicles: int
     obstacles: int
     nodes: int
     checks_per_interval: int = 1
+    penalty: bool = False
 
     @property
     def pairs(self) -> list[tuple[int, int]]:
@@ -197,15 +200,18 @@ class Transcription:
 
         obstacles = ca.reshape(p_obstacles, 3, m) if m else ca.SX(3, 0)
         clearances = squared_distances(points_x, points_y, obstacles, shape.pairs)
+        # The ground speed is at most V, so consecutive clearance points are at most this
+        # far apart.
+        half_chord = p_speed * h / (2 * (shape.checks_per_interval + 1))
         obstacle_rows, separation_rows = clearance_constraints(
-            clearances, obstacles, p_separation, p_mask
+            clearances, obstacles, p_separation, p_mask, half_chord
         )
         final_x = ca.vertcat(*[self._states[3 * v, -1] for v in range(nv)])
         final_y = ca.vertcat(*[self._states[3 * v + 1, -1] for v in range(nv)])
         goal_gap = (final_x - p_goal[0]) ** 2 + (final_y - p_goal[1]) ** 2 - p_goal[2] ** 2
         cost = objective(
-            self._tf, final_x, final_y, p_goal, self._steering, clearances,
-            p_penalty_radius, p_separation, p_weights,
+            self._tf, final_x, final_y, p_goal, self._steering,
+            clearances if shape.penalty else None, p_penalty_radius, p_separation, p_weights,
         )
 
         defect_vector = ca.vertcat(*[ca.vec(d) for d in defects])

@@ -10,6 +10,7 @@ import pytest
 from collocation_planner.scenario import Circle, Pose, Scenario, SolverSettings
 from collocation_planner.simulate import check_paths, simulate_plan
 from collocation_planner.solve import Planner
+from collocation_planner.transcription import ProblemShape, Transcription, WorldParameters
 
 
 def _straight_scenario(**changes) -> Scenario:
@@ -71,20 +72,40 @@ def test_near_goal_vehicle_waits_for_its_partner(planner, near_goal_scenario):
     assert result.checks.goal_reached
 
 
-def test_clearance_holds_between_nodes_where_node_only_constraints_cut():
-    # Coarse nodes, one obstacle straddling the straight line: with the paper's node-only
-    # constraints the path cuts through the obstacle between nodes.
+def test_constraints_see_an_obstacle_between_nodes_that_node_only_constraints_miss():
+    # A straight run whose nodes straddle a small obstacle: the paper's node-only rows are all
+    # satisfied, ours (cubic points inside every interval, chord margin) are not.
+    nodes, tf = 5, 40.0
+    shape = ProblemShape(vehicles=1, obstacles=1, nodes=nodes)
+    transcription = Transcription(shape)
+    t = np.linspace(0.0, tf, nodes)
+    x, y = 0.2 * t, np.zeros(nodes)  # nodes at x = 0, 2, 4, 6, 8
+    obstacle = (3.0, 0.0, 0.9)
+    node_only = (x[1:] - obstacle[0]) ** 2 + (y[1:] - obstacle[1]) ** 2 - obstacle[2] ** 2
+    assert node_only.min() > 0
+    world = WorldParameters(
+        starts=np.array([[0.0, 0.0, 0.0]]), goal=np.array([8.0, 0.0, 1.0]),
+        obstacles=np.array([obstacle]), min_separation=0.0, separation_mask=np.zeros(0),
+        speed=0.2, wheelbase=2.0, weights=np.array([1.0, 0.0, 0.0, 0.0]),
+        penalty_obstacle_radius=np.array([0.9]),
+    )
+    z = transcription.initial_point(
+        tf, x[None], y[None], np.zeros((1, nodes)), np.zeros((1, nodes))
+    )
+    g = transcription.constraints(z, transcription.pack(world))
+    obstacle_rows = g[3 * (nodes - 1) + 1 :]
+    assert obstacle_rows.size == shape.points
+    assert obstacle_rows.min() < 0
+
+
+def test_planned_paths_stay_clear_between_nodes_in_simulation():
     obstacle = Circle(11.0, 5.5, 2.0)
     scenario = _straight_scenario(obstacles=(obstacle,), nodes=9)
-    paper_like = Planner(checks_per_interval=0).plan(
-        scenario.replace(solver=SolverSettings(verify=False, initial_guess="straight"))
+    result = Planner().plan(scenario)
+    assert result.success, result.message
+    dense = check_paths(
+        scenario, simulate_plan(scenario, result.vehicles, 200), result.vehicles
     )
-    dense_paper = check_paths(scenario, simulate_plan(scenario, paper_like.vehicles, 100))
-    assert dense_paper.min_obstacle_clearance < -0.05
-
-    ours = Planner().plan(scenario)
-    assert ours.success, ours.message
-    dense = check_paths(scenario, simulate_plan(scenario, ours.vehicles, 100), ours.vehicles)
     assert dense.min_obstacle_clearance >= -1e-3
     assert dense.goal_reached
 
