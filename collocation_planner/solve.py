@@ -22,7 +22,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from .guess import InitialGuess, NoRouteError, route_guess, straight_guess
-from .scenario import Scenario
+from .scenario import Scenario, SolverSettings
 from .simulate import GOAL_TOLERANCE, PlanChecks, check_paths, simulate_plan
 from .trajectory import VehiclePlan
 from .transcription import ProblemShape, Transcription, WorldParameters
@@ -47,11 +47,11 @@ _SCREEN_TOLERANCE = 0.01
 
 _DEFAULT_SOLVER_OPTIONS = {
     "ipopt.linear_solver": "mumps",
+    # Iteration limits come from the scenario, enforced per solve by the iteration hook.
+    "ipopt.max_iter": 100000,
     # MUMPS's permuting scaling (MC64) made single iterations on this KKT system take up to
     # 0.4 s instead of 7 ms (158 iterations: 61 s vs 1.1 s on the seed scenario).
     "ipopt.mumps_permuting_scaling": 0,
-    "ipopt.max_iter": 3000,
-    "ipopt.tol": 1e-8,
 }
 
 
@@ -151,6 +151,7 @@ class _Session:
 
     started: float
     deadline: float
+    max_iterations: int
     cancel: threading.Event | None
     progress: Callable[[Progress], None] | None
     candidate: str = ""
@@ -186,7 +187,7 @@ class Planner:
     def __init__(self, solver_options: dict | None = None, checks_per_interval: int = 1) -> None:
         self._solver_options = {**_DEFAULT_SOLVER_OPTIONS, **(solver_options or {})}
         self._checks_per_interval = checks_per_interval
-        self._transcriptions: dict[ProblemShape, Transcription] = {}
+        self._transcriptions: dict[tuple[ProblemShape, float], Transcription] = {}
         self._session: _Session | None = None
 
     def shape_for(self, scenario: Scenario) -> ProblemShape:
@@ -198,13 +199,20 @@ class Planner:
             penalty=scenario.weights.penalty > 0.0,
         )
 
-    def transcription(self, shape: ProblemShape) -> tuple[Transcription, float]:
-        """The built NLP for ``shape`` and the time spent building it now [s] (0 if cached)."""
-        if shape in self._transcriptions:
-            return self._transcriptions[shape], 0.0
+    def transcription(
+        self, shape: ProblemShape, tolerance: float = SolverSettings.tolerance
+    ) -> tuple[Transcription, float]:
+        """The built NLP for ``shape`` and the time spent building it now [s] (0 if cached).
+
+        Ipopt fixes its tolerance when the solver is built, so it is part of the cache key.
+        """
+        key = (shape, tolerance)
+        if key in self._transcriptions:
+            return self._transcriptions[key], 0.0
         started = time.perf_counter()
-        built = Transcription(shape, self._solver_options, on_iteration=self._on_iteration)
-        self._transcriptions[shape] = built
+        options = {**self._solver_options, "ipopt.tol": tolerance}
+        built = Transcription(shape, options, on_iteration=self._on_iteration)
+        self._transcriptions[key] = built
         elapsed = time.perf_counter() - started
         if self._session is not None:
             self._session.build_time += elapsed
@@ -232,11 +240,14 @@ class Planner:
         self._session = _Session(
             started=started,
             deadline=started + scenario.solver.max_solve_time,
+            max_iterations=scenario.solver.max_iterations,
             cancel=cancel,
             progress=progress,
         )
         try:
-            transcription, _ = self.transcription(self.shape_for(scenario))
+            transcription, _ = self.transcription(
+                self.shape_for(scenario), scenario.solver.tolerance
+            )
             return self._plan(scenario, transcription, warm_start, started)
         except Exception as error:  # a planner in a robot's stack answers, it does not crash
             _LOG.error("plan failed with an exception:\n%s", traceback.format_exc())
@@ -327,7 +338,9 @@ class Planner:
         if scenario.nodes < 1.5 * _COARSE_NODES:
             return fine
         coarse_scenario = scenario.replace(nodes=_COARSE_NODES)
-        coarse, _ = self.transcription(self.shape_for(coarse_scenario))
+        coarse, _ = self.transcription(
+            self.shape_for(coarse_scenario), scenario.solver.tolerance
+        )
         screened: list[tuple[float, str, np.ndarray]] = []
         for guess in self._guesses(coarse_scenario, _COARSE_NODES):
             if self._session is not None and self._session.stop_reason:
@@ -491,12 +504,11 @@ class Planner:
         p = transcription.pack(world)
         lbx, ubx = transcription.bounds(scenario.vehicle.max_steering)
         z0 = np.clip(z0, lbx, ubx)
-        result = transcription.solver(
-            x0=z0, p=p, lbx=lbx, ubx=ubx, lbg=transcription.lbg, ubg=transcription.ubg
-        )
-        stats = transcription.solver.stats()
+        result, stats = transcription.solve(z0, p, lbx, ubx)
         session.iterations += int(stats.get("iter_count", 0))
         status = session.stop_reason or str(stats.get("return_status", "unknown"))
+        if status == "User_Requested_Stop":
+            status = "Maximum_Iterations_Exceeded"
         z = np.asarray(result["x"]).ravel()
         vehicles = self._vehicle_plans(scenario, transcription, z)
         checks = None
@@ -535,7 +547,8 @@ class Planner:
         if now > session.deadline:
             session.stop_reason = "timeout"
             return True
-        return False
+        # The limit applies to each solve; Ipopt's own max_iter is fixed at build time.
+        return iteration >= session.max_iterations
 
     # -----------------------------------------------------------------------------------------
 
@@ -572,7 +585,9 @@ class Planner:
         )
 
     def _describe_violations(self, solution: _Solution, scenario: Scenario) -> str:
-        transcription, _ = self.transcription(self.shape_for(scenario))
+        transcription, _ = self.transcription(
+            self.shape_for(scenario), scenario.solver.tolerance
+        )
         tf = solution.vehicles[0].final_time if solution.vehicles else 0.0
         worst = transcription.violations(solution.decision, solution.parameters, tf)
         if not worst:

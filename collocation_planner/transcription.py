@@ -252,6 +252,15 @@ class Transcription:
             "collocation", "ipopt", {"x": z, "p": p, "f": cost, "g": g}, options
         )
 
+    def solve(
+        self, x0: np.ndarray, p: np.ndarray, lbx: np.ndarray, ubx: np.ndarray
+    ) -> tuple[dict, dict]:
+        """One Ipopt solve: (solution dict with x, f, g, lam_x, lam_g; solver stats)."""
+        if self._monitor is not None:
+            self._monitor.iteration = 0
+        solution = self.solver(x0=x0, p=p, lbx=lbx, ubx=ubx, lbg=self.lbg, ubg=self.ubg)
+        return solution, self.solver.stats()
+
     # -----------------------------------------------------------------------------------------
 
     def _constraint_labels(self) -> list[tuple[str, tuple[int, ...], float]]:

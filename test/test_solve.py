@@ -162,3 +162,13 @@ def test_warm_replan_reuses_the_built_nlp(planner, seed_scenario):
     assert again.success, again.message
     assert again.build_time_s == 0.0
     assert again.final_time < first.final_time  # half a metre closer
+
+
+def test_iteration_limit_from_the_scenario_is_honoured(seed_scenario):
+    limited = seed_scenario.replace(
+        nodes=33, solver=SolverSettings(max_iterations=3, initial_guess="straight")
+    )
+    result = Planner().plan(limited)
+    assert not result.success
+    assert result.status == "Maximum_Iterations_Exceeded"
+    assert result.iterations <= 3 * 2 + 2  # coarse screen and fine solve, each capped
