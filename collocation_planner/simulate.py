@@ -19,7 +19,14 @@ from .dynamics import ros_rates
 from .scenario import Pose, Scenario, VehicleParams
 from .trajectory import VehiclePlan
 
-__all__ = ["PlanChecks", "SimulatedPath", "check_paths", "integrate_steering", "simulate_plan"]
+__all__ = [
+    "PlanChecks",
+    "SimulatedPath",
+    "check_paths",
+    "integrate_fleet",
+    "integrate_steering",
+    "simulate_plan",
+]
 
 #: A simulated end this far outside the goal circle still counts as inside [m]: the
 #: integrator's own error is of this order, the planner's end point lies on the circle.
@@ -69,37 +76,35 @@ class PlanChecks:
         }
 
 
-def integrate_steering(
-    start: Pose,
+def integrate_fleet(
+    starts: Sequence[Pose],
     node_times: np.ndarray,
     node_steering: np.ndarray,
     vehicle: VehicleParams,
     sample_times: np.ndarray,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Integrate the kinematics from ``start`` under steering linear between nodes.
+    """Integrate several vehicles that share command times, as one stacked system.
 
     Args:
-        start: initial pose.
-        node_times: strictly increasing command times [s], from 0.
-        node_steering: steering at those times [rad], + = left.
+        starts: initial pose of each vehicle.
+        node_times: strictly increasing command times [s].
+        node_steering: (vehicles, nodes) steering at those times [rad], + = left; linear
+            in between, as the transcription assumes.
         vehicle: speed and wheelbase.
         sample_times: where to report the state [s], within [node_times[0], node_times[-1]].
 
     Returns:
-        x [m], y [m], yaw [rad] at ``sample_times``.
+        x [m], y [m], yaw [rad], each (vehicles, samples).
     """
     node_times = np.asarray(node_times, dtype=float)
-    node_steering = np.asarray(node_steering, dtype=float)
+    steering = np.atleast_2d(np.asarray(node_steering, dtype=float))
     sample_times = np.asarray(sample_times, dtype=float)
-
-    def rhs(t: float, state: np.ndarray) -> list[float]:
-        steering = float(np.interp(t, node_times, node_steering))
-        return list(ros_rates(state[2], steering, vehicle.speed, vehicle.wheelbase))
-
-    out = np.empty((3, sample_times.size))
-    state = np.array([start.x, start.y, start.yaw], dtype=float)
+    count = len(starts)
+    out = np.empty((3 * count, sample_times.size))
+    state = np.ravel([[p.x, p.y, p.yaw] for p in starts]).astype(float)
+    speed, wheelbase = vehicle.speed, vehicle.wheelbase
     # The steering has a kink at every node; integrating node to node keeps the error
-    # controller from stepping across one.
+    # controller from stepping across one (and is 3x faster than one call over [0, tf]).
     for k in range(node_times.size - 1):
         t0, t1 = node_times[k], node_times[k + 1]
         last = k == node_times.size - 2
@@ -107,6 +112,13 @@ def integrate_steering(
         if t1 <= t0:
             out[:, inside] = state[:, None]
             continue
+        u0 = steering[:, k]
+        slope = (steering[:, k + 1] - u0) / (t1 - t0)
+
+        def rhs(t: float, z: np.ndarray, u0=u0, slope=slope, t0=t0) -> np.ndarray:
+            xdot, ydot, yawdot = ros_rates(z[2::3], u0 + slope * (t - t0), speed, wheelbase)
+            return np.column_stack([xdot, ydot, yawdot]).ravel()
+
         solution = solve_ivp(
             rhs,
             (t0, t1),
@@ -121,19 +133,49 @@ def integrate_steering(
         state = solution.y[:, -1]
     if node_times.size == 1:
         out[:] = state[:, None]
-    return out[0], out[1], out[2]
+    return out[0::3], out[1::3], out[2::3]
+
+
+def integrate_steering(
+    start: Pose,
+    node_times: np.ndarray,
+    node_steering: np.ndarray,
+    vehicle: VehicleParams,
+    sample_times: np.ndarray,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Integrate one vehicle from ``start`` under steering linear between nodes.
+
+    Args:
+        start: initial pose.
+        node_times: strictly increasing command times [s].
+        node_steering: steering at those times [rad], + = left.
+        vehicle: speed and wheelbase.
+        sample_times: where to report the state [s], within [node_times[0], node_times[-1]].
+
+    Returns:
+        x [m], y [m], yaw [rad] at ``sample_times``.
+    """
+    x, y, yaw = integrate_fleet([start], node_times, node_steering, vehicle, sample_times)
+    return x[0], y[0], yaw[0]
 
 
 def simulate_plan(
     scenario: Scenario, plans: Sequence[VehiclePlan], samples_per_interval: int = 20
 ) -> tuple[SimulatedPath, ...]:
     """Integrate every vehicle's planned steering; sample densely between nodes."""
-    paths = []
-    for start, plan in zip(scenario.starts, plans):
-        times = plan.dense_times(samples_per_interval)
-        x, y, yaw = integrate_steering(start, plan.t, plan.steering, scenario.vehicle, times)
-        paths.append(SimulatedPath(plan.name, times, x, y, yaw))
-    return tuple(paths)
+    if not plans:
+        return ()
+    times = plans[0].dense_times(samples_per_interval)
+    x, y, yaw = integrate_fleet(
+        scenario.starts[: len(plans)],
+        plans[0].t,
+        np.array([plan.steering for plan in plans]),
+        scenario.vehicle,
+        times,
+    )
+    return tuple(
+        SimulatedPath(plan.name, times, x[v], y[v], yaw[v]) for v, plan in enumerate(plans)
+    )
 
 
 def check_paths(

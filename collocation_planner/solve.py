@@ -52,6 +52,10 @@ _DEFAULT_SOLVER_OPTIONS = {
     # MUMPS's permuting scaling (MC64) made single iterations on this KKT system take up to
     # 0.4 s instead of 7 ms (158 iterations: 61 s vs 1.1 s on the seed scenario).
     "ipopt.mumps_permuting_scaling": 0,
+    # Start from the given multipliers (zeros on a cold start) with a small barrier: on the
+    # seed scenario cold 167 -> 83 iterations, warm replan 95 -> 12.
+    "ipopt.warm_start_init_point": "yes",
+    "ipopt.mu_init": 1e-3,
 }
 
 
@@ -106,8 +110,12 @@ class PlanResult:
     checks: PlanChecks | None = None
     objective: float = math.nan
     initial_guess: str = ""
-    #: Decision vector of the solution, for warm starts with the same problem shape.
+    #: Decision vector and multipliers (lam_x, lam_g) of the solution, for warm starts with
+    #: the same problem shape.
     decision: np.ndarray | None = field(default=None, repr=False, compare=False)
+    multipliers: tuple[np.ndarray, np.ndarray] | None = field(
+        default=None, repr=False, compare=False
+    )
 
     def to_dict(self) -> dict:
         """The RESULT.json document (issue #2); NaN and inf become None."""
@@ -170,6 +178,7 @@ class _Solution:
     world: WorldParameters
     parameters: np.ndarray
     label: str
+    multipliers: tuple[np.ndarray, np.ndarray] | None = None
     verified: bool = False
     note: str = ""
 
@@ -271,19 +280,23 @@ class Planner:
             and warm_start.decision is not None
             and warm_start.decision.size == transcription.variable_count
         ):
-            candidates = [("warm", warm_start.decision)]
+            candidates = [("warm", warm_start.decision, warm_start.multipliers)]
         else:
             try:
                 guesses = self._guesses(scenario)
             except NoRouteError as error:
                 return self._failure(scenario, "no_route", str(error), started)
-            candidates = self._screen(scenario, transcription, guesses)
+            candidates = [
+                (label, z0, None) for label, z0 in self._screen(scenario, transcription, guesses)
+            ]
 
         solutions: list[_Solution] = []
-        for label, z0 in candidates:
+        for label, z0, multipliers in candidates:
             if session.stop_reason:
                 break
-            solutions.append(self._solve_verified(scenario, transcription, label, z0))
+            solutions.append(
+                self._solve_verified(scenario, transcription, label, z0, multipliers)
+            )
             if solutions[-1].status in ("timeout", "cancelled"):
                 break
         if not solutions:
@@ -310,6 +323,7 @@ class Planner:
             objective=best.objective,
             initial_guess=best.label,
             decision=best.decision,
+            multipliers=best.multipliers,
         )
 
     def _guesses(self, scenario: Scenario, nodes: int | None = None) -> list[InitialGuess]:
@@ -443,7 +457,12 @@ class Planner:
         )
 
     def _solve_verified(
-        self, scenario: Scenario, transcription: Transcription, label: str, z0: np.ndarray
+        self,
+        scenario: Scenario,
+        transcription: Transcription,
+        label: str,
+        z0: np.ndarray,
+        multipliers: tuple[np.ndarray, np.ndarray] | None = None,
     ) -> _Solution:
         """Solve from ``z0``; tighten margins until the simulation agrees with the plan."""
         obstacle_extra = separation_extra = goal_shrink = 0.0
@@ -454,10 +473,10 @@ class Planner:
             world = self._world(
                 scenario, transcription, obstacle_extra, separation_extra, goal_shrink, mask
             )
-            solution = self._solve_once(scenario, transcription, label, z, world)
+            solution = self._solve_once(scenario, transcription, label, z, world, multipliers)
             if solution.status not in _CONVERGED:
                 return solution
-            z = solution.decision
+            z, multipliers = solution.decision, solution.multipliers
             new_mask = self._separation_mask(scenario, transcription, z)
             mask_changed = not np.array_equal(new_mask, mask)
             mask = new_mask
@@ -495,6 +514,7 @@ class Planner:
         label: str,
         z0: np.ndarray,
         world: WorldParameters,
+        multipliers: tuple[np.ndarray, np.ndarray] | None = None,
         simulate: bool = True,
     ) -> _Solution:
         """One Ipopt solve from ``z0``; with ``simulate``, the result's simulation checks."""
@@ -504,7 +524,7 @@ class Planner:
         p = transcription.pack(world)
         lbx, ubx = transcription.bounds(scenario.vehicle.max_steering)
         z0 = np.clip(z0, lbx, ubx)
-        result, stats = transcription.solve(z0, p, lbx, ubx)
+        result, stats = transcription.solve(z0, p, lbx, ubx, multipliers)
         session.iterations += int(stats.get("iter_count", 0))
         status = session.stop_reason or str(stats.get("return_status", "unknown"))
         if status == "User_Requested_Stop":
@@ -524,6 +544,9 @@ class Planner:
             world=world,
             parameters=p,
             label=label,
+            multipliers=(
+                np.asarray(result["lam_x"]).ravel(), np.asarray(result["lam_g"]).ravel()
+            ),
         )
 
     def _on_iteration(self, iteration: int, objective: float, infeasibility: float) -> bool:

@@ -253,12 +253,24 @@ class Transcription:
         )
 
     def solve(
-        self, x0: np.ndarray, p: np.ndarray, lbx: np.ndarray, ubx: np.ndarray
+        self,
+        x0: np.ndarray,
+        p: np.ndarray,
+        lbx: np.ndarray,
+        ubx: np.ndarray,
+        multipliers: tuple[np.ndarray, np.ndarray] | None = None,
     ) -> tuple[dict, dict]:
-        """One Ipopt solve: (solution dict with x, f, g, lam_x, lam_g; solver stats)."""
+        """One Ipopt solve: (solution dict with x, f, g, lam_x, lam_g; solver stats).
+
+        ``multipliers`` (lam_x, lam_g) of a nearby solution make a warm start; without them
+        the multipliers start at zero.
+        """
         if self._monitor is not None:
             self._monitor.iteration = 0
-        solution = self.solver(x0=x0, p=p, lbx=lbx, ubx=ubx, lbg=self.lbg, ubg=self.ubg)
+        arguments = {"x0": x0, "p": p, "lbx": lbx, "ubx": ubx, "lbg": self.lbg, "ubg": self.ubg}
+        if multipliers is not None:
+            arguments["lam_x0"], arguments["lam_g0"] = multipliers
+        solution = self.solver(**arguments)
         return solution, self.solver.stats()
 
     # -----------------------------------------------------------------------------------------
