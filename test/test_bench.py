@@ -1,0 +1,157 @@
+"""The speed benchmark's baselines solve the planner's problem, and the benchmark writes its
+documented report. No timing is asserted here: the speed targets live in the benchmark."""
+
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+
+import pytest
+import yaml
+
+from collocation_planner import Circle, Planner, Pose, Scenario, SolverSettings
+from collocation_planner.baselines import slsqp_plan, textbook_opti_plan
+from collocation_planner.bench import fleet_scenario_path, main, moved_starts
+from collocation_planner.scenario import load_scenario, scenario_to_parameters
+
+#: The planner from the same straight-line guess as the baselines, without verification
+#: margins, so all three solve the same NLP from the same point.
+STRAIGHT = SolverSettings(initial_guess="straight", verify=False)
+
+
+def two_rovers(nodes: int, obstacles: tuple[Circle, ...] = ()) -> Scenario:
+    """Two rovers whose goal is too small for both to stop at its centre: the separation
+    constraint is active at the end."""
+    return Scenario(
+        vehicle_names=("a", "b"),
+        starts=(Pose(0.0, 0.0, 0.0), Pose(0.0, -3.0, 0.0)),
+        goal=Circle(12.0, 2.0, 1.5),
+        obstacles=obstacles,
+        nodes=nodes,
+        solver=STRAIGHT,
+    )
+
+
+def one_rover(nodes: int) -> Scenario:
+    """One rover that has to steer around an obstacle next to its straight line."""
+    return Scenario(
+        vehicle_names=("a",),
+        starts=(Pose(0.0, 0.0, 0.0),),
+        goal=Circle(12.0, 2.0, 1.5),
+        obstacles=(Circle(6.0, 1.2, 1.5),),
+        nodes=nodes,
+        solver=STRAIGHT,
+    )
+
+
+def planner_final_time(scenario: Scenario) -> float:
+    result = Planner().plan(scenario)
+    assert result.success, result.message
+    return result.final_time
+
+
+@pytest.mark.parametrize(
+    ("scenario", "rtol"),
+    [
+        # Defects, goal circle and separation only: the very same NLP as the planner's.
+        (two_rovers(21), 1e-6),
+        # The planner also keeps the chord between clearance points outside an obstacle, a
+        # slightly larger radius than the textbook's d >= R (0.06 % of tf here).
+        (two_rovers(21, (Circle(6.0, 1.2, 1.5),)), 3e-3),
+    ],
+    ids=["separation", "obstacle"],
+)
+def test_textbook_opti_reaches_the_planners_optimum(scenario: Scenario, rtol: float) -> None:
+    record = textbook_opti_plan(scenario, max_time_s=60.0)
+    assert record["success"], record["status"]
+    assert not record["capped"]
+    assert record["iterations"] > 0
+    assert record["total_s"] == pytest.approx(record["build_s"] + record["solve_s"])
+    assert record["final_time"] == pytest.approx(planner_final_time(scenario), rel=rtol)
+
+
+def test_slsqp_solves_the_planners_nlp() -> None:
+    scenario = one_rover(11)
+    record = slsqp_plan(scenario, max_time_s=60.0)
+    assert record["success"], record["status"]
+    assert record["max_violation"] < 1e-6
+    assert record["final_time"] == pytest.approx(planner_final_time(scenario), rel=1e-6)
+
+
+def test_a_capped_baseline_says_so() -> None:
+    record = slsqp_plan(two_rovers(21, (Circle(6.0, 1.2, 1.5),)), max_time_s=1e-3)
+    assert record["capped"] and not record["success"]
+    assert record["status"] == "capped at 0.001 s"
+    assert math.isfinite(record["final_time"])
+
+
+def test_the_warm_replan_moves_every_start_half_a_metre_ahead() -> None:
+    scenario = two_rovers(11).with_starts([Pose(1.0, 2.0, math.pi / 2), Pose(0.0, -3.0, 0.0)])
+    moved = moved_starts(scenario)
+    assert moved.starts[0].x == pytest.approx(1.0)
+    assert moved.starts[0].y == pytest.approx(2.5)
+    assert moved.starts[1].x == pytest.approx(0.5)
+    assert [p.yaw for p in moved.starts] == [p.yaw for p in scenario.starts]
+
+
+def test_the_four_vehicle_scenario_matches_issue_4() -> None:
+    scenario = load_scenario(fleet_scenario_path())
+    assert scenario.vehicle_count == 4
+    assert len(scenario.obstacles) == 12
+    assert scenario.min_separation == 2.25
+    moved_starts(scenario)  # the warm replan's starts are valid too
+
+
+def write_scenario(path: Path, scenario: Scenario) -> Path:
+    path.write_text(
+        yaml.safe_dump({"/**": {"ros__parameters": scenario_to_parameters(scenario)}}),
+        encoding="utf-8",
+    )
+    return path
+
+
+def test_bench_main_writes_the_documented_report(tmp_path: Path, capsys) -> None:
+    # Tiny stand-ins for the seed and the four-vehicle scenario keep this test short.
+    seed = write_scenario(tmp_path / "seed.yaml", one_rover(11).replace(solver=SolverSettings()))
+    fleet = write_scenario(tmp_path / "fleet.yaml", two_rovers(11).replace(
+        solver=SolverSettings()
+    ))
+    output = tmp_path / "out" / "bench.json"
+    status = main(
+        [
+            "--quick", "--nodes", "11", "--output", str(output),
+            "--seed-scenario", str(seed), "--fleet-scenario", str(fleet),
+        ]
+    )
+    assert status == 0
+    report = json.loads(output.read_text(encoding="utf-8"))
+    assert {"schema", "machine", "settings", "rows", "fleet", "scaling", "targets"} <= set(
+        report
+    )
+    assert {"date", "cpu_count", "casadi"} <= set(report["machine"])
+    (row,) = report["rows"]
+    assert row["nodes"] == 11
+    for run in ("cold", "warm"):
+        assert {"total_s", "build_s", "solve_s", "iterations", "final_time", "success"} <= set(
+            row[run]
+        )
+    assert row["warm"]["build_s"] == 0.0  # the warm replan reuses the built NLP
+    for baseline in ("opti", "slsqp"):
+        assert {"total_s", "build_s", "solve_s", "iterations", "final_time", "success",
+                "status", "capped"} <= set(row[baseline])
+    assert set(row["ratios"]) == {"opti_over_cold", "slsqp_over_cold", "warm_over_cold"}
+    assert report["fleet"]["nodes"] == 11 and report["fleet"]["ratio"] > 0
+    names = {t["name"] for t in report["targets"]}
+    assert names == {
+        "opti_over_cold_65", "cold_257_over_65", "warm_over_cold", "warm_reuses_nlp",
+        "four_over_seed",
+    }
+    printed = capsys.readouterr().out
+    assert "Targets (issue #4)" in printed
+    assert "PASS" in printed or "FAIL" in printed
+
+
+def test_bench_main_rejects_bad_node_lists() -> None:
+    with pytest.raises(SystemExit):
+        main(["--nodes", "65,two"])
