@@ -1,0 +1,554 @@
+"""ROS messages <-> the planner's types, with no node machinery.
+
+Everything here is a pure function of its arguments (messages in, core types out, or the
+reverse), so the nodes stay thin and these conversions are tested without any node running.
+Conventions: lengths in metres, times in seconds, yaw per REP-103 (counter-clockwise from +x,
+taken from the quaternion), steering in radians with + = left.
+
+Bad input raises :class:`ConversionError`, which names the field and the value at fault; the
+nodes log it and keep running.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+from builtin_interfaces.msg import Duration, Time
+from geometry_msgs.msg import Point, PoseStamped, Quaternion
+from geometry_msgs.msg import Pose as PoseMsg
+from nav_msgs.msg import Path
+from std_msgs.msg import ColorRGBA
+from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
+from visualization_msgs.msg import Marker, MarkerArray
+
+from .scenario import Circle, Pose, Scenario, VehicleParams
+from .trajectory import VehiclePlan
+
+__all__ = [
+    "OBSTACLE_NAMESPACE",
+    "STEERING_JOINT",
+    "ConversionError",
+    "MarkerUpdate",
+    "SteeringCommand",
+    "add_seconds",
+    "apply_markers",
+    "duration_to_seconds",
+    "error_answer",
+    "goal_from_msg",
+    "obstacle_markers",
+    "obstacles_from_store",
+    "obstacle_store",
+    "path_to_arrays",
+    "plan_answer",
+    "plan_markers",
+    "plan_to_path",
+    "plan_to_steering",
+    "pose_from_msg",
+    "pose_to_msg",
+    "progress_to_dict",
+    "quaternion_from_yaw",
+    "samples_to_path",
+    "seconds_to_duration",
+    "stamp_to_seconds",
+    "steering_from_msg",
+    "yaw_from_quaternion",
+]
+
+#: The one joint of a steering stream.
+STEERING_JOINT = "steering"
+
+#: Marker namespace of the scenario file's obstacles: obstacle i is key (OBSTACLE_NAMESPACE, i),
+#: so a MarkerArray with that namespace edits the file's obstacles in place.
+OBSTACLE_NAMESPACE = "obstacles"
+
+#: Path poses per collocation interval: the chord error of the published polyline against
+#: the cubic stays far below the 1e-3 m the checks resolve.
+PATH_SAMPLES_PER_INTERVAL = 10
+
+#: Steering commands may exceed the limit by this much (solver bound tolerance) [rad].
+_STEERING_TOLERANCE = 1e-6
+
+#: A quaternion shorter than this has no orientation.
+_MIN_QUATERNION_NORM = 1e-9
+
+
+class ConversionError(ValueError):
+    """A message field cannot be turned into a planner value.
+
+    Attributes:
+        field: what was wrong, e.g. ``"/rover1/pose pose.orientation"`` or
+            ``"marker obstacles/3 scale.x"``.
+        value: the rejected value.
+        reason: why.
+    """
+
+    def __init__(self, field: str, value: Any, reason: str) -> None:
+        self.field = field
+        self.value = value
+        self.reason = reason
+        super().__init__(f"{field} = {value!r}: {reason}")
+
+
+# ---------------------------------------------------------------------------------------------
+# Time
+# ---------------------------------------------------------------------------------------------
+
+
+def stamp_to_seconds(stamp: Time) -> float:
+    """A ``builtin_interfaces/Time`` as seconds [s]."""
+    return stamp.sec + stamp.nanosec * 1e-9
+
+
+def _split_seconds(seconds: float) -> tuple[int, int]:
+    whole = math.floor(seconds)
+    nanosec = int(round((seconds - whole) * 1e9))
+    if nanosec >= 1_000_000_000:  # rounding up to the next second
+        whole, nanosec = whole + 1, nanosec - 1_000_000_000
+    return int(whole), nanosec
+
+
+def seconds_to_stamp(seconds: float) -> Time:
+    """Seconds [s] as a ``builtin_interfaces/Time``."""
+    sec, nanosec = _split_seconds(seconds)
+    return Time(sec=sec, nanosec=nanosec)
+
+
+def add_seconds(stamp: Time, seconds: float) -> Time:
+    """``stamp`` + ``seconds`` [s], exact to the nanosecond for plan-length offsets."""
+    offset_sec, offset_ns = _split_seconds(seconds)
+    total_ns = stamp.nanosec + offset_ns
+    return Time(sec=stamp.sec + offset_sec + total_ns // 1_000_000_000,
+                nanosec=total_ns % 1_000_000_000)
+
+
+def duration_to_seconds(duration: Duration) -> float:
+    """A ``builtin_interfaces/Duration`` as seconds [s]."""
+    return duration.sec + duration.nanosec * 1e-9
+
+
+def seconds_to_duration(seconds: float) -> Duration:
+    """Seconds [s] as a ``builtin_interfaces/Duration``."""
+    sec, nanosec = _split_seconds(seconds)
+    return Duration(sec=sec, nanosec=nanosec)
+
+
+def _time_key(stamp: Time) -> int:
+    return stamp.sec * 1_000_000_000 + stamp.nanosec
+
+
+# ---------------------------------------------------------------------------------------------
+# Poses
+# ---------------------------------------------------------------------------------------------
+
+
+def yaw_from_quaternion(q: Quaternion, field: str = "orientation") -> float:
+    """REP-103 yaw [rad] in (-pi, pi] of a quaternion, normalised first.
+
+    Raises:
+        ConversionError: a component is NaN/inf, or the quaternion is (near) zero.
+    """
+    values = (q.x, q.y, q.z, q.w)
+    if not all(math.isfinite(v) for v in values):
+        raise ConversionError(field, values, "quaternion components must be finite")
+    norm = math.sqrt(sum(v * v for v in values))
+    if norm < _MIN_QUATERNION_NORM:
+        raise ConversionError(field, values, "quaternion has zero length (no orientation)")
+    x, y, z, w = (v / norm for v in values)
+    # Rotation about z of the full 3-D rotation (roll/pitch of a ground vehicle are ignored).
+    return math.atan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z))
+
+
+def quaternion_from_yaw(yaw: float) -> Quaternion:
+    """The unit quaternion of a rotation by ``yaw`` [rad] about +z."""
+    return Quaternion(x=0.0, y=0.0, z=math.sin(yaw / 2.0), w=math.cos(yaw / 2.0))
+
+
+def pose_from_msg(msg: PoseStamped, source: str = "pose") -> Pose:
+    """Planar pose of a PoseStamped (z, roll and pitch dropped).
+
+    Args:
+        msg: the message.
+        source: how to name it in errors, e.g. ``"/rover1/pose"``.
+
+    Raises:
+        ConversionError: NaN/inf position or a zero/NaN quaternion.
+    """
+    position = msg.pose.position
+    xy = (position.x, position.y)
+    if not all(math.isfinite(v) for v in xy):
+        raise ConversionError(f"{source} pose.position", xy, "must be finite")
+    yaw = yaw_from_quaternion(msg.pose.orientation, f"{source} pose.orientation")
+    return Pose(float(position.x), float(position.y), yaw)
+
+
+def pose_to_msg(pose: Pose, frame_id: str, stamp: Time) -> PoseStamped:
+    """A PoseStamped at ``pose`` (z = 0)."""
+    msg = PoseStamped()
+    msg.header.frame_id = frame_id
+    msg.header.stamp = stamp
+    msg.pose = _pose_msg(pose.x, pose.y, pose.yaw)
+    return msg
+
+
+def _pose_msg(x: float, y: float, yaw: float) -> PoseMsg:
+    return PoseMsg(position=Point(x=float(x), y=float(y), z=0.0),
+                   orientation=quaternion_from_yaw(float(yaw)))
+
+
+def goal_from_msg(msg: PoseStamped, radius: float) -> Circle:
+    """The goal circle centred at a goal pose (RViz "2D Goal Pose"); the radius stays.
+
+    Raises:
+        ConversionError: NaN/inf position.
+    """
+    position = msg.pose.position
+    xy = (position.x, position.y)
+    if not all(math.isfinite(v) for v in xy):
+        raise ConversionError("/goal_pose pose.position", xy, "must be finite")
+    return Circle(float(position.x), float(position.y), radius)
+
+
+# ---------------------------------------------------------------------------------------------
+# Obstacles
+# ---------------------------------------------------------------------------------------------
+
+MarkerKey = tuple[str, int]
+
+
+def obstacle_store(obstacles: Sequence[Circle]) -> dict[MarkerKey, Circle]:
+    """Obstacles keyed as markers: the scenario's obstacle i is ``("obstacles", i)``."""
+    return {(OBSTACLE_NAMESPACE, i): circle for i, circle in enumerate(obstacles)}
+
+
+def obstacles_from_store(store: Mapping[MarkerKey, Circle]) -> tuple[Circle, ...]:
+    """The obstacles of a store, in key order (so the same world gives the same NLP)."""
+    return tuple(store[key] for key in sorted(store))
+
+
+@dataclass(frozen=True)
+class MarkerUpdate:
+    """The result of applying a MarkerArray to an obstacle store.
+
+    Attributes:
+        obstacles: the new store (the input store is not modified).
+        rejected: one sentence per marker that was refused, naming ns/id, field and value.
+        ignored: one sentence per marker that was skipped (not a cylinder, unknown action).
+        frames: the header frames the markers used (no transform is applied).
+    """
+
+    obstacles: dict[MarkerKey, Circle]
+    rejected: list[str] = field(default_factory=list)
+    ignored: list[str] = field(default_factory=list)
+    frames: set[str] = field(default_factory=set)
+
+
+def _circle_from_marker(marker: Marker) -> Circle:
+    name = f"marker {marker.ns}/{marker.id}"
+    position = marker.pose.position
+    xy = (position.x, position.y)
+    if not all(math.isfinite(v) for v in xy):
+        raise ConversionError(f"{name} pose.position", xy, "must be finite")
+    diameter = marker.scale.x
+    if not math.isfinite(diameter) or diameter <= 0.0:
+        raise ConversionError(f"{name} scale.x", diameter, "the diameter must be finite and > 0")
+    return Circle(float(position.x), float(position.y), float(diameter) / 2.0)
+
+
+def apply_markers(store: Mapping[MarkerKey, Circle], msg: MarkerArray) -> MarkerUpdate:
+    """Apply a MarkerArray to obstacles keyed by (ns, id), in message order, as RViz would.
+
+    ADD/MODIFY of a CYLINDER sets the obstacle (centre = pose.position x/y, radius =
+    scale.x / 2), DELETE removes (ns, id), DELETEALL removes everything (or only ``ns`` when it
+    is not empty, as Marker.msg defines it). A marker that is refused leaves its key as it was.
+    """
+    obstacles = dict(store)
+    update = MarkerUpdate(obstacles)
+    for marker in msg.markers:
+        name = f"marker {marker.ns}/{marker.id}"
+        key = (marker.ns, marker.id)
+        if marker.action == Marker.DELETEALL:
+            for existing in list(obstacles):
+                if not marker.ns or existing[0] == marker.ns:
+                    del obstacles[existing]
+        elif marker.action == Marker.DELETE:
+            obstacles.pop(key, None)
+        elif marker.action == Marker.ADD:
+            if marker.type != Marker.CYLINDER:
+                update.ignored.append(
+                    f"{name}: type {marker.type} is not a CYLINDER ({Marker.CYLINDER}); ignored"
+                )
+                continue
+            try:
+                obstacles[key] = _circle_from_marker(marker)
+            except ConversionError as error:
+                update.rejected.append(str(error))
+                continue
+            if marker.header.frame_id:
+                update.frames.add(marker.header.frame_id)
+        else:
+            update.ignored.append(f"{name}: action {marker.action} is not ADD, DELETE or "
+                                  "DELETEALL; ignored")
+    return update
+
+
+def obstacle_markers(
+    store: Mapping[MarkerKey, Circle], frame_id: str, stamp: Time, height: float = 1.0
+) -> MarkerArray:
+    """The whole obstacle world as a MarkerArray: DELETEALL, then one CYLINDER per key."""
+    markers = [Marker(action=Marker.DELETEALL)]
+    markers[0].header.frame_id = frame_id
+    markers[0].header.stamp = stamp
+    for (ns, marker_id), circle in sorted(store.items()):
+        markers.append(_cylinder(ns, marker_id, circle, height, frame_id, stamp,
+                                 ColorRGBA(r=0.5, g=0.5, b=0.5, a=0.9)))
+    return MarkerArray(markers=markers)
+
+
+def _cylinder(
+    ns: str, marker_id: int, circle: Circle, height: float, frame_id: str, stamp: Time,
+    color: ColorRGBA,
+) -> Marker:
+    marker = Marker(ns=ns, id=marker_id, type=Marker.CYLINDER, action=Marker.ADD, color=color)
+    marker.header.frame_id = frame_id
+    marker.header.stamp = stamp
+    marker.pose = _pose_msg(circle.x, circle.y, 0.0)
+    marker.pose.position.z = height / 2.0
+    marker.scale.x = marker.scale.y = 2.0 * circle.radius
+    marker.scale.z = height
+    return marker
+
+
+# ---------------------------------------------------------------------------------------------
+# Plans out
+# ---------------------------------------------------------------------------------------------
+
+
+def plan_to_path(
+    plan: VehiclePlan,
+    vehicle: VehicleParams,
+    frame_id: str,
+    stamp: Time,
+    samples_per_interval: int = PATH_SAMPLES_PER_INTERVAL,
+) -> Path:
+    """The plan as a nav_msgs/Path sampled densely from the collocation cubic.
+
+    Pose stamps are ``stamp`` (the plan start) + t; the first pose is the start pose, the last
+    the arrival at the shared final time.
+    """
+    times = plan.dense_times(samples_per_interval)
+    x, y, yaw = plan.states_at(times, vehicle)
+    return samples_to_path(times, x, y, yaw, frame_id, stamp)
+
+
+def samples_to_path(
+    t: Sequence[float], x: Sequence[float], y: Sequence[float], yaw: Sequence[float],
+    frame_id: str, stamp: Time,
+) -> Path:
+    """Sampled poses as a Path; pose ``k`` is stamped ``stamp + t[k]``."""
+    path = Path()
+    path.header.frame_id = frame_id
+    path.header.stamp = stamp
+    for tk, xk, yk, yawk in zip(t, x, y, yaw):
+        pose = PoseStamped()
+        pose.header.frame_id = frame_id
+        pose.header.stamp = add_seconds(stamp, float(tk))
+        pose.pose = _pose_msg(xk, yk, yawk)
+        path.poses.append(pose)
+    return path
+
+
+def path_to_arrays(path: Path) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """t [s] relative to the path's header stamp, x [m], y [m], unwrapped yaw [rad]."""
+    start = _time_key(path.header.stamp)
+    t = np.array([(_time_key(p.header.stamp) - start) * 1e-9 for p in path.poses])
+    x = np.array([p.pose.position.x for p in path.poses])
+    y = np.array([p.pose.position.y for p in path.poses])
+    yaw = np.unwrap([yaw_from_quaternion(p.pose.orientation) for p in path.poses])
+    return t, x, y, np.asarray(yaw, dtype=float)
+
+
+def plan_to_steering(plan: VehiclePlan, frame_id: str, stamp: Time) -> JointTrajectory:
+    """The plan's steering at its nodes: joint "steering", positions [rad, + = left],
+    velocities [rad/s], time_from_start from the plan start ``stamp``."""
+    msg = JointTrajectory(joint_names=[STEERING_JOINT])
+    msg.header.frame_id = frame_id
+    msg.header.stamp = stamp
+    for t, steering, rate in zip(plan.t, plan.steering, plan.steering_rate()):
+        msg.points.append(
+            JointTrajectoryPoint(
+                positions=[float(steering)],
+                velocities=[float(rate)],
+                time_from_start=seconds_to_duration(float(t)),
+            )
+        )
+    return msg
+
+
+# ---------------------------------------------------------------------------------------------
+# Steering in
+# ---------------------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class SteeringCommand:
+    """A validated steering stream.
+
+    Attributes:
+        stamp: the stream's header stamp (the plan start it was made for).
+        times: strictly increasing times from the stream start [s], starting at 0.
+        steering: steering at those times [rad], + = left, linear in between.
+    """
+
+    stamp: Time
+    times: np.ndarray
+    steering: np.ndarray
+
+    @property
+    def duration(self) -> float:
+        return float(self.times[-1])
+
+
+def steering_from_msg(
+    msg: JointTrajectory, source: str = "steering", max_steering: float | None = None
+) -> SteeringCommand:
+    """Validate a steering stream and return its node times and angles.
+
+    A stream whose first point is later than 0 holds that first angle from 0 (a point at 0 is
+    added), which is also what linear interpolation outside the nodes means.
+
+    Raises:
+        ConversionError: wrong joint names, no points, a point without exactly one position,
+            NaN/inf values, negative or non-increasing times, or a steering angle beyond
+            ``max_steering``.
+    """
+    if list(msg.joint_names) != [STEERING_JOINT]:
+        raise ConversionError(
+            f"{source} joint_names", list(msg.joint_names), f"must be ['{STEERING_JOINT}']"
+        )
+    if not msg.points:
+        raise ConversionError(f"{source} points", [], "a steering stream needs points")
+    times = []
+    angles = []
+    for k, point in enumerate(msg.points):
+        name = f"{source} points[{k}]"
+        if len(point.positions) != 1:
+            raise ConversionError(
+                f"{name}.positions", list(point.positions), "needs exactly one steering angle"
+            )
+        angle = float(point.positions[0])
+        if not math.isfinite(angle):
+            raise ConversionError(f"{name}.positions[0]", angle, "must be finite")
+        if max_steering is not None and abs(angle) > max_steering + _STEERING_TOLERANCE:
+            raise ConversionError(
+                f"{name}.positions[0]", angle, f"exceeds the steering limit {max_steering} rad"
+            )
+        if not all(math.isfinite(v) for v in point.velocities):
+            raise ConversionError(f"{name}.velocities", list(point.velocities), "must be finite")
+        t = duration_to_seconds(point.time_from_start)
+        if t < 0.0:
+            raise ConversionError(f"{name}.time_from_start", t, "must be >= 0")
+        if times and t <= times[-1]:
+            raise ConversionError(
+                f"{name}.time_from_start", t,
+                f"times must increase strictly (previous point at {times[-1]})",
+            )
+        times.append(t)
+        angles.append(angle)
+    if times[0] > 0.0:
+        times.insert(0, 0.0)
+        angles.insert(0, angles[0])
+    if len(times) < 2:
+        raise ConversionError(
+            f"{source} points", len(msg.points), "needs a point after time 0 (a duration)"
+        )
+    return SteeringCommand(msg.header.stamp, np.array(times), np.array(angles))
+
+
+# ---------------------------------------------------------------------------------------------
+# RViz
+# ---------------------------------------------------------------------------------------------
+
+
+def plan_markers(
+    scenario: Scenario,
+    plans: Sequence[VehiclePlan],
+    frame_id: str,
+    stamp: Time,
+) -> MarkerArray:
+    """Obstacles, the goal circle and the planned paths of ``scenario`` for RViz."""
+    markers = [Marker(action=Marker.DELETEALL)]
+    markers[0].header.frame_id = frame_id
+    grey = ColorRGBA(r=0.5, g=0.5, b=0.5, a=0.9)
+    for i, obstacle in enumerate(scenario.obstacles):
+        markers.append(_cylinder("obstacles", i, obstacle, 1.0, frame_id, stamp, grey))
+    markers.append(
+        _cylinder("goal", 0, scenario.goal, 0.02, frame_id, stamp,
+                  ColorRGBA(r=0.1, g=0.8, b=0.2, a=0.35))
+    )
+    palette = [(0.12, 0.47, 0.71), (1.0, 0.5, 0.05), (0.17, 0.63, 0.17), (0.84, 0.15, 0.16)]
+    for v, plan in enumerate(plans):
+        times = plan.dense_times(PATH_SAMPLES_PER_INTERVAL)
+        x, y, _ = plan.states_at(times, scenario.vehicle)
+        r, g, b = palette[v % len(palette)]
+        line = Marker(ns="paths", id=v, type=Marker.LINE_STRIP, action=Marker.ADD,
+                      color=ColorRGBA(r=r, g=g, b=b, a=1.0))
+        line.header.frame_id = frame_id
+        line.header.stamp = stamp
+        line.pose.orientation.w = 1.0
+        line.scale.x = 0.1  # line width [m]
+        line.points = [Point(x=float(px), y=float(py), z=0.05) for px, py in zip(x, y)]
+        markers.append(line)
+    return MarkerArray(markers=markers)
+
+
+# ---------------------------------------------------------------------------------------------
+# Service answers and progress (JSON documents)
+# ---------------------------------------------------------------------------------------------
+
+
+def _number(value: float | None) -> float | None:
+    if value is None or not math.isfinite(value):
+        return None
+    return float(value)
+
+
+def plan_answer(result: Any) -> dict[str, Any]:
+    """The plan service's JSON answer for a solve that ran (a :class:`PlanResult`).
+
+    ``{"success", "status", "final_time", "solve_time_s", "iterations", "vehicles", "checks"}``
+    as the CLI reports them, plus ``message``, and ``error`` (= the message) on failure.
+    """
+    answer: dict[str, Any] = {
+        "success": bool(result.success),
+        "status": result.status,
+        "final_time": _number(result.final_time),
+        "solve_time_s": _number(result.solve_time_s),
+        "build_time_s": _number(result.build_time_s),
+        "iterations": int(result.iterations),
+        "vehicles": [v.name for v in result.vehicles],
+        "checks": result.checks.to_dict() if result.checks is not None else None,
+        "message": result.message,
+    }
+    if not result.success:
+        answer["error"] = result.message
+    return answer
+
+
+def error_answer(error: str, status: str = "error") -> dict[str, Any]:
+    """The plan service's JSON answer when no solve ran: ``{"success": false, "error"}``."""
+    return {"success": False, "status": status, "error": error}
+
+
+def progress_to_dict(progress: Any) -> dict[str, Any]:
+    """One Ipopt iteration (a :class:`~collocation_planner.solve.Progress`) as JSON."""
+    return {
+        "candidate": progress.candidate,
+        "iteration": int(progress.iteration),
+        "objective": _number(progress.objective),
+        "infeasibility": _number(progress.infeasibility),
+        "elapsed_s": _number(progress.elapsed_s),
+    }

@@ -1,0 +1,351 @@
+"""Message conversions (and the simulator's world model) with no node running."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from builtin_interfaces.msg import Duration, Time
+from geometry_msgs.msg import PoseStamped, Quaternion
+from hypothesis import given
+from hypothesis import strategies as st
+from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
+from visualization_msgs.msg import Marker, MarkerArray
+
+from collocation_planner.conversions import (
+    ConversionError,
+    add_seconds,
+    apply_markers,
+    duration_to_seconds,
+    error_answer,
+    goal_from_msg,
+    obstacle_markers,
+    obstacle_store,
+    obstacles_from_store,
+    path_to_arrays,
+    plan_answer,
+    plan_markers,
+    plan_to_path,
+    plan_to_steering,
+    pose_from_msg,
+    pose_to_msg,
+    quaternion_from_yaw,
+    seconds_to_duration,
+    stamp_to_seconds,
+    steering_from_msg,
+    yaw_from_quaternion,
+)
+from collocation_planner.scenario import Circle, Pose, Scenario, VehicleParams
+from collocation_planner.simulate import PlanChecks, integrate_steering
+from collocation_planner.solve import PlanResult
+from collocation_planner.trajectory import VehiclePlan
+
+VEHICLE = VehicleParams(speed=0.2, wheelbase=2.0)
+STAMP = Time(sec=1000, nanosec=900_000_000)
+START = Pose(1.0, 2.0, 0.3)
+
+
+def _plan(name: str = "rover1", start: Pose = START) -> VehiclePlan:
+    """A small plan whose node states follow the kinematics (so it is a real trajectory)."""
+    t = np.linspace(0.0, 12.0, 7)
+    steering = np.array([0.0, 0.3, 0.5, 0.2, -0.4, -0.1, 0.0])
+    x, y, yaw = integrate_steering(start, t, steering, VEHICLE, t)
+    return VehiclePlan(name, t, x, y, yaw, steering)
+
+
+def _cylinder(ns: str, marker_id: int, x: float, y: float, diameter: float) -> Marker:
+    marker = Marker(ns=ns, id=marker_id, type=Marker.CYLINDER, action=Marker.ADD)
+    marker.pose.position.x = x
+    marker.pose.position.y = y
+    marker.scale.x = diameter
+    marker.scale.y = diameter
+    return marker
+
+
+def _stream(times: list[float], angles: list[float], joint: str = "steering") -> JointTrajectory:
+    msg = JointTrajectory(joint_names=[joint])
+    for t, a in zip(times, angles):
+        msg.points.append(
+            JointTrajectoryPoint(positions=[a], time_from_start=seconds_to_duration(t))
+        )
+    return msg
+
+
+# -- quaternion <-> yaw ---------------------------------------------------------------------
+
+
+@given(st.floats(min_value=-math.pi, max_value=math.pi))
+def test_yaw_survives_the_quaternion_round_trip(yaw: float) -> None:
+    back = yaw_from_quaternion(quaternion_from_yaw(yaw))
+    assert math.isclose(math.remainder(back - yaw, math.tau), 0.0, abs_tol=1e-12)
+
+
+def test_yaw_is_rep103_counter_clockwise_from_x() -> None:
+    left = Quaternion(x=0.0, y=0.0, z=math.sin(math.pi / 4), w=math.cos(math.pi / 4))
+    assert yaw_from_quaternion(left) == pytest.approx(math.pi / 2)
+    assert yaw_from_quaternion(Quaternion(x=0.0, y=0.0, z=0.0, w=1.0)) == 0.0
+
+
+def test_unnormalised_quaternion_gives_the_same_yaw() -> None:
+    q = quaternion_from_yaw(1.1)
+    scaled = Quaternion(x=3 * q.x, y=3 * q.y, z=3 * q.z, w=3 * q.w)
+    assert yaw_from_quaternion(scaled) == pytest.approx(1.1)
+
+
+def test_roll_does_not_change_the_heading() -> None:
+    # yaw 0.7, then a roll of 0.2 about the body x axis: q = q_yaw * q_roll.
+    cy, sy = math.cos(0.35), math.sin(0.35)
+    cr, sr = math.cos(0.1), math.sin(0.1)
+    q = Quaternion(x=cy * sr, y=sy * sr, z=sy * cr, w=cy * cr)
+    assert yaw_from_quaternion(q) == pytest.approx(0.7)
+
+
+@pytest.mark.parametrize(
+    "q", [Quaternion(x=0.0, y=0.0, z=0.0, w=0.0), Quaternion(x=math.nan, w=1.0),
+          Quaternion(z=math.inf, w=1.0)],
+)
+def test_zero_or_non_finite_quaternion_is_rejected_naming_the_field(q: Quaternion) -> None:
+    msg = PoseStamped()
+    msg.pose.orientation = q
+    with pytest.raises(ConversionError, match=r"/rover1/pose pose\.orientation"):
+        pose_from_msg(msg, "/rover1/pose")
+
+
+def test_pose_round_trip_and_non_finite_position() -> None:
+    msg = pose_to_msg(Pose(3.0, -4.0, 2.5), "map", STAMP)
+    assert msg.header.frame_id == "map"
+    pose = pose_from_msg(msg)
+    assert (pose.x, pose.y) == (3.0, -4.0) and pose.yaw == pytest.approx(2.5)
+    msg.pose.position.x = math.nan
+    with pytest.raises(ConversionError, match="rover2.*position"):
+        pose_from_msg(msg, "/rover2/pose")
+
+
+def test_goal_pose_moves_the_centre_and_keeps_the_radius() -> None:
+    msg = pose_to_msg(Pose(20.0, 10.0, 1.0), "map", STAMP)
+    assert goal_from_msg(msg, 2.5) == Circle(20.0, 10.0, 2.5)
+    msg.pose.position.y = math.inf
+    with pytest.raises(ConversionError, match="goal_pose"):
+        goal_from_msg(msg, 2.5)
+
+
+# -- time -----------------------------------------------------------------------------------
+
+
+def test_times_carry_nanoseconds() -> None:
+    assert add_seconds(STAMP, 0.25) == Time(sec=1001, nanosec=150_000_000)
+    assert stamp_to_seconds(add_seconds(STAMP, 149.6316353)) == pytest.approx(1150.5316353)
+    assert seconds_to_duration(2.9999999999) == Duration(sec=3, nanosec=0)
+    assert duration_to_seconds(seconds_to_duration(12.345678901)) == pytest.approx(12.345678901)
+
+
+# -- MarkerArray -> obstacles ---------------------------------------------------------------
+
+
+def test_scenario_obstacles_are_keyed_like_markers_and_round_trip() -> None:
+    circles = (Circle(12.5, 6.5, 3.5), Circle(5.0, 4.0, 2.0))
+    store = obstacle_store(circles)
+    assert store == {("obstacles", 0): circles[0], ("obstacles", 1): circles[1]}
+    update = apply_markers({}, obstacle_markers(store, "map", STAMP))
+    assert update.obstacles == store and not update.rejected and not update.ignored
+    assert obstacles_from_store(update.obstacles) == circles
+
+
+def test_cylinder_centre_and_radius_from_pose_and_half_scale_x() -> None:
+    update = apply_markers({}, MarkerArray(markers=[_cylinder("world", 4, 7.0, -3.0, 3.6)]))
+    assert update.obstacles == {("world", 4): Circle(7.0, -3.0, 1.8)}
+
+
+def test_markers_keyed_by_ns_and_id_modify_in_place() -> None:
+    store = obstacle_store([Circle(0.0, 0.0, 1.0), Circle(5.0, 5.0, 1.0)])
+    moved = apply_markers(store, MarkerArray(markers=[_cylinder("obstacles", 1, 9.0, 9.0, 4.0)]))
+    assert moved.obstacles[("obstacles", 1)] == Circle(9.0, 9.0, 2.0)
+    assert moved.obstacles[("obstacles", 0)] == Circle(0.0, 0.0, 1.0)
+    assert store[("obstacles", 1)] == Circle(5.0, 5.0, 1.0), "the input store is not modified"
+
+
+def test_delete_and_deleteall_are_honoured() -> None:
+    store = {("a", 0): Circle(0, 0, 1), ("a", 1): Circle(1, 1, 1), ("b", 0): Circle(2, 2, 1)}
+    delete = Marker(ns="a", id=1, action=Marker.DELETE)
+    assert set(apply_markers(store, MarkerArray(markers=[delete])).obstacles) == {
+        ("a", 0), ("b", 0)}
+    in_ns = Marker(ns="a", action=Marker.DELETEALL)
+    assert set(apply_markers(store, MarkerArray(markers=[in_ns])).obstacles) == {("b", 0)}
+    everything = Marker(action=Marker.DELETEALL)
+    readd = _cylinder("c", 0, 3.0, 3.0, 2.0)
+    result = apply_markers(store, MarkerArray(markers=[everything, readd]))
+    assert result.obstacles == {("c", 0): Circle(3.0, 3.0, 1.0)}, "applied in message order"
+
+
+def test_non_cylinders_are_ignored_with_a_reason() -> None:
+    cube = _cylinder("x", 2, 1.0, 1.0, 2.0)
+    cube.type = Marker.CUBE
+    update = apply_markers({}, MarkerArray(markers=[cube]))
+    assert update.obstacles == {}
+    assert "x/2" in update.ignored[0] and "CYLINDER" in update.ignored[0]
+
+
+@pytest.mark.parametrize("diameter", [0.0, -1.0, math.nan, math.inf])
+def test_bad_scale_is_rejected_naming_ns_id_and_value(diameter: float) -> None:
+    store = {("obstacles", 3): Circle(1.0, 1.0, 1.0)}
+    update = apply_markers(store, MarkerArray(markers=[_cylinder("obstacles", 3, 2, 2, diameter)]))
+    assert update.obstacles == store, "a refused marker leaves the old obstacle"
+    assert "marker obstacles/3 scale.x" in update.rejected[0]
+    assert repr(diameter) in update.rejected[0]
+
+
+def test_non_finite_marker_position_is_rejected() -> None:
+    update = apply_markers({}, MarkerArray(markers=[_cylinder("n", 1, math.nan, 0.0, 1.0)]))
+    assert update.obstacles == {} and "marker n/1 pose.position" in update.rejected[0]
+
+
+# -- plan -> Path, JointTrajectory ----------------------------------------------------------
+
+
+def test_path_is_the_collocation_cubic_stamped_from_the_plan_start() -> None:
+    plan = _plan()
+    path = plan_to_path(plan, VEHICLE, "odom", STAMP, samples_per_interval=10)
+    assert path.header.frame_id == "odom" and path.header.stamp == STAMP
+    assert len(path.poses) == 10 * (len(plan.t) - 1) + 1
+    t, x, y, yaw = path_to_arrays(path)
+    assert t[0] == 0.0 and t[-1] == pytest.approx(plan.final_time, abs=1e-9)
+    cx, cy, cyaw = plan.states_at(t, VEHICLE)
+    np.testing.assert_allclose(x, cx, atol=1e-12)
+    np.testing.assert_allclose(y, cy, atol=1e-12)
+    np.testing.assert_allclose(yaw, cyaw, atol=1e-9)
+    assert (x[0], y[0]) == (plan.x[0], plan.y[0])
+    first = path.poses[1].header.stamp
+    assert stamp_to_seconds(first) == pytest.approx(stamp_to_seconds(STAMP) + t[1])
+
+
+def test_steering_stream_has_one_point_per_node_with_rates() -> None:
+    plan = _plan()
+    msg = plan_to_steering(plan, "map", STAMP)
+    assert msg.joint_names == ["steering"] and msg.header.stamp == STAMP
+    assert len(msg.points) == len(plan.t)
+    np.testing.assert_allclose([p.positions[0] for p in msg.points], plan.steering)
+    np.testing.assert_allclose([p.velocities[0] for p in msg.points], plan.steering_rate())
+    np.testing.assert_allclose(
+        [duration_to_seconds(p.time_from_start) for p in msg.points], plan.t, atol=1e-9
+    )
+    command = steering_from_msg(msg, max_steering=math.pi / 2)
+    np.testing.assert_allclose(command.times, plan.t, atol=1e-9)
+    np.testing.assert_allclose(command.steering, plan.steering)
+    assert command.stamp == STAMP and command.duration == pytest.approx(plan.final_time)
+
+
+@pytest.mark.parametrize(
+    ("msg", "match"),
+    [
+        (_stream([0.0, 1.0], [0.0, 0.1], joint="wheel"), r"joint_names .*\['steering'\]"),
+        (_stream([], []), "points .*needs points"),
+        (_stream([0.0, 1.0, 1.0], [0.0, 0.1, 0.2]), r"points\[2\]\.time_from_start.*increase"),
+        (_stream([0.0, 2.0, 1.0], [0.0, 0.1, 0.2]), r"points\[2\]\.time_from_start"),
+        (_stream([0.0, 1.0], [0.0, math.nan]), r"points\[1\]\.positions\[0\] = nan"),
+        (_stream([0.0, 1.0], [0.0, 2.0]), "exceeds the steering limit"),
+        (_stream([0.0], [0.1]), "needs a point after time 0"),
+    ],
+)
+def test_bad_steering_streams_are_rejected_naming_the_field(
+    msg: JointTrajectory, match: str
+) -> None:
+    with pytest.raises(ConversionError, match=match):
+        steering_from_msg(msg, max_steering=math.pi / 2)
+
+
+def test_negative_time_and_missing_position_are_rejected() -> None:
+    negative = _stream([0.0, 1.0], [0.0, 0.1])
+    negative.points[0].time_from_start = Duration(sec=-1, nanosec=0)
+    with pytest.raises(ConversionError, match=r"points\[0\]\.time_from_start.*>= 0"):
+        steering_from_msg(negative)
+    empty = _stream([0.0, 1.0], [0.0, 0.1])
+    empty.points[1].positions = []
+    with pytest.raises(ConversionError, match=r"points\[1\]\.positions"):
+        steering_from_msg(empty)
+
+
+def test_stream_starting_late_holds_its_first_angle_from_zero() -> None:
+    command = steering_from_msg(_stream([0.5, 1.5], [0.2, 0.4]))
+    np.testing.assert_allclose(command.times, [0.0, 0.5, 1.5])
+    np.testing.assert_allclose(command.steering, [0.2, 0.2, 0.4])
+
+
+def test_rviz_markers_show_obstacles_goal_and_paths() -> None:
+    plans = (_plan("rover1"), _plan("rover2", Pose(1.0, -2.0, 0.0)))
+    scenario = Scenario(
+        vehicle_names=("rover1", "rover2"), starts=(Pose(1.0, 2.0, 0.3), Pose(1.0, -2.0, 0.0)),
+        goal=Circle(25.0, 15.0, 2.5), obstacles=(Circle(12.0, 6.0, 3.0),), vehicle=VEHICLE,
+    )
+    markers = plan_markers(scenario, plans, "map", STAMP).markers
+    assert markers[0].action == Marker.DELETEALL
+    by_ns = {}
+    for m in markers[1:]:
+        by_ns.setdefault(m.ns, []).append(m)
+    assert by_ns["obstacles"][0].scale.x == 6.0
+    assert by_ns["goal"][0].scale.x == 5.0
+    assert [m.type for m in by_ns["paths"]] == [Marker.LINE_STRIP] * 2
+
+
+# -- service answers ------------------------------------------------------------------------
+
+
+def test_plan_answer_carries_the_contract_fields() -> None:
+    checks = PlanChecks(True, 0.002, 2.3, 7e-5)
+    result = PlanResult(
+        success=True, status="Solve_Succeeded", message="planned", final_time=149.6, nodes=7,
+        iterations=80, build_time_s=0.5, solve_time_s=1.2, vehicles=(_plan(),), checks=checks,
+    )
+    answer = plan_answer(result)
+    for key in ("success", "status", "final_time", "solve_time_s", "iterations", "vehicles",
+                "checks"):
+        assert key in answer
+    assert answer["vehicles"] == ["rover1"] and answer["checks"] == checks.to_dict()
+    assert "error" not in answer
+    failed = plan_answer(PlanResult(False, "timeout", "timeout: no plan", math.nan, 7, 3, 0, 1))
+    assert failed["final_time"] is None and failed["error"] == "timeout: no plan"
+    assert error_answer("busy: solving", "busy") == {
+        "success": False, "status": "busy", "error": "busy: solving"}
+
+
+# -- the simulator's world model (pure; the node only adds topics) ---------------------------
+
+
+def test_replay_in_slices_matches_one_integration() -> None:
+    from collocation_planner.simulator_node import World
+
+    plan = _plan()
+    scenario = Scenario(vehicle_names=("rover1",), starts=(Pose(1.0, 2.0, 0.3),),
+                        goal=Circle(0.0, 0.0, 1.0), vehicle=VEHICLE)
+    world = World(scenario)
+    world.start("rover1", steering_from_msg(plan_to_steering(plan, "map", STAMP)), wall=0.0)
+    ended = []
+    for _ in range(7):  # uneven slices that cut intervals anywhere
+        ended += world.advance(1.9)
+    assert ended == ["rover1"]
+    replay = world.tracks["rover1"].finished
+    t, x, y, _ = replay.arrays()
+    ex, ey, _ = integrate_steering(scenario.starts[0], plan.t, plan.steering, VEHICLE, t)
+    assert np.hypot(x - ex, y - ey).max() < 1e-7
+    final = world.pose("rover1")
+    assert math.hypot(final.x - plan.x[-1], final.y - plan.y[-1]) < 1e-6
+
+
+def test_streams_of_one_plan_start_together_however_late_the_second_arrives() -> None:
+    from collocation_planner.simulator_node import World
+
+    a, b = _plan("a", Pose(0.0, 0.0, 0.0)), _plan("b", Pose(0.0, -4.0, 0.0))
+    scenario = Scenario(vehicle_names=("a", "b"), starts=(Pose(0.0, 0.0, 0.0),
+                        Pose(0.0, -4.0, 0.0)), goal=Circle(0.0, 0.0, 1.0), vehicle=VEHICLE,
+                        min_separation=1.0)
+    world = World(scenario)
+    world.start("a", steering_from_msg(plan_to_steering(a, "map", STAMP)), wall=0.0)
+    world.advance(100.0)  # "a" is done before "b"'s stream arrives
+    world.start("b", steering_from_msg(plan_to_steering(b, "map", STAMP)), wall=0.3)
+    assert world.tracks["b"].replay.t0 == world.tracks["a"].finished.t0
+    world.advance(0.1)
+    report = world.report()
+    assert report["replaying"] == [] and set(report["vehicles"]) == {"a", "b"}
+    # Same steering, 4 m apart from the start: the separation is exactly 4 m throughout.
+    assert report["vehicles"]["a"]["min_separation"] == pytest.approx(4.0, abs=1e-6)
+    assert report["vehicles"]["b"]["min_separation"] == pytest.approx(4.0, abs=1e-6)
