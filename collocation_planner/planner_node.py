@@ -1,0 +1,527 @@
+"""``planner_node``: the collocation planner as a ROS 2 node (node name ``collocation_planner``).
+
+Thin by design: it keeps the latest world from its topics, and on ``~/plan`` hands a scenario
+to the core :class:`~collocation_planner.solve.Planner` on a solver thread, then publishes
+the result. Interfaces (issue #3; ``~`` is ``/collocation_planner``):
+
+* subscribes ``/<vehicle>/pose`` (PoseStamped), ``/obstacles`` (MarkerArray of CYLINDERs,
+  keyed by ns/id; the scenario file's obstacle i is ``obstacles``/i), ``/goal_pose``
+  (PoseStamped: moves the goal centre). Until a topic has spoken, the scenario file's values
+  stand (a vehicle with no pose yet plans from its file start; the answer says which).
+* ``~/plan`` (std_srvs/Trigger): plans every vehicle from the latest world; ``message`` is JSON.
+  A call while a solve runs is answered at once with ``"status": "busy"`` (not queued: the
+  caller decides whether to wait, cancel or retry).
+* ``~/cancel`` (std_srvs/Trigger): stops the running solve within an Ipopt iteration; that
+  plan call answers ``"status": "cancelled"``.
+* publishes ``/<vehicle>/plan`` (Path), ``/<vehicle>/steering`` (JointTrajectory), both
+  latched, ``~/markers`` (MarkerArray, latched) and ``~/progress`` (String JSON: Ipopt
+  iteration, objective, infeasibility, and how many poses have arrived, so a caller can see
+  that the node keeps listening while it solves).
+
+A failed plan publishes nothing: the last good plan stays latched. Replans start warm from the
+last plan only when the problem shape and every setting are unchanged and the world moved by
+little (starts, goal and obstacles within :data:`WARM_START_DISTANCE`, yaws within
+:data:`WARM_START_YAW`); otherwise the planner starts cold from its route and straight-line
+guesses, and a failed warm start is retried cold in the time left. A warm start in a changed
+world can settle in a worse local optimum, which is why big changes start cold.
+"""
+
+from __future__ import annotations
+
+import concurrent.futures
+import dataclasses
+import json
+import math
+import re
+import threading
+import time
+import traceback
+from collections.abc import Sequence
+from functools import partial
+from typing import Any
+
+import rclpy
+from geometry_msgs.msg import PoseStamped
+from nav_msgs.msg import Path
+from rclpy.callback_groups import MutuallyExclusiveCallbackGroup, ReentrantCallbackGroup
+from rclpy.exceptions import InvalidParameterTypeException, InvalidParameterValueException
+from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+from rclpy.qos import QoSProfile, ReliabilityPolicy
+from rclpy.signals import SignalHandlerOptions
+from std_msgs.msg import String
+from std_srvs.srv import Trigger
+from trajectory_msgs.msg import JointTrajectory
+from visualization_msgs.msg import MarkerArray
+
+from .conversions import (
+    ConversionError,
+    apply_markers,
+    error_answer,
+    goal_from_msg,
+    obstacle_store,
+    obstacles_from_store,
+    plan_answer,
+    plan_markers,
+    plan_to_path,
+    plan_to_steering,
+    pose_from_msg,
+    progress_to_dict,
+    stamp_to_seconds,
+)
+from .ros_params import (
+    LATCHED,
+    declare_parameters,
+    ignore_interrupts,
+    interrupt_on_sigterm,
+    parameter_values,
+    scenario_descriptors,
+    spin_until_interrupted,
+    subscribe_latched_and_live,
+    validate_change,
+)
+from .scenario import (
+    PARAMETER_DEFAULTS,
+    Circle,
+    Pose,
+    Scenario,
+    ScenarioError,
+    scenario_from_parameters,
+)
+from .solve import Planner, PlanResult, Progress
+
+__all__ = ["NODE_NAME", "PlannerNode", "main"]
+
+NODE_NAME = "collocation_planner"
+
+#: Warm-start only if nothing in the world moved more than this [m] ...
+WARM_START_DISTANCE = 0.5
+#: ... and no start yaw turned more than this [rad].
+WARM_START_YAW = 0.35
+
+#: Progress messages at most this often [s] (Ipopt iterates every few ms).
+PROGRESS_PERIOD = 0.05
+#: Repeated bad poses of one vehicle are reported at most this often [s].
+POSE_WARNING_PERIOD = 5.0
+#: How often the graph is scanned for pose topics of vehicles not in the scenario [s].
+GRAPH_SCAN_PERIOD = 2.0
+
+_POSE_QOS = QoSProfile(depth=5, reliability=ReliabilityPolicy.BEST_EFFORT)  # hears any publisher
+_OBSTACLE_PARAMETERS = {"obstacles.x", "obstacles.y", "obstacles.radius"}
+_POSE_TOPIC = re.compile(r"/([^/]+)/pose")
+
+
+class PlannerNode(Node):
+    """The planner node; see the module docstring for its interfaces.
+
+    Raises (from the constructor):
+        ScenarioError, InvalidParameterTypeException, InvalidParameterValueException: the
+            scenario parameters are invalid (the message names parameter and value).
+    """
+
+    def __init__(self) -> None:
+        super().__init__(NODE_NAME)
+        self._values = declare_parameters(self, scenario_descriptors(), PARAMETER_DEFAULTS)
+        base = scenario_from_parameters(self._values)
+        self._names: tuple[str, ...] = base.vehicle_names
+
+        # World inputs, written by subscription callbacks, read by the plan call.
+        self._world_lock = threading.Lock()
+        self._poses: dict[str, Pose] = {}
+        self._pose_counts = {name: 0 for name in self._names}
+        self._obstacles = obstacle_store(base.obstacles)
+        self._goal_xy: tuple[float, float] | None = None
+        self._warned_at: dict[str, float] = {}
+        self._warned_once: set[str] = set()
+
+        # Inputs never wait for a solve: plan calls run in their own reentrant group (so a
+        # second call gets "busy" at once), cancel and housekeeping in a third.
+        inputs = MutuallyExclusiveCallbackGroup()
+        plans = ReentrantCallbackGroup()
+        control = MutuallyExclusiveCallbackGroup()
+
+        self._subscriptions_kept = [
+            self.create_subscription(
+                PoseStamped, f"/{name}/pose", partial(self._on_pose, name), _POSE_QOS,
+                callback_group=inputs,
+            )
+            for name in self._names
+        ]
+        self._subscriptions_kept += subscribe_latched_and_live(
+            self, MarkerArray, "/obstacles", self._on_obstacles, inputs
+        )
+        self._subscriptions_kept += subscribe_latched_and_live(
+            self, PoseStamped, "/goal_pose", self._on_goal, inputs
+        )
+        self._path_publishers = {
+            name: self.create_publisher(Path, f"/{name}/plan", LATCHED) for name in self._names
+        }
+        self._steering_publishers = {
+            name: self.create_publisher(JointTrajectory, f"/{name}/steering", LATCHED)
+            for name in self._names
+        }
+        self._markers_publisher = self.create_publisher(MarkerArray, "~/markers", LATCHED)
+        self._progress_publisher = self.create_publisher(String, "~/progress", 10)
+        self._plan_service = self.create_service(
+            Trigger, "~/plan", self._on_plan, callback_group=plans
+        )
+        self._cancel_service = self.create_service(
+            Trigger, "~/cancel", self._on_cancel, callback_group=control
+        )
+        self._graph_timer = self.create_timer(
+            GRAPH_SCAN_PERIOD, self._scan_graph, callback_group=control
+        )
+        self.add_on_set_parameters_callback(self._check_parameters)
+        self.add_post_set_parameters_callback(self._apply_parameters)
+
+        # One Planner for the node's lifetime, used only from its one solver thread: it keeps
+        # each built NLP, so replans cost a solve, not a rebuild.
+        self._planner = Planner()
+        self._solver = concurrent.futures.ThreadPoolExecutor(
+            max_workers=1, thread_name_prefix="collocation_solve"
+        )
+        self._solver.submit(self._build, base)
+        self._busy = threading.Lock()
+        self._cancel: threading.Event | None = None
+        self._solve_started = 0.0
+        self._closing = threading.Event()
+        self._last_good: tuple[Scenario, PlanResult] | None = None
+        self._last_progress = 0.0
+        self.get_logger().info(
+            f"ready: vehicles {list(self._names)}, {len(base.obstacles)} obstacles, "
+            f"N = {base.nodes}; call {self.resolve_service_name('~/plan')} to plan"
+        )
+
+    # -- world inputs --------------------------------------------------------------------------
+
+    def _warn_every(self, key: str, text: str) -> None:
+        """Warn, at most once per POSE_WARNING_PERIOD for the same ``key``."""
+        now = time.monotonic()
+        if now - self._warned_at.get(key, -math.inf) >= POSE_WARNING_PERIOD:
+            self._warned_at[key] = now
+            self.get_logger().warning(text)
+
+    def _warn_once(self, key: str, text: str) -> None:
+        if key not in self._warned_once:
+            self._warned_once.add(key)
+            self.get_logger().warning(text)
+
+    def _frame_check(self, source: str, frame_id: str) -> None:
+        frame = self._values["frame_id"]
+        if frame_id and frame_id != frame:
+            self._warn_once(
+                f"frame:{source}",
+                f"{source} is in frame '{frame_id}', the planner works in '{frame}'; "
+                "used as is (no transform)",
+            )
+
+    def _on_pose(self, name: str, msg: PoseStamped) -> None:
+        try:
+            pose = pose_from_msg(msg, f"/{name}/pose")
+        except ConversionError as error:
+            self._warn_every(f"pose:{name}", f"rejected a pose of vehicle '{name}': {error}")
+            return
+        self._frame_check(f"/{name}/pose", msg.header.frame_id)
+        with self._world_lock:
+            self._poses[name] = pose
+            self._pose_counts[name] += 1
+
+    def _on_obstacles(self, msg: MarkerArray) -> None:
+        with self._world_lock:
+            update = apply_markers(self._obstacles, msg)
+            self._obstacles = update.obstacles
+            count = len(update.obstacles)
+        for text in update.rejected:
+            self.get_logger().warning(f"rejected obstacle {text}")
+        for text in update.ignored:
+            self.get_logger().warning(f"/obstacles: {text}")
+        for frame in update.frames:
+            self._frame_check("/obstacles", frame)
+        self.get_logger().info(f"/obstacles: {count} obstacles now")
+
+    def _on_goal(self, msg: PoseStamped) -> None:
+        try:
+            goal = goal_from_msg(msg, radius=1.0)  # the radius stays the parameter's
+        except ConversionError as error:
+            self.get_logger().warning(f"rejected goal: {error}")
+            return
+        self._frame_check("/goal_pose", msg.header.frame_id)
+        with self._world_lock:
+            self._goal_xy = (goal.x, goal.y)
+        self.get_logger().info(f"/goal_pose: goal centre now ({goal.x:.3f}, {goal.y:.3f})")
+
+    def _scan_graph(self) -> None:
+        """Log, once per name, pose topics of vehicles the scenario does not have."""
+        for topic, types in self.get_topic_names_and_types():
+            match = _POSE_TOPIC.fullmatch(topic)
+            if match and match.group(1) not in self._names:
+                if "geometry_msgs/msg/PoseStamped" in types:
+                    self._warn_once(
+                        f"unknown:{match.group(1)}",
+                        f"ignoring {topic}: vehicle '{match.group(1)}' is not one of the "
+                        f"scenario's vehicles {list(self._names)}",
+                    )
+
+    def _world_scenario(self) -> tuple[Scenario, dict[str, str]]:
+        """The parameters' scenario with the latest poses, obstacles and goal.
+
+        Raises:
+            ScenarioError: that world cannot be planned (e.g. a vehicle inside an obstacle).
+        """
+        base = scenario_from_parameters(self._values)
+        with self._world_lock:
+            poses = dict(self._poses)
+            obstacles = obstacles_from_store(self._obstacles)
+            goal_xy = self._goal_xy
+        starts = [poses.get(name, start) for name, start in zip(self._names, base.starts)]
+        sources = {name: ("pose" if name in poses else "scenario") for name in self._names}
+        goal = base.goal if goal_xy is None else Circle(goal_xy[0], goal_xy[1], base.goal.radius)
+        return base.replace(starts=tuple(starts), obstacles=obstacles, goal=goal), sources
+
+    # -- parameters ----------------------------------------------------------------------------
+
+    def _check_parameters(self, parameters: list[Parameter]) -> Any:
+        result, _ = validate_change(self._values, parameters)
+        if not result.successful:
+            self.get_logger().warning(f"rejected parameter change: {result.reason}")
+        return result
+
+    def _apply_parameters(self, parameters: list[Parameter]) -> None:
+        changed = {p.name for p in parameters}
+        self._values = parameter_values(self, PARAMETER_DEFAULTS)
+        scenario = scenario_from_parameters(self._values)
+        with self._world_lock:
+            # The latest writer wins: new obstacle or goal parameters replace what the topics
+            # had said.
+            if changed & _OBSTACLE_PARAMETERS:
+                self._obstacles = obstacle_store(scenario.obstacles)
+            if changed & {"goal.x", "goal.y"}:
+                self._goal_xy = None
+        self.get_logger().info(f"parameters changed: {sorted(changed)}")
+
+    # -- planning ------------------------------------------------------------------------------
+
+    def _build(self, scenario: Scenario) -> None:
+        """Build the NLP of the file's problem shape ahead of the first call."""
+        try:
+            _, seconds = self._planner.transcription(self._planner.shape_for(scenario))
+            self.get_logger().info(f"NLP built in {seconds:.2f} s")
+        except Exception:  # the plan call will try again and answer with the reason
+            self.get_logger().error("building the NLP failed:\n" + traceback.format_exc())
+
+    def _on_plan(self, request: Trigger.Request, response: Trigger.Response) -> Any:
+        if not self._busy.acquire(blocking=False):
+            answer = error_answer(
+                f"busy: a plan has been solving for {time.monotonic() - self._solve_started:.1f}"
+                f" s; call {self.resolve_service_name('~/cancel')} to stop it, or call again "
+                "when it has answered",
+                status="busy",
+            )
+        else:
+            try:
+                answer = self._plan()
+            except Exception as error:  # every call gets an answer; the node keeps running
+                self.get_logger().error("plan call failed:\n" + traceback.format_exc())
+                answer = error_answer(f"internal error: {type(error).__name__}: {error}")
+            finally:
+                self._cancel = None
+                self._busy.release()
+        response.success = bool(answer["success"])
+        response.message = json.dumps(answer)
+        return response
+
+    def _plan(self) -> dict[str, Any]:
+        self._solve_started = time.monotonic()
+        try:
+            scenario, sources = self._world_scenario()
+        except ScenarioError as error:
+            self.get_logger().warning(f"cannot plan the current world: {error}")
+            return error_answer(f"the current world cannot be planned: {error}",
+                                status="invalid_world")
+        cancel = threading.Event()
+        self._cancel = cancel
+        warm = self._warm_start_for(scenario)
+        self.get_logger().info(
+            f"planning {list(self._names)} from {sources} with {len(scenario.obstacles)} "
+            f"obstacles, goal ({scenario.goal.x:.2f}, {scenario.goal.y:.2f}), "
+            f"{'warm' if warm is not None else 'cold'} start"
+        )
+        result = self._solve(scenario, warm, cancel)
+        if warm is not None and not result.success and result.status not in (
+            "cancelled", "timeout",
+        ):
+            left = scenario.solver.max_solve_time - (time.monotonic() - self._solve_started)
+            if left > 0.5:
+                self.get_logger().info(f"warm start failed ({result.status}); solving cold")
+                solver = dataclasses.replace(scenario.solver, max_solve_time=left)
+                result = self._solve(scenario.replace(solver=solver), None, cancel)
+        wall = time.monotonic() - self._solve_started
+        if self._closing.is_set():
+            return error_answer("the node is shutting down", status="cancelled")
+        stamp = self.get_clock().now().to_msg()
+        if result.success:
+            self._publish_plan(scenario, result.vehicles, stamp)
+            self._last_good = (scenario, result)
+            self.get_logger().info(
+                f"plan: tf = {result.final_time:.2f} s, {result.iterations} iterations, "
+                f"{wall:.2f} s; {result.checks}"
+            )
+        else:
+            if result.status == "error":
+                self.get_logger().error(f"plan failed with an error: {result.message}")
+            self.get_logger().warning(
+                f"no plan ({result.status}): {result.message}; the last good plan stays latched"
+            )
+        answer = plan_answer(result)
+        answer.update(
+            warm_start=warm is not None,
+            wall_time_s=wall,
+            plan_stamp=stamp_to_seconds(stamp) if result.success else None,
+            start_sources=sources,
+            goal=[scenario.goal.x, scenario.goal.y, scenario.goal.radius],
+            obstacles=[[o.x, o.y, o.radius] for o in scenario.obstacles],
+        )
+        return answer
+
+    def _solve(
+        self, scenario: Scenario, warm: PlanResult | None, cancel: threading.Event
+    ) -> PlanResult:
+        """Run one Planner.plan on the solver thread and wait for it."""
+        future = self._solver.submit(
+            self._planner.plan, scenario, warm_start=warm, progress=self._on_progress,
+            cancel=cancel,
+        )
+        while True:
+            try:
+                return future.result(timeout=0.2)
+            except concurrent.futures.TimeoutError:
+                if self._closing.is_set():
+                    cancel.set()
+
+    def _warm_start_for(self, scenario: Scenario) -> PlanResult | None:
+        """The last good plan if it is a safe warm start for ``scenario`` (see module doc)."""
+        if self._last_good is None:
+            return None
+        previous, result = self._last_good
+        if self._planner.shape_for(previous) != self._planner.shape_for(scenario):
+            return None
+        try:
+            same_settings = previous.replace(
+                starts=scenario.starts, goal=scenario.goal, obstacles=scenario.obstacles
+            ) == scenario
+        except ScenarioError:
+            return None
+        if not same_settings:
+            return None
+        moves = [math.hypot(a.x - b.x, a.y - b.y) for a, b in zip(previous.starts,
+                                                                    scenario.starts)]
+        moves.append(math.hypot(previous.goal.x - scenario.goal.x,
+                                previous.goal.y - scenario.goal.y))
+        moves += [
+            math.hypot(a.x - b.x, a.y - b.y) + abs(a.radius - b.radius)
+            for a, b in zip(previous.obstacles, scenario.obstacles)
+        ]
+        turns = [abs(math.remainder(a.yaw - b.yaw, math.tau))
+                 for a, b in zip(previous.starts, scenario.starts)]
+        if max(moves) <= WARM_START_DISTANCE and max(turns) <= WARM_START_YAW:
+            return result
+        return None
+
+    def _on_progress(self, progress: Progress) -> None:
+        """Runs on the solver thread at every Ipopt iteration."""
+        now = time.monotonic()
+        if self._closing.is_set() or (
+            now - self._last_progress < PROGRESS_PERIOD and progress.iteration != 0
+        ):
+            return
+        self._last_progress = now
+        document = progress_to_dict(progress)
+        with self._world_lock:
+            document["poses_received"] = dict(self._pose_counts)
+        self._progress_publisher.publish(String(data=json.dumps(document)))
+
+    def _publish_plan(self, scenario: Scenario, plans: Sequence[Any], stamp: Any) -> None:
+        frame = scenario.frame_id
+        # Paths first: a simulator replaying the steering can then compare with them.
+        for plan in plans:
+            self._path_publishers[plan.name].publish(
+                plan_to_path(plan, scenario.vehicle, frame, stamp)
+            )
+        for plan in plans:
+            self._steering_publishers[plan.name].publish(plan_to_steering(plan, frame, stamp))
+        self._markers_publisher.publish(plan_markers(scenario, plans, frame, stamp))
+
+    def _on_cancel(self, request: Trigger.Request, response: Trigger.Response) -> Any:
+        cancel = self._cancel
+        if cancel is None:
+            response.success = False
+            response.message = json.dumps(error_answer("no solve is running", status="idle"))
+        else:
+            cancel.set()
+            self.get_logger().info("cancel requested")
+            response.success = True
+            response.message = json.dumps({
+                "success": True,
+                "status": "cancel_requested",
+                "message": "the running solve stops within an iteration; its plan call "
+                           "answers 'cancelled'",
+            })
+        return response
+
+    # -- shutdown ------------------------------------------------------------------------------
+
+    def close(self) -> None:
+        """Stop a running solve, let its plan call answer, and stop the solver thread.
+
+        Called while the context is still valid, so that the interrupted call still gets its
+        "cancelled" answer; takes about a second at most.
+        """
+        self._closing.set()
+        cancel = self._cancel
+        if cancel is not None:
+            cancel.set()
+        if self._busy.acquire(timeout=5.0):
+            self._busy.release()
+        if cancel is not None:
+            time.sleep(0.1)  # rclpy sends the answer right after the callback returns
+        self._solver.shutdown(wait=True, cancel_futures=True)
+
+
+def main(args: list[str] | None = None) -> int:
+    """``ros2 run collocation_planner planner_node --ros-args --params-file SCENARIO.yaml``.
+
+    Returns:
+        0 after a normal shutdown (SIGINT or SIGTERM included), 2 when the parameters are
+        invalid.
+    """
+    # Our own SIGINT handling (KeyboardInterrupt, not rclpy's handler that shuts the context
+    # down at once): a solve in progress is cancelled and its caller answered before the
+    # context goes.
+    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
+    interrupt_on_sigterm()
+    node: PlannerNode | None = None
+    executor = MultiThreadedExecutor(num_threads=4)
+    code = 0
+    try:
+        node = PlannerNode()
+        executor.add_node(node)
+        spin_until_interrupted(executor)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    except (ScenarioError, InvalidParameterTypeException, InvalidParameterValueException) as error:
+        rclpy.logging.get_logger(NODE_NAME).fatal(f"cannot start: {error}")
+        code = 2
+    finally:
+        ignore_interrupts()
+        if node is not None:
+            node.close()
+        executor.shutdown(timeout_sec=2.0)
+        if node is not None:
+            node.destroy_node()
+        rclpy.try_shutdown()
+    return code
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
