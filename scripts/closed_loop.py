@@ -1,0 +1,233 @@
+#!/usr/bin/env python3
+"""The closed loop on one scenario, over ROS (``make run``).
+
+    scripts/closed_loop.py SCENARIO.yaml --output DIR [--time-scale X] [--domain-id D]
+
+Starts ``simulator_node`` and ``planner_node`` as their own processes (the installed
+executables, as ``ros2 run`` would start them) with the scenario file, calls
+``/collocation_planner/plan`` from a client node, lets the simulator replay the published
+steering at ``X`` x real time, and waits for its report. Then it prints the report, writes
+``DIR/closed_loop_report.json`` and ``DIR/closed_loop.png`` (planned vs simulated paths), and
+stops both nodes with SIGINT. The nodes' logs are ``DIR/planner_node.log`` and
+``DIR/simulator_node.log``.
+
+Exit status: 0 only if the plan succeeded, every vehicle ended inside the goal circle with
+obstacle clearance >= -1e-3 m, separation >= min_separation - 1e-3 m and deviation from its
+plan <= 0.05 m, and both nodes exited 0 without a traceback; 1 otherwise; 2 for a bad
+scenario file or arguments. Discovery stays on this machine, on a private domain id.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+from pathlib import Path
+from types import SimpleNamespace
+from typing import Any
+
+import numpy as np
+
+REPO = Path(__file__).resolve().parent.parent
+# The package (for the client side) and the same process helpers as the end-to-end tests, so
+# both start nodes the same way.
+sys.path[:0] = [str(REPO), str(REPO / "test")]
+
+import ros_harness as harness  # noqa: E402
+
+from collocation_planner.scenario import (  # noqa: E402
+    Circle,
+    Pose,
+    Scenario,
+    ScenarioError,
+    load_scenario,
+)
+
+PLAN = "/collocation_planner/plan"
+REPORT = "/vehicle_simulator/report"
+CLEARANCE_TOLERANCE = 1e-3  # [m]
+SEPARATION_TOLERANCE = 1e-3  # [m]
+DEVIATION_LIMIT = 0.05  # [m]
+
+
+def _parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("scenario", type=Path, help="scenario file (ROS 2 parameters YAML)")
+    parser.add_argument("--output", type=Path, required=True, help="directory for the results")
+    parser.add_argument("--time-scale", type=float, default=100.0,
+                        help="simulated seconds per real second (default 100)")
+    parser.add_argument("--domain-id", type=int, default=None,
+                        help="ROS domain id 1..232 (default: a private one from the pid)")
+    return parser
+
+
+def _checks(scenario: Scenario, report: dict[str, Any]) -> dict[str, bool]:
+    """What must hold for every vehicle of the report."""
+    entries = [report["vehicles"][name] for name in scenario.vehicle_names]
+
+    def holds(key: str, ok: Any) -> bool:
+        return all(entry[key] is None or ok(entry[key]) for entry in entries)
+
+    return {
+        "inside_goal": all(entry["inside_goal"] for entry in entries),
+        "obstacle_clearance": holds("min_obstacle_clearance",
+                                    lambda v: v >= -CLEARANCE_TOLERANCE),
+        "separation": holds("min_separation",
+                            lambda v: v >= scenario.min_separation - SEPARATION_TOLERANCE),
+        "plan_deviation": all(
+            entry["max_plan_deviation"] is not None
+            and entry["max_plan_deviation"] <= DEVIATION_LIMIT for entry in entries
+        ),
+    }
+
+
+def _print_report(scenario: Scenario, answer: dict[str, Any], report: dict[str, Any]) -> None:
+    print(f"plan: {answer['status']}, tf = {answer['final_time']:.2f} s, "
+          f"{answer['iterations']} iterations, solve {answer['solve_time_s']:.2f} s, "
+          f"service call {answer['wall_time_s']:.2f} s")
+    print(f"replay report (goal ({report['goal']['x']}, {report['goal']['y']}), "
+          f"radius {report['goal']['radius']} m):")
+    print(f"  {'vehicle':<10} {'final x':>9} {'final y':>9} {'in goal':>8} {'clearance':>10} "
+          f"{'separation':>11} {'deviation':>10}")
+    for name in scenario.vehicle_names:
+        entry = report["vehicles"][name]
+
+        def number(value: float | None, width: int, digits: str = ".4f") -> str:
+            return f"{'n/a':>{width}}" if value is None else f"{value:>{width}{digits}}"
+
+        print(f"  {name:<10} {entry['final_pose']['x']:>9.3f} {entry['final_pose']['y']:>9.3f} "
+              f"{str(entry['inside_goal']):>8} {number(entry['min_obstacle_clearance'], 10)} "
+              f"{number(entry['min_separation'], 11)} "
+              f"{number(entry['max_plan_deviation'], 10, '.2e')}")
+
+
+def _planned_world(scenario: Scenario, answer: dict[str, Any],
+                   starts: list[Pose]) -> Scenario:
+    """The scenario as the planner saw it (its answer names the goal and obstacles)."""
+    goal = Circle(*answer["goal"])
+    obstacles = tuple(Circle(*o) for o in answer["obstacles"])
+    return scenario.replace(starts=tuple(starts), goal=goal, obstacles=obstacles)
+
+
+def _figure(scenario: Scenario, answer: dict[str, Any], client: harness.TestNode,
+            path: Path) -> None:
+    """planned (from /<v>/plan and /<v>/steering) vs simulated (/<v>/simulated_path)."""
+    from collocation_planner.conversions import duration_to_seconds, path_to_arrays
+    from collocation_planner.plotting import plot_plan
+    from collocation_planner.simulate import PlanChecks, SimulatedPath
+    from collocation_planner.trajectory import VehiclePlan
+
+    stamp = answer["plan_stamp"]
+
+    def stamped(topic: str) -> Any:
+        return next(m for m in client.received(topic)
+                    if abs(m.header.stamp.sec + m.header.stamp.nanosec * 1e-9 - stamp) < 1e-6)
+
+    plans, simulated, starts = [], [], []
+    for name in scenario.vehicle_names:
+        t, x, y, yaw = path_to_arrays(stamped(f"/{name}/plan"))
+        steering = stamped(f"/{name}/steering")
+        node_t = np.array([duration_to_seconds(p.time_from_start) for p in steering.points])
+        node_steering = np.array([p.positions[0] for p in steering.points])
+        # The dense Path contains the nodes; the node states rebuild the same cubic.
+        plans.append(VehiclePlan(name, node_t, np.interp(node_t, t, x), np.interp(node_t, t, y),
+                                 np.interp(node_t, t, yaw), node_steering))
+        starts.append(Pose(float(x[0]), float(y[0]), float(yaw[0])))
+        st, sx, sy, syaw = path_to_arrays(stamped(f"/{name}/simulated_path"))
+        simulated.append(SimulatedPath(name, st, sx, sy, syaw))
+    checks = answer.get("checks") or {}
+    result = SimpleNamespace(
+        vehicles=plans, final_time=answer["final_time"], success=answer["success"],
+        status=answer["status"], nodes=len(plans[0].t),
+        checks=PlanChecks(**{k: (math.inf if v is None else v) for k, v in checks.items()}),
+    )
+    world = _planned_world(scenario, answer, starts)
+    figure = plot_plan(world, result, simulated,
+                       title=f"closed loop over ROS: {', '.join(world.vehicle_names)}")
+    figure.savefig(path, dpi=120)
+
+
+def run(args: argparse.Namespace) -> int:
+    try:
+        scenario = load_scenario(args.scenario)
+    except ScenarioError as error:
+        print(f"error: {error}", file=sys.stderr)
+        return 2
+    if not args.time_scale > 0 or not math.isfinite(args.time_scale):
+        print(f"error: --time-scale = {args.time_scale}: must be > 0", file=sys.stderr)
+        return 2
+    output = args.output.resolve()
+    output.mkdir(parents=True, exist_ok=True)
+    domain = args.domain_id if args.domain_id is not None else harness.domain_id(salt=101)
+    harness.pin_discovery(domain)
+    params_file = args.scenario.resolve()
+    names = list(scenario.vehicle_names)
+    print(f"closed loop: {params_file.name}, vehicles {names}, time scale {args.time_scale}, "
+          f"ROS domain {domain}")
+
+    document: dict[str, Any] = {"scenario": str(params_file), "time_scale": args.time_scale}
+    simulator = harness.NodeProcess("simulator_node", params_file, domain, output,
+                                    {"time_scale": args.time_scale})
+    planner = harness.NodeProcess("planner_node", params_file, domain, output)
+    client = None
+    held = False
+    try:
+        from nav_msgs.msg import Path as PathMsg
+        from std_msgs.msg import String
+        from trajectory_msgs.msg import JointTrajectory
+
+        client = harness.TestNode("closed_loop")
+        client.collect(String, REPORT, latched=True)
+        for name in names:
+            client.collect(PathMsg, f"/{name}/plan", latched=True)
+            client.collect(JointTrajectory, f"/{name}/steering", latched=True)
+            client.collect(PathMsg, f"/{name}/simulated_path", latched=True)
+        client.wait_for_service(PLAN, 60.0)
+        print(f"calling {PLAN} ...")
+        _, answer = client.call_trigger(PLAN, scenario.solver.max_solve_time + 60.0)
+        document["plan"] = answer
+        if not answer["success"]:
+            print(f"plan failed ({answer.get('status')}): {answer.get('error')}")
+        else:
+            replay = answer["final_time"] / args.time_scale
+            report = harness.wait_for_report(client, names, answer["plan_stamp"], replay + 60.0)
+            document["report"] = report
+            checks = _checks(scenario, report)
+            document["checks"] = checks
+            _print_report(scenario, answer, report)
+            figure = output / "closed_loop.png"
+            _figure(scenario, answer, client, figure)
+            print(f"figure: {figure}")
+            held = all(checks.values())
+            for name, ok in checks.items():
+                print(f"  {name}: {'ok' if ok else 'FAILED'}")
+    except (TimeoutError, FileNotFoundError) as error:
+        print(f"error: {error}", file=sys.stderr)
+        document["error"] = str(error)
+    finally:
+        if client is not None:
+            client.close()
+        codes = {"simulator_node": simulator.interrupt(), "planner_node": planner.interrupt()}
+    clean = {
+        name: code == 0 and not harness.traceback_in(process.log())
+        for (name, code), process in zip(codes.items(), (simulator, planner))
+    }
+    document["exit_codes"] = codes
+    document["clean_exit"] = clean
+    document["held"] = held and all(clean.values())
+    path = output / "closed_loop_report.json"
+    path.write_text(json.dumps(document, indent=2) + "\n", encoding="utf-8")
+    print(f"nodes stopped with SIGINT: exit codes {codes}"
+          + ("" if all(clean.values()) else f", NOT clean: see {output}/*.log"))
+    print(f"report: {path}")
+    print("closed loop: " + ("everything held" if document["held"] else "FAILED"))
+    return 0 if document["held"] else 1
+
+
+def main(argv: list[str] | None = None) -> int:
+    return run(_parser().parse_args(argv))
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

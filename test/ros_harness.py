@@ -1,0 +1,323 @@
+"""Helpers for tests (and scripts/closed_loop.py) that run the nodes as real processes.
+
+* :func:`ros_environment` pins DDS discovery to this machine: ``ROS_AUTOMATIC_DISCOVERY_RANGE
+  =LOCALHOST``, an explicit ``ROS_DOMAIN_ID``, no ``ROS_LOCALHOST_ONLY``. The test process
+  itself must run with the same values before it calls ``rclpy.init`` (:func:`pin_discovery`).
+* :func:`node_command` resolves an executable as ``ros2 run`` does: through ``ros2 run`` where
+  the CLI exists, otherwise ``<prefix>/lib/collocation_planner/<exe>`` of the first prefix in
+  ``AMENT_PREFIX_PATH`` (then this checkout's ``install/``) whose ament index lists the package.
+* :class:`NodeProcess` starts one node with its own log files and stops it with SIGINT.
+* :class:`TestNode` is the rclpy node a test talks through: latched/volatile subscriptions
+  that collect messages, service calls with timeouts, and waiting on conditions while
+  spinning.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import shutil
+import signal
+import subprocess
+import sys
+import threading
+import time
+from collections.abc import Callable, Mapping, Sequence
+from pathlib import Path
+from typing import Any
+
+PACKAGE = "collocation_planner"
+REPO = Path(__file__).resolve().parent.parent
+DEFAULT_PREFIX = REPO / "install" / PACKAGE
+_MARKER = Path("share") / "ament_index" / "resource_index" / "packages" / PACKAGE
+
+
+def domain_id(salt: int = 0) -> int:
+    """A ROS domain id in 1..200 from the process id (and ``salt``), unique per run."""
+    return (os.getpid() + salt) % 200 + 1
+
+
+def package_prefix() -> Path:
+    """The install prefix of the package, found through its ament index marker.
+
+    Raises:
+        FileNotFoundError: no prefix has it (run ``make build``).
+    """
+    candidates = [Path(p) for p in os.environ.get("AMENT_PREFIX_PATH", "").split(os.pathsep) if p]
+    candidates.append(DEFAULT_PREFIX)
+    for prefix in candidates:
+        if (prefix / _MARKER).is_file():
+            return prefix
+    raise FileNotFoundError(
+        f"package {PACKAGE} not found in AMENT_PREFIX_PATH or {DEFAULT_PREFIX}; run `make build`"
+    )
+
+
+def config_file(name: str) -> Path:
+    """An installed scenario file, ``share/collocation_planner/config/<name>``."""
+    return package_prefix() / "share" / PACKAGE / "config" / name
+
+
+def ros_environment(domain: int, base: Mapping[str, str] | None = None) -> dict[str, str]:
+    """The environment a node process gets: discovery pinned, the install prefix "sourced"."""
+    env = dict(os.environ if base is None else base)
+    env.pop("ROS_LOCALHOST_ONLY", None)
+    env["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
+    env["ROS_DOMAIN_ID"] = str(domain)
+    prefix = package_prefix()
+    # What sourcing the prefix's local_setup would add.
+    site = prefix / "lib" / f"python{sys.version_info.major}.{sys.version_info.minor}"
+    site = site / "site-packages"
+    for variable, value in (("AMENT_PREFIX_PATH", prefix), ("PYTHONPATH", site)):
+        parts = [p for p in env.get(variable, "").split(os.pathsep) if p and p != str(value)]
+        env[variable] = os.pathsep.join([str(value), *parts])
+    env["PYTHONUNBUFFERED"] = "1"
+    env.setdefault("RCUTILS_COLORIZED_OUTPUT", "0")
+    return env
+
+
+def pin_discovery(domain: int) -> None:
+    """Set this process's discovery variables (before ``rclpy.init``)."""
+    os.environ.pop("ROS_LOCALHOST_ONLY", None)
+    os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
+    os.environ["ROS_DOMAIN_ID"] = str(domain)
+
+
+def node_command(executable: str) -> list[str]:
+    """The command ``ros2 run collocation_planner <executable>`` stands for."""
+    if shutil.which("ros2"):
+        return ["ros2", "run", PACKAGE, executable]
+    path = package_prefix() / "lib" / PACKAGE / executable
+    if not os.access(path, os.X_OK):
+        raise FileNotFoundError(f"{path} is not an executable; run `make build`")
+    return [str(path)]
+
+
+class NodeProcess:
+    """One node as its own process, its output in ``log_dir/<name>.log``.
+
+    Args:
+        executable: ``planner_node`` or ``simulator_node``.
+        params_file: the scenario file (``--ros-args --params-file``).
+        domain: ROS domain id.
+        log_dir: where the log goes.
+        parameters: extra ``-p name:=value`` overrides.
+    """
+
+    def __init__(
+        self,
+        executable: str,
+        params_file: Path | str,
+        domain: int,
+        log_dir: Path,
+        parameters: Mapping[str, Any] | None = None,
+    ) -> None:
+        self.executable = executable
+        self.log_path = Path(log_dir) / f"{executable}.log"
+        command = [*node_command(executable), "--ros-args", "--params-file", str(params_file)]
+        for name, value in (parameters or {}).items():
+            command += ["-p", f"{name}:={value}"]
+        self.command = command
+        self._log = open(self.log_path, "w", encoding="utf-8")  # noqa: SIM115 - closed in stop
+        self.process = subprocess.Popen(
+            command, env=ros_environment(domain), stdout=self._log, stderr=subprocess.STDOUT,
+            cwd=log_dir, start_new_session=True,
+        )
+
+    @property
+    def pid(self) -> int:
+        return self.process.pid
+
+    def alive(self) -> bool:
+        return self.process.poll() is None
+
+    def log(self) -> str:
+        if not self._log.closed:
+            self._log.flush()
+        return self.log_path.read_text(encoding="utf-8", errors="replace")
+
+    def interrupt(self, timeout: float = 15.0) -> int:
+        """SIGINT, as Ctrl-C would send; wait for the exit code (SIGKILL after ``timeout``)."""
+        if self.alive():
+            # The process itself (it re-execs in place to set LD_LIBRARY_PATH, same pid).
+            self.process.send_signal(signal.SIGINT)
+        try:
+            code = self.process.wait(timeout)
+        except subprocess.TimeoutExpired:
+            self.process.kill()
+            code = self.process.wait(5.0)
+            code = -9 if code is None else code
+        self._log.close()
+        return code
+
+    def stop(self) -> int:
+        """Stop if still running (for cleanup); the exit code."""
+        if self.alive():
+            return self.interrupt()
+        if not self._log.closed:
+            self._log.close()
+        return self.process.returncode
+
+
+def wait_until(
+    condition: Callable[[], Any], timeout: float, spin: Callable[[float], None] | None = None,
+    what: str = "condition",
+) -> Any:
+    """Poll ``condition`` (spinning ``spin(dt)`` in between) until truthy; return its value.
+
+    Raises:
+        TimeoutError: naming ``what``.
+    """
+    deadline = time.monotonic() + timeout
+    while True:
+        value = condition()
+        if value:
+            return value
+        if time.monotonic() > deadline:
+            raise TimeoutError(f"timed out after {timeout} s waiting for {what}")
+        if spin is not None:
+            spin(0.05)
+        else:
+            time.sleep(0.05)
+
+
+def traceback_in(text: str) -> bool:
+    return "Traceback (most recent call last)" in text
+
+
+class TestNode:
+    """The test's own rclpy node (another node on the graph, as a user's would be).
+
+    It runs its executor on a background thread, so collected messages keep arriving while a
+    test blocks on a service call.
+    """
+
+    __test__ = False  # not a pytest class
+
+    def __init__(self, name: str = "e2e_test") -> None:
+        import rclpy
+        from rclpy.executors import SingleThreadedExecutor
+
+        self._rclpy = rclpy
+        self.context = rclpy.Context()
+        rclpy.init(context=self.context)
+        self.node = rclpy.create_node(name, context=self.context)
+        self.executor = SingleThreadedExecutor(context=self.context)
+        self.executor.add_node(self.node)
+        self._lock = threading.Lock()
+        self.messages: dict[str, list[Any]] = {}
+        self._spinner = threading.Thread(target=self._spin, daemon=True)
+        self._spinner.start()
+
+    def _spin(self) -> None:
+        while self._rclpy.ok(context=self.context):
+            try:
+                self.executor.spin_once(timeout_sec=0.05)
+            except Exception:  # shutting down
+                if not self._rclpy.ok(context=self.context):
+                    return
+                raise
+
+    def collect(self, msg_type: Any, topic: str, latched: bool = False) -> list[Any]:
+        """Keep every message of ``topic``; returns the (growing) list."""
+        from rclpy.qos import DurabilityPolicy, QoSProfile
+
+        qos = QoSProfile(depth=50)
+        if latched:
+            qos = QoSProfile(depth=1, durability=DurabilityPolicy.TRANSIENT_LOCAL)
+        key = topic
+        with self._lock:
+            self.messages.setdefault(key, [])
+
+        def keep(msg: Any) -> None:
+            with self._lock:
+                self.messages[key].append(msg)
+
+        self.node.create_subscription(msg_type, topic, keep, qos)
+        return self.messages[key]
+
+    def received(self, topic: str) -> list[Any]:
+        with self._lock:
+            return list(self.messages.get(topic, []))
+
+    def clear(self, topic: str) -> None:
+        with self._lock:
+            self.messages[topic] = []
+
+    def publisher(self, msg_type: Any, topic: str, latched: bool = False) -> Any:
+        from rclpy.qos import DurabilityPolicy, QoSProfile
+
+        qos = QoSProfile(depth=10)
+        if latched:
+            qos = QoSProfile(depth=1, durability=DurabilityPolicy.TRANSIENT_LOCAL)
+        return self.node.create_publisher(msg_type, topic, qos)
+
+    def wait_for_service(self, name: str, timeout: float) -> Any:
+        from std_srvs.srv import Trigger
+
+        client = self.node.create_client(Trigger, name)
+        if not client.wait_for_service(timeout_sec=timeout):
+            raise TimeoutError(f"service {name} did not appear within {timeout} s")
+        return client
+
+    def call_trigger(self, name: str, timeout: float) -> tuple[bool, dict[str, Any]]:
+        """Call a std_srvs/Trigger service; (success, message parsed as JSON if it is)."""
+        from std_srvs.srv import Trigger
+
+        client = self.wait_for_service(name, timeout)
+        future = client.call_async(Trigger.Request())
+        done = threading.Event()
+        future.add_done_callback(lambda _f: done.set())
+        if not done.wait(timeout):
+            raise TimeoutError(f"service {name} did not answer within {timeout} s")
+        response = future.result()
+        try:
+            message = json.loads(response.message)
+        except ValueError:
+            message = {"message": response.message}
+        return response.success, message
+
+    def call_trigger_async(self, name: str, timeout: float) -> Callable[[float], Any]:
+        """Start a Trigger call; returns ``wait(timeout) -> (success, message)``."""
+        from std_srvs.srv import Trigger
+
+        client = self.wait_for_service(name, timeout)
+        future = client.call_async(Trigger.Request())
+        done = threading.Event()
+        future.add_done_callback(lambda _f: done.set())
+
+        def wait(seconds: float) -> tuple[bool, dict[str, Any]]:
+            if not done.wait(seconds):
+                raise TimeoutError(f"service {name} did not answer within {seconds} s")
+            response = future.result()
+            return response.success, json.loads(response.message)
+
+        return wait
+
+    def close(self) -> None:
+        self._rclpy.try_shutdown(context=self.context)
+        self._spinner.join(5.0)
+        try:
+            self.node.destroy_node()
+        except Exception:  # already gone with the context
+            pass
+
+
+def wait_for_report(
+    test_node: TestNode, vehicles: Sequence[str], stamp: float, timeout: float,
+    topic: str = "/vehicle_simulator/report",
+) -> dict[str, Any]:
+    """The first simulator report where every vehicle finished the replay of plan ``stamp``."""
+
+    def complete() -> dict[str, Any] | None:
+        for message in reversed(test_node.received(topic)):
+            report = json.loads(message.data)
+            entries = report.get("vehicles", {})
+            if not report.get("replaying") and all(
+                name in entries and abs(entries[name]["command_stamp"] - stamp) < 1e-6
+                for name in vehicles
+            ):
+                return report
+        return None
+
+    return wait_until(complete, timeout, what=f"a report of plan {stamp} for {list(vehicles)}")

@@ -1,0 +1,269 @@
+"""End to end over ROS: simulator_node and planner_node as their own processes (started as
+``ros2 run`` would start them), driven by a test node, as another node on the graph would.
+
+One pair of processes serves the whole module (a cold N = 65 solve of the seed scenario takes
+a second or two, the replays run at ``time_scale`` x real time), and the tests run in file
+order: plan and replay the seed scenario, change the world and replan, cancel, and finally
+SIGINT both nodes.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import time
+from collections.abc import Iterator
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pytest
+import ros_harness as harness
+from builtin_interfaces.msg import Time
+from geometry_msgs.msg import PoseStamped
+from nav_msgs.msg import Path as PathMsg
+from std_msgs.msg import String
+from trajectory_msgs.msg import JointTrajectory
+from visualization_msgs.msg import Marker, MarkerArray
+
+from collocation_planner.conversions import (
+    duration_to_seconds,
+    path_to_arrays,
+    pose_to_msg,
+    stamp_to_seconds,
+)
+from collocation_planner.scenario import Pose, Scenario, load_scenario
+
+TIME_SCALE = 500.0
+PLAN = "/collocation_planner/plan"
+CANCEL = "/collocation_planner/cancel"
+RESET = "/vehicle_simulator/reset"
+REPORT = "/vehicle_simulator/report"
+PROGRESS = "/collocation_planner/progress"
+SOLVE_TIMEOUT = 90.0
+
+
+class Graph:
+    """The two node processes, the test node and what it has collected."""
+
+    def __init__(self, tmp: Path) -> None:
+        self.domain = harness.domain_id(salt=31)
+        harness.pin_discovery(self.domain)
+        self.params_file = harness.config_file("seed_scenario.yaml")
+        self.scenario: Scenario = load_scenario(self.params_file)
+        self.names = list(self.scenario.vehicle_names)
+        self.simulator = harness.NodeProcess(
+            "simulator_node", self.params_file, self.domain, tmp, {"time_scale": TIME_SCALE}
+        )
+        self.planner = harness.NodeProcess("planner_node", self.params_file, self.domain, tmp)
+        self.test = harness.TestNode("e2e_test")
+        self.test.collect(String, REPORT, latched=True)
+        self.test.collect(String, PROGRESS)
+        for name in self.names:
+            self.test.collect(PathMsg, f"/{name}/plan", latched=True)
+            self.test.collect(JointTrajectory, f"/{name}/steering", latched=True)
+            self.test.collect(PoseStamped, f"/{name}/pose")
+        self.test.wait_for_service(PLAN, 30.0)
+        self.test.wait_for_service(RESET, 30.0)
+        self.answers: dict[str, dict[str, Any]] = {}
+
+    def plan(self) -> dict[str, Any]:
+        success, answer = self.test.call_trigger(PLAN, SOLVE_TIMEOUT)
+        assert success == answer["success"]
+        return answer
+
+    def latest(self, topic: str, stamp: float) -> Any:
+        """The message of ``topic`` stamped ``stamp``, waited for."""
+        return harness.wait_until(
+            lambda: next((m for m in self.test.received(topic)
+                          if abs(stamp_to_seconds(m.header.stamp) - stamp) < 1e-6), None),
+            10.0, what=f"{topic} stamped {stamp}",
+        )
+
+    def reset_simulator(self) -> None:
+        """Vehicles back to their starts, and wait until the simulator says so."""
+        success, _ = self.test.call_trigger(RESET, 10.0)
+        assert success
+        for name, start in zip(self.names, self.scenario.starts):
+            topic = f"/{name}/pose"
+            self.test.clear(topic)
+            harness.wait_until(
+                lambda topic=topic, start=start: any(
+                    math.hypot(m.pose.position.x - start.x, m.pose.position.y - start.y) < 1e-9
+                    for m in self.test.received(topic)
+                ),
+                10.0, what=f"{topic} back at the start",
+            )
+        time.sleep(0.3)  # the planner hears the same pose stream
+
+    def publish_world(self, msg_type: Any, topic: str, msg: Any) -> None:
+        """Publish like a user would (default, volatile QoS) once planner and simulator hear."""
+        publisher = self.test.publisher(msg_type, topic)
+        harness.wait_until(lambda: publisher.get_subscription_count() >= 2, 10.0,
+                           what=f"planner and simulator subscribed to {topic}")
+        publisher.publish(msg)
+        time.sleep(0.5)
+
+    def close(self) -> None:
+        self.test.close()
+        self.simulator.stop()
+        self.planner.stop()
+
+
+@pytest.fixture(scope="module")
+def graph(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Graph]:
+    g = Graph(tmp_path_factory.mktemp("ros_e2e"))
+    try:
+        yield g
+    finally:
+        g.close()
+
+
+def _check_streams(graph: Graph, answer: dict[str, Any], goal: Any) -> dict[str, np.ndarray]:
+    """Both Paths and both steering streams of the plan arrived and agree with it."""
+    stamp = answer["plan_stamp"]
+    paths = {}
+    for name, start in zip(graph.names, graph.scenario.starts):
+        path = graph.latest(f"/{name}/plan", stamp)
+        steering = graph.latest(f"/{name}/steering", stamp)
+        assert path.header.frame_id == "map"
+        t, x, y, _ = path_to_arrays(path)
+        assert len(t) > 10 * graph.scenario.nodes - 10, "densely sampled"
+        assert (x[0], y[0]) == pytest.approx((start.x, start.y), abs=1e-9), "from the pose"
+        assert t[-1] == pytest.approx(answer["final_time"], abs=1e-6)
+        assert math.hypot(x[-1] - goal[0], y[-1] - goal[1]) <= goal[2] + 1e-6
+        assert steering.joint_names == ["steering"]
+        assert len(steering.points) == graph.scenario.nodes
+        times = [duration_to_seconds(p.time_from_start) for p in steering.points]
+        assert times[0] == 0.0 and np.all(np.diff(times) > 0)
+        assert times[-1] == pytest.approx(answer["final_time"], abs=1e-6)
+        assert all(abs(p.positions[0]) <= math.pi / 2 + 1e-6 for p in steering.points)
+        assert all(len(p.velocities) == 1 for p in steering.points)
+        paths[name] = np.stack([x, y])
+    return paths
+
+
+def _check_report(graph: Graph, report: dict[str, Any]) -> None:
+    for name in graph.names:
+        entry = report["vehicles"][name]
+        assert entry["inside_goal"], (name, entry)
+        assert entry["min_obstacle_clearance"] >= -1e-3, (name, entry)
+        assert entry["min_separation"] >= graph.scenario.min_separation - 1e-3, (name, entry)
+        assert entry["plan_matched"] and entry["max_plan_deviation"] <= 0.05, (name, entry)
+
+
+def test_seed_plan_replays_inside_the_goal_clear_and_on_the_plan(graph: Graph) -> None:
+    graph.test.clear(PROGRESS)
+    first = graph.test.call_trigger_async(PLAN, 10.0)
+    # A second call while the first is being solved is answered at once, not queued.
+    started = time.monotonic()
+    second_ok, second = graph.test.call_trigger(PLAN, 10.0)
+    second_wait = time.monotonic() - started
+    first_ok, answer = first(SOLVE_TIMEOUT)
+    if answer.get("status") == "busy":  # the executor may dispatch the two either way round
+        (first_ok, answer), (second_ok, second) = (second_ok, second), (first_ok, answer)
+    assert not second_ok and second["status"] == "busy" and "busy" in second["error"]
+    assert second_wait < 2.0
+    assert first_ok, answer
+    for key in ("success", "status", "final_time", "solve_time_s", "iterations", "vehicles",
+                "checks"):
+        assert key in answer
+    assert answer["vehicles"] == graph.names
+    assert answer["start_sources"] == {name: "pose" for name in graph.names}
+    assert answer["checks"]["goal_reached"]
+    graph.answers["seed"] = answer
+
+    # Poses kept arriving while the solver thread worked.
+    progress = [json.loads(m.data) for m in graph.test.received(PROGRESS)]
+    assert len(progress) >= 2
+    counts = [p["poses_received"][graph.names[0]] for p in progress]
+    assert counts[-1] > counts[0], counts
+
+    goal = graph.scenario.goal
+    _check_streams(graph, answer, (goal.x, goal.y, goal.radius))
+    report = harness.wait_for_report(graph.test, graph.names, answer["plan_stamp"], 30.0)
+    _check_report(graph, report)
+
+
+def test_replan_respects_a_moved_obstacle_and_a_moved_goal(graph: Graph) -> None:
+    seed = graph.answers["seed"]
+    old = {name: graph.latest(f"/{name}/plan", seed["plan_stamp"]) for name in graph.names}
+    graph.reset_simulator()
+    # Put obstacle 4 on rover1's planned path, halfway, and move the goal 3 m.
+    _, x, y, _ = path_to_arrays(old[graph.names[0]])
+    centre, radius = (float(x[len(x) // 2]), float(y[len(y) // 2])), 1.5
+    marker = Marker(ns="obstacles", id=4, type=Marker.CYLINDER, action=Marker.ADD)
+    marker.header.frame_id = "map"
+    marker.pose.position.x, marker.pose.position.y = centre
+    marker.scale.x = marker.scale.y = 2 * radius
+    marker.scale.z = 1.0
+    graph.publish_world(MarkerArray, "/obstacles", MarkerArray(markers=[marker]))
+    goal = (graph.scenario.goal.x - 3.0, graph.scenario.goal.y + 1.0, graph.scenario.goal.radius)
+    graph.publish_world(PoseStamped, "/goal_pose",
+                        pose_to_msg(Pose(goal[0], goal[1], 0.0), "map", Time()))
+
+    answer = graph.plan()
+    assert answer["success"], answer
+    assert [centre[0], centre[1], radius] in answer["obstacles"]
+    assert answer["goal"] == list(goal)
+    assert not answer["warm_start"], "a changed world starts cold"
+    paths = _check_streams(graph, answer, goal)
+    for name, (px, py) in paths.items():
+        clearance = np.hypot(px - centre[0], py - centre[1]).min() - radius
+        assert clearance >= -1e-3, (name, clearance)
+    report = harness.wait_for_report(graph.test, graph.names, answer["plan_stamp"], 30.0)
+    assert report["goal"] == {"x": goal[0], "y": goal[1], "radius": goal[2]}
+    _check_report(graph, report)
+    graph.answers["moved"] = answer
+
+
+def test_cancel_stops_a_solve_and_the_last_good_plan_stays_latched(graph: Graph) -> None:
+    good = graph.answers["moved"]
+    graph.reset_simulator()
+    goal = graph.scenario.goal  # back to the file's goal: a new world, so a cold solve
+    graph.publish_world(PoseStamped, "/goal_pose",
+                        pose_to_msg(Pose(goal.x, goal.y, 0.0), "map", Time()))
+    graph.test.clear(PROGRESS)
+    call = graph.test.call_trigger_async(PLAN, 10.0)
+    harness.wait_until(lambda: graph.test.received(PROGRESS), 30.0, what="solve progress")
+    cancelled_at = time.monotonic()
+    ok, ack = graph.test.call_trigger(CANCEL, 5.0)
+    assert ok and ack["status"] == "cancel_requested"
+    ok, answer = call(10.0)
+    assert time.monotonic() - cancelled_at < 1.0 + 0.5  # within a second (+ call overhead)
+    assert not ok and answer["status"] == "cancelled", answer
+    ok, idle = graph.test.call_trigger(CANCEL, 5.0)
+    assert not ok and idle["status"] == "idle"
+
+    # A late subscriber still gets the last good plan.
+    late = harness.TestNode("late_subscriber")
+    try:
+        late.collect(PathMsg, f"/{graph.names[0]}/plan", latched=True)
+        message = harness.wait_until(lambda: late.received(f"/{graph.names[0]}/plan"), 10.0,
+                                     what="the latched plan")[0]
+        assert stamp_to_seconds(message.header.stamp) == pytest.approx(good["plan_stamp"])
+    finally:
+        late.close()
+
+
+def test_sigint_stops_both_nodes_cleanly(graph: Graph) -> None:
+    for process in (graph.planner, graph.simulator):
+        assert process.alive(), process.log()
+        code = process.interrupt(timeout=15.0)
+        log = process.log()
+        assert code == 0, log
+        assert not harness.traceback_in(log), log
+        assert "never retrieved" not in log, log
+
+
+def test_invalid_parameters_stop_the_node_at_start_up_naming_the_value(tmp_path: Path) -> None:
+    process = harness.NodeProcess(
+        "planner_node", harness.config_file("seed_scenario.yaml"), harness.domain_id(salt=77),
+        tmp_path, {"goal.radius": -2.5},
+    )
+    code = process.process.wait(30.0)
+    log = process.log()
+    process.stop()
+    assert code == 2, log
+    assert "goal.radius" in log and "-2.5" in log, log
+    assert not harness.traceback_in(log), log
