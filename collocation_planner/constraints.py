@@ -21,7 +21,8 @@ class Clearances:
     """Squared distances [m^2] at every clearance point.
 
     Attributes:
-        obstacle: per (vehicle, obstacle), a column of squared distances to the centre.
+        obstacle: per vehicle and obstacle slot, a column of squared distances from each
+            clearance point to the obstacle assigned to that slot at that point.
         pair: per vehicle pair, a column of squared centre distances.
     """
 
@@ -30,16 +31,17 @@ class Clearances:
 
 
 def squared_distances(
-    points_x: list[ca.SX], points_y: list[ca.SX], obstacles: ca.SX, pairs: list[tuple[int, int]]
+    points_x: list[ca.SX],
+    points_y: list[ca.SX],
+    slot_centres: list[list[tuple[ca.SX, ca.SX]]],
+    pairs: list[tuple[int, int]],
 ) -> Clearances:
-    """Squared distances from each vehicle's points to each obstacle centre (``obstacles`` is
-    3 x M: x, y, radius) and between the vehicles of each pair."""
+    """Squared distances from each vehicle's points to the obstacle centres of its slots
+    (``slot_centres[v][k]`` = (x, y) columns, one entry per point) and between the vehicles
+    of each pair."""
     obstacle = [
-        [
-            (px - obstacles[0, o]) ** 2 + (py - obstacles[1, o]) ** 2
-            for o in range(obstacles.shape[1])
-        ]
-        for px, py in zip(points_x, points_y)
+        [(px - ox) ** 2 + (py - oy) ** 2 for ox, oy in centres]
+        for px, py, centres in zip(points_x, points_y, slot_centres)
     ]
     pair = [
         (points_x[a] - points_x[b]) ** 2 + (points_y[a] - points_y[b]) ** 2 for a, b in pairs
@@ -49,14 +51,14 @@ def squared_distances(
 
 def clearance_constraints(
     clearances: Clearances,
-    obstacles: ca.SX,
+    slot_radii: list[list[ca.SX]],
     min_separation: ca.SX,
     separation_mask: ca.SX,
     half_chord: ca.SX,
 ) -> tuple[ca.SX, ca.SX]:
     """(obstacle rows, separation rows), each required >= 0.
 
-    Obstacle rows are d^2 - (R^2 + c^2), vehicle-major then obstacle then point, with
+    Obstacle rows are d^2 - (R^2 + c^2), vehicle-major then slot then point, with
     ``half_chord`` c half the largest distance a vehicle covers between two clearance points:
     if both ends of a straight chord of length 2c lie at sqrt(R^2 + c^2) from the centre, no
     point of it is closer than R, so the path cannot cut the circle between the points.
@@ -64,9 +66,9 @@ def clearance_constraints(
     the separation is released near the goal.
     """
     obstacle_rows = [
-        d2 - (obstacles[2, o] ** 2 + half_chord**2)
-        for per_vehicle in clearances.obstacle
-        for o, d2 in enumerate(per_vehicle)
+        d2 - (radius**2 + half_chord**2)
+        for per_vehicle, radii in zip(clearances.obstacle, slot_radii)
+        for d2, radius in zip(per_vehicle, radii)
     ]
     points = clearances.pair[0].numel() if clearances.pair else 0
     separation_rows = [
@@ -83,7 +85,7 @@ def objective(
     goal: ca.SX,
     steering: ca.SX,
     clearances: Clearances | None,
-    penalty_radius: ca.SX,
+    penalty_radii: list[list[ca.SX]],
     min_separation: ca.SX,
     weights: ca.SX,
 ) -> ca.SX:
@@ -100,9 +102,9 @@ def objective(
     goal_cost = ca.sum1((final_x - goal[0]) ** 2 + (final_y - goal[1]) ** 2)
     control_cost = ca.sumsqr(steering[:, 1:] - steering[:, :-1])
     penalty = 0
-    for per_vehicle in clearances.obstacle if clearances is not None else ():
-        for o, d2 in enumerate(per_vehicle):
-            penalty += ca.sum1(ca.fmax(0, 1 / d2 - 1 / penalty_radius[o] ** 2))
+    for per_vehicle, radii in zip(clearances.obstacle if clearances else (), penalty_radii):
+        for d2, radius in zip(per_vehicle, radii):
+            penalty += ca.sum1(ca.fmax(0, 1 / d2 - 1 / radius**2))
     for d2 in clearances.pair if clearances is not None else ():
         penalty += ca.sum1(
             ca.fmax(0, 1 / (d2 + _PENALTY_EPSILON) - 1 / (min_separation**2 + _PENALTY_EPSILON))

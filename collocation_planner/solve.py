@@ -40,6 +40,12 @@ _CLEARANCE_TARGET = -2e-4
 _VERIFY_ROUNDS = 4
 _MARGIN_BUFFER = 5e-4
 
+#: Obstacles each clearance point is kept clear of: the nearest ones to the trajectory.
+_OBSTACLE_SLOTS = 3
+#: An obstacle outside a point's slots that the solution passes closer than this [m] gets the
+#: slots reassigned and the problem solved again.
+_SLOT_WATCH_DISTANCE = 0.5
+
 #: Nodes of the coarse mesh on which every initial guess is screened first.
 _COARSE_NODES = 17
 #: Candidates whose coarse cost is within this fraction of the best get a fine solve.
@@ -168,6 +174,19 @@ class _Session:
     build_time: float = 0.0
 
 
+@dataclass(frozen=True)
+class _ActiveSet:
+    """Which constraints a solve enforces at each clearance point.
+
+    Attributes:
+        separation_mask: (pairs * points,) 1 where the separation applies.
+        obstacle_slots: (vehicles, points, slots) obstacle watched by each slot.
+    """
+
+    separation_mask: np.ndarray
+    obstacle_slots: np.ndarray
+
+
 @dataclass
 class _Solution:
     status: str
@@ -202,7 +221,7 @@ class Planner:
     def shape_for(self, scenario: Scenario) -> ProblemShape:
         return ProblemShape(
             scenario.vehicle_count,
-            len(scenario.obstacles),
+            min(len(scenario.obstacles), _OBSTACLE_SLOTS),
             scenario.nodes,
             self._checks_per_interval,
             penalty=scenario.weights.penalty > 0.0,
@@ -362,8 +381,8 @@ class Planner:
             z0 = coarse.initial_point(
                 guess.final_time, guess.x, guess.y, guess.yaw, guess.steering
             )
-            mask = self._separation_mask(coarse_scenario, coarse, z0)
-            world = self._world(coarse_scenario, coarse, 0.0, 0.0, 0.0, mask)
+            active, _ = self._active_set(coarse_scenario, coarse, z0, None)
+            world = self._world(coarse_scenario, active, 0.0, 0.0, 0.0)
             solution = self._solve_once(
                 coarse_scenario, coarse, f"{guess.label} (coarse)", z0, world, simulate=False
             )
@@ -402,11 +421,10 @@ class Planner:
     def _world(
         self,
         scenario: Scenario,
-        transcription: Transcription,
+        active: _ActiveSet,
         obstacle_extra: float,
         separation_extra: float,
         goal_shrink: float,
-        mask: np.ndarray,
     ) -> WorldParameters:
         radius = np.array([o.radius + scenario.obstacle_margin for o in scenario.obstacles])
         w = scenario.weights
@@ -418,32 +436,68 @@ class Planner:
             obstacles=np.array(
                 [[o.x, o.y, r + obstacle_extra] for o, r in zip(scenario.obstacles, radius)]
             ).reshape(-1, 3),
+            obstacle_slots=active.obstacle_slots,
             min_separation=scenario.min_separation + separation_extra,
-            separation_mask=mask,
+            separation_mask=active.separation_mask,
             speed=scenario.vehicle.speed,
             wheelbase=scenario.vehicle.wheelbase,
             weights=np.array([w.time, w.goal, w.control, w.penalty]),
             penalty_obstacle_radius=radius,
         )
 
-    def _separation_mask(
-        self, scenario: Scenario, transcription: Transcription, z: np.ndarray
-    ) -> np.ndarray:
-        """1 where the separation applies at each clearance point of ``z``'s trajectory."""
+    def _active_set(
+        self,
+        scenario: Scenario,
+        transcription: Transcription,
+        z: np.ndarray,
+        previous: _ActiveSet | None,
+    ) -> tuple[_ActiveSet, bool]:
+        """Which separations apply and which obstacles each clearance point watches, from
+        ``z``'s trajectory; and whether that differs from ``previous`` enough to solve again.
+
+        Separation is released at points where either vehicle of a pair is within
+        ``separation_release_radius`` of the goal centre. Each point watches the obstacles
+        nearest to it; a previous assignment is kept unless the trajectory comes within
+        ``_SLOT_WATCH_DISTANCE`` of an obstacle it does not watch.
+        """
         shape = transcription.shape
-        mask = np.ones((len(shape.pairs), shape.points))
-        release = scenario.separation_release_radius
-        if release <= 0.0 or not shape.pairs:
-            return mask.ravel()
         vehicles = self._vehicle_plans(scenario, transcription, z)
         times = transcription.point_times(vehicles[0].final_time)
-        near = []
-        for plan in vehicles:
-            x, y, _ = plan.states_at(times, scenario.vehicle)
-            near.append(np.hypot(x - scenario.goal.x, y - scenario.goal.y) < release)
-        for i, (a, b) in enumerate(shape.pairs):
-            mask[i, near[a] | near[b]] = 0.0
-        return mask.ravel()
+        positions = [plan.states_at(times, scenario.vehicle)[:2] for plan in vehicles]
+
+        mask = np.ones((len(shape.pairs), shape.points))
+        release = scenario.separation_release_radius
+        if release > 0.0 and shape.pairs:
+            near = [np.hypot(x - scenario.goal.x, y - scenario.goal.y) < release
+                    for x, y in positions]
+            for i, (a, b) in enumerate(shape.pairs):
+                mask[i, near[a] | near[b]] = 0.0
+        mask = mask.ravel()
+
+        count = shape.obstacles
+        slots = np.zeros((shape.vehicles, shape.points, count), dtype=int)
+        surface = None
+        if count:
+            centres = np.array([[o.x, o.y] for o in scenario.obstacles])
+            radii = np.array([o.radius + scenario.obstacle_margin for o in scenario.obstacles])
+            surface = np.stack(
+                [
+                    np.hypot(x[:, None] - centres[:, 0], y[:, None] - centres[:, 1]) - radii
+                    for x, y in positions
+                ]
+            )  # (vehicles, points, obstacles)
+            slots = np.argsort(surface, axis=2, kind="stable")[:, :, :count]
+        proposal = _ActiveSet(mask, slots)
+        if previous is None:
+            return proposal, True
+        watched = np.zeros_like(surface, dtype=bool) if surface is not None else None
+        if watched is not None:
+            np.put_along_axis(watched, previous.obstacle_slots, True, axis=2)
+            if np.any(~watched & (surface < _SLOT_WATCH_DISTANCE)):
+                return proposal, True
+        if not np.array_equal(mask, previous.separation_mask):
+            return _ActiveSet(mask, previous.obstacle_slots), True
+        return previous, False
 
     def _vehicle_plans(
         self, scenario: Scenario, transcription: Transcription, z: np.ndarray
@@ -467,22 +521,18 @@ class Planner:
         """Solve from ``z0``; tighten margins until the simulation agrees with the plan."""
         obstacle_extra = separation_extra = goal_shrink = 0.0
         z = z0
-        mask = self._separation_mask(scenario, transcription, z)
+        active, _ = self._active_set(scenario, transcription, z, None)
         solution: _Solution | None = None
         for _ in range(_VERIFY_ROUNDS):
-            world = self._world(
-                scenario, transcription, obstacle_extra, separation_extra, goal_shrink, mask
-            )
+            world = self._world(scenario, active, obstacle_extra, separation_extra, goal_shrink)
             solution = self._solve_once(scenario, transcription, label, z, world, multipliers)
             if solution.status not in _CONVERGED:
                 return solution
             z, multipliers = solution.decision, solution.multipliers
-            new_mask = self._separation_mask(scenario, transcription, z)
-            mask_changed = not np.array_equal(new_mask, mask)
-            mask = new_mask
+            active, active_changed = self._active_set(scenario, transcription, z, active)
             if not scenario.solver.verify:
-                solution.verified = not mask_changed
-                if mask_changed:
+                solution.verified = not active_changed
+                if active_changed:
                     continue
                 return solution
             checks = solution.checks
@@ -490,7 +540,7 @@ class Planner:
             clearance_gap = _CLEARANCE_TARGET - checks.min_obstacle_clearance_inflated
             separation_gap = (scenario.min_separation + _CLEARANCE_TARGET) - checks.min_separation
             goal_gap = checks.final_goal_distance - scenario.goal.radius - GOAL_TOLERANCE
-            if clearance_gap <= 0 and separation_gap <= 0 and goal_gap <= 0 and not mask_changed:
+            if clearance_gap <= 0 and separation_gap <= 0 and goal_gap <= 0 and not active_changed:
                 solution.verified = True
                 return solution
             if clearance_gap > 0:
@@ -621,7 +671,9 @@ class Planner:
             if kind == "separation":
                 who = f"{names[indices[0]]} separation from {names[indices[1]]}"
             elif kind == "obstacle":
-                who = f"{names[indices[0]]} inside obstacle {indices[1]}"
+                vehicle, slot, point = indices
+                obstacle = solution.world.obstacle_slots[vehicle, point, slot]
+                who = f"{names[vehicle]} inside obstacle {obstacle}"
             else:
                 who = f"{names[indices[0]]} {kind}"
             parts.append(f"{who} at t = {at:.1f} s (by {amount:.3g})")

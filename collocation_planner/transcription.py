@@ -49,7 +49,11 @@ class ProblemShape:
 
     Attributes:
         vehicles: number of vehicles.
-        obstacles: number of circular obstacles.
+        obstacles: obstacle slots per clearance point: each point is kept clear of this many
+            obstacles, the nearest ones, assigned per solve (see
+            :attr:`WorldParameters.obstacle_slots`). Obstacles far from a path cannot be
+            active, and leaving them out keeps the NLP small and independent of how many
+            obstacles the world holds.
         nodes: collocation nodes N.
         checks_per_interval: points inside each interval where clearances are enforced.
         penalty: include the inverse-square penalty term; it is a large expression (about
@@ -86,6 +90,8 @@ class WorldParameters:
         starts: (vehicles, 3) start x [m], y [m], yaw [rad].
         goal: goal centre x, y [m] and the radius the final positions must be within [m].
         obstacles: (obstacles, 3) centre x, y [m] and the radius to stay out of [m].
+        obstacle_slots: (vehicles, points, slots) index into ``obstacles`` of the obstacle
+            each slot of each clearance point is kept clear of.
         min_separation: centre distance every constrained pair must keep [m].
         separation_mask: (pairs, points) 1 where separation is enforced, 0 where released.
         speed: V [m/s].
@@ -94,9 +100,16 @@ class WorldParameters:
         penalty_obstacle_radius: (obstacles,) radius below which the penalty starts [m].
     """
 
+    def __post_init__(self) -> None:
+        if self.obstacle_slots.size and (
+            self.obstacle_slots.min() < 0 or self.obstacle_slots.max() >= len(self.obstacles)
+        ):
+            raise ValueError("obstacle_slots index an obstacle that does not exist")
+
     starts: np.ndarray
     goal: np.ndarray
     obstacles: np.ndarray
+    obstacle_slots: np.ndarray
     min_separation: float
     separation_mask: np.ndarray
     speed: float
@@ -137,13 +150,13 @@ class Transcription:
 
         p_starts = ca.SX.sym("starts", 3 * nv)
         p_goal = ca.SX.sym("goal", 3)
-        p_obstacles = ca.SX.sym("obstacles", 3 * m)
+        # Per clearance point and slot: x, y, constraint radius, penalty radius.
+        p_obstacles = ca.SX.sym("obstacle_slots", 4 * nv * m * shape.points)
         p_separation = ca.SX.sym("min_separation")
         p_mask = ca.SX.sym("separation_mask", len(shape.pairs) * shape.points)
         p_speed = ca.SX.sym("speed")
         p_wheelbase = ca.SX.sym("wheelbase")
         p_weights = ca.SX.sym("weights", 4)
-        p_penalty_radius = ca.SX.sym("penalty_radius", m)
         p = ca.vertcat(
             p_starts,
             p_goal,
@@ -153,7 +166,6 @@ class Transcription:
             p_speed,
             p_wheelbase,
             p_weights,
-            p_penalty_radius,
         )
         self._parameter_count = p.numel()
 
@@ -198,20 +210,27 @@ class Transcription:
             [(k + np.append(fractions, 1.0)) / (n - 1) for k in range(n - 1)]
         )
 
-        obstacles = ca.reshape(p_obstacles, 3, m) if m else ca.SX(3, 0)
-        clearances = squared_distances(points_x, points_y, obstacles, shape.pairs)
+        slots = ca.reshape(p_obstacles, shape.points, 4 * nv * m) if m else None
+
+        def slot(v: int, k: int, component: int) -> ca.SX:
+            return slots[:, (v * m + k) * 4 + component]
+
+        slot_centres = [[(slot(v, k, 0), slot(v, k, 1)) for k in range(m)] for v in range(nv)]
+        slot_radii = [[slot(v, k, 2) for k in range(m)] for v in range(nv)]
+        slot_penalty_radii = [[slot(v, k, 3) for k in range(m)] for v in range(nv)]
+        clearances = squared_distances(points_x, points_y, slot_centres, shape.pairs)
         # The ground speed is at most V, so consecutive clearance points are at most this
         # far apart.
         half_chord = p_speed * h / (2 * (shape.checks_per_interval + 1))
         obstacle_rows, separation_rows = clearance_constraints(
-            clearances, obstacles, p_separation, p_mask, half_chord
+            clearances, slot_radii, p_separation, p_mask, half_chord
         )
         final_x = ca.vertcat(*[self._states[3 * v, -1] for v in range(nv)])
         final_y = ca.vertcat(*[self._states[3 * v + 1, -1] for v in range(nv)])
         goal_gap = (final_x - p_goal[0]) ** 2 + (final_y - p_goal[1]) ** 2 - p_goal[2] ** 2
         cost = objective(
             self._tf, final_x, final_y, p_goal, self._steering,
-            clearances if shape.penalty else None, p_penalty_radius, p_separation, p_weights,
+            clearances if shape.penalty else None, slot_penalty_radii, p_separation, p_weights,
         )
 
         defect_vector = ca.vertcat(*[ca.vec(d) for d in defects])
@@ -284,24 +303,34 @@ class Transcription:
                 labels += [(f"{axis} defect", (v,), (k + 0.5) / (n - 1)) for k in range(n - 1)]
         labels += [("goal", (v,), 1.0) for v in range(nv)]
         for v in range(nv):
-            for o in range(self.shape.obstacles):
-                labels += [("obstacle", (v, o), f) for f in self._point_times]
+            for k in range(self.shape.obstacles):
+                labels += [
+                    ("obstacle", (v, k, j), f) for j, f in enumerate(self._point_times)
+                ]
         for a, b in self.shape.pairs:
             labels += [("separation", (a, b), f) for f in self._point_times]
         return labels
 
     def pack(self, world: WorldParameters) -> np.ndarray:
         """The NLP parameter vector for ``world``."""
+        nv, m, points = self.shape.vehicles, self.shape.obstacles, self.shape.points
+        per_obstacle = np.column_stack(
+            [np.reshape(world.obstacles, (-1, 3)), world.penalty_obstacle_radius]
+        )
+        slot_values = np.zeros((points, 4 * nv * m))
+        for v in range(nv):
+            for k in range(m):
+                columns = slice((v * m + k) * 4, (v * m + k) * 4 + 4)
+                slot_values[:, columns] = per_obstacle[world.obstacle_slots[v, :, k]]
         return np.concatenate(
             [
                 np.ravel(world.starts),
                 np.ravel(world.goal),
-                np.ravel(world.obstacles),
+                slot_values.ravel(order="F"),
                 [world.min_separation],
                 np.ravel(world.separation_mask),
                 [world.speed, world.wheelbase],
                 np.ravel(world.weights),
-                np.ravel(world.penalty_obstacle_radius),
             ]
         ).astype(float)
 

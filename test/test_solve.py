@@ -85,7 +85,9 @@ def test_constraints_see_an_obstacle_between_nodes_that_node_only_constraints_mi
     assert node_only.min() > 0
     world = WorldParameters(
         starts=np.array([[0.0, 0.0, 0.0]]), goal=np.array([8.0, 0.0, 1.0]),
-        obstacles=np.array([obstacle]), min_separation=0.0, separation_mask=np.zeros(0),
+        obstacles=np.array([obstacle]),
+        obstacle_slots=np.zeros((1, shape.points, 1), dtype=int),
+        min_separation=0.0, separation_mask=np.zeros(0),
         speed=0.2, wheelbase=2.0, weights=np.array([1.0, 0.0, 0.0, 0.0]),
         penalty_obstacle_radius=np.array([0.9]),
     )

@@ -48,6 +48,7 @@ def _one_vehicle(nodes: int) -> tuple[Transcription, callable]:
                 starts=np.array([start]),
                 goal=np.array([0.0, 0.0, 1.0]),
                 obstacles=np.zeros((0, 3)),
+                obstacle_slots=np.zeros((1, shape.points, 0), dtype=int),
                 min_separation=0.0,
                 separation_mask=np.zeros(0),
                 speed=0.2,
