@@ -235,8 +235,14 @@ def subscribe_latched_and_live(
     topic: str,
     callback: Callable[[Any], None],
     callback_group: CallbackGroup | None = None,
+    accept_latched: Callable[[Any], bool] | None = None,
 ) -> list[Any]:
     """Subscribe so both latched and volatile publishers are heard, each message once.
+
+    Args:
+        accept_latched: a filter for what the latched reader delivers (which may be history
+            from before we started); a refused message still gets through if the volatile
+            reader hears it live.
 
     Returns:
         the two subscriptions (keep them alive).
@@ -254,12 +260,16 @@ def subscribe_latched_and_live(
                 seen.append(key)
         callback(msg)
 
+    def latched(msg: Any, info: Mapping[str, Any]) -> None:
+        if accept_latched is None or accept_latched(msg):
+            once(msg, info)
+
     # A volatile publisher is an incompatible match for the latched reader; that is expected
     # (the volatile reader hears it), so don't warn about it.
     quiet = SubscriptionEventCallbacks(incompatible_qos=lambda _event: None)
     return [
-        node.create_subscription(msg_type, topic, once, LATCHED, callback_group=callback_group,
-                                 event_callbacks=quiet),
+        node.create_subscription(msg_type, topic, latched, LATCHED,
+                                 callback_group=callback_group, event_callbacks=quiet),
         node.create_subscription(msg_type, topic, once, _LIVE, callback_group=callback_group),
     ]
 

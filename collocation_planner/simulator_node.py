@@ -2,7 +2,8 @@
 
 It publishes each vehicle's ``/<vehicle>/pose`` at ``rate`` Hz (the scenario's start pose, the
 moving pose during a replay, the final pose after it) and ``/obstacles`` (latched). A
-``/<vehicle>/steering`` stream is replayed by integrating the kinematics with
+``/<vehicle>/steering`` stream (heard live, or latched if at most :data:`FRESH_STREAM_AGE` s old)
+is replayed by integrating the kinematics with
 :func:`~collocation_planner.simulate.integrate_steering`, the same integrator and the same
 linear steering interpolation the planner's checks use, at ``time_scale`` x real time. A new
 stream for a vehicle replaces the one it is following, from where the vehicle is.
@@ -90,6 +91,9 @@ NODE_NAME = "vehicle_simulator"
 
 #: Streams with equal stamps arriving within this wall time [s] start together.
 GROUP_WINDOW = 1.0
+
+#: A latched steering stream older than this [s] is history, not a command.
+FRESH_STREAM_AGE = 5.0
 
 #: Report samples per steering interval (as the planner's own simulation check).
 SAMPLES_PER_INTERVAL = 20
@@ -426,13 +430,14 @@ class SimulatorNode(Node):
         }
         self._obstacle_publisher = self.create_publisher(MarkerArray, "/obstacles", LATCHED)
         self._report_publisher = self.create_publisher(String, "~/report", LATCHED)
-        self._kept = [
-            self.create_subscription(
-                JointTrajectory, f"/{name}/steering", partial(self._on_steering, name), 10
-            )
-            for name in self._names
-        ]
+        self._kept = []
         for name in self._names:
+            # Live streams always; a latched one only if it is fresh, i.e. published just
+            # before we matched the planner (never an old plan replayed after a restart).
+            self._kept += subscribe_latched_and_live(
+                self, JointTrajectory, f"/{name}/steering", partial(self._on_steering, name),
+                accept_latched=self._fresh,
+            )
             self._kept += subscribe_latched_and_live(
                 self, Path, f"/{name}/plan", partial(self._on_plan, name)
             )
@@ -455,6 +460,10 @@ class SimulatorNode(Node):
 
     def _now(self) -> Any:
         return self.get_clock().now().to_msg()
+
+    def _fresh(self, msg: JointTrajectory) -> bool:
+        age = stamp_to_seconds(self._now()) - stamp_to_seconds(msg.header.stamp)
+        return 0.0 <= age <= FRESH_STREAM_AGE
 
     # -- inputs --------------------------------------------------------------------------------
 

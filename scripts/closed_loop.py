@@ -184,6 +184,7 @@ def run(args: argparse.Namespace) -> int:
             client.collect(JointTrajectory, f"/{name}/steering", latched=True)
             client.collect(PathMsg, f"/{name}/simulated_path", latched=True)
         client.wait_for_service(PLAN, 60.0)
+        harness.wait_until_connected(client, names, 60.0)
         print(f"calling {PLAN} ...")
         _, answer = client.call_trigger(PLAN, scenario.solver.max_solve_time + 60.0)
         document["plan"] = answer

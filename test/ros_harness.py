@@ -303,6 +303,34 @@ class TestNode:
             pass
 
 
+def wait_until_connected(
+    test_node: TestNode, vehicles: Sequence[str], timeout: float = 30.0, settle: float = 0.5
+) -> None:
+    """Wait until the graph shows planner and simulator on each other's topics.
+
+    The test node's discovery view stands in for theirs (all on one machine, they discover
+    each other at about the same time); ``settle`` [s] gives their own matching a moment.
+    """
+    node = test_node.node
+
+    def endpoints(kind: str, topic: str) -> set[str]:
+        infos = (node.get_publishers_info_by_topic(topic) if kind == "pub"
+                 else node.get_subscriptions_info_by_topic(topic))
+        return {info.node_name for info in infos}
+
+    def connected() -> bool:
+        return all(
+            "vehicle_simulator" in endpoints("pub", f"/{v}/pose")
+            and "collocation_planner" in endpoints("sub", f"/{v}/pose")
+            and "collocation_planner" in endpoints("pub", f"/{v}/steering")
+            and "vehicle_simulator" in endpoints("sub", f"/{v}/steering")
+            for v in vehicles
+        )
+
+    wait_until(connected, timeout, what="planner and simulator on each other's topics")
+    time.sleep(settle)
+
+
 def wait_for_report(
     test_node: TestNode, vehicles: Sequence[str], stamp: float, timeout: float,
     topic: str = "/vehicle_simulator/report",

@@ -65,6 +65,7 @@ class Graph:
             self.test.collect(PoseStamped, f"/{name}/pose")
         self.test.wait_for_service(PLAN, 30.0)
         self.test.wait_for_service(RESET, 30.0)
+        harness.wait_until_connected(self.test, self.names)
         self.answers: dict[str, dict[str, Any]] = {}
 
     def plan(self) -> dict[str, Any]:
