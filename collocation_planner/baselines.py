@@ -33,7 +33,6 @@ from scipy.optimize import minimize
 from .guess import straight_guess
 from .scenario import Scenario
 from .solve import Planner
-from .transcription import ProblemShape, WorldParameters
 
 __all__ = ["DEFAULT_CAP_S", "slsqp_plan", "textbook_opti_plan"]
 
@@ -183,25 +182,6 @@ class _Capped(Exception):
     """The wall-clock cap passed during an SLSQP evaluation."""
 
 
-def _world(scenario: Scenario, shape: ProblemShape) -> WorldParameters:
-    """The NLP parameters the planner uses for ``scenario`` without verification margins."""
-    radii = np.array(_obstacle_radii(scenario))
-    w = scenario.weights
-    return WorldParameters(
-        starts=np.array([[p.x, p.y, p.yaw] for p in scenario.starts]),
-        goal=np.array([scenario.goal.x, scenario.goal.y, scenario.goal.radius]),
-        obstacles=np.array(
-            [[o.x, o.y, r] for o, r in zip(scenario.obstacles, radii)]
-        ).reshape(-1, 3),
-        min_separation=scenario.min_separation,
-        separation_mask=np.ones(len(shape.pairs) * shape.points),
-        speed=scenario.vehicle.speed,
-        wheelbase=scenario.vehicle.wheelbase,
-        weights=np.array([w.time, w.goal, w.control, w.penalty]),
-        penalty_obstacle_radius=radii,
-    )
-
-
 def slsqp_plan(
     scenario: Scenario, max_time_s: float = DEFAULT_CAP_S, max_iterations: int = 3000,
     tolerance: float = 1e-8,
@@ -234,8 +214,9 @@ def slsqp_plan(
     # The very NLP the planner would build for this scenario (its shape and solver options).
     planner = Planner()
     transcription, _ = planner.transcription(planner.shape_for(scenario))
-    shape = transcription.shape
-    p = transcription.pack(_world(scenario, shape))
+    guess = straight_guess(scenario)
+    z0 = planner.initial_point(scenario, transcription, guess)
+    p = transcription.pack(planner.world_for(scenario, transcription, z0))
     grad_f = transcription.solver.get_function("nlp_grad_f")
     jac_g = transcription.solver.get_function("nlp_jac_g")
     lbg, ubg = transcription.lbg, transcription.ubg
@@ -247,11 +228,7 @@ def slsqp_plan(
         (lo if math.isfinite(lo) else None, hi if math.isfinite(hi) else None)
         for lo, hi in zip(lbx, ubx)
     ]
-    guess = straight_guess(scenario)
-    z0 = np.clip(
-        transcription.initial_point(guess.final_time, guess.x, guess.y, guess.yaw, guess.steering),
-        lbx, ubx,
-    )
+    z0 = np.clip(z0, lbx, ubx)
     built = time.perf_counter()
     deadline = built + max_time_s
 

@@ -364,10 +364,7 @@ class Planner:
         fine mesh than the raw guess, and candidates whose coarse cost is clearly worse than
         the best are dropped.
         """
-        fine = [
-            (g.label, transcription.initial_point(g.final_time, g.x, g.y, g.yaw, g.steering))
-            for g in guesses
-        ]
+        fine = [(g.label, self.initial_point(scenario, transcription, g)) for g in guesses]
         if scenario.nodes < 1.5 * _COARSE_NODES:
             return fine
         coarse_scenario = scenario.replace(nodes=_COARSE_NODES)
@@ -378,11 +375,8 @@ class Planner:
         for guess in self._guesses(coarse_scenario, _COARSE_NODES):
             if self._session is not None and self._session.stop_reason:
                 break
-            z0 = coarse.initial_point(
-                guess.final_time, guess.x, guess.y, guess.yaw, guess.steering
-            )
-            active, _ = self._active_set(coarse_scenario, coarse, z0, None)
-            world = self._world(coarse_scenario, active, 0.0, 0.0, 0.0)
+            z0 = self.initial_point(coarse_scenario, coarse, guess)
+            world = self.world_for(coarse_scenario, coarse, z0)
             solution = self._solve_once(
                 coarse_scenario, coarse, f"{guess.label} (coarse)", z0, world, simulate=False
             )
@@ -414,7 +408,27 @@ class Planner:
             np.array([y for _, y, _ in states]),
             np.array([yaw for _, _, yaw in states]),
             np.array([v.steering_at(times) for v in vehicles]),
+            scenario.vehicle.speed,
+            scenario.vehicle.wheelbase,
         )
+
+    @staticmethod
+    def initial_point(
+        scenario: Scenario, transcription: Transcription, guess: InitialGuess
+    ) -> np.ndarray:
+        """The decision vector of ``guess`` for ``transcription``."""
+        return transcription.initial_point(
+            guess.final_time, guess.x, guess.y, guess.yaw, guess.steering,
+            scenario.vehicle.speed, scenario.vehicle.wheelbase,
+        )
+
+    def world_for(
+        self, scenario: Scenario, transcription: Transcription, z: np.ndarray
+    ) -> WorldParameters:
+        """The NLP parameters for ``scenario``, with separation releases and obstacle slots
+        taken from ``z``'s trajectory and no verification margin."""
+        active, _ = self._active_set(scenario, transcription, z, None)
+        return self._world(scenario, active, 0.0, 0.0, 0.0)
 
     # -----------------------------------------------------------------------------------------
 

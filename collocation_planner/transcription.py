@@ -6,7 +6,10 @@ speed, wheelbase) enters as NLP parameters, so replanning after a pose, obstacle
 update costs one Ipopt solve and no symbolic work.
 
 Decision variables: the shared final time tf, the states (x, y, yaw) of every vehicle at nodes
-1..N-1 (node 0 is the start pose, a parameter) and the steering at all N nodes.
+1..N-1 (node 0 is the start pose, a parameter), the steering at all N nodes and the state at
+every interval midpoint (the "separated" Hermite-Simpson form: the midpoint is tied to the
+cubic by an equality instead of being substituted, which keeps every clearance row a function
+of two variables and the Lagrangian's Hessian sparse).
 
 Per interval [t_i, t_i+1] of length h = tf / (N - 1), the state is the cubic that matches the
 node states and their kinematic derivatives f_i, f_i+1; its midpoint is
@@ -146,7 +149,10 @@ class Transcription:
         self._tf = ca.SX.sym("tf")
         self._states = ca.SX.sym("states", 3 * nv, n - 1)
         self._steering = ca.SX.sym("steering", nv, n)
-        z = ca.vertcat(self._tf, ca.vec(self._states), ca.vec(self._steering))
+        self._midpoints = ca.SX.sym("midpoints", 3 * nv, n - 1)
+        z = ca.vertcat(
+            self._tf, ca.vec(self._states), ca.vec(self._steering), ca.vec(self._midpoints)
+        )
 
         p_starts = ca.SX.sym("starts", 3 * nv)
         p_goal = ca.SX.sym("goal", 3)
@@ -172,7 +178,7 @@ class Transcription:
         h = self._tf / (n - 1)
         fractions = shape.check_fractions
         basis = [np.array(b) for b in hermite_basis(fractions)]
-        defects = []
+        defects, midpoint_ties = [], []
         points_x, points_y = [], []
         for v in range(nv):
             start = p_starts[3 * v : 3 * v + 3]
@@ -183,10 +189,11 @@ class Transcription:
             fx, fy, fyaw = ros_rates(pyaw, u, p_speed, p_wheelbase)
             node_values = (px, py, pyaw)
             node_rates = (fx, fy, fyaw)
-            mid = [
-                cubic_midpoint(q[:, :-1], q[:, 1:], dq[:, :-1], dq[:, 1:], h)
-                for q, dq in zip(node_values, node_rates)
-            ]
+            mid = [self._midpoints[3 * v + axis, :] for axis in range(3)]
+            for q, dq, qm in zip(node_values, node_rates, mid):
+                midpoint_ties.append(
+                    qm - cubic_midpoint(q[:, :-1], q[:, 1:], dq[:, :-1], dq[:, 1:], h)
+                )
             u_mid = 0.5 * (u[:, :-1] + u[:, 1:])
             fmid = ros_rates(mid[2], u_mid, p_speed, p_wheelbase)
             for q, dq, dqm in zip(node_values, node_rates, fmid):
@@ -195,14 +202,17 @@ class Transcription:
                 )
 
             # Clearance points: node k (k >= 1), then the checks inside interval k-1..k.
-            def cubic(q: ca.SX, dq: ca.SX, j: int) -> ca.SX:
+            def cubic(q: ca.SX, dq: ca.SX, qm: ca.SX, j: int) -> ca.SX:
+                if fractions[j] == 0.5:
+                    return qm  # the midpoint variable is the cubic there
                 h00, h10, h01, h11 = (b[j] for b in basis)
                 return (
                     h00 * q[:, :-1] + h10 * h * dq[:, :-1] + h01 * q[:, 1:] + h11 * h * dq[:, 1:]
                 )
 
-            rows_x = [cubic(px, fx, j) for j in range(len(fractions))] + [px[:, 1:]]
-            rows_y = [cubic(py, fy, j) for j in range(len(fractions))] + [py[:, 1:]]
+            checks = range(len(fractions))
+            rows_x = [cubic(px, fx, mid[0], j) for j in checks] + [px[:, 1:]]
+            rows_y = [cubic(py, fy, mid[1], j) for j in checks] + [py[:, 1:]]
             # Column-major vec of (checks + 1, N - 1) keeps each interval's points in time order.
             points_x.append(ca.vec(ca.vertcat(*rows_x)))
             points_y.append(ca.vec(ca.vertcat(*rows_y)))
@@ -234,22 +244,24 @@ class Transcription:
         )
 
         defect_vector = ca.vertcat(*[ca.vec(d) for d in defects])
-        g = ca.vertcat(defect_vector, goal_gap, obstacle_rows, separation_rows)
+        tie_vector = ca.vertcat(*[ca.vec(t) for t in midpoint_ties])
+        blocks = [
+            ("defects", defect_vector, 0.0, 0.0),
+            ("midpoints", tie_vector, 0.0, 0.0),
+            ("goal", goal_gap, -np.inf, 0.0),
+            ("obstacles", obstacle_rows, 0.0, np.inf),
+            ("separation", separation_rows, 0.0, np.inf),
+        ]
+        #: Rows of g by kind: "defects", "midpoints", "goal", "obstacles", "separation".
+        self.rows: dict[str, slice] = {}
+        offset = 0
+        for name, block, _, _ in blocks:
+            self.rows[name] = slice(offset, offset + block.numel())
+            offset += block.numel()
+        g = ca.vertcat(*[block for _, block, _, _ in blocks])
+        self.lbg = np.concatenate([np.full(b.numel(), lo) for _, b, lo, _ in blocks])
+        self.ubg = np.concatenate([np.full(b.numel(), hi) for _, b, _, hi in blocks])
         self._labels = self._constraint_labels()
-        self.lbg = np.concatenate(
-            [
-                np.zeros(defect_vector.numel()),
-                np.full(nv, -np.inf),
-                np.zeros(obstacle_rows.numel() + separation_rows.numel()),
-            ]
-        )
-        self.ubg = np.concatenate(
-            [
-                np.zeros(defect_vector.numel()),
-                np.zeros(nv),
-                np.full(obstacle_rows.numel() + separation_rows.numel(), np.inf),
-            ]
-        )
         self._g_function = ca.Function("g", [z, p], [g])
         self.variable_count = z.numel()
         self.constraint_count = g.numel()
@@ -298,9 +310,12 @@ class Transcription:
         """(kind, indices, time fraction of tf) for every row of g, to explain violations."""
         nv, n = self.shape.vehicles, self.shape.nodes
         labels: list[tuple[str, tuple[int, ...], float]] = []
-        for v in range(nv):
-            for axis in ("x", "y", "yaw"):
-                labels += [(f"{axis} defect", (v,), (k + 0.5) / (n - 1)) for k in range(n - 1)]
+        for kind in ("defect", "midpoint"):
+            for v in range(nv):
+                for axis in ("x", "y", "yaw"):
+                    labels += [
+                        (f"{axis} {kind}", (v,), (k + 0.5) / (n - 1)) for k in range(n - 1)
+                    ]
         labels += [("goal", (v,), 1.0) for v in range(nv)]
         for v in range(nv):
             for k in range(self.shape.obstacles):
@@ -339,15 +354,37 @@ class Transcription:
         return self._point_times * final_time
 
     def initial_point(
-        self, final_time: float, x: np.ndarray, y: np.ndarray, yaw: np.ndarray,
+        self,
+        final_time: float,
+        x: np.ndarray,
+        y: np.ndarray,
+        yaw: np.ndarray,
         steering: np.ndarray,
+        speed: float,
+        wheelbase: float,
     ) -> np.ndarray:
-        """Decision vector from node values, each (vehicles, nodes); node 0 states unused."""
-        states = np.stack([x[:, 1:], y[:, 1:], yaw[:, 1:]], axis=1).reshape(
-            3 * self.shape.vehicles, self.shape.nodes - 1
-        )
+        """Decision vector from node values, each (vehicles, nodes); node 0 states unused.
+
+        The midpoint variables are set on the cubic through the nodes, with the node
+        derivatives of the kinematics (``speed`` V [m/s], ``wheelbase`` L [m]).
+        """
+        nv, n = self.shape.vehicles, self.shape.nodes
+        nodes = [np.asarray(a, dtype=float).reshape(nv, n) for a in (x, y, yaw, steering)]
+        rates = ros_rates(nodes[2], nodes[3], speed, wheelbase)
+        h = final_time / (n - 1)
+        mids = [
+            cubic_midpoint(q[:, :-1], q[:, 1:], dq[:, :-1], dq[:, 1:], h)
+            for q, dq in zip(nodes[:3], rates)
+        ]
+        states = np.stack([q[:, 1:] for q in nodes[:3]], axis=1).reshape(3 * nv, n - 1)
+        midpoints = np.stack(mids, axis=1).reshape(3 * nv, n - 1)
         return np.concatenate(
-            [[final_time], states.ravel(order="F"), np.asarray(steering).ravel(order="F")]
+            [
+                [final_time],
+                states.ravel(order="F"),
+                nodes[3].ravel(order="F"),
+                midpoints.ravel(order="F"),
+            ]
         )
 
     def unpack(
@@ -357,7 +394,8 @@ class Transcription:
         nv, n = self.shape.vehicles, self.shape.nodes
         z = np.asarray(z, dtype=float).ravel()
         states = z[1 : 1 + 3 * nv * (n - 1)].reshape(3 * nv, n - 1, order="F")
-        steering = z[1 + 3 * nv * (n - 1) :].reshape(nv, n, order="F")
+        first = 1 + 3 * nv * (n - 1)
+        steering = z[first : first + nv * n].reshape(nv, n, order="F")
         starts = np.asarray(starts, dtype=float).reshape(nv, 3)
         node = [
             np.hstack([starts[:, axis : axis + 1], states[axis::3, :]]) for axis in range(3)
@@ -370,8 +408,9 @@ class Transcription:
         lbx = np.full(self.variable_count, -np.inf)
         ubx = np.full(self.variable_count, np.inf)
         lbx[0] = 1e-2
-        lbx[1 + 3 * nv * (n - 1) :] = -max_steering
-        ubx[1 + 3 * nv * (n - 1) :] = max_steering
+        steering = slice(1 + 3 * nv * (n - 1), 1 + 3 * nv * (n - 1) + nv * n)
+        lbx[steering] = -max_steering
+        ubx[steering] = max_steering
         return lbx, ubx
 
     def constraints(self, z: np.ndarray, p: np.ndarray) -> np.ndarray:

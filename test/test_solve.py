@@ -92,10 +92,10 @@ def test_constraints_see_an_obstacle_between_nodes_that_node_only_constraints_mi
         penalty_obstacle_radius=np.array([0.9]),
     )
     z = transcription.initial_point(
-        tf, x[None], y[None], np.zeros((1, nodes)), np.zeros((1, nodes))
+        tf, x[None], y[None], np.zeros((1, nodes)), np.zeros((1, nodes)), 0.2, 2.0
     )
     g = transcription.constraints(z, transcription.pack(world))
-    obstacle_rows = g[3 * (nodes - 1) + 1 :]
+    obstacle_rows = g[transcription.rows["obstacles"]]
     assert obstacle_rows.size == shape.points
     assert obstacle_rows.min() < 0
 
@@ -126,14 +126,18 @@ def test_unreachable_goal_is_a_failed_result_not_an_exception(planner):
 
 def test_cancel_stops_a_running_solve_within_a_second(seed_scenario):
     cancel = threading.Event()
-    planner = Planner()
-    planner.transcription(planner.shape_for(seed_scenario))  # build outside the timing
-    timer = threading.Timer(0.3, cancel.set)
-    started = time.perf_counter()
-    timer.start()
-    result = planner.plan(seed_scenario, cancel=cancel)
-    stopped_after = time.perf_counter() - started - 0.3
+    cancelled_at = []
+
+    def cancel_midway(progress):
+        # Another thread would set it; setting it from inside the solve is the hardest case.
+        if progress.iteration == 3 and not cancel.is_set():
+            cancel.set()
+            cancelled_at.append(time.perf_counter())
+
+    result = Planner().plan(seed_scenario, cancel=cancel, progress=cancel_midway)
+    stopped_after = time.perf_counter() - cancelled_at[0]
     assert result.status == "cancelled" and not result.success
+    assert "cancelled" in result.message
     assert stopped_after < 1.0
 
 

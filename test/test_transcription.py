@@ -77,9 +77,11 @@ def _defects(transcription, parameters, start, tf, steering):
         yaw = yaw0 + rate * t
         x = x0 + ground / rate * (np.sin(yaw) - math.sin(yaw0))
         y = y0 - ground / rate * (np.cos(yaw) - math.cos(yaw0))
-    z = transcription.initial_point(tf, x[None], y[None], yaw[None], np.full((1, n), steering))
+    z = transcription.initial_point(
+        tf, x[None], y[None], yaw[None], np.full((1, n), steering), 0.2, 2.0
+    )
     g = transcription.constraints(z, parameters(start))
-    return g[: 3 * (n - 1)]
+    return g[transcription.rows["defects"]]
 
 
 def test_defects_vanish_on_an_exact_straight_run():
@@ -103,7 +105,7 @@ def test_wrong_motion_is_not_feasible():
     t = np.linspace(0.0, 40.0, n)
     # Twice the physical speed along a straight line violates the dynamics.
     z = transcription.initial_point(
-        40.0, (0.4 * t)[None], np.zeros((1, n)), np.zeros((1, n)), np.zeros((1, n))
+        40.0, (0.4 * t)[None], np.zeros((1, n)), np.zeros((1, n)), np.zeros((1, n)), 0.2, 2.0
     )
     g = transcription.constraints(z, parameters((0.0, 0.0, 0.0)))
-    assert np.abs(g[: 3 * (n - 1)]).max() > 0.1
+    assert np.abs(g[transcription.rows["defects"]]).max() > 0.1
