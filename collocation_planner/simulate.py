@@ -143,17 +143,8 @@ def integrate_steering(
     vehicle: VehicleParams,
     sample_times: np.ndarray,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Integrate one vehicle from ``start`` under steering linear between nodes.
-
-    Args:
-        start: initial pose.
-        node_times: strictly increasing command times [s].
-        node_steering: steering at those times [rad], + = left.
-        vehicle: speed and wheelbase.
-        sample_times: where to report the state [s], within [node_times[0], node_times[-1]].
-
-    Returns:
-        x [m], y [m], yaw [rad] at ``sample_times``.
+    """Integrate one vehicle from ``start``: :func:`integrate_fleet` for a single vehicle,
+    ``node_steering`` of shape (nodes,); returns x [m], y [m], yaw [rad] at ``sample_times``.
     """
     x, y, yaw = integrate_fleet([start], node_times, node_steering, vehicle, sample_times)
     return x[0], y[0], yaw[0]
