@@ -529,6 +529,7 @@ def plan_answer(result: Any) -> dict[str, Any]:
         "solve_time_s": _number(result.solve_time_s),
         "build_time_s": _number(result.build_time_s),
         "iterations": int(result.iterations),
+        "initial_guess": getattr(result, "initial_guess", ""),
         "vehicles": [v.name for v in result.vehicles],
         "checks": result.checks.to_dict() if result.checks is not None else None,
         "message": result.message,

@@ -311,7 +311,9 @@ class PlannerNode(Node):
             self.get_logger().error("building the NLP failed:\n" + traceback.format_exc())
 
     def _on_plan(self, request: Trigger.Request, response: Trigger.Response) -> Any:
-        if not self._busy.acquire(blocking=False):
+        if self._closing.is_set():
+            answer = error_answer("the node is shutting down", status="cancelled")
+        elif not self._busy.acquire(blocking=False):
             answer = error_answer(
                 f"busy: a plan has been solving for {time.monotonic() - self._solve_started:.1f}"
                 f" s; call {self.resolve_service_name('~/cancel')} to stop it, or call again "
@@ -348,7 +350,8 @@ class PlannerNode(Node):
             f"{'warm' if warm is not None else 'cold'} start"
         )
         result = self._solve(scenario, warm, cancel)
-        if warm is not None and not result.success and result.status not in (
+        started_warm = warm is not None
+        if started_warm and not result.success and result.status not in (
             "cancelled", "timeout",
         ):
             left = scenario.solver.max_solve_time - (time.monotonic() - self._solve_started)
@@ -356,6 +359,7 @@ class PlannerNode(Node):
                 self.get_logger().info(f"warm start failed ({result.status}); solving cold")
                 solver = dataclasses.replace(scenario.solver, max_solve_time=left)
                 result = self._solve(scenario.replace(solver=solver), None, cancel)
+                started_warm = False
         wall = time.monotonic() - self._solve_started
         if self._closing.is_set():
             return error_answer("the node is shutting down", status="cancelled")
@@ -375,7 +379,7 @@ class PlannerNode(Node):
             )
         answer = plan_answer(result)
         answer.update(
-            warm_start=warm is not None,
+            warm_start=started_warm,
             wall_time_s=wall,
             plan_stamp=stamp_to_seconds(stamp) if result.success else None,
             start_sources=sources,

@@ -29,6 +29,7 @@ from __future__ import annotations
 import json
 import math
 import time
+import traceback
 from collections import OrderedDict
 from dataclasses import dataclass, field
 from functools import partial
@@ -85,7 +86,7 @@ from .scenario import (
 )
 from .simulate import GOAL_TOLERANCE, integrate_steering
 
-__all__ = ["NODE_NAME", "Replay", "SimulatorNode", "World", "main"]
+__all__ = ["NODE_NAME", "Replay", "ReplayError", "SimulatorNode", "World", "main"]
 
 NODE_NAME = "vehicle_simulator"
 
@@ -116,6 +117,18 @@ def _number(value: float) -> float | None:
 # ---------------------------------------------------------------------------------------------
 # The simulated world (no ROS node machinery)
 # ---------------------------------------------------------------------------------------------
+
+
+class ReplayError(RuntimeError):
+    """Some replays could not be integrated (see :meth:`World.advance`).
+
+    Attributes:
+        ended: vehicles whose replay ended normally in the same step.
+    """
+
+    def __init__(self, ended: list[str], failures: list[str]) -> None:
+        self.ended = ended
+        super().__init__("; ".join(failures))
 
 
 class Replay:
@@ -285,20 +298,34 @@ class World:
         return track.replay
 
     def advance(self, dt: float) -> list[str]:
-        """Move simulated time on by ``dt`` [s]; returns the vehicles whose replay ended."""
+        """Move simulated time on by ``dt`` [s]; returns the vehicles whose replay ended.
+
+        Raises:
+            ReplayError: integrating a vehicle failed; that replay is dropped (the vehicle
+                stays where it was), the others have advanced.
+        """
         self.time += max(dt, 0.0)
         ended = []
+        failed = []
         for track in self.tracks.values():
             replay = track.replay
             if replay is None:
                 continue
             first = len(replay.t)
-            replay.advance(self.time - replay.t0)
+            try:
+                replay.advance(self.time - replay.t0)
+            except Exception as error:  # the world goes on for the other vehicles
+                track.replay = None
+                failed.append(f"{track.name}: {type(error).__name__}: {error}\n"
+                              + traceback.format_exc())
+                continue
             track.record(replay, first)
             if replay.done:
                 track.finished = replay
                 track.replay = None
                 ended.append(track.name)
+        if failed:
+            raise ReplayError(ended, failed)
         return ended
 
     def pose(self, name: str) -> Pose:
@@ -550,7 +577,11 @@ class SimulatorNode(Node):
 
     def _tick(self) -> None:
         wall = time.monotonic()
-        ended = self._world.advance((wall - self._last_wall) * self._values["time_scale"])
+        try:
+            ended = self._world.advance((wall - self._last_wall) * self._values["time_scale"])
+        except ReplayError as error:
+            self.get_logger().error(f"replay dropped: {error}")
+            ended = error.ended
         self._last_wall = wall
         stamp = self._now()
         frame = self._world.scenario.frame_id

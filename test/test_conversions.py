@@ -349,3 +349,27 @@ def test_streams_of_one_plan_start_together_however_late_the_second_arrives() ->
     # Same steering, 4 m apart from the start: the separation is exactly 4 m throughout.
     assert report["vehicles"]["a"]["min_separation"] == pytest.approx(4.0, abs=1e-6)
     assert report["vehicles"]["b"]["min_separation"] == pytest.approx(4.0, abs=1e-6)
+
+
+def test_a_replay_that_cannot_be_integrated_is_dropped_and_the_others_go_on(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    import collocation_planner.simulator_node as simulator
+
+    def failing_for_a(start: Pose, *args: object, **kwargs: object) -> object:
+        if start.y == 0.0:
+            raise FloatingPointError("integration blew up")
+        return integrate_steering(start, *args, **kwargs)
+
+    monkeypatch.setattr(simulator, "integrate_steering", failing_for_a)
+    scenario = Scenario(vehicle_names=("a", "b"), starts=(Pose(0.0, 0.0, 0.0),
+                        Pose(0.0, -4.0, 0.0)), goal=Circle(0.0, 0.0, 1.0), vehicle=VEHICLE,
+                        min_separation=1.0)
+    world = simulator.World(scenario)
+    for name, start in zip(scenario.vehicle_names, scenario.starts):
+        world.start(name, steering_from_msg(plan_to_steering(_plan(name, start), "map", STAMP)),
+                    wall=0.0)
+    with pytest.raises(simulator.ReplayError, match="a: FloatingPointError") as caught:
+        world.advance(100.0)
+    assert caught.value.ended == ["b"]
+    assert world.tracks["a"].replay is None and world.pose("a") == Pose(0.0, 0.0, 0.0)
