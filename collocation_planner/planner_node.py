@@ -8,9 +8,15 @@ the result. Interfaces (issue #3; ``~`` is ``/collocation_planner``):
   keyed by ns/id; the scenario file's obstacle i is ``obstacles``/i), ``/goal_pose``
   (PoseStamped: moves the goal centre). Until a topic has spoken, the scenario file's values
   stand (a vehicle with no pose yet plans from its file start; the answer says which).
-* ``~/plan`` (std_srvs/Trigger): plans every vehicle from the latest world; ``message`` is JSON.
-  A call while a solve runs is answered at once with ``"status": "busy"`` (not queued: the
-  caller decides whether to wait, cancel or retry).
+* ``~/plan`` (std_srvs/Trigger): plans every vehicle from the latest world; ``message`` is JSON:
+  ``success, status, final_time, solve_time_s, iterations, vehicles, checks`` as the CLI has
+  them, ``error`` on failure, and ``plan_stamp`` (the header stamp of the published Paths and
+  steering streams, [s]), ``warm_start``, ``wall_time_s``, ``start_sources`` (per vehicle
+  "pose" or "scenario"), ``poses_received`` (per vehicle, so far), ``goal`` and ``obstacles``
+  as planned. Without a solve: ``{"success": false, "status", "error"}`` with status
+  ``invalid_world`` (e.g. a pose inside an obstacle), ``busy`` or ``cancelled``. A call while
+  a solve runs is answered at once with ``busy`` (not queued: the caller decides whether to
+  wait, cancel or retry).
 * ``~/cancel`` (std_srvs/Trigger): stops the running solve within an Ipopt iteration; that
   plan call answers ``"status": "cancelled"``.
 * publishes ``/<vehicle>/plan`` (Path), ``/<vehicle>/steering`` (JointTrajectory), both
@@ -321,8 +327,10 @@ class PlannerNode(Node):
                 status="busy",
             )
         else:
+            # From here on a cancel call stops this plan, even before its solve has begun.
+            self._cancel = threading.Event()
             try:
-                answer = self._plan()
+                answer = self._plan(self._cancel)
             except Exception as error:  # every call gets an answer; the node keeps running
                 self.get_logger().error("plan call failed:\n" + traceback.format_exc())
                 answer = error_answer(f"internal error: {type(error).__name__}: {error}")
@@ -333,7 +341,7 @@ class PlannerNode(Node):
         response.message = json.dumps(answer)
         return response
 
-    def _plan(self) -> dict[str, Any]:
+    def _plan(self, cancel: threading.Event) -> dict[str, Any]:
         self._solve_started = time.monotonic()
         try:
             scenario, sources = self._world_scenario()
@@ -341,8 +349,6 @@ class PlannerNode(Node):
             self.get_logger().warning(f"cannot plan the current world: {error}")
             return error_answer(f"the current world cannot be planned: {error}",
                                 status="invalid_world")
-        cancel = threading.Event()
-        self._cancel = cancel
         warm = self._warm_start_for(scenario)
         self.get_logger().info(
             f"planning {list(self._names)} from {sources} with {len(scenario.obstacles)} "
@@ -378,11 +384,14 @@ class PlannerNode(Node):
                 f"no plan ({result.status}): {result.message}; the last good plan stays latched"
             )
         answer = plan_answer(result)
+        with self._world_lock:
+            poses_received = dict(self._pose_counts)
         answer.update(
             warm_start=started_warm,
             wall_time_s=wall,
             plan_stamp=stamp_to_seconds(stamp) if result.success else None,
             start_sources=sources,
+            poses_received=poses_received,
             goal=[scenario.goal.x, scenario.goal.y, scenario.goal.radius],
             obstacles=[[o.x, o.y, o.radius] for o in scenario.obstacles],
         )

@@ -35,6 +35,8 @@ from collocation_planner.conversions import (
 from collocation_planner.scenario import Pose, Scenario, load_scenario
 
 TIME_SCALE = 500.0
+#: Poses at 100 Hz, so that even a fast solve sees several arrive while it runs.
+POSE_RATE = 100.0
 PLAN = "/collocation_planner/plan"
 CANCEL = "/collocation_planner/cancel"
 RESET = "/vehicle_simulator/reset"
@@ -53,7 +55,8 @@ class Graph:
         self.scenario: Scenario = load_scenario(self.params_file)
         self.names = list(self.scenario.vehicle_names)
         self.simulator = harness.NodeProcess(
-            "simulator_node", self.params_file, self.domain, tmp, {"time_scale": TIME_SCALE}
+            "simulator_node", self.params_file, self.domain, tmp,
+            {"time_scale": TIME_SCALE, "rate": POSE_RATE},
         )
         self.planner = harness.NodeProcess("planner_node", self.params_file, self.domain, tmp)
         self.test = harness.TestNode("e2e_test")
@@ -174,11 +177,13 @@ def test_seed_plan_replays_inside_the_goal_clear_and_on_the_plan(graph: Graph) -
     assert answer["checks"]["goal_reached"]
     graph.answers["seed"] = answer
 
-    # Poses kept arriving while the solver thread worked.
+    # Poses kept arriving while the solver thread worked: more had come by the answer than
+    # when Ipopt's first iteration was reported.
     progress = [json.loads(m.data) for m in graph.test.received(PROGRESS)]
-    assert len(progress) >= 2
-    counts = [p["poses_received"][graph.names[0]] for p in progress]
-    assert counts[-1] > counts[0], counts
+    assert progress, "progress is published while solving"
+    for name in graph.names:
+        assert answer["poses_received"][name] > progress[0]["poses_received"][name], (
+            name, progress[0], answer["poses_received"])
 
     goal = graph.scenario.goal
     _check_streams(graph, answer, (goal.x, goal.y, goal.radius))
@@ -226,10 +231,12 @@ def test_cancel_stops_a_solve_and_the_last_good_plan_stays_latched(graph: Graph)
                         pose_to_msg(Pose(goal.x, goal.y, 0.0), "map", Time()))
     graph.test.clear(PROGRESS)
     call = graph.test.call_trigger_async(PLAN, 10.0)
+    # Cancel at the first reported Ipopt iteration (of the screening solves on a coarse mesh):
+    # the cold solve has most of its way to go.
     harness.wait_until(lambda: graph.test.received(PROGRESS), 30.0, what="solve progress")
     cancelled_at = time.monotonic()
     ok, ack = graph.test.call_trigger(CANCEL, 5.0)
-    assert ok and ack["status"] == "cancel_requested"
+    assert ok and ack["status"] == "cancel_requested", ack
     ok, answer = call(10.0)
     assert time.monotonic() - cancelled_at < 1.0 + 0.5  # within a second (+ call overhead)
     assert not ok and answer["status"] == "cancelled", answer
