@@ -254,7 +254,10 @@ def test_cancel_stops_a_solve_and_the_last_good_plan_stays_latched(graph: Graph)
         late.close()
 
 
-def test_sigint_stops_both_nodes_cleanly(graph: Graph) -> None:
+def test_sigint_stops_both_nodes_cleanly_even_during_a_solve(graph: Graph) -> None:
+    graph.test.clear(PROGRESS)
+    call = graph.test.call_trigger_async(PLAN, 10.0)  # cold: the last good plan had other goal
+    harness.wait_until(lambda: graph.test.received(PROGRESS), 30.0, what="solve progress")
     for process in (graph.planner, graph.simulator):
         assert process.alive(), process.log()
         code = process.interrupt(timeout=15.0)
@@ -262,6 +265,9 @@ def test_sigint_stops_both_nodes_cleanly(graph: Graph) -> None:
         assert code == 0, log
         assert not harness.traceback_in(log), log
         assert "never retrieved" not in log, log
+    # The interrupted call was answered before the planner went.
+    ok, answer = call(1.0)
+    assert not ok and answer["status"] == "cancelled", answer
 
 
 def test_invalid_parameters_stop_the_node_at_start_up_naming_the_value(tmp_path: Path) -> None:
