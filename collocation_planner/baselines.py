@@ -65,7 +65,9 @@ def textbook_opti_plan(scenario: Scenario, max_time_s: float = DEFAULT_CAP_S) ->
 
     Args:
         scenario: the problem (N = ``scenario.nodes``).
-        max_time_s: Ipopt's ``max_wall_time`` [s]; the only option besides printing.
+        max_time_s: Ipopt's ``max_wall_time`` [s], the only option besides printing. It caps
+            Ipopt's iterations; ``opti.solve`` first builds the solver (derivatives through
+            MX), which comes on top and takes minutes at N = 257.
 
     Returns:
         ``final_time`` [s] (of the last iterate if the solve failed), ``success`` (Ipopt

@@ -12,6 +12,11 @@ absolute times are noisy. For every N the benchmark times, on the seed scenario:
   ``Opti`` formulation and SciPy SLSQP with exact derivatives, both from the straight-line
   guess and capped in wall time. Once a baseline hits its cap it is skipped at larger N.
 
+The planner's cold/warm pair is measured ``repeats`` times (3 from the command line) and the
+median run reported; the baselines run once. Ipopt's ``max_wall_time`` caps the Opti
+baseline's iterations, not its solver set-up inside ``opti.solve``, so a capped Opti run can
+take longer than the cap.
+
 It also plans the four-vehicle, twelve-obstacle scenario at N = 65 and compares its cold time
 with the seed's. The planner is only called through its public API, so the benchmark measures
 whatever the core currently does. The scenarios' ``max_solve_time`` is raised to the baseline
@@ -140,15 +145,34 @@ def _timed_plan(
     return result, _plan_record(result, wall, solves)
 
 
-def time_cold_and_warm(scenario: Scenario, warm: bool = True) -> tuple[dict, dict | None]:
+def time_cold_and_warm(
+    scenario: Scenario, warm: bool = True, repeats: int = 1
+) -> tuple[dict, dict | None]:
     """(cold, warm) records: a new Planner plans ``scenario``, then replans it warm with the
-    starts moved (:func:`moved_starts`)."""
-    planner = Planner()
-    cold_result, cold = _timed_plan(planner, scenario)
-    if not warm:
-        return cold, None
-    _, warm_record = _timed_plan(planner, moved_starts(scenario), warm_start=cold_result)
-    return cold, warm_record
+    starts moved (:func:`moved_starts`).
+
+    With ``repeats`` > 1 the pair is measured that many times (a new Planner each time) and
+    each record is the run with the median total time, with every run's total time in
+    ``total_s_samples``: single sub-second runs on a shared machine are noisy.
+    """
+    colds: list[dict] = []
+    warms: list[dict] = []
+    for _ in range(max(1, repeats)):
+        planner = Planner()
+        cold_result, cold = _timed_plan(planner, scenario)
+        colds.append(cold)
+        if warm:
+            warms.append(
+                _timed_plan(planner, moved_starts(scenario), warm_start=cold_result)[1]
+            )
+    return _median_run(colds), _median_run(warms) if warm else None
+
+
+def _median_run(records: list[dict]) -> dict:
+    ordered = sorted(records, key=lambda r: r["total_s"])
+    chosen = dict(ordered[(len(ordered) - 1) // 2])
+    chosen["total_s_samples"] = [r["total_s"] for r in records]
+    return chosen
 
 
 def _with_time_limit(scenario: Scenario, limit_s: float) -> Scenario:
@@ -331,6 +355,7 @@ def run_benchmark(
     fleet_nodes: int = REFERENCE_NODES,
     seed_path: Path | None = None,
     fleet_path: Path | None = None,
+    repeats: int = 1,
     log: Callable[[str], None] | None = _stderr,
 ) -> dict:
     """Run the benchmark and return its report (the JSON document).
@@ -344,6 +369,8 @@ def run_benchmark(
         fleet: also compare the four-vehicle scenario with the seed at ``fleet_nodes``.
         fleet_nodes: N of that comparison.
         seed_path, fleet_path: scenario files; default the ones in ``config/``.
+        repeats: planner measurements per N (median reported, see
+            :func:`time_cold_and_warm`); the baselines run once.
         log: progress sink (one line per run); None for silence.
     """
     say = log or (lambda _message: None)
@@ -358,7 +385,7 @@ def run_benchmark(
     capped_at: dict[str, int] = {}
     for n in sorted(set(int(n) for n in nodes)):
         scenario = seed.replace(nodes=n)
-        cold, warm = time_cold_and_warm(scenario)
+        cold, warm = time_cold_and_warm(scenario, repeats=repeats)
         say(
             f"N={n:4d} cold {cold['total_s']:8.2f} s ({cold['iterations']} it, "
             f"{cold['status']}), warm {warm['total_s']:.2f} s ({warm['iterations']} it)"
@@ -391,9 +418,13 @@ def run_benchmark(
         if seed_row is not None:
             seed_cold = seed_row["cold"]
         else:
-            seed_cold, _ = time_cold_and_warm(seed.replace(nodes=fleet_nodes), warm=False)
+            seed_cold, _ = time_cold_and_warm(
+                seed.replace(nodes=fleet_nodes), warm=False, repeats=repeats
+            )
         four = _with_time_limit(load_scenario(fleet_file), baseline_cap_s)
-        four_cold, _ = time_cold_and_warm(four.replace(nodes=fleet_nodes), warm=False)
+        four_cold, _ = time_cold_and_warm(
+            four.replace(nodes=fleet_nodes), warm=False, repeats=repeats
+        )
         say(
             f"N={fleet_nodes:4d} four vehicles {four_cold['total_s']:8.2f} s "
             f"({four_cold['iterations']} it, {four_cold['status']})"
@@ -421,6 +452,7 @@ def run_benchmark(
             "seed_scenario": str(seed_file),
             "fleet_scenario": str(fleet_file) if fleet else None,
             "warm_shift_m": WARM_SHIFT_M,
+            "repeats": repeats,
         },
         "rows": rows,
         "fleet": fleet_report,
@@ -465,7 +497,8 @@ def _seconds(record: dict | None) -> str:
 def _times(value: float | None, capped: bool = False) -> str:
     if value is None:
         return "-"
-    return (">" if capped else "") + f"{value:.1f}x"
+    digits = 2 if value < 10 else 1
+    return (">" if capped else "") + f"{value:.{digits}f}x"
 
 
 def _tf(record: dict | None) -> str:
@@ -606,6 +639,10 @@ def build_parser() -> argparse.ArgumentParser:
         help=f"wall-clock cap of each baseline solve (default {DEFAULT_CAP_S:g} s)",
     )
     parser.add_argument(
+        "--repeats", type=int, default=None, metavar="K",
+        help="planner measurements per N, median reported (default 3; 1 with --quick)",
+    )
+    parser.add_argument(
         "--no-fleet", action="store_true", help="skip the four-vehicle comparison"
     )
     parser.add_argument(
@@ -630,6 +667,10 @@ def main(argv: list[str] | None = None) -> int:
         print("bench: --baseline-cap must be > 0", file=sys.stderr)
         return 2
     fleet_nodes = min(args.nodes) if args.quick else REFERENCE_NODES
+    repeats = args.repeats if args.repeats is not None else (1 if args.quick else 3)
+    if repeats < 1:
+        print("bench: --repeats must be >= 1", file=sys.stderr)
+        return 2
     report = run_benchmark(
         nodes=args.nodes,
         output=args.output,
@@ -639,6 +680,7 @@ def main(argv: list[str] | None = None) -> int:
         fleet_nodes=fleet_nodes,
         seed_path=args.seed_scenario,
         fleet_path=args.fleet_scenario,
+        repeats=repeats,
     )
     print_report(report)
     if args.output is not None:
