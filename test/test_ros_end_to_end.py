@@ -60,6 +60,14 @@ class Graph:
         )
         self.planner = harness.NodeProcess("planner_node", self.params_file, self.domain, tmp)
         self.test = harness.TestNode("e2e_test")
+        try:
+            self._connect()
+        except BaseException:  # don't leave the node processes behind
+            self.close()
+            raise
+        self.answers: dict[str, dict[str, Any]] = {}
+
+    def _connect(self) -> None:
         self.test.collect(String, REPORT, latched=True)
         self.test.collect(String, PROGRESS)
         for name in self.names:
@@ -69,7 +77,6 @@ class Graph:
         self.test.wait_for_service(PLAN, 30.0)
         self.test.wait_for_service(RESET, 30.0)
         harness.wait_until_connected(self.test, self.names)
-        self.answers: dict[str, dict[str, Any]] = {}
 
     def plan(self) -> dict[str, Any]:
         success, answer = self.test.call_trigger(PLAN, SOLVE_TIMEOUT)
