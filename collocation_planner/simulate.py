@@ -116,8 +116,11 @@ def integrate_fleet(
         slope = (steering[:, k + 1] - u0) / (t1 - t0)
 
         def rhs(t: float, z: np.ndarray, u0=u0, slope=slope, t0=t0) -> np.ndarray:
-            xdot, ydot, yawdot = ros_rates(z[2::3], u0 + slope * (t - t0), speed, wheelbase)
-            return np.column_stack([xdot, ydot, yawdot]).ravel()
+            rates = np.empty_like(z)
+            rates[0::3], rates[1::3], rates[2::3] = ros_rates(
+                z[2::3], u0 + slope * (t - t0), speed, wheelbase
+            )
+            return rates
 
         solution = solve_ivp(
             rhs,
