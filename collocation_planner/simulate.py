@@ -129,6 +129,9 @@ def integrate_fleet(
             method="DOP853",
             rtol=RELATIVE_TOLERANCE,
             atol=ABSOLUTE_TOLERANCE,
+            # An interval is short and smooth: try it in one step; the error control still
+            # shortens the step where it must.
+            first_step=t1 - t0,
             dense_output=bool(inside.any()),
         )
         if inside.any():
