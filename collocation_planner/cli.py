@@ -107,15 +107,17 @@ def _study(args: argparse.Namespace) -> int:
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Run the CLI; returns the exit code."""
+    argv = list(sys.argv[1:] if argv is None else argv)
+    if argv[:1] == ["bench"]:
+        # argparse's REMAINDER refuses a first argument that starts with "--".
+        from .bench import main as bench_main
+
+        return bench_main(argv[1:])
     args = _parser().parse_args(argv)
     try:
         if args.command == "solve":
             return _solve(args)
-        if args.command == "study":
-            return _study(args)
-        from .bench import main as bench_main
-
-        return bench_main(args.args)
+        return _study(args)
     except ScenarioError as error:
         print(f"error: {error}", file=sys.stderr)
         return EXIT_INVALID_INPUT

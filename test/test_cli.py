@@ -84,3 +84,12 @@ def test_unreachable_goal_exits_1_with_the_reason_in_the_result(tmp_path):
     result = json.loads(out.read_text())
     assert result["success"] is False and result["status"] == "no_route"
     assert "rover1" in result["message"]
+
+
+def test_bench_subcommand_takes_its_own_options(tmp_path):
+    out = tmp_path / "bench.json"
+    done = run_cli("bench", "--quick", "--nodes", "21", "--no-baselines", "--no-fleet",
+                   "--output", str(out))
+    assert done.returncode == 0, done.stderr
+    report = json.loads(out.read_text())
+    assert [row["nodes"] for row in report["rows"]] == [21]
