@@ -36,7 +36,13 @@ from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
-from .scenario import PARAMETER_DEFAULTS, Scenario, ScenarioError, scenario_from_parameters
+from .scenario import (
+    MAX_NODES,
+    PARAMETER_DEFAULTS,
+    Scenario,
+    ScenarioError,
+    scenario_from_parameters,
+)
 
 __all__ = [
     "LATCHED",
@@ -99,11 +105,12 @@ def scenario_descriptors() -> dict[str, ParameterDescriptor]:
                 description="[] or omitted means none" if name.startswith("obstacles") else "",
             )
         elif name in ("collocation.nodes", "solver.max_iterations"):
-            low = 3 if name == "collocation.nodes" else 1
+            low, high = (3, MAX_NODES) if name == "collocation.nodes" else (1, _INT_MAX)
             descriptors[name] = ParameterDescriptor(
                 type=ParameterType.PARAMETER_INTEGER,
-                integer_range=[IntegerRange(from_value=low, to_value=_INT_MAX, step=1)],
-                additional_constraints=f">= {low}",
+                integer_range=[IntegerRange(from_value=low, to_value=high, step=1)],
+                additional_constraints=f">= {low}" + (f" and <= {high}" if high < _INT_MAX
+                                                      else ""),
             )
         elif isinstance(default, bool):
             descriptors[name] = ParameterDescriptor(type=ParameterType.PARAMETER_BOOL)

@@ -21,6 +21,8 @@ from typing import Any
 import yaml
 
 __all__ = [
+    "MAX_NODES",
+    "MAX_OBSTACLES",
     "Circle",
     "Pose",
     "Scenario",
@@ -122,6 +124,16 @@ class SolverSettings:
 
 INITIAL_GUESSES = ("best", "route", "straight")
 
+#: Most collocation nodes a scenario may ask for: building the NLP grows with N (about 4 s
+#: for two vehicles at 1025) and cannot be interrupted, so a mistyped N must not hang a node.
+MAX_NODES = 1025
+
+#: Most obstacles a scenario may hold. The route guess's visibility graph grows with the cube
+#: of the obstacle count (2 vehicles: 30 obstacles 1.1 s and 0.4 GB, 40 obstacles 3.4 s and
+#: 0.7 GB, 100 obstacles 41 s, 200 ran out of 24 GB) and cannot be interrupted, so a world of
+#: thousands of markers is refused with a clear error rather than planned.
+MAX_OBSTACLES = 32
+
 
 @dataclass(frozen=True)
 class Scenario:
@@ -132,12 +144,12 @@ class Scenario:
         starts: start pose of each vehicle, in the same order.
         vehicle: kinematic limits shared by all vehicles.
         goal: the shared goal circle; every vehicle must end inside it.
-        obstacles: circular obstacles.
+        obstacles: circular obstacles (at most :data:`MAX_OBSTACLES`).
         min_separation: smallest allowed centre distance between two vehicles [m].
         separation_release_radius: no separation constraint while a vehicle is this close to
             the goal centre [m] (the paper uses 5.0; 0.0 keeps it everywhere).
         obstacle_margin: extra clearance added to every obstacle radius [m].
-        nodes: number of collocation nodes N (>= 3).
+        nodes: number of collocation nodes N (3 to :data:`MAX_NODES`).
         weights: cost weights.
         solver: solver settings.
         frame_id: frame of every published pose.
@@ -225,6 +237,11 @@ def _validate(s: Scenario) -> None:
     _finite("goal.x", s.goal.x)
     _finite("goal.y", s.goal.y)
     _positive("goal.radius", s.goal.radius)
+    if len(s.obstacles) > MAX_OBSTACLES:
+        raise ScenarioError(
+            "obstacles", len(s.obstacles),
+            f"at most {MAX_OBSTACLES} obstacles can be planned around",
+        )
     for i, obstacle in enumerate(s.obstacles):
         _finite(f"obstacles.x[{i}]", obstacle.x)
         _finite(f"obstacles.y[{i}]", obstacle.y)
@@ -234,6 +251,8 @@ def _validate(s: Scenario) -> None:
     _non_negative("obstacle_margin", s.obstacle_margin)
     if isinstance(s.nodes, bool) or not isinstance(s.nodes, int) or s.nodes < 3:
         raise ScenarioError("collocation.nodes", s.nodes, "must be an integer >= 3")
+    if s.nodes > MAX_NODES:
+        raise ScenarioError("collocation.nodes", s.nodes, f"must be <= {MAX_NODES}")
     for name in ("time", "goal", "control", "penalty"):
         _non_negative(f"weights.{name}", getattr(s.weights, name))
     if s.weights.time <= 0.0 and s.weights.goal <= 0.0:
