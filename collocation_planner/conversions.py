@@ -12,6 +12,7 @@ nodes log it and keep running.
 from __future__ import annotations
 
 import math
+import re
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import Any
@@ -25,7 +26,7 @@ from std_msgs.msg import ColorRGBA
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 from visualization_msgs.msg import Marker, MarkerArray
 
-from .scenario import Circle, Pose, Scenario, VehicleParams
+from .scenario import Circle, Pose, Scenario, ScenarioError, VehicleParams
 from .trajectory import VehiclePlan
 
 __all__ = [
@@ -36,6 +37,7 @@ __all__ = [
     "SteeringCommand",
     "add_seconds",
     "apply_markers",
+    "brief",
     "duration_to_seconds",
     "error_answer",
     "goal_from_msg",
@@ -55,6 +57,7 @@ __all__ = [
     "seconds_to_duration",
     "stamp_to_seconds",
     "steering_from_msg",
+    "world_scenario",
     "yaw_from_quaternion",
 ]
 
@@ -154,10 +157,13 @@ def yaw_from_quaternion(q: Quaternion, field: str = "orientation") -> float:
     values = (q.x, q.y, q.z, q.w)
     if not all(math.isfinite(v) for v in values):
         raise ConversionError(field, values, "quaternion components must be finite")
-    norm = math.sqrt(sum(v * v for v in values))
-    if norm < _MIN_QUATERNION_NORM:
+    if math.hypot(*values) < _MIN_QUATERNION_NORM:
         raise ConversionError(field, values, "quaternion has zero length (no orientation)")
-    x, y, z, w = (v / norm for v in values)
+    # Normalise by the largest component first: huge (unnormalised) ones must not overflow.
+    largest = max(abs(v) for v in values)
+    scaled = [v / largest for v in values]
+    norm = math.hypot(*scaled)
+    x, y, z, w = (v / norm for v in scaled)
     # Rotation about z of the full 3-D rotation (roll/pitch of a ground vehicle are ignored).
     return math.atan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z))
 
@@ -253,7 +259,8 @@ def _circle_from_marker(marker: Marker) -> Circle:
     if not all(math.isfinite(v) for v in xy):
         raise ConversionError(f"{name} pose.position", xy, "must be finite")
     diameter = marker.scale.x
-    if not math.isfinite(diameter) or diameter <= 0.0:
+    # A subnormal diameter halves to a zero radius: no obstacle either.
+    if not math.isfinite(diameter) or not diameter / 2.0 > 0.0:
         raise ConversionError(f"{name} scale.x", diameter, "the diameter must be finite and > 0")
     return Circle(float(position.x), float(position.y), float(diameter) / 2.0)
 
@@ -293,6 +300,55 @@ def apply_markers(store: Mapping[MarkerKey, Circle], msg: MarkerArray) -> Marker
             update.ignored.append(f"{name}: action {marker.action} is not ADD, DELETE or "
                                   "DELETEALL; ignored")
     return update
+
+
+def brief(texts: Sequence[str], limit: int = 5) -> list[str]:
+    """At most ``limit`` of ``texts``, then one line saying how many more there were (so that
+    a MarkerArray of thousands of bad markers does not flood the log)."""
+    if len(texts) <= limit:
+        return list(texts)
+    return [*texts[:limit], f"... and {len(texts) - limit} more like these"]
+
+
+_OBSTACLE_INDEX = re.compile(r"\bobstacle (\d+)\b")
+
+
+def world_scenario(
+    base: Scenario,
+    starts: Mapping[str, Pose],
+    store: Mapping[MarkerKey, Circle],
+    goal_xy: tuple[float, float] | None,
+) -> Scenario:
+    """``base`` (the parameters' scenario) in the world the topics describe.
+
+    Args:
+        base: the scenario of the parameters.
+        starts: the latest pose of each vehicle that has one; the others keep their start.
+        store: the obstacles, keyed as markers (:func:`obstacle_store`).
+        goal_xy: the goal centre from ``/goal_pose``, or None for the parameters' goal (the
+            radius is always the parameter's).
+
+    Raises:
+        ScenarioError: that world cannot be planned (a vehicle inside an obstacle, the goal
+            covered, too many obstacles); an obstacle the reason names by index is followed
+            by the marker it came from, e.g. ``obstacle 2 (marker test/7)``.
+    """
+    keys = sorted(store)
+    poses = tuple(starts.get(name, start) for name, start in zip(base.vehicle_names, base.starts))
+    goal = base.goal if goal_xy is None else Circle(goal_xy[0], goal_xy[1], base.goal.radius)
+    try:
+        return base.replace(starts=poses, obstacles=tuple(store[k] for k in keys), goal=goal)
+    except ScenarioError as error:
+
+        def name(match: re.Match[str]) -> str:
+            index = int(match.group(1))
+            if index >= len(keys):
+                return match.group(0)
+            return f"{match.group(0)} (marker {keys[index][0]}/{keys[index][1]})"
+
+        raise ScenarioError(
+            error.field, error.value, _OBSTACLE_INDEX.sub(name, error.reason)
+        ) from None
 
 
 def obstacle_markers(
