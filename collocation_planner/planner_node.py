@@ -7,22 +7,41 @@ the result. Interfaces (issue #3; ``~`` is ``/collocation_planner``):
 * subscribes ``/<vehicle>/pose`` (PoseStamped), ``/obstacles`` (MarkerArray of CYLINDERs,
   keyed by ns/id; the scenario file's obstacle i is ``obstacles``/i), ``/goal_pose``
   (PoseStamped: moves the goal centre). Until a topic has spoken, the scenario file's values
-  stand (a vehicle with no pose yet plans from its file start; the answer says which).
+  stand (a vehicle with no pose yet plans from its file start; the answer names it in
+  ``missing_poses``). A pose that has spoken and then fell silent for more than the
+  ``pose_timeout`` parameter [s] (default 2; 0 = never stale) is stale: plan calls are
+  refused with status ``stale_pose``, naming the vehicle and the age, until it speaks again.
+  Bad input (NaN/inf positions, zero quaternions, NaN or non-positive marker scales, NaN goal
+  poses) is refused, logged naming the field and value (once per kind every few seconds),
+  and listed in the next plan answer; markers other than CYLINDERs are ignored the same way.
+  Poses of vehicles the scenario does not have are ignored and logged once.
 * ``~/plan`` (std_srvs/Trigger): plans every vehicle from the latest world; ``message`` is JSON:
   ``success, status, final_time, solve_time_s, iterations, vehicles, checks`` as the CLI has
   them, ``error`` on failure, and ``plan_stamp`` (the header stamp of the published Paths and
   steering streams, [s]), ``warm_start``, ``wall_time_s``, ``start_sources`` (per vehicle
-  "pose" or "scenario"), ``poses_received`` (per vehicle, so far), ``goal`` and ``obstacles``
-  as planned. Without a solve: ``{"success": false, "status", "error"}`` with status
-  ``invalid_world`` (e.g. a pose inside an obstacle), ``busy`` or ``cancelled``. A call while
-  a solve runs is answered at once with ``busy`` (not queued: the caller decides whether to
-  wait, cancel or retry).
+  "pose" or "scenario"), ``goal`` and ``obstacles`` as planned, and what the node heard:
+  ``poses_received`` (per vehicle, so far), ``missing_poses``, ``pose_age_s`` (per vehicle,
+  since its latest pose arrived), ``pose_latency_s`` (per vehicle, the largest arrival time
+  minus header stamp since the previous answer: a backlog would show here) and
+  ``rejected_inputs`` (per topic since the previous answer: ``count`` and the latest
+  ``errors``). Without a solve: ``{"success": false, "status", "error"}`` with status
+  ``invalid_world`` (the world cannot be planned: a vehicle or the whole goal inside an
+  obstacle, named by its marker, or more than :data:`~collocation_planner.scenario.MAX_OBSTACLES`
+  obstacles; ``field`` and ``value`` say which), ``stale_pose`` (``stale_poses``: vehicle ->
+  age [s]), ``busy`` or ``cancelled``. A call while a solve runs is answered at once with
+  ``busy`` (not queued: the caller decides whether to wait, cancel or retry). A solve that
+  fails answers the core's status: Ipopt's with the most violated constraints, ``timeout``
+  (``max_solve_time``), ``cancelled``, ``no_route`` or ``error`` (an exception, logged with
+  its traceback).
 * ``~/cancel`` (std_srvs/Trigger): stops the running solve within an Ipopt iteration; that
   plan call answers ``"status": "cancelled"``.
 * publishes ``/<vehicle>/plan`` (Path), ``/<vehicle>/steering`` (JointTrajectory), both
   latched, ``~/markers`` (MarkerArray, latched) and ``~/progress`` (String JSON: Ipopt
   iteration, objective, infeasibility, and how many poses have arrived, so a caller can see
   that the node keeps listening while it solves).
+
+Parameters: the scenario's (typed, ranged descriptors; every change re-validates the whole
+scenario and a refusal names the parameter and value) and ``pose_timeout``.
 
 A failed plan publishes nothing: the last good plan stays latched. Replans start warm from the
 last plan only when the problem shape and every setting are unchanged and the world moved by
@@ -49,6 +68,7 @@ from typing import Any
 import rclpy
 from geometry_msgs.msg import PoseStamped
 from nav_msgs.msg import Path
+from rcl_interfaces.msg import FloatingPointRange, ParameterDescriptor, ParameterType
 from rclpy.callback_groups import MutuallyExclusiveCallbackGroup, ReentrantCallbackGroup
 from rclpy.exceptions import InvalidParameterTypeException, InvalidParameterValueException
 from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor
@@ -64,10 +84,10 @@ from visualization_msgs.msg import MarkerArray
 from .conversions import (
     ConversionError,
     apply_markers,
+    brief,
     error_answer,
     goal_from_msg,
     obstacle_store,
-    obstacles_from_store,
     plan_answer,
     plan_markers,
     plan_to_path,
@@ -75,6 +95,7 @@ from .conversions import (
     pose_from_msg,
     progress_to_dict,
     stamp_to_seconds,
+    world_scenario,
 )
 from .ros_params import (
     LATCHED,
@@ -88,8 +109,8 @@ from .ros_params import (
     validate_change,
 )
 from .scenario import (
+    MAX_OBSTACLES,
     PARAMETER_DEFAULTS,
-    Circle,
     Pose,
     Scenario,
     ScenarioError,
@@ -112,10 +133,33 @@ PROGRESS_PERIOD = 0.05
 POSE_WARNING_PERIOD = 5.0
 #: How often the graph is scanned for pose topics of vehicles not in the scenario [s].
 GRAPH_SCAN_PERIOD = 2.0
+#: Rejected inputs the plan answer lists per source (the count covers all of them).
+REJECTIONS_KEPT = 3
+
+#: Parameters of this node only (not of the scenario).
+PLANNER_DEFAULTS: dict[str, Any] = {"pose_timeout": 2.0}
 
 _POSE_QOS = QoSProfile(depth=5, reliability=ReliabilityPolicy.BEST_EFFORT)  # hears any publisher
 _OBSTACLE_PARAMETERS = {"obstacles.x", "obstacles.y", "obstacles.radius"}
 _POSE_TOPIC = re.compile(r"/([^/]+)/pose")
+
+
+def _planner_descriptors() -> dict[str, ParameterDescriptor]:
+    return {
+        "pose_timeout": ParameterDescriptor(
+            type=ParameterType.PARAMETER_DOUBLE,
+            description="a vehicle's pose older than this [s] is stale: plan calls are "
+                        "refused naming it; 0 = poses never go stale",
+            floating_point_range=[FloatingPointRange(from_value=0.0, to_value=math.inf)],
+            additional_constraints=">= 0",
+        ),
+    }
+
+
+def _check_planner_values(values: dict[str, Any]) -> None:
+    value = values["pose_timeout"]
+    if not isinstance(value, float) or not math.isfinite(value) or value < 0.0:
+        raise ScenarioError("pose_timeout", value, "must be a finite number >= 0")
 
 
 class PlannerNode(Node):
@@ -128,16 +172,26 @@ class PlannerNode(Node):
 
     def __init__(self) -> None:
         super().__init__(NODE_NAME)
-        self._values = declare_parameters(self, scenario_descriptors(), PARAMETER_DEFAULTS)
-        base = scenario_from_parameters(self._values)
+        self._defaults = {**PARAMETER_DEFAULTS, **PLANNER_DEFAULTS}
+        self._values = declare_parameters(
+            self, {**scenario_descriptors(), **_planner_descriptors()}, self._defaults
+        )
+        _check_planner_values(self._values)
+        base = self._base_scenario()
         self._names: tuple[str, ...] = base.vehicle_names
 
         # World inputs, written by subscription callbacks, read by the plan call.
         self._world_lock = threading.Lock()
         self._poses: dict[str, Pose] = {}
         self._pose_counts = {name: 0 for name in self._names}
+        #: Monotonic time each vehicle's latest pose arrived [s].
+        self._pose_arrivals: dict[str, float] = {}
+        #: Largest arrival - header stamp of each vehicle's poses since the last answer [s].
+        self._pose_latency: dict[str, float] = {}
         self._obstacles = obstacle_store(base.obstacles)
         self._goal_xy: tuple[float, float] | None = None
+        #: Inputs refused since the last plan answer: source -> (count, latest reasons).
+        self._rejections: dict[str, tuple[int, list[str]]] = {}
         self._warned_at: dict[str, float] = {}
         self._warned_once: set[str] = set()
 
@@ -222,34 +276,63 @@ class PlannerNode(Node):
                 "used as is (no transform)",
             )
 
-    def _on_pose(self, name: str, msg: PoseStamped) -> None:
-        try:
-            pose = pose_from_msg(msg, f"/{name}/pose")
-        except ConversionError as error:
-            self._warn_every(f"pose:{name}", f"rejected a pose of vehicle '{name}': {error}")
+    def _reject(self, source: str, texts: Sequence[str]) -> None:
+        """Remember refused inputs for the next plan answer (the caller logs them)."""
+        if not texts:
             return
-        self._frame_check(f"/{name}/pose", msg.header.frame_id)
+        with self._world_lock:
+            count, kept = self._rejections.get(source, (0, []))
+            self._rejections[source] = (count + len(texts), [*kept, *texts][-REJECTIONS_KEPT:])
+
+    def _on_pose(self, name: str, msg: PoseStamped) -> None:
+        source = f"/{name}/pose"
+        try:
+            pose = pose_from_msg(msg, source)
+        except ConversionError as error:
+            self._reject(source, [str(error)])
+            # One line per vehicle and field at most every POSE_WARNING_PERIOD: a stream of
+            # bad poses must not flood the log, but each kind of fault is named.
+            self._warn_every(f"pose:{error.field}", f"rejected a pose of vehicle '{name}': "
+                                                    f"{error}")
+            return
+        self._frame_check(source, msg.header.frame_id)
+        arrival = time.monotonic()
+        latency = None
+        if msg.header.stamp.sec or msg.header.stamp.nanosec:
+            latency = (stamp_to_seconds(self.get_clock().now().to_msg())
+                       - stamp_to_seconds(msg.header.stamp))
         with self._world_lock:
             self._poses[name] = pose
             self._pose_counts[name] += 1
+            self._pose_arrivals[name] = arrival
+            if latency is not None:
+                self._pose_latency[name] = max(latency, self._pose_latency.get(name, -math.inf))
 
     def _on_obstacles(self, msg: MarkerArray) -> None:
         with self._world_lock:
             update = apply_markers(self._obstacles, msg)
             self._obstacles = update.obstacles
             count = len(update.obstacles)
-        for text in update.rejected:
+        self._reject("/obstacles", update.rejected + update.ignored)
+        for text in brief(update.rejected):
             self.get_logger().warning(f"rejected obstacle {text}")
-        for text in update.ignored:
+        for text in brief(update.ignored):
             self.get_logger().warning(f"/obstacles: {text}")
         for frame in update.frames:
             self._frame_check("/obstacles", frame)
-        self.get_logger().info(f"/obstacles: {count} obstacles now")
+        if count > MAX_OBSTACLES:
+            self.get_logger().warning(
+                f"/obstacles: {count} obstacles now, more than the {MAX_OBSTACLES} the planner "
+                "can plan around; plan calls are refused until some are deleted"
+            )
+        else:
+            self.get_logger().info(f"/obstacles: {count} obstacles now")
 
     def _on_goal(self, msg: PoseStamped) -> None:
         try:
             goal = goal_from_msg(msg, radius=1.0)  # the radius stays the parameter's
         except ConversionError as error:
+            self._reject("/goal_pose", [str(error)])
             self.get_logger().warning(f"rejected goal: {error}")
             return
         self._frame_check("/goal_pose", msg.header.frame_id)
@@ -269,34 +352,66 @@ class PlannerNode(Node):
                         f"scenario's vehicles {list(self._names)}",
                     )
 
+    def _base_scenario(self) -> Scenario:
+        return scenario_from_parameters(
+            {k: v for k, v in self._values.items() if k in PARAMETER_DEFAULTS}
+        )
+
     def _world_scenario(self) -> tuple[Scenario, dict[str, str]]:
         """The parameters' scenario with the latest poses, obstacles and goal.
 
         Raises:
             ScenarioError: that world cannot be planned (e.g. a vehicle inside an obstacle).
         """
-        base = scenario_from_parameters(self._values)
+        base = self._base_scenario()
         with self._world_lock:
             poses = dict(self._poses)
-            obstacles = obstacles_from_store(self._obstacles)
+            store = dict(self._obstacles)
             goal_xy = self._goal_xy
-        starts = [poses.get(name, start) for name, start in zip(self._names, base.starts)]
         sources = {name: ("pose" if name in poses else "scenario") for name in self._names}
-        goal = base.goal if goal_xy is None else Circle(goal_xy[0], goal_xy[1], base.goal.radius)
-        return base.replace(starts=tuple(starts), obstacles=obstacles, goal=goal), sources
+        return world_scenario(base, poses, store, goal_xy), sources
+
+    def _stale_poses(self) -> dict[str, float]:
+        """Vehicles whose latest pose is older than ``pose_timeout``: name -> age [s]."""
+        timeout = self._values["pose_timeout"]
+        if timeout <= 0.0:
+            return {}
+        now = time.monotonic()
+        with self._world_lock:
+            arrivals = dict(self._pose_arrivals)
+        return {name: now - arrivals[name] for name in self._names
+                if name in arrivals and now - arrivals[name] > timeout}
+
+    def _input_report(self) -> dict[str, Any]:
+        """What the answer says about the inputs; resets the per-answer records."""
+        now = time.monotonic()
+        with self._world_lock:
+            rejections, self._rejections = self._rejections, {}
+            latency, self._pose_latency = self._pose_latency, {}
+            counts = dict(self._pose_counts)
+            arrivals = dict(self._pose_arrivals)
+        return {
+            "poses_received": counts,
+            "missing_poses": [name for name in self._names if name not in arrivals],
+            "pose_age_s": {name: (now - arrivals[name] if name in arrivals else None)
+                           for name in self._names},
+            "pose_latency_s": {name: latency.get(name) for name in self._names},
+            "rejected_inputs": {source: {"count": count, "errors": texts}
+                                for source, (count, texts) in rejections.items()},
+        }
 
     # -- parameters ----------------------------------------------------------------------------
 
     def _check_parameters(self, parameters: list[Parameter]) -> Any:
-        result, _ = validate_change(self._values, parameters)
+        result, _ = validate_change(self._values, parameters, extra=_check_planner_values)
         if not result.successful:
             self.get_logger().warning(f"rejected parameter change: {result.reason}")
         return result
 
     def _apply_parameters(self, parameters: list[Parameter]) -> None:
         changed = {p.name for p in parameters}
-        self._values = parameter_values(self, PARAMETER_DEFAULTS)
-        scenario = scenario_from_parameters(self._values)
+        self._values = parameter_values(self, self._defaults)
+        scenario = self._base_scenario()
         with self._world_lock:
             # The latest writer wins: new obstacle or goal parameters replace what the topics
             # had said.
@@ -343,12 +458,24 @@ class PlannerNode(Node):
 
     def _plan(self, cancel: threading.Event) -> dict[str, Any]:
         self._solve_started = time.monotonic()
+        stale = self._stale_poses()
+        if stale:
+            ages = ", ".join(f"{name} ({age:.1f} s ago)" for name, age in stale.items())
+            text = (f"no fresh pose for {ages}: older than pose_timeout = "
+                    f"{self._values['pose_timeout']} s")
+            self.get_logger().warning(f"cannot plan: {text}")
+            answer = error_answer(text, status="stale_pose")
+            answer["stale_poses"] = stale
+            return {**answer, **self._input_report()}
         try:
             scenario, sources = self._world_scenario()
         except ScenarioError as error:
-            self.get_logger().warning(f"cannot plan the current world: {error}")
-            return error_answer(f"the current world cannot be planned: {error}",
-                                status="invalid_world")
+            text = f"{error.field} = {error.value!r}: {error.reason}"
+            self.get_logger().warning(f"cannot plan the current world: {text}")
+            answer = error_answer(f"the current world cannot be planned: {text}",
+                                  status="invalid_world")
+            answer.update(field=error.field, value=repr(error.value))
+            return {**answer, **self._input_report()}
         warm = self._warm_start_for(scenario)
         self.get_logger().info(
             f"planning {list(self._names)} from {sources} with {len(scenario.obstacles)} "
@@ -384,16 +511,14 @@ class PlannerNode(Node):
                 f"no plan ({result.status}): {result.message}; the last good plan stays latched"
             )
         answer = plan_answer(result)
-        with self._world_lock:
-            poses_received = dict(self._pose_counts)
         answer.update(
             warm_start=started_warm,
             wall_time_s=wall,
             plan_stamp=stamp_to_seconds(stamp) if result.success else None,
             start_sources=sources,
-            poses_received=poses_received,
             goal=[scenario.goal.x, scenario.goal.y, scenario.goal.radius],
             obstacles=[[o.x, o.y, o.radius] for o in scenario.obstacles],
+            **self._input_report(),
         )
         return answer
 

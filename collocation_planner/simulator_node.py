@@ -54,6 +54,7 @@ from .conversions import (
     ConversionError,
     SteeringCommand,
     apply_markers,
+    brief,
     goal_from_msg,
     obstacle_markers,
     obstacle_store,
@@ -523,7 +524,7 @@ class SimulatorNode(Node):
     def _on_obstacles(self, msg: MarkerArray) -> None:
         update = apply_markers(self._world.obstacles, msg)
         self._world.obstacles = update.obstacles
-        for text in update.rejected + update.ignored:
+        for text in brief(update.rejected + update.ignored):
             self.get_logger().warning(f"/obstacles: {text}")
 
     def _on_goal(self, msg: PoseStamped) -> None:
