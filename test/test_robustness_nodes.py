@@ -1,0 +1,934 @@
+"""Issue #5 end to end: garbage in, two callers at once, problems with no solution, load.
+
+The nodes run as their own processes (the installed executables, as ``ros2 run`` starts
+them), each group on its own ROS domain, driven by a test node. Three groups, each shared by
+the tests of one class (class-scoped, so a group's processes stop before the next starts):
+
+* :class:`TestWorld`: simulator + planner, the seed scenario at N = 21: bad poses, markers,
+  goals and parameters; solver faults (infeasible, time limit, cancel); bad steering streams.
+* :class:`TestPoses`: the planner alone, fed poses by the test: missing and stale poses, 100
+  plan calls and the planner's resident memory.
+* :class:`TestCrowd`: the planner alone with five vehicles: five callers at once and poses
+  at 100 Hz per vehicle during a solve.
+
+Plus start-up rejections (one short-lived process per bad value) and an exception inside the
+solve, which no valid input causes: it is injected into a planner node run in this process
+(see :func:`test_an_exception_inside_the_solve_is_answered_and_logged_with_its_traceback`).
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import threading
+import time
+from collections.abc import Callable, Iterator, Mapping, Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pytest
+import ros_harness as harness
+import yaml
+from builtin_interfaces.msg import Duration
+from geometry_msgs.msg import PoseStamped
+from nav_msgs.msg import Path as PathMsg
+from std_msgs.msg import String
+from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
+from visualization_msgs.msg import Marker, MarkerArray
+
+from collocation_planner.conversions import (
+    path_to_arrays,
+    pose_to_msg,
+    seconds_to_duration,
+    stamp_to_seconds,
+)
+from collocation_planner.scenario import MAX_OBSTACLES, Pose, Scenario, load_scenario
+
+PLAN = "/collocation_planner/plan"
+CANCEL = "/collocation_planner/cancel"
+PROGRESS = "/collocation_planner/progress"
+RESET = "/vehicle_simulator/reset"
+REPORT = "/vehicle_simulator/report"
+SOLVE_TIMEOUT = 60.0
+NODES = 21
+
+
+# ---------------------------------------------------------------------------------------------
+# Helpers
+# ---------------------------------------------------------------------------------------------
+
+
+def call_service(test: harness.TestNode, srv_type: Any, name: str, request: Any,
+                 timeout: float = 10.0) -> Any:
+    client = test.node.create_client(srv_type, name)
+    if not client.wait_for_service(timeout_sec=timeout):
+        raise TimeoutError(f"service {name} did not appear within {timeout} s")
+    future = client.call_async(request)
+    done = threading.Event()
+    future.add_done_callback(lambda _f: done.set())
+    if not done.wait(timeout):
+        raise TimeoutError(f"service {name} did not answer within {timeout} s")
+    return future.result()
+
+
+def set_parameter(test: harness.TestNode, node: str, name: str, value: Any) -> Any:
+    """``ros2 param set``: the SetParametersResult of one parameter."""
+    from rcl_interfaces.srv import SetParameters
+    from rclpy.parameter import Parameter
+
+    request = SetParameters.Request(parameters=[Parameter(name, value=value).to_parameter_msg()])
+    return call_service(test, SetParameters, f"/{node}/set_parameters", request).results[0]
+
+
+def get_parameter(test: harness.TestNode, node: str, name: str) -> Any:
+    from rcl_interfaces.srv import GetParameters
+    from rclpy.parameter import parameter_value_to_python
+
+    response = call_service(test, GetParameters, f"/{node}/get_parameters",
+                            GetParameters.Request(names=[name]))
+    return parameter_value_to_python(response.values[0])
+
+
+def python_pid(process: harness.NodeProcess) -> int:
+    """The pid of the node's Python interpreter (the wheels re-exec in place; a child that
+    runs the executable would be it otherwise)."""
+    pid = process.pid
+    for _ in range(3):
+        children = []
+        for task in Path(f"/proc/{pid}/task").glob("*/children"):
+            children += [int(c) for c in task.read_text().split()]
+        named = [c for c in children
+                 if process.executable in Path(f"/proc/{c}/cmdline").read_text(errors="replace")]
+        if not named:
+            return pid
+        pid = named[0]
+    return pid
+
+
+def rss_mb(pid: int) -> float:
+    for line in Path(f"/proc/{pid}/status").read_text().splitlines():
+        if line.startswith("VmRSS:"):
+            return int(line.split()[1]) / 1024.0
+    raise RuntimeError(f"no VmRSS for {pid}")
+
+
+def cylinder(ns: str, marker_id: int, x: float, y: float, radius: float,
+             kind: int = Marker.CYLINDER, action: int = Marker.ADD) -> Marker:
+    marker = Marker(ns=ns, id=marker_id, type=kind, action=action)
+    marker.header.frame_id = "map"
+    marker.pose.position.x, marker.pose.position.y = float(x), float(y)
+    marker.pose.orientation.w = 1.0
+    marker.scale.x = marker.scale.y = 2.0 * radius
+    marker.scale.z = 1.0
+    return marker
+
+
+def delete_all(ns: str) -> Marker:
+    return Marker(ns=ns, action=Marker.DELETEALL)
+
+
+def pose_msg(test: harness.TestNode, x: float, y: float, yaw: float = 0.0) -> PoseStamped:
+    return pose_to_msg(Pose(x, y, yaw), "map", test.node.get_clock().now().to_msg())
+
+
+def count_in(text: str, needle: str) -> int:
+    return text.count(needle)
+
+
+class Group:
+    """Node processes on one private domain, the test node and what it collects."""
+
+    def __init__(self, tmp: Path, salt: int, params_file: Path, planner: Mapping[str, Any],
+                 simulator: Mapping[str, Any] | None) -> None:
+        self.domain = harness.domain_id(salt=salt)
+        harness.pin_discovery(self.domain)
+        self.params_file = params_file
+        self.scenario: Scenario = load_scenario(params_file)
+        self.names = list(self.scenario.vehicle_names)
+        self.simulator = None
+        self.processes = []
+        if simulator is not None:
+            self.simulator = harness.NodeProcess("simulator_node", params_file, self.domain, tmp,
+                                                 simulator)
+            self.processes.append(self.simulator)
+        self.planner = harness.NodeProcess("planner_node", params_file, self.domain, tmp,
+                                           planner)
+        self.processes.append(self.planner)
+        self.test = harness.TestNode(f"robustness_{salt}")
+        self._publishers: dict[str, Any] = {}
+        try:
+            self.test.collect(String, PROGRESS)
+            for name in self.names:
+                self.test.collect(PathMsg, f"/{name}/plan", latched=True)
+            if self.simulator is not None:
+                self.test.collect(String, REPORT, latched=True)
+                for name in self.names:
+                    self.test.collect(PoseStamped, f"/{name}/pose")
+                self.test.wait_for_service(RESET, 30.0)
+            self.test.wait_for_service(PLAN, 30.0)
+            if self.simulator is not None:
+                harness.wait_until_connected(self.test, self.names)
+        except BaseException:
+            self.close()
+            raise
+
+    def plan(self, timeout: float = SOLVE_TIMEOUT) -> dict[str, Any]:
+        success, answer = self.test.call_trigger(PLAN, timeout)
+        assert success == answer["success"], answer
+        return answer
+
+    def publisher(self, msg_type: Any, topic: str, subscribers: int = 1) -> Any:
+        """A volatile publisher, once ``subscribers`` readers (planner, simulator) match."""
+        new = topic not in self._publishers
+        if new:
+            self._publishers[topic] = self.test.publisher(msg_type, topic)
+        publisher = self._publishers[topic]
+        harness.wait_until(lambda: publisher.get_subscription_count() >= subscribers, 10.0,
+                           what=f"{subscribers} subscribers of {topic}")
+        if new:
+            # Our side has matched; give the readers' side a moment to match us too (a
+            # best-effort reader drops samples of a writer it does not know yet).
+            time.sleep(0.3)
+        return publisher
+
+    def publish(self, msg_type: Any, topic: str, *messages: Any, subscribers: int = 1,
+                settle: float = 0.5) -> None:
+        publisher = self.publisher(msg_type, topic, subscribers)
+        for msg in messages:
+            publisher.publish(msg)
+        time.sleep(settle)
+
+    def wait_for_log(self, process: harness.NodeProcess, needle: str, timeout: float = 10.0,
+                     times: int = 1) -> str:
+        """The log once ``needle`` is in it ``times`` times."""
+        return harness.wait_until(
+            lambda: process.log() if process.log().count(needle) >= times else None,
+            timeout, what=f"'{needle}' {times} x in the {process.executable} log",
+        )
+
+    def alive(self) -> None:
+        for process in self.processes:
+            assert process.alive(), process.log()
+
+    def close(self) -> None:
+        self.test.close()
+        for process in self.processes:
+            process.stop()
+
+
+# ---------------------------------------------------------------------------------------------
+# Simulator + planner: bad input, solver faults, steering streams
+# ---------------------------------------------------------------------------------------------
+
+
+class World(Group):
+    def reset(self) -> None:
+        """Vehicles back at their starts, and the planner has heard it."""
+        success, _ = self.test.call_trigger(RESET, 10.0)
+        assert success
+        for name, start in zip(self.names, self.scenario.starts):
+            topic = f"/{name}/pose"
+            self.test.clear(topic)
+            harness.wait_until(
+                lambda topic=topic, start=start: any(
+                    math.hypot(m.pose.position.x - start.x, m.pose.position.y - start.y) < 1e-9
+                    for m in self.test.received(topic)
+                ),
+                10.0, what=f"{topic} back at the start",
+            )
+        time.sleep(0.2)
+
+    def markers(self, *markers: Marker) -> None:
+        self.publish(MarkerArray, "/obstacles", MarkerArray(markers=list(markers)),
+                     subscribers=2)
+
+    def latched_plan_stamp(self, vehicle: str) -> float:
+        """What a subscriber that starts now receives on ``/<vehicle>/plan``."""
+        late = harness.TestNode("late_subscriber")
+        try:
+            late.collect(PathMsg, f"/{vehicle}/plan", latched=True)
+            message = harness.wait_until(lambda: late.received(f"/{vehicle}/plan"), 10.0,
+                                         what="the latched plan")[0]
+            return stamp_to_seconds(message.header.stamp)
+        finally:
+            late.close()
+
+
+#: Replays at this speed-up (a 150 s plan replays in 0.15 s).
+TIME_SCALE = 1000.0
+
+
+@pytest.fixture(scope="class")
+def world(tmp_path_factory: pytest.TempPathFactory) -> Iterator[World]:
+    common = {"collocation.nodes": NODES}
+    group = World(
+        tmp_path_factory.mktemp("robust_world"), 41, harness.config_file("seed_scenario.yaml"),
+        planner=common, simulator={**common, "time_scale": TIME_SCALE, "rate": 50.0},
+    )
+    # A pose stream of a vehicle the scenario does not have, from the start (the planner
+    # scans the graph every 2 s; test_unknown_vehicle... looks at its log much later).
+    group.ghost = group.test.publisher(PoseStamped, "/ghost/pose")
+    group.ghost.publish(pose_msg(group.test, 1.0, 2.0))
+    group.answers = {}
+    try:
+        yield group
+    finally:
+        group.close()
+
+
+class TestWorld:
+    def test_bad_poses_are_refused_naming_field_and_value_and_the_plan_uses_good_ones(
+        self, world: World
+    ) -> None:
+        world.reset()
+        nan_pose = pose_msg(world.test, math.nan, 0.0)
+        inf_pose = pose_msg(world.test, 0.0, math.inf)
+        zero_q = pose_msg(world.test, 1.0, 1.0)
+        zero_q.pose.orientation.w = 0.0
+        # The planner reads poses best-effort: until it has matched our new publisher it
+        # drops what we send, so send until it has said so (it says so once per kind of
+        # fault and vehicle every few seconds, however many come).
+        expected = {
+            "/rover1/pose": ((nan_pose, zero_q), (
+                "/rover1/pose pose.position = (nan, 0.0): must be finite",
+                "/rover1/pose pose.orientation = (0.0, 0.0, 0.0, 0.0): quaternion has zero "
+                "length")),
+            "/rover2/pose": ((inf_pose,), ("/rover2/pose pose.position = (0.0, inf): must be "
+                                           "finite",)),
+        }
+
+        def logged() -> bool:
+            log = world.planner.log()
+            return all(text in log for _, texts in expected.values() for text in texts)
+
+        deadline = time.monotonic() + 10.0
+        while not logged() and time.monotonic() < deadline:
+            for topic, (messages, _) in expected.items():
+                world.publish(PoseStamped, topic, *messages, subscribers=2, settle=0.0)
+            time.sleep(0.3)
+        assert logged(), world.planner.log()
+
+        answer = world.plan()
+        assert answer["success"], answer
+        assert answer["start_sources"] == {"rover1": "pose", "rover2": "pose"}
+        rejected = answer["rejected_inputs"]
+        assert rejected["/rover1/pose"]["count"] >= 2, rejected
+        assert any("nan" in e for e in rejected["/rover1/pose"]["errors"]), rejected
+        assert any("zero length" in e for e in rejected["/rover1/pose"]["errors"]), rejected
+        assert any("inf" in e for e in rejected["/rover2/pose"]["errors"]), rejected
+        # Planned from the simulator's poses (the starts), not from the refused ones.
+        for name, start in zip(world.names, world.scenario.starts):
+            path = next(m for m in world.test.received(f"/{name}/plan")
+                        if abs(stamp_to_seconds(m.header.stamp) - answer["plan_stamp"]) < 1e-6)
+            _, x, y, _ = path_to_arrays(path)
+            assert (x[0], y[0]) == pytest.approx((start.x, start.y), abs=1e-9)
+        world.answers["good"] = answer
+        # The next answer reports only what was refused since this one.
+        assert "rejected_inputs" in answer
+        world.alive()
+
+    def test_bad_markers_are_refused_and_non_cylinders_ignored_with_a_warning(
+        self, world: World
+    ) -> None:
+        world.reset()
+        nan_marker = cylinder("bad", 0, math.nan, 3.0, 1.0)
+        zero = cylinder("bad", 1, 40.0, 3.0, 0.0)
+        negative = cylinder("bad", 2, 40.0, 6.0, -0.5)
+        cube = cylinder("bad", 3, 40.0, 9.0, 1.0, kind=Marker.CUBE)
+        good = cylinder("ok", 0, 40.0, -10.0, 0.5)
+        world.markers(nan_marker, zero, negative, cube, good)
+        for process in (world.planner, world.simulator):
+            log = world.wait_for_log(process, "marker bad/3: type 1 is not a CYLINDER")
+            assert "marker bad/0 pose.position = (nan, 3.0): must be finite" in log
+            assert "marker bad/1 scale.x = 0.0" in log
+            assert "marker bad/2 scale.x = -1.0" in log
+
+        answer = world.plan()
+        assert answer["success"], answer
+        assert [40.0, -10.0, 0.5] in answer["obstacles"]
+        assert len(answer["obstacles"]) == len(world.scenario.obstacles) + 1
+        assert answer["rejected_inputs"]["/obstacles"]["count"] == 4, answer["rejected_inputs"]
+        assert "/rover1/pose" not in answer["rejected_inputs"]
+        world.markers(delete_all("ok"))
+        world.alive()
+
+    def test_thousands_of_markers_get_a_clear_refusal_and_a_short_log(
+        self, world: World
+    ) -> None:
+        crowd = [cylinder("crowd", i, 100.0 + (i % 50), 100.0 + i // 50, 0.2)
+                 for i in range(3000)]
+        cubes = [cylinder("cubes", i, 0.0, 0.0, 1.0, kind=Marker.CUBE) for i in range(1000)]
+        world.markers(*crowd, *cubes)
+        log = world.wait_for_log(world.planner, "3006 obstacles now")
+        assert count_in(log, "is not a CYLINDER") <= 10, "the log is summarised"
+        assert "and 995 more like these" in log
+
+        answer = world.plan()
+        assert not answer["success"] and answer["status"] == "invalid_world", answer
+        assert answer["field"] == "obstacles" and answer["value"] == "3006", answer
+        assert f"at most {MAX_OBSTACLES}" in answer["error"], answer
+        assert answer["rejected_inputs"]["/obstacles"]["count"] == 1000
+        assert len(answer["rejected_inputs"]["/obstacles"]["errors"]) <= 3
+
+        already = count_in(world.planner.log(), "/obstacles: 6 obstacles now")
+        world.markers(delete_all("crowd"))
+        world.wait_for_log(world.planner, "/obstacles: 6 obstacles now", times=already + 1)
+        world.alive()
+
+    def test_an_obstacle_over_a_start_or_over_the_whole_goal_is_named(
+        self, world: World
+    ) -> None:
+        world.reset()
+        start = world.scenario.starts[1]
+        world.markers(cylinder("block", 7, start.x + 0.3, start.y, 1.0))
+        answer = world.plan()
+        assert answer["status"] == "invalid_world", answer
+        assert answer["field"] == "start (rover2)", answer
+        assert "marker block/7" in answer["error"] and "rover2" in answer["error"], answer
+
+        goal = world.scenario.goal
+        world.markers(cylinder("block", 7, goal.x + 0.5, goal.y, goal.radius + 1.0))
+        answer = world.plan()
+        assert answer["status"] == "invalid_world", answer
+        assert answer["field"] == "goal", answer
+        assert "the whole goal circle lies inside obstacle" in answer["error"], answer
+        assert "marker block/7" in answer["error"], answer
+        world.markers(Marker(ns="block", id=7, action=Marker.DELETE))
+        world.alive()
+
+    def test_a_nan_goal_is_refused_and_an_enclosed_goal_fails_with_a_reason(
+        self, world: World
+    ) -> None:
+        world.reset()
+        goal = world.scenario.goal
+        world.publish(PoseStamped, "/goal_pose", pose_msg(world.test, math.nan, goal.y),
+                      subscribers=2)
+        for process in (world.planner, world.simulator):
+            world.wait_for_log(process, "rejected goal: /goal_pose pose.position = (nan, 15.0)")
+        ring = [cylinder("ring", i, goal.x + 4.5 * math.cos(a), goal.y + 4.5 * math.sin(a), 2.0)
+                for i, a in enumerate(np.linspace(0, 2 * math.pi, 8, endpoint=False))]
+        world.markers(*ring)
+        answer = world.plan()
+        assert not answer["success"] and answer["status"] == "no_route", answer
+        assert "rover1" in answer["error"] and "enclosed" in answer["error"], answer
+        assert answer["goal"] == [goal.x, goal.y, goal.radius], "the NaN goal was not taken"
+        assert "/goal_pose" in answer["rejected_inputs"]
+        world.markers(delete_all("ring"))
+        world.alive()
+
+    def test_overlapping_obstacles_are_planned_around_and_replayed_clear(
+        self, world: World
+    ) -> None:
+        world.reset()
+        good = world.answers["good"]
+        path = next(m for m in world.test.received("/rover1/plan")
+                    if abs(stamp_to_seconds(m.header.stamp) - good["plan_stamp"]) < 1e-6)
+        _, x, y, _ = path_to_arrays(path)
+        cx, cy = float(x[len(x) // 2]), float(y[len(y) // 2])
+        pair = [(cx - 0.6, cy, 1.2), (cx + 0.6, cy + 0.3, 1.2)]  # overlap by 1.1 m
+        world.markers(*(cylinder("pair", i, *c) for i, c in enumerate(pair)))
+        answer = world.plan()
+        assert answer["success"], answer
+        for name in world.names:
+            path = next(m for m in world.test.received(f"/{name}/plan")
+                        if abs(stamp_to_seconds(m.header.stamp) - answer["plan_stamp"]) < 1e-6)
+            _, px, py, _ = path_to_arrays(path)
+            for ox, oy, r in pair:
+                assert np.hypot(px - ox, py - oy).min() - r >= -1e-3, (name, ox, oy)
+        report = harness.wait_for_report(world.test, world.names, answer["plan_stamp"], 30.0)
+        for name in world.names:
+            assert report["vehicles"][name]["min_obstacle_clearance"] >= -1e-3, report
+            assert report["vehicles"][name]["inside_goal"], report
+        world.answers["good"] = answer
+        world.markers(delete_all("pair"))
+
+    def test_a_pose_of_an_unknown_vehicle_is_ignored_and_logged_once(self, world: World) -> None:
+        world.ghost.publish(pose_msg(world.test, 1.0, 2.0))
+        log = world.wait_for_log(world.planner, "ignoring /ghost/pose")
+        # Logged once, however many graph scans (every 2 s) have seen it since.
+        time.sleep(2.5)
+        assert count_in(world.planner.log(), "ignoring /ghost/pose") == 1, log
+        world.alive()
+
+    @pytest.mark.parametrize(
+        ("name", "value", "shown"),
+        [
+            # Out of the declared range (rclpy's reason) ...
+            ("collocation.nodes", 2, "value: 2"),
+            ("collocation.nodes", 5000, "value: 5000"),
+            ("vehicle.speed", -1.0, "value: -1.0"),
+            ("weights.control", -1.0, "value: -1.0"),
+            ("weights.time", -0.5, "value: -0.5"),
+            ("pose_timeout", -1.0, "value: -1.0"),
+            # ... or on its edge / in no range, refused by the scenario validation.
+            ("vehicle.speed", 0.0, "= 0.0: must be > 0"),
+            ("vehicle.wheelbase", 0.0, "= 0.0: must be > 0"),
+            ("goal.radius", 0.0, "= 0.0: must be > 0"),
+            ("start.x", [0.0, 0.0, 5.0], "= [0.0, 0.0, 5.0]: has 3 entries for 2 vehicles"),
+            ("goal.x", math.nan, "= nan: must be finite"),
+        ],
+    )
+    def test_out_of_range_parameters_are_rejected_at_runtime_naming_the_value(
+        self, world: World, name: str, value: Any, shown: str
+    ) -> None:
+        before = get_parameter(world.test, "collocation_planner", name)
+        result = set_parameter(world.test, "collocation_planner", name, value)
+        assert not result.successful
+        assert name in result.reason and shown in result.reason, result.reason
+        assert get_parameter(world.test, "collocation_planner", name) == before
+        if name != "pose_timeout":  # the simulator has no such parameter
+            result = set_parameter(world.test, "vehicle_simulator", name, value)
+            assert not result.successful and name in result.reason, result.reason
+        world.alive()
+
+    def test_a_valid_runtime_change_is_taken(self, world: World) -> None:
+        result = set_parameter(world.test, "collocation_planner", "weights.control", 0.5)
+        assert result.successful, result.reason
+        assert get_parameter(world.test, "collocation_planner", "weights.control") == 0.5
+        assert set_parameter(world.test, "collocation_planner", "weights.control",
+                             0.0).successful
+
+    def test_an_infeasible_problem_names_the_violated_constraints_and_keeps_the_last_plan(
+        self, world: World
+    ) -> None:
+        world.reset()
+        good = world.answers["good"]
+        # Two vehicles 6 m apart cannot both be inside a goal circle 5 m across.
+        assert set_parameter(world.test, "collocation_planner", "min_separation",
+                             6.0).successful
+        answer = world.plan()
+        assert not answer["success"], answer
+        assert answer["status"] not in ("timeout", "cancelled", "error"), answer
+        assert answer["status"] in answer["error"], "Ipopt's status is named"
+        assert "most violated:" in answer["error"], answer
+        assert "rover" in answer["error"] and "at t = " in answer["error"], answer
+        assert answer["plan_stamp"] is None
+        for name in world.names:
+            assert world.latched_plan_stamp(name) == pytest.approx(good["plan_stamp"])
+        world.alive()
+
+    def test_max_solve_time_ends_a_long_solve_with_timeout(self, world: World) -> None:
+        # Still infeasible (min_separation 6): unlimited, Ipopt takes ~650 iterations.
+        assert set_parameter(world.test, "collocation_planner", "max_solve_time",
+                             0.3).successful
+        try:
+            answer = world.plan()
+        finally:
+            assert set_parameter(world.test, "collocation_planner", "max_solve_time",
+                                 120.0).successful
+        assert not answer["success"] and answer["status"] == "timeout", answer
+        assert "max_solve_time = 0.3 s" in answer["error"], answer
+        assert answer["wall_time_s"] >= 0.3
+
+    def test_cancel_aborts_a_running_solve_within_a_second(self, world: World) -> None:
+        world.test.clear(PROGRESS)
+        call = world.test.call_trigger_async(PLAN, 10.0)
+        # Well into the (infeasible, long) solve.
+        harness.wait_until(
+            lambda: any(json.loads(m.data)["iteration"] >= 30
+                        for m in world.test.received(PROGRESS)),
+            30.0, what="30 Ipopt iterations",
+        )
+        cancelled_at = time.monotonic()
+        ok, ack = world.test.call_trigger(CANCEL, 5.0)
+        ok_plan, answer = call(5.0)
+        latency = time.monotonic() - cancelled_at
+        assert ok and ack["status"] == "cancel_requested", ack
+        assert not ok_plan and answer["status"] == "cancelled", answer
+        assert latency < 1.0, latency
+        world.answers["cancel_latency"] = latency
+        print(f"cancel latency {latency:.3f} s")
+        assert set_parameter(world.test, "collocation_planner", "min_separation",
+                             2.25).successful
+        world.alive()
+
+    def test_bad_steering_streams_are_rejected_with_a_logged_error(self, world: World) -> None:
+        world.reset()
+        stamp = world.test.node.get_clock().now().to_msg()
+
+        def stream(times: Sequence[float], angles: Sequence[float],
+                   joints: Sequence[str] = ("steering",)) -> JointTrajectory:
+            msg = JointTrajectory(joint_names=list(joints))
+            msg.header.stamp = stamp
+            msg.points = [
+                JointTrajectoryPoint(positions=[a], time_from_start=seconds_to_duration(t))
+                for t, a in zip(times, angles)
+            ]
+            return msg
+
+        bad = [
+            (stream([0.0, 1.0, 1.0], [0.0, 0.1, 0.2]), "points[2].time_from_start = 1.0"),
+            (stream([], []), "points = []: a steering stream needs points"),
+            (stream([0.0, 1.0], [0.0, math.nan]), "points[1].positions[0] = nan"),
+            (stream([0.0, 1.0], [0.0, 0.1], ("wheel",)), "joint_names = ['wheel']"),
+        ]
+        world.publish(JointTrajectory, "/rover2/steering", *(msg for msg, _ in bad))
+        for _, text in bad:
+            log = world.wait_for_log(world.simulator, f"/rover2/steering {text}")
+        assert count_in(log, "rejected steering stream for 'rover2'") == len(bad)
+        # rover2 has not moved.
+        world.test.clear("/rover2/pose")
+        pose = harness.wait_until(lambda: world.test.received("/rover2/pose"), 5.0)[-1]
+        start = world.scenario.starts[1]
+        assert (pose.pose.position.x, pose.pose.position.y) == (start.x, start.y)
+        world.alive()
+
+    def test_a_new_stream_during_a_replay_replaces_it(self, world: World) -> None:
+        world.reset()
+        clock = world.test.node.get_clock()
+
+        def straight(duration: float, angle: float) -> JointTrajectory:
+            msg = JointTrajectory(joint_names=["steering"])
+            msg.header.stamp = clock.now().to_msg()
+            msg.points = [JointTrajectoryPoint(positions=[angle], time_from_start=Duration()),
+                          JointTrajectoryPoint(positions=[angle],
+                                               time_from_start=seconds_to_duration(duration))]
+            return msg
+
+        long = straight(20000.0, 0.0)  # 20 s of wall time at TIME_SCALE
+        world.publish(JointTrajectory, "/rover2/steering", long, settle=0.5)
+        short = straight(100.0, -0.2)
+        world.publish(JointTrajectory, "/rover2/steering", short, settle=0.0)
+        report = harness.wait_for_report(world.test, ["rover2"],
+                                         stamp_to_seconds(short.header.stamp), 10.0)
+        entry = report["vehicles"]["rover2"]
+        assert entry["duration"] == pytest.approx(100.0)
+        # It started where the long replay had taken rover2 (straight along +x).
+        assert entry["start_pose"]["x"] > 20.0, entry
+        assert entry["start_pose"]["y"] == pytest.approx(world.scenario.starts[1].y, abs=1e-6)
+        assert "replacing the running replay" in world.simulator.log()
+        world.alive()
+
+
+# ---------------------------------------------------------------------------------------------
+# The planner alone, poses from the test: missing and stale poses, 100 calls
+# ---------------------------------------------------------------------------------------------
+
+POSE_TIMEOUT = 1.0
+
+
+class PosePump:
+    """Publishes each vehicle's pose at ``rate`` Hz on a thread, stamped now."""
+
+    def __init__(self, group: Group, poses: Mapping[str, Pose], rate: float) -> None:
+        self.group = group
+        self.poses = dict(poses)
+        self.period = 1.0 / rate
+        self.sent = {name: 0 for name in poses}
+        self.publishers = {name: group.publisher(PoseStamped, f"/{name}/pose")
+                           for name in poses}
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._run, daemon=True)
+        self._thread.start()
+
+    def _run(self) -> None:
+        clock = self.group.test.node.get_clock()
+        next_time = time.monotonic()
+        while not self._stop.is_set():
+            stamp = clock.now().to_msg()
+            for name, pose in list(self.poses.items()):
+                self.publishers[name].publish(pose_to_msg(pose, "map", stamp))
+                self.sent[name] += 1
+            next_time += self.period
+            self._stop.wait(max(0.0, next_time - time.monotonic()))
+
+    def stop(self) -> None:
+        self._stop.set()
+        self._thread.join(5.0)
+
+
+def plan_until(group: Group, condition: Callable[[dict[str, Any]], bool],
+               timeout: float = 15.0) -> dict[str, Any]:
+    """Plan until an answer meets ``condition`` (a new best-effort pose publisher may take a
+    moment to be heard); that answer."""
+    deadline = time.monotonic() + timeout
+    while True:
+        answer = group.plan()
+        if condition(answer) or time.monotonic() > deadline:
+            return answer
+        time.sleep(0.2)
+
+
+@pytest.fixture(scope="class")
+def lone(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Group]:
+    group = Group(tmp_path_factory.mktemp("robust_lone"), 43,
+                  harness.config_file("seed_scenario.yaml"),
+                  planner={"collocation.nodes": NODES, "pose_timeout": POSE_TIMEOUT},
+                  simulator=None)
+    try:
+        yield group
+    finally:
+        group.close()
+
+
+class TestPoses:
+    def test_a_vehicle_without_a_pose_plans_from_its_scenario_start_and_is_named(
+        self, lone: Group
+    ) -> None:
+        answer = lone.plan()
+        assert answer["success"], answer
+        assert answer["missing_poses"] == ["rover1", "rover2"]
+        assert answer["start_sources"] == {"rover1": "scenario", "rover2": "scenario"}
+
+        # Only rover1 speaks: rover2 is still named.
+        pump = PosePump(lone, {"rover1": Pose(0.3, 0.2, 0.0)}, rate=20.0)
+        try:
+            answer = plan_until(lone, lambda a: a["start_sources"]["rover1"] == "pose")
+        finally:
+            pump.stop()
+        assert answer["success"], answer
+        assert answer["missing_poses"] == ["rover2"]
+        assert answer["start_sources"] == {"rover1": "pose", "rover2": "scenario"}
+
+    def test_a_pose_that_went_stale_is_named_and_no_plan_is_made(self, lone: Group) -> None:
+        starts = dict(zip(lone.names, lone.scenario.starts))
+        pump = PosePump(lone, starts, rate=20.0)
+        try:
+            answer = plan_until(lone, lambda a: not a["missing_poses"])
+            assert answer["success"], answer
+            assert all(age < POSE_TIMEOUT for age in answer["pose_age_s"].values()), answer
+            del pump.poses["rover2"]  # rover2 falls silent
+            time.sleep(POSE_TIMEOUT + 0.3)
+            answer = lone.plan()
+            assert not answer["success"] and answer["status"] == "stale_pose", answer
+            assert list(answer["stale_poses"]) == ["rover2"], answer
+            assert answer["stale_poses"]["rover2"] > POSE_TIMEOUT
+            assert "rover2" in answer["error"] and "rover1" not in answer["error"], answer
+            pump.poses["rover2"] = starts["rover2"]  # speaks again
+            time.sleep(0.3)
+            answer = lone.plan()
+            assert answer["success"], answer
+        finally:
+            pump.stop()
+
+    def test_a_hundred_plan_calls_are_all_answered_and_memory_stays_flat(
+        self, lone: Group
+    ) -> None:
+        pump = PosePump(lone, dict(zip(lone.names, lone.scenario.starts)), rate=20.0)
+        pid = python_pid(lone.planner)
+        try:
+            answers = []
+            rss = {}
+            started = time.monotonic()
+            for k in range(100):
+                answers.append(lone.plan())
+                if k + 1 in (10, 100):
+                    rss[k + 1] = rss_mb(pid)
+            elapsed = time.monotonic() - started
+        finally:
+            pump.stop()
+        failed = [a for a in answers if not a["success"]]
+        assert len(answers) == 100 and not failed, failed[:3]
+        growth = rss[100] - rss[10]
+        print(f"100 calls in {elapsed:.1f} s; planner RSS {rss[10]:.1f} -> {rss[100]:.1f} MB "
+              f"(+{growth:.1f} MB after the first ten); "
+              f"{sum(a['warm_start'] for a in answers)} warm starts")
+        assert growth < 50.0, rss
+        lone.alive()
+
+
+# ---------------------------------------------------------------------------------------------
+# Five vehicles: five callers at once, poses at 100 Hz during a solve
+# ---------------------------------------------------------------------------------------------
+
+FIVE = {
+    "vehicles": ["car1", "car2", "car3", "car4", "car5"],
+    "start": {"x": [0.0] * 5, "y": [0.0, 4.0, 8.0, 12.0, 16.0], "yaw": [0.0] * 5},
+    "vehicle": {"speed": 0.2, "wheelbase": 2.0, "max_steering": 1.5707963267948966},
+    "goal": {"x": 20.0, "y": 8.0, "radius": 3.0},
+    "obstacles": {"x": [10.0], "y": [3.0], "radius": [1.5]},
+    "min_separation": 2.25,
+    "collocation": {"nodes": NODES},
+    "frame_id": "map",
+}
+
+
+@pytest.fixture(scope="class")
+def crowd(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Group]:
+    tmp = tmp_path_factory.mktemp("robust_crowd")
+    params = tmp / "five.yaml"
+    params.write_text(yaml.safe_dump({"/**": {"ros__parameters": FIVE}}))
+    group = Group(tmp, 47, params, planner={"pose_timeout": 0.0}, simulator=None)
+    try:
+        yield group
+    finally:
+        group.close()
+
+
+class TestCrowd:
+    def test_five_callers_at_once_all_get_a_plan_or_busy_and_the_node_answers_after(
+        self, crowd: Group
+    ) -> None:
+        from std_srvs.srv import Trigger
+
+        clients = [crowd.test.node.create_client(Trigger, PLAN) for _ in range(5)]
+        for client in clients:
+            assert client.wait_for_service(timeout_sec=10.0)
+        done = [threading.Event() for _ in clients]
+        futures = []
+        for client, event in zip(clients, done):
+            future = client.call_async(Trigger.Request())
+            future.add_done_callback(lambda _f, event=event: event.set())
+            futures.append(future)
+        for event in done:
+            assert event.wait(SOLVE_TIMEOUT), "every call is answered"
+        answers = [json.loads(f.result().message) for f in futures]
+        planned = [a for a in answers if a["success"]]
+        busy = [a for a in answers if a["status"] == "busy"]
+        print(f"5 callers at once: {len(planned)} planned, {len(busy)} busy")
+        assert len(planned) + len(busy) == 5, answers
+        assert planned, answers
+        assert all("busy" in a["error"] and "cancel" in a["error"] for a in busy)
+        # The node still serves.
+        answer = crowd.plan()
+        assert answer["success"], answer
+        crowd.alive()
+
+    def test_poses_at_100_hz_for_five_vehicles_during_a_solve_leave_no_backlog_or_growth(
+        self, crowd: Group
+    ) -> None:
+        pid = python_pid(crowd.planner)
+        moved = {name: Pose(start.x - 1.0, start.y + 0.2, 0.1)  # a new world: a cold solve
+                 for name, start in zip(crowd.names, crowd.scenario.starts)}
+        before = rss_mb(pid)
+        crowd.test.clear(PROGRESS)
+        pump = PosePump(crowd, moved, rate=100.0)
+        try:
+            time.sleep(0.5)
+            sent_before = dict(pump.sent)
+            answer = crowd.plan()
+            sent_during = {n: pump.sent[n] - sent_before[n] for n in crowd.names}
+            time.sleep(2.0)
+        finally:
+            pump.stop()
+        after = rss_mb(pid)
+        assert answer["success"], answer
+        assert not answer["warm_start"], "a cold solve, long enough to hear many poses"
+        assert answer["start_sources"] == {n: "pose" for n in crowd.names}
+        progress = [json.loads(m.data) for m in crowd.test.received(PROGRESS)]
+        first = next(p for p in progress if p["iteration"] == 0)["poses_received"]
+        received_during = {n: answer["poses_received"][n] - first[n] for n in crowd.names}
+        latency = answer["pose_latency_s"]
+        print(f"poses during the solve: sent {sent_during}, received {received_during}; "
+              f"worst pose latency {max(latency.values()):.3f} s; planner RSS "
+              f"{before:.1f} -> {after:.1f} MB")
+        for name in crowd.names:
+            # Heard while solving, not only after it (poses are read best-effort, keep-last:
+            # on a loaded machine some are dropped, never queued) ...
+            assert received_during[name] >= 0.1 * sent_during[name], (name, received_during)
+            # ... and each one promptly: a backlog of queued poses would show a latency of
+            # the order of the solve.
+            assert latency[name] < 0.5, latency
+        final = crowd.plan()
+        assert final["success"], final
+        # No pose of this group came before the pump's.
+        print(f"poses in all: sent {sum(pump.sent.values())}, received "
+              f"{sum(final['poses_received'].values())}; solve {answer['wall_time_s']:.2f} s")
+        assert after - before < 20.0, (before, after)
+        crowd.alive()
+
+
+# ---------------------------------------------------------------------------------------------
+# Start-up rejections: each node exits 2 naming the parameter and the value
+# ---------------------------------------------------------------------------------------------
+
+STARTUP_CASES = [
+    ("planner_node", {"collocation.nodes": 2}, ("collocation.nodes", "2")),
+    ("planner_node", {"vehicle.speed": 0.0}, ("vehicle.speed", "0.0")),
+    ("planner_node", {"vehicle.wheelbase": -2.0}, ("vehicle.wheelbase", "-2.0")),
+    ("planner_node", {"weights.goal": -1.0}, ("weights.goal", "-1.0")),
+    ("planner_node", {"start.y": "[0.0]"}, ("start.y", "1 entries for 2 vehicles")),
+    ("planner_node", {"pose_timeout": -3.0}, ("pose_timeout", "-3.0")),
+    ("simulator_node", {"vehicle.speed": -0.2}, ("vehicle.speed", "-0.2")),
+    ("simulator_node", {"time_scale": 0.0}, ("time_scale", "0.0")),
+]
+
+
+def test_out_of_range_parameters_stop_both_nodes_at_start_up_naming_the_value(
+    tmp_path: Path
+) -> None:
+    processes = []
+    for k, (executable, parameters, _) in enumerate(STARTUP_CASES):
+        log_dir = tmp_path / str(k)
+        log_dir.mkdir()
+        processes.append(harness.NodeProcess(
+            executable, harness.config_file("seed_scenario.yaml"),
+            harness.domain_id(salt=60 + k), log_dir, parameters,
+        ))
+    for process, (_, _, shown) in zip(processes, STARTUP_CASES):
+        code = process.process.wait(60.0)
+        log = process.log()
+        process.stop()
+        assert code == 2, (process.command, log)
+        assert all(text in log for text in shown), (process.command, log)
+        assert "cannot start" in log and not harness.traceback_in(log), log
+
+
+# ---------------------------------------------------------------------------------------------
+# An exception inside the solve
+# ---------------------------------------------------------------------------------------------
+
+
+def test_an_exception_inside_the_solve_is_answered_and_logged_with_its_traceback(
+    monkeypatch: pytest.MonkeyPatch, capfd: pytest.CaptureFixture[str],
+    caplog: pytest.LogCaptureFixture,
+) -> None:
+    """No valid input makes the solve raise (bad values are refused before it, and the core
+    answers its own numeric failures with a status), so the fault is injected. The planner
+    node therefore runs in this process, with its real executor and services, and the test
+    node calls it over DDS as in the other tests: first the core raises inside Planner.plan
+    (caught there: status "error"), then Planner.plan itself raises (caught by the node:
+    status "error"); after both, the node still plans."""
+    import rclpy
+    from rclpy.executors import MultiThreadedExecutor
+    from rclpy.signals import SignalHandlerOptions
+
+    from collocation_planner import planner_node, solve
+
+    harness.pin_discovery(harness.domain_id(salt=53))
+    rclpy.init(
+        args=["--ros-args", "--params-file", str(harness.config_file("seed_scenario.yaml")),
+              "-p", f"collocation.nodes:={NODES}"],
+        signal_handler_options=SignalHandlerOptions.NO,
+    )
+    node = planner_node.PlannerNode()
+    executor = MultiThreadedExecutor(num_threads=4)
+    executor.add_node(node)
+    spinner = threading.Thread(target=executor.spin, daemon=True)
+    spinner.start()
+    test = harness.TestNode("exception_test")
+    try:
+        def broken_simulation(*args: Any, **kwargs: Any) -> Any:
+            raise RuntimeError("injected fault in the simulation check")
+
+        with monkeypatch.context() as patch:
+            patch.setattr(solve, "simulate_plan", broken_simulation)
+            ok, answer = test.call_trigger(PLAN, SOLVE_TIMEOUT)
+        assert not ok and answer["status"] == "error", answer
+        assert "RuntimeError: injected fault in the simulation check" in answer["error"]
+
+        def broken_plan(*args: Any, **kwargs: Any) -> Any:
+            raise ZeroDivisionError("injected fault in Planner.plan")
+
+        with monkeypatch.context() as patch:
+            patch.setattr(node._planner, "plan", broken_plan)
+            ok, answer = test.call_trigger(PLAN, SOLVE_TIMEOUT)
+        assert not ok and answer["status"] == "error", answer
+        assert "ZeroDivisionError: injected fault in Planner.plan" in answer["error"]
+
+        ok, answer = test.call_trigger(PLAN, SOLVE_TIMEOUT)
+        assert ok and answer["success"], answer
+    finally:
+        test.close()
+        node.close()
+        executor.shutdown(timeout_sec=2.0)
+        node.destroy_node()
+        rclpy.try_shutdown()
+        spinner.join(5.0)
+    # The core logs its traceback through Python logging, the node through its ROS logger.
+    assert "Traceback (most recent call last)" in caplog.text
+    assert "injected fault in the simulation check" in caplog.text
+    err = capfd.readouterr().err
+    assert "plan failed with an error: internal error: RuntimeError" in err
+    assert "plan call failed:\nTraceback (most recent call last)" in err and "broken_plan" in err
