@@ -16,6 +16,7 @@ import math
 import threading
 import time
 import traceback
+from collections import OrderedDict
 from collections.abc import Callable
 from dataclasses import dataclass, field
 
@@ -39,6 +40,9 @@ _CONVERGED = ("Solve_Succeeded", "Solved_To_Acceptable_Level")
 _CLEARANCE_TARGET = -2e-4
 _VERIFY_ROUNDS = 4
 _MARGIN_BUFFER = 5e-4
+
+#: Built NLPs a Planner keeps (a plan uses two: the coarse screening mesh and the full one).
+_CACHED_SHAPES = 6
 
 #: Obstacles each clearance point is kept clear of: the nearest ones to the trajectory.
 _OBSTACLE_SLOTS = 3
@@ -215,8 +219,17 @@ class Planner:
     def __init__(self, solver_options: dict | None = None, checks_per_interval: int = 1) -> None:
         self._solver_options = {**_DEFAULT_SOLVER_OPTIONS, **(solver_options or {})}
         self._checks_per_interval = checks_per_interval
-        self._transcriptions: dict[tuple[ProblemShape, float], Transcription] = {}
+        # Most recently used last; bounded, since a node whose N changes at runtime would
+        # otherwise keep every NLP it ever built.
+        self._transcriptions: OrderedDict[tuple[ProblemShape, float], Transcription] = (
+            OrderedDict()
+        )
         self._session: _Session | None = None
+
+    @property
+    def cached_shapes(self) -> int:
+        """How many built NLPs this Planner holds (at most ``_CACHED_SHAPES``)."""
+        return len(self._transcriptions)
 
     def shape_for(self, scenario: Scenario) -> ProblemShape:
         return ProblemShape(
@@ -236,11 +249,14 @@ class Planner:
         """
         key = (shape, tolerance)
         if key in self._transcriptions:
+            self._transcriptions.move_to_end(key)
             return self._transcriptions[key], 0.0
         started = time.perf_counter()
         options = {**self._solver_options, "ipopt.tol": tolerance}
         built = Transcription(shape, options, on_iteration=self._on_iteration)
         self._transcriptions[key] = built
+        while len(self._transcriptions) > _CACHED_SHAPES:
+            self._transcriptions.popitem(last=False)
         elapsed = time.perf_counter() - started
         if self._session is not None:
             self._session.build_time += elapsed

@@ -178,3 +178,12 @@ def test_iteration_limit_from_the_scenario_is_honoured(seed_scenario):
     assert not result.success
     assert result.status == "Maximum_Iterations_Exceeded"
     assert result.iterations <= 3 * 2 + 2  # coarse screen and fine solve, each capped
+
+
+def test_planner_keeps_a_bounded_number_of_built_nlps(planner):
+    scenario = _straight_scenario()
+    for nodes in range(5, 15):
+        planner.transcription(planner.shape_for(scenario.replace(nodes=nodes)))
+    assert planner.cached_shapes <= 6
+    # The most recent shape is still cached: no rebuild.
+    assert planner.transcription(planner.shape_for(scenario.replace(nodes=14)))[1] == 0.0
