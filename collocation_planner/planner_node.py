@@ -65,17 +65,14 @@ from collections.abc import Sequence
 from functools import partial
 from typing import Any
 
-import rclpy
 from geometry_msgs.msg import PoseStamped
 from nav_msgs.msg import Path
 from rcl_interfaces.msg import FloatingPointRange, ParameterDescriptor, ParameterType
 from rclpy.callback_groups import MutuallyExclusiveCallbackGroup, ReentrantCallbackGroup
-from rclpy.exceptions import InvalidParameterTypeException, InvalidParameterValueException
-from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor
+from rclpy.executors import MultiThreadedExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import QoSProfile, ReliabilityPolicy
-from rclpy.signals import SignalHandlerOptions
 from std_msgs.msg import String
 from std_srvs.srv import Trigger
 from trajectory_msgs.msg import JointTrajectory
@@ -100,11 +97,9 @@ from .conversions import (
 from .ros_params import (
     LATCHED,
     declare_parameters,
-    ignore_interrupts,
-    interrupt_on_sigterm,
     parameter_values,
+    run_node,
     scenario_descriptors,
-    spin_until_interrupted,
     subscribe_latched_and_live,
     validate_change,
 )
@@ -633,32 +628,7 @@ def main(args: list[str] | None = None) -> int:
         0 after a normal shutdown (SIGINT or SIGTERM included), 2 when the parameters are
         invalid.
     """
-    # Our own SIGINT handling (KeyboardInterrupt, not rclpy's handler that shuts the context
-    # down at once): a solve in progress is cancelled and its caller answered before the
-    # context goes.
-    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
-    interrupt_on_sigterm()
-    node: PlannerNode | None = None
-    executor = MultiThreadedExecutor(num_threads=4)
-    code = 0
-    try:
-        node = PlannerNode()
-        executor.add_node(node)
-        spin_until_interrupted(executor)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    except (ScenarioError, InvalidParameterTypeException, InvalidParameterValueException) as error:
-        rclpy.logging.get_logger(NODE_NAME).fatal(f"cannot start: {error}")
-        code = 2
-    finally:
-        ignore_interrupts()
-        if node is not None:
-            node.close()
-        executor.shutdown(timeout_sec=2.0)
-        if node is not None:
-            node.destroy_node()
-        rclpy.try_shutdown()
-    return code
+    return run_node(args, NODE_NAME, PlannerNode, lambda: MultiThreadedExecutor(num_threads=4))
 
 
 if __name__ == "__main__":

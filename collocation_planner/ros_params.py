@@ -21,6 +21,7 @@ from collections import deque
 from collections.abc import Callable, Iterable, Mapping
 from typing import Any
 
+import rclpy
 from rcl_interfaces.msg import (
     FloatingPointRange,
     IntegerRange,
@@ -30,11 +31,16 @@ from rcl_interfaces.msg import (
 )
 from rclpy.callback_groups import CallbackGroup
 from rclpy.event_handler import SubscriptionEventCallbacks
-from rclpy.exceptions import ParameterUninitializedException
-from rclpy.executors import Executor
+from rclpy.exceptions import (
+    InvalidParameterTypeException,
+    InvalidParameterValueException,
+    ParameterUninitializedException,
+)
+from rclpy.executors import Executor, ExternalShutdownException
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.signals import SignalHandlerOptions
 
 from .scenario import (
     MAX_NODES,
@@ -313,3 +319,45 @@ def spin_until_interrupted(executor: Executor) -> None:
     context = executor.context
     while context.ok():
         executor.spin_once(timeout_sec=SPIN_PERIOD)
+
+
+def run_node(
+    args: list[str] | None,
+    node_name: str,
+    make_node: Callable[[], Node],
+    make_executor: Callable[[], Executor],
+) -> int:
+    """The whole life of a node process: init, spin until SIGINT/SIGTERM, clean shutdown.
+
+    Uses its own SIGINT handling (KeyboardInterrupt between spin slices) instead of rclpy's,
+    which shuts the context down at once: a node's ``close()`` (if it has one) still runs with
+    the context alive, so e.g. a solve in progress is cancelled and its caller answered.
+
+    Returns:
+        0 after a normal shutdown (SIGINT or SIGTERM included), 2 when the parameters are
+        invalid (logged with the parameter and value).
+    """
+    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
+    interrupt_on_sigterm()
+    node: Node | None = None
+    executor = make_executor()
+    code = 0
+    try:
+        node = make_node()
+        executor.add_node(node)
+        spin_until_interrupted(executor)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    except (ScenarioError, InvalidParameterTypeException, InvalidParameterValueException) as error:
+        rclpy.logging.get_logger(node_name).fatal(f"cannot start: {error}")
+        code = 2
+    finally:
+        ignore_interrupts()
+        close = getattr(node, "close", None)
+        if callable(close):
+            close()
+        executor.shutdown(timeout_sec=2.0)
+        if node is not None:
+            node.destroy_node()
+        rclpy.try_shutdown()
+    return code

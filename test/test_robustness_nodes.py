@@ -708,6 +708,9 @@ class TestPoses:
         pump = PosePump(lone, dict(zip(lone.names, lone.scenario.starts)), rate=20.0)
         pid = python_pid(lone.planner)
         try:
+            # A new publisher takes a moment to be heard; until then the previous test's poses
+            # age past pose_timeout.
+            plan_until(lone, lambda a: a["success"] and not a["missing_poses"])
             answers = []
             rss = {}
             started = time.monotonic()
