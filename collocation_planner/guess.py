@@ -2,7 +2,8 @@
 
 Ipopt only finds a local optimum, and from a straight line through the obstacles it often
 finds a poor one or none. :func:`route_guess` therefore starts every vehicle on the shortest
-collision-free route to the goal, found on a visibility graph around the (inflated) obstacles;
+collision-free route to the goal, found on a visibility graph around the (inflated) obstacles
+(on an occupancy grid when there are many);
 :func:`straight_guess` is the textbook straight line, kept as a baseline and second candidate.
 
 A guess only has to be close to a good solution, not consistent with the kinematics
@@ -19,6 +20,8 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
+from scipy.sparse import coo_matrix
+from scipy.sparse.csgraph import dijkstra
 
 from collocation_planner.scenario import Circle, Pose, Scenario
 
@@ -46,6 +49,14 @@ _GOAL_CUT = 0.8
 
 #: Tolerance [m] for "touching" an inflated circle: polygon edges are tangent to their circle.
 _EPS = 1e-7
+
+#: Above this many obstacles the route is found on an occupancy grid, not the visibility graph:
+#: the graph is exact but its time and memory grow with the cube of the obstacle count.
+_GRID_ABOVE = 24
+
+#: Most cells of the occupancy grid, and its finest cell size [m].
+_GRID_CELLS = 250_000
+_GRID_MIN_STEP = 0.1
 
 #: Final time margin over "route length / V": turning slows a car-like vehicle down.
 _TIME_FACTOR = 1.05
@@ -197,11 +208,136 @@ def _cut_at_circle(route: np.ndarray, centre: np.ndarray, radius: float) -> np.n
     return np.concatenate([route[: i + 1], (start[i] + entry[i] * d[i])[None, :]])
 
 
+def _string_pull(
+    path: np.ndarray, centres: np.ndarray, radii: np.ndarray, start_limits: np.ndarray
+) -> np.ndarray:
+    """Greedy shortcut of a polyline: from each point, jump to the farthest later point whose
+    straight segment keeps ``radii`` (``start_limits`` from the first point) from every centre.
+
+    Every segment of ``path`` itself must already keep that clearance, so each jump makes progress.
+    """
+    kept = [0]
+    i = 0
+    while i < len(path) - 1:
+        limits = start_limits if i == 0 else radii
+        ahead = path[i + 1 :]
+        distances = _segment_distances(path[i : i + 1], ahead, centres)[0]  # (T, M)
+        clear = np.flatnonzero((distances >= limits[None, :] - _EPS).all(axis=1))
+        i = i + 1 + int(clear[-1]) if len(clear) else i + 1
+        kept.append(i)
+    return path[kept]
+
+
+def _grid_route(
+    origin: np.ndarray,
+    goal: Circle,
+    cut_radius: float,
+    centres: np.ndarray,
+    radii: np.ndarray,
+    start_limits: np.ndarray,
+) -> np.ndarray:
+    """Shortest route on an 8-connected occupancy grid, shortened by string pulling, uncut."""
+    centre = np.array([goal.x, goal.y], dtype=float)
+    low = np.minimum(origin, centre - goal.radius)
+    high = np.maximum(origin, centre + goal.radius)
+    if len(radii):
+        low = np.minimum(low, (centres - radii[:, None]).min(axis=0))
+        high = np.maximum(high, (centres + radii[:, None]).max(axis=0))
+    span = high - low
+    pad = max(1.0, 0.02 * float(span.max()))
+    low, high = low - pad, high + pad
+    span = high - low
+    step = max(_GRID_MIN_STEP, math.sqrt(float(span[0] * span[1]) / _GRID_CELLS))
+    nx, ny = (np.ceil(span / step).astype(int) + 1).tolist()
+    xs = low[0] + step * np.arange(nx)
+    ys = low[1] + step * np.arange(ny)
+
+    # A cell is blocked if its centre is within half a diagonal of an inflated circle, so the
+    # straight edge between two free neighbours clears every inflated circle too.
+    grow = step * math.sqrt(0.5)
+    blocked = np.zeros((nx, ny), dtype=bool)
+    for (cx, cy), radius in zip(centres, radii, strict=True):
+        reach = radius + grow
+        i0, i1 = np.searchsorted(xs, [cx - reach, cx + reach])
+        j0, j1 = np.searchsorted(ys, [cy - reach, cy + reach])
+        if i0 >= i1 or j0 >= j1:
+            continue
+        gap2 = (xs[i0:i1, None] - cx) ** 2 + (ys[None, j0:j1] - cy) ** 2
+        blocked[i0:i1, j0:j1] |= gap2 < reach**2
+    free = ~blocked
+    index = np.arange(nx * ny).reshape(nx, ny)
+
+    rows, cols, weights = [], [], []
+    for di, dj in ((1, 0), (0, 1), (1, 1), (1, -1)):
+        a = (slice(0, nx - di), slice(max(0, -dj), ny - max(0, dj)))
+        b = (slice(di, nx), slice(max(0, dj), ny - max(0, -dj)))
+        both = free[a] & free[b]
+        rows.append(index[a][both])
+        cols.append(index[b][both])
+        weights.append(np.full(int(both.sum()), step * math.hypot(di, dj)))
+
+    # The start joins the grid by straight segments to the free cells near it that it sees;
+    # from inside a clearance zone those segments only must not go deeper than the start is.
+    source = nx * ny
+    depth = float(np.max(radii - start_limits, initial=0.0))
+    near = depth + grow + 2.0 * step
+    i0, i1 = np.searchsorted(xs, [origin[0] - near, origin[0] + near])
+    j0, j1 = np.searchsorted(ys, [origin[1] - near, origin[1] + near])
+    window = index[i0:i1, j0:j1][free[i0:i1, j0:j1]]
+    cells = np.stack([xs[window // ny], ys[window % ny]], axis=1)
+    if len(radii) and len(cells):
+        seen = (
+            _segment_distances(origin[None, :], cells, centres)[0]
+            >= start_limits[None, :] - _EPS
+        ).all(axis=1)
+        window, cells = window[seen], cells[seen]
+    rows.append(np.full(len(window), source))
+    cols.append(window)
+    weights.append(np.hypot(*(cells - origin).T))
+
+    graph = coo_matrix(
+        (np.concatenate(weights), (np.concatenate(rows), np.concatenate(cols))),
+        shape=(source + 1, source + 1),
+    ).tocsr()
+    distance, previous = dijkstra(graph, directed=False, indices=source, return_predecessors=True)
+
+    gap = np.hypot(xs[:, None] - centre[0], ys[None, :] - centre[1])
+    for reach in (cut_radius, goal.radius):
+        targets = index[free & (gap < reach)]
+        if len(targets):
+            break
+    else:
+        raise NoRouteError(None, f"no free point inside the goal circle at {tuple(centre)}")
+    # Path length plus the straight rest to the centre: prefer the target that gets furthest in.
+    score = distance[targets] + gap.ravel()[targets]
+    if not np.isfinite(score).any():
+        raise NoRouteError(
+            None,
+            f"no collision-free route from {tuple(origin)} to the goal at {tuple(centre)} "
+            "(enclosed by obstacles?)",
+        )
+    node = int(targets[np.argmin(score)])
+    path = []
+    while node != source:
+        path.append(node)
+        node = int(previous[node])
+    path = np.array(path[::-1])
+    points = np.concatenate([origin[None, :], np.stack([xs[path // ny], ys[path % ny]], axis=1)])
+    if not len(radii):
+        return np.stack([origin, centre])
+    # Aim at the goal centre itself where it is free and in sight, as the visibility graph does.
+    if (_segment_distances(points[-1:], centre[None, :], centres) >= radii - _EPS).all():
+        points = np.concatenate([points, centre[None, :]])
+    return _string_pull(points, centres, radii, start_limits)
+
+
 def shortest_route(
     start: tuple[float, float],
     goal: Circle,
     obstacles: Sequence[Circle],
     clearance: float,
+    *,
+    _grid_above: int = _GRID_ABOVE,
 ) -> np.ndarray:
     """Shortest polyline from ``start`` into the goal circle that keeps clear of the obstacles.
 
@@ -210,6 +346,11 @@ def shortest_route(
     vertices in free space and target points in the goal. It aims at the goal centre (or, if an
     obstacle covers the centre, at the free point of the goal nearest to it along the way) and is
     cut where it first enters a circle of 0.8 x the goal radius.
+
+    With more than 24 obstacles the graph would be too big (it grows with the cube of their
+    count): the route is then the shortest path on an 8-connected occupancy grid of at most
+    ~250k cells (no finer than 0.1 m), shortened by string pulling into a polyline with the same
+    guarantees, up to about one grid cell of extra length per corner.
 
     If the start lies within ``clearance`` of an obstacle (but outside it), the route may leave
     that zone but never go deeper into it.
@@ -234,6 +375,11 @@ def shortest_route(
     cut_radius = _GOAL_CUT * goal.radius
     centres = np.array([[o.x, o.y] for o in obstacles], dtype=float).reshape(-1, 2)
     radii = np.array([o.radius + clearance for o in obstacles], dtype=float)
+    # From a start inside an inflated circle, forbid only going deeper than the start already is.
+    start_limits = np.minimum(radii, np.hypot(*(centres - origin).T))
+    if len(obstacles) > _grid_above:
+        route = _grid_route(origin, goal, cut_radius, centres, radii, start_limits)
+        return _cut_at_circle(route, centre, cut_radius)
 
     vertices = _polygon_vertices(centres, radii)
     targets = _goal_targets(goal, cut_radius, centres, radii)
@@ -244,8 +390,7 @@ def shortest_route(
 
     lengths = np.hypot(*(nodes[None, :, :] - sources[:, None, :]).transpose(2, 0, 1))
     limits = np.broadcast_to(radii, (len(sources), len(radii))).copy()
-    # From a start inside an inflated circle, forbid only going deeper than the start already is.
-    limits[0] = np.minimum(radii, np.hypot(*(centres - origin).T))
+    limits[0] = start_limits
     if len(radii):
         distances = _segment_distances(sources, nodes, centres)
         visible = (distances >= limits[:, None, :] - _EPS).all(axis=2)

@@ -128,11 +128,12 @@ INITIAL_GUESSES = ("best", "route", "straight")
 #: for two vehicles at 1025) and cannot be interrupted, so a mistyped N must not hang a node.
 MAX_NODES = 1025
 
-#: Most obstacles a scenario may hold. The route guess's visibility graph grows with the cube
-#: of the obstacle count (2 vehicles: 30 obstacles 1.1 s and 0.4 GB, 40 obstacles 3.4 s and
-#: 0.7 GB, 100 obstacles 41 s, 200 ran out of 24 GB) and cannot be interrupted, so a world of
-#: thousands of markers is refused with a clear error rather than planned.
-MAX_OBSTACLES = 32
+#: Most obstacles a scenario may hold. Above 24 obstacles the route guess searches an occupancy
+#: grid (a fraction of a second for hundreds of obstacles) instead of the visibility graph, the
+#: NLP watches only the nearest obstacles and verification simulates against all; the guess
+#: cannot be interrupted, so a world of thousands of markers is refused with a clear error
+#: rather than planned.
+MAX_OBSTACLES = 500
 
 
 @dataclass(frozen=True)

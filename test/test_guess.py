@@ -160,6 +160,62 @@ def test_goal_behind_a_gap_in_the_ring_is_reached_through_the_gap():
     assert _length(route) < 15.0  # straight in through the gap, not around the ring
 
 
+def _field(count: int, seed: int, half: float, keep_off: tuple[tuple[float, float, float], ...]):
+    """``count`` random discs in [-half, half]^2, none within (x, y, gap) of the given points."""
+    rng = np.random.default_rng(seed)
+    obstacles: list[Circle] = []
+    while len(obstacles) < count:
+        x, y = rng.uniform(-half, half, 2)
+        radius = float(rng.uniform(0.3, 1.5))
+        if all(math.hypot(x - px, y - py) >= radius + gap for px, py, gap in keep_off):
+            obstacles.append(Circle(float(x), float(y), radius))
+    return tuple(obstacles)
+
+
+def test_grid_route_through_a_field_of_150_obstacles_clears_every_inflated_obstacle():
+    start, goal, clearance = (-25.0, -25.0), Circle(25.0, 25.0, 2.0), 0.6
+    field = _field(150, 7, 30.0, ((*start, 2.0), (goal.x, goal.y, goal.radius + 2.0)))
+    route = shortest_route(start, goal, field, clearance)
+    np.testing.assert_array_equal(route[0], start)
+    assert math.hypot(route[-1, 0] - goal.x, route[-1, 1] - goal.y) < goal.radius
+    assert _min_clearance(_dense(route), field) >= clearance - 1e-6
+    assert len(route) < 40, "string pulling leaves a short polyline, not the grid's cells"
+    assert _length(route) < 1.3 * math.hypot(50.0, 50.0)
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_grid_route_is_about_as_short_as_the_visibility_graph_route(seed: int):
+    start, goal, clearance = (-12.0, 0.5), Circle(12.0, -0.5, 1.5), 0.5
+    blocker = Circle(0.0, 0.2 * seed - 0.3, 1.5)  # on the straight line: a real detour
+    field = (blocker, *_field(5, seed, 7.0, ((*start, 2.0), (goal.x, goal.y, goal.radius + 2.0),
+                                              (blocker.x, blocker.y, blocker.radius + 0.5))))
+    exact = shortest_route(start, goal, field, clearance)
+    grid = shortest_route(start, goal, field, clearance, _grid_above=0)
+    assert _min_clearance(_dense(grid), field) >= clearance - 1e-6
+    assert math.hypot(grid[-1, 0] - goal.x, grid[-1, 1] - goal.y) < goal.radius
+    assert _length(exact) > math.hypot(24.0, 1.0) - 0.8 * goal.radius + 0.05
+    assert _length(grid) == pytest.approx(_length(exact), rel=0.05)
+
+
+def test_grid_route_from_a_start_within_the_clearance_leaves_without_going_deeper():
+    obstacle = Circle(0.0, 1.0, 0.8)  # the start is 0.2 m from its edge, clearance is 0.6 m
+    route = shortest_route((0.0, 0.0), Circle(0.0, -10.0, 1.0), (obstacle,), 0.6, _grid_above=0)
+    assert _min_clearance(_dense(route), (obstacle,)) >= 0.2 - 1e-6
+    assert route[-1, 1] < -9.0
+
+
+def test_grid_route_to_an_enclosed_goal_among_many_obstacles_raises_no_route_error():
+    ring = _ring(40, 6.0, 0.6)
+    field = _field(60, 3, 30.0, ((15.0, 15.0, 2.0), (0.0, 0.0, 9.0)))
+    with pytest.raises(NoRouteError) as raised:
+        shortest_route((15.0, 15.0), Circle(0.0, 0.0, 1.0), ring + field, 0.1)
+    assert raised.value.vehicle is None
+    # The same world with one gap in the ring is reached through it.
+    open_ring = _ring(40, 6.0, 0.6, skip=5)
+    route = shortest_route((15.0, 15.0), Circle(0.0, 0.0, 1.0), open_ring + field, 0.1)
+    assert _min_clearance(_dense(route), open_ring + field) >= 0.1 - 1e-6
+
+
 # ---------------------------------------------------------------------------------------------
 # route_guess
 # ---------------------------------------------------------------------------------------------
