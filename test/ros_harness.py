@@ -15,6 +15,7 @@
 from __future__ import annotations
 
 import json
+import math
 import os
 import shutil
 import signal
@@ -349,3 +350,26 @@ def wait_for_report(
         return None
 
     return wait_until(complete, timeout, what=f"a report of plan {stamp} for {list(vehicles)}")
+
+
+#: The simulator's service that puts every vehicle back at its start.
+RESET_SERVICE = "/vehicle_simulator/reset"
+
+
+def reset_simulator(test: TestNode, names: Sequence[str], starts: Sequence[Any],
+                    settle: float = 0.3) -> None:
+    """Call the simulator's reset and wait until every ``/<name>/pose`` is back at its start;
+    then ``settle`` [s] more, so that the planner has heard the same poses."""
+    success, _ = test.call_trigger(RESET_SERVICE, 10.0)
+    assert success
+    for name, start in zip(names, starts):
+        topic = f"/{name}/pose"
+        test.clear(topic)
+        wait_until(
+            lambda topic=topic, start=start: any(
+                math.hypot(m.pose.position.x - start.x, m.pose.position.y - start.y) < 1e-9
+                for m in test.received(topic)
+            ),
+            10.0, what=f"{topic} back at the start",
+        )
+    time.sleep(settle)

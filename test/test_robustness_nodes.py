@@ -48,7 +48,7 @@ from collocation_planner.scenario import MAX_OBSTACLES, Pose, Scenario, load_sce
 PLAN = "/collocation_planner/plan"
 CANCEL = "/collocation_planner/cancel"
 PROGRESS = "/collocation_planner/progress"
-RESET = "/vehicle_simulator/reset"
+RESET = harness.RESET_SERVICE
 REPORT = "/vehicle_simulator/report"
 SOLVE_TIMEOUT = 60.0
 NODES = 21
@@ -225,19 +225,7 @@ class Group:
 class World(Group):
     def reset(self) -> None:
         """Vehicles back at their starts, and the planner has heard it."""
-        success, _ = self.test.call_trigger(RESET, 10.0)
-        assert success
-        for name, start in zip(self.names, self.scenario.starts):
-            topic = f"/{name}/pose"
-            self.test.clear(topic)
-            harness.wait_until(
-                lambda topic=topic, start=start: any(
-                    math.hypot(m.pose.position.x - start.x, m.pose.position.y - start.y) < 1e-9
-                    for m in self.test.received(topic)
-                ),
-                10.0, what=f"{topic} back at the start",
-            )
-        time.sleep(0.2)
+        harness.reset_simulator(self.test, self.names, self.scenario.starts, settle=0.2)
 
     def markers(self, *markers: Marker) -> None:
         self.publish(MarkerArray, "/obstacles", MarkerArray(markers=list(markers)),

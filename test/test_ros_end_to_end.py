@@ -39,7 +39,7 @@ TIME_SCALE = 500.0
 POSE_RATE = 100.0
 PLAN = "/collocation_planner/plan"
 CANCEL = "/collocation_planner/cancel"
-RESET = "/vehicle_simulator/reset"
+RESET = harness.RESET_SERVICE
 REPORT = "/vehicle_simulator/report"
 PROGRESS = "/collocation_planner/progress"
 SOLVE_TIMEOUT = 90.0
@@ -93,19 +93,7 @@ class Graph:
 
     def reset_simulator(self) -> None:
         """Vehicles back to their starts, and wait until the simulator says so."""
-        success, _ = self.test.call_trigger(RESET, 10.0)
-        assert success
-        for name, start in zip(self.names, self.scenario.starts):
-            topic = f"/{name}/pose"
-            self.test.clear(topic)
-            harness.wait_until(
-                lambda topic=topic, start=start: any(
-                    math.hypot(m.pose.position.x - start.x, m.pose.position.y - start.y) < 1e-9
-                    for m in self.test.received(topic)
-                ),
-                10.0, what=f"{topic} back at the start",
-            )
-        time.sleep(0.3)  # the planner hears the same pose stream
+        harness.reset_simulator(self.test, self.names, self.scenario.starts)
 
     def publish_world(self, msg_type: Any, topic: str, msg: Any) -> None:
         """Publish like a user would (default, volatile QoS) once planner and simulator hear."""
