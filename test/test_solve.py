@@ -187,3 +187,16 @@ def test_planner_keeps_a_bounded_number_of_built_nlps(planner):
     assert planner.cached_shapes <= 6
     # The most recent shape is still cached: no rebuild.
     assert planner.transcription(planner.shape_for(scenario.replace(nodes=14)))[1] == 0.0
+
+
+def test_best_mode_is_no_worse_than_either_guess_alone(planner, seed_scenario):
+    scenario = seed_scenario.replace(nodes=33)
+    results = {
+        mode: planner.plan(scenario.replace(solver=SolverSettings(initial_guess=mode)))
+        for mode in ("route", "straight", "best")
+    }
+    assert all(r.success for r in results.values()), {m: r.message for m, r in results.items()}
+    best = results["best"].final_time
+    assert best <= min(results["route"].final_time, results["straight"].final_time) + 1e-3
+    # The straight line settles in the worse homotopy on the seed (the 156.9 s).
+    assert results["straight"].final_time > results["route"].final_time + 5.0
