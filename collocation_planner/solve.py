@@ -313,6 +313,8 @@ class Planner:
         if (
             warm_start is not None
             and warm_start.decision is not None
+            and warm_start.nodes == scenario.nodes
+            and len(warm_start.vehicles) == scenario.vehicle_count
             and warm_start.decision.size == transcription.variable_count
         ):
             candidates = [("warm", warm_start.decision, warm_start.multipliers)]
