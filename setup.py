@@ -22,8 +22,8 @@ setup(
     tests_require=["pytest"],
     entry_points={
         "console_scripts": [
-            "planner_node = collocation_planner.planner_node:main",
-            "simulator_node = collocation_planner.simulator_node:main",
+            "planner_node = collocation_planner.entry:planner_node",
+            "simulator_node = collocation_planner.entry:simulator_node",
             "collocation_planner = collocation_planner.cli:main",
         ],
     },

@@ -12,23 +12,35 @@ The core imports no ROS and serves notebooks, the CLI and the nodes alike::
 
 from __future__ import annotations
 
-from typing import Any
+import importlib
+from typing import TYPE_CHECKING, Any
 
-from .scenario import (
-    Circle,
-    Pose,
-    Scenario,
-    ScenarioError,
-    SolverSettings,
-    VehicleParams,
-    Weights,
-    load_scenario,
-    scenario_from_parameters,
-    scenario_to_parameters,
-)
-from .simulate import PlanChecks, SimulatedPath, check_paths, integrate_steering, simulate_plan
-from .solve import Planner, PlanResult, Progress, plan
-from .trajectory import VehiclePlan
+#: Public name -> the module that defines it. Loaded on first use: importing the package stays
+#: cheap (no CasADi, SciPy or matplotlib), which lets the node entry points take over SIGINT
+#: before anything heavy is imported.
+_EXPORTS = {
+    "Circle": "scenario",
+    "Pose": "scenario",
+    "Scenario": "scenario",
+    "ScenarioError": "scenario",
+    "SolverSettings": "scenario",
+    "VehicleParams": "scenario",
+    "Weights": "scenario",
+    "load_scenario": "scenario",
+    "scenario_from_parameters": "scenario",
+    "scenario_to_parameters": "scenario",
+    "PlanChecks": "simulate",
+    "SimulatedPath": "simulate",
+    "check_paths": "simulate",
+    "integrate_steering": "simulate",
+    "simulate_plan": "simulate",
+    "PlanResult": "solve",
+    "Planner": "solve",
+    "Progress": "solve",
+    "plan": "solve",
+    "VehiclePlan": "trajectory",
+    "plot_plan": "plotting",
+}
 
 __all__ = [
     "Circle",
@@ -54,11 +66,27 @@ __all__ = [
     "simulate_plan",
 ]
 
+if TYPE_CHECKING:
+    from .plotting import plot_plan
+    from .scenario import (
+        Circle,
+        Pose,
+        Scenario,
+        ScenarioError,
+        SolverSettings,
+        VehicleParams,
+        Weights,
+        load_scenario,
+        scenario_from_parameters,
+        scenario_to_parameters,
+    )
+    from .simulate import PlanChecks, SimulatedPath, check_paths, integrate_steering, simulate_plan
+    from .solve import Planner, PlanResult, Progress, plan
+    from .trajectory import VehiclePlan
+
 
 def __getattr__(name: str) -> Any:
-    # matplotlib costs a noticeable start-up time; only plotting users pay for it.
-    if name == "plot_plan":
-        from .plotting import plot_plan
-
-        return plot_plan
-    raise AttributeError(f"module 'collocation_planner' has no attribute '{name}'")
+    module = _EXPORTS.get(name)
+    if module is None:
+        raise AttributeError(f"module 'collocation_planner' has no attribute '{name}'")
+    return getattr(importlib.import_module(f".{module}", __name__), name)

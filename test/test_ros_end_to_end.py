@@ -276,3 +276,20 @@ def test_invalid_parameters_stop_the_node_at_start_up_naming_the_value(tmp_path:
     assert code == 2, log
     assert "goal.radius" in log and "-2.5" in log, log
     assert not harness.traceback_in(log), log
+
+
+@pytest.mark.parametrize("executable", ["planner_node", "simulator_node"])
+def test_sigint_while_the_node_is_still_starting_exits_cleanly(
+    executable: str, tmp_path: Path
+) -> None:
+    # Ctrl-C right after `ros2 run`, while rclpy and CasADi are still being imported.
+    for delay in (0.2, 0.6):
+        process = harness.NodeProcess(
+            executable, harness.config_file("seed_scenario.yaml"),
+            harness.domain_id(salt=78), tmp_path,
+        )
+        time.sleep(delay)
+        code = process.interrupt()
+        log = process.log()
+        assert code == 0, log
+        assert not harness.traceback_in(log), log
