@@ -97,11 +97,11 @@ from .conversions import (
 from .ros_params import (
     LATCHED,
     declare_parameters,
+    guard_parameters,
     parameter_values,
     run_node,
     scenario_descriptors,
     subscribe_latched_and_live,
-    validate_change,
 )
 from .scenario import (
     MAX_OBSTACLES,
@@ -227,8 +227,9 @@ class PlannerNode(Node):
         self._graph_timer = self.create_timer(
             GRAPH_SCAN_PERIOD, self._scan_graph, callback_group=control
         )
-        self.add_on_set_parameters_callback(self._check_parameters)
-        self.add_post_set_parameters_callback(self._apply_parameters)
+        guard_parameters(
+            self, lambda: self._values, _check_planner_values, self._apply_parameters
+        )
 
         # One Planner for the node's lifetime, used only from its one solver thread: it keeps
         # each built NLP, so replans cost a solve, not a rebuild.
@@ -396,12 +397,6 @@ class PlannerNode(Node):
         }
 
     # -- parameters ----------------------------------------------------------------------------
-
-    def _check_parameters(self, parameters: list[Parameter]) -> Any:
-        result, _ = validate_change(self._values, parameters, extra=_check_planner_values)
-        if not result.successful:
-            self.get_logger().warning(f"rejected parameter change: {result.reason}")
-        return result
 
     def _apply_parameters(self, parameters: list[Parameter]) -> None:
         changed = {p.name for p in parameters}

@@ -242,6 +242,32 @@ def validate_change(
     return SetParametersResult(successful=True), scenario
 
 
+def guard_parameters(
+    node: Node,
+    current: Callable[[], Mapping[str, Any]],
+    extra: Callable[[Mapping[str, Any]], None] | None,
+    on_change: Callable[[list[Parameter]], None],
+) -> None:
+    """Validate every parameter change as a whole scenario before rclpy accepts it (a
+    rejection is logged and answered with the parameter and value), then call ``on_change``.
+
+    Args:
+        node: the node whose parameters to guard.
+        current: the node's current values (dotted names).
+        extra: checks of node-only parameters (see :func:`validate_change`).
+        on_change: called with the accepted parameters.
+    """
+
+    def check(parameters: list[Parameter]) -> SetParametersResult:
+        result, _ = validate_change(current(), parameters, extra=extra)
+        if not result.successful:
+            node.get_logger().warning(f"rejected parameter change: {result.reason}")
+        return result
+
+    node.add_on_set_parameters_callback(check)
+    node.add_post_set_parameters_callback(on_change)
+
+
 def subscribe_latched_and_live(
     node: Node,
     msg_type: Any,

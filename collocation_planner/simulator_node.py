@@ -65,11 +65,11 @@ from .conversions import (
 from .ros_params import (
     LATCHED,
     declare_parameters,
+    guard_parameters,
     parameter_values,
     run_node,
     scenario_descriptors,
     subscribe_latched_and_live,
-    validate_change,
 )
 from .scenario import (
     PARAMETER_DEFAULTS,
@@ -468,8 +468,9 @@ class SimulatorNode(Node):
                                                  self._on_obstacles)
         self._kept += subscribe_latched_and_live(self, PoseStamped, "/goal_pose", self._on_goal)
         self._reset_service = self.create_service(Trigger, "~/reset", self._on_reset)
-        self.add_on_set_parameters_callback(self._check_parameters)
-        self.add_post_set_parameters_callback(self._apply_parameters)
+        guard_parameters(
+            self, lambda: self._values, _check_simulator_values, self._apply_parameters
+        )
 
         self._last_wall = time.monotonic()
         self._timer = self.create_timer(1.0 / self._values["rate"], self._tick)
@@ -538,12 +539,6 @@ class SimulatorNode(Node):
         return response
 
     # -- parameters ----------------------------------------------------------------------------
-
-    def _check_parameters(self, parameters: list[Parameter]) -> Any:
-        result, _ = validate_change(self._values, parameters, extra=_check_simulator_values)
-        if not result.successful:
-            self.get_logger().warning(f"rejected parameter change: {result.reason}")
-        return result
 
     def _apply_parameters(self, parameters: list[Parameter]) -> None:
         changed = {p.name for p in parameters}
