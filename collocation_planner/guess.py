@@ -170,24 +170,28 @@ def _goal_targets(
     return np.zeros((0, 2))
 
 
-def _dijkstra(weights: np.ndarray, source: int) -> tuple[np.ndarray, np.ndarray]:
-    """Distances and predecessors from ``source`` on a dense graph (inf = no edge)."""
-    count = weights.shape[0]
-    distance = np.full(count, np.inf)
-    previous = np.full(count, -1)
-    distance[source] = 0.0
-    done = np.zeros(count, dtype=bool)
-    for _ in range(count):
-        # A dense O(n^2) scan beats a heap in Python for the ~100-300 nodes we have.
-        node = int(np.argmin(np.where(done, np.inf, distance)))
-        if done[node] or not np.isfinite(distance[node]):
-            break
-        done[node] = True
-        candidate = distance[node] + weights[node]
-        better = (candidate < distance) & ~done
-        distance[better] = candidate[better]
-        previous[better] = node
-    return distance, previous
+def _path_to_best_target(
+    distance: np.ndarray, previous: np.ndarray, targets: np.ndarray, rest: np.ndarray,
+    origin: np.ndarray, centre: np.ndarray,
+) -> list[int]:
+    """Graph nodes from the source (excluded) to the target with the least path length plus
+    ``rest`` [m], the straight rest to the goal centre: the target that gets furthest in.
+
+    ``distance`` and ``previous`` come from scipy's dijkstra (predecessor < 0 at the source).
+    """
+    score = distance[targets] + rest
+    if not np.isfinite(score).any():
+        raise NoRouteError(
+            None,
+            f"no collision-free route from {tuple(origin)} to the goal at {tuple(centre)} "
+            "(enclosed by obstacles?)",
+        )
+    node = int(targets[np.argmin(score)])
+    path = []
+    while previous[node] >= 0:
+        path.append(node)
+        node = int(previous[node])
+    return path[::-1]
 
 
 def _cut_at_circle(route: np.ndarray, centre: np.ndarray, radius: float) -> np.ndarray:
@@ -308,20 +312,9 @@ def _grid_route(
             break
     else:
         raise NoRouteError(None, f"no free point inside the goal circle at {tuple(centre)}")
-    # Path length plus the straight rest to the centre: prefer the target that gets furthest in.
-    score = distance[targets] + gap.ravel()[targets]
-    if not np.isfinite(score).any():
-        raise NoRouteError(
-            None,
-            f"no collision-free route from {tuple(origin)} to the goal at {tuple(centre)} "
-            "(enclosed by obstacles?)",
-        )
-    node = int(targets[np.argmin(score)])
-    path = []
-    while node != source:
-        path.append(node)
-        node = int(previous[node])
-    path = np.array(path[::-1])
+    path = np.array(
+        _path_to_best_target(distance, previous, targets, gap.ravel()[targets], origin, centre)
+    )
     points = np.concatenate([origin[None, :], np.stack([xs[path // ny], ys[path % ny]], axis=1)])
     if not len(radii):
         return np.stack([origin, centre])
@@ -400,22 +393,12 @@ def shortest_route(
     weights[: len(sources)] = np.where(visible, lengths, np.inf)
     np.fill_diagonal(weights, np.inf)
 
-    distance, previous = _dijkstra(weights, 0)
+    # Dense input: inf marks "no edge". Only the source rows have edges (targets are ends).
+    distance, previous = dijkstra(weights, directed=True, indices=0, return_predecessors=True)
     target_index = np.arange(len(sources), len(nodes))
-    # Path length plus the straight rest to the centre: prefer the target that gets furthest in.
-    score = distance[target_index] + np.hypot(*(targets - centre).T)
-    if not np.isfinite(score).any():
-        raise NoRouteError(
-            None,
-            f"no collision-free route from {tuple(origin)} to the goal at {tuple(centre)} "
-            "(enclosed by obstacles?)",
-        )
-    node = int(target_index[np.argmin(score)])
-    path = [node]
-    while previous[node] >= 0:
-        node = int(previous[node])
-        path.append(node)
-    route = nodes[path[::-1]]
+    rest = np.hypot(*(targets - centre).T)
+    path = _path_to_best_target(distance, previous, target_index, rest, origin, centre)
+    route = nodes[[0, *path]]
     return _cut_at_circle(route, centre, cut_radius)
 
 
