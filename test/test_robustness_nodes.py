@@ -788,7 +788,10 @@ class TestCrowd:
         try:
             time.sleep(0.5)
             sent_before = dict(pump.sent)
-            answer = crowd.plan()
+            # Under this flood on a loaded 2-core machine the solve has taken 34 s and more
+            # (pose callbacks compete with the solver for the GIL); what is asserted here is
+            # that poses are heard promptly and nothing piles up, not the solve time.
+            answer = crowd.plan(timeout=240.0)
             sent_during = {n: pump.sent[n] - sent_before[n] for n in crowd.names}
             time.sleep(2.0)
         finally:
