@@ -693,6 +693,9 @@ class TestPoses:
     def test_a_hundred_plan_calls_are_all_answered_and_memory_stays_flat(
         self, lone: Group
     ) -> None:
+        # Stale poses have their own test; here a pump stall on a loaded machine (3 s seen in
+        # CI) must not turn calls into stale_pose refusals.
+        assert set_parameter(lone.test, "collocation_planner", "pose_timeout", 0.0).successful
         pump = PosePump(lone, dict(zip(lone.names, lone.scenario.starts)), rate=20.0)
         pid = python_pid(lone.planner)
         try:
