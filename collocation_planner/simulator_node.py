@@ -522,6 +522,7 @@ class SimulatorNode(Node):
         self._world.obstacles = update.obstacles
         for text in brief(update.rejected + update.ignored):
             self.get_logger().warning(f"/obstacles: {text}")
+        self.get_logger().info(f"/obstacles: {len(update.obstacles)} obstacles now")
 
     def _on_goal(self, msg: PoseStamped) -> None:
         try:
@@ -530,6 +531,7 @@ class SimulatorNode(Node):
             self.get_logger().warning(f"rejected goal: {error}")
             return
         self._world.goal = goal
+        self.get_logger().info(f"/goal_pose: goal centre now ({goal.x:.3f}, {goal.y:.3f})")
 
     def _on_reset(self, request: Trigger.Request, response: Trigger.Response) -> Any:
         self._world.reset()

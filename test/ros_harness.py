@@ -352,6 +352,33 @@ def wait_for_report(
     return wait_until(complete, timeout, what=f"a report of plan {stamp} for {list(vehicles)}")
 
 
+def publish_until_logged(
+    publisher: Any, msg: Any, processes: Sequence[NodeProcess], needle: str,
+    timeout: float = 15.0, resend: float = 2.0,
+) -> None:
+    """Publish ``msg`` until every process has logged ``needle`` once more than before.
+
+    A volatile writer matches a reader before the reader matches it back; a sample sent in
+    that gap is dropped. Re-sending (the world topics are idempotent) every ``resend`` [s]
+    until the nodes say they heard it removes the race instead of sleeping past it.
+    """
+    before = [process.log().count(needle) for process in processes]
+
+    def heard() -> bool:
+        return all(p.log().count(needle) > n for p, n in zip(processes, before))
+
+    deadline = time.monotonic() + timeout
+    while True:
+        publisher.publish(msg)
+        try:
+            wait_until(heard, min(resend, max(deadline - time.monotonic(), 0.0)),
+                       what=f"'{needle}' in the logs")
+            return
+        except TimeoutError:
+            if time.monotonic() >= deadline:
+                raise
+
+
 #: The simulator's service that puts every vehicle back at its start.
 RESET_SERVICE = "/vehicle_simulator/reset"
 

@@ -227,9 +227,12 @@ class World(Group):
         """Vehicles back at their starts, and the planner has heard it."""
         harness.reset_simulator(self.test, self.names, self.scenario.starts, settle=0.2)
 
-    def markers(self, *markers: Marker) -> None:
-        self.publish(MarkerArray, "/obstacles", MarkerArray(markers=list(markers)),
-                     subscribers=2)
+    def markers(self, *markers: Marker, resend: float = 2.0) -> None:
+        """Publish one MarkerArray; return once planner and simulator have both taken it."""
+        publisher = self.publisher(MarkerArray, "/obstacles", subscribers=2)
+        harness.publish_until_logged(publisher, MarkerArray(markers=list(markers)),
+                                     [self.planner, self.simulator], "obstacles now",
+                                     resend=resend)
 
     def latched_plan_stamp(self, vehicle: str) -> float:
         """What a subscriber that starts now receives on ``/<vehicle>/plan``."""
@@ -347,7 +350,7 @@ class TestWorld:
         crowd = [cylinder("crowd", i, 100.0 + (i % 50), 100.0 + i // 50, 0.2)
                  for i in range(3000)]
         cubes = [cylinder("cubes", i, 0.0, 0.0, 1.0, kind=Marker.CUBE) for i in range(1000)]
-        world.markers(*crowd, *cubes)
+        world.markers(*crowd, *cubes, resend=30.0)  # a resend would double the log
         log = world.wait_for_log(world.planner, "3006 obstacles now")
         assert count_in(log, "is not a CYLINDER") <= 10, "the log is summarised"
         assert "and 995 more like these" in log
@@ -390,10 +393,10 @@ class TestWorld:
     ) -> None:
         world.reset()
         goal = world.scenario.goal
-        world.publish(PoseStamped, "/goal_pose", pose_msg(world.test, math.nan, goal.y),
-                      subscribers=2)
-        for process in (world.planner, world.simulator):
-            world.wait_for_log(process, "rejected goal: /goal_pose pose.position = (nan, 15.0)")
+        harness.publish_until_logged(
+            world.publisher(PoseStamped, "/goal_pose", subscribers=2),
+            pose_msg(world.test, math.nan, goal.y), [world.planner, world.simulator],
+            "rejected goal: /goal_pose pose.position = (nan, 15.0)")
         ring = [cylinder("ring", i, goal.x + 4.5 * math.cos(a), goal.y + 4.5 * math.sin(a), 2.0)
                 for i, a in enumerate(np.linspace(0, 2 * math.pi, 8, endpoint=False))]
         world.markers(*ring)

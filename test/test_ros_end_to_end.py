@@ -95,13 +95,13 @@ class Graph:
         """Vehicles back to their starts, and wait until the simulator says so."""
         harness.reset_simulator(self.test, self.names, self.scenario.starts)
 
-    def publish_world(self, msg_type: Any, topic: str, msg: Any) -> None:
-        """Publish like a user would (default, volatile QoS) once planner and simulator hear."""
+    def publish_world(self, msg_type: Any, topic: str, msg: Any, needle: str) -> None:
+        """Publish like a user would (default, volatile QoS) until planner and simulator
+        both log ``needle``."""
         publisher = self.test.publisher(msg_type, topic)
         harness.wait_until(lambda: publisher.get_subscription_count() >= 2, 10.0,
                            what=f"planner and simulator subscribed to {topic}")
-        publisher.publish(msg)
-        time.sleep(0.5)
+        harness.publish_until_logged(publisher, msg, [self.planner, self.simulator], needle)
 
     def close(self) -> None:
         self.test.close()
@@ -198,10 +198,12 @@ def test_replan_respects_a_moved_obstacle_and_a_moved_goal(graph: Graph) -> None
     marker.pose.position.x, marker.pose.position.y = centre
     marker.scale.x = marker.scale.y = 2 * radius
     marker.scale.z = 1.0
-    graph.publish_world(MarkerArray, "/obstacles", MarkerArray(markers=[marker]))
+    graph.publish_world(MarkerArray, "/obstacles", MarkerArray(markers=[marker]),
+                        "obstacles now")
     goal = (graph.scenario.goal.x - 3.0, graph.scenario.goal.y + 1.0, graph.scenario.goal.radius)
     graph.publish_world(PoseStamped, "/goal_pose",
-                        pose_to_msg(Pose(goal[0], goal[1], 0.0), "map", Time()))
+                        pose_to_msg(Pose(goal[0], goal[1], 0.0), "map", Time()),
+                        f"goal centre now ({goal[0]:.3f}, {goal[1]:.3f})")
 
     answer = graph.plan()
     assert answer["success"], answer
@@ -223,7 +225,8 @@ def test_cancel_stops_a_solve_and_the_last_good_plan_stays_latched(graph: Graph)
     graph.reset_simulator()
     goal = graph.scenario.goal  # back to the file's goal: a new world, so a cold solve
     graph.publish_world(PoseStamped, "/goal_pose",
-                        pose_to_msg(Pose(goal.x, goal.y, 0.0), "map", Time()))
+                        pose_to_msg(Pose(goal.x, goal.y, 0.0), "map", Time()),
+                        f"goal centre now ({goal.x:.3f}, {goal.y:.3f})")
     graph.test.clear(PROGRESS)
     call = graph.test.call_trigger_async(PLAN, 10.0)
     # Cancel at the first reported Ipopt iteration (of the screening solves on a coarse mesh):
