@@ -1,0 +1,140 @@
+"""The solver process (no ROS): same plans as in-process, progress, cancel, crashes, close."""
+
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import sys
+import threading
+import time
+from collections.abc import Iterator
+from pathlib import Path
+
+import pytest
+
+from collocation_planner.scenario import Scenario, load_scenario
+from collocation_planner.solve import Planner, Progress
+from collocation_planner.solver_process import CANCEL_GRACE_S, SolverProcess
+
+CONFIG = Path(__file__).resolve().parents[1] / "config"
+NODES = 21
+
+
+@pytest.fixture(scope="module")
+def seed() -> Scenario:
+    return load_scenario(CONFIG / "seed_scenario.yaml").replace(nodes=NODES)
+
+
+@pytest.fixture
+def solver() -> Iterator[SolverProcess]:
+    process = SolverProcess()
+    try:
+        yield process
+    finally:
+        process.close()
+
+
+def test_a_plan_in_the_process_is_the_plan_of_an_in_process_planner(
+    solver: SolverProcess, seed: Scenario
+) -> None:
+    local: list[Progress] = []
+    here = Planner().plan(seed, progress=local.append)
+    updates: list[tuple[Progress, str]] = []
+    there = solver.plan(
+        seed, progress=lambda p: updates.append((p, threading.current_thread().name))
+    )
+    assert here.success and there.success, (here.message, there.message)
+    assert there.final_time == pytest.approx(here.final_time, rel=1e-9)
+    assert there.iterations == here.iterations
+    assert there.checks == here.checks
+    assert solver.pid is not None and solver.pid != os.getpid()
+    # The same progress, Ipopt iteration by iteration, delivered on the calling thread.
+    assert [(p.candidate, p.iteration, p.objective) for p, _ in updates] == [
+        (p.candidate, p.iteration, p.objective) for p in local
+    ]
+    assert {thread for _, thread in updates} == {threading.current_thread().name}
+    # The child keeps its NLP: a warm replan neither rebuilds nor starts a new process.
+    again = solver.plan(seed, warm_start=there)
+    assert again.success and again.build_time_s == 0.0 and solver.starts == 1
+
+
+def test_cancel_stops_the_solve_and_the_next_plan_is_not_cancelled(
+    solver: SolverProcess, seed: Scenario
+) -> None:
+    solver.prepare(seed)
+    cancel = threading.Event()
+
+    def cancel_at_first_iteration(update: Progress) -> None:
+        cancel.set()
+
+    result = solver.plan(seed, progress=cancel_at_first_iteration, cancel=cancel)
+    assert not result.success and result.status == "cancelled", result.message
+    assert solver.starts == 1, "stopped within an iteration, not killed"
+    assert solver.plan(seed).success
+
+
+def test_a_cancel_during_an_nlp_build_kills_and_replaces_the_process(
+    solver: SolverProcess, seed: Scenario
+) -> None:
+    # Building the NLP has no iteration hook; a big one takes seconds.
+    big = seed.replace(nodes=1025)
+    cancel = threading.Event()
+    threading.Timer(0.5, cancel.set).start()
+    started = time.monotonic()
+    result = solver.plan(big, cancel=cancel)
+    took = time.monotonic() - started
+    assert result.status == "cancelled", result.message
+    assert "restarted" in result.message
+    assert took < 0.5 + CANCEL_GRACE_S + 3.0, took
+    assert solver.plan(seed).success and solver.starts == 2
+
+
+def test_a_killed_process_answers_error_and_the_next_plan_starts_a_new_one(
+    solver: SolverProcess, seed: Scenario
+) -> None:
+    solver.prepare(seed)
+    victim = solver.pid
+    assert victim is not None
+
+    def kill_at_first_iteration(update: Progress) -> None:
+        os.kill(victim, signal.SIGKILL)
+
+    result = solver.plan(seed.replace(nodes=NODES + 2), progress=kill_at_first_iteration)
+    assert not result.success and result.status == "error"
+    assert "solver process was killed by signal 9" in result.message
+    assert solver.pid is None
+    assert solver.plan(seed).success
+    assert solver.pid not in (None, victim) and solver.starts == 2
+
+
+def test_close_ends_the_process(seed: Scenario) -> None:
+    solver = SolverProcess()
+    solver.prepare(seed)
+    pid = solver.pid
+    solver.close()
+    assert solver.pid is None
+    with pytest.raises(ProcessLookupError):
+        for _ in range(50):  # reaped by close; give the kernel a moment
+            os.kill(pid, 0)
+            time.sleep(0.05)
+
+
+def test_a_script_without_a_main_guard_can_use_it(tmp_path: Path) -> None:
+    """multiprocessing's spawn would re-run such a script in the child and fail."""
+    script = tmp_path / "notebook_like.py"
+    script.write_text(
+        "from collocation_planner.scenario import load_scenario\n"
+        "from collocation_planner.solver_process import SolverProcess\n"
+        f"scenario = load_scenario({str(CONFIG / 'seed_scenario.yaml')!r})"
+        f".replace(nodes={NODES})\n"
+        "solver = SolverProcess()\n"
+        "result = solver.plan(scenario)\n"
+        "solver.close()\n"
+        "print('PLANNED', result.success, result.final_time)\n"
+    )
+    env = {**os.environ, "PYTHONPATH": str(Path(__file__).resolve().parents[1])}
+    done = subprocess.run([sys.executable, str(script)], capture_output=True, text=True,
+                          timeout=120, env=env)
+    assert done.returncode == 0, done.stderr
+    assert "PLANNED True" in done.stdout, done.stdout + done.stderr
