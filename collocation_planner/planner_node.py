@@ -1,8 +1,10 @@
 """``planner_node``: the collocation planner as a ROS 2 node (node name ``collocation_planner``).
 
 Thin by design: it keeps the latest world from its topics, and on ``~/plan`` hands a scenario
-to the core :class:`~collocation_planner.solve.Planner` on a solver thread, then publishes
-the result. Interfaces (issue #3; ``~`` is ``/collocation_planner``):
+to the core :class:`~collocation_planner.solve.Planner`, which runs in its own process
+(:class:`~collocation_planner.solver_process.SolverProcess`: the node's callbacks cannot slow
+it down, and a solver crash answers one call with ``error``), then publishes the result.
+Interfaces (issue #3; ``~`` is ``/collocation_planner``):
 
 * subscribes ``/<vehicle>/pose`` (PoseStamped), ``/obstacles`` (MarkerArray of CYLINDERs,
   keyed by ns/id; the scenario file's obstacle i is ``obstacles``/i), ``/goal_pose``
@@ -111,7 +113,8 @@ from .scenario import (
     ScenarioError,
     scenario_from_parameters,
 )
-from .solve import Planner, PlanResult, Progress
+from .solve import PlanResult, Progress
+from .solver_process import InProcessSolver, SolverProcess
 
 __all__ = ["NODE_NAME", "PlannerNode", "main"]
 
@@ -165,7 +168,11 @@ class PlannerNode(Node):
             scenario parameters are invalid (the message names parameter and value).
     """
 
-    def __init__(self) -> None:
+    def __init__(self, solver: SolverProcess | InProcessSolver | None = None) -> None:
+        """Args:
+            solver: where plans are solved; by default a :class:`SolverProcess` (its own
+                process, so this node's callbacks cannot slow a solve down).
+        """
         super().__init__(NODE_NAME)
         self._defaults = {**PARAMETER_DEFAULTS, **PLANNER_DEFAULTS}
         self._values = declare_parameters(
@@ -231,9 +238,9 @@ class PlannerNode(Node):
             self, lambda: self._values, _check_planner_values, self._apply_parameters
         )
 
-        # One Planner for the node's lifetime, used only from its one solver thread: it keeps
+        # One solver for the node's lifetime, used only from its one solver thread: it keeps
         # each built NLP, so replans cost a solve, not a rebuild.
-        self._planner = Planner()
+        self._planner = solver if solver is not None else SolverProcess()
         self._solver = concurrent.futures.ThreadPoolExecutor(
             max_workers=1, thread_name_prefix="collocation_solve"
         )
@@ -416,7 +423,7 @@ class PlannerNode(Node):
     def _build(self, scenario: Scenario) -> None:
         """Build the NLP of the file's problem shape ahead of the first call."""
         try:
-            _, seconds = self._planner.transcription(self._planner.shape_for(scenario))
+            seconds = self._planner.prepare(scenario)
             self.get_logger().info(f"NLP built in {seconds:.2f} s")
         except Exception:  # the plan call will try again and answer with the reason
             self.get_logger().error("building the NLP failed:\n" + traceback.format_exc())
@@ -614,6 +621,7 @@ class PlannerNode(Node):
         if cancel is not None:
             time.sleep(0.1)  # rclpy sends the answer right after the callback returns
         self._solver.shutdown(wait=True, cancel_futures=True)
+        self._planner.close()
 
 
 def main(args: list[str] | None = None) -> int:

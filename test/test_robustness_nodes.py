@@ -5,9 +5,10 @@ them), each group on its own ROS domain, driven by a test node. Three groups, ea
 the tests of one class (class-scoped, so a group's processes stop before the next starts):
 
 * :class:`TestWorld`: simulator + planner, the seed scenario at N = 21: bad poses, markers,
-  goals and parameters; solver faults (infeasible, time limit, cancel); bad steering streams.
+  goals and parameters; solver faults (infeasible, time limit, cancel, the solver process
+  killed mid-solve); bad steering streams.
 * :class:`TestPoses`: the planner alone, fed poses by the test: missing and stale poses, 100
-  plan calls and the planner's resident memory.
+  plan calls and the resident memory of the planner and its solver process.
 * :class:`TestCrowd`: the planner alone with five vehicles: five callers at once and poses
   at 100 Hz per vehicle during a solve.
 
@@ -20,6 +21,8 @@ from __future__ import annotations
 
 import json
 import math
+import os
+import signal
 import threading
 import time
 from collections.abc import Callable, Iterator, Mapping, Sequence
@@ -106,11 +109,39 @@ def python_pid(process: harness.NodeProcess) -> int:
     return pid
 
 
+def descendants(pid: int) -> list[int]:
+    """Every process below ``pid`` (the planner's solver process, for one)."""
+    found = []
+    for task in Path(f"/proc/{pid}/task").glob("*/children"):
+        for child in (int(c) for c in task.read_text().split()):
+            found += [child, *descendants(child)]
+    return found
+
+
+def solver_pid(process: harness.NodeProcess) -> int:
+    """The pid of the planner node's solver process (waited for: it starts with the node)."""
+    def find() -> int | None:
+        for pid in descendants(process.pid):
+            try:
+                if "collocation_planner.solver_process" in Path(
+                    f"/proc/{pid}/cmdline").read_text(errors="replace"):
+                    return pid
+            except FileNotFoundError:
+                continue
+        return None
+    return harness.wait_until(find, 30.0, what="the planner's solver process")
+
+
 def rss_mb(pid: int) -> float:
-    for line in Path(f"/proc/{pid}/status").read_text().splitlines():
-        if line.startswith("VmRSS:"):
-            return int(line.split()[1]) / 1024.0
-    raise RuntimeError(f"no VmRSS for {pid}")
+    """Resident memory of ``pid`` and all its descendants (the solver process too) [MB]."""
+    total = 0.0
+    for member in (pid, *descendants(pid)):
+        try:
+            lines = Path(f"/proc/{member}/status").read_text().splitlines()
+        except FileNotFoundError:  # ended meanwhile
+            continue
+        total += sum(int(line.split()[1]) for line in lines if line.startswith("VmRSS:"))
+    return total / 1024.0
 
 
 def cylinder(ns: str, marker_id: int, x: float, y: float, radius: float,
@@ -530,8 +561,32 @@ class TestWorld:
         assert latency < 1.0, latency
         world.answers["cancel_latency"] = latency
         print(f"cancel latency {latency:.3f} s")
+        world.alive()
+
+    def test_a_solver_process_killed_mid_solve_is_answered_and_the_next_call_plans(
+        self, world: World
+    ) -> None:
+        good = world.answers["good"]
+        victim = solver_pid(world.planner)
+        world.test.clear(PROGRESS)
+        call = world.test.call_trigger_async(PLAN, 30.0)  # still infeasible: a long solve
+        harness.wait_until(
+            lambda: any(json.loads(m.data)["iteration"] >= 5
+                        for m in world.test.received(PROGRESS)),
+            30.0, what="5 Ipopt iterations",
+        )
+        os.kill(victim, signal.SIGKILL)  # as the out-of-memory killer would
+        ok, answer = call(10.0)
+        assert not ok and answer["status"] == "error", answer
+        assert "solver process was killed by signal 9" in answer["error"], answer
+        for name in world.names:
+            assert world.latched_plan_stamp(name) == pytest.approx(good["plan_stamp"])
         assert set_parameter(world.test, "collocation_planner", "min_separation",
                              2.25).successful
+        world.reset()
+        answer = world.plan()
+        assert answer["success"], answer
+        assert solver_pid(world.planner) != victim, "a new solver process"
         world.alive()
 
     def test_bad_steering_streams_are_rejected_with_a_logged_error(self, world: World) -> None:
@@ -794,9 +849,9 @@ class TestCrowd:
         try:
             time.sleep(0.5)
             sent_before = dict(pump.sent)
-            # Under this flood on a loaded 2-core machine the solve has taken 34 s and more
-            # (pose callbacks compete with the solver for the GIL); what is asserted here is
-            # that poses are heard promptly and nothing piles up, not the solve time.
+            # What is asserted is that poses are heard promptly and nothing piles up, not the
+            # solve time (printed: with the solve in its own process it is no longer held up
+            # by the pose callbacks, but the 2 cores are shared with the test's own pump).
             answer = crowd.plan(timeout=240.0)
             sent_during = {n: pump.sent[n] - sent_before[n] for n in crowd.names}
             time.sleep(2.0)
@@ -885,6 +940,7 @@ def test_an_exception_inside_the_solve_is_answered_and_logged_with_its_traceback
     from rclpy.signals import SignalHandlerOptions
 
     from collocation_planner import planner_node, solve
+    from collocation_planner.solver_process import InProcessSolver
 
     harness.pin_discovery(harness.domain_id(salt=53))
     rclpy.init(
@@ -892,7 +948,8 @@ def test_an_exception_inside_the_solve_is_answered_and_logged_with_its_traceback
               "-p", f"collocation.nodes:={NODES}"],
         signal_handler_options=SignalHandlerOptions.NO,
     )
-    node = planner_node.PlannerNode()
+    # In this process, so that the patches below reach the core.
+    node = planner_node.PlannerNode(solver=InProcessSolver())
     executor = MultiThreadedExecutor(num_threads=4)
     executor.add_node(node)
     spinner = threading.Thread(target=executor.spin, daemon=True)
