@@ -23,6 +23,7 @@ Nothing here imports ROS.
 from __future__ import annotations
 
 import math
+import os
 import queue
 import signal
 import socket
@@ -189,9 +190,12 @@ class SolverProcess:
         ours, theirs = socket.socketpair()
         command = [sys.executable, "-m", __name__, str(theirs.fileno()),
                    repr(self._planner_args)]
+        # The child imports exactly the modules this process has (e.g. an installed package
+        # that was found through the start script's location, not through PYTHONPATH).
+        env = {**os.environ, "PYTHONPATH": os.pathsep.join(p for p in sys.path if p)}
         try:
             self._process = subprocess.Popen(command, pass_fds=(theirs.fileno(),),
-                                             stdin=subprocess.DEVNULL)
+                                             stdin=subprocess.DEVNULL, env=env)
         finally:
             theirs.close()
         self.starts += 1
