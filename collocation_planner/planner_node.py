@@ -28,8 +28,9 @@ Interfaces (issue #3; ``~`` is ``/collocation_planner``):
   ``rejected_inputs`` (per topic since the previous answer: ``count`` and the latest
   ``errors``). Without a solve: ``{"success": false, "status", "error"}`` with status
   ``invalid_world`` (the world cannot be planned: a vehicle or the whole goal inside an
-  obstacle, named by its marker, or more than :data:`~collocation_planner.scenario.MAX_OBSTACLES`
-  obstacles; ``field`` and ``value`` say which), ``stale_pose`` (``stale_poses``: vehicle ->
+  obstacle, named by its marker, two vehicles closer than ``min_separation``, or more than
+  :data:`~collocation_planner.scenario.MAX_OBSTACLES` obstacles; ``field`` and ``value`` say
+  which), ``stale_pose`` (``stale_poses``: vehicle ->
   age [s]), ``busy`` or ``cancelled``. A call while a solve runs is answered at once with
   ``busy`` (not queued: the caller decides whether to wait, cancel or retry). A solve that
   fails answers the core's status: Ipopt's with the most violated constraints, ``timeout``

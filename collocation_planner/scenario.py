@@ -289,6 +289,7 @@ def _validate_world(s: Scenario) -> None:
                     f"starts inside obstacle {i} at ({obstacle.x}, {obstacle.y}) "
                     f"with radius {obstacle.radius} + margin {s.obstacle_margin}",
                 )
+    _validate_start_separation(s)
     for i, obstacle in enumerate(s.obstacles):
         limit = obstacle.radius + s.obstacle_margin
         if math.hypot(s.goal.x - obstacle.x, s.goal.y - obstacle.y) + s.goal.radius <= limit:
@@ -297,6 +298,25 @@ def _validate_world(s: Scenario) -> None:
                 (s.goal.x, s.goal.y, s.goal.radius),
                 f"the whole goal circle lies inside obstacle {i} at ({obstacle.x}, {obstacle.y})",
             )
+
+
+def _validate_start_separation(s: Scenario) -> None:
+    """Two starts closer than ``min_separation`` violate it at t = 0, whatever the solver does
+    (unless one of them is within ``separation_release_radius`` of the goal, where the
+    separation is not enforced)."""
+    def released(pose: Pose) -> bool:
+        return math.hypot(pose.x - s.goal.x, pose.y - s.goal.y) < s.separation_release_radius
+
+    for i, (name_a, a) in enumerate(zip(s.vehicle_names, s.starts)):
+        for name_b, b in zip(s.vehicle_names[i + 1:], s.starts[i + 1:]):
+            distance = math.hypot(a.x - b.x, a.y - b.y)
+            if distance < s.min_separation and not (released(a) or released(b)):
+                raise ScenarioError(
+                    f"start ({name_a}, {name_b})",
+                    ((a.x, a.y), (b.x, b.y)),
+                    f"the starts are {distance:.3f} m apart, closer than min_separation = "
+                    f"{s.min_separation} m: no plan can keep the separation at t = 0",
+                )
 
 
 # ---------------------------------------------------------------------------------------------

@@ -245,8 +245,12 @@ def test_a_random_world_is_a_scenario_or_an_error_naming_the_vehicle_or_obstacle
         world = world_scenario(SEED, poses, store, goal)
     except ScenarioError as error:
         event(f"refused: {error.field}")
-        assert error.field in ("start (rover1)", "start (rover2)", "goal", "obstacles"), error
-        if error.field == "obstacles":
+        assert error.field in ("start (rover1)", "start (rover2)", "start (rover1, rover2)",
+                               "goal", "obstacles"), error
+        if error.field == "start (rover1, rover2)":
+            (ax, ay), (bx, by) = error.value
+            assert math.hypot(ax - bx, ay - by) < SEED.min_separation
+        elif error.field == "obstacles":
             assert len(store) > MAX_OBSTACLES and error.value == len(store)
         else:
             assert "(marker " in error.reason, "the obstacle is named by its marker"
@@ -259,6 +263,8 @@ def test_a_random_world_is_a_scenario_or_an_error_naming_the_vehicle_or_obstacle
     for pose in world.starts:
         for obstacle in world.obstacles:
             assert math.hypot(pose.x - obstacle.x, pose.y - obstacle.y) >= obstacle.radius
+    a, b = world.starts
+    assert math.hypot(a.x - b.x, a.y - b.y) >= SEED.min_separation
 
 
 # -- parameter changes ------------------------------------------------------------------------

@@ -94,6 +94,24 @@ def test_start_inside_an_obstacle_names_the_vehicle_and_obstacle():
         scenario_from_parameters(params)
 
 
+def test_starts_closer_than_min_separation_name_both_vehicles_unless_released():
+    params = seed_parameters()
+    params["start"]["y"] = [0.0, -1.0]
+    with pytest.raises(ScenarioError) as raised:
+        scenario_from_parameters(params)
+    assert raised.value.field == "start (rover1, rover2)"
+    assert "1.000 m apart" in str(raised.value) and "min_separation = 2.25" in str(raised.value)
+    # Exactly min_separation apart is allowed.
+    params["start"]["y"] = [0.0, -2.25]
+    assert scenario_from_parameters(params).starts[1].y == -2.25
+    # Near the goal the separation is released, so close starts there are fine.
+    params["start"] = {"x": [24.0, 25.0], "y": [15.0, 15.0], "yaw": [0.0, 0.0]}
+    with pytest.raises(ScenarioError, match="apart"):
+        scenario_from_parameters(params)
+    params["separation_release_radius"] = 5.0
+    assert len(scenario_from_parameters(params).starts) == 2
+
+
 def test_goal_covered_by_an_obstacle_is_rejected():
     params = seed_parameters()
     params["obstacles"] = {"x": [25.0], "y": [15.0], "radius": [3.0]}
