@@ -156,20 +156,109 @@ def integrate_steering(
     return x[0], y[0], yaw[0]
 
 
+def _integrate_intervals(
+    starts: Sequence[Pose],
+    node_times: np.ndarray,
+    node_steering: np.ndarray,
+    vehicle: VehicleParams,
+    fractions: np.ndarray,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """:func:`integrate_fleet` sampled at the same ``fractions`` of every interval, with all
+    intervals integrated at once.
+
+    The kinematics do not depend on position, and with steering linear in time the heading
+    has a closed form, so the motion over each interval depends only on that interval's
+    steering and its start heading; the start headings follow from the closed form. So every
+    interval of every vehicle is one block of a single stacked system in normalised interval
+    time, integrated by one DOP853 call (one call per interval costs ~0.3 ms of Python each,
+    most of a plan's verification at large N), and the intervals are chained afterwards by
+    adding up the position increments.
+
+    Returns:
+        x [m], y [m], yaw [rad], each (vehicles, intervals * len(fractions) + 1): the samples
+        of interval 0 in ``fractions`` order, then interval 1, ..., then the final state.
+    """
+    node_times = np.asarray(node_times, dtype=float)
+    steering = np.atleast_2d(np.asarray(node_steering, dtype=float))
+    fractions = np.asarray(fractions, dtype=float)
+    count, intervals = steering.shape[0], node_times.size - 1
+    speed, turn = vehicle.speed, vehicle.speed / vehicle.wheelbase
+    start = np.array([[p.x, p.y, p.yaw] for p in starts], dtype=float).reshape(count, 3)
+    h = np.diff(node_times)[None, :]  # (1, intervals)
+    u0, du = steering[:, :-1], np.diff(steering, axis=1)  # (vehicles, intervals)
+
+    def heading_change(tau: np.ndarray | float) -> np.ndarray:
+        # h V/L * integral_0^tau sin(u0 + du s) ds = h V/L tau sin(u0 + du tau/2) sinc(du tau/2)
+        # (np.sinc(x) = sin(pi x) / (pi x)): no division by a vanishing du.
+        return turn * h * tau * np.sin(u0 + 0.5 * du * tau) * np.sinc(0.5 * du * tau / np.pi)
+
+    yaw_start = start[:, 2:3] + np.hstack(
+        [np.zeros((count, 1)), np.cumsum(heading_change(1.0), axis=1)]
+    )  # (vehicles, nodes)
+    first_yaw = yaw_start[:, :-1]
+    size = count * intervals
+
+    def rhs(tau: float, _z: np.ndarray) -> np.ndarray:
+        yaw = first_yaw + heading_change(tau)
+        ground = h * speed * np.cos(u0 + du * tau)
+        return np.concatenate([(ground * np.cos(yaw)).ravel(), (ground * np.sin(yaw)).ravel()])
+
+    # solve_ivp's error norm is the RMS over all components; dividing the tolerances by the
+    # square root of the number of blocks bounds every block's error as strictly as its own
+    # integration at the nominal tolerances would.
+    scale = math.sqrt(max(size, 1))
+    solution = solve_ivp(
+        rhs,
+        (0.0, 1.0),
+        np.zeros(2 * size),
+        method="DOP853",
+        rtol=max(RELATIVE_TOLERANCE / scale, 1e-13),
+        atol=ABSOLUTE_TOLERANCE / scale,
+        first_step=1.0,
+        dense_output=True,
+    )
+    taus = np.append(fractions, 1.0)
+    increments = solution.sol(taus).reshape(2, count, intervals, taus.size)
+    # Position at every node: the start plus the full increments of the earlier intervals.
+    ends = increments[:, :, :, -1]
+    origin = start[:, :2].T[:, :, None]  # (2, vehicles, 1)
+    node_xy = origin + np.concatenate(
+        [np.zeros((2, count, 1)), np.cumsum(ends, axis=2)], axis=2
+    )  # (2, vehicles, nodes)
+    inner = node_xy[:, :, :-1, None] + increments[:, :, :, :-1]  # (2, vehicles, intervals, f)
+    yaw_inner = first_yaw[:, :, None] + np.stack(
+        [heading_change(tau) for tau in fractions], axis=2
+    )
+    x = np.hstack([inner[0].reshape(count, -1), node_xy[0, :, -1:]])
+    y = np.hstack([inner[1].reshape(count, -1), node_xy[1, :, -1:]])
+    yaw = np.hstack([yaw_inner.reshape(count, -1), yaw_start[:, -1:]])
+    return x, y, yaw
+
+
 def simulate_plan(
     scenario: Scenario, plans: Sequence[VehiclePlan], samples_per_interval: int = 20
 ) -> tuple[SimulatedPath, ...]:
-    """Integrate every vehicle's planned steering; sample densely between nodes."""
+    """Integrate every vehicle's planned steering; sample densely between nodes.
+
+    Same kinematics, integrator and tolerances as :func:`integrate_fleet`, all intervals in
+    one stacked system (see :func:`_integrate_intervals`).
+    """
     if not plans:
         return ()
     times = plans[0].dense_times(samples_per_interval)
-    x, y, yaw = integrate_fleet(
-        scenario.starts[: len(plans)],
-        plans[0].t,
-        np.array([plan.steering for plan in plans]),
-        scenario.vehicle,
-        times,
-    )
+    if plans[0].t.size < 2:
+        x, y, yaw = integrate_fleet(
+            scenario.starts[: len(plans)], plans[0].t,
+            np.array([plan.steering for plan in plans]), scenario.vehicle, times,
+        )
+    else:
+        x, y, yaw = _integrate_intervals(
+            scenario.starts[: len(plans)],
+            plans[0].t,
+            np.array([plan.steering for plan in plans]),
+            scenario.vehicle,
+            np.arange(samples_per_interval) / samples_per_interval,
+        )
     return tuple(
         SimulatedPath(plan.name, times, x[v], y[v], yaw[v]) for v, plan in enumerate(plans)
     )

@@ -200,3 +200,26 @@ def test_best_mode_is_no_worse_than_either_guess_alone(planner, seed_scenario):
     assert best <= min(results["route"].final_time, results["straight"].final_time) + 1e-3
     # The straight line settles in the worse homotopy on the seed (the 156.9 s).
     assert results["straight"].final_time > results["route"].final_time + 5.0
+
+
+def test_stacked_simulation_matches_the_node_to_node_integration(seed_scenario):
+    # simulate_plan integrates all intervals as one system; integrate_fleet goes node to
+    # node. Random steering, constant on one interval (the closed-form heading's 0/0 case).
+    from collocation_planner.simulate import integrate_fleet
+    from collocation_planner.trajectory import VehiclePlan
+
+    rng = np.random.default_rng(3)
+    t = np.linspace(0.0, 60.0, 13)
+    steering = rng.uniform(-1.5, 1.5, (2, t.size))
+    steering[0, 4] = steering[0, 5]
+    plans = [
+        VehiclePlan(name, t, np.zeros_like(t), np.zeros_like(t), np.zeros_like(t), u)
+        for name, u in zip(seed_scenario.vehicle_names, steering)
+    ]
+    paths = simulate_plan(seed_scenario, plans, 7)
+    x, y, yaw = integrate_fleet(
+        seed_scenario.starts, t, steering, seed_scenario.vehicle, paths[0].t
+    )
+    for v, path in enumerate(paths):
+        assert np.hypot(path.x - x[v], path.y - y[v]).max() < 1e-8
+        assert np.abs(path.yaw - yaw[v]).max() < 1e-8
