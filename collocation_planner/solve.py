@@ -204,6 +204,8 @@ class _Solution:
     multipliers: tuple[np.ndarray, np.ndarray] | None = None
     verified: bool = False
     note: str = ""
+    #: Verification margins the solve used: obstacle extra, separation extra, goal shrink [m].
+    margins: tuple[float, float, float] = (0.0, 0.0, 0.0)
 
 
 class Planner:
@@ -225,6 +227,9 @@ class Planner:
             OrderedDict()
         )
         self._session: _Session | None = None
+        # Margins the verification settled on for the last plan of each shape, with that
+        # plan's decision vector: a warm replan of it starts from them (see _plan).
+        self._margins: dict[ProblemShape, tuple[np.ndarray, tuple[float, float, float]]] = {}
 
     @property
     def cached_shapes(self) -> int:
@@ -310,6 +315,7 @@ class Planner:
     ) -> PlanResult:
         session = self._session
         assert session is not None
+        margins = (0.0, 0.0, 0.0)
         if (
             warm_start is not None
             and warm_start.decision is not None
@@ -318,6 +324,12 @@ class Planner:
             and warm_start.decision.size == transcription.variable_count
         ):
             candidates = [("warm", warm_start.decision, warm_start.multipliers)]
+            # A replan of a nearby world has nearly the same collocation error, so the
+            # margins its predecessor needed save the verification round that would measure
+            # them again (at N = 37 the seed's simulated end misses the goal by 1e-5 m).
+            previous = self._margins.get(transcription.shape)
+            if previous is not None and previous[0] is warm_start.decision:
+                margins = previous[1]
         else:
             try:
                 guesses = self._guesses(scenario)
@@ -332,7 +344,7 @@ class Planner:
             if session.stop_reason:
                 break
             solutions.append(
-                self._solve_verified(scenario, transcription, label, z0, multipliers)
+                self._solve_verified(scenario, transcription, label, z0, multipliers, margins)
             )
             if solutions[-1].status in ("timeout", "cancelled"):
                 break
@@ -345,6 +357,11 @@ class Planner:
         else:
             # Report the candidate that came closest: a converged-but-unverified one first.
             best = next((s for s in solutions if s.status in _CONVERGED), solutions[-1])
+        if best.verified:
+            self._margins.pop(transcription.shape, None)
+            self._margins[transcription.shape] = (best.decision, best.margins)
+            while len(self._margins) > _CACHED_SHAPES:  # oldest first
+                self._margins.pop(next(iter(self._margins)))
         elapsed = time.perf_counter() - started
         return PlanResult(
             success=best.verified,
@@ -549,15 +566,18 @@ class Planner:
         label: str,
         z0: np.ndarray,
         multipliers: tuple[np.ndarray, np.ndarray] | None = None,
+        margins: tuple[float, float, float] = (0.0, 0.0, 0.0),
     ) -> _Solution:
-        """Solve from ``z0``; tighten margins until the simulation agrees with the plan."""
-        obstacle_extra = separation_extra = goal_shrink = 0.0
+        """Solve from ``z0`` with the verification ``margins`` (obstacle extra, separation
+        extra, goal shrink [m]); tighten them until the simulation agrees with the plan."""
+        obstacle_extra, separation_extra, goal_shrink = margins
         z = z0
         active, _ = self._active_set(scenario, transcription, z, None)
         solution: _Solution | None = None
         for _ in range(_VERIFY_ROUNDS):
             world = self._world(scenario, active, obstacle_extra, separation_extra, goal_shrink)
             solution = self._solve_once(scenario, transcription, label, z, world, multipliers)
+            solution.margins = (obstacle_extra, separation_extra, goal_shrink)
             if solution.status not in _CONVERGED:
                 return solution
             z, multipliers = solution.decision, solution.multipliers

@@ -223,3 +223,26 @@ def test_stacked_simulation_matches_the_node_to_node_integration(seed_scenario):
     for v, path in enumerate(paths):
         assert np.hypot(path.x - x[v], path.y - y[v]).max() < 1e-8
         assert np.abs(path.yaw - yaw[v]).max() < 1e-8
+
+
+def test_warm_replan_starts_from_the_margins_its_predecessor_needed(seed_scenario):
+    # At N = 37 the seed's simulated end misses the goal circle by ~1e-5 m, so the cold plan
+    # shrinks the goal and solves again; the warm replan starts with that margin: one solve.
+    scenario = seed_scenario.replace(nodes=37)
+    planner = Planner()
+    cold_solves, warm_solves = [], []
+    first = planner.plan(
+        scenario, progress=lambda p: cold_solves.append(p) if p.iteration == 0 else None
+    )
+    assert first.success, first.message
+    moved = scenario.with_starts(
+        Pose(p.x + 0.5 * math.cos(p.yaw), p.y + 0.5 * math.sin(p.yaw), p.yaw)
+        for p in scenario.starts
+    )
+    again = planner.plan(
+        moved, warm_start=first,
+        progress=lambda p: warm_solves.append(p) if p.iteration == 0 else None,
+    )
+    assert again.success, again.message
+    assert len(cold_solves) >= 4  # two coarse screens, two fine rounds
+    assert len(warm_solves) == 1
