@@ -188,6 +188,7 @@ class Group:
         self.processes.append(self.planner)
         self.test = harness.TestNode(f"robustness_{salt}")
         self._publishers: dict[str, Any] = {}
+        self.answers: dict[str, Any] = {}  # what one test leaves for a later one of its class
         try:
             self.test.collect(String, PROGRESS)
             for name in self.names:
@@ -292,7 +293,6 @@ def world(tmp_path_factory: pytest.TempPathFactory) -> Iterator[World]:
     # scans the graph every 2 s; test_unknown_vehicle... looks at its log much later).
     group.ghost = group.test.publisher(PoseStamped, "/ghost/pose")
     group.ghost.publish(pose_msg(group.test, 1.0, 2.0))
-    group.answers = {}
     try:
         yield group
     finally:
@@ -832,6 +832,7 @@ class TestCrowd:
         assert len(planned) + len(busy) == 5, answers
         assert planned, answers
         assert all("busy" in a["error"] and "cancel" in a["error"] for a in busy)
+        crowd.answers["quiet"] = planned[0]  # a cold solve with no poses flowing
         # The node still serves.
         answer = crowd.plan()
         assert answer["success"], answer
@@ -878,8 +879,10 @@ class TestCrowd:
         final = crowd.plan()
         assert final["success"], final
         # No pose of this group came before the pump's.
+        quiet, loud = crowd.answers["quiet"]["solve_time_s"], answer["solve_time_s"]
         print(f"poses in all: sent {sum(pump.sent.values())}, received "
-              f"{sum(final['poses_received'].values())}; solve {answer['wall_time_s']:.2f} s")
+              f"{sum(final['poses_received'].values())}; cold solve {loud:.2f} s under the "
+              f"flood, {quiet:.2f} s without ({loud / quiet:.1f}x)")
         assert after - before < 20.0, (before, after)
         crowd.alive()
 
