@@ -19,6 +19,7 @@ from typing import Any
 import numpy as np
 import pytest
 import ros_harness as harness
+import yaml
 from builtin_interfaces.msg import Time
 from geometry_msgs.msg import PoseStamped
 from nav_msgs.msg import Path as PathMsg
@@ -184,6 +185,49 @@ def test_seed_plan_replays_inside_the_goal_clear_and_on_the_plan(graph: Graph) -
     _check_streams(graph, answer, (goal.x, goal.y, goal.radius))
     report = harness.wait_for_report(graph.test, graph.names, answer["plan_stamp"], 30.0)
     _check_report(graph, report)
+
+
+#: RViz display class -> the message type it shows.
+RVIZ_TYPES = {
+    "rviz_default_plugins/Path": "nav_msgs/msg/Path",
+    "rviz_default_plugins/MarkerArray": "visualization_msgs/msg/MarkerArray",
+    "rviz_default_plugins/Pose": "geometry_msgs/msg/PoseStamped",
+}
+
+
+def test_the_installed_rviz_view_shows_topics_the_nodes_publish_with_compatible_qos(
+    graph: Graph
+) -> None:
+    """Every display of rviz/collocation_planner.rviz would receive data: its topic is
+    published with its type, and its QoS matches (a Transient Local display of a volatile
+    publisher, or a Reliable one of a best-effort publisher, shows nothing)."""
+    from rclpy.qos import DurabilityPolicy, ReliabilityPolicy
+
+    view = harness.package_prefix() / "share" / "collocation_planner" / "rviz"
+    config = yaml.safe_load((view / "collocation_planner.rviz").read_text())
+    manager = config["Visualization Manager"]
+    assert manager["Global Options"]["Fixed Frame"] == graph.scenario.frame_id
+    shown = set()
+    for display in manager["Displays"]:
+        if "Topic" not in display:
+            continue
+        topic = display["Topic"]["Value"]
+        publishers = graph.test.node.get_publishers_info_by_topic(topic)
+        assert publishers, f"{display['Name']}: nobody publishes {topic}"
+        for info in publishers:
+            assert info.topic_type == RVIZ_TYPES[display["Class"]], (topic, info.topic_type)
+            if display["Topic"]["Durability Policy"] == "Transient Local":
+                assert info.qos_profile.durability == DurabilityPolicy.TRANSIENT_LOCAL, topic
+            if display["Topic"]["Reliability Policy"] == "Reliable":
+                assert info.qos_profile.reliability == ReliabilityPolicy.RELIABLE, topic
+        shown.add(topic)
+    for name in graph.names:
+        assert {f"/{name}/plan", f"/{name}/simulated_path", f"/{name}/pose"} <= shown
+    assert "/collocation_planner/markers" in shown
+    # Its "2D Goal Pose" tool publishes where the planner listens.
+    goal_tool = next(t for t in manager["Tools"] if t["Class"] == "rviz_default_plugins/SetGoal")
+    listeners = graph.test.node.get_subscriptions_info_by_topic(goal_tool["Topic"]["Value"])
+    assert "collocation_planner" in {info.node_name for info in listeners}
 
 
 def test_replan_respects_a_moved_obstacle_and_a_moved_goal(graph: Graph) -> None:
