@@ -54,6 +54,16 @@ _SLOT_WATCH_DISTANCE = 0.5
 _COARSE_NODES = 17
 #: Candidates whose coarse cost is within this fraction of the best get a fine solve.
 _SCREEN_TOLERANCE = 0.01
+#: Once one guess has converged on the coarse mesh in K iterations, a later one is stopped
+#: after max(_SCREEN_MIN_CAP, _SCREEN_CAP_FACTOR * K) iterations if it is still this far from
+#: feasible (largest constraint violation, m / rad / m^2); a nearly feasible one runs on. On
+#: the four-vehicle scenario the route guess converges in 61 iterations; the straight line,
+#: which starts inside six obstacles, is still 3 m^2 infeasible there and needs 138-228 in
+#: all (the count swings with MUMPS's pivoting) to reach a local optimum 9 % worse. On the
+#: seed both converge (21 and 28 iterations).
+_SCREEN_MIN_CAP = 40
+_SCREEN_CAP_FACTOR = 1.0
+_SCREEN_NEAR_FEASIBLE = 1e-2
 
 _DEFAULT_SOLVER_OPTIONS = {
     "ipopt.linear_solver": "mumps",
@@ -176,6 +186,10 @@ class _Session:
     stop_reason: str = ""
     iterations: int = 0
     build_time: float = 0.0
+    #: Iteration cap of the current screening solve (None: only max_iterations) and whether
+    #: the hook stopped it there.
+    solve_cap: int | None = None
+    capped: bool = False
 
 
 @dataclass(frozen=True)
@@ -332,12 +346,10 @@ class Planner:
                 margins = previous[1]
         else:
             try:
-                guesses = self._guesses(scenario)
+                screened = self._screen(scenario, transcription)
             except NoRouteError as error:
                 return self._failure(scenario, "no_route", str(error), started)
-            candidates = [
-                (label, z0, None) for label, z0 in self._screen(scenario, transcription, guesses)
-            ]
+            candidates = [(label, z0, None) for label, z0 in screened]
 
         solutions: list[_Solution] = []
         for label, z0, multipliers in candidates:
@@ -390,43 +402,76 @@ class Planner:
         return guesses
 
     def _screen(
-        self, scenario: Scenario, transcription: Transcription, guesses: list[InitialGuess]
+        self, scenario: Scenario, transcription: Transcription
     ) -> list[tuple[str, np.ndarray]]:
         """Fine-mesh starting points of the candidates worth a full solve.
 
         Each guess is first solved on a coarse mesh: that settles which side of each obstacle
         it takes at a fraction of the cost, the coarse optimum is a far better start for the
         fine mesh than the raw guess, and candidates whose coarse cost is clearly worse than
-        the best are dropped.
+        the best are dropped. Once one guess has converged, a later one that is still far
+        from feasible after a multiple of its iterations is dropped too (see
+        ``_SCREEN_CAP_FACTOR``), unless no guess converges at all: then the stopped ones
+        run on from where they stopped.
         """
-        fine = [(g.label, self.initial_point(scenario, transcription, g)) for g in guesses]
         if scenario.nodes < 1.5 * _COARSE_NODES:
-            return fine
+            return self._fine_points(scenario, transcription)
+        session = self._session
+        assert session is not None
         coarse_scenario = scenario.replace(nodes=_COARSE_NODES)
         coarse, _ = self.transcription(
             self.shape_for(coarse_scenario), scenario.solver.tolerance
         )
-        screened: list[tuple[float, str, np.ndarray]] = []
+        screened: list[tuple[float, str, tuple[VehiclePlan, ...]]] = []
+        stopped: list[tuple[str, _Solution]] = []
+        fastest: int | None = None
         for guess in self._guesses(coarse_scenario, _COARSE_NODES):
-            if self._session is not None and self._session.stop_reason:
+            if session.stop_reason:
                 break
             z0 = self.initial_point(coarse_scenario, coarse, guess)
             world = self.world_for(coarse_scenario, coarse, z0)
+            if fastest is not None:
+                session.solve_cap = max(_SCREEN_MIN_CAP, int(_SCREEN_CAP_FACTOR * fastest))
+            before = session.iterations
+            try:
+                solution = self._solve_once(
+                    coarse_scenario, coarse, f"{guess.label} (coarse)", z0, world,
+                    simulate=False,
+                )
+            finally:
+                session.solve_cap = None
+                capped, session.capped = session.capped, False
+            if capped:
+                stopped.append((guess.label, solution))
+            elif solution.status in _CONVERGED:
+                used = session.iterations - before
+                fastest = used if fastest is None else min(fastest, used)
+                screened.append((solution.objective, guess.label, solution.vehicles))
+        for label, solution in stopped if not screened else ():
+            if session.stop_reason:
+                break
             solution = self._solve_once(
-                coarse_scenario, coarse, f"{guess.label} (coarse)", z0, world, simulate=False
+                coarse_scenario, coarse, f"{label} (coarse)", solution.decision,
+                solution.world, solution.multipliers, simulate=False,
             )
             if solution.status in _CONVERGED:
-                screened.append(
-                    (solution.objective, guess.label, self._refine(scenario, transcription,
-                                                                    solution.vehicles))
-                )
+                screened.append((solution.objective, label, solution.vehicles))
         if not screened:
-            return fine
+            return self._fine_points(scenario, transcription)
         best = min(cost for cost, _, _ in screened)
         return [
-            (label, z)
-            for cost, label, z in sorted(screened, key=lambda c: c[0])
+            (label, self._refine(scenario, transcription, vehicles))
+            for cost, label, vehicles in sorted(screened, key=lambda c: c[0])
             if cost <= best + _SCREEN_TOLERANCE * abs(best)
+        ]
+
+    def _fine_points(
+        self, scenario: Scenario, transcription: Transcription
+    ) -> list[tuple[str, np.ndarray]]:
+        """The raw guesses on the full mesh (no screening)."""
+        return [
+            (g.label, self.initial_point(scenario, transcription, g))
+            for g in self._guesses(scenario)
         ]
 
     def _refine(
@@ -671,6 +716,13 @@ class Planner:
             return True
         if now > session.deadline:
             session.stop_reason = "timeout"
+            return True
+        if (
+            session.solve_cap is not None
+            and iteration >= session.solve_cap
+            and infeasibility > _SCREEN_NEAR_FEASIBLE
+        ):
+            session.capped = True
             return True
         # The limit applies to each solve; Ipopt's own max_iter is fixed at build time.
         return iteration >= session.max_iterations

@@ -246,3 +246,29 @@ def test_warm_replan_starts_from_the_margins_its_predecessor_needed(seed_scenari
     assert again.success, again.message
     assert len(cold_solves) >= 4  # two coarse screens, two fine rounds
     assert len(warm_solves) == 1
+
+
+def test_best_mode_with_a_capped_screen_is_no_worse_than_either_guess_alone():
+    # On the four-vehicle scenario the straight line starts inside obstacles and is still far
+    # from feasible when the route guess has converged; the screen stops it there. The
+    # result must still be no worse than either guess solved alone.
+    from pathlib import Path
+
+    from collocation_planner.scenario import load_scenario
+
+    config = Path(__file__).resolve().parents[1] / "config" / "four_vehicle_scenario.yaml"
+    scenario = load_scenario(config).replace(nodes=33)
+    planner = Planner()
+    results = {}
+    straight_iterations = {}
+    for mode in ("best", "route", "straight"):
+        seen = []
+        results[mode] = planner.plan(
+            scenario.replace(solver=SolverSettings(initial_guess=mode)), progress=seen.append
+        )
+        straight_iterations[mode] = sum(1 for p in seen if p.candidate == "straight (coarse)")
+    assert all(r.success for r in results.values()), {m: r.message for m, r in results.items()}
+    assert results["best"].final_time <= min(
+        results["route"].final_time, results["straight"].final_time
+    ) + 1e-3
+    assert 0 < straight_iterations["best"] < straight_iterations["straight"]
