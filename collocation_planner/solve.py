@@ -72,6 +72,11 @@ _DEFAULT_SOLVER_OPTIONS = {
     # MUMPS's permuting scaling (MC64) made single iterations on this KKT system take up to
     # 0.4 s instead of 7 ms (158 iterations: 61 s vs 1.1 s on the seed scenario).
     "ipopt.mumps_permuting_scaling": 0,
+    # QAMD (approximate minimum degree that detects quasi-dense rows: tf enters every defect)
+    # instead of MUMPS's automatic choice: at N = 257 its analysis takes 4 ms instead of 35-50
+    # and an iteration 10-11 ms instead of 18 (warm replan 0.29 -> 0.17 s); no slower at small
+    # N. It changes the pivoting, so iteration counts of long, ill-conditioned solves move.
+    "ipopt.mumps_pivot_order": 6,
     # Start from the given multipliers (zeros on a cold start) with a small barrier: on the
     # seed scenario cold 167 -> 83 iterations, warm replan 95 -> 12.
     "ipopt.warm_start_init_point": "yes",
