@@ -363,12 +363,13 @@ def run_node(
         0 after a normal shutdown (SIGINT or SIGTERM included), 2 when the parameters are
         invalid (logged with the parameter and value).
     """
-    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
-    interrupt_on_sigterm()
     node: Node | None = None
-    executor = make_executor()
+    executor: Executor | None = None
     code = 0
-    try:
+    try:  # from the first line: a Ctrl-C may come while rclpy is still initialising
+        rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
+        interrupt_on_sigterm()
+        executor = make_executor()
         node = make_node()
         executor.add_node(node)
         spin_until_interrupted(executor)
@@ -382,7 +383,8 @@ def run_node(
         close = getattr(node, "close", None)
         if callable(close):
             close()
-        executor.shutdown(timeout_sec=2.0)
+        if executor is not None:
+            executor.shutdown(timeout_sec=2.0)
         if node is not None:
             node.destroy_node()
         rclpy.try_shutdown()

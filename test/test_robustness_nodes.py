@@ -254,6 +254,11 @@ class Group:
 # ---------------------------------------------------------------------------------------------
 
 
+#: A world with no plan (see the infeasible test), and the values it replaces.
+INFEASIBLE = {"goal.radius": 0.5, "collocation.nodes": 65}
+FEASIBLE = {"goal.radius": 2.5, "collocation.nodes": NODES}
+
+
 class World(Group):
     def reset(self) -> None:
         """Vehicles back at their starts, and the planner has heard it."""
@@ -516,9 +521,11 @@ class TestWorld:
     ) -> None:
         world.reset()
         good = world.answers["good"]
-        # Two vehicles 6 m apart cannot both be inside a goal circle 5 m across.
-        assert set_parameter(world.test, "collocation_planner", "min_separation",
-                             6.0).successful
+        # Two vehicles 2.25 m apart cannot both be inside a goal circle 1 m across. At N = 65
+        # Ipopt takes about 600 iterations (over a second) to say so: long enough for the
+        # time limit, cancel and kill tests below, which keep this world.
+        for name, value in INFEASIBLE.items():
+            assert set_parameter(world.test, "collocation_planner", name, value).successful
         answer = world.plan()
         assert not answer["success"], answer
         assert answer["status"] not in ("timeout", "cancelled", "error"), answer
@@ -531,7 +538,7 @@ class TestWorld:
         world.alive()
 
     def test_max_solve_time_ends_a_long_solve_with_timeout(self, world: World) -> None:
-        # Still infeasible (min_separation 6): unlimited, Ipopt takes ~650 iterations.
+        # Still infeasible (INFEASIBLE): unlimited, Ipopt takes ~600 iterations.
         assert set_parameter(world.test, "collocation_planner", "max_solve_time",
                              0.3).successful
         try:
@@ -581,8 +588,9 @@ class TestWorld:
         assert "solver process was killed by signal 9" in answer["error"], answer
         for name in world.names:
             assert world.latched_plan_stamp(name) == pytest.approx(good["plan_stamp"])
-        assert set_parameter(world.test, "collocation_planner", "min_separation",
-                             2.25).successful
+        for name in INFEASIBLE:
+            assert set_parameter(world.test, "collocation_planner", name,
+                                 FEASIBLE[name]).successful
         world.reset()
         answer = world.plan()
         assert answer["success"], answer

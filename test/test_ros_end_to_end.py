@@ -329,8 +329,10 @@ def test_invalid_parameters_stop_the_node_at_start_up_naming_the_value(tmp_path:
 def test_sigint_while_the_node_is_still_starting_exits_cleanly(
     executable: str, tmp_path: Path
 ) -> None:
-    # Ctrl-C right after `ros2 run`, while rclpy and CasADi are still being imported.
-    for delay in (0.2, 0.6):
+    # Ctrl-C right after `ros2 run`: while rclpy and CasADi are still being imported, while
+    # rclpy initialises and while the node is being made (which phase a delay hits depends on
+    # the machine's load).
+    for delay in (0.2, 0.6, 1.2):
         process = harness.NodeProcess(
             executable, harness.config_file("seed_scenario.yaml"),
             harness.domain_id(salt=78), tmp_path,
