@@ -38,6 +38,7 @@ _EXPORTS = {
     "Planner": "solve",
     "Progress": "solve",
     "plan": "solve",
+    "SolverProcess": "solver_process",
     "VehiclePlan": "trajectory",
     "plot_plan": "plotting",
 }
@@ -52,6 +53,7 @@ __all__ = [
     "Scenario",
     "ScenarioError",
     "SimulatedPath",
+    "SolverProcess",
     "SolverSettings",
     "VehicleParams",
     "VehiclePlan",
@@ -82,6 +84,7 @@ if TYPE_CHECKING:
     )
     from .simulate import PlanChecks, SimulatedPath, check_paths, integrate_steering, simulate_plan
     from .solve import Planner, PlanResult, Progress, plan
+    from .solver_process import SolverProcess
     from .trajectory import VehiclePlan
 
 
