@@ -354,7 +354,7 @@ class Planner:
                 screened = self._screen(scenario, transcription)
             except NoRouteError as error:
                 return self._failure(scenario, "no_route", str(error), started)
-            candidates = [(label, z0, None) for label, z0 in screened]
+            candidates = screened
 
         solutions: list[_Solution] = []
         for label, z0, multipliers in candidates:
@@ -408,7 +408,7 @@ class Planner:
 
     def _screen(
         self, scenario: Scenario, transcription: Transcription
-    ) -> list[tuple[str, np.ndarray]]:
+    ) -> list[tuple[str, np.ndarray, tuple[np.ndarray, np.ndarray] | None]]:
         """Fine-mesh starting points of the candidates worth a full solve.
 
         Each guess is first solved on a coarse mesh: that settles which side of each obstacle
@@ -427,7 +427,7 @@ class Planner:
         coarse, _ = self.transcription(
             self.shape_for(coarse_scenario), scenario.solver.tolerance
         )
-        screened: list[tuple[float, str, tuple[VehiclePlan, ...]]] = []
+        screened: list[tuple[float, str, _Solution]] = []
         stopped: list[tuple[str, _Solution]] = []
         fastest: int | None = None
         for guess in self._guesses(coarse_scenario, _COARSE_NODES):
@@ -451,7 +451,7 @@ class Planner:
             elif solution.status in _CONVERGED:
                 used = session.iterations - before
                 fastest = used if fastest is None else min(fastest, used)
-                screened.append((solution.objective, guess.label, solution.vehicles))
+                screened.append((solution.objective, guess.label, solution))
         for label, solution in stopped if not screened else ():
             if session.stop_reason:
                 break
@@ -460,24 +460,104 @@ class Planner:
                 solution.world, solution.multipliers, simulate=False,
             )
             if solution.status in _CONVERGED:
-                screened.append((solution.objective, label, solution.vehicles))
+                screened.append((solution.objective, label, solution))
         if not screened:
             return self._fine_points(scenario, transcription)
         best = min(cost for cost, _, _ in screened)
-        return [
-            (label, self._refine(scenario, transcription, vehicles))
-            for cost, label, vehicles in sorted(screened, key=lambda c: c[0])
-            if cost <= best + _SCREEN_TOLERANCE * abs(best)
-        ]
+        refined = []
+        for cost, label, solution in sorted(screened, key=lambda c: c[0]):
+            if cost > best + _SCREEN_TOLERANCE * abs(best):
+                continue
+            z = self._refine(scenario, transcription, solution.vehicles)
+            multipliers = self._refine_multipliers(
+                scenario, transcription, z, coarse, solution
+            )
+            refined.append((label, z, multipliers))
+        return refined
 
     def _fine_points(
         self, scenario: Scenario, transcription: Transcription
-    ) -> list[tuple[str, np.ndarray]]:
+    ) -> list[tuple[str, np.ndarray, None]]:
         """The raw guesses on the full mesh (no screening)."""
         return [
-            (g.label, self.initial_point(scenario, transcription, g))
+            (g.label, self.initial_point(scenario, transcription, g), None)
             for g in self._guesses(scenario)
         ]
+
+    def _refine_multipliers(
+        self, scenario: Scenario, fine: Transcription, z: np.ndarray,
+        coarse: Transcription, solution: _Solution,
+    ) -> tuple[np.ndarray, np.ndarray] | None:
+        """Multipliers (lam_x, lam_g) for the fine-mesh start ``z``, interpolated in time from
+        the coarse ``solution``'s.
+
+        Without them the fine solve starts from zero multipliers: a Lagrangian Hessian with
+        no constraint curvature, Newton steps of length ~100 that the line search cuts back
+        for many iterations (four vehicles: 31 iterations, 10 with these). The defect
+        multipliers approximate the costate and carry over as they are; the others act per
+        point or per node, so they scale with the spacing (fine h / coarse h) to keep the
+        same force per unit time. Obstacle multipliers follow the obstacle, whichever slot
+        watches it on either mesh.
+        """
+        if solution.multipliers is None:
+            return None
+        lam_x_c, lam_g_c = solution.multipliers
+        cs, fs = coarse.shape, fine.shape
+        nv, nc, nf = cs.vehicles, cs.nodes, fs.nodes
+        ratio = (nc - 1) / (nf - 1)
+        intervals_c = (np.arange(nc - 1) + 0.5) / (nc - 1)
+        intervals_f = (np.arange(nf - 1) + 0.5) / (nf - 1)
+        points_c, points_f = coarse.point_times(1.0), fine.point_times(1.0)
+
+        def along(values: np.ndarray, t_from: np.ndarray, t_to: np.ndarray) -> np.ndarray:
+            """Linear interpolation along the last axis (normalised time)."""
+            flat = values.reshape(-1, values.shape[-1])
+            out = np.array([np.interp(t_to, t_from, row) for row in flat])
+            return out.reshape(*values.shape[:-1], t_to.size)
+
+        def block(name: str, *shape: int) -> np.ndarray:
+            return lam_g_c[coarse.rows[name]].reshape(*shape)
+
+        lam_g = np.zeros(fine.constraint_count)
+        lam_g[fine.rows["defects"]] = along(
+            block("defects", nv, 3, nc - 1), intervals_c, intervals_f
+        ).ravel()
+        lam_g[fine.rows["midpoints"]] = ratio * along(
+            block("midpoints", nv, 3, nc - 1), intervals_c, intervals_f
+        ).ravel()
+        lam_g[fine.rows["goal"]] = lam_g_c[coarse.rows["goal"]]
+        if cs.pairs:
+            lam_g[fine.rows["separation"]] = ratio * along(
+                block("separation", len(cs.pairs), cs.points), points_c, points_f
+            ).ravel()
+        slots = cs.obstacles
+        if slots:
+            # Per obstacle instead of per slot, interpolated, then gathered by the fine slots
+            # (the ones _solve_verified will assign from z).
+            obstacle_rows = block("obstacles", nv, slots, cs.points)
+            per_obstacle = np.zeros((nv, len(scenario.obstacles), cs.points))
+            coarse_slots = solution.world.obstacle_slots  # (vehicles, points, slots)
+            fine_slots = self._active_set(scenario, fine, z, None)[0].obstacle_slots
+            rows = np.zeros((nv, slots, fs.points))
+            for v in range(nv):
+                for k in range(slots):
+                    per_obstacle[v, coarse_slots[v, :, k], np.arange(cs.points)] += (
+                        obstacle_rows[v, k]
+                    )
+            fine_per_obstacle = ratio * along(per_obstacle, points_c, points_f)
+            for v in range(nv):
+                for k in range(slots):
+                    rows[v, k] = fine_per_obstacle[v, fine_slots[v, :, k], np.arange(fs.points)]
+            lam_g[fine.rows["obstacles"]] = rows.ravel()
+        # Bound multipliers: only the steering has finite bounds that can be active (tf's
+        # lower bound of 0.01 s is not). Steering is stored node-major, vehicles inside.
+        lam_x = np.zeros(fine.variable_count)
+        first_c, first_f = 1 + 3 * nv * (nc - 1), 1 + 3 * nv * (nf - 1)
+        steering = lam_x_c[first_c : first_c + nv * nc].reshape(nc, nv).T
+        lam_x[first_f : first_f + nv * nf] = (
+            ratio * along(steering, np.linspace(0.0, 1.0, nc), np.linspace(0.0, 1.0, nf))
+        ).T.ravel()
+        return lam_x, lam_g
 
     def _refine(
         self, scenario: Scenario, transcription: Transcription,

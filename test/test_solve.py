@@ -272,3 +272,27 @@ def test_best_mode_with_a_capped_screen_is_no_worse_than_either_guess_alone():
         results["route"].final_time, results["straight"].final_time
     ) + 1e-3
     assert 0 < straight_iterations["best"] < straight_iterations["straight"]
+
+
+def test_coarse_multipliers_carried_to_the_same_mesh_are_unchanged(seed_scenario):
+    # The coarse-to-fine multiplier transfer is an interpolation in time; onto the same mesh
+    # (and the same obstacle slots) it must give back the multipliers it was given.
+    from collocation_planner.solve import _Solution
+
+    scenario = seed_scenario.replace(nodes=17)
+    planner = Planner()
+    result = planner.plan(scenario)
+    assert result.success, result.message
+    transcription, _ = planner.transcription(planner.shape_for(scenario))
+    world = planner.world_for(scenario, transcription, result.decision)
+    solution = _Solution(
+        status=result.status, decision=result.decision, objective=result.objective,
+        vehicles=result.vehicles, checks=None, world=world,
+        parameters=transcription.pack(world), label="route", multipliers=result.multipliers,
+    )
+    lam_x, lam_g = planner._refine_multipliers(
+        scenario, transcription, result.decision, transcription, solution
+    )
+    np.testing.assert_allclose(lam_g, result.multipliers[1], atol=1e-12)
+    steering = slice(1 + 3 * 2 * 16, 1 + 3 * 2 * 16 + 2 * 17)
+    np.testing.assert_allclose(lam_x[steering], result.multipliers[0][steering], atol=1e-12)
