@@ -254,6 +254,9 @@ def test_replan_respects_a_moved_obstacle_and_a_moved_goal(graph: Graph) -> None
     assert [centre[0], centre[1], radius] in answer["obstacles"]
     assert answer["goal"] == list(goal)
     assert not answer["warm_start"], "a changed world starts cold"
+    # The world enters the built NLP as parameters: same vehicles, obstacle count and N, no
+    # rebuild (the node built its NLP at start-up, before the first call).
+    assert answer["build_time_s"] == 0.0, answer
     paths = _check_streams(graph, answer, goal)
     for name, (px, py) in paths.items():
         clearance = np.hypot(px - centre[0], py - centre[1]).min() - radius
