@@ -77,6 +77,9 @@ _DEFAULT_SOLVER_OPTIONS = {
     # and an iteration 10-11 ms instead of 18 (warm replan 0.29 -> 0.17 s); no slower at small
     # N. It changes the pivoting, so iteration counts of long, ill-conditioned solves move.
     "ipopt.mumps_pivot_order": 6,
+    # Iterative refinement only when the residual asks for it (Ipopt's default is at least
+    # one step per solve): same iterations, 10-13 % less time per iteration at N = 257.
+    "ipopt.min_refinement_steps": 0,
     # Start from the given multipliers (zeros on a cold start) with a small barrier: on the
     # seed scenario cold 167 -> 83 iterations, warm replan 95 -> 12.
     "ipopt.warm_start_init_point": "yes",
