@@ -80,6 +80,9 @@ _DEFAULT_SOLVER_OPTIONS = {
     # Iterative refinement only when the residual asks for it (Ipopt's default is at least
     # one step per solve): same iterations, 10-13 % less time per iteration at N = 257.
     "ipopt.min_refinement_steps": 0,
+    # No MUMPS scaling: the NLP is scaled by its units (m, rad, s ~ 1-150); the automatic
+    # scaling cost 10 % of a warm replan at N = 257 and changed no iteration count.
+    "ipopt.mumps_scaling": 0,
     # Start from the given multipliers (zeros on a cold start) with a small barrier: on the
     # seed scenario cold 167 -> 83 iterations, warm replan 95 -> 12.
     "ipopt.warm_start_init_point": "yes",
