@@ -197,10 +197,8 @@ class _Session:
     stop_reason: str = ""
     iterations: int = 0
     build_time: float = 0.0
-    #: Iteration cap of the current screening solve (None: only max_iterations) and whether
-    #: the hook stopped it there.
+    #: Iteration cap of the current screening solve (None: only max_iterations).
     solve_cap: int | None = None
-    capped: bool = False
 
 
 @dataclass(frozen=True)
@@ -421,9 +419,8 @@ class Planner:
         it takes at a fraction of the cost, the coarse optimum is a far better start for the
         fine mesh than the raw guess, and candidates whose coarse cost is clearly worse than
         the best are dropped. Once one guess has converged, a later one that is still far
-        from feasible after a multiple of its iterations is dropped too (see
-        ``_SCREEN_CAP_FACTOR``), unless no guess converges at all: then the stopped ones
-        run on from where they stopped.
+        from feasible after as many iterations is dropped too (see ``_SCREEN_CAP_FACTOR``):
+        the cap only exists once there is a converged candidate to fall back on.
         """
         if scenario.nodes < 1.5 * _COARSE_NODES:
             return self._fine_points(scenario, transcription)
@@ -434,7 +431,6 @@ class Planner:
             self.shape_for(coarse_scenario), scenario.solver.tolerance
         )
         screened: list[tuple[float, str, _Solution]] = []
-        stopped: list[tuple[str, _Solution]] = []
         fastest: int | None = None
         for guess in self._guesses(coarse_scenario, _COARSE_NODES):
             if session.stop_reason:
@@ -450,23 +446,12 @@ class Planner:
                     simulate=False,
                 )
             finally:
+                # A capped solve ends as Maximum_Iterations_Exceeded: it is simply not kept.
                 session.solve_cap = None
-                capped, session.capped = session.capped, False
-            if capped:
-                stopped.append((guess.label, solution))
-            elif solution.status in _CONVERGED:
+            if solution.status in _CONVERGED:
                 used = session.iterations - before
                 fastest = used if fastest is None else min(fastest, used)
                 screened.append((solution.objective, guess.label, solution))
-        for label, solution in stopped if not screened else ():
-            if session.stop_reason:
-                break
-            solution = self._solve_once(
-                coarse_scenario, coarse, f"{label} (coarse)", solution.decision,
-                solution.world, solution.multipliers, simulate=False,
-            )
-            if solution.status in _CONVERGED:
-                screened.append((solution.objective, label, solution))
         if not screened:
             return self._fine_points(scenario, transcription)
         best = min(cost for cost, _, _ in screened)
@@ -813,7 +798,6 @@ class Planner:
             and iteration >= session.solve_cap
             and infeasibility > _SCREEN_NEAR_FEASIBLE
         ):
-            session.capped = True
             return True
         # The limit applies to each solve; Ipopt's own max_iter is fixed at build time.
         return iteration >= session.max_iterations
