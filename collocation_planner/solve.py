@@ -350,8 +350,10 @@ class Planner:
             # A replan of a nearby world has nearly the same collocation error, so the
             # margins its predecessor needed save the verification round that would measure
             # them again (at N = 37 the seed's simulated end misses the goal by 1e-5 m).
+            # Compared by value: a PlanResult that crossed a process boundary (SolverProcess)
+            # is a copy.
             previous = self._margins.get(transcription.shape)
-            if previous is not None and previous[0] is warm_start.decision:
+            if previous is not None and np.array_equal(previous[0], warm_start.decision):
                 margins = previous[1]
         else:
             try:

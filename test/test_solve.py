@@ -1,6 +1,7 @@
 """Planning against known optima and against re-simulation."""
 
 import math
+import pickle
 import threading
 import time
 
@@ -246,6 +247,14 @@ def test_warm_replan_starts_from_the_margins_its_predecessor_needed(seed_scenari
     assert again.success, again.message
     assert len(cold_solves) >= 4  # two coarse screens, two fine rounds
     assert len(warm_solves) == 1
+    # The same through a copy, as a PlanResult that crossed a process boundary arrives.
+    copied_solves = []
+    copied = planner.plan(
+        moved, warm_start=pickle.loads(pickle.dumps(again)),
+        progress=lambda p: copied_solves.append(p) if p.iteration == 0 else None,
+    )
+    assert copied.success, copied.message
+    assert len(copied_solves) == 1
 
 
 def test_best_mode_with_a_capped_screen_is_no_worse_than_either_guess_alone():
