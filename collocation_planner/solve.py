@@ -64,6 +64,12 @@ _SCREEN_TOLERANCE = 0.01
 _SCREEN_MIN_CAP = 40
 _SCREEN_CAP_FACTOR = 1.0
 _SCREEN_NEAR_FEASIBLE = 1e-2
+#: A warm replan still this far from feasible (_SCREEN_NEAR_FEASIBLE) after this many
+#: iterations is abandoned for a cold plan. Warm replans are feasible within 5 (seed) to 25
+#: (four vehicles) iterations; with pure minimum time a vehicle that is not the last to arrive
+#: has no unique optimal path, and from some of those paths the four-vehicle replan at N = 65
+#: stayed 0.13 m^2 infeasible at iteration 30 and took 184 iterations and 13 s in all.
+_WARM_CAP = 30
 
 _DEFAULT_SOLVER_OPTIONS = {
     "ipopt.linear_solver": "mumps",
@@ -197,8 +203,10 @@ class _Session:
     stop_reason: str = ""
     iterations: int = 0
     build_time: float = 0.0
-    #: Iteration cap of the current screening solve (None: only max_iterations).
+    #: Iteration cap of the current screening or warm solve (None: only max_iterations)
+    #: and whether the hook stopped a solve there.
     solve_cap: int | None = None
+    capped: bool = False
 
 
 @dataclass(frozen=True)
@@ -339,6 +347,8 @@ class Planner:
         session = self._session
         assert session is not None
         margins = (0.0, 0.0, 0.0)
+        solutions: list[_Solution] = []
+        candidates: list[tuple[str, np.ndarray, tuple[np.ndarray, np.ndarray] | None]] = []
         if (
             warm_start is not None
             and warm_start.decision is not None
@@ -346,7 +356,6 @@ class Planner:
             and len(warm_start.vehicles) == scenario.vehicle_count
             and warm_start.decision.size == transcription.variable_count
         ):
-            candidates = [("warm", warm_start.decision, warm_start.multipliers)]
             # A replan of a nearby world has nearly the same collocation error, so the
             # margins its predecessor needed save the verification round that would measure
             # them again (at N = 37 the seed's simulated end misses the goal by 1e-5 m).
@@ -355,14 +364,26 @@ class Planner:
             previous = self._margins.get(transcription.shape)
             if previous is not None and np.array_equal(previous[0], warm_start.decision):
                 margins = previous[1]
-        else:
+            session.solve_cap = _WARM_CAP
             try:
-                screened = self._screen(scenario, transcription)
+                warm = self._solve_verified(
+                    scenario, transcription, "warm", warm_start.decision,
+                    warm_start.multipliers, margins,
+                )
+            finally:
+                session.solve_cap = None
+            if session.capped:
+                # Stuck: plan from scratch instead (below); its iterations add to the count.
+                session.capped = False
+                margins = (0.0, 0.0, 0.0)
+            else:
+                solutions.append(warm)
+        if not solutions and not session.stop_reason:
+            try:
+                candidates = self._screen(scenario, transcription)
             except NoRouteError as error:
                 return self._failure(scenario, "no_route", str(error), started)
-            candidates = screened
 
-        solutions: list[_Solution] = []
         for label, z0, multipliers in candidates:
             if session.stop_reason:
                 break
@@ -449,7 +470,7 @@ class Planner:
                 )
             finally:
                 # A capped solve ends as Maximum_Iterations_Exceeded: it is simply not kept.
-                session.solve_cap = None
+                session.solve_cap, session.capped = None, False
             if solution.status in _CONVERGED:
                 used = session.iterations - before
                 fastest = used if fastest is None else min(fastest, used)
@@ -800,6 +821,7 @@ class Planner:
             and iteration >= session.solve_cap
             and infeasibility > _SCREEN_NEAR_FEASIBLE
         ):
+            session.capped = True
             return True
         # The limit applies to each solve; Ipopt's own max_iter is fixed at build time.
         return iteration >= session.max_iterations

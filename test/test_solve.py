@@ -305,3 +305,33 @@ def test_coarse_multipliers_carried_to_the_same_mesh_are_unchanged(seed_scenario
     np.testing.assert_allclose(lam_g, result.multipliers[1], atol=1e-12)
     steering = slice(1 + 3 * 2 * 16, 1 + 3 * 2 * 16 + 2 * 17)
     np.testing.assert_allclose(lam_x[steering], result.multipliers[0][steering], atol=1e-12)
+
+
+def test_a_warm_start_that_stays_infeasible_falls_back_to_a_cold_plan():
+    # A "previous plan" on the straight lines through six obstacles: the warm solve is still
+    # far from feasible after _WARM_CAP iterations, so the planner plans from scratch.
+    import dataclasses
+    from pathlib import Path
+
+    from collocation_planner.guess import straight_guess
+    from collocation_planner.scenario import load_scenario
+    from collocation_planner.solve import _WARM_CAP
+
+    config = Path(__file__).resolve().parents[1] / "config" / "four_vehicle_scenario.yaml"
+    scenario = load_scenario(config).replace(nodes=33)
+    planner = Planner()
+    cold = planner.plan(scenario)
+    assert cold.success, cold.message
+    transcription, _ = planner.transcription(planner.shape_for(scenario))
+    bad = dataclasses.replace(
+        cold,
+        decision=planner.initial_point(scenario, transcription, straight_guess(scenario)),
+        multipliers=None,
+    )
+    seen = []
+    result = planner.plan(scenario, warm_start=bad, progress=seen.append)
+    assert result.success, result.message
+    assert result.initial_guess != "warm"
+    warm_iterations = [p.iteration for p in seen if p.candidate == "warm"]
+    assert max(warm_iterations) == _WARM_CAP
+    assert result.final_time == pytest.approx(cold.final_time, abs=1e-3)
