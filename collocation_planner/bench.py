@@ -18,8 +18,9 @@ baseline's iterations, not its solver set-up inside ``opti.solve``, so a capped 
 take longer than the cap.
 
 It also plans the four-vehicle, twelve-obstacle scenario at N = 65 and compares its cold time
-with the seed's. The planner is only called through its public API, so the benchmark measures
-whatever the core currently does. The scenarios' ``max_solve_time`` is raised to the baseline
+with the seed's, the two timed in turn at the end of the run (:func:`time_cold_interleaved`).
+The planner is only called through its public API, so the benchmark measures whatever the
+core currently does. The scenarios' ``max_solve_time`` is raised to the baseline
 cap so that a slow plan is measured, not cut off.
 
 Output: a table on stdout (progress on stderr), each target marked PASS or FAIL, and, with
@@ -56,6 +57,7 @@ __all__ = [
     "print_report",
     "run_benchmark",
     "time_cold_and_warm",
+    "time_cold_interleaved",
 ]
 
 DEFAULT_NODES = (37, 65, 129, 257)
@@ -166,6 +168,20 @@ def time_cold_and_warm(
                 _timed_plan(planner, moved_starts(scenario), warm_start=cold_result)[1]
             )
     return _median_run(colds), _median_run(warms) if warm else None
+
+
+def time_cold_interleaved(scenarios: Sequence[Scenario], repeats: int = 1) -> list[dict]:
+    """Median cold records of ``scenarios``, measured in turn (a, b, a, b, ...).
+
+    A ratio of two cold times is only as good as the conditions the two were measured under:
+    timed back to back and interleaved, slow phases of a shared machine (or a process that
+    has just run minutes of baselines) hit both sides alike.
+    """
+    runs: list[list[dict]] = [[] for _ in scenarios]
+    for _ in range(max(1, repeats)):
+        for records, scenario in zip(runs, scenarios):
+            records.append(time_cold_and_warm(scenario, warm=False)[0])
+    return [_median_run(records) for records in runs]
 
 
 def _median_run(records: list[dict]) -> dict:
@@ -414,16 +430,9 @@ def run_benchmark(
 
     fleet_report = None
     if fleet:
-        seed_row = _row(rows, fleet_nodes)
-        if seed_row is not None:
-            seed_cold = seed_row["cold"]
-        else:
-            seed_cold, _ = time_cold_and_warm(
-                seed.replace(nodes=fleet_nodes), warm=False, repeats=repeats
-            )
         four = _with_time_limit(load_scenario(fleet_file), baseline_cap_s)
-        four_cold, _ = time_cold_and_warm(
-            four.replace(nodes=fleet_nodes), warm=False, repeats=repeats
+        seed_cold, four_cold = time_cold_interleaved(
+            [seed.replace(nodes=fleet_nodes), four.replace(nodes=fleet_nodes)], repeats
         )
         say(
             f"N={fleet_nodes:4d} four vehicles {four_cold['total_s']:8.2f} s "
