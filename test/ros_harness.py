@@ -379,6 +379,37 @@ def publish_until_logged(
                 raise
 
 
+def call_service(test: TestNode, srv_type: Any, name: str, request: Any,
+                 timeout: float = 10.0) -> Any:
+    client = test.node.create_client(srv_type, name)
+    if not client.wait_for_service(timeout_sec=timeout):
+        raise TimeoutError(f"service {name} did not appear within {timeout} s")
+    future = client.call_async(request)
+    done = threading.Event()
+    future.add_done_callback(lambda _f: done.set())
+    if not done.wait(timeout):
+        raise TimeoutError(f"service {name} did not answer within {timeout} s")
+    return future.result()
+
+
+def set_parameter(test: TestNode, node: str, name: str, value: Any) -> Any:
+    """``ros2 param set``: the SetParametersResult of one parameter."""
+    from rcl_interfaces.srv import SetParameters
+    from rclpy.parameter import Parameter
+
+    request = SetParameters.Request(parameters=[Parameter(name, value=value).to_parameter_msg()])
+    return call_service(test, SetParameters, f"/{node}/set_parameters", request).results[0]
+
+
+def get_parameter(test: TestNode, node: str, name: str) -> Any:
+    from rcl_interfaces.srv import GetParameters
+    from rclpy.parameter import parameter_value_to_python
+
+    response = call_service(test, GetParameters, f"/{node}/get_parameters",
+                            GetParameters.Request(names=[name]))
+    return parameter_value_to_python(response.values[0])
+
+
 #: The simulator's service that puts every vehicle back at its start.
 RESET_SERVICE = "/vehicle_simulator/reset"
 

@@ -62,35 +62,6 @@ NODES = 21
 # ---------------------------------------------------------------------------------------------
 
 
-def call_service(test: harness.TestNode, srv_type: Any, name: str, request: Any,
-                 timeout: float = 10.0) -> Any:
-    client = test.node.create_client(srv_type, name)
-    if not client.wait_for_service(timeout_sec=timeout):
-        raise TimeoutError(f"service {name} did not appear within {timeout} s")
-    future = client.call_async(request)
-    done = threading.Event()
-    future.add_done_callback(lambda _f: done.set())
-    if not done.wait(timeout):
-        raise TimeoutError(f"service {name} did not answer within {timeout} s")
-    return future.result()
-
-
-def set_parameter(test: harness.TestNode, node: str, name: str, value: Any) -> Any:
-    """``ros2 param set``: the SetParametersResult of one parameter."""
-    from rcl_interfaces.srv import SetParameters
-    from rclpy.parameter import Parameter
-
-    request = SetParameters.Request(parameters=[Parameter(name, value=value).to_parameter_msg()])
-    return call_service(test, SetParameters, f"/{node}/set_parameters", request).results[0]
-
-
-def get_parameter(test: harness.TestNode, node: str, name: str) -> Any:
-    from rcl_interfaces.srv import GetParameters
-    from rclpy.parameter import parameter_value_to_python
-
-    response = call_service(test, GetParameters, f"/{node}/get_parameters",
-                            GetParameters.Request(names=[name]))
-    return parameter_value_to_python(response.values[0])
 
 
 def python_pid(process: harness.NodeProcess) -> int:
@@ -499,21 +470,21 @@ class TestWorld:
     def test_out_of_range_parameters_are_rejected_at_runtime_naming_the_value(
         self, world: World, name: str, value: Any, shown: str
     ) -> None:
-        before = get_parameter(world.test, "collocation_planner", name)
-        result = set_parameter(world.test, "collocation_planner", name, value)
+        before = harness.get_parameter(world.test, "collocation_planner", name)
+        result = harness.set_parameter(world.test, "collocation_planner", name, value)
         assert not result.successful
         assert name in result.reason and shown in result.reason, result.reason
-        assert get_parameter(world.test, "collocation_planner", name) == before
+        assert harness.get_parameter(world.test, "collocation_planner", name) == before
         if name != "pose_timeout":  # the simulator has no such parameter
-            result = set_parameter(world.test, "vehicle_simulator", name, value)
+            result = harness.set_parameter(world.test, "vehicle_simulator", name, value)
             assert not result.successful and name in result.reason, result.reason
         world.alive()
 
     def test_a_valid_runtime_change_is_taken(self, world: World) -> None:
-        result = set_parameter(world.test, "collocation_planner", "weights.control", 0.5)
+        result = harness.set_parameter(world.test, "collocation_planner", "weights.control", 0.5)
         assert result.successful, result.reason
-        assert get_parameter(world.test, "collocation_planner", "weights.control") == 0.5
-        assert set_parameter(world.test, "collocation_planner", "weights.control",
+        assert harness.get_parameter(world.test, "collocation_planner", "weights.control") == 0.5
+        assert harness.set_parameter(world.test, "collocation_planner", "weights.control",
                              0.0).successful
 
     def test_an_infeasible_problem_names_the_violated_constraints_and_keeps_the_last_plan(
@@ -525,7 +496,7 @@ class TestWorld:
         # Ipopt takes about 600 iterations (over a second) to say so: long enough for the
         # time limit, cancel and kill tests below, which keep this world.
         for name, value in INFEASIBLE.items():
-            assert set_parameter(world.test, "collocation_planner", name, value).successful
+            assert harness.set_parameter(world.test, "collocation_planner", name, value).successful
         answer = world.plan()
         assert not answer["success"], answer
         assert answer["status"] not in ("timeout", "cancelled", "error"), answer
@@ -539,12 +510,12 @@ class TestWorld:
 
     def test_max_solve_time_ends_a_long_solve_with_timeout(self, world: World) -> None:
         # Still infeasible (INFEASIBLE): unlimited, Ipopt takes ~600 iterations.
-        assert set_parameter(world.test, "collocation_planner", "max_solve_time",
+        assert harness.set_parameter(world.test, "collocation_planner", "max_solve_time",
                              0.3).successful
         try:
             answer = world.plan()
         finally:
-            assert set_parameter(world.test, "collocation_planner", "max_solve_time",
+            assert harness.set_parameter(world.test, "collocation_planner", "max_solve_time",
                                  120.0).successful
         assert not answer["success"] and answer["status"] == "timeout", answer
         assert "max_solve_time = 0.3 s" in answer["error"], answer
@@ -589,7 +560,7 @@ class TestWorld:
         for name in world.names:
             assert world.latched_plan_stamp(name) == pytest.approx(good["plan_stamp"])
         for name in INFEASIBLE:
-            assert set_parameter(world.test, "collocation_planner", name,
+            assert harness.set_parameter(world.test, "collocation_planner", name,
                                  FEASIBLE[name]).successful
         world.reset()
         answer = world.plan()
@@ -761,7 +732,8 @@ class TestPoses:
     ) -> None:
         # Stale poses have their own test; here a pump stall on a loaded machine (3 s seen in
         # CI) must not turn calls into stale_pose refusals.
-        assert set_parameter(lone.test, "collocation_planner", "pose_timeout", 0.0).successful
+        assert harness.set_parameter(lone.test, "collocation_planner", "pose_timeout",
+                                     0.0).successful
         pump = PosePump(lone, dict(zip(lone.names, lone.scenario.starts)), rate=20.0)
         pid = python_pid(lone.planner)
         try:

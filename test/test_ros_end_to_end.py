@@ -270,14 +270,13 @@ def test_replan_respects_a_moved_obstacle_and_a_moved_goal(graph: Graph) -> None
 def test_cancel_stops_a_solve_and_the_last_good_plan_stays_latched(graph: Graph) -> None:
     good = graph.answers["moved"]
     graph.reset_simulator()
-    goal = graph.scenario.goal  # back to the file's goal: a new world, so a cold solve
-    graph.publish_world(PoseStamped, "/goal_pose",
-                        pose_to_msg(Pose(goal.x, goal.y, 0.0), "map", Time()),
-                        f"goal centre now ({goal.x:.3f}, {goal.y:.3f})")
+    # A cold seed plan is over in a fraction of a second, before a cancel could reach it. A goal
+    # circle 1 m across cannot hold two vehicles kept 2.25 m apart: Ipopt needs about 600
+    # iterations (over a second) to find that out. This world stays for the SIGINT test below.
+    result = harness.set_parameter(graph.test, "collocation_planner", "goal.radius", 0.5)
+    assert result.successful, result.reason
     graph.test.clear(PROGRESS)
     call = graph.test.call_trigger_async(PLAN, 10.0)
-    # Cancel at the first reported Ipopt iteration (of the screening solves on a coarse mesh):
-    # the cold solve has most of its way to go.
     harness.wait_until(lambda: graph.test.received(PROGRESS), 30.0, what="solve progress")
     cancelled_at = time.monotonic()
     ok, ack = graph.test.call_trigger(CANCEL, 5.0)
@@ -301,7 +300,7 @@ def test_cancel_stops_a_solve_and_the_last_good_plan_stays_latched(graph: Graph)
 
 def test_sigint_stops_both_nodes_cleanly_even_during_a_solve(graph: Graph) -> None:
     graph.test.clear(PROGRESS)
-    call = graph.test.call_trigger_async(PLAN, 10.0)  # cold: the last good plan had other goal
+    call = graph.test.call_trigger_async(PLAN, 10.0)  # the world with no plan: a long solve
     harness.wait_until(lambda: graph.test.received(PROGRESS), 30.0, what="solve progress")
     for process in (graph.planner, graph.simulator):
         assert process.alive(), process.log()
