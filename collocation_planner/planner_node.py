@@ -50,14 +50,15 @@ A failed plan publishes nothing: the last good plan stays latched. Replans start
 last plan only when the problem shape and every setting are unchanged and the world moved by
 little (starts, goal and obstacles within :data:`WARM_START_DISTANCE`, yaws within
 :data:`WARM_START_YAW`); otherwise the planner starts cold from its route and straight-line
-guesses, and a failed warm start is retried cold in the time left. A warm start in a changed
-world can settle in a worse local optimum, which is why big changes start cold.
+guesses (a warm start that gives no plan is followed by a cold one in the time left, by the
+core). ``warm_start`` in the answer says whether the plan came from the warm start. A warm
+start in a changed world can settle in a worse local optimum, which is why big changes start
+cold.
 """
 
 from __future__ import annotations
 
 import concurrent.futures
-import dataclasses
 import json
 import math
 import re
@@ -481,16 +482,12 @@ class PlannerNode(Node):
             f"{'warm' if warm is not None else 'cold'} start"
         )
         result = self._solve(scenario, warm, cancel)
-        started_warm = warm is not None
-        if started_warm and not result.success and result.status not in (
+        # The core follows a warm start that gave no plan with a cold one itself.
+        started_warm = result.initial_guess == "warm"
+        if warm is not None and not started_warm and result.status not in (
             "cancelled", "timeout",
         ):
-            left = scenario.solver.max_solve_time - (time.monotonic() - self._solve_started)
-            if left > 0.5:
-                self.get_logger().info(f"warm start failed ({result.status}); solving cold")
-                solver = dataclasses.replace(scenario.solver, max_solve_time=left)
-                result = self._solve(scenario.replace(solver=solver), None, cancel)
-                started_warm = False
+            self.get_logger().info("the warm start gave no plan; planned cold instead")
         wall = time.monotonic() - self._solve_started
         if self._closing.is_set():
             return error_answer("the node is shutting down", status="cancelled")

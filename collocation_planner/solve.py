@@ -153,6 +153,11 @@ class PlanResult:
     multipliers: tuple[np.ndarray, np.ndarray] | None = field(
         default=None, repr=False, compare=False
     )
+    #: Verification margins the plan needed (obstacle extra, separation extra, goal shrink
+    #: [m]): a warm replan of a nearby world starts from them instead of measuring them again.
+    margins: tuple[float, float, float] = field(
+        default=(0.0, 0.0, 0.0), repr=False, compare=False
+    )
 
     def to_dict(self) -> dict:
         """The RESULT.json document (issue #2); NaN and inf become None."""
@@ -258,9 +263,6 @@ class Planner:
             OrderedDict()
         )
         self._session: _Session | None = None
-        # Margins the verification settled on for the last plan of each shape, with that
-        # plan's decision vector: a warm replan of it starts from them (see _plan).
-        self._margins: dict[ProblemShape, tuple[np.ndarray, tuple[float, float, float]]] = {}
 
     @property
     def cached_shapes(self) -> int:
@@ -346,9 +348,7 @@ class Planner:
     ) -> PlanResult:
         session = self._session
         assert session is not None
-        margins = (0.0, 0.0, 0.0)
         solutions: list[_Solution] = []
-        candidates: list[tuple[str, np.ndarray, tuple[np.ndarray, np.ndarray] | None]] = []
         if (
             warm_start is not None
             and warm_start.decision is not None
@@ -356,29 +356,24 @@ class Planner:
             and len(warm_start.vehicles) == scenario.vehicle_count
             and warm_start.decision.size == transcription.variable_count
         ):
-            # A replan of a nearby world has nearly the same collocation error, so the
-            # margins its predecessor needed save the verification round that would measure
-            # them again (at N = 37 the seed's simulated end misses the goal by 1e-5 m).
-            # Compared by value: a PlanResult that crossed a process boundary (SolverProcess)
-            # is a copy.
-            previous = self._margins.get(transcription.shape)
-            if previous is not None and np.array_equal(previous[0], warm_start.decision):
-                margins = previous[1]
+            # A replan of a nearby world has nearly the same collocation error, so it starts
+            # from the margins its predecessor needed instead of measuring them again (at
+            # N = 37 the seed's simulated end misses the goal by 1e-5 m).
             session.solve_cap = _WARM_CAP
             try:
                 warm = self._solve_verified(
                     scenario, transcription, "warm", warm_start.decision,
-                    warm_start.multipliers, margins,
+                    warm_start.multipliers, warm_start.margins,
                 )
             finally:
                 session.solve_cap = None
-            if session.capped:
-                # Stuck: plan from scratch instead (below); its iterations add to the count.
-                session.capped = False
-                margins = (0.0, 0.0, 0.0)
-            else:
+            capped, session.capped = session.capped, False
+            if not capped:  # a stuck warm solve is not worth reporting
                 solutions.append(warm)
-        if not solutions and not session.stop_reason:
+        # A warm start that gave no verified plan (stuck at its cap, or converged to one the
+        # simulation rejects) is followed by a cold plan in the time left.
+        candidates: list[tuple[str, np.ndarray, tuple[np.ndarray, np.ndarray] | None]] = []
+        if not any(s.verified for s in solutions) and not session.stop_reason:
             try:
                 candidates = self._screen(scenario, transcription)
             except NoRouteError as error:
@@ -388,7 +383,7 @@ class Planner:
             if session.stop_reason:
                 break
             solutions.append(
-                self._solve_verified(scenario, transcription, label, z0, multipliers, margins)
+                self._solve_verified(scenario, transcription, label, z0, multipliers)
             )
             if solutions[-1].status in ("timeout", "cancelled"):
                 break
@@ -401,11 +396,6 @@ class Planner:
         else:
             # Report the candidate that came closest: a converged-but-unverified one first.
             best = next((s for s in solutions if s.status in _CONVERGED), solutions[-1])
-        if best.verified:
-            self._margins.pop(transcription.shape, None)
-            self._margins[transcription.shape] = (best.decision, best.margins)
-            while len(self._margins) > _CACHED_SHAPES:  # oldest first
-                self._margins.pop(next(iter(self._margins)))
         elapsed = time.perf_counter() - started
         return PlanResult(
             success=best.verified,
@@ -422,6 +412,7 @@ class Planner:
             initial_guess=best.label,
             decision=best.decision,
             multipliers=best.multipliers,
+            margins=best.margins,
         )
 
     def _guesses(self, scenario: Scenario, nodes: int | None = None) -> list[InitialGuess]:
