@@ -159,6 +159,19 @@ class PlanResult:
         default=(0.0, 0.0, 0.0), repr=False, compare=False
     )
 
+    @classmethod
+    def failure(
+        cls, scenario: Scenario, status: str, message: str, started: float,
+        iterations: int = 0, build_time_s: float = 0.0,
+    ) -> PlanResult:
+        """A plan that produced no trajectory; ``started`` is the plan's ``perf_counter()``
+        start, so ``solve_time_s`` is the time since then minus the build time [s]."""
+        return cls(
+            success=False, status=status, message=message, final_time=math.nan,
+            nodes=scenario.nodes, iterations=iterations, build_time_s=build_time_s,
+            solve_time_s=time.perf_counter() - started - build_time_s,
+        )
+
     def to_dict(self) -> dict:
         """The RESULT.json document (issue #2); NaN and inf become None."""
 
@@ -823,17 +836,10 @@ class Planner:
         self, scenario: Scenario, status: str, message: str, started: float
     ) -> PlanResult:
         session = self._session
-        build = session.build_time if session is not None else 0.0
-        return PlanResult(
-            success=False,
-            status=status,
-            message=message,
-            final_time=math.nan,
-            nodes=scenario.nodes,
-            iterations=session.iterations if session is not None else 0,
-            build_time_s=build,
-            solve_time_s=time.perf_counter() - started - build,
-        )
+        if session is None:
+            return PlanResult.failure(scenario, status, message, started)
+        return PlanResult.failure(scenario, status, message, started, session.iterations,
+                                  session.build_time)
 
     @staticmethod
     def _stop_message(reason: str, scenario: Scenario) -> str:

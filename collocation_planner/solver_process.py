@@ -149,9 +149,10 @@ class SolverProcess:
                 self._send(connection, ("plan", scenario, warm_start))
             except Exception as error:  # noqa: BLE001 - every call gets an answer
                 self._discard()
-                return _failure(scenario, "error", f"internal error: the solver process "
-                                f"could not take the plan: {type(error).__name__}: {error}",
-                                started)
+                return PlanResult.failure(
+                    scenario, "error", "internal error: the solver process could not take the "
+                    f"plan: {type(error).__name__}: {error}", started,
+                )
             return self._await_result(connection, scenario, progress, cancel, started)
 
     def close(self) -> None:
@@ -282,7 +283,7 @@ class SolverProcess:
             try:
                 message = self._next_message(connection)
             except _ChildDied as died:
-                return _failure(scenario, "error", f"internal error: {died}", started)
+                return PlanResult.failure(scenario, "error", f"internal error: {died}", started)
             if message is None:
                 if time.monotonic() >= min(kill_at, cancelled_at + CANCEL_GRACE_S):
                     self._discard()  # it did not stop when asked
@@ -297,24 +298,19 @@ class SolverProcess:
     @staticmethod
     def _stopped(scenario: Scenario, cancelled_at: float, started: float) -> PlanResult:
         if math.isfinite(cancelled_at):
-            return _failure(scenario, "cancelled", "cancelled: the solve was stopped on "
-                            "request (the solver process did not stop and was restarted)",
-                            started)
-        return _failure(scenario, "timeout", "timeout: no plan within max_solve_time = "
-                        f"{scenario.solver.max_solve_time} s (the solver process did not stop "
-                        "and was restarted)", started)
+            return PlanResult.failure(
+                scenario, "cancelled", "cancelled: the solve was stopped on request (the "
+                "solver process did not stop and was restarted)", started,
+            )
+        return PlanResult.failure(
+            scenario, "timeout", f"timeout: no plan within max_solve_time = "
+            f"{scenario.solver.max_solve_time} s (the solver process did not stop and was "
+            "restarted)", started,
+        )
 
 
 class _ChildDied(Exception):
     """The solver process is gone."""
-
-
-def _failure(scenario: Scenario, status: str, message: str, started: float) -> PlanResult:
-    return PlanResult(
-        success=False, status=status, message=message, final_time=math.nan,
-        nodes=scenario.nodes, iterations=0, build_time_s=0.0,
-        solve_time_s=time.perf_counter() - started,
-    )
 
 
 def _serve(connection: Connection, solver_options: dict | None,
