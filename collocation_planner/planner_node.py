@@ -115,8 +115,8 @@ from .scenario import (
     ScenarioError,
     scenario_from_parameters,
 )
-from .solve import PlanResult, Progress
-from .solver_process import InProcessSolver, SolverProcess
+from .solve import Planner, PlanResult, Progress
+from .solver_process import SolverProcess
 
 __all__ = ["NODE_NAME", "PlannerNode", "main"]
 
@@ -170,10 +170,11 @@ class PlannerNode(Node):
             scenario parameters are invalid (the message names parameter and value).
     """
 
-    def __init__(self, solver: SolverProcess | InProcessSolver | None = None) -> None:
+    def __init__(self, solver: SolverProcess | Planner | None = None) -> None:
         """Args:
             solver: where plans are solved; by default a :class:`SolverProcess` (its own
-                process, so this node's callbacks cannot slow a solve down).
+                process, so this node's callbacks cannot slow a solve down); a Planner
+                solves in this process.
         """
         super().__init__(NODE_NAME)
         self._defaults = {**PARAMETER_DEFAULTS, **PLANNER_DEFAULTS}

@@ -291,6 +291,15 @@ class Planner:
             penalty=scenario.weights.penalty > 0.0,
         )
 
+    def prepare(self, scenario: Scenario) -> float:
+        """Build the NLP ``scenario`` needs ahead of its first plan; the seconds it took
+        (0 if it was built)."""
+        return self.transcription(self.shape_for(scenario), scenario.solver.tolerance)[1]
+
+    def close(self) -> None:
+        """Drop the built NLPs (the :class:`~.solver_process.SolverProcess` interface)."""
+        self._transcriptions.clear()
+
     def transcription(
         self, shape: ProblemShape, tolerance: float = SolverSettings.tolerance
     ) -> tuple[Transcription, float]:

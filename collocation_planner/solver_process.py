@@ -13,9 +13,9 @@ out-of-memory killer) answers the call with status ``error`` and the next call s
 child; a child that does not stop when asked (cancel, ``max_solve_time``) is killed after a
 grace period, so cancel and timeouts hold even inside an NLP build.
 
-:class:`SolverProcess` and :class:`InProcessSolver` have one interface (``shape_for``,
-``prepare``, ``plan``, ``close``), so a node can run either; the process is the default and the
-in-process one is for notebooks and for tests that patch the core.
+:class:`SolverProcess` has the interface of a :class:`~.solve.Planner` (``shape_for``,
+``prepare``, ``plan``, ``close``), so a node can run either; the process is the default, a
+Planner in the caller's process is for notebooks and for tests that patch the core.
 
 Nothing here imports ROS.
 """
@@ -40,7 +40,7 @@ from .scenario import Scenario
 from .solve import Planner, PlanResult, Progress
 from .transcription import ProblemShape
 
-__all__ = ["CANCEL_GRACE_S", "InProcessSolver", "SolverProcess", "TIMEOUT_GRACE_S"]
+__all__ = ["CANCEL_GRACE_S", "SolverProcess", "TIMEOUT_GRACE_S"]
 
 #: How long a child may take to stop after a cancel before it is killed [s] (an Ipopt
 #: iteration takes milliseconds; an NLP build, which has no iteration hook, up to seconds).
@@ -49,38 +49,6 @@ CANCEL_GRACE_S = 1.0
 TIMEOUT_GRACE_S = 5.0
 #: How often the parent looks at the cancel event and the child's health [s].
 _POLL_S = 0.02
-
-
-class InProcessSolver:
-    """The :class:`SolverProcess` interface on a Planner in this process (no isolation)."""
-
-    def __init__(self, planner: Planner | None = None) -> None:
-        self.planner = planner if planner is not None else Planner()
-
-    def shape_for(self, scenario: Scenario) -> ProblemShape:
-        return self.planner.shape_for(scenario)
-
-    def prepare(self, scenario: Scenario) -> float:
-        """Build the NLP ``scenario`` needs; the seconds it took (0 if it was built)."""
-        _, seconds = self.planner.transcription(
-            self.planner.shape_for(scenario), scenario.solver.tolerance
-        )
-        return seconds
-
-    def plan(
-        self,
-        scenario: Scenario,
-        *,
-        warm_start: PlanResult | None = None,
-        progress: Callable[[Progress], None] | None = None,
-        cancel: threading.Event | None = None,
-    ) -> PlanResult:
-        """:meth:`Planner.plan <.solve.Planner.plan>`."""
-        return self.planner.plan(scenario, warm_start=warm_start, progress=progress,
-                                 cancel=cancel)
-
-    def close(self) -> None:
-        """Nothing to release."""
 
 
 class SolverProcess:
@@ -342,7 +310,7 @@ def _serve(connection: Connection, solver_options: dict | None,
                 return
 
     threading.Thread(target=read, name="requests", daemon=True).start()
-    solver = InProcessSolver(Planner(solver_options, checks_per_interval))
+    solver = Planner(solver_options, checks_per_interval)
     while True:
         request = requests.get()
         try:

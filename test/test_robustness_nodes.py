@@ -923,7 +923,6 @@ def test_an_exception_inside_the_solve_is_answered_and_logged_with_its_traceback
     from rclpy.signals import SignalHandlerOptions
 
     from collocation_planner import planner_node, solve
-    from collocation_planner.solver_process import InProcessSolver
 
     harness.pin_discovery(harness.domain_id(salt=53))
     rclpy.init(
@@ -932,7 +931,7 @@ def test_an_exception_inside_the_solve_is_answered_and_logged_with_its_traceback
         signal_handler_options=SignalHandlerOptions.NO,
     )
     # In this process, so that the patches below reach the core.
-    node = planner_node.PlannerNode(solver=InProcessSolver())
+    node = planner_node.PlannerNode(solver=solve.Planner())
     executor = MultiThreadedExecutor(num_threads=4)
     executor.add_node(node)
     spinner = threading.Thread(target=executor.spin, daemon=True)
