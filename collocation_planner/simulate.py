@@ -240,25 +240,20 @@ def simulate_plan(
 ) -> tuple[SimulatedPath, ...]:
     """Integrate every vehicle's planned steering; sample densely between nodes.
 
-    Same kinematics, integrator and tolerances as :func:`integrate_fleet`, all intervals in
-    one stacked system (see :func:`_integrate_intervals`).
+    The kinematics and tolerances of :func:`integrate_fleet`, with the heading in closed form
+    and all intervals' positions in one stacked DOP853 system (see
+    :func:`_integrate_intervals`).
     """
     if not plans:
         return ()
     times = plans[0].dense_times(samples_per_interval)
-    if plans[0].t.size < 2:
-        x, y, yaw = integrate_fleet(
-            scenario.starts[: len(plans)], plans[0].t,
-            np.array([plan.steering for plan in plans]), scenario.vehicle, times,
-        )
-    else:
-        x, y, yaw = _integrate_intervals(
-            scenario.starts[: len(plans)],
-            plans[0].t,
-            np.array([plan.steering for plan in plans]),
-            scenario.vehicle,
-            np.arange(samples_per_interval) / samples_per_interval,
-        )
+    x, y, yaw = _integrate_intervals(
+        scenario.starts[: len(plans)],
+        plans[0].t,
+        np.array([plan.steering for plan in plans]),
+        scenario.vehicle,
+        np.arange(samples_per_interval) / samples_per_interval,
+    )
     return tuple(
         SimulatedPath(plan.name, times, x[v], y[v], yaw[v]) for v, plan in enumerate(plans)
     )
