@@ -261,39 +261,47 @@ class TestNode:
             raise TimeoutError(f"service {name} did not appear within {timeout} s")
         return client
 
-    def call_trigger(self, name: str, timeout: float) -> tuple[bool, dict[str, Any]]:
-        """Call a std_srvs/Trigger service; (success, message parsed as JSON if it is)."""
-        from std_srvs.srv import Trigger
-
-        client = self.wait_for_service(name, timeout)
-        future = client.call_async(Trigger.Request())
+    def call_async(self, srv_type: Any, name: str, request: Any,
+                   timeout: float) -> Callable[[float], Any]:
+        """Start a call of service ``name`` (waiting up to ``timeout`` [s] for it to appear);
+        returns ``wait(seconds) -> response``."""
+        client = self.node.create_client(srv_type, name)
+        if not client.wait_for_service(timeout_sec=timeout):
+            raise TimeoutError(f"service {name} did not appear within {timeout} s")
+        future = client.call_async(request)
         done = threading.Event()
         future.add_done_callback(lambda _f: done.set())
-        if not done.wait(timeout):
-            raise TimeoutError(f"service {name} did not answer within {timeout} s")
-        response = future.result()
-        try:
-            message = json.loads(response.message)
-        except ValueError:
-            message = {"message": response.message}
-        return response.success, message
+
+        def wait(seconds: float) -> Any:
+            if not done.wait(seconds):
+                raise TimeoutError(f"service {name} did not answer within {seconds} s")
+            return future.result()
+
+        return wait
+
+    def call(self, srv_type: Any, name: str, request: Any, timeout: float = 10.0) -> Any:
+        """Call service ``name``; its response."""
+        return self.call_async(srv_type, name, request, timeout)(timeout)
+
+    def call_trigger(self, name: str, timeout: float) -> tuple[bool, dict[str, Any]]:
+        """Call a std_srvs/Trigger service; (success, message parsed as JSON if it is)."""
+        return self.call_trigger_async(name, timeout)(timeout)
 
     def call_trigger_async(self, name: str, timeout: float) -> Callable[[float], Any]:
         """Start a Trigger call; returns ``wait(timeout) -> (success, message)``."""
         from std_srvs.srv import Trigger
 
-        client = self.wait_for_service(name, timeout)
-        future = client.call_async(Trigger.Request())
-        done = threading.Event()
-        future.add_done_callback(lambda _f: done.set())
+        wait = self.call_async(Trigger, name, Trigger.Request(), timeout)
 
-        def wait(seconds: float) -> tuple[bool, dict[str, Any]]:
-            if not done.wait(seconds):
-                raise TimeoutError(f"service {name} did not answer within {seconds} s")
-            response = future.result()
-            return response.success, json.loads(response.message)
+        def answer(seconds: float) -> tuple[bool, dict[str, Any]]:
+            response = wait(seconds)
+            try:
+                message = json.loads(response.message)
+            except ValueError:
+                message = {"message": response.message}
+            return response.success, message
 
-        return wait
+        return answer
 
     def close(self) -> None:
         self._rclpy.try_shutdown(context=self.context)
@@ -379,34 +387,21 @@ def publish_until_logged(
                 raise
 
 
-def call_service(test: TestNode, srv_type: Any, name: str, request: Any,
-                 timeout: float = 10.0) -> Any:
-    client = test.node.create_client(srv_type, name)
-    if not client.wait_for_service(timeout_sec=timeout):
-        raise TimeoutError(f"service {name} did not appear within {timeout} s")
-    future = client.call_async(request)
-    done = threading.Event()
-    future.add_done_callback(lambda _f: done.set())
-    if not done.wait(timeout):
-        raise TimeoutError(f"service {name} did not answer within {timeout} s")
-    return future.result()
-
-
 def set_parameter(test: TestNode, node: str, name: str, value: Any) -> Any:
     """``ros2 param set``: the SetParametersResult of one parameter."""
     from rcl_interfaces.srv import SetParameters
     from rclpy.parameter import Parameter
 
     request = SetParameters.Request(parameters=[Parameter(name, value=value).to_parameter_msg()])
-    return call_service(test, SetParameters, f"/{node}/set_parameters", request).results[0]
+    return test.call(SetParameters, f"/{node}/set_parameters", request).results[0]
 
 
 def get_parameter(test: TestNode, node: str, name: str) -> Any:
     from rcl_interfaces.srv import GetParameters
     from rclpy.parameter import parameter_value_to_python
 
-    response = call_service(test, GetParameters, f"/{node}/get_parameters",
-                            GetParameters.Request(names=[name]))
+    response = test.call(GetParameters, f"/{node}/get_parameters",
+                         GetParameters.Request(names=[name]))
     return parameter_value_to_python(response.values[0])
 
 
