@@ -8,13 +8,19 @@ over, it ends the process quietly with exit code 0.
 from __future__ import annotations
 
 import importlib
+import os
 import signal
 import sys
 from typing import Any
 
 
 def _exit_quietly(signum: int, frame: Any) -> None:
-    sys.exit(0)
+    # Not sys.exit: a SystemExit raised while a C extension (rclpy's pybind11 module) is
+    # initialising comes out as an import error with a traceback. Nothing has started yet
+    # that would need cleaning up.
+    sys.stdout.flush()
+    sys.stderr.flush()
+    os._exit(0)
 
 
 def _run(module: str) -> int:
