@@ -23,8 +23,8 @@ setup(
     tests_require=["pytest"],
     entry_points={
         "console_scripts": [
-            "planner_node = collocation_planner.entry:planner_node",
-            "simulator_node = collocation_planner.entry:simulator_node",
+            "planner_node = collocation_planner.ros.main:planner_node",
+            "simulator_node = collocation_planner.ros.main:simulator_node",
             "collocation_planner = collocation_planner.cli:main",
         ],
     },

@@ -20,6 +20,17 @@ from typing import Any
 
 import yaml
 
+from .parameters import (
+    MAX_NODES,
+    MAX_OBSTACLES,
+    PARAMETERS,
+    ParameterError,
+    check_number,
+    defaults,
+    scenario_parameters,
+    unknown_keys,
+)
+
 __all__ = [
     "MAX_NODES",
     "MAX_OBSTACLES",
@@ -36,19 +47,8 @@ __all__ = [
 ]
 
 
-class ScenarioError(ValueError):
-    """A scenario parameter is missing, malformed or out of range.
-
-    Attributes:
-        field: the dotted parameter name, e.g. ``"goal.radius"``.
-        value: the rejected value, as given.
-    """
-
-    def __init__(self, field: str, value: Any, reason: str) -> None:
-        self.field = field
-        self.value = value
-        self.reason = reason
-        super().__init__(f"invalid parameter '{field}' = {value!r}: {reason}")
+#: The error every invalid scenario value raises (one class with the node parameters').
+ScenarioError = ParameterError
 
 
 @dataclass(frozen=True)
@@ -62,11 +62,20 @@ class Pose:
 
 @dataclass(frozen=True)
 class Circle:
-    """A disc with centre ``x``, ``y`` [m] and ``radius`` [m]."""
+    """A disc with centre ``x``, ``y`` [m] and ``radius`` [m].
+
+    ``label`` names where an obstacle came from (e.g. ``"marker test/7"``) in error messages;
+    it takes no part in comparisons.
+    """
 
     x: float
     y: float
     radius: float
+    label: str = field(default="", compare=False, repr=False)
+
+    @property
+    def name(self) -> str:
+        return f" ({self.label})" if self.label else ""
 
 
 @dataclass(frozen=True)
@@ -122,18 +131,7 @@ class SolverSettings:
     verify: bool = True
 
 
-INITIAL_GUESSES = ("best", "route", "straight")
-
-#: Most collocation nodes a scenario may ask for: building the NLP grows with N (about 4 s
-#: for two vehicles at 1025) and cannot be interrupted, so a mistyped N must not hang a node.
-MAX_NODES = 1025
-
-#: Most obstacles a scenario may hold. Above 24 obstacles the route guess searches an occupancy
-#: grid (a fraction of a second for hundreds of obstacles) instead of the visibility graph, the
-#: NLP watches only the nearest obstacles and verification simulates against all; the guess
-#: cannot be interrupted, so a world of thousands of markers is refused with a clear error
-#: rather than planned.
-MAX_OBSTACLES = 500
+INITIAL_GUESSES = PARAMETERS["solver.initial_guess"].choices
 
 
 @dataclass(frozen=True)
@@ -189,28 +187,6 @@ class Scenario:
 # ---------------------------------------------------------------------------------------------
 
 
-def _finite(name: str, value: Any) -> float:
-    if isinstance(value, bool) or not isinstance(value, (int, float)):
-        raise ScenarioError(name, value, "must be a number")
-    if not math.isfinite(value):
-        raise ScenarioError(name, value, "must be finite")
-    return float(value)
-
-
-def _positive(name: str, value: Any) -> float:
-    value_f = _finite(name, value)
-    if value_f <= 0.0:
-        raise ScenarioError(name, value, "must be > 0")
-    return value_f
-
-
-def _non_negative(name: str, value: Any) -> float:
-    value_f = _finite(name, value)
-    if value_f < 0.0:
-        raise ScenarioError(name, value, "must be >= 0")
-    return value_f
-
-
 def _validate(s: Scenario) -> None:
     if not s.vehicle_names:
         raise ScenarioError("vehicles", list(s.vehicle_names), "needs at least one vehicle")
@@ -229,45 +205,31 @@ def _validate(s: Scenario) -> None:
         )
     for name, pose in zip(s.vehicle_names, s.starts):
         for axis in ("x", "y", "yaw"):
-            _finite(f"start.{axis} ({name})", getattr(pose, axis))
-    _positive("vehicle.speed", s.vehicle.speed)
-    _positive("vehicle.wheelbase", s.vehicle.wheelbase)
-    steer = _positive("vehicle.max_steering", s.vehicle.max_steering)
-    if steer > math.pi / 2 + 1e-12:
-        raise ScenarioError("vehicle.max_steering", steer, "must be <= pi/2")
-    _finite("goal.x", s.goal.x)
-    _finite("goal.y", s.goal.y)
-    _positive("goal.radius", s.goal.radius)
+            check_number(f"start.{axis}", getattr(pose, axis), f"start.{axis} ({name})")
+    for axis in ("speed", "wheelbase", "max_steering"):
+        check_number(f"vehicle.{axis}", getattr(s.vehicle, axis))
+    for axis in ("x", "y", "radius"):
+        check_number(f"goal.{axis}", getattr(s.goal, axis))
     if len(s.obstacles) > MAX_OBSTACLES:
         raise ScenarioError(
             "obstacles", len(s.obstacles),
             f"at most {MAX_OBSTACLES} obstacles can be planned around",
         )
     for i, obstacle in enumerate(s.obstacles):
-        _finite(f"obstacles.x[{i}]", obstacle.x)
-        _finite(f"obstacles.y[{i}]", obstacle.y)
-        _positive(f"obstacles.radius[{i}]", obstacle.radius)
-    _non_negative("min_separation", s.min_separation)
-    _non_negative("separation_release_radius", s.separation_release_radius)
-    _non_negative("obstacle_margin", s.obstacle_margin)
-    if isinstance(s.nodes, bool) or not isinstance(s.nodes, int) or s.nodes < 3:
-        raise ScenarioError("collocation.nodes", s.nodes, "must be an integer >= 3")
-    if s.nodes > MAX_NODES:
-        raise ScenarioError("collocation.nodes", s.nodes, f"must be <= {MAX_NODES}")
+        for axis in ("x", "y", "radius"):
+            check_number(f"obstacles.{axis}", getattr(obstacle, axis), f"obstacles.{axis}[{i}]")
+    for name in ("min_separation", "separation_release_radius", "obstacle_margin"):
+        check_number(name, getattr(s, name))
+    _check_integer("collocation.nodes", s.nodes)
     for name in ("time", "goal", "control", "penalty"):
-        _non_negative(f"weights.{name}", getattr(s.weights, name))
+        check_number(f"weights.{name}", getattr(s.weights, name))
     if s.weights.time <= 0.0 and s.weights.goal <= 0.0:
         raise ScenarioError(
             "weights.time", s.weights.time, "weights.time or weights.goal must be > 0"
         )
-    if (
-        isinstance(s.solver.max_iterations, bool)
-        or not isinstance(s.solver.max_iterations, int)
-        or s.solver.max_iterations < 1
-    ):
-        raise ScenarioError("solver.max_iterations", s.solver.max_iterations, "must be >= 1")
-    _positive("max_solve_time", s.solver.max_solve_time)
-    _positive("solver.tolerance", s.solver.tolerance)
+    _check_integer("solver.max_iterations", s.solver.max_iterations)
+    check_number("max_solve_time", s.solver.max_solve_time)
+    check_number("solver.tolerance", s.solver.tolerance)
     if s.solver.initial_guess not in INITIAL_GUESSES:
         raise ScenarioError(
             "solver.initial_guess", s.solver.initial_guess, f"must be one of {INITIAL_GUESSES}"
@@ -275,6 +237,12 @@ def _validate(s: Scenario) -> None:
     if not isinstance(s.frame_id, str) or not s.frame_id:
         raise ScenarioError("frame_id", s.frame_id, "must be a non-empty string")
     _validate_world(s)
+
+
+def _check_integer(name: str, value: Any) -> None:
+    if isinstance(value, bool) or not isinstance(value, int):
+        raise ScenarioError(name, value, "must be an integer")
+    check_number(name, value)
 
 
 def _validate_world(s: Scenario) -> None:
@@ -286,8 +254,9 @@ def _validate_world(s: Scenario) -> None:
                 raise ScenarioError(
                     f"start ({name})",
                     (pose.x, pose.y),
-                    f"starts inside obstacle {i} at ({obstacle.x}, {obstacle.y}) "
+                    f"starts inside obstacle {i}{obstacle.name} at ({obstacle.x}, {obstacle.y}) "
                     f"with radius {obstacle.radius} + margin {s.obstacle_margin}",
+                    obstacle=i,
                 )
     _validate_start_separation(s)
     for i, obstacle in enumerate(s.obstacles):
@@ -296,7 +265,9 @@ def _validate_world(s: Scenario) -> None:
             raise ScenarioError(
                 "goal",
                 (s.goal.x, s.goal.y, s.goal.radius),
-                f"the whole goal circle lies inside obstacle {i} at ({obstacle.x}, {obstacle.y})",
+                f"the whole goal circle lies inside obstacle {i}{obstacle.name} at "
+                f"({obstacle.x}, {obstacle.y})",
+                obstacle=i,
             )
 
 
@@ -323,39 +294,11 @@ def _validate_start_separation(s: Scenario) -> None:
 # Parameters <-> Scenario
 # ---------------------------------------------------------------------------------------------
 
-#: Dotted ROS parameter name -> default value. The names are a contract (issue #2); add, never
-#: rename. Obstacle arrays default to empty, meaning "no obstacles".
-PARAMETER_DEFAULTS: dict[str, Any] = {
-    "vehicles": [],
-    "start.x": [],
-    "start.y": [],
-    "start.yaw": [],
-    "vehicle.speed": VehicleParams.speed,
-    "vehicle.wheelbase": VehicleParams.wheelbase,
-    "vehicle.max_steering": VehicleParams.max_steering,
-    "goal.x": 0.0,
-    "goal.y": 0.0,
-    "goal.radius": 1.0,
-    "obstacles.x": [],
-    "obstacles.y": [],
-    "obstacles.radius": [],
-    "min_separation": 2.25,
-    "separation_release_radius": 0.0,
-    "obstacle_margin": 0.0,
-    "collocation.nodes": 65,
-    "weights.time": Weights.time,
-    "weights.goal": Weights.goal,
-    "weights.control": Weights.control,
-    "weights.penalty": Weights.penalty,
-    "max_solve_time": SolverSettings.max_solve_time,
-    "solver.max_iterations": SolverSettings.max_iterations,
-    "solver.tolerance": SolverSettings.tolerance,
-    "solver.initial_guess": SolverSettings.initial_guess,
-    "solver.verify": SolverSettings.verify,
-    "frame_id": "map",
-}
+#: Dotted ROS parameter name -> default value, from the parameter table
+#: (:mod:`.parameters`). Obstacle arrays default to empty, meaning "no obstacles".
+PARAMETER_DEFAULTS: dict[str, Any] = defaults()
 
-REQUIRED_PARAMETERS = ("vehicles", "start.x", "start.y", "start.yaw", "goal.x", "goal.y")
+REQUIRED_PARAMETERS = tuple(name for name, p in scenario_parameters().items() if p.required)
 
 
 def flatten_parameters(tree: Mapping[str, Any], prefix: str = "") -> dict[str, Any]:
@@ -376,7 +319,7 @@ def _number_list(params: Mapping[str, Any], name: str) -> list[float]:
         value = [value]
     if not isinstance(value, Sequence) or isinstance(value, str):
         raise ScenarioError(name, value, "must be a list of numbers")
-    return [_finite(f"{name}[{i}]", v) for i, v in enumerate(value)]
+    return [check_number(name, v, f"{name}[{i}]") for i, v in enumerate(value)]
 
 
 def _get(params: Mapping[str, Any], name: str) -> Any:
@@ -414,7 +357,10 @@ def scenario_from_parameters(parameters: Mapping[str, Any]) -> Scenario:
     lengths = {axis: len(v) for axis, v in obstacle_columns.items()}
     if len(set(lengths.values())) != 1:
         raise ScenarioError(
-            "obstacles", lengths, "obstacles.x, obstacles.y and obstacles.radius differ in length"
+            "obstacles", lengths,
+            "obstacles.x, obstacles.y and obstacles.radius differ in length (a running node "
+            "takes a new obstacle count only when all three are set in one "
+            "SetParametersAtomically call)",
         )
     nodes = _get(params, "collocation.nodes")
     if isinstance(nodes, float) and nodes.is_integer():
@@ -530,6 +476,12 @@ def load_scenario(path: str | Path) -> Scenario:
     """Read and validate a scenario from a ROS 2 parameters file.
 
     Raises:
-        ScenarioError: naming the parameter and value at fault.
+        ScenarioError: naming the parameter and value at fault, or a key the parameter table
+            does not know (a misspelt key would otherwise be ignored silently), with the
+            closest known name.
     """
-    return scenario_from_parameters(read_parameters_file(path))
+    parameters = read_parameters_file(path)
+    for name, closest in unknown_keys(parameters):
+        hint = f"; did you mean '{closest}'?" if closest else ""
+        raise ScenarioError(name, parameters[name], f"is not a known parameter{hint}")
+    return scenario_from_parameters(parameters)

@@ -16,7 +16,7 @@ import numpy as np
 from scipy.integrate import solve_ivp
 
 from .dynamics import ros_rates
-from .scenario import Pose, Scenario, VehicleParams
+from .scenario import Circle, Pose, Scenario, VehicleParams
 from .trajectory import VehiclePlan
 
 __all__ = [
@@ -297,3 +297,28 @@ def check_paths(
             px, py, _ = plan.states_at(path.t, scenario.vehicle)
             deviation = max(deviation, float(np.hypot(path.x - px, path.y - py).max()))
     return PlanChecks(goal_reached, clearance, separation, deviation)
+
+
+def min_obstacle_clearance(x: np.ndarray, y: np.ndarray, obstacles: Sequence[Circle]) -> float:
+    """Smallest distance [m] from the samples to any obstacle edge; inf with no obstacles."""
+    clearance = math.inf
+    for obstacle in obstacles:
+        distance = np.hypot(x - obstacle.x, y - obstacle.y) - obstacle.radius
+        clearance = min(clearance, float(distance.min()))
+    return clearance
+
+
+def min_pair_separation(xa: np.ndarray, ya: np.ndarray, xb: np.ndarray, yb: np.ndarray,
+                        goal: Circle, release_radius: float) -> float:
+    """Smallest distance [m] between two vehicles sampled at the same times, over the samples
+    where both are at least ``release_radius`` from the goal centre; inf if none."""
+    applies = (np.hypot(xa - goal.x, ya - goal.y) >= release_radius) & (
+        np.hypot(xb - goal.x, yb - goal.y) >= release_radius)
+    if not applies.any():
+        return math.inf
+    return float(np.hypot(xa - xb, ya - yb)[applies].min())
+
+
+def max_deviation(x: np.ndarray, y: np.ndarray, px: np.ndarray, py: np.ndarray) -> float:
+    """Largest distance [m] between simulated (x, y) and planned (px, py) at the same times."""
+    return float(np.hypot(x - px, y - py).max())

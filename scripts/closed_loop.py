@@ -30,12 +30,11 @@ from typing import Any
 import numpy as np
 
 REPO = Path(__file__).resolve().parent.parent
-# The package (for the client side) and the same process helpers as the end-to-end tests, so
-# both start nodes the same way.
-sys.path[:0] = [str(REPO), str(REPO / "test")]
+# The package from this checkout (the client side); its process helpers are the end-to-end
+# tests' own, so both start nodes the same way.
+sys.path.insert(0, str(REPO))
 
-import ros_harness as harness  # noqa: E402
-
+from collocation_planner.ros import testing as harness  # noqa: E402
 from collocation_planner.scenario import (  # noqa: E402
     Circle,
     Pose,
@@ -113,8 +112,8 @@ def _planned_world(scenario: Scenario, answer: dict[str, Any],
 def _figure(scenario: Scenario, answer: dict[str, Any], client: harness.TestNode,
             path: Path) -> None:
     """planned (from /<v>/plan and /<v>/steering) vs simulated (/<v>/simulated_path)."""
-    from collocation_planner.conversions import duration_to_seconds, path_to_arrays
     from collocation_planner.plotting import plot_plan
+    from collocation_planner.ros.conversions import duration_to_seconds, path_to_arrays
     from collocation_planner.simulate import PlanChecks, SimulatedPath
     from collocation_planner.trajectory import VehiclePlan
 

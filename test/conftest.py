@@ -1,4 +1,8 @@
-"""Shared fixtures: the shipped scenarios and one Planner per test session (build once)."""
+"""Shared fixtures: the shipped scenarios and one Planner per test session (build once).
+
+Tests that need ROS 2 (rclpy, message types, node processes) carry the ``ros`` marker, so
+``pytest -m "not ros"`` runs the ROS-free core alone.
+"""
 
 from __future__ import annotations
 
@@ -10,6 +14,10 @@ from collocation_planner.scenario import Scenario, load_scenario
 from collocation_planner.solve import Planner
 
 CONFIG = Path(__file__).resolve().parent.parent / "config"
+
+
+def pytest_configure(config: pytest.Config) -> None:
+    config.addinivalue_line("markers", "ros: needs ROS 2 (rclpy, messages, node processes)")
 
 
 @pytest.fixture(scope="session")

@@ -1,7 +1,8 @@
-"""Message conversions (and the simulator's world model) with no node running."""
+"""Message conversions and the plan answers, with no node running."""
 
 from __future__ import annotations
 
+import json
 import math
 
 import numpy as np
@@ -13,18 +14,16 @@ from hypothesis import strategies as st
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 from visualization_msgs.msg import Marker, MarkerArray
 
-from collocation_planner.conversions import (
+from collocation_planner.inputs import obstacle_store, obstacles_from_store
+from collocation_planner.ros.answers import PlanOutcome, to_json
+from collocation_planner.ros.conversions import (
     ConversionError,
     add_seconds,
     apply_markers,
     duration_to_seconds,
-    error_answer,
     goal_from_msg,
     obstacle_markers,
-    obstacle_store,
-    obstacles_from_store,
     path_to_arrays,
-    plan_answer,
     plan_markers,
     plan_to_path,
     plan_to_steering,
@@ -40,6 +39,9 @@ from collocation_planner.scenario import Circle, Pose, Scenario, VehicleParams
 from collocation_planner.simulate import PlanChecks, integrate_steering
 from collocation_planner.solve import PlanResult
 from collocation_planner.trajectory import VehiclePlan
+
+#: Needs ROS 2 (rclpy, messages): deselect with -m "not ros".
+pytestmark = pytest.mark.ros
 
 VEHICLE = VehicleParams(speed=0.2, wheelbase=2.0)
 STAMP = Time(sec=1000, nanosec=900_000_000)
@@ -232,7 +234,8 @@ def test_steering_stream_has_one_point_per_node_with_rates() -> None:
     command = steering_from_msg(msg, max_steering=math.pi / 2)
     np.testing.assert_allclose(command.times, plan.t, atol=1e-9)
     np.testing.assert_allclose(command.steering, plan.steering)
-    assert command.stamp == STAMP and command.duration == pytest.approx(plan.final_time)
+    assert command.stamp_ns == 1000_900_000_000
+    assert command.duration == pytest.approx(plan.final_time)
 
 
 @pytest.mark.parametrize(
@@ -290,86 +293,35 @@ def test_rviz_markers_show_obstacles_goal_and_paths() -> None:
 # -- service answers ------------------------------------------------------------------------
 
 
-def test_plan_answer_carries_the_contract_fields() -> None:
+def _outcome(result: PlanResult) -> PlanOutcome:
+    scenario = Scenario(vehicle_names=("rover1",), starts=(START,), goal=Circle(3.0, 4.0, 1.0),
+                        vehicle=VEHICLE, obstacles=(Circle(9.0, 9.0, 1.0),))
+    return PlanOutcome(status=result.status, error="" if result.success else result.message,
+                       result=result, scenario=scenario, sources={"rover1": "pose"},
+                       inputs={"poses_received": {"rover1": 3}}, wall_time_s=1.5,
+                       plan_stamp=12.5 if result.success else None)
+
+
+def test_the_plan_answer_is_the_cli_result_plus_what_the_node_heard() -> None:
     checks = PlanChecks(True, 0.002, 2.3, 7e-5)
     result = PlanResult(
         success=True, status="Solve_Succeeded", message="planned", final_time=149.6, nodes=7,
         iterations=80, build_time_s=0.5, solve_time_s=1.2, vehicles=(_plan(),), checks=checks,
+        objective=149.6,
     )
-    answer = plan_answer(result)
-    for key in ("success", "status", "final_time", "solve_time_s", "iterations", "vehicles",
-                "checks"):
-        assert key in answer
-    assert answer["vehicles"] == ["rover1"] and answer["checks"] == checks.to_dict()
-    assert "error" not in answer
-    failed = plan_answer(PlanResult(False, "timeout", "timeout: no plan", math.nan, 7, 3, 0, 1))
-    assert failed["final_time"] is None and failed["error"] == "timeout: no plan"
-    assert error_answer("busy: solving", "busy") == {
-        "success": False, "status": "busy", "error": "busy: solving"}
+    answer = json.loads(json.dumps(to_json(_outcome(result))))
+    # Every RESULT.json field, with the CLI's values (vehicles with their node arrays).
+    assert {k: answer[k] for k in result.to_dict()} == json.loads(json.dumps(result.to_dict()))
+    assert answer["vehicles"][0]["name"] == "rover1" and len(answer["vehicles"][0]["x"]) == 7
+    assert answer["goal"] == [3.0, 4.0, 1.0] and answer["obstacles"] == [[9.0, 9.0, 1.0]]
+    assert answer["start_sources"] == {"rover1": "pose"} and answer["plan_stamp"] == 12.5
+    assert answer["poses_received"] == {"rover1": 3} and "error" not in answer
 
 
-# -- the simulator's world model (pure; the node only adds topics) ---------------------------
-
-
-def test_replay_in_slices_matches_one_integration() -> None:
-    from collocation_planner.simulator_node import World
-
-    plan = _plan()
-    scenario = Scenario(vehicle_names=("rover1",), starts=(Pose(1.0, 2.0, 0.3),),
-                        goal=Circle(0.0, 0.0, 1.0), vehicle=VEHICLE)
-    world = World(scenario)
-    world.start("rover1", steering_from_msg(plan_to_steering(plan, "map", STAMP)), wall=0.0)
-    ended = []
-    for _ in range(7):  # uneven slices that cut intervals anywhere
-        ended += world.advance(1.9)
-    assert ended == ["rover1"]
-    replay = world.tracks["rover1"].finished
-    t, x, y, _ = replay.arrays()
-    ex, ey, _ = integrate_steering(scenario.starts[0], plan.t, plan.steering, VEHICLE, t)
-    assert np.hypot(x - ex, y - ey).max() < 1e-7
-    final = world.pose("rover1")
-    assert math.hypot(final.x - plan.x[-1], final.y - plan.y[-1]) < 1e-6
-
-
-def test_streams_of_one_plan_start_together_however_late_the_second_arrives() -> None:
-    from collocation_planner.simulator_node import World
-
-    a, b = _plan("a", Pose(0.0, 0.0, 0.0)), _plan("b", Pose(0.0, -4.0, 0.0))
-    scenario = Scenario(vehicle_names=("a", "b"), starts=(Pose(0.0, 0.0, 0.0),
-                        Pose(0.0, -4.0, 0.0)), goal=Circle(0.0, 0.0, 1.0), vehicle=VEHICLE,
-                        min_separation=1.0)
-    world = World(scenario)
-    world.start("a", steering_from_msg(plan_to_steering(a, "map", STAMP)), wall=0.0)
-    world.advance(100.0)  # "a" is done before "b"'s stream arrives
-    world.start("b", steering_from_msg(plan_to_steering(b, "map", STAMP)), wall=0.3)
-    assert world.tracks["b"].replay.t0 == world.tracks["a"].finished.t0
-    world.advance(0.1)
-    report = world.report()
-    assert report["replaying"] == [] and set(report["vehicles"]) == {"a", "b"}
-    # Same steering, 4 m apart from the start: the separation is exactly 4 m throughout.
-    assert report["vehicles"]["a"]["min_separation"] == pytest.approx(4.0, abs=1e-6)
-    assert report["vehicles"]["b"]["min_separation"] == pytest.approx(4.0, abs=1e-6)
-
-
-def test_a_replay_that_cannot_be_integrated_is_dropped_and_the_others_go_on(
-    monkeypatch: pytest.MonkeyPatch,
-) -> None:
-    import collocation_planner.simulator_node as simulator
-
-    def failing_for_a(start: Pose, *args: object, **kwargs: object) -> object:
-        if start.y == 0.0:
-            raise FloatingPointError("integration blew up")
-        return integrate_steering(start, *args, **kwargs)
-
-    monkeypatch.setattr(simulator, "integrate_steering", failing_for_a)
-    scenario = Scenario(vehicle_names=("a", "b"), starts=(Pose(0.0, 0.0, 0.0),
-                        Pose(0.0, -4.0, 0.0)), goal=Circle(0.0, 0.0, 1.0), vehicle=VEHICLE,
-                        min_separation=1.0)
-    world = simulator.World(scenario)
-    for name, start in zip(scenario.vehicle_names, scenario.starts):
-        world.start(name, steering_from_msg(plan_to_steering(_plan(name, start), "map", STAMP)),
-                    wall=0.0)
-    with pytest.raises(simulator.ReplayError, match="a: FloatingPointError") as caught:
-        world.advance(100.0)
-    assert caught.value.ended == ["b"]
-    assert world.tracks["a"].replay is None and world.pose("a") == Pose(0.0, 0.0, 0.0)
+def test_a_failed_plan_answers_its_reason_and_no_numbers_that_are_not_numbers() -> None:
+    failed = PlanResult(False, "timeout", "timeout: no plan", math.nan, 7, 3, 0, 1)
+    answer = json.loads(json.dumps(to_json(_outcome(failed))))
+    assert answer["success"] is False and answer["status"] == "timeout"
+    assert answer["final_time"] is None and answer["error"] == "timeout: no plan"
+    refused = to_json(PlanOutcome.refused("busy", "busy: solving"))
+    assert refused == {"success": False, "status": "busy", "error": "busy: solving"}

@@ -10,6 +10,7 @@ import tempfile
 from pathlib import Path
 from typing import Any
 
+import pytest
 import yaml
 from builtin_interfaces.msg import Duration
 from geometry_msgs.msg import PoseStamped, Quaternion
@@ -19,17 +20,17 @@ from rclpy.parameter import Parameter
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 from visualization_msgs.msg import Marker, MarkerArray
 
-from collocation_planner.conversions import (
+from collocation_planner.inputs import world_scenario
+from collocation_planner.parameters import NODE_PARAMETERS
+from collocation_planner.ros.conversions import (
     ConversionError,
     apply_markers,
     goal_from_msg,
     pose_from_msg,
     steering_from_msg,
-    world_scenario,
     yaw_from_quaternion,
 )
-from collocation_planner.planner_node import PLANNER_DEFAULTS, _check_planner_values
-from collocation_planner.ros_params import validate_change
+from collocation_planner.ros.params import validate_change
 from collocation_planner.scenario import (
     MAX_OBSTACLES,
     PARAMETER_DEFAULTS,
@@ -42,6 +43,10 @@ from collocation_planner.scenario import (
     scenario_to_parameters,
 )
 
+#: Needs ROS 2 (rclpy, messages): deselect with -m "not ros".
+pytestmark = pytest.mark.ros
+
+PLANNER_DEFAULTS = {p.name: p.default for p in NODE_PARAMETERS if p.node == "planner"}
 CONFIG = Path(__file__).resolve().parent.parent / "config"
 SEED = load_scenario(CONFIG / "seed_scenario.yaml").replace(nodes=21)
 SETTINGS = settings(max_examples=300, deadline=None,
@@ -236,10 +241,11 @@ def test_a_random_steering_stream_is_a_command_or_a_conversion_error(
                     st.builds(Circle, st.floats(-60, 60), st.floats(-60, 60),
                               st.floats(min_value=0.01, max_value=30.0)),
                     max_size=40),
-    st.one_of(st.none(), st.tuples(st.floats(-60, 60), st.floats(-60, 60))),
+    st.one_of(st.none(), st.builds(Circle, st.floats(-60, 60), st.floats(-60, 60),
+                                   st.just(SEED.goal.radius))),
 )
 def test_a_random_world_is_a_scenario_or_an_error_naming_the_vehicle_or_obstacle(
-    poses: dict[str, Pose], store: dict[Any, Circle], goal: tuple[float, float] | None
+    poses: dict[str, Pose], store: dict[Any, Circle], goal: Circle | None
 ) -> None:
     try:
         world = world_scenario(SEED, poses, store, goal)
@@ -303,7 +309,7 @@ def test_random_parameter_changes_are_accepted_valid_or_refused_with_a_reason(
 ) -> None:
     current = dict(CURRENT)
     parameters = [Parameter(name, value=value) for name, value in changes]
-    result, scenario = validate_change(current, parameters, extra=_check_planner_values)
+    result, scenario = validate_change(current, parameters)
     event("accepted" if result.successful else "refused")
     if result.successful:
         assert isinstance(scenario, Scenario)

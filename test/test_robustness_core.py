@@ -15,7 +15,7 @@ import pytest
 import yaml
 
 from collocation_planner import cli, solve
-from collocation_planner.conversions import brief, obstacle_store, world_scenario
+from collocation_planner.inputs import brief, obstacle_store, world_scenario
 from collocation_planner.scenario import (
     MAX_NODES,
     MAX_OBSTACLES,
@@ -88,7 +88,7 @@ BAD_FILES = {
     "two nodes": ({"collocation": {"nodes": 2}}, ("'collocation.nodes'", "= 2", ">= 3")),
     "too many nodes": ({"collocation": {"nodes": 100000}},
                        ("'collocation.nodes' = 100000", f"<= {MAX_NODES}")),
-    "zero speed": ({"vehicle": {"speed": 0.0}}, ("'vehicle.speed'", "0.0", "must be > 0")),
+    "zero speed": ({"vehicle": {"speed": 0.0}}, ("'vehicle.speed'", "0.0", "must be >= 0.001")),
     "negative speed": ({"vehicle": {"speed": -0.2}}, ("'vehicle.speed'", "-0.2")),
     "zero wheelbase": ({"vehicle": {"wheelbase": 0.0}}, ("'vehicle.wheelbase'", "0.0")),
     "negative wheelbase": ({"vehicle": {"wheelbase": -2.0}}, ("'vehicle.wheelbase'", "-2.0")),
@@ -200,7 +200,8 @@ def test_world_takes_the_latest_poses_and_keeps_the_file_start_of_the_others(
 ) -> None:
     store = obstacle_store(small_seed.obstacles)
     store[("user", 3)] = Circle(40.0, 40.0, 1.0)
-    world = world_scenario(small_seed, {"rover2": Pose(1.0, -5.0, 0.5)}, store, (24.0, 14.0))
+    world = world_scenario(small_seed, {"rover2": Pose(1.0, -5.0, 0.5)}, store,
+                           Circle(24.0, 14.0, small_seed.goal.radius))
     assert world.starts == (small_seed.starts[0], Pose(1.0, -5.0, 0.5))
     assert world.goal == Circle(24.0, 14.0, small_seed.goal.radius)
     assert world.obstacles[:len(small_seed.obstacles)] == small_seed.obstacles
@@ -222,7 +223,7 @@ def test_world_errors_name_the_vehicle_and_the_marker_of_the_obstacle(
 
     store[("block", 7)] = Circle(30.0, 30.0, 5.0)
     with pytest.raises(ScenarioError) as raised:
-        world_scenario(small_seed, {}, store, (30.5, 30.0))
+        world_scenario(small_seed, {}, store, Circle(30.5, 30.0, small_seed.goal.radius))
     assert raised.value.field == "goal"
     assert "lies inside obstacle 0 (marker block/7)" in raised.value.reason
 

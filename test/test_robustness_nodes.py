@@ -31,7 +31,6 @@ from typing import Any
 
 import numpy as np
 import pytest
-import ros_harness as harness
 import yaml
 from builtin_interfaces.msg import Duration
 from geometry_msgs.msg import PoseStamped
@@ -40,13 +39,17 @@ from std_msgs.msg import String
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 from visualization_msgs.msg import Marker, MarkerArray
 
-from collocation_planner.conversions import (
+from collocation_planner.ros import testing as harness
+from collocation_planner.ros.conversions import (
     path_to_arrays,
     pose_to_msg,
     seconds_to_duration,
     stamp_to_seconds,
 )
 from collocation_planner.scenario import MAX_OBSTACLES, Pose, Scenario, load_scenario
+
+#: Needs ROS 2 (rclpy, messages): deselect with -m "not ros".
+pytestmark = pytest.mark.ros
 
 PLAN = "/collocation_planner/plan"
 CANCEL = "/collocation_planner/cancel"
@@ -460,8 +463,8 @@ class TestWorld:
             ("weights.time", -0.5, "value: -0.5"),
             ("pose_timeout", -1.0, "value: -1.0"),
             # ... or on its edge / in no range, refused by the scenario validation.
-            ("vehicle.speed", 0.0, "= 0.0: must be > 0"),
-            ("vehicle.wheelbase", 0.0, "= 0.0: must be > 0"),
+            ("vehicle.speed", 0.0, "= 0.0: must be >= 0.001"),
+            ("vehicle.wheelbase", 0.0, "= 0.0: must be >= 0.01"),
             ("goal.radius", 0.0, "= 0.0: must be > 0"),
             ("start.x", [0.0, 0.0, 5.0], "= [0.0, 0.0, 5.0]: has 3 entries for 2 vehicles"),
             ("goal.x", math.nan, "= nan: must be finite"),
@@ -922,7 +925,8 @@ def test_an_exception_inside_the_solve_is_answered_and_logged_with_its_traceback
     from rclpy.executors import MultiThreadedExecutor
     from rclpy.signals import SignalHandlerOptions
 
-    from collocation_planner import planner_node, solve
+    from collocation_planner import solve
+    from collocation_planner.ros import planner_node
 
     harness.pin_discovery(harness.domain_id(salt=53))
     rclpy.init(

@@ -18,7 +18,6 @@ from typing import Any
 
 import numpy as np
 import pytest
-import ros_harness as harness
 import yaml
 from builtin_interfaces.msg import Time
 from geometry_msgs.msg import PoseStamped
@@ -27,13 +26,17 @@ from std_msgs.msg import String
 from trajectory_msgs.msg import JointTrajectory
 from visualization_msgs.msg import Marker, MarkerArray
 
-from collocation_planner.conversions import (
+from collocation_planner.ros import testing as harness
+from collocation_planner.ros.conversions import (
     duration_to_seconds,
     path_to_arrays,
     pose_to_msg,
     stamp_to_seconds,
 )
 from collocation_planner.scenario import Pose, Scenario, load_scenario
+
+#: Needs ROS 2 (rclpy, messages): deselect with -m "not ros".
+pytestmark = pytest.mark.ros
 
 TIME_SCALE = 500.0
 #: Poses at 100 Hz, so that even a fast solve sees several arrive while it runs.

@@ -1,4 +1,4 @@
-"""Helpers for tests (and scripts/closed_loop.py) that run the nodes as real processes.
+"""Helpers for tests and scripts that run the nodes as real processes and talk to them.
 
 * :func:`ros_environment` pins DDS discovery to this machine: ``ROS_AUTOMATIC_DISCOVERY_RANGE
   =LOCALHOST``, an explicit ``ROS_DOMAIN_ID``, no ``ROS_LOCALHOST_ONLY``. The test process
@@ -28,7 +28,8 @@ from pathlib import Path
 from typing import Any
 
 PACKAGE = "collocation_planner"
-REPO = Path(__file__).resolve().parent.parent
+#: The source checkout this module lives in (its install/ is the fallback prefix).
+REPO = Path(__file__).resolve().parents[2]
 DEFAULT_PREFIX = REPO / "install" / PACKAGE
 _MARKER = Path("share") / "ament_index" / "resource_index" / "packages" / PACKAGE
 

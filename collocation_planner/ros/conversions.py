@@ -12,7 +12,6 @@ nodes log it and keep running.
 from __future__ import annotations
 
 import math
-import re
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import Any
@@ -22,51 +21,44 @@ from builtin_interfaces.msg import Duration, Time
 from geometry_msgs.msg import Point, PoseStamped, Quaternion
 from geometry_msgs.msg import Pose as PoseMsg
 from nav_msgs.msg import Path
+from rclpy.duration import Duration as RosDuration
+from rclpy.time import Time as RosTime
 from std_msgs.msg import ColorRGBA
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 from visualization_msgs.msg import Marker, MarkerArray
 
-from .scenario import Circle, Pose, Scenario, ScenarioError, VehicleParams
-from .trajectory import VehiclePlan
+from ..inputs import MarkerKey
+from ..scenario import Circle, Pose, Scenario, VehicleParams
+from ..trajectory import VehiclePlan
+from ..world import SteeringCommand
 
 __all__ = [
-    "OBSTACLE_NAMESPACE",
     "STEERING_JOINT",
     "ConversionError",
     "MarkerUpdate",
-    "SteeringCommand",
     "add_seconds",
     "apply_markers",
-    "brief",
     "duration_to_seconds",
-    "error_answer",
     "goal_from_msg",
     "obstacle_markers",
-    "obstacles_from_store",
-    "obstacle_store",
     "path_to_arrays",
-    "plan_answer",
     "plan_markers",
     "plan_to_path",
     "plan_to_steering",
     "pose_from_msg",
     "pose_to_msg",
-    "progress_to_dict",
     "quaternion_from_yaw",
     "samples_to_path",
     "seconds_to_duration",
+    "stamp_from_nanoseconds",
+    "stamp_nanoseconds",
     "stamp_to_seconds",
     "steering_from_msg",
-    "world_scenario",
     "yaw_from_quaternion",
 ]
 
 #: The one joint of a steering stream.
 STEERING_JOINT = "steering"
-
-#: Marker namespace of the scenario file's obstacles: obstacle i is key (OBSTACLE_NAMESPACE, i),
-#: so a MarkerArray with that namespace edits the file's obstacles in place.
-OBSTACLE_NAMESPACE = "obstacles"
 
 #: Path poses per collocation interval: the chord error of the published polyline against
 #: the cubic stays far below the 1e-3 m the checks resolve.
@@ -101,46 +93,39 @@ class ConversionError(ValueError):
 # ---------------------------------------------------------------------------------------------
 
 
+def _nanoseconds(seconds: float) -> int:
+    # Rounded, not truncated (Duration(seconds=...) truncates: 0.3 s would become 299999999 ns).
+    return int(round(seconds * 1e9))
+
+
+def stamp_nanoseconds(stamp: Time) -> int:
+    """A ``builtin_interfaces/Time`` as integer nanoseconds."""
+    return RosTime.from_msg(stamp).nanoseconds
+
+
+def stamp_from_nanoseconds(nanoseconds: int) -> Time:
+    """Integer nanoseconds as a ``builtin_interfaces/Time``."""
+    return RosTime(nanoseconds=nanoseconds).to_msg()
+
+
 def stamp_to_seconds(stamp: Time) -> float:
     """A ``builtin_interfaces/Time`` as seconds [s]."""
-    return stamp.sec + stamp.nanosec * 1e-9
-
-
-def _split_seconds(seconds: float) -> tuple[int, int]:
-    whole = math.floor(seconds)
-    nanosec = int(round((seconds - whole) * 1e9))
-    if nanosec >= 1_000_000_000:  # rounding up to the next second
-        whole, nanosec = whole + 1, nanosec - 1_000_000_000
-    return int(whole), nanosec
-
-
-def seconds_to_stamp(seconds: float) -> Time:
-    """Seconds [s] as a ``builtin_interfaces/Time``."""
-    sec, nanosec = _split_seconds(seconds)
-    return Time(sec=sec, nanosec=nanosec)
+    return stamp_nanoseconds(stamp) * 1e-9
 
 
 def add_seconds(stamp: Time, seconds: float) -> Time:
     """``stamp`` + ``seconds`` [s], exact to the nanosecond for plan-length offsets."""
-    offset_sec, offset_ns = _split_seconds(seconds)
-    total_ns = stamp.nanosec + offset_ns
-    return Time(sec=stamp.sec + offset_sec + total_ns // 1_000_000_000,
-                nanosec=total_ns % 1_000_000_000)
+    return stamp_from_nanoseconds(stamp_nanoseconds(stamp) + _nanoseconds(seconds))
 
 
 def duration_to_seconds(duration: Duration) -> float:
     """A ``builtin_interfaces/Duration`` as seconds [s]."""
-    return duration.sec + duration.nanosec * 1e-9
+    return RosDuration.from_msg(duration).nanoseconds * 1e-9
 
 
 def seconds_to_duration(seconds: float) -> Duration:
-    """Seconds [s] as a ``builtin_interfaces/Duration``."""
-    sec, nanosec = _split_seconds(seconds)
-    return Duration(sec=sec, nanosec=nanosec)
-
-
-def _time_key(stamp: Time) -> int:
-    return stamp.sec * 1_000_000_000 + stamp.nanosec
+    """Seconds [s] as a ``builtin_interfaces/Duration``, rounded to the nanosecond."""
+    return RosDuration(nanoseconds=_nanoseconds(seconds)).to_msg()
 
 
 # ---------------------------------------------------------------------------------------------
@@ -222,19 +207,6 @@ def goal_from_msg(msg: PoseStamped, radius: float) -> Circle:
 # Obstacles
 # ---------------------------------------------------------------------------------------------
 
-MarkerKey = tuple[str, int]
-
-
-def obstacle_store(obstacles: Sequence[Circle]) -> dict[MarkerKey, Circle]:
-    """Obstacles keyed as markers: the scenario's obstacle i is ``("obstacles", i)``."""
-    return {(OBSTACLE_NAMESPACE, i): circle for i, circle in enumerate(obstacles)}
-
-
-def obstacles_from_store(store: Mapping[MarkerKey, Circle]) -> tuple[Circle, ...]:
-    """The obstacles of a store, in key order (so the same world gives the same NLP)."""
-    return tuple(store[key] for key in sorted(store))
-
-
 @dataclass(frozen=True)
 class MarkerUpdate:
     """The result of applying a MarkerArray to an obstacle store.
@@ -300,55 +272,6 @@ def apply_markers(store: Mapping[MarkerKey, Circle], msg: MarkerArray) -> Marker
             update.ignored.append(f"{name}: action {marker.action} is not ADD, DELETE or "
                                   "DELETEALL; ignored")
     return update
-
-
-def brief(texts: Sequence[str], limit: int = 5) -> list[str]:
-    """At most ``limit`` of ``texts``, then one line saying how many more there were (so that
-    a MarkerArray of thousands of bad markers does not flood the log)."""
-    if len(texts) <= limit:
-        return list(texts)
-    return [*texts[:limit], f"... and {len(texts) - limit} more like these"]
-
-
-_OBSTACLE_INDEX = re.compile(r"\bobstacle (\d+)\b")
-
-
-def world_scenario(
-    base: Scenario,
-    starts: Mapping[str, Pose],
-    store: Mapping[MarkerKey, Circle],
-    goal_xy: tuple[float, float] | None,
-) -> Scenario:
-    """``base`` (the parameters' scenario) in the world the topics describe.
-
-    Args:
-        base: the scenario of the parameters.
-        starts: the latest pose of each vehicle that has one; the others keep their start.
-        store: the obstacles, keyed as markers (:func:`obstacle_store`).
-        goal_xy: the goal centre from ``/goal_pose``, or None for the parameters' goal (the
-            radius is always the parameter's).
-
-    Raises:
-        ScenarioError: that world cannot be planned (a vehicle inside an obstacle, the goal
-            covered, too many obstacles); an obstacle the reason names by index is followed
-            by the marker it came from, e.g. ``obstacle 2 (marker test/7)``.
-    """
-    keys = sorted(store)
-    poses = tuple(starts.get(name, start) for name, start in zip(base.vehicle_names, base.starts))
-    goal = base.goal if goal_xy is None else Circle(goal_xy[0], goal_xy[1], base.goal.radius)
-    try:
-        return base.replace(starts=poses, obstacles=tuple(store[k] for k in keys), goal=goal)
-    except ScenarioError as error:
-
-        def name(match: re.Match[str]) -> str:
-            index = int(match.group(1))
-            if index >= len(keys):
-                return match.group(0)
-            return f"{match.group(0)} (marker {keys[index][0]}/{keys[index][1]})"
-
-        raise ScenarioError(
-            error.field, error.value, _OBSTACLE_INDEX.sub(name, error.reason)
-        ) from None
 
 
 def obstacle_markers(
@@ -419,8 +342,8 @@ def samples_to_path(
 
 def path_to_arrays(path: Path) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """t [s] relative to the path's header stamp, x [m], y [m], unwrapped yaw [rad]."""
-    start = _time_key(path.header.stamp)
-    t = np.array([(_time_key(p.header.stamp) - start) * 1e-9 for p in path.poses])
+    start = stamp_nanoseconds(path.header.stamp)
+    t = np.array([(stamp_nanoseconds(p.header.stamp) - start) * 1e-9 for p in path.poses])
     x = np.array([p.pose.position.x for p in path.poses])
     y = np.array([p.pose.position.y for p in path.poses])
     yaw = np.unwrap([yaw_from_quaternion(p.pose.orientation) for p in path.poses])
@@ -447,25 +370,6 @@ def plan_to_steering(plan: VehiclePlan, frame_id: str, stamp: Time) -> JointTraj
 # ---------------------------------------------------------------------------------------------
 # Steering in
 # ---------------------------------------------------------------------------------------------
-
-
-@dataclass(frozen=True)
-class SteeringCommand:
-    """A validated steering stream.
-
-    Attributes:
-        stamp: the stream's header stamp (the plan start it was made for).
-        times: strictly increasing times from the stream start [s], starting at 0.
-        steering: steering at those times [rad], + = left, linear in between.
-    """
-
-    stamp: Time
-    times: np.ndarray
-    steering: np.ndarray
-
-    @property
-    def duration(self) -> float:
-        return float(self.times[-1])
 
 
 def steering_from_msg(
@@ -521,7 +425,7 @@ def steering_from_msg(
         raise ConversionError(
             f"{source} points", len(msg.points), "needs a point after time 0 (a duration)"
         )
-    return SteeringCommand(msg.header.stamp, np.array(times), np.array(angles))
+    return SteeringCommand(stamp_nanoseconds(msg.header.stamp), np.array(times), np.array(angles))
 
 
 # ---------------------------------------------------------------------------------------------
@@ -559,53 +463,3 @@ def plan_markers(
         line.points = [Point(x=float(px), y=float(py), z=0.05) for px, py in zip(x, y)]
         markers.append(line)
     return MarkerArray(markers=markers)
-
-
-# ---------------------------------------------------------------------------------------------
-# Service answers and progress (JSON documents)
-# ---------------------------------------------------------------------------------------------
-
-
-def _number(value: float | None) -> float | None:
-    if value is None or not math.isfinite(value):
-        return None
-    return float(value)
-
-
-def plan_answer(result: Any) -> dict[str, Any]:
-    """The plan service's JSON answer for a solve that ran (a :class:`PlanResult`).
-
-    ``{"success", "status", "final_time", "solve_time_s", "iterations", "vehicles", "checks"}``
-    as the CLI reports them, plus ``message``, and ``error`` (= the message) on failure.
-    """
-    answer: dict[str, Any] = {
-        "success": bool(result.success),
-        "status": result.status,
-        "final_time": _number(result.final_time),
-        "solve_time_s": _number(result.solve_time_s),
-        "build_time_s": _number(result.build_time_s),
-        "iterations": int(result.iterations),
-        "initial_guess": getattr(result, "initial_guess", ""),
-        "vehicles": [v.name for v in result.vehicles],
-        "checks": result.checks.to_dict() if result.checks is not None else None,
-        "message": result.message,
-    }
-    if not result.success:
-        answer["error"] = result.message
-    return answer
-
-
-def error_answer(error: str, status: str = "error") -> dict[str, Any]:
-    """The plan service's JSON answer when no solve ran: ``{"success": false, "error"}``."""
-    return {"success": False, "status": status, "error": error}
-
-
-def progress_to_dict(progress: Any) -> dict[str, Any]:
-    """One Ipopt iteration (a :class:`~collocation_planner.solve.Progress`) as JSON."""
-    return {
-        "candidate": progress.candidate,
-        "iteration": int(progress.iteration),
-        "objective": _number(progress.objective),
-        "infeasibility": _number(progress.infeasibility),
-        "elapsed_s": _number(progress.elapsed_s),
-    }

@@ -1,0 +1,246 @@
+"""The one parameter table: every scenario and node parameter, its type, default, range, unit
+and description.
+
+Everything that lists parameters comes from :data:`PARAMETERS`: the scenario's defaults and
+range checks (:mod:`.scenario`), the scenario file's key check (a misspelt key is refused
+naming the closest known one), and the ROS descriptors the nodes declare
+(:mod:`.ros.params`), so ``ros2 param describe`` prints the same unit and range the CLI
+enforces. The names are a contract: add, never rename.
+"""
+
+from __future__ import annotations
+
+import difflib
+import math
+from collections.abc import Iterable, Mapping
+from dataclasses import dataclass
+from typing import Any
+
+__all__ = [
+    "COORDINATE_LIMIT",
+    "MAX_NODES",
+    "MAX_OBSTACLES",
+    "NODE_PARAMETERS",
+    "PARAMETERS",
+    "Parameter",
+    "ParameterError",
+    "check_number",
+    "defaults",
+    "unknown_keys",
+]
+
+#: Largest coordinate magnitude accepted anywhere [m]: far beyond any ground vehicle's
+#: mission, and small enough that squared distances stay exact in double precision.
+COORDINATE_LIMIT = 1.0e6
+
+#: Most collocation nodes a scenario may ask for: building the NLP grows with N (about 4 s
+#: for two vehicles at 1025) and cannot be interrupted, so a mistyped N must not hang a node.
+MAX_NODES = 1025
+
+#: Most obstacles a scenario may hold; the route guess cannot be interrupted, so a world of
+#: thousands of markers is refused with a clear error rather than planned.
+MAX_OBSTACLES = 500
+
+_INT_MAX = 2**31 - 1
+
+
+class ParameterError(ValueError):
+    """A parameter is missing, malformed or out of range.
+
+    Attributes:
+        field: the dotted parameter name, e.g. ``"goal.radius"`` (with an index or vehicle
+            where it is one element, e.g. ``"obstacles.x[2]"``).
+        value: the rejected value, as given.
+        reason: why, e.g. ``"must be > 0"``.
+        obstacle: the index of the obstacle the value collides with, when that is the reason
+            (a start or the goal inside an obstacle), else None.
+    """
+
+    def __init__(self, field: str, value: Any, reason: str, obstacle: int | None = None) -> None:
+        self.field = field
+        self.value = value
+        self.reason = reason
+        self.obstacle = obstacle
+        super().__init__(f"invalid parameter '{field}' = {value!r}: {reason}")
+
+
+@dataclass(frozen=True)
+class Parameter:
+    """One row of the table.
+
+    Attributes:
+        name: dotted ROS parameter name.
+        kind: ``double``, ``integer``, ``bool``, ``string``, ``double_array`` or
+            ``string_array`` (an array's range applies to each element).
+        default: value when not given; None for a required parameter.
+        unit: SI unit, ``""`` for a pure number or a name.
+        description: one sentence for ``ros2 param describe``.
+        low, high: inclusive range, or None for no bound (numbers are always finite).
+        low_open: the low bound itself is refused (``> low``).
+        choices: the allowed strings, for a string parameter with a closed vocabulary.
+        node: None for a scenario parameter, else the node that alone declares it
+            (``"planner"`` or ``"simulator"``).
+        read_only: fixed at start-up (topics are made from it).
+    """
+
+    name: str
+    kind: str
+    default: Any
+    unit: str
+    description: str
+    low: float | None = None
+    high: float | None = None
+    low_open: bool = False
+    choices: tuple[str, ...] = ()
+    node: str | None = None
+    read_only: bool = False
+
+    @property
+    def required(self) -> bool:
+        return self.default is None
+
+    @property
+    def constraint(self) -> str:
+        """The range as a sentence, e.g. ``"> 0 and <= 1e+06 [m]"`` ('' when unbounded)."""
+        parts = []
+        if self.choices:
+            parts.append("one of " + ", ".join(self.choices))
+        if self.low is not None:
+            parts.append(f"{'>' if self.low_open else '>='} {self.low:g}")
+        if self.high is not None:
+            parts.append(f"<= {self.high:g}")
+        text = " and ".join(parts)
+        return f"{text} [{self.unit}]" if text and self.unit else text
+
+
+def _coordinate(name: str, description: str, array: bool = True,
+                required: bool = False) -> Parameter:
+    default = None if required else []
+    return Parameter(name, "double_array" if array else "double", default if array else None,
+                     "m", description, low=-COORDINATE_LIMIT, high=COORDINATE_LIMIT)
+
+
+_SCENARIO = (
+    Parameter("vehicles", "string_array", None, "",
+              "vehicle names, in order; ROS topics are /<name>/...", read_only=True),
+    _coordinate("start.x", "start x of each vehicle", required=True),
+    _coordinate("start.y", "start y of each vehicle", required=True),
+    Parameter("start.yaw", "double_array", None, "rad",
+              "start yaw of each vehicle, counter-clockwise from +x (REP-103)",
+              low=-1.0e3, high=1.0e3),
+    Parameter("vehicle.speed", "double", 0.2, "m/s",
+              "commanded speed V of every vehicle; the ground speed is V cos(steering)",
+              low=1.0e-3, high=100.0),
+    Parameter("vehicle.wheelbase", "double", 2.0, "m", "distance L between the axles",
+              low=1.0e-2, high=100.0),
+    Parameter("vehicle.max_steering", "double", math.pi / 2, "rad",
+              "largest steering magnitude", low=0.0, high=math.pi / 2, low_open=True),
+    _coordinate("goal.x", "goal circle centre x", array=False),
+    _coordinate("goal.y", "goal circle centre y", array=False),
+    Parameter("goal.radius", "double", 1.0, "m", "goal circle radius: every vehicle ends in it",
+              low=0.0, high=COORDINATE_LIMIT, low_open=True),
+    _coordinate("obstacles.x", "obstacle centres x; [] or omitted means none"),
+    _coordinate("obstacles.y", "obstacle centres y; [] or omitted means none"),
+    Parameter("obstacles.radius", "double_array", [], "m",
+              "obstacle radii; [] or omitted means none", low=0.0, high=COORDINATE_LIMIT,
+              low_open=True),
+    Parameter("min_separation", "double", 2.25, "m",
+              "smallest allowed centre distance between two vehicles", low=0.0, high=1.0e3),
+    Parameter("separation_release_radius", "double", 0.0, "m",
+              "no separation constraint while a vehicle is this close to the goal centre "
+              "(the paper: 5; 0 keeps it everywhere)", low=0.0, high=COORDINATE_LIMIT),
+    Parameter("obstacle_margin", "double", 0.0, "m", "extra clearance added to every obstacle "
+              "radius", low=0.0, high=1.0e3),
+    Parameter("collocation.nodes", "integer", 65, "",
+              "collocation nodes N per vehicle", low=3, high=MAX_NODES),
+    Parameter("weights.time", "double", 1.0, "1/s", "alpha1: weight on the final time",
+              low=0.0, high=1.0e9),
+    Parameter("weights.goal", "double", 0.0, "1/m^2",
+              "alpha2: weight on the squared final distance to the goal centre",
+              low=0.0, high=1.0e9),
+    Parameter("weights.control", "double", 0.0, "1/rad^2",
+              "alpha3: weight on the squared steering change between nodes",
+              low=0.0, high=1.0e9),
+    Parameter("weights.penalty", "double", 0.0, "m^2",
+              "beta: inverse-square penalty on clearances below their limit",
+              low=0.0, high=1.0e9),
+    Parameter("max_solve_time", "double", 120.0, "s", "wall-clock limit of one plan",
+              low=0.0, high=86400.0, low_open=True),
+    Parameter("solver.max_iterations", "integer", 3000, "",
+              "Ipopt iterations per plan, all solves together", low=1, high=_INT_MAX),
+    Parameter("solver.tolerance", "double", 1.0e-8, "", "Ipopt convergence tolerance",
+              low=0.0, high=1.0, low_open=True),
+    Parameter("solver.initial_guess", "string", "best", "",
+              "best: screen the route and the straight line and keep the better; route; "
+              "straight", choices=("best", "route", "straight")),
+    Parameter("solver.verify", "bool", True, "",
+              "replay every plan and tighten margins until the simulation passes"),
+    Parameter("frame_id", "string", "map", "", "frame of every pose, path and marker"),
+)
+
+#: Node-only parameters (the scenario file may carry them; the core ignores them).
+NODE_PARAMETERS = (
+    Parameter("pose_timeout", "double", 2.0, "s",
+              "a vehicle's pose older than this is stale: plan calls are refused naming it; "
+              "0 = poses never go stale", low=0.0, high=3600.0, node="planner"),
+    Parameter("rate", "double", 10.0, "Hz", "pose publication rate", low=0.01, high=1000.0,
+              node="simulator"),
+    Parameter("time_scale", "double", 1.0, "", "simulated seconds per wall-clock second",
+              low=0.0, high=1000.0, low_open=True, node="simulator"),
+)
+
+#: Every parameter by name: the scenario's first, then the nodes'.
+PARAMETERS: dict[str, Parameter] = {p.name: p for p in (*_SCENARIO, *NODE_PARAMETERS)}
+
+
+def scenario_parameters() -> dict[str, Parameter]:
+    """The rows of the scenario (not node-only parameters)."""
+    return {name: p for name, p in PARAMETERS.items() if p.node is None}
+
+
+def node_parameters(node: str) -> dict[str, Parameter]:
+    """The rows a node declares: the scenario's and its own."""
+    return {name: p for name, p in PARAMETERS.items() if p.node in (None, node)}
+
+
+def defaults(rows: Mapping[str, Parameter] | None = None) -> dict[str, Any]:
+    """Name -> default (``[]`` for a required array, as ROS declares it unset)."""
+    rows = scenario_parameters() if rows is None else rows
+    return {name: ([] if p.default is None and p.kind.endswith("array") else p.default)
+            for name, p in rows.items()}
+
+
+def check_number(name: str, value: Any, label: str | None = None) -> float:
+    """``value`` as a float if it is a finite number inside ``name``'s range.
+
+    Args:
+        name: the table row.
+        value: the value (one element, for an array row).
+        label: how to name it in the error (e.g. ``"obstacles.x[2]"``); default ``name``.
+
+    Raises:
+        ParameterError: not a number, not finite, or out of range (the reason says which).
+    """
+    row = PARAMETERS[name]
+    label = label or name
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        raise ParameterError(label, value, "must be a number")
+    if not math.isfinite(value):
+        raise ParameterError(label, value, "must be finite")
+    number = float(value)
+    low, high = row.low, row.high
+    if low is not None and (number < low or (row.low_open and number <= low)):
+        raise ParameterError(label, value, f"must be {'>' if row.low_open else '>='} {low:g}"
+                             + (f" and <= {high:g}" if high is not None else "")
+                             + (f" [{row.unit}]" if row.unit else ""))
+    if high is not None and number > high:
+        raise ParameterError(label, value, f"must be <= {high:g}"
+                             + (f" [{row.unit}]" if row.unit else ""))
+    return number
+
+
+def unknown_keys(names: Iterable[str]) -> list[tuple[str, str | None]]:
+    """The names the table does not know, each with the closest known name (or None)."""
+    known = list(PARAMETERS)
+    return [(name, next(iter(difflib.get_close_matches(name, known, n=1, cutoff=0.6)), None))
+            for name in names if name not in PARAMETERS]

@@ -1,0 +1,106 @@
+"""A node process's life, and the console entry points (``ros2 run collocation_planner
+planner_node`` / ``simulator_node``).
+
+:func:`run_node` inits rclpy, spins until SIGINT or SIGTERM and shuts down cleanly, using its
+own SIGINT handling (KeyboardInterrupt between short spin slices) instead of rclpy's, which
+shuts the context down at once: a node's ``close()`` still runs with the context alive, so a
+solve in progress is cancelled and its caller answered. A SIGINT that arrives while rclpy,
+CasADi and SciPy are still being imported ends the process quietly with exit code 0.
+"""
+
+from __future__ import annotations
+
+import importlib
+import os
+import signal
+import sys
+from collections.abc import Callable
+from typing import Any
+
+__all__ = ["planner_node", "run_node", "simulator_node"]
+
+#: How long one wait of the main loop lasts [s]: a SIGINT is acted on within this time.
+SPIN_PERIOD = 0.1
+
+
+def _exit_quietly(signum: int, frame: Any) -> None:
+    # Not sys.exit: a SystemExit raised while a C extension (rclpy's pybind11 module) is
+    # initialising comes out as an import error with a traceback. Nothing has started yet
+    # that would need cleaning up.
+    sys.stdout.flush()
+    sys.stderr.flush()
+    os._exit(0)
+
+
+def _interrupt(signum: int, frame: Any) -> None:
+    raise KeyboardInterrupt
+
+
+def _ignore_interrupts() -> None:
+    """During shutdown a second Ctrl-C must not cut the clean-up short with a traceback."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    signal.signal(signal.SIGTERM, signal.SIG_IGN)
+
+
+def run_node(args: list[str] | None, node_name: str, make_node: Callable[[], Any],
+             make_executor: Callable[[], Any]) -> int:
+    """The whole life of a node process: init, spin until SIGINT/SIGTERM, clean shutdown.
+
+    Returns:
+        0 after a normal shutdown (SIGINT or SIGTERM included), 2 when the parameters are
+        invalid (logged with the parameter and value).
+    """
+    # Imported here, not at the top: the entry points import this module before they hand
+    # SIGINT over (the node module that calls this has imported rclpy already).
+    import rclpy
+    from rclpy.exceptions import InvalidParameterTypeException, InvalidParameterValueException
+    from rclpy.executors import ExternalShutdownException
+    from rclpy.signals import SignalHandlerOptions
+
+    from ..scenario import ScenarioError
+
+    node = executor = None
+    code = 0
+    try:  # from the first line: a Ctrl-C may come while rclpy is still initialising
+        rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
+        signal.signal(signal.SIGTERM, _interrupt)  # ros2 launch's second step ends us too
+        executor = make_executor()
+        node = make_node()
+        executor.add_node(node)
+        while executor.context.ok():
+            executor.spin_once(timeout_sec=SPIN_PERIOD)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    except (ScenarioError, InvalidParameterTypeException, InvalidParameterValueException) as error:
+        rclpy.logging.get_logger(node_name).fatal(f"cannot start: {error}")
+        code = 2
+    finally:
+        _ignore_interrupts()
+        close = getattr(node, "close", None)
+        if callable(close):
+            close()
+        if executor is not None:
+            executor.shutdown(timeout_sec=2.0)
+        if node is not None:
+            node.destroy_node()
+        rclpy.try_shutdown()
+    return code
+
+
+def _run(module: str) -> int:
+    signal.signal(signal.SIGINT, _exit_quietly)
+    signal.signal(signal.SIGTERM, _exit_quietly)
+    main = importlib.import_module(f"collocation_planner.ros.{module}").main
+    signal.signal(signal.SIGINT, signal.default_int_handler)
+    signal.signal(signal.SIGTERM, signal.SIG_DFL)
+    return main()
+
+
+def planner_node() -> int:
+    """``planner_node``: see :mod:`collocation_planner.ros.planner_node`."""
+    return _run("planner_node")
+
+
+def simulator_node() -> int:
+    """``simulator_node``: see :mod:`collocation_planner.ros.simulator_node`."""
+    return _run("simulator_node")

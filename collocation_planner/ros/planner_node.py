@@ -1,0 +1,365 @@
+"""``planner_node``: the collocation planner as a ROS 2 node (node name ``collocation_planner``).
+
+Glue only: subscription callbacks convert messages into the core's
+:class:`~collocation_planner.inputs.PlannerInputs`; a plan call (the ``~/plan`` Trigger
+service, or the ``~/plan_paths`` action) asks that for the world, hands it to the solver, and
+publishes the result. The interfaces are listed in the README ("ROS 2 interfaces").
+
+Concurrency, in two sentences: every callback runs on one multi-threaded executor, and a plan
+call blocks its executor thread while the solver process (:class:`SolverProcess`, its own
+interpreter) computes, so inputs and cancel requests keep being served meanwhile. A
+:class:`~collocation_planner.plan_gate.PlanGate` admits one plan at a time: a Trigger call
+while one runs answers ``busy``, an action goal preempts it.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import re
+import sys
+import time
+import traceback
+from functools import partial
+from typing import Any
+
+from geometry_msgs.msg import PoseStamped
+from nav_msgs.msg import Path
+from rclpy.callback_groups import MutuallyExclusiveCallbackGroup, ReentrantCallbackGroup
+from rclpy.executors import MultiThreadedExecutor
+from rclpy.node import Node
+from std_msgs.msg import String
+from std_srvs.srv import Trigger
+from trajectory_msgs.msg import JointTrajectory
+from visualization_msgs.msg import MarkerArray
+
+from ..inputs import PlannerInputs, Throttle, brief, obstacle_store, warm_start_allowed
+from ..parameters import MAX_OBSTACLES, node_parameters
+from ..plan_gate import PlanGate, Ticket
+from ..scenario import Circle, Pose, ScenarioError
+from ..solver_process import SolverProcess
+from .answers import PlanOutcome, progress_document, to_json
+from .conversions import (
+    ConversionError,
+    apply_markers,
+    goal_from_msg,
+    plan_markers,
+    plan_to_path,
+    plan_to_steering,
+    pose_from_msg,
+    stamp_to_seconds,
+)
+from .main import run_node
+from .params import (
+    check_node_values,
+    declare_parameters,
+    guard_parameters,
+    parameter_values,
+    scenario_of,
+    warn_unknown_keys,
+)
+from .qos import LATCHED, POSES, subscribe_latched_and_live
+
+__all__ = ["NODE_NAME", "PlannerNode", "main"]
+
+NODE_NAME = "collocation_planner"
+
+#: Progress messages at most this often [s] (Ipopt iterates every few ms).
+PROGRESS_PERIOD = 0.05
+#: Repeated bad input of one kind is logged at most this often [s].
+WARNING_PERIOD = 5.0
+#: How often the graph is scanned for pose topics of vehicles not in the scenario [s].
+GRAPH_SCAN_PERIOD = 2.0
+_OBSTACLE_PARAMETERS = {"obstacles.x", "obstacles.y", "obstacles.radius"}
+_POSE_TOPIC = re.compile(r"/([^/]+)/pose")
+
+
+class PlannerNode(Node):
+    """The planner node; see the README for its interfaces.
+
+    Args:
+        solver: where plans are solved; by default a :class:`SolverProcess`; a Planner
+            solves in this process.
+
+    Raises (from the constructor):
+        ScenarioError, InvalidParameterTypeException, InvalidParameterValueException: the
+            parameters are invalid (the message names parameter and value).
+    """
+
+    def __init__(self, solver: Any = None) -> None:
+        super().__init__(NODE_NAME)
+        self._rows = node_parameters("planner")
+        self._values = declare_parameters(self, self._rows)
+        check_node_values(self._values)
+        warn_unknown_keys(self, sys.argv)
+        base = scenario_of(self._values)
+        self._names = base.vehicle_names
+        self._inputs = PlannerInputs(self._names, base.obstacles)
+        self._every = Throttle(WARNING_PERIOD)
+        self._once = Throttle(float("inf"))
+        self._gate = PlanGate()
+        self._closing = False
+        self._last_good: tuple[Any, Any] | None = None
+        self._last_progress = 0.0
+        self._planner = solver if solver is not None else SolverProcess()
+
+        inputs = MutuallyExclusiveCallbackGroup()
+        self._plans = ReentrantCallbackGroup()  # plan calls block while they solve
+        self._control = MutuallyExclusiveCallbackGroup()
+        self._kept = [
+            self.create_subscription(PoseStamped, f"/{name}/pose", partial(self._on_pose, name),
+                                     POSES, callback_group=inputs)
+            for name in self._names
+        ]
+        self._kept += subscribe_latched_and_live(self, MarkerArray, "/obstacles",
+                                                 self._on_obstacles, inputs)
+        self._kept += subscribe_latched_and_live(self, PoseStamped, "/goal_pose",
+                                                 self._on_goal, inputs)
+        self._path_publishers = {
+            name: self.create_publisher(Path, f"/{name}/plan", LATCHED) for name in self._names}
+        self._steering_publishers = {
+            name: self.create_publisher(JointTrajectory, f"/{name}/steering", LATCHED)
+            for name in self._names}
+        self._markers_publisher = self.create_publisher(MarkerArray, "~/markers", LATCHED)
+        self._progress_publisher = self.create_publisher(String, "~/progress", 10)
+        self._kept += [
+            self.create_service(Trigger, "~/plan", self._on_plan, callback_group=self._plans),
+            self.create_service(Trigger, "~/cancel", self._on_cancel,
+                                callback_group=self._control),
+            self.create_timer(GRAPH_SCAN_PERIOD, self._scan_graph, callback_group=self._control),
+        ]
+        guard_parameters(self, lambda: self._values, self._apply_parameters)
+        # The NLP of the file's shape is built ahead of the first call, on an executor
+        # thread, so that the constructor returns at once.
+        self._build_timer = self.create_timer(0.0, partial(self._build, base),
+                                              callback_group=MutuallyExclusiveCallbackGroup())
+        self.get_logger().info(
+            f"ready: vehicles {list(self._names)}, {len(base.obstacles)} obstacles, "
+            f"N = {base.nodes}; call {self.resolve_service_name('~/plan')} to plan")
+
+    # -- inputs ------------------------------------------------------------------------------
+
+    def _warn(self, throttle: Throttle, key: str, text: str) -> None:
+        if throttle.due(key, time.monotonic()):
+            self.get_logger().warning(text)
+
+    def _frame_check(self, source: str, frame_id: str) -> None:
+        frame = self._values["frame_id"]
+        if frame_id and frame_id != frame:
+            self._warn(self._once, f"frame:{source}", f"{source} is in frame '{frame_id}', the "
+                       f"planner works in '{frame}'; used as is (no transform)")
+
+    def _on_pose(self, name: str, msg: PoseStamped) -> None:
+        source = f"/{name}/pose"
+        try:
+            pose = pose_from_msg(msg, source)
+        except ConversionError as error:
+            self._inputs.reject(source, [str(error)])
+            self._warn(self._every, f"pose:{error.field}",
+                       f"rejected a pose of vehicle '{name}': {error}")
+            return
+        self._frame_check(source, msg.header.frame_id)
+        latency = None
+        if msg.header.stamp.sec or msg.header.stamp.nanosec:
+            latency = (stamp_to_seconds(self.get_clock().now().to_msg())
+                       - stamp_to_seconds(msg.header.stamp))
+        self._inputs.record_pose(name, pose, time.monotonic(), latency)
+
+    def _on_obstacles(self, msg: MarkerArray) -> None:
+        update = self._inputs.update_obstacles(lambda store: apply_markers(store, msg))
+        self._inputs.reject("/obstacles", update.rejected + update.ignored)
+        for text in brief(update.rejected):
+            self.get_logger().warning(f"rejected obstacle {text}")
+        for text in brief(update.ignored):
+            self.get_logger().warning(f"/obstacles: {text}")
+        for frame in update.frames:
+            self._frame_check("/obstacles", frame)
+        count = len(update.obstacles)
+        if count > MAX_OBSTACLES:
+            self.get_logger().warning(
+                f"/obstacles: {count} obstacles now, more than the {MAX_OBSTACLES} the planner "
+                "can plan around; plan calls are refused until some are deleted")
+        elif self._every.due("obstacles", time.monotonic()):
+            self.get_logger().info(f"/obstacles: {count} obstacles now")
+
+    def _on_goal(self, msg: PoseStamped) -> None:
+        try:
+            goal = goal_from_msg(msg, radius=1.0)  # the radius stays the parameter's
+        except ConversionError as error:
+            self._inputs.reject("/goal_pose", [str(error)])
+            self.get_logger().warning(f"rejected goal: {error}")
+            return
+        self._frame_check("/goal_pose", msg.header.frame_id)
+        self._inputs.set_goal((goal.x, goal.y))
+        self.get_logger().info(f"/goal_pose: goal centre now ({goal.x:.3f}, {goal.y:.3f})")
+
+    def _scan_graph(self) -> None:
+        """Log, once per name, pose topics of vehicles the scenario does not have."""
+        for topic, types in self.get_topic_names_and_types():
+            match = _POSE_TOPIC.fullmatch(topic)
+            if match and match.group(1) not in self._names and (
+                    "geometry_msgs/msg/PoseStamped" in types):
+                self._warn(self._once, f"unknown:{match.group(1)}", f"ignoring {topic}: vehicle "
+                           f"'{match.group(1)}' is not one of {list(self._names)}")
+
+    def _apply_parameters(self, parameters: list[Any]) -> None:
+        changed = {p.name for p in parameters}
+        self._values = parameter_values(self, self._rows)
+        # The latest writer wins: new obstacle or goal parameters replace what topics said.
+        if changed & _OBSTACLE_PARAMETERS:
+            self._inputs.set_obstacles(obstacle_store(scenario_of(self._values).obstacles))
+        if changed & {"goal.x", "goal.y"}:
+            self._inputs.set_goal(None)
+        self.get_logger().info(f"parameters changed: {sorted(changed)}")
+
+    # -- planning ----------------------------------------------------------------------------
+
+    def _build(self, scenario: Any) -> None:
+        self._build_timer.cancel()
+        try:
+            self.get_logger().info(f"NLP built in {self._planner.prepare(scenario):.2f} s")
+        except Exception:  # the plan call will try again and answer with the reason
+            self.get_logger().error("building the NLP failed:\n" + traceback.format_exc())
+
+    def plan(self, ticket: Ticket, starts: dict[str, Pose] | None = None,
+             goal: Circle | None = None, max_solve_time: float = 0.0,
+             progress: Any = None) -> PlanOutcome:
+        """Plan the current world (with a request's overrides) and publish a good plan.
+
+        Never raises: every failure is an outcome (the caller answers it).
+        """
+        try:
+            return self._plan(ticket, starts, goal, max_solve_time, progress)
+        except Exception as error:  # every call gets an answer; the node keeps running
+            self.get_logger().error("plan call failed:\n" + traceback.format_exc())
+            return PlanOutcome.refused("error", f"internal error: {type(error).__name__}: "
+                                                f"{error}")
+
+    def _plan(self, ticket: Ticket, starts: dict[str, Pose] | None, goal: Circle | None,
+              max_solve_time: float, progress: Any) -> PlanOutcome:
+        now = time.monotonic()
+        stale = self._inputs.stale(self._values["pose_timeout"], now)
+        if stale:
+            ages = ", ".join(f"{name} ({age:.1f} s ago)" for name, age in stale.items())
+            text = (f"no fresh pose for {ages}: older than pose_timeout = "
+                    f"{self._values['pose_timeout']} s")
+            self.get_logger().warning(f"cannot plan: {text}")
+            return PlanOutcome.refused("stale_pose", text, self._inputs, now, stale_poses=stale)
+        try:
+            base = scenario_of(self._values)
+            if max_solve_time > 0.0:
+                base = base.replace(solver=dataclasses.replace(
+                    base.solver, max_solve_time=max_solve_time))
+            scenario, sources = self._inputs.world(base, starts, goal)
+        except ScenarioError as error:
+            self.get_logger().warning(f"cannot plan the current world: {error}")
+            return PlanOutcome.invalid("invalid_world", error,
+                                       "the current world cannot be planned", self._inputs, now)
+        warm = None
+        if self._last_good is not None and warm_start_allowed(
+                self._last_good[0], scenario,
+                lambda a, b: self._planner.shape_for(a) == self._planner.shape_for(b)):
+            warm = self._last_good[1]
+        self.get_logger().info(
+            f"planning {list(self._names)} from {sources} with {len(scenario.obstacles)} "
+            f"obstacles, goal ({scenario.goal.x:.2f}, {scenario.goal.y:.2f}), "
+            f"{'warm' if warm is not None else 'cold'} start")
+        result = self._planner.plan(scenario, warm_start=warm, cancel=ticket.event,
+                                    progress=partial(self._on_progress, progress))
+        status = result.status
+        if status == "cancelled" and ticket.reason in ("preempted", "shutdown"):
+            status = "preempted" if ticket.reason == "preempted" else "cancelled"
+        stamp = self.get_clock().now().to_msg()
+        if result.success:
+            self._publish(scenario, result.vehicles, stamp)
+            self._last_good = (scenario, result)
+            self.get_logger().info(f"plan: tf = {result.final_time:.2f} s, {result.iterations} "
+                                   f"iterations; {result.checks}")
+        else:
+            if status == "error":
+                self.get_logger().error(f"plan failed with an error: {result.message}")
+            self.get_logger().warning(
+                f"no plan ({status}): {result.message}; the last good plan stays latched")
+        return PlanOutcome(
+            status=status, error="" if result.success else result.message, result=result,
+            scenario=scenario, sources=sources, inputs=self._inputs.report(time.monotonic()),
+            wall_time_s=time.monotonic() - ticket.started,
+            warm_start=result.initial_guess == "warm",
+            plan_stamp=stamp_to_seconds(stamp) if result.success else None)
+
+    def _on_progress(self, forward: Any, progress: Any) -> None:
+        """At every Ipopt iteration, on the plan call's thread."""
+        now = time.monotonic()
+        if now - self._last_progress < PROGRESS_PERIOD and progress.iteration != 0:
+            return
+        self._last_progress = now
+        document = progress_document(progress, self._inputs.pose_counts())
+        self._progress_publisher.publish(String(data=json.dumps(document)))
+        if forward is not None:
+            forward(progress)
+
+    def _publish(self, scenario: Any, plans: Any, stamp: Any) -> None:
+        frame = scenario.frame_id
+        # Paths first: a simulator replaying the steering can then compare with them.
+        for plan in plans:
+            self._path_publishers[plan.name].publish(
+                plan_to_path(plan, scenario.vehicle, frame, stamp))
+        for plan in plans:
+            self._steering_publishers[plan.name].publish(plan_to_steering(plan, frame, stamp))
+        self._markers_publisher.publish(plan_markers(scenario, plans, frame, stamp))
+
+    # -- the Trigger services ----------------------------------------------------------------
+
+    def _on_plan(self, request: Trigger.Request, response: Trigger.Response) -> Any:
+        ticket = None if self._closing else self._gate.try_enter()
+        if self._closing:
+            outcome = PlanOutcome.refused("cancelled", "the node is shutting down")
+        elif ticket is None:
+            running = self._gate.running
+            age = time.monotonic() - running.started if running else 0.0
+            outcome = PlanOutcome.refused(
+                "busy", f"busy: a plan has been solving for {age:.1f} s; call "
+                f"{self.resolve_service_name('~/cancel')} to stop it, or call again when it "
+                "has answered")
+        else:
+            try:
+                outcome = self.plan(ticket)
+            finally:
+                self._gate.leave(ticket)
+        response.success = outcome.success
+        response.message = json.dumps(to_json(outcome))
+        return response
+
+    def _on_cancel(self, request: Trigger.Request, response: Trigger.Response) -> Any:
+        response.success = self._gate.stop("cancelled")
+        if response.success:
+            self.get_logger().info("cancel requested")
+            answer = {"success": True, "status": "cancel_requested", "message": "the running "
+                      "solve stops within an iteration; its plan call answers 'cancelled'"}
+        else:
+            answer = {"success": False, "status": "idle", "error": "no solve is running"}
+        response.message = json.dumps(answer)
+        return response
+
+    def close(self) -> None:
+        """Stop a running solve and let its call answer (the context is still valid), then
+        stop the solver process; about a second at most."""
+        self._closing = True
+        if self._gate.stop("shutdown"):
+            self._gate.wait_idle(5.0)
+            time.sleep(0.1)  # rclpy sends the answer right after the callback returns
+        self._planner.close()
+
+
+def main(args: list[str] | None = None) -> int:
+    """``ros2 run collocation_planner planner_node --ros-args --params-file SCENARIO.yaml``.
+
+    Returns:
+        0 after a normal shutdown (SIGINT or SIGTERM included), 2 when the parameters are
+        invalid.
+    """
+    return run_node(args, NODE_NAME, PlannerNode, lambda: MultiThreadedExecutor(num_threads=4))
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

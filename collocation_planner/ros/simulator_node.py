@@ -1,0 +1,253 @@
+"""``simulator_node``: the world the planner plans in (node name ``vehicle_simulator``).
+
+Glue around the ROS-free :class:`~collocation_planner.world.World`: it publishes each
+vehicle's ``/<vehicle>/pose`` at ``rate`` Hz and ``/obstacles`` (latched), replays every
+``/<vehicle>/steering`` stream (heard live, or latched if at most :data:`FRESH_STREAM_AGE` s
+old) at ``time_scale`` x real time, and when a replay ends publishes
+``/<vehicle>/simulated_path`` and ``~/report`` (String JSON, latched; see
+:meth:`World.report <collocation_planner.world.World.report>`). It follows ``/obstacles`` and
+``/goal_pose`` too, so the report checks against the world as it is now. ``~/reset``
+(std_srvs/Trigger) puts every vehicle back at its start pose.
+"""
+
+from __future__ import annotations
+
+import json
+import sys
+import time
+from functools import partial
+from typing import Any
+
+from geometry_msgs.msg import PoseStamped
+from nav_msgs.msg import Path
+from rclpy.executors import SingleThreadedExecutor
+from rclpy.node import Node
+from std_msgs.msg import String
+from std_srvs.srv import Trigger
+from trajectory_msgs.msg import JointTrajectory
+from visualization_msgs.msg import MarkerArray
+
+from ..inputs import Throttle, brief, obstacle_store
+from ..parameters import node_parameters
+from ..scenario import Circle
+from ..world import ReplayError, World
+from .conversions import (
+    ConversionError,
+    apply_markers,
+    goal_from_msg,
+    obstacle_markers,
+    path_to_arrays,
+    pose_to_msg,
+    samples_to_path,
+    stamp_from_nanoseconds,
+    stamp_nanoseconds,
+    stamp_to_seconds,
+    steering_from_msg,
+)
+from .main import run_node
+from .params import (
+    check_node_values,
+    declare_parameters,
+    guard_parameters,
+    parameter_values,
+    scenario_of,
+    warn_unknown_keys,
+)
+from .qos import LATCHED, subscribe_latched_and_live
+
+__all__ = ["NODE_NAME", "SimulatorNode", "main"]
+
+NODE_NAME = "vehicle_simulator"
+
+#: A latched steering stream older than this [s] is history, not a command.
+FRESH_STREAM_AGE = 5.0
+
+#: Repeated input logs of one kind at most this often [s].
+LOG_PERIOD = 5.0
+
+
+class SimulatorNode(Node):
+    """The simulator node; see the module docstring for its interfaces.
+
+    Raises (from the constructor):
+        ScenarioError, InvalidParameterTypeException, InvalidParameterValueException: the
+            parameters are invalid (the message names parameter and value).
+    """
+
+    def __init__(self) -> None:
+        super().__init__(NODE_NAME)
+        self._rows = node_parameters("simulator")
+        self._values = declare_parameters(self, self._rows)
+        check_node_values(self._values)
+        warn_unknown_keys(self, sys.argv)
+        scenario = scenario_of(self._values)
+        self._every = Throttle(LOG_PERIOD)
+        self._world = World(scenario)
+        self._names = scenario.vehicle_names
+
+        self._pose_publishers = {
+            name: self.create_publisher(PoseStamped, f"/{name}/pose", 10) for name in self._names
+        }
+        self._path_publishers = {
+            name: self.create_publisher(Path, f"/{name}/simulated_path", LATCHED)
+            for name in self._names
+        }
+        self._obstacle_publisher = self.create_publisher(MarkerArray, "/obstacles", LATCHED)
+        self._report_publisher = self.create_publisher(String, "~/report", LATCHED)
+        self._kept = []
+        for name in self._names:
+            # Live streams always; a latched one only if it is fresh, i.e. published just
+            # before we matched the planner (never an old plan replayed after a restart).
+            self._kept += subscribe_latched_and_live(
+                self, JointTrajectory, f"/{name}/steering", partial(self._on_steering, name),
+                accept_latched=self._fresh,
+            )
+            self._kept += subscribe_latched_and_live(
+                self, Path, f"/{name}/plan", partial(self._on_plan, name)
+            )
+        self._kept += subscribe_latched_and_live(self, MarkerArray, "/obstacles",
+                                                 self._on_obstacles)
+        self._kept += subscribe_latched_and_live(self, PoseStamped, "/goal_pose", self._on_goal)
+        self._reset_service = self.create_service(Trigger, "~/reset", self._on_reset)
+        guard_parameters(self, lambda: self._values, self._apply_parameters)
+
+        self._last_wall = time.monotonic()
+        self._timer = self.create_timer(1.0 / self._values["rate"], self._tick)
+        self._obstacle_publisher.publish(
+            obstacle_markers(self._world.obstacles, scenario.frame_id, self._now())
+        )
+        self.get_logger().info(
+            f"world: vehicles {list(self._names)}, {len(scenario.obstacles)} obstacles; poses "
+            f"at {self._values['rate']} Hz, replays at {self._values['time_scale']} x real time"
+        )
+
+    def _now(self) -> Any:
+        return self.get_clock().now().to_msg()
+
+    def _fresh(self, msg: JointTrajectory) -> bool:
+        age = stamp_to_seconds(self._now()) - stamp_to_seconds(msg.header.stamp)
+        return 0.0 <= age <= FRESH_STREAM_AGE
+
+    # -- inputs --------------------------------------------------------------------------------
+
+    def _on_steering(self, name: str, msg: JointTrajectory) -> None:
+        try:
+            command = steering_from_msg(
+                msg, f"/{name}/steering", self._world.scenario.vehicle.max_steering
+            )
+        except ConversionError as error:
+            self.get_logger().error(f"rejected steering stream for '{name}': {error}")
+            return
+        replacing = self._world.tracks[name].replay is not None
+        replay = self._world.start(name, command, time.monotonic())
+        self.get_logger().info(
+            f"{name}: {'replacing the running replay with ' if replacing else ''}"
+            f"{len(command.times)} steering points over {command.duration:.2f} s from "
+            f"({replay.start.x:.3f}, {replay.start.y:.3f}, {replay.start.yaw:.3f})"
+        )
+
+    def _on_plan(self, name: str, msg: Path) -> None:
+        if not msg.poses:
+            return
+        try:
+            t, x, y, _ = path_to_arrays(msg)
+        except ConversionError as error:
+            self.get_logger().warning(f"/{name}/plan ignored: {error}")
+            return
+        self._world.add_plan(name, stamp_nanoseconds(msg.header.stamp), t, x, y)
+
+    def _on_obstacles(self, msg: MarkerArray) -> None:
+        update = apply_markers(self._world.obstacles, msg)
+        self._world.obstacles = update.obstacles
+        for text in brief(update.rejected + update.ignored):
+            self.get_logger().warning(f"/obstacles: {text}")
+        if self._every.due("obstacles", time.monotonic()):
+            self.get_logger().info(f"/obstacles: {len(update.obstacles)} obstacles now")
+
+    def _on_goal(self, msg: PoseStamped) -> None:
+        try:
+            goal = goal_from_msg(msg, self._world.goal.radius)
+        except ConversionError as error:
+            self.get_logger().warning(f"rejected goal: {error}")
+            return
+        self._world.goal = goal
+        self.get_logger().info(f"/goal_pose: goal centre now ({goal.x:.3f}, {goal.y:.3f})")
+
+    def _on_reset(self, request: Trigger.Request, response: Trigger.Response) -> Any:
+        self._world.reset()
+        response.success = True
+        response.message = "every vehicle is back at its start pose"
+        self.get_logger().info(response.message)
+        return response
+
+    # -- parameters ----------------------------------------------------------------------------
+
+    def _apply_parameters(self, parameters: list[Any]) -> None:
+        changed = {p.name for p in parameters}
+        self._values = parameter_values(self, self._rows)
+        scenario = scenario_of(self._values)
+        world = self._world
+        world.scenario = scenario
+        for name, start in zip(scenario.vehicle_names, scenario.starts):
+            world.tracks[name].start = start
+        if changed & {"obstacles.x", "obstacles.y", "obstacles.radius"}:
+            world.obstacles = obstacle_store(scenario.obstacles)
+            self._obstacle_publisher.publish(
+                obstacle_markers(world.obstacles, scenario.frame_id, self._now())
+            )
+        if changed & {"goal.x", "goal.y", "goal.radius"}:
+            world.goal = scenario.goal if changed & {"goal.x", "goal.y"} else Circle(
+                world.goal.x, world.goal.y, scenario.goal.radius)
+        if "rate" in changed:
+            self._timer.cancel()
+            self.destroy_timer(self._timer)
+            self._timer = self.create_timer(1.0 / self._values["rate"], self._tick)
+        self.get_logger().info(f"parameters changed: {sorted(changed)}")
+
+    # -- the clock -----------------------------------------------------------------------------
+
+    def _tick(self) -> None:
+        wall = time.monotonic()
+        try:
+            ended = self._world.advance((wall - self._last_wall) * self._values["time_scale"])
+        except ReplayError as error:
+            self.get_logger().error(f"replay dropped: {error}")
+            ended = error.ended
+        self._last_wall = wall
+        stamp = self._now()
+        frame = self._world.scenario.frame_id
+        for name, publisher in self._pose_publishers.items():
+            publisher.publish(pose_to_msg(self._world.pose(name), frame, stamp))
+        for name in ended:
+            replay = self._world.tracks[name].finished
+            assert replay is not None
+            t, x, y, yaw = replay.arrays()
+            self._path_publishers[name].publish(
+                samples_to_path(t, x, y, yaw, frame,
+                                stamp_from_nanoseconds(replay.command.stamp_ns))
+            )
+        if ended:
+            report = self._world.report()
+            self._report_publisher.publish(String(data=json.dumps(report)))
+            for name in ended:
+                entry = report["vehicles"][name]
+                self.get_logger().info(
+                    f"{name}: replay ended at {entry['final_pose']}, inside goal "
+                    f"{entry['inside_goal']}, clearance {entry['min_obstacle_clearance']}, "
+                    f"separation {entry['min_separation']}, deviation "
+                    f"{entry['max_plan_deviation']}"
+                )
+
+
+def main(args: list[str] | None = None) -> int:
+    """``ros2 run collocation_planner simulator_node --ros-args --params-file SCENARIO.yaml``.
+
+    Returns:
+        0 after a normal shutdown (SIGINT or SIGTERM included), 2 when the parameters are
+        invalid.
+    """
+    return run_node(args, NODE_NAME, SimulatorNode, SingleThreadedExecutor)
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

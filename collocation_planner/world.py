@@ -1,0 +1,343 @@
+"""The simulated world, as plain Python: vehicles following steering streams, obstacles,
+the goal, and the report of what happened.
+
+The simulator node (:mod:`.ros.simulator_node`) converts messages into
+:class:`SteeringCommand` and planned paths, calls :meth:`World.advance` on its timer and
+publishes :meth:`World.pose` and :meth:`World.report`. Replays integrate the kinematics with
+:func:`~collocation_planner.simulate.integrate_steering`, the same integrator and linear
+steering interpolation as the planner's checks, and the report uses the same check functions
+(:func:`~collocation_planner.simulate.min_obstacle_clearance` ...), so the planner's checks
+and the simulator's report cannot disagree by construction.
+
+Streams that share a stamp (one plan's streams, published a few milliseconds apart) start at
+the same simulated instant, however large the time scale is: a stream that arrives within
+:data:`GROUP_WINDOW` s (wall) after another vehicle's stream with the same stamp starts at
+that stream's start and catches up.
+"""
+
+from __future__ import annotations
+
+import math
+import traceback
+from collections import OrderedDict
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from .inputs import MarkerKey, obstacle_store, obstacles_from_store
+from .result import json_safe
+from .scenario import Circle, Pose, Scenario, VehicleParams
+from .simulate import (
+    GOAL_TOLERANCE,
+    integrate_steering,
+    max_deviation,
+    min_obstacle_clearance,
+    min_pair_separation,
+)
+
+__all__ = ["GROUP_WINDOW", "Replay", "ReplayError", "SteeringCommand", "Track", "World"]
+
+#: Streams with equal stamps arriving within this wall time [s] start together.
+GROUP_WINDOW = 1.0
+
+#: Report samples per steering interval (as the planner's own simulation check).
+SAMPLES_PER_INTERVAL = 20
+
+#: Planned paths kept per vehicle to match against streams by stamp.
+PLANS_KEPT = 8
+
+
+@dataclass(frozen=True)
+class SteeringCommand:
+    """A validated steering stream.
+
+    Attributes:
+        stamp_ns: the stream's header stamp [ns] (the plan start it was made for).
+        times: strictly increasing times from the stream start [s], starting at 0.
+        steering: steering at those times [rad], + = left, linear in between.
+    """
+
+    stamp_ns: int
+    times: np.ndarray
+    steering: np.ndarray
+
+    @property
+    def duration(self) -> float:
+        """[s]"""
+        return float(self.times[-1])
+
+
+def _pose_dict(x: float, y: float, yaw: float) -> dict[str, float]:
+    return {"x": float(x), "y": float(y), "yaw": float(math.remainder(yaw, math.tau))}
+
+
+class ReplayError(RuntimeError):
+    """Some replays could not be integrated (see :meth:`World.advance`).
+
+    Attributes:
+        ended: vehicles whose replay ended normally in the same step.
+    """
+
+    def __init__(self, ended: list[str], failures: list[str]) -> None:
+        self.ended = ended
+        super().__init__("; ".join(failures))
+
+
+class Replay:
+    """One vehicle following one steering stream, integrated as simulated time advances.
+
+    Args:
+        command: the validated stream (times from 0 [s], steering [rad]).
+        start: the pose at the stream's time 0.
+        t0: simulated time of the stream's time 0 [s].
+        vehicle: speed and wheelbase.
+        created: wall time the stream arrived [s] (for grouping).
+    """
+
+    def __init__(
+        self, command: SteeringCommand, start: Pose, t0: float, vehicle: VehicleParams,
+        created: float,
+    ) -> None:
+        self.command = command
+        self.stamp_key = command.stamp_ns
+        self.start = start
+        self.t0 = t0
+        self.vehicle = vehicle
+        self.created = created
+        times = command.times
+        fractions = np.arange(SAMPLES_PER_INTERVAL) / SAMPLES_PER_INTERVAL
+        inner = times[:-1, None] + np.diff(times)[:, None] * fractions[None, :]
+        self._grid = np.append(inner.ravel(), times[-1])
+        self.elapsed = 0.0
+        self._state = Pose(start.x, start.y, start.yaw)
+        self.t = [0.0]
+        self.x = [start.x]
+        self.y = [start.y]
+        self.yaw = [start.yaw]
+
+    @property
+    def duration(self) -> float:
+        return self.command.duration
+
+    @property
+    def done(self) -> bool:
+        return self.elapsed >= self.duration
+
+    def advance(self, until: float) -> None:
+        """Integrate on to ``until`` [s of stream time] (at most the stream's end)."""
+        a, b = self.elapsed, min(until, self.duration)
+        if b <= a:
+            return
+        times, steering = self.command.times, self.command.steering
+        # Integrate [a, b] under the same linear steering: the stream's nodes inside it plus
+        # both ends (linear interpolation of a linear function is exact).
+        nodes = np.concatenate(([a], times[(times > a) & (times < b)], [b]))
+        samples = np.append(self._grid[(self._grid > a) & (self._grid < b)], b)
+        x, y, yaw = integrate_steering(
+            self._state, nodes, np.interp(nodes, times, steering), self.vehicle, samples
+        )
+        self.t += samples.tolist()
+        self.x += x.tolist()
+        self.y += y.tolist()
+        self.yaw += yaw.tolist()
+        self._state = Pose(float(x[-1]), float(y[-1]), float(yaw[-1]))
+        self.elapsed = b
+
+    def arrays(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """Samples so far: stream time [s], x [m], y [m], yaw [rad]."""
+        return np.array(self.t), np.array(self.x), np.array(self.y), np.array(self.yaw)
+
+
+@dataclass
+class Track:
+    """One vehicle: where it has been (simulated time, pose) and what it is following."""
+
+    name: str
+    start: Pose
+    t: list[float] = field(default_factory=list)
+    x: list[float] = field(default_factory=list)
+    y: list[float] = field(default_factory=list)
+    yaw: list[float] = field(default_factory=list)
+    replay: Replay | None = None
+    #: The last replay that ran to its end (the one the report describes).
+    finished: Replay | None = None
+
+    def reset(self, time_now: float) -> None:
+        self.t, self.x, self.y, self.yaw = [time_now], [self.start.x], [self.start.y], [
+            self.start.yaw]
+        self.replay = None
+        self.finished = None
+
+    def pose_at(self, t: float) -> Pose:
+        """The pose at simulated time ``t`` (held before the first and after the last)."""
+        if not self.t:
+            return self.start
+        return Pose(
+            float(np.interp(t, self.t, self.x)),
+            float(np.interp(t, self.t, self.y)),
+            float(np.interp(t, self.t, self.yaw)),
+        )
+
+    def positions_at(self, times: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        return np.interp(times, self.t, self.x), np.interp(times, self.t, self.y)
+
+    def restart_at(self, t: float) -> Pose:
+        """Forget everything after ``t`` (a new stream starts there); the pose at ``t``."""
+        pose = self.pose_at(t)
+        keep = int(np.searchsorted(self.t, t, side="right"))
+        del self.t[keep:], self.x[keep:], self.y[keep:], self.yaw[keep:]
+        self.t.append(t)
+        self.x.append(pose.x)
+        self.y.append(pose.y)
+        self.yaw.append(pose.yaw)
+        return pose
+
+    def record(self, replay: Replay, first: int) -> None:
+        """Append the replay's samples from index ``first`` on to the history."""
+        self.t += [replay.t0 + s for s in replay.t[first:]]
+        self.x += replay.x[first:]
+        self.y += replay.y[first:]
+        self.yaw += replay.yaw[first:]
+
+
+class World:
+    """The simulated vehicles, obstacles and goal, advanced by simulated time.
+
+    Args:
+        scenario: start poses, vehicle limits, obstacles, goal, separation settings.
+    """
+
+    def __init__(self, scenario: Scenario) -> None:
+        self.scenario = scenario
+        self.time = 0.0
+        self.obstacles: dict[MarkerKey, Circle] = obstacle_store(scenario.obstacles)
+        self.goal = scenario.goal
+        self.tracks = {
+            name: Track(name, start) for name, start in zip(scenario.vehicle_names,
+                                                             scenario.starts)
+        }
+        for track in self.tracks.values():
+            track.reset(self.time)
+        #: Planned paths per vehicle, keyed by stamp: t from the plan start [s], x, y.
+        self.plans: dict[str, OrderedDict[int, tuple[np.ndarray, ...]]] = {
+            name: OrderedDict() for name in self.tracks
+        }
+
+    def reset(self) -> None:
+        for track in self.tracks.values():
+            track.reset(self.time)
+
+    def add_plan(self, name: str, stamp_key: int, t: np.ndarray, x: np.ndarray,
+                 y: np.ndarray) -> None:
+        plans = self.plans[name]
+        plans[stamp_key] = (t, x, y)
+        while len(plans) > PLANS_KEPT:
+            plans.popitem(last=False)
+
+    def start(self, name: str, command: SteeringCommand, wall: float) -> Replay:
+        """Begin replaying ``command`` for vehicle ``name``; returns the new replay."""
+        key = command.stamp_ns
+        t0 = self.time
+        for other in self.tracks.values():
+            candidate = other.replay or other.finished
+            if (other.name != name and candidate is not None and candidate.stamp_key == key
+                    and wall - candidate.created <= GROUP_WINDOW):
+                t0 = min(candidate.t0, self.time)
+                break
+        track = self.tracks[name]
+        start = track.restart_at(t0)
+        track.replay = Replay(command, start, t0, self.scenario.vehicle, wall)
+        return track.replay
+
+    def advance(self, dt: float) -> list[str]:
+        """Move simulated time on by ``dt`` [s]; returns the vehicles whose replay ended.
+
+        Raises:
+            ReplayError: integrating a vehicle failed; that replay is dropped (the vehicle
+                stays where it was), the others have advanced.
+        """
+        self.time += max(dt, 0.0)
+        ended = []
+        failed = []
+        for track in self.tracks.values():
+            replay = track.replay
+            if replay is None:
+                continue
+            first = len(replay.t)
+            try:
+                replay.advance(self.time - replay.t0)
+            except Exception as error:  # the world goes on for the other vehicles
+                track.replay = None
+                failed.append(f"{track.name}: {type(error).__name__}: {error}\n"
+                              + traceback.format_exc())
+                continue
+            track.record(replay, first)
+            if replay.done:
+                track.finished = replay
+                track.replay = None
+                ended.append(track.name)
+        if failed:
+            raise ReplayError(ended, failed)
+        return ended
+
+    def pose(self, name: str) -> Pose:
+        return self.tracks[name].pose_at(self.time)
+
+    def vehicle_report(self, name: str) -> dict[str, Any] | None:
+        track = self.tracks[name]
+        replay = track.finished
+        if replay is None:
+            return None
+        t_rel, x, y, yaw = replay.arrays()
+        times = replay.t0 + t_rel
+        goal = self.goal
+        goal_distance = math.hypot(x[-1] - goal.x, y[-1] - goal.y)
+        clearance = min_obstacle_clearance(x, y, obstacles_from_store(self.obstacles))
+        separation = min(
+            (min_pair_separation(x, y, *other.positions_at(times), goal,
+                                 self.scenario.separation_release_radius)
+             for other in self.tracks.values() if other.name != name),
+            default=math.inf,
+        )
+        deviation = math.nan
+        plan = self.plans[name].get(replay.stamp_key)
+        if plan is not None:
+            pt, px, py = plan
+            deviation = max_deviation(x, y, np.interp(t_rel, pt, px), np.interp(t_rel, pt, py))
+        return {
+            "command_stamp": replay.command.stamp_ns * 1e-9,
+            "start_pose": _pose_dict(replay.start.x, replay.start.y, replay.start.yaw),
+            "final_pose": _pose_dict(x[-1], y[-1], yaw[-1]),
+            "inside_goal": bool(goal_distance <= goal.radius + GOAL_TOLERANCE),
+            "goal_distance": goal_distance,
+            "min_obstacle_clearance": json_safe(clearance),
+            "min_separation": json_safe(separation),
+            "max_plan_deviation": json_safe(deviation),
+            "plan_matched": plan is not None,
+            "duration": replay.duration,
+            "samples": int(t_rel.size),
+        }
+
+    def report(self) -> dict[str, Any]:
+        """Every vehicle's last finished replay, and the worst values over them."""
+        vehicles = {}
+        for name in self.tracks:
+            entry = self.vehicle_report(name)
+            if entry is not None:
+                vehicles[name] = entry
+
+        def worst(key: str, pick: Any) -> float | None:
+            values = [v[key] for v in vehicles.values() if v[key] is not None]
+            return pick(values) if values else None
+
+        return {
+            "time": self.time,
+            "replaying": [name for name, track in self.tracks.items() if track.replay],
+            "goal": {"x": self.goal.x, "y": self.goal.y, "radius": self.goal.radius},
+            "all_inside_goal": bool(vehicles) and all(v["inside_goal"] for v in vehicles.values()),
+            "min_obstacle_clearance": worst("min_obstacle_clearance", min),
+            "min_separation": worst("min_separation", min),
+            "max_plan_deviation": worst("max_plan_deviation", max),
+            "vehicles": vehicles,
+        }

@@ -1,0 +1,167 @@
+"""The simulator's world model and the planner's input bookkeeping: plain Python, no ROS."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+import collocation_planner.world as world_module
+from collocation_planner.inputs import (
+    PlannerInputs,
+    Throttle,
+    obstacle_store,
+    warm_start_allowed,
+    world_scenario,
+)
+from collocation_planner.scenario import Circle, Pose, Scenario, ScenarioError, VehicleParams
+from collocation_planner.simulate import integrate_steering
+from collocation_planner.trajectory import VehiclePlan
+from collocation_planner.world import ReplayError, SteeringCommand, World
+
+VEHICLE = VehicleParams(speed=0.2, wheelbase=2.0)
+STAMP_NS = 1000_900_000_000
+START = Pose(1.0, 2.0, 0.3)
+
+
+def _plan(name: str = "rover1", start: Pose = START) -> VehiclePlan:
+    """A small plan whose node states follow the kinematics (so it is a real trajectory)."""
+    t = np.linspace(0.0, 12.0, 7)
+    steering = np.array([0.0, 0.3, 0.5, 0.2, -0.4, -0.1, 0.0])
+    x, y, yaw = integrate_steering(start, t, steering, VEHICLE, t)
+    return VehiclePlan(name, t, x, y, yaw, steering)
+
+
+def _command(plan: VehiclePlan) -> SteeringCommand:
+    return SteeringCommand(STAMP_NS, plan.t, plan.steering)
+
+
+def _two(**changes: object) -> Scenario:
+    return Scenario(vehicle_names=("a", "b"), starts=(Pose(0.0, 0.0, 0.0), Pose(0.0, -4.0, 0.0)),
+                    goal=Circle(0.0, 0.0, 1.0), vehicle=VEHICLE, min_separation=1.0,
+                    **changes)
+
+
+def test_replay_in_slices_matches_one_integration() -> None:
+    plan = _plan()
+    scenario = Scenario(vehicle_names=("rover1",), starts=(START,),
+                        goal=Circle(0.0, 0.0, 1.0), vehicle=VEHICLE)
+    world = World(scenario)
+    world.start("rover1", _command(plan), wall=0.0)
+    ended = []
+    for _ in range(7):  # uneven slices that cut intervals anywhere
+        ended += world.advance(1.9)
+    assert ended == ["rover1"]
+    t, x, y, _ = world.tracks["rover1"].finished.arrays()
+    ex, ey, _ = integrate_steering(scenario.starts[0], plan.t, plan.steering, VEHICLE, t)
+    assert np.hypot(x - ex, y - ey).max() < 1e-7
+    final = world.pose("rover1")
+    assert math.hypot(final.x - plan.x[-1], final.y - plan.y[-1]) < 1e-6
+
+
+def test_streams_of_one_plan_start_together_however_late_the_second_arrives() -> None:
+    scenario = _two()
+    world = World(scenario)
+    world.start("a", _command(_plan("a", scenario.starts[0])), wall=0.0)
+    world.advance(100.0)  # "a" is done before "b"'s stream arrives
+    world.start("b", _command(_plan("b", scenario.starts[1])), wall=0.3)
+    assert world.tracks["b"].replay.t0 == world.tracks["a"].finished.t0
+    world.advance(0.1)
+    report = world.report()
+    assert report["replaying"] == [] and set(report["vehicles"]) == {"a", "b"}
+    # Same steering, 4 m apart from the start: the separation is exactly 4 m throughout.
+    assert report["vehicles"]["a"]["min_separation"] == pytest.approx(4.0, abs=1e-6)
+    assert report["vehicles"]["b"]["min_separation"] == pytest.approx(4.0, abs=1e-6)
+
+
+def test_the_report_measures_clearance_and_deviation_against_the_matching_plan() -> None:
+    plan = _plan()
+    obstacle = Circle(3.0, 6.0, 0.5)
+    scenario = Scenario(vehicle_names=("rover1",), starts=(START,), goal=Circle(0.0, 0.0, 1.0),
+                        vehicle=VEHICLE, obstacles=(obstacle,))
+    world = World(scenario)
+    # A densely sampled planned path 0.25 m east of what the steering drives.
+    t = np.linspace(0.0, plan.final_time, 4001)
+    x, y, _ = integrate_steering(START, plan.t, plan.steering, VEHICLE, t)
+    world.add_plan("rover1", STAMP_NS, t, x + 0.25, y)
+    world.start("rover1", _command(plan), wall=0.0)
+    world.advance(100.0)
+    entry = world.report()["vehicles"]["rover1"]
+    assert entry["plan_matched"] and entry["max_plan_deviation"] == pytest.approx(0.25, abs=1e-5)
+    t, x, y, _ = world.tracks["rover1"].finished.arrays()
+    expected = float((np.hypot(x - obstacle.x, y - obstacle.y) - obstacle.radius).min())
+    assert entry["min_obstacle_clearance"] == pytest.approx(expected)
+    assert entry["min_separation"] is None  # alone: no separation, reported as null
+
+
+def test_a_replay_that_cannot_be_integrated_is_dropped_and_the_others_go_on(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    def failing_for_a(start: Pose, *args: object, **kwargs: object) -> object:
+        if start.y == 0.0:
+            raise FloatingPointError("integration blew up")
+        return integrate_steering(start, *args, **kwargs)
+
+    monkeypatch.setattr(world_module, "integrate_steering", failing_for_a)
+    scenario = _two()
+    world = World(scenario)
+    for name, start in zip(scenario.vehicle_names, scenario.starts):
+        world.start(name, _command(_plan(name, start)), wall=0.0)
+    with pytest.raises(ReplayError, match="a: FloatingPointError") as caught:
+        world.advance(100.0)
+    assert caught.value.ended == ["b"]
+    assert world.tracks["a"].replay is None and world.pose("a") == Pose(0.0, 0.0, 0.0)
+
+
+# -- the planner's inputs ---------------------------------------------------------------------
+
+
+def test_an_obstacle_at_fault_is_named_by_its_marker_and_kept_as_an_index() -> None:
+    base = _two()
+    store = {("test", 7): Circle(5.0, 5.0, 1.0), ("obstacles", 0): Circle(0.0, -4.0, 1.0)}
+    with pytest.raises(ScenarioError) as caught:
+        world_scenario(base, {}, store, None)
+    assert caught.value.field == "start (b)" and caught.value.obstacle == 0
+    assert "(marker obstacles/0)" in caught.value.reason
+
+
+def test_inputs_report_what_was_heard_once_per_answer() -> None:
+    inputs = PlannerInputs(("a", "b"), ())
+    inputs.record_pose("a", Pose(1.0, 0.0, 0.0), arrival=10.0, latency=0.02)
+    inputs.record_pose("a", Pose(1.5, 0.0, 0.0), arrival=10.5, latency=0.01)
+    inputs.reject("/a/pose", ["bad 1", "bad 2", "bad 3", "bad 4"])
+    scenario, sources = inputs.world(_two(), overrides={"b": Pose(0.0, -5.0, 0.0)})
+    assert scenario.starts == (Pose(1.5, 0.0, 0.0), Pose(0.0, -5.0, 0.0))
+    assert sources == {"a": "pose", "b": "request"}
+    assert inputs.stale(timeout=1.0, now=12.0) == {"a": 1.5}
+    assert inputs.stale(timeout=0.0, now=1e9) == {}
+    report = inputs.report(now=11.0)
+    assert report["poses_received"] == {"a": 2, "b": 0} and report["missing_poses"] == ["b"]
+    assert report["pose_age_s"]["a"] == pytest.approx(0.5)
+    assert report["pose_latency_s"] == {"a": 0.02, "b": None}
+    assert report["rejected_inputs"]["/a/pose"] == {"count": 4,
+                                                    "errors": ["bad 2", "bad 3", "bad 4"]}
+    again = inputs.report(now=11.0)
+    assert again["rejected_inputs"] == {} and again["pose_latency_s"]["a"] is None
+
+
+def test_warm_starts_only_in_a_world_that_moved_little() -> None:
+    base = _two(obstacles=(Circle(10.0, 10.0, 1.0),))
+    same_shape = lambda a, b: a.vehicle_count == b.vehicle_count  # noqa: E731
+    nudged = base.with_starts([Pose(0.3, 0.0, 0.2), Pose(0.0, -4.0, 0.0)])
+    assert warm_start_allowed(base, nudged, same_shape)
+    assert not warm_start_allowed(base, base.with_starts([Pose(0.6, 0.0, 0.0),
+                                                          Pose(0.0, -4.0, 0.0)]), same_shape)
+    assert not warm_start_allowed(base, base.with_starts([Pose(0.0, 0.0, 0.5),
+                                                          Pose(0.0, -4.0, 0.0)]), same_shape)
+    assert not warm_start_allowed(base, base.replace(min_separation=1.5), same_shape)
+    moved_obstacle = base.replace(obstacles=(Circle(10.0, 10.6, 1.0),))
+    assert not warm_start_allowed(base, moved_obstacle, same_shape)
+
+
+def test_throttle_names_each_kind_once_per_period() -> None:
+    throttle = Throttle(5.0)
+    assert [throttle.due("nan", t) for t in (0.0, 1.0, 5.0, 5.5)] == [True, False, True, False]
+    assert throttle.due("zero quaternion", 1.0)
+    assert obstacle_store([Circle(0.0, 0.0, 1.0)]) == {("obstacles", 0): Circle(0.0, 0.0, 1.0)}
