@@ -11,6 +11,7 @@
   <maintainer email="maintainers@collocation-planner.invalid">collocation_planner maintainers</maintainer>
   <license>Apache-2.0</license>
 
+  <depend>collocation_planner_msgs</depend>
   <exec_depend>rclpy</exec_depend>
   <exec_depend>std_msgs</exec_depend>
   <exec_depend>std_srvs</exec_depend>
