@@ -60,18 +60,32 @@ def config_file(name: str) -> Path:
 
 
 def ros_environment(domain: int, base: Mapping[str, str] | None = None) -> dict[str, str]:
-    """The environment a node process gets: discovery pinned, the install prefix "sourced"."""
+    """The environment a node process gets: discovery pinned, the install prefixes "sourced".
+
+    Both prefixes, the package's and its interfaces' (``collocation_planner_msgs``, beside it
+    in colcon's isolated install, or the same prefix in a merged one): the generated message
+    libraries have no RPATH, so ``LD_LIBRARY_PATH`` must name their ``lib/`` when the process
+    starts. The test process itself needs the same before it starts (``make test`` does it).
+    """
     env = dict(os.environ if base is None else base)
     env.pop("ROS_LOCALHOST_ONLY", None)
     env["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
     env["ROS_DOMAIN_ID"] = str(domain)
     prefix = package_prefix()
-    # What sourcing the prefix's local_setup would add.
-    site = prefix / "lib" / f"python{sys.version_info.major}.{sys.version_info.minor}"
+    msgs = prefix.parent / "collocation_planner_msgs"
+    if (prefix / "share" / "collocation_planner_msgs").is_dir():
+        msgs = prefix
+    # What sourcing the prefixes' local_setup would add.
+    site = Path("lib") / f"python{sys.version_info.major}.{sys.version_info.minor}"
     site = site / "site-packages"
-    for variable, value in (("AMENT_PREFIX_PATH", prefix), ("PYTHONPATH", site)):
-        parts = [p for p in env.get(variable, "").split(os.pathsep) if p and p != str(value)]
-        env[variable] = os.pathsep.join([str(value), *parts])
+    for variable, values in (
+        ("AMENT_PREFIX_PATH", [prefix, msgs]),
+        ("PYTHONPATH", [prefix / site, msgs / site]),
+        ("LD_LIBRARY_PATH", [msgs / "lib"]),
+    ):
+        ours = list(dict.fromkeys(str(value) for value in values))
+        parts = [p for p in env.get(variable, "").split(os.pathsep) if p and p not in ours]
+        env[variable] = os.pathsep.join([*ours, *parts])
     env["PYTHONUNBUFFERED"] = "1"
     env.setdefault("RCUTILS_COLORIZED_OUTPUT", "0")
     return env
