@@ -229,13 +229,9 @@ def check_number(name: str, value: Any, label: str | None = None) -> float:
         raise ParameterError(label, value, "must be finite")
     number = float(value)
     low, high = row.low, row.high
-    if low is not None and (number < low or (row.low_open and number <= low)):
-        raise ParameterError(label, value, f"must be {'>' if row.low_open else '>='} {low:g}"
-                             + (f" and <= {high:g}" if high is not None else "")
-                             + (f" [{row.unit}]" if row.unit else ""))
-    if high is not None and number > high:
-        raise ParameterError(label, value, f"must be <= {high:g}"
-                             + (f" [{row.unit}]" if row.unit else ""))
+    below = low is not None and (number < low or (row.low_open and number <= low))
+    if below or (high is not None and number > high):
+        raise ParameterError(label, value, f"must be {row.constraint}")
     return number
 
 

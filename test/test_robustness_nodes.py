@@ -455,14 +455,16 @@ class TestWorld:
     @pytest.mark.parametrize(
         ("name", "value", "shown"),
         [
-            # Out of the declared range (rclpy's reason) ...
+            # Out of an integer's declared range (rclpy's reason) ...
             ("collocation.nodes", 2, "value: 2"),
             ("collocation.nodes", 5000, "value: 5000"),
-            ("vehicle.speed", -1.0, "value: -1.0"),
-            ("weights.control", -1.0, "value: -1.0"),
-            ("weights.time", -0.5, "value: -0.5"),
-            ("pose_timeout", -1.0, "value: -1.0"),
-            # ... or on its edge / in no range, refused by the scenario validation.
+            # ... or out of the table's range, refused by the validation with field and unit.
+            ("vehicle.speed", -1.0, "= -1.0: must be >= 0.001 and <= 100 [m/s]"),
+            ("vehicle.speed", 1e300, "= 1e+300: must be >= 0.001 and <= 100 [m/s]"),
+            ("weights.control", -1.0, "= -1.0: must be >= 0"),
+            ("weights.time", -0.5, "= -0.5: must be >= 0"),
+            ("pose_timeout", -1.0, "= -1.0: must be >= 0"),
+            ("goal.x", 1e300, "= 1e+300: must be >= -1e+06 and <= 1e+06 [m]"),
             ("vehicle.speed", 0.0, "= 0.0: must be >= 0.001"),
             ("vehicle.wheelbase", 0.0, "= 0.0: must be >= 0.01"),
             ("goal.radius", 0.0, "= 0.0: must be > 0"),

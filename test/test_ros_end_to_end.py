@@ -171,7 +171,8 @@ def test_seed_plan_replays_inside_the_goal_clear_and_on_the_plan(graph: Graph) -
     for key in ("success", "status", "final_time", "solve_time_s", "iterations", "vehicles",
                 "checks"):
         assert key in answer
-    assert answer["vehicles"] == graph.names
+    assert [v["name"] for v in answer["vehicles"]] == graph.names
+    assert all(len(v["x"]) == answer["nodes"] for v in answer["vehicles"])
     assert answer["start_sources"] == {name: "pose" for name in graph.names}
     assert answer["checks"]["goal_reached"]
     graph.answers["seed"] = answer

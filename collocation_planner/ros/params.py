@@ -15,7 +15,6 @@ from collections.abc import Callable, Iterable, Mapping, Sequence
 from typing import Any
 
 from rcl_interfaces.msg import (
-    FloatingPointRange,
     IntegerRange,
     ParameterDescriptor,
     ParameterType,
@@ -58,8 +57,8 @@ _TYPES = {
 
 
 def descriptor(row: Parameter) -> ParameterDescriptor:
-    """The ROS descriptor of a table row (ranges are inclusive in ROS: a strict bound is
-    declared inclusive and enforced by the validation)."""
+    """The ROS descriptor of a table row: description with its unit, the range as
+    ``additional_constraints``, an ``integer_range`` for integers."""
     unit = f" [{row.unit}]" if row.unit else ""
     result = ParameterDescriptor(
         description=row.description + unit,
@@ -67,10 +66,9 @@ def descriptor(row: Parameter) -> ParameterDescriptor:
         read_only=row.read_only,
     )
     if row.kind in ("double", "double_array"):
+        # The range is in additional_constraints, not a floating_point_range: rclpy would
+        # refuse with its own words before the validation names field, value and unit.
         result.dynamic_typing = True
-        if row.kind == "double" and row.low is not None and row.high is not None:
-            result.floating_point_range = [FloatingPointRange(
-                from_value=float(row.low), to_value=float(row.high))]
     else:
         result.type = _TYPES[row.kind]
     if row.kind == "integer":
@@ -81,7 +79,7 @@ def descriptor(row: Parameter) -> ParameterDescriptor:
 
 def _plain(row: Parameter, value: Any) -> Any:
     """A ROS value as the core takes it: arrays as lists, integers as floats for doubles."""
-    if row.kind.endswith("array"):
+    if row.kind.endswith("array") and not isinstance(value, (str, bytes, int, float, bool)):
         value = list(value)
         return [float(v) if row.kind == "double_array" and isinstance(v, int) else v
                 for v in value]

@@ -68,6 +68,9 @@ NODE_NAME = "collocation_planner"
 PROGRESS_PERIOD = 0.05
 #: Repeated bad input of one kind is logged at most this often [s].
 WARNING_PERIOD = 5.0
+#: "N obstacles now" at most this often [s] for the same N: a storm of DELETEALL arrays logs
+#: a few lines, a new count is always logged.
+OBSTACLE_LOG_PERIOD = 1.0
 #: How often the graph is scanned for pose topics of vehicles not in the scenario [s].
 GRAPH_SCAN_PERIOD = 2.0
 _OBSTACLE_PARAMETERS = {"obstacles.x", "obstacles.y", "obstacles.radius"}
@@ -97,6 +100,7 @@ class PlannerNode(Node):
         self._inputs = PlannerInputs(self._names, base.obstacles)
         self._every = Throttle(WARNING_PERIOD)
         self._once = Throttle(float("inf"))
+        self._obstacle_log = Throttle(OBSTACLE_LOG_PERIOD)
         self._gate = PlanGate()
         self._closing = False
         self._last_good: tuple[Any, Any] | None = None
@@ -179,7 +183,7 @@ class PlannerNode(Node):
             self.get_logger().warning(
                 f"/obstacles: {count} obstacles now, more than the {MAX_OBSTACLES} the planner "
                 "can plan around; plan calls are refused until some are deleted")
-        elif self._every.due("obstacles", time.monotonic()):
+        elif self._obstacle_log.due(f"obstacles:{count}", time.monotonic()):
             self.get_logger().info(f"/obstacles: {count} obstacles now")
 
     def _on_goal(self, msg: PoseStamped) -> None:

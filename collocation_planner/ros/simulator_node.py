@@ -62,8 +62,9 @@ NODE_NAME = "vehicle_simulator"
 #: A latched steering stream older than this [s] is history, not a command.
 FRESH_STREAM_AGE = 5.0
 
-#: Repeated input logs of one kind at most this often [s].
-LOG_PERIOD = 5.0
+#: "N obstacles now" at most this often [s] for the same N: a storm of DELETEALL arrays logs
+#: a few lines, a new count is always logged.
+OBSTACLE_LOG_PERIOD = 1.0
 
 
 class SimulatorNode(Node):
@@ -81,7 +82,7 @@ class SimulatorNode(Node):
         check_node_values(self._values)
         warn_unknown_keys(self, sys.argv)
         scenario = scenario_of(self._values)
-        self._every = Throttle(LOG_PERIOD)
+        self._obstacle_log = Throttle(OBSTACLE_LOG_PERIOD)
         self._world = World(scenario)
         self._names = scenario.vehicle_names
 
@@ -161,7 +162,7 @@ class SimulatorNode(Node):
         self._world.obstacles = update.obstacles
         for text in brief(update.rejected + update.ignored):
             self.get_logger().warning(f"/obstacles: {text}")
-        if self._every.due("obstacles", time.monotonic()):
+        if self._obstacle_log.due(f"obstacles:{len(update.obstacles)}", time.monotonic()):
             self.get_logger().info(f"/obstacles: {len(update.obstacles)} obstacles now")
 
     def _on_goal(self, msg: PoseStamped) -> None:
