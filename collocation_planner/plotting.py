@@ -35,7 +35,12 @@ from matplotlib.patches import Circle as CirclePatch
 from matplotlib.patches import Patch
 
 from .scenario import Pose, Scenario
-from .simulate import SimulatedPath, integrate_steering
+from .simulate import (
+    SimulatedPath,
+    integrate_steering,
+    max_deviation,
+    min_obstacle_clearance,
+)
 from .trajectory import VehiclePlan
 
 __all__ = ["plot_plan", "plot_world", "vehicle_color"]
@@ -240,14 +245,12 @@ def _measured(
     """
     if simulated:
         plans = {s.plan.name: s.plan for s in shown}
-        deviation = math.nan
-        clearance = math.inf
+        clearance = min(
+            (min_obstacle_clearance(p.x, p.y, scenario.obstacles) for p in simulated),
+            default=math.inf,
+        )
+        deviations = []
         for path in simulated:
-            px, py = np.asarray(path.x, dtype=float), np.asarray(path.y, dtype=float)
-            for obstacle in scenario.obstacles:
-                gap = np.hypot(px - obstacle.x, py - obstacle.y) - obstacle.radius
-                if gap.size and np.any(np.isfinite(gap)):
-                    clearance = min(clearance, float(np.nanmin(gap)))
             plan = plans.get(path.name)
             if plan is None or plan.t.size < 2:
                 continue
@@ -256,10 +259,10 @@ def _measured(
             if not inside.any():
                 continue
             qx, qy, _ = plan.states_at(pt[inside], scenario.vehicle)
-            gaps = np.hypot(px[inside] - qx, py[inside] - qy)
-            if np.any(np.isfinite(gaps)):
-                worst = float(np.nanmax(gaps))
-                deviation = worst if math.isnan(deviation) else max(deviation, worst)
+            deviations.append(
+                max_deviation(np.asarray(path.x)[inside], np.asarray(path.y)[inside], qx, qy)
+            )
+        deviation = max(deviations) if deviations else math.nan
         return deviation, clearance, "simulated"
     deviation = _finite_or_nan(getattr(checks, "max_plan_deviation", math.nan))
     clearance = _finite_or_nan(getattr(checks, "min_obstacle_clearance", math.nan))

@@ -16,7 +16,7 @@ import numpy as np
 from scipy.integrate import solve_ivp
 
 from .dynamics import ros_rates
-from .scenario import Pose, Scenario, VehicleParams
+from .scenario import Circle, Pose, Scenario, VehicleParams
 from .trajectory import VehiclePlan
 
 __all__ = [
@@ -25,6 +25,9 @@ __all__ = [
     "check_paths",
     "integrate_fleet",
     "integrate_steering",
+    "max_deviation",
+    "min_obstacle_clearance",
+    "min_pair_separation",
     "simulate_plan",
 ]
 
@@ -259,6 +262,42 @@ def simulate_plan(
     )
 
 
+def min_obstacle_clearance(x: np.ndarray, y: np.ndarray, obstacles: Sequence[Circle]) -> float:
+    """Smallest distance [m] from the samples to any obstacle edge; inf with no obstacles.
+
+    The edge is at the obstacle's ``radius`` (a scenario's ``obstacle_margin`` is not added).
+    """
+    x, y = np.asarray(x, dtype=float).ravel(), np.asarray(y, dtype=float).ravel()
+    if not obstacles or x.size == 0:
+        return math.inf
+    circles = np.array([[o.x, o.y, o.radius] for o in obstacles], dtype=float)
+    gaps = np.hypot(x[:, None] - circles[:, 0], y[:, None] - circles[:, 1]) - circles[:, 2]
+    return float(gaps.min())
+
+
+def min_pair_separation(
+    xa: np.ndarray, ya: np.ndarray, xb: np.ndarray, yb: np.ndarray,
+    goal: Circle, release_radius: float,
+) -> float:
+    """Smallest distance [m] between two vehicles sampled at the same times, over the samples
+    where both are at least ``release_radius`` [m] from the goal centre (the separation is
+    released as soon as either is inside); inf if there is no such sample."""
+    xa, ya, xb, yb = (np.asarray(a, dtype=float).ravel() for a in (xa, ya, xb, yb))
+    applies = (np.hypot(xa - goal.x, ya - goal.y) >= release_radius) & (
+        np.hypot(xb - goal.x, yb - goal.y) >= release_radius
+    )
+    if not applies.any():
+        return math.inf
+    return float(np.hypot(xa - xb, ya - yb)[applies].min())
+
+
+def max_deviation(x: np.ndarray, y: np.ndarray, px: np.ndarray, py: np.ndarray) -> float:
+    """Largest distance [m] between simulated (x, y) and planned (px, py) at the same times;
+    NaN without samples."""
+    gaps = np.hypot(np.asarray(x, dtype=float) - px, np.asarray(y, dtype=float) - py)
+    return float(gaps.max()) if gaps.size else math.nan
+
+
 def check_paths(
     scenario: Scenario,
     simulated: Sequence[SimulatedPath],
@@ -274,26 +313,22 @@ def check_paths(
         math.hypot(p.x[-1] - goal.x, p.y[-1] - goal.y) <= goal.radius + GOAL_TOLERANCE
         for p in simulated
     )
-    clearance = math.inf
-    for path in simulated:
-        for obstacle in scenario.obstacles:
-            distance = np.hypot(path.x - obstacle.x, path.y - obstacle.y) - obstacle.radius
-            clearance = min(clearance, float(distance.min()))
-    separation = math.inf
-    release = scenario.separation_release_radius
-    for a in range(len(simulated)):
-        for b in range(a + 1, len(simulated)):
-            pa, pb = simulated[a], simulated[b]
-            distance = np.hypot(pa.x - pb.x, pa.y - pb.y)
-            applies = (np.hypot(pa.x - goal.x, pa.y - goal.y) >= release) & (
-                np.hypot(pb.x - goal.x, pb.y - goal.y) >= release
-            )
-            if applies.any():
-                separation = min(separation, float(distance[applies].min()))
+    clearance = min(
+        (min_obstacle_clearance(p.x, p.y, scenario.obstacles) for p in simulated),
+        default=math.inf,
+    )
+    separation = min(
+        (
+            min_pair_separation(a.x, a.y, b.x, b.y, goal, scenario.separation_release_radius)
+            for i, a in enumerate(simulated)
+            for b in simulated[i + 1 :]
+        ),
+        default=math.inf,
+    )
     deviation = math.nan
     if plans is not None:
         deviation = 0.0
         for path, plan in zip(simulated, plans):
             px, py, _ = plan.states_at(path.t, scenario.vehicle)
-            deviation = max(deviation, float(np.hypot(path.x - px, path.y - py).max()))
+            deviation = max(deviation, max_deviation(path.x, path.y, px, py))
     return PlanChecks(goal_reached, clearance, separation, deviation)
