@@ -47,6 +47,7 @@ import numpy as np
 import scipy
 
 from .baselines import DEFAULT_CAP_S, slsqp_plan, textbook_opti_plan
+from .result import json_safe
 from .scenario import Pose, Scenario, load_scenario
 from .solve import Planner, PlanResult, Progress
 
@@ -122,7 +123,7 @@ def _plan_record(result: PlanResult, wall_s: float, solves: list[str]) -> dict:
         "build_s": result.build_time_s,
         "solve_s": result.solve_time_s,
         "iterations": result.iterations,
-        "final_time": result.final_time if math.isfinite(result.final_time) else None,
+        "final_time": json_safe(result.final_time),
         "success": result.success,
         "status": result.status,
         "initial_guess": result.initial_guess,
@@ -474,19 +475,8 @@ def run_benchmark(
     if output is not None:
         output = Path(output)
         output.parent.mkdir(parents=True, exist_ok=True)
-        output.write_text(json.dumps(_json_safe(report), indent=2) + "\n", encoding="utf-8")
+        output.write_text(json.dumps(json_safe(report), indent=2) + "\n", encoding="utf-8")
     return report
-
-
-def _json_safe(value):
-    """NaN and inf become None, so the document is strict JSON."""
-    if isinstance(value, dict):
-        return {k: _json_safe(v) for k, v in value.items()}
-    if isinstance(value, (list, tuple)):
-        return [_json_safe(v) for v in value]
-    if isinstance(value, float) and not math.isfinite(value):
-        return None
-    return value
 
 
 # ---------------------------------------------------------------------------------------------

@@ -16,6 +16,7 @@ import numpy as np
 from scipy.integrate import solve_ivp
 
 from .dynamics import ros_rates
+from .result import json_safe
 from .scenario import Circle, Pose, Scenario, VehicleParams
 from .trajectory import VehiclePlan
 
@@ -73,10 +74,7 @@ class PlanChecks:
 
     def to_dict(self) -> dict:
         """JSON-ready dict (infinite values become None)."""
-        return {
-            key: (None if isinstance(v, float) and not math.isfinite(v) else v)
-            for key, v in asdict(self).items()
-        }
+        return json_safe(asdict(self))
 
 
 def integrate_fleet(

@@ -26,6 +26,7 @@ import numpy as np
 from matplotlib.figure import Figure
 from matplotlib.ticker import NullLocator
 
+from .result import json_safe
 from .scenario import Scenario
 from .solve import Planner, PlanResult
 
@@ -354,16 +355,6 @@ def _kind(kind: str) -> str:
     return aliases[kind]
 
 
-def _json_value(value: Any) -> Any:
-    if isinstance(value, (float, np.floating)):
-        return float(value) if math.isfinite(value) else None
-    if isinstance(value, np.integer):
-        return int(value)
-    if isinstance(value, np.bool_):
-        return bool(value)
-    return value
-
-
 def write_study(
     kind: str, rows: Sequence[Mapping[str, Any]], output_dir: Path, *, dpi: int = 110
 ) -> dict[str, Path]:
@@ -390,7 +381,7 @@ def write_study(
             "steering_variation": "rad", "max_steering_step": "rad", "max_abs_steering": "rad",
             "control_weight": "1/rad^2",
         },
-        "rows": [{k: _json_value(v) for k, v in r.items()} for r in rows],
+        "rows": json_safe(list(rows)),
     }
     paths["json"].write_text(json.dumps(document, indent=2) + "\n", encoding="utf-8")
     paths["txt"].write_text(format_table(rows) + "\n", encoding="utf-8")
