@@ -193,9 +193,10 @@ def slsqp_plan(
     The NLP is the one :class:`~.solve.Planner` builds for ``scenario``
     (``Planner.shape_for``, ``Planner.transcription``), with the world parameters the planner
     uses before any verification margin. The objective, its gradient, the constraints and
-    their (dense) Jacobian are the CasADi functions of its Ipopt solver (``nlp_grad_f``,
-    ``nlp_jac_g``); the Hessian is
-    SLSQP's own BFGS update. Rows with ``lbg == ubg`` are equalities, the others become
+    their (dense) Jacobian are CasADi's exact derivatives
+    (:meth:`~.transcription.Transcription.objective_and_gradient`,
+    :meth:`~.transcription.Transcription.constraints_and_jacobian`); the Hessian is SLSQP's own
+    BFGS update. Rows with ``lbg == ubg`` are equalities, the others become
     ``g - lbg >= 0`` and ``ubg - g >= 0``.
 
     Args:
@@ -219,8 +220,6 @@ def slsqp_plan(
     guess = straight_guess(scenario)
     z0 = planner.initial_point(scenario, transcription, guess)
     p = transcription.pack(planner.world_for(scenario, transcription, z0))
-    grad_f = transcription.solver.get_function("nlp_grad_f")
-    jac_g = transcription.solver.get_function("nlp_jac_g")
     lbg, ubg = transcription.lbg, transcription.ubg
     equal = lbg == ubg
     lower = ~equal & np.isfinite(lbg)
@@ -239,18 +238,16 @@ def slsqp_plan(
             raise _Capped
 
     # SLSQP asks for f and grad f (g and jac g) at the same points: evaluate each pair once.
-    cache: dict[str, tuple[bytes, tuple[np.ndarray, np.ndarray]]] = {}
+    cache: dict[str, tuple[bytes, tuple]] = {}
 
-    def evaluate(kind: str, z: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    def evaluate(kind: str, z: np.ndarray) -> tuple:
         check_time()
         key = z.tobytes()
         if kind not in cache or cache[kind][0] != key:
             if kind == "f":
-                value, grad = grad_f(z, p)
-                pair = (float(value), np.asarray(grad).ravel())
+                pair = transcription.objective_and_gradient(z, p)
             else:
-                value, jac = jac_g(z, p)
-                pair = (np.asarray(value).ravel(), np.asarray(ca.densify(jac)))
+                pair = transcription.constraints_and_jacobian(z, p)
             cache[kind] = (key, pair)
         return cache[kind][1]
 
@@ -296,7 +293,7 @@ def slsqp_plan(
         z, success, iterations = accepted["z"], False, accepted["iterations"]
         status = f"capped at {max_time_s:g} s"
     solved = time.perf_counter()
-    g = np.asarray(transcription.solver.get_function("nlp_g")(z, p)).ravel()
+    g = transcription.constraints(z, p)
     violation = float(np.max(np.maximum(lbg - g, 0.0) + np.maximum(g - ubg, 0.0), initial=0.0))
     return {
         "final_time": float(z[0]),

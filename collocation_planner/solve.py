@@ -27,7 +27,7 @@ from .result import PlanResult, Progress
 from .scenario import Scenario, SolverSettings
 from .simulate import GOAL_TOLERANCE, PlanChecks, check_paths, simulate_plan
 from .trajectory import VehiclePlan
-from .transcription import ProblemShape, Transcription, WorldParameters
+from .transcription import ProblemShape, Transcription, WorldParameters, problem_shape
 
 __all__ = ["PlanResult", "Planner", "Progress", "plan"]
 
@@ -45,8 +45,6 @@ _MARGIN_BUFFER = 5e-4
 #: Built NLPs a Planner keeps (a plan uses two: the coarse screening mesh and the full one).
 _CACHED_SHAPES = 6
 
-#: Obstacles each clearance point is kept clear of: the nearest ones to the trajectory.
-_OBSTACLE_SLOTS = 3
 #: An obstacle outside a point's slots that the solution passes closer than this [m] gets the
 #: slots reassigned and the problem solved again.
 _SLOT_WATCH_DISTANCE = 0.5
@@ -176,13 +174,8 @@ class Planner:
         return len(self._transcriptions)
 
     def shape_for(self, scenario: Scenario) -> ProblemShape:
-        return ProblemShape(
-            scenario.vehicle_count,
-            min(len(scenario.obstacles), _OBSTACLE_SLOTS),
-            scenario.nodes,
-            self._checks_per_interval,
-            penalty=scenario.weights.penalty > 0.0,
-        )
+        """The NLP shape this Planner builds for ``scenario`` (:func:`.layout.problem_shape`)."""
+        return problem_shape(scenario, self._checks_per_interval)
 
     def prepare(self, scenario: Scenario) -> float:
         """Build the NLP ``scenario`` needs ahead of its first plan; the seconds it took
@@ -471,12 +464,10 @@ class Planner:
             lam_g[fine.rows["obstacles"]] = rows.ravel()
         # Bound multipliers: only the steering has finite bounds that can be active (tf's
         # lower bound of 0.01 s is not). Steering is stored node-major, vehicles inside.
-        lam_x = np.zeros(fine.variable_count)
-        first_c, first_f = 1 + 3 * nv * (nc - 1), 1 + 3 * nv * (nf - 1)
-        steering = lam_x_c[first_c : first_c + nv * nc].reshape(nc, nv).T
-        lam_x[first_f : first_f + nv * nf] = (
-            ratio * along(steering, np.linspace(0.0, 1.0, nc), np.linspace(0.0, 1.0, nf))
-        ).T.ravel()
+        steering = coarse.layout.part(lam_x_c, "steering")
+        lam_x = fine.layout.pack(
+            steering=ratio * along(steering, np.linspace(0.0, 1.0, nc), np.linspace(0.0, 1.0, nf))
+        )
         return lam_x, lam_g
 
     def _refine(
@@ -602,7 +593,7 @@ class Planner:
         self, scenario: Scenario, transcription: Transcription, z: np.ndarray
     ) -> tuple[VehiclePlan, ...]:
         starts = np.array([[p.x, p.y, p.yaw] for p in scenario.starts])
-        tf, x, y, yaw, steering = transcription.unpack(z, starts)
+        tf, x, y, yaw, steering = transcription.layout.node_values(z, starts)
         t = np.linspace(0.0, tf, scenario.nodes)
         return tuple(
             VehiclePlan(name, t, x[v], y[v], np.unwrap(yaw[v]), steering[v])

@@ -36,9 +36,9 @@ from collections.abc import Callable
 from multiprocessing.connection import Connection
 from typing import Any
 
+from .layout import ProblemShape, problem_shape
 from .scenario import Scenario
 from .solve import Planner, PlanResult, Progress
-from .transcription import ProblemShape
 
 __all__ = ["CANCEL_GRACE_S", "SolverProcess", "TIMEOUT_GRACE_S"]
 
@@ -63,9 +63,7 @@ class SolverProcess:
 
     def __init__(self, solver_options: dict | None = None, checks_per_interval: int = 1) -> None:
         self._planner_args = (solver_options, checks_per_interval)
-        # Shapes are a pure function of the scenario and these settings; this Planner only
-        # answers shape_for and never builds anything.
-        self._shapes = Planner(solver_options, checks_per_interval)
+        self._checks_per_interval = checks_per_interval
         self._lock = threading.Lock()  # one request at a time
         self._send_lock = threading.Lock()  # a cancel may come from another thread
         self._process: subprocess.Popen | None = None
@@ -78,7 +76,8 @@ class SolverProcess:
         return self._process.pid if self._process is not None else None
 
     def shape_for(self, scenario: Scenario) -> ProblemShape:
-        return self._shapes.shape_for(scenario)
+        """The NLP shape the child builds for ``scenario`` (:func:`.layout.problem_shape`)."""
+        return problem_shape(scenario, self._checks_per_interval)
 
     def prepare(self, scenario: Scenario) -> float:
         """Start the child and build the NLP ``scenario`` needs (ahead of the first plan).

@@ -303,7 +303,7 @@ def test_coarse_multipliers_carried_to_the_same_mesh_are_unchanged(seed_scenario
         scenario, transcription, result.decision, transcription, solution
     )
     np.testing.assert_allclose(lam_g, result.multipliers[1], atol=1e-12)
-    steering = slice(1 + 3 * 2 * 16, 1 + 3 * 2 * 16 + 2 * 17)
+    steering = transcription.layout.steering
     np.testing.assert_allclose(lam_x[steering], result.multipliers[0][steering], atol=1e-12)
 
 

@@ -1,0 +1,258 @@
+"""The NLP's structure without CasADi: its shape, where each variable sits in the decision
+vector and how a world becomes the parameter vector, so that planners, warm starts, baselines
+and callers computing shapes share one layout instead of index arithmetic of their own."""
+
+from __future__ import annotations
+
+import itertools
+from dataclasses import dataclass
+
+import numpy as np
+
+from .scenario import Scenario
+
+__all__ = [
+    "OBSTACLE_SLOTS",
+    "DecisionLayout",
+    "ProblemShape",
+    "WorldParameters",
+    "pack_parameters",
+    "parameter_sizes",
+    "problem_shape",
+]
+
+#: Obstacles each clearance point is kept clear of: the nearest ones to the trajectory.
+OBSTACLE_SLOTS = 3
+
+
+@dataclass(frozen=True)
+class DecisionLayout:
+    """Where the decision variables sit in the decision vector ``z``.
+
+    ``z = [tf, vec(states), vec(steering), vec(midpoints)]``, every block column-major
+    (CasADi's ``vec``), so each block is node-major:
+
+    * ``tf``: the shared final time [s], shape (1, 1);
+    * ``states``: (3 * vehicles, N - 1), rows x [m], y [m], yaw [rad] of vehicle 0, then of
+      vehicle 1, ...; columns nodes 1..N-1 (node 0 is the start pose, a parameter);
+    * ``steering``: (vehicles, N) steering [rad] at every node;
+    * ``midpoints``: (3 * vehicles, N - 1) the state at every interval midpoint, rows as
+      ``states``.
+    """
+
+    vehicles: int
+    nodes: int
+
+    @property
+    def shapes(self) -> dict[str, tuple[int, int]]:
+        """Block name -> (rows, columns), in the order of ``z``."""
+        nv, n = self.vehicles, self.nodes
+        return {
+            "tf": (1, 1),
+            "states": (3 * nv, n - 1),
+            "steering": (nv, n),
+            "midpoints": (3 * nv, n - 1),
+        }
+
+    def _slices(self) -> dict[str, slice]:
+        offsets = itertools.accumulate(
+            (rows * columns for rows, columns in self.shapes.values()), initial=0
+        )
+        bounds = list(offsets)
+        return {name: slice(bounds[i], bounds[i + 1]) for i, name in enumerate(self.shapes)}
+
+    @property
+    def size(self) -> int:
+        return sum(rows * columns for rows, columns in self.shapes.values())
+
+    @property
+    def tf(self) -> slice:
+        return self._slices()["tf"]
+
+    @property
+    def states(self) -> slice:
+        return self._slices()["states"]
+
+    @property
+    def steering(self) -> slice:
+        return self._slices()["steering"]
+
+    @property
+    def midpoints(self) -> slice:
+        return self._slices()["midpoints"]
+
+    def part(self, z: np.ndarray, name: str) -> np.ndarray:
+        """Block ``name`` of ``z`` (or of a vector laid out like it, e.g. lam_x) in its shape."""
+        block = np.asarray(z, dtype=float).ravel()[self._slices()[name]]
+        return block.reshape(self.shapes[name], order="F")
+
+    def pack(
+        self,
+        tf: float | np.ndarray = 0.0,
+        states: float | np.ndarray = 0.0,
+        steering: float | np.ndarray = 0.0,
+        midpoints: float | np.ndarray = 0.0,
+    ) -> np.ndarray:
+        """A vector laid out like ``z`` from its blocks, each of its shape or a scalar that
+        fills it (so ``pack(steering=s)`` is a lam_x with only steering multipliers)."""
+        values = {"tf": tf, "states": states, "steering": steering, "midpoints": midpoints}
+        return np.concatenate(
+            [
+                np.broadcast_to(np.asarray(values[name], dtype=float), shape).ravel(order="F")
+                for name, shape in self.shapes.items()
+            ]
+        )
+
+    def node_values(
+        self, z: np.ndarray, starts: np.ndarray
+    ) -> tuple[float, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """(tf [s], x, y, yaw, steering), each (vehicles, nodes), with node 0 from ``starts``
+        ((vehicles, 3) x [m], y [m], yaw [rad])."""
+        states = self.part(z, "states")
+        starts = np.asarray(starts, dtype=float).reshape(self.vehicles, 3)
+        x, y, yaw = (
+            np.hstack([starts[:, axis : axis + 1], states[axis::3, :]]) for axis in range(3)
+        )
+        return float(self.part(z, "tf")[0, 0]), x, y, yaw, self.part(z, "steering")
+
+
+@dataclass(frozen=True)
+class ProblemShape:
+    """What fixes the NLP's structure; anything else is a parameter.
+
+    Attributes:
+        vehicles: number of vehicles.
+        obstacles: obstacle slots per clearance point: each point is kept clear of this many
+            obstacles, the nearest ones, assigned per solve (see
+            :attr:`~.transcription.WorldParameters.obstacle_slots`). Obstacles far from a path
+            cannot be active, and leaving them out keeps the NLP small and independent of how
+            many obstacles the world holds.
+        nodes: collocation nodes N.
+        checks_per_interval: points inside each interval where clearances are enforced.
+        penalty: include the inverse-square penalty term; it is a large expression (about
+            half of the Lagrangian's Hessian), so it is only built when its weight is > 0.
+    """
+
+    vehicles: int
+    obstacles: int
+    nodes: int
+    checks_per_interval: int = 1
+    penalty: bool = False
+
+    @property
+    def pairs(self) -> list[tuple[int, int]]:
+        return list(itertools.combinations(range(self.vehicles), 2))
+
+    @property
+    def check_fractions(self) -> np.ndarray:
+        """Normalised times inside an interval where clearances are enforced."""
+        c = self.checks_per_interval
+        return np.arange(1, c + 1) / (c + 1)
+
+    @property
+    def points(self) -> int:
+        """Clearance points per vehicle: nodes 1..N-1 and the checks inside every interval."""
+        return (self.nodes - 1) * (1 + self.checks_per_interval)
+
+    @property
+    def point_fractions(self) -> np.ndarray:
+        """Times of the clearance points as fractions of tf, in row order: per interval the
+        checks inside it, then its end node."""
+        n, inner = self.nodes, self.check_fractions
+        return np.concatenate([(k + np.append(inner, 1.0)) / (n - 1) for k in range(n - 1)])
+
+    @property
+    def layout(self) -> DecisionLayout:
+        return DecisionLayout(self.vehicles, self.nodes)
+
+
+def problem_shape(scenario: Scenario, checks_per_interval: int = 1) -> ProblemShape:
+    """The NLP shape a planner builds for ``scenario`` (the shape decides whether a built NLP,
+    and so a warm start, can be reused)."""
+    return ProblemShape(
+        scenario.vehicle_count,
+        min(len(scenario.obstacles), OBSTACLE_SLOTS),
+        scenario.nodes,
+        checks_per_interval,
+        penalty=scenario.weights.penalty > 0.0,
+    )
+
+
+@dataclass(frozen=True)
+class WorldParameters:
+    """Numeric values of the NLP parameters for one solve (see :func:`pack_parameters`).
+
+    Attributes:
+        starts: (vehicles, 3) start x [m], y [m], yaw [rad].
+        goal: goal centre x, y [m] and the radius the final positions must be within [m].
+        obstacles: (obstacles, 3) centre x, y [m] and the radius to stay out of [m].
+        obstacle_slots: (vehicles, points, slots) index into ``obstacles`` of the obstacle
+            each slot of each clearance point is kept clear of.
+        min_separation: centre distance every constrained pair must keep [m].
+        separation_mask: (pairs, points) 1 where separation is enforced, 0 where released.
+        speed: V [m/s].
+        wheelbase: L [m].
+        weights: time, goal, control, penalty weights.
+        penalty_obstacle_radius: (obstacles,) radius below which the penalty starts [m].
+    """
+
+    def __post_init__(self) -> None:
+        if self.obstacle_slots.size and (
+            self.obstacle_slots.min() < 0 or self.obstacle_slots.max() >= len(self.obstacles)
+        ):
+            raise ValueError("obstacle_slots index an obstacle that does not exist")
+
+    starts: np.ndarray
+    goal: np.ndarray
+    obstacles: np.ndarray
+    obstacle_slots: np.ndarray
+    min_separation: float
+    separation_mask: np.ndarray
+    speed: float
+    wheelbase: float
+    weights: np.ndarray
+    penalty_obstacle_radius: np.ndarray
+
+
+def parameter_sizes(shape: ProblemShape) -> dict[str, int]:
+    """NLP parameter name -> length, in the order of the parameter vector p."""
+    nv, m = shape.vehicles, shape.obstacles
+    return {
+        "starts": 3 * nv,
+        "goal": 3,
+        # Per clearance point and slot: x, y, constraint radius, penalty radius.
+        "obstacle_slots": 4 * nv * m * shape.points,
+        "min_separation": 1,
+        "separation_mask": len(shape.pairs) * shape.points,
+        "speed": 1,
+        "wheelbase": 1,
+        "weights": 4,
+    }
+
+
+def pack_parameters(shape: ProblemShape, world: WorldParameters) -> np.ndarray:
+    """The NLP parameter vector of ``shape`` for ``world``."""
+    nv, m, points = shape.vehicles, shape.obstacles, shape.points
+    per_obstacle = np.column_stack(
+        [np.reshape(world.obstacles, (-1, 3)), world.penalty_obstacle_radius]
+    )
+    slot_values = np.zeros((points, 4 * nv * m))
+    for v in range(nv):
+        for k in range(m):
+            columns = slice((v * m + k) * 4, (v * m + k) * 4 + 4)
+            slot_values[:, columns] = per_obstacle[world.obstacle_slots[v, :, k]]
+    values = {
+        "starts": np.ravel(world.starts),
+        "goal": np.ravel(world.goal),
+        "obstacle_slots": slot_values.ravel(order="F"),
+        "min_separation": [world.min_separation],
+        "separation_mask": np.ravel(world.separation_mask),
+        "speed": [world.speed],
+        "wheelbase": [world.wheelbase],
+        "weights": np.ravel(world.weights),
+    }
+    sizes = parameter_sizes(shape)
+    for name, size in sizes.items():
+        if np.size(values[name]) != size:
+            raise ValueError(f"{name} has {np.size(values[name])} values, the shape needs {size}")
+    return np.concatenate([values[name] for name in sizes]).astype(float)
