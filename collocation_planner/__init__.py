@@ -34,16 +34,23 @@ _EXPORTS = {
     "check_paths": "simulate",
     "integrate_steering": "simulate",
     "simulate_plan": "simulate",
-    "PlanResult": "solve",
-    "Planner": "solve",
-    "Progress": "solve",
-    "plan": "solve",
+    "PlanResult": "result",
+    "Planner": "planner",
+    "Progress": "result",
+    "STAGES": "result",
+    "json_safe": "result",
+    "plan": "planner",
+    "problem_shape": "layout",
+    "max_deviation": "simulate",
+    "min_obstacle_clearance": "simulate",
+    "min_pair_separation": "simulate",
     "SolverProcess": "solver_process",
     "VehiclePlan": "trajectory",
     "plot_plan": "plotting",
 }
 
 __all__ = [
+    "STAGES",
     "Circle",
     "PlanChecks",
     "PlanResult",
@@ -60,16 +67,24 @@ __all__ = [
     "Weights",
     "check_paths",
     "integrate_steering",
+    "json_safe",
     "load_scenario",
+    "max_deviation",
+    "min_obstacle_clearance",
+    "min_pair_separation",
     "plan",
     "plot_plan",
+    "problem_shape",
     "scenario_from_parameters",
     "scenario_to_parameters",
     "simulate_plan",
 ]
 
 if TYPE_CHECKING:
+    from .layout import problem_shape
+    from .planner import Planner, plan
     from .plotting import plot_plan
+    from .result import STAGES, PlanResult, Progress, json_safe
     from .scenario import (
         Circle,
         Pose,
@@ -82,8 +97,16 @@ if TYPE_CHECKING:
         scenario_from_parameters,
         scenario_to_parameters,
     )
-    from .simulate import PlanChecks, SimulatedPath, check_paths, integrate_steering, simulate_plan
-    from .solve import Planner, PlanResult, Progress, plan
+    from .simulate import (
+        PlanChecks,
+        SimulatedPath,
+        check_paths,
+        integrate_steering,
+        max_deviation,
+        min_obstacle_clearance,
+        min_pair_separation,
+        simulate_plan,
+    )
     from .solver_process import SolverProcess
     from .trajectory import VehiclePlan
 

@@ -30,9 +30,12 @@ import casadi as ca
 import numpy as np
 from scipy.optimize import minimize
 
+from .active_set import initial_world
 from .guess import straight_guess
+from .layout import problem_shape
+from .refinement import guess_point
 from .scenario import Scenario
-from .solve import Planner
+from .transcription import Transcription
 
 __all__ = ["DEFAULT_CAP_S", "slsqp_plan", "textbook_opti_plan"]
 
@@ -190,10 +193,10 @@ def slsqp_plan(
 ) -> dict:
     """Solve the core's NLP for ``scenario`` with SciPy's SLSQP, exact first derivatives.
 
-    The NLP is the one :class:`~.solve.Planner` builds for ``scenario``
-    (``Planner.shape_for``, ``Planner.transcription``), with the world parameters the planner
-    uses before any verification margin. The objective, its gradient, the constraints and
-    their (dense) Jacobian are CasADi's exact derivatives
+    The NLP is the one :class:`~.planner.Planner` builds for ``scenario``
+    (:func:`~.layout.problem_shape`), with the world parameters the planner uses before any
+    verification margin (:func:`~.active_set.initial_world`). The objective, its gradient,
+    the constraints and their (dense) Jacobian are CasADi's exact derivatives
     (:meth:`~.transcription.Transcription.objective_and_gradient`,
     :meth:`~.transcription.Transcription.constraints_and_jacobian`); the Hessian is SLSQP's own
     BFGS update. Rows with ``lbg == ubg`` are equalities, the others become
@@ -214,12 +217,10 @@ def slsqp_plan(
     """
     _require_supported(scenario)
     started = time.perf_counter()
-    # The very NLP the planner would build for this scenario (its shape and solver options).
-    planner = Planner()
-    transcription, _ = planner.transcription(planner.shape_for(scenario))
-    guess = straight_guess(scenario)
-    z0 = planner.initial_point(scenario, transcription, guess)
-    p = transcription.pack(planner.world_for(scenario, transcription, z0))
+    # The very NLP the planner builds for this scenario, in the world it solves first.
+    transcription = Transcription(problem_shape(scenario))
+    z0 = guess_point(scenario, transcription, straight_guess(scenario))
+    p = transcription.pack(initial_world(scenario, transcription, z0))
     lbg, ubg = transcription.lbg, transcription.ubg
     equal = lbg == ubg
     lower = ~equal & np.isfinite(lbg)

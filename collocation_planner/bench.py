@@ -3,7 +3,7 @@
 Everything is measured in one run and compared as ratios, because the machine is shared and
 absolute times are noisy. For every N the benchmark times, on the seed scenario:
 
-* the **cold plan**: a new :class:`~.solve.Planner` and one ``plan()`` (building the NLP and
+* the **cold plan**: a new :class:`~.planner.Planner` and one ``plan()`` (building the NLP and
   solving it, with the planner's own guesses and verification), as wall time around the call
   and as the planner's ``build_time_s`` / ``solve_time_s``;
 * the **warm replan**: the same planner, every start pose moved 0.5 m along its heading,
@@ -47,9 +47,9 @@ import numpy as np
 import scipy
 
 from .baselines import DEFAULT_CAP_S, slsqp_plan, textbook_opti_plan
-from .result import json_safe
+from .planner import Planner
+from .result import PlanResult, Progress, json_safe
 from .scenario import Pose, Scenario, load_scenario
-from .solve import Planner, PlanResult, Progress
 
 __all__ = [
     "DEFAULT_NODES",

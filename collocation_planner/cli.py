@@ -57,8 +57,8 @@ def _load(path: Path, nodes: int | None = None) -> Scenario:
 
 
 def _solve(args: argparse.Namespace) -> int:
+    from .planner import Planner
     from .simulate import simulate_plan
-    from .solve import Planner
 
     scenario = _load(args.scenario, args.nodes)
     result = Planner().plan(scenario)

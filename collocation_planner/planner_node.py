@@ -98,6 +98,8 @@ from .conversions import (
     stamp_to_seconds,
     world_scenario,
 )
+from .planner import Planner
+from .result import PlanResult, Progress
 from .ros_params import (
     LATCHED,
     declare_parameters,
@@ -115,7 +117,6 @@ from .scenario import (
     ScenarioError,
     scenario_from_parameters,
 )
-from .solve import Planner, PlanResult, Progress
 from .solver_process import SolverProcess
 
 __all__ = ["NODE_NAME", "PlannerNode", "main"]

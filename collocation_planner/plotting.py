@@ -301,7 +301,7 @@ def plot_plan(
 
     Args:
         scenario: the world the plan was made for (obstacles, goal, starts, vehicle limits).
-        result: a :class:`~collocation_planner.solve.PlanResult` or anything shaped like one.
+        result: a :class:`~collocation_planner.result.PlanResult` or anything shaped like one.
         simulated: paths to overlay as "simulated", e.g. from
             :func:`~collocation_planner.simulate.simulate_plan` or a closed-loop run; matched
             to the planned vehicles by name.

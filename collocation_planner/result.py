@@ -16,7 +16,10 @@ if TYPE_CHECKING:
     from .simulate import PlanChecks
     from .trajectory import VehiclePlan
 
-__all__ = ["PlanResult", "Progress", "json_safe"]
+__all__ = ["STAGES", "PlanResult", "Progress", "json_safe"]
+
+#: The stages of a plan, in the order a cold plan runs them (:attr:`Progress.stage`).
+STAGES = ("route_search", "coarse_screening", "fine_solve", "verification")
 
 
 def json_safe(value: Any) -> Any:

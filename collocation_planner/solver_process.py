@@ -1,4 +1,4 @@
-"""A :class:`~.solve.Planner` in its own process, so that the caller's threads cannot slow it.
+"""A :class:`~.planner.Planner` in its own process, so that the caller's threads cannot slow it.
 
 Why a process and not a thread: a ROS node runs its subscription callbacks (five vehicles at
 100 Hz are 500 Python callbacks a second) in the same interpreter as a solve on a thread.
@@ -13,7 +13,7 @@ out-of-memory killer) answers the call with status ``error`` and the next call s
 child; a child that does not stop when asked (cancel, ``max_solve_time``) is killed after a
 grace period, so cancel and timeouts hold even inside an NLP build.
 
-:class:`SolverProcess` has the interface of a :class:`~.solve.Planner` (``shape_for``,
+:class:`SolverProcess` has the interface of a :class:`~.planner.Planner` (``shape_for``,
 ``prepare``, ``plan``, ``close``), so a node can run either; the process is the default, a
 Planner in the caller's process is for notebooks and for tests that patch the core.
 
@@ -37,8 +37,9 @@ from multiprocessing.connection import Connection
 from typing import Any
 
 from .layout import ProblemShape, problem_shape
+from .planner import Planner
+from .result import PlanResult, Progress
 from .scenario import Scenario
-from .solve import Planner, PlanResult, Progress
 
 __all__ = ["CANCEL_GRACE_S", "SolverProcess", "TIMEOUT_GRACE_S"]
 
@@ -104,7 +105,7 @@ class SolverProcess:
         progress: Callable[[Progress], None] | None = None,
         cancel: threading.Event | None = None,
     ) -> PlanResult:
-        """:meth:`Planner.plan <.solve.Planner.plan>` in the child; never raises.
+        """:meth:`Planner.plan <.planner.Planner.plan>` in the child; never raises.
 
         ``progress`` runs on the calling thread. Setting ``cancel`` stops the child's solve
         within an iteration, or kills the child after :data:`CANCEL_GRACE_S`.

@@ -26,9 +26,9 @@ import numpy as np
 from matplotlib.figure import Figure
 from matplotlib.ticker import NullLocator
 
-from .result import json_safe
+from .planner import Planner
+from .result import PlanResult, json_safe
 from .scenario import Scenario
-from .solve import Planner, PlanResult
 
 __all__ = [
     "KINDS",

@@ -36,9 +36,9 @@ from collocation_planner.conversions import (
     steering_from_msg,
     yaw_from_quaternion,
 )
+from collocation_planner.result import PlanResult
 from collocation_planner.scenario import Circle, Pose, Scenario, VehicleParams
 from collocation_planner.simulate import PlanChecks, integrate_steering
-from collocation_planner.solve import PlanResult
 from collocation_planner.trajectory import VehiclePlan
 
 VEHICLE = VehicleParams(speed=0.2, wheelbase=2.0)

@@ -17,7 +17,9 @@ import numpy as np  # noqa: E402
 import pytest  # noqa: E402
 from matplotlib.figure import Figure  # noqa: E402
 
+from collocation_planner.planner import Planner  # noqa: E402
 from collocation_planner.plotting import plot_plan, plot_world  # noqa: E402
+from collocation_planner.result import PlanResult  # noqa: E402
 from collocation_planner.scenario import (  # noqa: E402
     Circle,
     Pose,
@@ -26,7 +28,6 @@ from collocation_planner.scenario import (  # noqa: E402
     load_scenario,
 )
 from collocation_planner.simulate import simulate_plan  # noqa: E402
-from collocation_planner.solve import Planner, PlanResult  # noqa: E402
 
 SEED = Path(__file__).resolve().parents[1] / "config" / "seed_scenario.yaml"
 NODES = 21

@@ -14,8 +14,9 @@ from typing import Any
 import pytest
 import yaml
 
-from collocation_planner import cli, solve
+from collocation_planner import cli, planner, session, verification
 from collocation_planner.conversions import brief, obstacle_store, world_scenario
+from collocation_planner.result import Progress
 from collocation_planner.scenario import (
     MAX_NODES,
     MAX_OBSTACLES,
@@ -163,9 +164,9 @@ def test_an_exception_inside_the_solve_is_a_failed_result_with_its_traceback_log
     def broken(*args: Any, **kwargs: Any) -> Any:
         raise RuntimeError("injected fault in the simulation check")
 
-    monkeypatch.setattr(solve, "simulate_plan", broken)
-    with caplog.at_level(logging.ERROR, logger="collocation_planner.solve"):
-        result = solve.Planner().plan(small_seed)
+    monkeypatch.setattr(verification, "simulate_plan", broken)
+    with caplog.at_level(logging.ERROR, logger="collocation_planner.planner"):
+        result = planner.Planner().plan(small_seed)
     assert not result.success and result.status == "error"
     assert result.message == "internal error: RuntimeError: injected fault in the simulation check"
     assert math.isnan(result.final_time) and result.vehicles == ()
@@ -179,12 +180,12 @@ def test_a_progress_callback_that_raises_does_not_break_the_plan(
 ) -> None:
     calls = []
 
-    def broken(progress: solve.Progress) -> None:
+    def broken(progress: Progress) -> None:
         calls.append(progress.iteration)
         raise ValueError("a broken progress sink")
 
-    with caplog.at_level(logging.ERROR, logger="collocation_planner.solve"):
-        result = solve.Planner().plan(small_seed, progress=broken)
+    with caplog.at_level(logging.ERROR, logger=session.__name__):
+        result = planner.Planner().plan(small_seed, progress=broken)
     assert result.success, result.message
     assert len(calls) >= result.iterations
     assert "progress callback failed" in caplog.text and "a broken progress sink" in caplog.text

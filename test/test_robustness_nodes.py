@@ -922,7 +922,7 @@ def test_an_exception_inside_the_solve_is_answered_and_logged_with_its_traceback
     from rclpy.executors import MultiThreadedExecutor
     from rclpy.signals import SignalHandlerOptions
 
-    from collocation_planner import planner_node, solve
+    from collocation_planner import planner, planner_node, verification
 
     harness.pin_discovery(harness.domain_id(salt=53))
     rclpy.init(
@@ -931,7 +931,7 @@ def test_an_exception_inside_the_solve_is_answered_and_logged_with_its_traceback
         signal_handler_options=SignalHandlerOptions.NO,
     )
     # In this process, so that the patches below reach the core.
-    node = planner_node.PlannerNode(solver=solve.Planner())
+    node = planner_node.PlannerNode(solver=planner.Planner())
     executor = MultiThreadedExecutor(num_threads=4)
     executor.add_node(node)
     spinner = threading.Thread(target=executor.spin, daemon=True)
@@ -942,7 +942,7 @@ def test_an_exception_inside_the_solve_is_answered_and_logged_with_its_traceback
             raise RuntimeError("injected fault in the simulation check")
 
         with monkeypatch.context() as patch:
-            patch.setattr(solve, "simulate_plan", broken_simulation)
+            patch.setattr(verification, "simulate_plan", broken_simulation)
             ok, answer = test.call_trigger(PLAN, SOLVE_TIMEOUT)
         assert not ok and answer["status"] == "error", answer
         assert "RuntimeError: injected fault in the simulation check" in answer["error"]

@@ -8,9 +8,9 @@ import time
 import numpy as np
 import pytest
 
+from collocation_planner.planner import Planner
 from collocation_planner.scenario import Circle, Pose, Scenario, SolverSettings
 from collocation_planner.simulate import check_paths, simulate_plan
-from collocation_planner.solve import Planner
 from collocation_planner.transcription import ProblemShape, Transcription, WorldParameters
 
 
@@ -286,20 +286,22 @@ def test_best_mode_with_a_capped_screen_is_no_worse_than_either_guess_alone():
 def test_coarse_multipliers_carried_to_the_same_mesh_are_unchanged(seed_scenario):
     # The coarse-to-fine multiplier transfer is an interpolation in time; onto the same mesh
     # (and the same obstacle slots) it must give back the multipliers it was given.
-    from collocation_planner.solve import _Solution
+    from collocation_planner.active_set import initial_world
+    from collocation_planner.refinement import refine_multipliers
+    from collocation_planner.session import Solution
 
     scenario = seed_scenario.replace(nodes=17)
     planner = Planner()
     result = planner.plan(scenario)
     assert result.success, result.message
     transcription, _ = planner.transcription(planner.shape_for(scenario))
-    world = planner.world_for(scenario, transcription, result.decision)
-    solution = _Solution(
+    world = initial_world(scenario, transcription, result.decision)
+    solution = Solution(
         status=result.status, decision=result.decision, objective=result.objective,
         vehicles=result.vehicles, checks=None, world=world,
         parameters=transcription.pack(world), label="route", multipliers=result.multipliers,
     )
-    lam_x, lam_g = planner._refine_multipliers(
+    lam_x, lam_g = refine_multipliers(
         scenario, transcription, result.decision, transcription, solution
     )
     np.testing.assert_allclose(lam_g, result.multipliers[1], atol=1e-12)
@@ -309,13 +311,14 @@ def test_coarse_multipliers_carried_to_the_same_mesh_are_unchanged(seed_scenario
 
 def test_a_warm_start_that_stays_infeasible_falls_back_to_a_cold_plan():
     # A "previous plan" on the straight lines through six obstacles: the warm solve is still
-    # far from feasible after _WARM_CAP iterations, so the planner plans from scratch.
+    # far from feasible after WARM_CAP iterations, so the planner plans from scratch.
     import dataclasses
     from pathlib import Path
 
     from collocation_planner.guess import straight_guess
+    from collocation_planner.planner import WARM_CAP
+    from collocation_planner.refinement import guess_point
     from collocation_planner.scenario import load_scenario
-    from collocation_planner.solve import _WARM_CAP
 
     config = Path(__file__).resolve().parents[1] / "config" / "four_vehicle_scenario.yaml"
     scenario = load_scenario(config).replace(nodes=33)
@@ -325,7 +328,7 @@ def test_a_warm_start_that_stays_infeasible_falls_back_to_a_cold_plan():
     transcription, _ = planner.transcription(planner.shape_for(scenario))
     bad = dataclasses.replace(
         cold,
-        decision=planner.initial_point(scenario, transcription, straight_guess(scenario)),
+        decision=guess_point(scenario, transcription, straight_guess(scenario)),
         multipliers=None,
     )
     seen = []
@@ -333,5 +336,5 @@ def test_a_warm_start_that_stays_infeasible_falls_back_to_a_cold_plan():
     assert result.success, result.message
     assert result.initial_guess != "warm"
     warm_iterations = [p.iteration for p in seen if p.candidate == "warm"]
-    assert max(warm_iterations) == _WARM_CAP
+    assert max(warm_iterations) == WARM_CAP
     assert result.final_time == pytest.approx(cold.final_time, abs=1e-3)

@@ -13,8 +13,9 @@ from pathlib import Path
 
 import pytest
 
+from collocation_planner.planner import Planner
+from collocation_planner.result import Progress
 from collocation_planner.scenario import Scenario, load_scenario
-from collocation_planner.solve import Planner, Progress
 from collocation_planner.solver_process import CANCEL_GRACE_S, SolverProcess
 
 CONFIG = Path(__file__).resolve().parents[1] / "config"

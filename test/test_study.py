@@ -13,8 +13,8 @@ matplotlib.use("Agg")
 
 import pytest  # noqa: E402
 
+from collocation_planner.planner import Planner  # noqa: E402
 from collocation_planner.scenario import Circle, Pose, Scenario, ScenarioError  # noqa: E402
-from collocation_planner.solve import Planner  # noqa: E402
 from collocation_planner.study import (  # noqa: E402
     format_table,
     plot_study,

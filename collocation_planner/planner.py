@@ -1,0 +1,328 @@
+"""Plan: turn a scenario into a verified multi-vehicle trajectory.
+
+:class:`Planner` keeps one built NLP per problem shape (vehicles, obstacle slots, nodes) and
+reuses it, so replanning costs a solve, not a rebuild. A plan runs these stages, each in its
+own module:
+
+1. a warm replan, if a previous plan of the same shape is given: one verified solve from its
+   solution, multipliers and margins;
+2. otherwise, or if that gives no verified plan, the candidates (:mod:`.screening`): the
+   initial guesses, screened on a coarse mesh and carried to the full one (:mod:`.refinement`);
+3. each candidate's simulation-verified solve (:mod:`.verification`), with the watched
+   obstacles of every clearance point reassigned as the path moves (:mod:`.active_set`).
+
+The best verified candidate is the plan. A failed plan is a :class:`~.result.PlanResult`
+with ``success = False`` and the reason, never an exception.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+import threading
+import time
+import traceback
+from collections import OrderedDict
+from collections.abc import Callable
+
+from .guess import NoRouteError
+from .layout import ProblemShape, problem_shape
+from .result import PlanResult, Progress
+from .scenario import Scenario, SolverSettings
+from .screening import candidates
+from .session import CONVERGED, NEAR_FEASIBLE, Session, Solution
+from .transcription import Transcription
+from .verification import solve_verified
+
+__all__ = ["DEFAULT_SOLVER_OPTIONS", "WARM_CAP", "Planner", "plan"]
+
+_LOG = logging.getLogger(__name__)
+
+#: Built NLPs a Planner keeps (a plan uses two: the coarse screening mesh and the full one).
+CACHED_SHAPES = 6
+
+#: A warm replan still far from feasible (:data:`.session.NEAR_FEASIBLE`) after this many
+#: iterations is abandoned for a cold plan: from a non-unique minimum-time path a warm solve
+#: can take far longer than planning afresh (see docs/performance.md).
+WARM_CAP = 30
+
+#: Ipopt options, each measured on this NLP (docs/performance.md, "MUMPS options").
+DEFAULT_SOLVER_OPTIONS = {
+    "ipopt.linear_solver": "mumps",
+    # Iteration limits come from the scenario, enforced per solve by the iteration hook.
+    "ipopt.max_iter": 100000,
+    # MC64 permuting scaling made single iterations on this KKT system 50x slower.
+    "ipopt.mumps_permuting_scaling": 0,
+    # QAMD ordering: tf enters every defect, a quasi-dense row it detects; faster at large N.
+    "ipopt.mumps_pivot_order": 6,
+    # Iterative refinement only when the residual asks for it: same iterations, less time.
+    "ipopt.min_refinement_steps": 0,
+    # The NLP is scaled by its units (m, rad, s ~ 1-150); MUMPS's scaling only costs time.
+    "ipopt.mumps_scaling": 0,
+    # Start from the given multipliers (zeros on a cold start) with a small barrier, which
+    # halves cold iterations and makes warm replans a few iterations long.
+    "ipopt.warm_start_init_point": "yes",
+    "ipopt.mu_init": 1e-3,
+}
+
+
+class Planner:
+    """Plans scenarios, reusing one built NLP per problem shape.
+
+    Args:
+        solver_options: extra CasADi/Ipopt options (``"ipopt.<name>": value``).
+        checks_per_interval: clearance points enforced inside every collocation interval.
+
+    A Planner runs one plan at a time; use one per thread.
+    """
+
+    def __init__(self, solver_options: dict | None = None, checks_per_interval: int = 1) -> None:
+        self._solver_options = {**DEFAULT_SOLVER_OPTIONS, **(solver_options or {})}
+        self._checks_per_interval = checks_per_interval
+        # Most recently used last; bounded, since a node whose N changes at runtime would
+        # otherwise keep every NLP it ever built.
+        self._transcriptions: OrderedDict[tuple[ProblemShape, float], Transcription] = (
+            OrderedDict()
+        )
+        self._session: Session | None = None
+
+    @property
+    def cached_shapes(self) -> int:
+        """How many built NLPs this Planner holds (at most ``CACHED_SHAPES``)."""
+        return len(self._transcriptions)
+
+    def shape_for(self, scenario: Scenario) -> ProblemShape:
+        """The NLP shape this Planner builds for ``scenario`` (:func:`.layout.problem_shape`)."""
+        return problem_shape(scenario, self._checks_per_interval)
+
+    def prepare(self, scenario: Scenario) -> float:
+        """Build the NLP ``scenario`` needs ahead of its first plan; the seconds it took
+        (0 if it was built)."""
+        return self.transcription(self.shape_for(scenario), scenario.solver.tolerance)[1]
+
+    def close(self) -> None:
+        """Drop the built NLPs (the :class:`~.solver_process.SolverProcess` interface)."""
+        self._transcriptions.clear()
+
+    def transcription(
+        self, shape: ProblemShape, tolerance: float = SolverSettings.tolerance
+    ) -> tuple[Transcription, float]:
+        """The built NLP for ``shape`` and the time spent building it now [s] (0 if cached).
+
+        Ipopt fixes its tolerance when the solver is built, so it is part of the cache key.
+        """
+        key = (shape, tolerance)
+        if key in self._transcriptions:
+            self._transcriptions.move_to_end(key)
+            return self._transcriptions[key], 0.0
+        started = time.perf_counter()
+        options = {**self._solver_options, "ipopt.tol": tolerance}
+        built = Transcription(shape, options, on_iteration=self._on_iteration)
+        self._transcriptions[key] = built
+        while len(self._transcriptions) > CACHED_SHAPES:
+            self._transcriptions.popitem(last=False)
+        elapsed = time.perf_counter() - started
+        if self._session is not None:
+            self._session.build_time += elapsed
+        return built, elapsed
+
+    def _built(self, scenario: Scenario) -> Transcription:
+        return self.transcription(self.shape_for(scenario), scenario.solver.tolerance)[0]
+
+    # -----------------------------------------------------------------------------------------
+
+    def plan(
+        self,
+        scenario: Scenario,
+        *,
+        warm_start: PlanResult | None = None,
+        progress: Callable[[Progress], None] | None = None,
+        cancel: threading.Event | None = None,
+    ) -> PlanResult:
+        """Plan every vehicle of ``scenario`` to the goal; never raises for a valid scenario.
+
+        Args:
+            scenario: the problem.
+            warm_start: a previous plan of the same shape; its solution is the first guess.
+            progress: called with a :class:`~.result.Progress` at every Ipopt iteration.
+            cancel: set it from another thread to stop the solve ("cancelled").
+        """
+        started = time.perf_counter()
+        self._session = session = Session(
+            started=started,
+            deadline=started + scenario.solver.max_solve_time,
+            max_iterations=scenario.solver.max_iterations,
+            cancel=cancel,
+            progress=progress,
+        )
+        try:
+            return self._plan(session, scenario, self._built(scenario), warm_start)
+        except Exception as error:  # a planner in a robot's stack answers, it does not crash
+            _LOG.error("plan failed with an exception:\n%s", traceback.format_exc())
+            return _failure(
+                session, scenario, "error", f"internal error: {type(error).__name__}: {error}"
+            )
+        finally:
+            self._session = None
+
+    def _plan(
+        self,
+        session: Session,
+        scenario: Scenario,
+        transcription: Transcription,
+        warm_start: PlanResult | None,
+    ) -> PlanResult:
+        solutions: list[Solution] = []
+        if (
+            warm_start is not None
+            and warm_start.decision is not None
+            and warm_start.nodes == scenario.nodes
+            and len(warm_start.vehicles) == scenario.vehicle_count
+            and warm_start.decision.size == transcription.layout.size
+        ):
+            warm = _warm_solve(session, scenario, transcription, warm_start)
+            if warm is not None:
+                solutions.append(warm)
+        # A warm start that gave no verified plan (stuck at its cap, or converged to one the
+        # simulation rejects) is followed by a cold plan in the time left.
+        if not any(s.verified for s in solutions) and not session.stop_reason:
+            try:
+                starts = candidates(session, scenario, transcription, self._built)
+            except NoRouteError as error:
+                return _failure(session, scenario, "no_route", str(error))
+            for label, z0, multipliers in starts:
+                if session.stop_reason:
+                    break
+                solutions.append(
+                    solve_verified(session, scenario, transcription, label, z0, multipliers)
+                )
+                if solutions[-1].status in ("timeout", "cancelled"):
+                    break
+        if not solutions:
+            reason = session.stop_reason
+            return _failure(session, scenario, reason, _stop_message(reason, scenario))
+        return _result(session, scenario, transcription, solutions)
+
+    def _on_iteration(self, iteration: int, objective: float, infeasibility: float) -> bool:
+        """Ipopt's iteration hook: report progress; True stops the solve (cancel, time limit,
+        the session's iteration cap or the scenario's iteration limit)."""
+        session = self._session
+        if session is None:
+            return False
+        session.report(iteration, objective, infeasibility)
+        if session.cancel is not None and session.cancel.is_set():
+            session.stop_reason = "cancelled"
+            return True
+        if time.perf_counter() > session.deadline:
+            session.stop_reason = "timeout"
+            return True
+        if (
+            session.solve_cap is not None
+            and iteration >= session.solve_cap
+            and infeasibility > NEAR_FEASIBLE
+        ):
+            session.capped = True
+            return True
+        # The limit applies to each solve; Ipopt's own max_iter is fixed at build time.
+        return iteration >= session.max_iterations
+
+
+def _warm_solve(
+    session: Session, scenario: Scenario, transcription: Transcription, warm_start: PlanResult
+) -> Solution | None:
+    """The verified solve from ``warm_start``; None if it was stuck at :data:`WARM_CAP`.
+
+    A replan of a nearby world has nearly the same collocation error, so it starts from the
+    margins its predecessor needed instead of measuring them again.
+    """
+    session.solve_cap = WARM_CAP
+    try:
+        warm = solve_verified(
+            session, scenario, transcription, "warm", warm_start.decision,
+            warm_start.multipliers, warm_start.margins,
+        )
+    finally:
+        session.solve_cap = None
+    capped, session.capped = session.capped, False
+    return None if capped else warm  # a stuck warm solve is not worth reporting
+
+
+def _result(
+    session: Session, scenario: Scenario, transcription: Transcription,
+    solutions: list[Solution],
+) -> PlanResult:
+    """The plan: the best verified solution, else the one that came closest."""
+    good = [s for s in solutions if s.verified]
+    if good:
+        best = min(good, key=lambda s: s.objective)
+    else:
+        # Report the candidate that came closest: a converged-but-unverified one first.
+        best = next((s for s in solutions if s.status in CONVERGED), solutions[-1])
+    elapsed = time.perf_counter() - session.started
+    return PlanResult(
+        success=best.verified,
+        status=best.status,
+        message=best.note or _describe(best, scenario, transcription),
+        final_time=float(best.vehicles[0].final_time) if best.vehicles else math.nan,
+        nodes=scenario.nodes,
+        iterations=session.iterations,
+        build_time_s=session.build_time,
+        solve_time_s=elapsed - session.build_time,
+        vehicles=best.vehicles,
+        checks=best.checks.public() if best.checks is not None else None,
+        objective=best.objective,
+        initial_guess=best.label,
+        decision=best.decision,
+        multipliers=best.multipliers,
+        margins=best.margins,
+    )
+
+
+def _failure(session: Session, scenario: Scenario, status: str, message: str) -> PlanResult:
+    return PlanResult.failure(
+        scenario, status, message, session.started, session.iterations, session.build_time
+    )
+
+
+def _stop_message(reason: str, scenario: Scenario) -> str:
+    if reason == "timeout":
+        return f"timeout: no plan within max_solve_time = {scenario.solver.max_solve_time} s"
+    return "cancelled: the solve was stopped on request"
+
+
+def _describe(solution: Solution, scenario: Scenario, transcription: Transcription) -> str:
+    if solution.verified:
+        tf = solution.vehicles[0].final_time
+        return f"planned {scenario.vehicle_count} vehicles to the goal in {tf:.2f} s"
+    if solution.status in ("timeout", "cancelled"):
+        return _stop_message(solution.status, scenario)
+    return f"solver failed ({solution.status}): " + _describe_violations(
+        solution, scenario, transcription
+    )
+
+
+def _describe_violations(
+    solution: Solution, scenario: Scenario, transcription: Transcription
+) -> str:
+    tf = solution.vehicles[0].final_time if solution.vehicles else 0.0
+    worst = transcription.violations(solution.decision, solution.parameters, tf)
+    if not worst:
+        return "no constraint is violated at the last iterate"
+    names = scenario.vehicle_names
+    parts = []
+    for amount, kind, indices, at in worst[:3]:
+        if kind == "separation":
+            who = f"{names[indices[0]]} separation from {names[indices[1]]}"
+        elif kind == "obstacle":
+            vehicle, slot, point = indices
+            obstacle = solution.world.obstacle_slots[vehicle, point, slot]
+            who = f"{names[vehicle]} inside obstacle {obstacle}"
+        else:
+            who = f"{names[indices[0]]} {kind}"
+        parts.append(f"{who} at t = {at:.1f} s (by {amount:.3g})")
+    return "most violated: " + "; ".join(parts)
+
+
+def plan(scenario: Scenario, **kwargs) -> PlanResult:
+    """Plan ``scenario`` with a fresh :class:`Planner` (see :meth:`Planner.plan`)."""
+    return Planner().plan(scenario, **kwargs)

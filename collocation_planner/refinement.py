@@ -1,0 +1,118 @@
+"""Starting points on a mesh: from an initial guess, and from a solution on another mesh
+(the coarse-to-fine transfer of the trajectory and of its multipliers)."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from .active_set import assign
+from .guess import InitialGuess
+from .scenario import Scenario
+from .session import Solution
+from .trajectory import VehiclePlan
+from .transcription import Transcription
+
+__all__ = ["guess_point", "refine", "refine_multipliers"]
+
+
+def guess_point(
+    scenario: Scenario, transcription: Transcription, guess: InitialGuess
+) -> np.ndarray:
+    """The decision vector of ``guess`` for ``transcription``."""
+    return transcription.initial_point(
+        guess.final_time, guess.x, guess.y, guess.yaw, guess.steering,
+        scenario.vehicle.speed, scenario.vehicle.wheelbase,
+    )
+
+
+def refine(
+    scenario: Scenario, transcription: Transcription, vehicles: tuple[VehiclePlan, ...]
+) -> np.ndarray:
+    """Decision vector on ``transcription``'s mesh that interpolates a solution on another
+    mesh (its collocation cubic at the new nodes)."""
+    final_time = vehicles[0].final_time
+    times = np.linspace(0.0, final_time, scenario.nodes)
+    states = [v.states_at(times, scenario.vehicle) for v in vehicles]
+    return transcription.initial_point(
+        final_time,
+        np.array([x for x, _, _ in states]),
+        np.array([y for _, y, _ in states]),
+        np.array([yaw for _, _, yaw in states]),
+        np.array([v.steering_at(times) for v in vehicles]),
+        scenario.vehicle.speed,
+        scenario.vehicle.wheelbase,
+    )
+
+
+def _along(values: np.ndarray, t_from: np.ndarray, t_to: np.ndarray) -> np.ndarray:
+    """Linear interpolation along the last axis (normalised time)."""
+    flat = values.reshape(-1, values.shape[-1])
+    out = np.array([np.interp(t_to, t_from, row) for row in flat])
+    return out.reshape(*values.shape[:-1], t_to.size)
+
+
+def refine_multipliers(
+    scenario: Scenario, fine: Transcription, z: np.ndarray,
+    coarse: Transcription, solution: Solution,
+) -> tuple[np.ndarray, np.ndarray] | None:
+    """Multipliers (lam_x, lam_g) for the fine-mesh start ``z``, interpolated in time from
+    the coarse ``solution``'s.
+
+    Without them the fine solve starts from zero multipliers: a Lagrangian Hessian with no
+    constraint curvature, Newton steps that the line search cuts back for many iterations
+    (see docs/performance.md). The defect multipliers approximate the costate and carry over
+    as they are; the others act per point or per node, so they scale with the spacing (fine
+    h / coarse h) to keep the same force per unit time. Obstacle multipliers follow the
+    obstacle, whichever slot watches it on either mesh.
+    """
+    if solution.multipliers is None:
+        return None
+    lam_x_c, lam_g_c = solution.multipliers
+    cs, fs = coarse.shape, fine.shape
+    nv, nc, nf = cs.vehicles, cs.nodes, fs.nodes
+    ratio = (nc - 1) / (nf - 1)
+    intervals_c = (np.arange(nc - 1) + 0.5) / (nc - 1)
+    intervals_f = (np.arange(nf - 1) + 0.5) / (nf - 1)
+    points_c, points_f = coarse.point_times(1.0), fine.point_times(1.0)
+
+    def block(name: str, *shape: int) -> np.ndarray:
+        return lam_g_c[coarse.rows[name]].reshape(*shape)
+
+    lam_g = np.zeros(fine.constraint_count)
+    lam_g[fine.rows["defects"]] = _along(
+        block("defects", nv, 3, nc - 1), intervals_c, intervals_f
+    ).ravel()
+    lam_g[fine.rows["midpoints"]] = ratio * _along(
+        block("midpoints", nv, 3, nc - 1), intervals_c, intervals_f
+    ).ravel()
+    lam_g[fine.rows["goal"]] = lam_g_c[coarse.rows["goal"]]
+    if cs.pairs:
+        lam_g[fine.rows["separation"]] = ratio * _along(
+            block("separation", len(cs.pairs), cs.points), points_c, points_f
+        ).ravel()
+    slots = cs.obstacles
+    if slots:
+        # Per obstacle instead of per slot, interpolated, then gathered by the fine slots
+        # (the ones the verified solve will assign from z).
+        obstacle_rows = block("obstacles", nv, slots, cs.points)
+        per_obstacle = np.zeros((nv, len(scenario.obstacles), cs.points))
+        coarse_slots = solution.world.obstacle_slots  # (vehicles, points, slots)
+        fine_slots = assign(scenario, fine, z, None)[0].obstacle_slots
+        rows = np.zeros((nv, slots, fs.points))
+        for v in range(nv):
+            for k in range(slots):
+                per_obstacle[v, coarse_slots[v, :, k], np.arange(cs.points)] += (
+                    obstacle_rows[v, k]
+                )
+        fine_per_obstacle = ratio * _along(per_obstacle, points_c, points_f)
+        for v in range(nv):
+            for k in range(slots):
+                rows[v, k] = fine_per_obstacle[v, fine_slots[v, :, k], np.arange(fs.points)]
+        lam_g[fine.rows["obstacles"]] = rows.ravel()
+    # Bound multipliers: only the steering has finite bounds that can be active (tf's lower
+    # bound of 0.01 s is not).
+    steering = coarse.layout.part(lam_x_c, "steering")
+    lam_x = fine.layout.pack(
+        steering=ratio * _along(steering, np.linspace(0.0, 1.0, nc), np.linspace(0.0, 1.0, nf))
+    )
+    return lam_x, lam_g

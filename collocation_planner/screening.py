@@ -1,0 +1,109 @@
+"""Candidates of a cold plan: the initial guesses, screened on a coarse mesh.
+
+Each guess is first solved on a coarse mesh: that settles which side of each obstacle it
+takes at a fraction of the cost, the coarse optimum (with its multipliers) is a far better
+start for the fine mesh than the raw guess, and candidates whose coarse cost is clearly worse
+than the best are dropped. Once one guess has converged, a later one that is still far from
+feasible after as many iterations is stopped: it has a converged candidate to fall back on.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+
+import numpy as np
+
+from .active_set import initial_world
+from .guess import InitialGuess, route_guess, straight_guess
+from .refinement import guess_point, refine, refine_multipliers
+from .scenario import Scenario
+from .session import CONVERGED, Session, Solution, solve_once
+from .transcription import Transcription
+
+__all__ = ["COARSE_NODES", "Candidate", "candidates", "guesses"]
+
+#: Nodes of the coarse mesh on which every initial guess is screened first.
+COARSE_NODES = 17
+#: Candidates whose coarse cost is within this fraction of the best get a fine solve.
+SCREEN_TOLERANCE = 0.01
+#: Once a guess has converged on the coarse mesh in K iterations, a later one is stopped
+#: after max(SCREEN_MIN_CAP, SCREEN_CAP_FACTOR * K) iterations while it is still far from
+#: feasible (:data:`.session.NEAR_FEASIBLE`): a guess that starts inside obstacles rarely
+#: reaches a better optimum (measurements in docs/performance.md).
+SCREEN_MIN_CAP = 40
+SCREEN_CAP_FACTOR = 1.0
+
+#: A fine-mesh starting point: (label, decision vector, multipliers or None).
+Candidate = tuple[str, np.ndarray, tuple[np.ndarray, np.ndarray] | None]
+
+
+def guesses(scenario: Scenario, nodes: int | None = None) -> list[InitialGuess]:
+    """The initial guesses ``scenario.solver.initial_guess`` asks for, route first.
+
+    Raises:
+        NoRouteError: the route guess finds no way to the goal.
+    """
+    mode = scenario.solver.initial_guess
+    found: list[InitialGuess] = []
+    if mode in ("best", "route"):
+        found.append(route_guess(scenario, nodes))
+    if mode in ("best", "straight"):
+        found.append(straight_guess(scenario, nodes))
+    return found
+
+
+def candidates(
+    session: Session,
+    scenario: Scenario,
+    transcription: Transcription,
+    built: Callable[[Scenario], Transcription],
+) -> list[Candidate]:
+    """Fine-mesh starting points of the candidates worth a full solve on ``transcription``;
+    ``built`` gives the (cached) NLP of the coarse scenario.
+
+    Raises:
+        NoRouteError: the route guess finds no way to the goal.
+    """
+    if scenario.nodes < 1.5 * COARSE_NODES:
+        return _fine_points(scenario, transcription)
+    coarse_scenario = scenario.replace(nodes=COARSE_NODES)
+    coarse = built(coarse_scenario)
+    screened: list[tuple[float, str, Solution]] = []
+    fastest: int | None = None
+    for guess in guesses(coarse_scenario, COARSE_NODES):
+        if session.stop_reason:
+            break
+        z0 = guess_point(coarse_scenario, coarse, guess)
+        world = initial_world(coarse_scenario, coarse, z0)
+        if fastest is not None:
+            session.solve_cap = max(SCREEN_MIN_CAP, int(SCREEN_CAP_FACTOR * fastest))
+        before = session.iterations
+        try:
+            solution = solve_once(
+                session, coarse_scenario, coarse, f"{guess.label} (coarse)", z0, world
+            )
+        finally:
+            # A capped solve ends as Maximum_Iterations_Exceeded: it is simply not kept.
+            session.solve_cap, session.capped = None, False
+        if solution.status in CONVERGED:
+            used = session.iterations - before
+            fastest = used if fastest is None else min(fastest, used)
+            screened.append((solution.objective, guess.label, solution))
+    if not screened:
+        return _fine_points(scenario, transcription)
+    best = min(cost for cost, _, _ in screened)
+    refined: list[Candidate] = []
+    for cost, label, solution in sorted(screened, key=lambda c: c[0]):
+        if cost > best + SCREEN_TOLERANCE * abs(best):
+            continue
+        z = refine(scenario, transcription, solution.vehicles)
+        multipliers = refine_multipliers(scenario, transcription, z, coarse, solution)
+        refined.append((label, z, multipliers))
+    return refined
+
+
+def _fine_points(scenario: Scenario, transcription: Transcription) -> list[Candidate]:
+    """The raw guesses on the full mesh (no screening)."""
+    return [
+        (g.label, guess_point(scenario, transcription, g), None) for g in guesses(scenario)
+    ]

@@ -1,0 +1,157 @@
+"""The plan in progress and the one Ipopt solve every stage of it is made of.
+
+A :class:`Session` holds what the iteration hook reads and writes while a plan runs (clock,
+limits, cancel, counters, the candidate being solved); :func:`solve_once` is one Ipopt solve of
+one candidate, the building block of screening, the fine solves and verification.
+"""
+
+from __future__ import annotations
+
+import logging
+import threading
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import numpy as np
+
+from .result import Progress
+from .scenario import Scenario
+from .simulate import PlanChecks
+from .trajectory import VehiclePlan
+from .transcription import Transcription, WorldParameters
+
+__all__ = ["CONVERGED", "NEAR_FEASIBLE", "Session", "Solution", "solve_once", "vehicle_plans"]
+
+_LOG = logging.getLogger(__name__)
+
+#: Ipopt statuses that mean a usable optimum.
+CONVERGED = ("Solve_Succeeded", "Solved_To_Acceptable_Level")
+
+#: An iteration cap (:attr:`Session.solve_cap`) stops a solve only while its largest
+#: constraint violation (m / rad / m^2) exceeds this: a nearly feasible solve runs on.
+NEAR_FEASIBLE = 1e-2
+
+
+@dataclass
+class Session:
+    """State of the plan in progress, read by the iteration hook.
+
+    Attributes:
+        started: the plan's ``perf_counter()`` start [s].
+        deadline: ``perf_counter()`` time after which the hook stops the solve [s].
+        max_iterations: Ipopt iterations allowed per solve.
+        cancel: set by another thread to stop the plan.
+        progress: called with every :class:`Progress`.
+        candidate: label of the candidate being solved.
+        stop_reason: "timeout" or "cancelled" once the hook has stopped a solve for good.
+        iterations: Ipopt iterations of the plan so far.
+        build_time: time spent building NLPs during the plan [s].
+        solve_cap: iteration cap of the current screening or warm solve (None: only
+            ``max_iterations``); ``capped`` says whether the hook stopped a solve there.
+    """
+
+    started: float
+    deadline: float
+    max_iterations: int
+    cancel: threading.Event | None
+    progress: Callable[[Progress], None] | None
+    candidate: str = ""
+    stop_reason: str = ""
+    iterations: int = 0
+    build_time: float = 0.0
+    solve_cap: int | None = None
+    capped: bool = False
+
+    def report(self, iteration: int, objective: float, infeasibility: float) -> None:
+        """Hand one :class:`Progress` to the callback; a failing callback is logged, since a
+        broken progress sink must not break the plan."""
+        if self.progress is None:
+            return
+        update = Progress(
+            self.candidate, iteration, objective, infeasibility,
+            time.perf_counter() - self.started,
+        )
+        try:
+            self.progress(update)
+        except Exception:
+            _LOG.exception("progress callback failed")
+
+
+@dataclass
+class Solution:
+    """One solved candidate.
+
+    Attributes:
+        status: Ipopt's return status, "timeout", "cancelled" or "verification_failed".
+        decision: the decision vector z.
+        objective: the cost at z.
+        vehicles: node trajectories of z.
+        checks: simulation checks of z (None until verified, or without a finite z).
+        world: the NLP parameters the solve used; ``parameters`` is its packed vector.
+        label: the candidate ("route", "straight", "warm", "... (coarse)").
+        multipliers: (lam_x, lam_g) of the solution.
+        verified: the simulation (or, without verification, the active set) agrees.
+        note: why verification failed, for the result's message.
+        margins: verification margins the solve used: obstacle extra, separation extra,
+            goal shrink [m].
+    """
+
+    status: str
+    decision: np.ndarray
+    objective: float
+    vehicles: tuple[VehiclePlan, ...]
+    checks: PlanChecks | None
+    world: WorldParameters
+    parameters: np.ndarray
+    label: str
+    multipliers: tuple[np.ndarray, np.ndarray] | None = None
+    verified: bool = False
+    note: str = ""
+    margins: tuple[float, float, float] = (0.0, 0.0, 0.0)
+
+
+def vehicle_plans(
+    scenario: Scenario, transcription: Transcription, z: np.ndarray
+) -> tuple[VehiclePlan, ...]:
+    """The node trajectories of decision vector ``z``, named after the scenario's vehicles."""
+    starts = np.array([[p.x, p.y, p.yaw] for p in scenario.starts])
+    tf, x, y, yaw, steering = transcription.layout.node_values(z, starts)
+    t = np.linspace(0.0, tf, scenario.nodes)
+    return tuple(
+        VehiclePlan(name, t, x[v], y[v], np.unwrap(yaw[v]), steering[v])
+        for v, name in enumerate(scenario.vehicle_names)
+    )
+
+
+def solve_once(
+    session: Session,
+    scenario: Scenario,
+    transcription: Transcription,
+    label: str,
+    z0: np.ndarray,
+    world: WorldParameters,
+    multipliers: tuple[np.ndarray, np.ndarray] | None = None,
+) -> Solution:
+    """One Ipopt solve of candidate ``label`` from ``z0`` (clipped to the bounds) in
+    ``world``; its iterations count towards the session's."""
+    session.candidate = label
+    p = transcription.pack(world)
+    lbx, ubx = transcription.bounds(scenario.vehicle.max_steering)
+    result, stats = transcription.solve(np.clip(z0, lbx, ubx), p, lbx, ubx, multipliers)
+    session.iterations += int(stats.get("iter_count", 0))
+    status = session.stop_reason or str(stats.get("return_status", "unknown"))
+    if status == "User_Requested_Stop":  # the hook's iteration limit, not a cancel
+        status = "Maximum_Iterations_Exceeded"
+    z = np.asarray(result["x"]).ravel()
+    return Solution(
+        status=status,
+        decision=z,
+        objective=float(result["f"]),
+        vehicles=vehicle_plans(scenario, transcription, z),
+        checks=None,
+        world=world,
+        parameters=p,
+        label=label,
+        multipliers=(np.asarray(result["lam_x"]).ravel(), np.asarray(result["lam_g"]).ravel()),
+    )
