@@ -139,7 +139,7 @@ def _timed_plan(
     solves: list[str] = []
 
     def progress(p: Progress) -> None:
-        if not solves or solves[-1] != p.candidate:
+        if p.is_iteration and (not solves or solves[-1] != p.candidate):
             solves.append(p.candidate)
 
     started = time.perf_counter()

@@ -18,7 +18,9 @@ if TYPE_CHECKING:
 
 __all__ = ["STAGES", "PlanResult", "Progress", "json_safe"]
 
-#: The stages of a plan, in the order a cold plan runs them (:attr:`Progress.stage`).
+#: The stages of a plan, in the order a cold plan runs them (:attr:`Progress.stage`):
+#: building the initial guesses, solving them on the coarse mesh, the full-mesh solves, and
+#: the simulation checks with the re-solves they call for.
 STAGES = ("route_search", "coarse_screening", "fine_solve", "verification")
 
 
@@ -43,14 +45,19 @@ def json_safe(value: Any) -> Any:
 
 @dataclass(frozen=True)
 class Progress:
-    """One Ipopt iteration, as reported to a progress callback.
+    """One Ipopt iteration, or the start of a stage, as reported to a progress callback.
+
+    A stage start (route search, a simulation check) has iteration 0 and NaN objective and
+    infeasibility (:attr:`is_iteration` is False).
 
     Attributes:
-        candidate: which initial guess is being solved ("route", "straight", "warm").
+        candidate: which initial guess is being solved ("route", "straight", "warm"; the
+            coarse screening's are "route (coarse)", "straight (coarse)").
         iteration: Ipopt iteration number within this solve.
         objective: current cost.
         infeasibility: largest constraint violation (defects in m or rad, clearances in m^2).
         elapsed_s: wall time since the plan started [s].
+        stage: one of :data:`STAGES`.
     """
 
     candidate: str
@@ -58,6 +65,14 @@ class Progress:
     objective: float
     infeasibility: float
     elapsed_s: float
+    stage: str
+
+    @property
+    def is_iteration(self) -> bool:
+        """True for an Ipopt iteration, False for the start of a stage."""
+        return not (
+            self.iteration == 0 and math.isnan(self.objective) and math.isnan(self.infeasibility)
+        )
 
 
 @dataclass(frozen=True)

@@ -64,6 +64,8 @@ def candidates(
     Raises:
         NoRouteError: the route guess finds no way to the goal.
     """
+    mode = scenario.solver.initial_guess
+    session.begin("route_search", "straight" if mode == "straight" else "route")
     if scenario.nodes < 1.5 * COARSE_NODES:
         return _fine_points(scenario, transcription)
     coarse_scenario = scenario.replace(nodes=COARSE_NODES)
@@ -80,7 +82,8 @@ def candidates(
         before = session.iterations
         try:
             solution = solve_once(
-                session, coarse_scenario, coarse, f"{guess.label} (coarse)", z0, world
+                session, coarse_scenario, coarse, f"{guess.label} (coarse)", z0, world,
+                stage="coarse_screening",
             )
         finally:
             # A capped solve ends as Maximum_Iterations_Exceeded: it is simply not kept.

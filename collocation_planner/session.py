@@ -8,6 +8,7 @@ one candidate, the building block of screening, the fine solves and verification
 from __future__ import annotations
 
 import logging
+import math
 import threading
 import time
 from collections.abc import Callable
@@ -44,6 +45,7 @@ class Session:
         cancel: set by another thread to stop the plan.
         progress: called with every :class:`Progress`.
         candidate: label of the candidate being solved.
+        stage: the stage running (one of :data:`.result.STAGES`).
         stop_reason: "timeout" or "cancelled" once the hook has stopped a solve for good.
         iterations: Ipopt iterations of the plan so far.
         build_time: time spent building NLPs during the plan [s].
@@ -57,6 +59,7 @@ class Session:
     cancel: threading.Event | None
     progress: Callable[[Progress], None] | None
     candidate: str = ""
+    stage: str = ""
     stop_reason: str = ""
     iterations: int = 0
     build_time: float = 0.0
@@ -70,12 +73,19 @@ class Session:
             return
         update = Progress(
             self.candidate, iteration, objective, infeasibility,
-            time.perf_counter() - self.started,
+            time.perf_counter() - self.started, self.stage,
         )
         try:
             self.progress(update)
         except Exception:
             _LOG.exception("progress callback failed")
+
+    def begin(self, stage: str, candidate: str | None = None) -> None:
+        """Enter ``stage`` (for ``candidate``, if given) and report its start."""
+        self.stage = stage
+        if candidate is not None:
+            self.candidate = candidate
+        self.report(0, math.nan, math.nan)
 
 
 @dataclass
@@ -132,10 +142,11 @@ def solve_once(
     z0: np.ndarray,
     world: WorldParameters,
     multipliers: tuple[np.ndarray, np.ndarray] | None = None,
+    stage: str = "fine_solve",
 ) -> Solution:
     """One Ipopt solve of candidate ``label`` from ``z0`` (clipped to the bounds) in
-    ``world``; its iterations count towards the session's."""
-    session.candidate = label
+    ``world``, reported as ``stage``; its iterations count towards the session's."""
+    session.candidate, session.stage = label, stage
     p = transcription.pack(world)
     lbx, ubx = transcription.bounds(scenario.vehicle.max_steering)
     result, stats = transcription.solve(np.clip(z0, lbx, ubx), p, lbx, ubx, multipliers)

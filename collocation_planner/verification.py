@@ -65,9 +65,12 @@ class VerifiedChecks(PlanChecks):
         )
 
 
-def _simulation_checks(scenario: Scenario, solution: Solution) -> VerifiedChecks | None:
+def _simulation_checks(
+    session: Session, scenario: Scenario, solution: Solution
+) -> VerifiedChecks | None:
     if not np.all(np.isfinite(solution.decision)):
         return None
+    session.begin("verification")
     simulated = simulate_plan(scenario, solution.vehicles)
     return VerifiedChecks.of(scenario, simulated, solution.vehicles)
 
@@ -87,11 +90,14 @@ def solve_verified(
     z = z0
     active, _ = assign(scenario, transcription, z, None)
     solution: Solution | None = None
-    for _ in range(VERIFY_ROUNDS):
+    for round_ in range(VERIFY_ROUNDS):
         used = (obstacle_extra, separation_extra, goal_shrink)
         world = world_parameters(scenario, active, used)
-        solution = solve_once(session, scenario, transcription, label, z, world, multipliers)
-        solution.checks = _simulation_checks(scenario, solution)
+        solution = solve_once(
+            session, scenario, transcription, label, z, world, multipliers,
+            stage="fine_solve" if round_ == 0 else "verification",
+        )
+        solution.checks = _simulation_checks(session, scenario, solution)
         solution.margins = used
         if solution.status not in CONVERGED:
             return solution

@@ -9,6 +9,7 @@ import numpy as np
 import pytest
 
 from collocation_planner.planner import Planner
+from collocation_planner.result import STAGES
 from collocation_planner.scenario import Circle, Pose, Scenario, SolverSettings
 from collocation_planner.simulate import check_paths, simulate_plan
 from collocation_planner.transcription import ProblemShape, Transcription, WorldParameters
@@ -153,9 +154,31 @@ def test_progress_reports_every_iteration(planner):
     seen = []
     result = planner.plan(_straight_scenario(), progress=seen.append)
     assert result.success
-    assert len(seen) >= result.iterations
-    assert all(math.isfinite(p.objective) for p in seen)
-    assert seen[-1].infeasibility < 1e-6
+    iterations = [p for p in seen if p.is_iteration]
+    assert len(iterations) >= result.iterations
+    assert all(math.isfinite(p.objective) for p in iterations)
+    assert iterations[-1].infeasibility < 1e-6
+
+
+def test_a_seed_plan_reports_its_stages_in_order(planner, seed_scenario):
+    seen = []
+    first = planner.plan(seed_scenario, progress=seen.append)
+    assert first.success, first.message
+    assert all(p.stage in STAGES for p in seen)
+    # Every stage, in the order a cold plan runs them (each stage change kept once).
+    changes = [p.stage for i, p in enumerate(seen) if i == 0 or seen[i - 1].stage != p.stage]
+    assert changes[0] == "route_search"
+    remaining = iter(changes)
+    assert all(stage in remaining for stage in STAGES), changes
+    assert all(p.candidate.endswith("(coarse)") for p in seen if p.stage == "coarse_screening")
+    # A stage start is iteration 0 with no objective; each simulation check begins one.
+    route = seen[0]
+    assert route.iteration == 0 and math.isnan(route.objective) and not route.is_iteration
+    # A warm replan is a fine solve, then its verification.
+    again = []
+    planner.plan(seed_scenario, warm_start=first, progress=again.append)
+    assert [p.stage for p in again if not p.is_iteration] == ["verification"]
+    assert again[0].stage == "fine_solve" and again[-1].stage == "verification"
 
 
 def test_warm_replan_reuses_the_built_nlp(planner, seed_scenario):
@@ -232,26 +255,23 @@ def test_warm_replan_starts_from_the_margins_its_predecessor_needed(seed_scenari
     scenario = seed_scenario.replace(nodes=37)
     planner = Planner()
     cold_solves, warm_solves = [], []
-    first = planner.plan(
-        scenario, progress=lambda p: cold_solves.append(p) if p.iteration == 0 else None
-    )
+    def solves(into):
+        return lambda p: into.append(p) if p.is_iteration and p.iteration == 0 else None
+
+    first = planner.plan(scenario, progress=solves(cold_solves))
     assert first.success, first.message
     moved = scenario.with_starts(
         Pose(p.x + 0.5 * math.cos(p.yaw), p.y + 0.5 * math.sin(p.yaw), p.yaw)
         for p in scenario.starts
     )
-    again = planner.plan(
-        moved, warm_start=first,
-        progress=lambda p: warm_solves.append(p) if p.iteration == 0 else None,
-    )
+    again = planner.plan(moved, warm_start=first, progress=solves(warm_solves))
     assert again.success, again.message
     assert len(cold_solves) >= 4  # two coarse screens, two fine rounds
     assert len(warm_solves) == 1
     # The same through a copy, as a PlanResult that crossed a process boundary arrives.
     copied_solves = []
     copied = planner.plan(
-        moved, warm_start=pickle.loads(pickle.dumps(again)),
-        progress=lambda p: copied_solves.append(p) if p.iteration == 0 else None,
+        moved, warm_start=pickle.loads(pickle.dumps(again)), progress=solves(copied_solves)
     )
     assert copied.success, copied.message
     assert len(copied_solves) == 1

@@ -14,7 +14,7 @@ from pathlib import Path
 import pytest
 
 from collocation_planner.planner import Planner
-from collocation_planner.result import Progress
+from collocation_planner.result import Progress, json_safe
 from collocation_planner.scenario import Scenario, load_scenario
 from collocation_planner.solver_process import CANCEL_GRACE_S, SolverProcess
 
@@ -50,9 +50,10 @@ def test_a_plan_in_the_process_is_the_plan_of_an_in_process_planner(
     assert there.iterations == here.iterations
     assert there.checks == here.checks
     assert solver.pid is not None and solver.pid != os.getpid()
-    # The same progress, Ipopt iteration by iteration, delivered on the calling thread.
-    assert [(p.candidate, p.iteration, p.objective) for p, _ in updates] == [
-        (p.candidate, p.iteration, p.objective) for p in local
+    # The same progress, Ipopt iteration by iteration and stage by stage, delivered on the
+    # calling thread (json_safe: a stage start's NaN objective compares as None).
+    assert [json_safe((p.stage, p.candidate, p.iteration, p.objective)) for p, _ in updates] == [
+        json_safe((p.stage, p.candidate, p.iteration, p.objective)) for p in local
     ]
     assert {thread for _, thread in updates} == {threading.current_thread().name}
     # The child keeps its NLP: a warm replan neither rebuilds nor starts a new process.
