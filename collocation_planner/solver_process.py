@@ -4,9 +4,9 @@ Why a process and not a thread: a ROS node runs its subscription callbacks (five
 100 Hz are 500 Python callbacks a second) in the same interpreter as a solve on a thread.
 CasADi releases the GIL inside Ipopt, but the solve keeps coming back to Python (the iteration
 hook, the guesses, the verification by simulation), and each time it has to wait for a busy
-executor thread to hand the GIL back. Measured on the five-vehicle N = 21 scenario: 2.3 s
-alone, about 45 s under that pose flood. A child process has its own interpreter; the node and
-the solve then share only the CPU cores.
+executor thread to hand the GIL back, which made a solve many times slower under a pose flood
+(docs/performance.md). A child process has its own interpreter; the node and the solve then
+share only the CPU cores.
 
 It also fences the node off from the solver: a child that dies (a native crash, the
 out-of-memory killer) answers the call with status ``error`` and the next call starts a new
