@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import json
 import math
+import re
 from pathlib import Path
 
 import pytest
@@ -12,7 +13,7 @@ import yaml
 
 from collocation_planner import Circle, Planner, Pose, Scenario, SolverSettings
 from collocation_planner.baselines import slsqp_plan, textbook_opti_plan
-from collocation_planner.bench import fleet_scenario_path, main, moved_starts
+from collocation_planner.bench import SCHEMA, fleet_scenario_path, main, moved_starts
 from collocation_planner.scenario import load_scenario, scenario_to_parameters
 
 #: The planner from the same straight-line guess as the baselines, without verification
@@ -126,9 +127,10 @@ def test_bench_main_writes_the_documented_report(tmp_path: Path, capsys) -> None
     )
     assert status == 0
     report = json.loads(output.read_text(encoding="utf-8"))
-    assert {"schema", "machine", "settings", "rows", "fleet", "scaling", "targets"} <= set(
-        report
-    )
+    assert set(report) == {
+        "schema", "machine", "settings", "rows", "fleet", "scaling", "targets", "elapsed_s"
+    }
+    assert report["schema"] == SCHEMA
     assert {"date", "cpu_count", "casadi"} <= set(report["machine"])
     (row,) = report["rows"]
     assert row["nodes"] == 11
@@ -142,14 +144,28 @@ def test_bench_main_writes_the_documented_report(tmp_path: Path, capsys) -> None
                 "status", "capped"} <= set(row[baseline])
     assert set(row["ratios"]) == {"opti_over_cold", "slsqp_over_cold", "warm_over_cold"}
     assert report["fleet"]["nodes"] == 11 and report["fleet"]["ratio"] > 0
-    names = {t["name"] for t in report["targets"]}
-    assert names == {
+    targets = report["targets"]
+    assert [t["name"] for t in targets] == [
         "opti_over_cold_65", "cold_257_over_65", "warm_over_cold", "warm_reuses_nlp",
         "four_over_seed",
-    }
-    printed = capsys.readouterr().out
-    assert "Targets (issue #4)" in printed
-    assert "PASS" in printed or "FAIL" in printed
+    ]
+    for target in targets:
+        assert set(target) == {
+            "name", "description", "value", "limit", "comparison", "pass", "note"
+        }
+        # A verdict exactly when there is a value: at N = 11 only the N = 65 / 257 ones lack it.
+        assert (target["pass"] is None) == (target["value"] is None), target
+    assert [t["pass"] is None for t in targets] == [True, True, False, False, False]
+
+    # One printed line per target, in order: its verdict, then its description and limit.
+    printed = capsys.readouterr().out.splitlines()
+    start = printed.index("Targets (issue #4)") + 1
+    lines = printed[start : start + len(targets)]
+    assert printed[start + len(targets)] == f"wrote {output}"
+    for line, target in zip(lines, targets):
+        verdict = {True: "PASS", False: "FAIL", None: "n/a"}[target["pass"]]
+        assert re.match(rf"  {re.escape(verdict)} +{re.escape(target['description'])}: ", line)
+        assert f"(target {target['comparison']} {target['limit']:g})" in line, line
 
 
 def test_bench_main_rejects_bad_node_lists() -> None:
