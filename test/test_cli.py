@@ -93,3 +93,35 @@ def test_bench_subcommand_takes_its_own_options(tmp_path):
     assert done.returncode == 0, done.stderr
     report = json.loads(out.read_text())
     assert [row["nodes"] for row in report["rows"]] == [21]
+
+
+#: The modules that may import ROS; everything else in the package is the ROS-free core.
+ROS_MODULES = {"conversions", "planner_node", "ros_params", "simulator_node"}
+
+
+def test_the_core_imports_and_plans_with_ros_blocked():
+    """The core is usable where ROS is not installed: with rclpy and every message package
+    made unimportable, each core module imports and a small plan succeeds."""
+    script = f"""
+import importlib, importlib.abc, pkgutil, sys
+
+class NoRos(importlib.abc.MetaPathFinder):
+    def find_spec(self, name, path=None, target=None):
+        top = name.split(".")[0]
+        if top.startswith(("rclpy", "rosidl", "rmw")) or top.endswith(("_msgs", "_srvs")) \\
+                or top == "builtin_interfaces":
+            raise ImportError(f"ROS is blocked: {{name}}")
+        return None
+
+sys.meta_path.insert(0, NoRos())
+import collocation_planner
+for module in pkgutil.iter_modules(collocation_planner.__path__):
+    if module.name not in {sorted(ROS_MODULES)!r} and module.name != "__main__":
+        importlib.import_module("collocation_planner." + module.name)
+scenario = collocation_planner.load_scenario({str(SEED)!r}).replace(nodes=9)
+print("PLANNED", collocation_planner.plan(scenario).success)
+"""
+    done = subprocess.run([sys.executable, "-c", script], cwd=ROOT, capture_output=True,
+                          text=True, timeout=300)
+    assert done.returncode == 0, done.stderr
+    assert "PLANNED True" in done.stdout, done.stdout + done.stderr
