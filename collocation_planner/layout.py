@@ -65,21 +65,11 @@ class DecisionLayout:
     def size(self) -> int:
         return sum(rows * columns for rows, columns in self.shapes.values())
 
-    @property
-    def tf(self) -> slice:
-        return self._slices()["tf"]
-
-    @property
-    def states(self) -> slice:
-        return self._slices()["states"]
-
-    @property
-    def steering(self) -> slice:
-        return self._slices()["steering"]
-
-    @property
-    def midpoints(self) -> slice:
-        return self._slices()["midpoints"]
+    #: Where each block sits in ``z``: ``z[layout.steering]`` is the steering, node-major.
+    tf = property(lambda self: self._slices()["tf"])
+    states = property(lambda self: self._slices()["states"])
+    steering = property(lambda self: self._slices()["steering"])
+    midpoints = property(lambda self: self._slices()["midpoints"])
 
     def part(self, z: np.ndarray, name: str) -> np.ndarray:
         """Block ``name`` of ``z`` (or of a vector laid out like it, e.g. lam_x) in its shape."""
