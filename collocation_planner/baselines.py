@@ -297,7 +297,7 @@ def slsqp_plan(
     g = transcription.constraints(z, p)
     violation = float(np.max(np.maximum(lbg - g, 0.0) + np.maximum(g - ubg, 0.0), initial=0.0))
     return {
-        "final_time": float(z[0]),
+        "final_time": float(z[transcription.layout.tf][0]),
         "success": success,
         "iterations": iterations,
         "build_s": built - started,
