@@ -30,9 +30,12 @@ import casadi as ca
 import numpy as np
 from scipy.optimize import minimize
 
+from .active_set import initial_world
 from .guess import straight_guess
+from .layout import problem_shape
+from .refinement import guess_point
 from .scenario import Scenario
-from .solve import Planner
+from .transcription import Transcription
 
 __all__ = ["DEFAULT_CAP_S", "slsqp_plan", "textbook_opti_plan"]
 
@@ -190,12 +193,13 @@ def slsqp_plan(
 ) -> dict:
     """Solve the core's NLP for ``scenario`` with SciPy's SLSQP, exact first derivatives.
 
-    The NLP is the one :class:`~.solve.Planner` builds for ``scenario``
-    (``Planner.shape_for``, ``Planner.transcription``), with the world parameters the planner
-    uses before any verification margin. The objective, its gradient, the constraints and
-    their (dense) Jacobian are the CasADi functions of its Ipopt solver (``nlp_grad_f``,
-    ``nlp_jac_g``); the Hessian is
-    SLSQP's own BFGS update. Rows with ``lbg == ubg`` are equalities, the others become
+    The NLP is the one :class:`~.planner.Planner` builds for ``scenario``
+    (:func:`~.layout.problem_shape`), with the world parameters the planner uses before any
+    verification margin (:func:`~.active_set.initial_world`). The objective, its gradient,
+    the constraints and their (dense) Jacobian are CasADi's exact derivatives
+    (:meth:`~.transcription.Transcription.objective_and_gradient`,
+    :meth:`~.transcription.Transcription.constraints_and_jacobian`); the Hessian is SLSQP's own
+    BFGS update. Rows with ``lbg == ubg`` are equalities, the others become
     ``g - lbg >= 0`` and ``ubg - g >= 0``.
 
     Args:
@@ -213,14 +217,10 @@ def slsqp_plan(
     """
     _require_supported(scenario)
     started = time.perf_counter()
-    # The very NLP the planner would build for this scenario (its shape and solver options).
-    planner = Planner()
-    transcription, _ = planner.transcription(planner.shape_for(scenario))
-    guess = straight_guess(scenario)
-    z0 = planner.initial_point(scenario, transcription, guess)
-    p = transcription.pack(planner.world_for(scenario, transcription, z0))
-    grad_f = transcription.solver.get_function("nlp_grad_f")
-    jac_g = transcription.solver.get_function("nlp_jac_g")
+    # The very NLP the planner builds for this scenario, in the world it solves first.
+    transcription = Transcription(problem_shape(scenario))
+    z0 = guess_point(scenario, transcription, straight_guess(scenario))
+    p = transcription.pack(initial_world(scenario, transcription, z0))
     lbg, ubg = transcription.lbg, transcription.ubg
     equal = lbg == ubg
     lower = ~equal & np.isfinite(lbg)
@@ -239,18 +239,16 @@ def slsqp_plan(
             raise _Capped
 
     # SLSQP asks for f and grad f (g and jac g) at the same points: evaluate each pair once.
-    cache: dict[str, tuple[bytes, tuple[np.ndarray, np.ndarray]]] = {}
+    cache: dict[str, tuple[bytes, tuple]] = {}
 
-    def evaluate(kind: str, z: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    def evaluate(kind: str, z: np.ndarray) -> tuple:
         check_time()
         key = z.tobytes()
         if kind not in cache or cache[kind][0] != key:
             if kind == "f":
-                value, grad = grad_f(z, p)
-                pair = (float(value), np.asarray(grad).ravel())
+                pair = transcription.objective_and_gradient(z, p)
             else:
-                value, jac = jac_g(z, p)
-                pair = (np.asarray(value).ravel(), np.asarray(ca.densify(jac)))
+                pair = transcription.constraints_and_jacobian(z, p)
             cache[kind] = (key, pair)
         return cache[kind][1]
 
@@ -296,10 +294,10 @@ def slsqp_plan(
         z, success, iterations = accepted["z"], False, accepted["iterations"]
         status = f"capped at {max_time_s:g} s"
     solved = time.perf_counter()
-    g = np.asarray(transcription.solver.get_function("nlp_g")(z, p)).ravel()
+    g = transcription.constraints(z, p)
     violation = float(np.max(np.maximum(lbg - g, 0.0) + np.maximum(g - ubg, 0.0), initial=0.0))
     return {
-        "final_time": float(z[0]),
+        "final_time": float(z[transcription.layout.tf][0]),
         "success": success,
         "iterations": iterations,
         "build_s": built - started,

@@ -3,7 +3,7 @@
 Everything is measured in one run and compared as ratios, because the machine is shared and
 absolute times are noisy. For every N the benchmark times, on the seed scenario:
 
-* the **cold plan**: a new :class:`~.solve.Planner` and one ``plan()`` (building the NLP and
+* the **cold plan**: a new :class:`~.planner.Planner` and one ``plan()`` (building the NLP and
   solving it, with the planner's own guesses and verification), as wall time around the call
   and as the planner's ``build_time_s`` / ``solve_time_s``;
 * the **warm replan**: the same planner, every start pose moved 0.5 m along its heading,
@@ -47,8 +47,9 @@ import numpy as np
 import scipy
 
 from .baselines import DEFAULT_CAP_S, slsqp_plan, textbook_opti_plan
+from .planner import Planner
+from .result import PlanResult, Progress, json_safe
 from .scenario import Pose, Scenario, load_scenario
-from .solve import Planner, PlanResult, Progress
 
 __all__ = [
     "DEFAULT_NODES",
@@ -122,7 +123,7 @@ def _plan_record(result: PlanResult, wall_s: float, solves: list[str]) -> dict:
         "build_s": result.build_time_s,
         "solve_s": result.solve_time_s,
         "iterations": result.iterations,
-        "final_time": result.final_time if math.isfinite(result.final_time) else None,
+        "final_time": json_safe(result.final_time),
         "success": result.success,
         "status": result.status,
         "initial_guess": result.initial_guess,
@@ -138,7 +139,7 @@ def _timed_plan(
     solves: list[str] = []
 
     def progress(p: Progress) -> None:
-        if not solves or solves[-1] != p.candidate:
+        if p.is_iteration and (not solves or solves[-1] != p.candidate):
             solves.append(p.candidate)
 
     started = time.perf_counter()
@@ -474,19 +475,8 @@ def run_benchmark(
     if output is not None:
         output = Path(output)
         output.parent.mkdir(parents=True, exist_ok=True)
-        output.write_text(json.dumps(_json_safe(report), indent=2) + "\n", encoding="utf-8")
+        output.write_text(json.dumps(json_safe(report), indent=2) + "\n", encoding="utf-8")
     return report
-
-
-def _json_safe(value):
-    """NaN and inf become None, so the document is strict JSON."""
-    if isinstance(value, dict):
-        return {k: _json_safe(v) for k, v in value.items()}
-    if isinstance(value, (list, tuple)):
-        return [_json_safe(v) for v in value]
-    if isinstance(value, float) and not math.isfinite(value):
-        return None
-    return value
 
 
 # ---------------------------------------------------------------------------------------------

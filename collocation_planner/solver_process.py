@@ -1,19 +1,19 @@
-"""A :class:`~.solve.Planner` in its own process, so that the caller's threads cannot slow it.
+"""A :class:`~.planner.Planner` in its own process, so that the caller's threads cannot slow it.
 
 Why a process and not a thread: a ROS node runs its subscription callbacks (five vehicles at
 100 Hz are 500 Python callbacks a second) in the same interpreter as a solve on a thread.
 CasADi releases the GIL inside Ipopt, but the solve keeps coming back to Python (the iteration
 hook, the guesses, the verification by simulation), and each time it has to wait for a busy
-executor thread to hand the GIL back. Measured on the five-vehicle N = 21 scenario: 2.3 s
-alone, about 45 s under that pose flood. A child process has its own interpreter; the node and
-the solve then share only the CPU cores.
+executor thread to hand the GIL back, which made a solve many times slower under a pose flood
+(docs/performance.md). A child process has its own interpreter; the node and the solve then
+share only the CPU cores.
 
 It also fences the node off from the solver: a child that dies (a native crash, the
 out-of-memory killer) answers the call with status ``error`` and the next call starts a new
 child; a child that does not stop when asked (cancel, ``max_solve_time``) is killed after a
 grace period, so cancel and timeouts hold even inside an NLP build.
 
-:class:`SolverProcess` has the interface of a :class:`~.solve.Planner` (``shape_for``,
+:class:`SolverProcess` has the interface of a :class:`~.planner.Planner` (``shape_for``,
 ``prepare``, ``plan``, ``close``), so a node can run either; the process is the default, a
 Planner in the caller's process is for notebooks and for tests that patch the core.
 
@@ -36,9 +36,10 @@ from collections.abc import Callable
 from multiprocessing.connection import Connection
 from typing import Any
 
+from .layout import ProblemShape, problem_shape
+from .planner import Planner
+from .result import PlanResult, Progress
 from .scenario import Scenario
-from .solve import Planner, PlanResult, Progress
-from .transcription import ProblemShape
 
 __all__ = ["CANCEL_GRACE_S", "SolverProcess", "TIMEOUT_GRACE_S"]
 
@@ -63,9 +64,7 @@ class SolverProcess:
 
     def __init__(self, solver_options: dict | None = None, checks_per_interval: int = 1) -> None:
         self._planner_args = (solver_options, checks_per_interval)
-        # Shapes are a pure function of the scenario and these settings; this Planner only
-        # answers shape_for and never builds anything.
-        self._shapes = Planner(solver_options, checks_per_interval)
+        self._checks_per_interval = checks_per_interval
         self._lock = threading.Lock()  # one request at a time
         self._send_lock = threading.Lock()  # a cancel may come from another thread
         self._process: subprocess.Popen | None = None
@@ -78,7 +77,8 @@ class SolverProcess:
         return self._process.pid if self._process is not None else None
 
     def shape_for(self, scenario: Scenario) -> ProblemShape:
-        return self._shapes.shape_for(scenario)
+        """The NLP shape the child builds for ``scenario`` (:func:`.layout.problem_shape`)."""
+        return problem_shape(scenario, self._checks_per_interval)
 
     def prepare(self, scenario: Scenario) -> float:
         """Start the child and build the NLP ``scenario`` needs (ahead of the first plan).
@@ -105,7 +105,7 @@ class SolverProcess:
         progress: Callable[[Progress], None] | None = None,
         cancel: threading.Event | None = None,
     ) -> PlanResult:
-        """:meth:`Planner.plan <.solve.Planner.plan>` in the child; never raises.
+        """:meth:`Planner.plan <.planner.Planner.plan>` in the child; never raises.
 
         ``progress`` runs on the calling thread. Setting ``cancel`` stops the child's solve
         within an iteration, or kills the child after :data:`CANCEL_GRACE_S`.

@@ -93,3 +93,4 @@ def test_bench_subcommand_takes_its_own_options(tmp_path):
     assert done.returncode == 0, done.stderr
     report = json.loads(out.read_text())
     assert [row["nodes"] for row in report["rows"]] == [21]
+

@@ -15,6 +15,7 @@ from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 from visualization_msgs.msg import Marker, MarkerArray
 
 from collocation_planner.inputs import obstacle_store, obstacles_from_store
+from collocation_planner.result import PlanResult
 from collocation_planner.ros.answers import PlanOutcome, to_json
 from collocation_planner.ros.conversions import (
     ConversionError,
@@ -37,7 +38,6 @@ from collocation_planner.ros.conversions import (
 )
 from collocation_planner.scenario import Circle, Pose, Scenario, VehicleParams
 from collocation_planner.simulate import PlanChecks, integrate_steering
-from collocation_planner.solve import PlanResult
 from collocation_planner.trajectory import VehiclePlan
 
 #: Needs ROS 2 (rclpy, messages): deselect with -m "not ros".

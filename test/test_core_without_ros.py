@@ -13,11 +13,10 @@ _BLOCKED_RUN = r"""
 import importlib.abc, sys
 
 class Block(importlib.abc.MetaPathFinder):
-    ROOTS = {"rclpy", "rcl_interfaces", "builtin_interfaces", "geometry_msgs", "nav_msgs",
-             "std_msgs", "std_srvs", "trajectory_msgs", "visualization_msgs",
-             "collocation_planner_msgs"}
     def find_spec(self, name, path=None, target=None):
-        if name.split(".")[0] in self.ROOTS:
+        top = name.split(".")[0]
+        if (top.startswith(("rclpy", "rcl_", "rosidl", "rmw")) or top.endswith(("_msgs", "_srvs"))
+                or top == "builtin_interfaces"):
             raise ImportError(f"ROS is blocked in this test: {name}")
         return None
 

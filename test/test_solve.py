@@ -8,9 +8,10 @@ import time
 import numpy as np
 import pytest
 
+from collocation_planner.planner import Planner
+from collocation_planner.result import STAGES
 from collocation_planner.scenario import Circle, Pose, Scenario, SolverSettings
 from collocation_planner.simulate import check_paths, simulate_plan
-from collocation_planner.solve import Planner
 from collocation_planner.transcription import ProblemShape, Transcription, WorldParameters
 
 
@@ -153,9 +154,31 @@ def test_progress_reports_every_iteration(planner):
     seen = []
     result = planner.plan(_straight_scenario(), progress=seen.append)
     assert result.success
-    assert len(seen) >= result.iterations
-    assert all(math.isfinite(p.objective) for p in seen)
-    assert seen[-1].infeasibility < 1e-6
+    iterations = [p for p in seen if p.is_iteration]
+    assert len(iterations) >= result.iterations
+    assert all(math.isfinite(p.objective) for p in iterations)
+    assert iterations[-1].infeasibility < 1e-6
+
+
+def test_a_seed_plan_reports_its_stages_in_order(planner, seed_scenario):
+    seen = []
+    first = planner.plan(seed_scenario, progress=seen.append)
+    assert first.success, first.message
+    assert all(p.stage in STAGES for p in seen)
+    # Every stage, in the order a cold plan runs them (each stage change kept once).
+    changes = [p.stage for i, p in enumerate(seen) if i == 0 or seen[i - 1].stage != p.stage]
+    assert changes[0] == "route_search"
+    remaining = iter(changes)
+    assert all(stage in remaining for stage in STAGES), changes
+    assert all(p.candidate.endswith("(coarse)") for p in seen if p.stage == "coarse_screening")
+    # A stage start is iteration 0 with no objective; each simulation check begins one.
+    route = seen[0]
+    assert route.iteration == 0 and math.isnan(route.objective) and not route.is_iteration
+    # A warm replan is a fine solve, then its verification.
+    again = []
+    planner.plan(seed_scenario, warm_start=first, progress=again.append)
+    assert [p.stage for p in again if not p.is_iteration] == ["verification"]
+    assert again[0].stage == "fine_solve" and again[-1].stage == "verification"
 
 
 def test_warm_replan_reuses_the_built_nlp(planner, seed_scenario):
@@ -232,26 +255,23 @@ def test_warm_replan_starts_from_the_margins_its_predecessor_needed(seed_scenari
     scenario = seed_scenario.replace(nodes=37)
     planner = Planner()
     cold_solves, warm_solves = [], []
-    first = planner.plan(
-        scenario, progress=lambda p: cold_solves.append(p) if p.iteration == 0 else None
-    )
+    def solves(into):
+        return lambda p: into.append(p) if p.is_iteration and p.iteration == 0 else None
+
+    first = planner.plan(scenario, progress=solves(cold_solves))
     assert first.success, first.message
     moved = scenario.with_starts(
         Pose(p.x + 0.5 * math.cos(p.yaw), p.y + 0.5 * math.sin(p.yaw), p.yaw)
         for p in scenario.starts
     )
-    again = planner.plan(
-        moved, warm_start=first,
-        progress=lambda p: warm_solves.append(p) if p.iteration == 0 else None,
-    )
+    again = planner.plan(moved, warm_start=first, progress=solves(warm_solves))
     assert again.success, again.message
     assert len(cold_solves) >= 4  # two coarse screens, two fine rounds
     assert len(warm_solves) == 1
     # The same through a copy, as a PlanResult that crossed a process boundary arrives.
     copied_solves = []
     copied = planner.plan(
-        moved, warm_start=pickle.loads(pickle.dumps(again)),
-        progress=lambda p: copied_solves.append(p) if p.iteration == 0 else None,
+        moved, warm_start=pickle.loads(pickle.dumps(again)), progress=solves(copied_solves)
     )
     assert copied.success, copied.message
     assert len(copied_solves) == 1
@@ -286,36 +306,39 @@ def test_best_mode_with_a_capped_screen_is_no_worse_than_either_guess_alone():
 def test_coarse_multipliers_carried_to_the_same_mesh_are_unchanged(seed_scenario):
     # The coarse-to-fine multiplier transfer is an interpolation in time; onto the same mesh
     # (and the same obstacle slots) it must give back the multipliers it was given.
-    from collocation_planner.solve import _Solution
+    from collocation_planner.active_set import initial_world
+    from collocation_planner.refinement import refine_multipliers
+    from collocation_planner.session import Solution
 
     scenario = seed_scenario.replace(nodes=17)
     planner = Planner()
     result = planner.plan(scenario)
     assert result.success, result.message
     transcription, _ = planner.transcription(planner.shape_for(scenario))
-    world = planner.world_for(scenario, transcription, result.decision)
-    solution = _Solution(
+    world = initial_world(scenario, transcription, result.decision)
+    solution = Solution(
         status=result.status, decision=result.decision, objective=result.objective,
         vehicles=result.vehicles, checks=None, world=world,
         parameters=transcription.pack(world), label="route", multipliers=result.multipliers,
     )
-    lam_x, lam_g = planner._refine_multipliers(
+    lam_x, lam_g = refine_multipliers(
         scenario, transcription, result.decision, transcription, solution
     )
     np.testing.assert_allclose(lam_g, result.multipliers[1], atol=1e-12)
-    steering = slice(1 + 3 * 2 * 16, 1 + 3 * 2 * 16 + 2 * 17)
+    steering = transcription.layout.steering
     np.testing.assert_allclose(lam_x[steering], result.multipliers[0][steering], atol=1e-12)
 
 
 def test_a_warm_start_that_stays_infeasible_falls_back_to_a_cold_plan():
     # A "previous plan" on the straight lines through six obstacles: the warm solve is still
-    # far from feasible after _WARM_CAP iterations, so the planner plans from scratch.
+    # far from feasible after WARM_CAP iterations, so the planner plans from scratch.
     import dataclasses
     from pathlib import Path
 
     from collocation_planner.guess import straight_guess
+    from collocation_planner.planner import WARM_CAP
+    from collocation_planner.refinement import guess_point
     from collocation_planner.scenario import load_scenario
-    from collocation_planner.solve import _WARM_CAP
 
     config = Path(__file__).resolve().parents[1] / "config" / "four_vehicle_scenario.yaml"
     scenario = load_scenario(config).replace(nodes=33)
@@ -325,7 +348,7 @@ def test_a_warm_start_that_stays_infeasible_falls_back_to_a_cold_plan():
     transcription, _ = planner.transcription(planner.shape_for(scenario))
     bad = dataclasses.replace(
         cold,
-        decision=planner.initial_point(scenario, transcription, straight_guess(scenario)),
+        decision=guess_point(scenario, transcription, straight_guess(scenario)),
         multipliers=None,
     )
     seen = []
@@ -333,5 +356,5 @@ def test_a_warm_start_that_stays_infeasible_falls_back_to_a_cold_plan():
     assert result.success, result.message
     assert result.initial_guess != "warm"
     warm_iterations = [p.iteration for p in seen if p.candidate == "warm"]
-    assert max(warm_iterations) == _WARM_CAP
+    assert max(warm_iterations) == WARM_CAP
     assert result.final_time == pytest.approx(cold.final_time, abs=1e-3)

@@ -107,6 +107,7 @@ def progress_document(progress: Any, poses_received: dict[str, int]) -> dict[str
     """One Ipopt iteration (a :class:`~collocation_planner.result.Progress`) as the JSON
     of ``~/progress``."""
     return json_safe({
+        "stage": progress.stage,
         "candidate": progress.candidate,
         "iteration": int(progress.iteration),
         "objective": float(progress.objective),

@@ -34,6 +34,7 @@ from trajectory_msgs.msg import JointTrajectory
 from visualization_msgs.msg import MarkerArray
 
 from ..inputs import PlannerInputs, Throttle, brief, obstacle_store, warm_start_allowed
+from ..layout import problem_shape
 from ..parameters import MAX_OBSTACLES, node_parameters
 from ..plan_gate import PlanGate, Ticket
 from ..scenario import Circle, Pose, ScenarioError
@@ -261,8 +262,7 @@ class PlannerNode(Node):
                                        "the current world cannot be planned", self._inputs, now)
         warm = None
         if self._last_good is not None and warm_start_allowed(
-                self._last_good[0], scenario,
-                lambda a, b: self._planner.shape_for(a) == self._planner.shape_for(b)):
+                self._last_good[0], scenario, lambda a, b: problem_shape(a) == problem_shape(b)):
             warm = self._last_good[1]
         self.get_logger().info(
             f"planning {list(self._names)} from {sources} with {len(scenario.obstacles)} "
