@@ -44,6 +44,7 @@ class PlanGate:
         self._lock = threading.Lock()
         self._guard = threading.Lock()  # protects _running
         self._running: Ticket | None = None
+        self._latest = 0  # the newest preempting request; older waiters give way to it
 
     @property
     def running(self) -> Ticket | None:
@@ -59,13 +60,25 @@ class PlanGate:
 
     def enter_preempting(self, timeout: float) -> Ticket | None:
         """Stop the running plan (reason ``"preempted"``) and wait up to ``timeout`` [s] for
-        the gate; None if it did not free in time."""
-        running = self.running
+        the gate; None if it did not free in time.
+
+        A request that a newer preempting one overtook while both waited gets a ticket that
+        is already stopped (reason ``"preempted"``): it answers without planning, so that
+        nothing queues up.
+        """
+        with self._guard:
+            self._latest += 1
+            mine = self._latest
+            running = self._running
         if running is not None:
             running.stop("preempted")
         if not self._lock.acquire(timeout=timeout):
             return None
-        return self._admit()
+        ticket = self._admit()
+        with self._guard:
+            if mine != self._latest:
+                ticket.stop("preempted")
+        return ticket
 
     def _admit(self) -> Ticket:
         ticket = Ticket()

@@ -9,18 +9,37 @@ action's ``error_code`` is a function of them (:func:`error_code`).
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Any
 
+from collocation_planner_msgs.action import PlanPaths
+from collocation_planner_msgs.msg import PlanChecks
+
 from ..inputs import PlannerInputs
-from ..result import json_safe
+from ..result import STAGES, json_safe
 from ..scenario import Scenario, ScenarioError
+from .conversions import seconds_to_duration
 
 if TYPE_CHECKING:
     from ..result import PlanResult
 
-__all__ = ["PlanOutcome", "progress_document", "to_json"]
+__all__ = ["PlanOutcome", "error_code", "progress_document", "to_feedback", "to_json",
+           "to_result"]
+
+#: Status words of failures that are not the solver's, and their PlanPaths result codes.
+_CODES = {
+    "invalid_world": "INVALID_WORLD",
+    "invalid_request": "INVALID_REQUEST",
+    "stale_pose": "STALE_POSE",
+    "timeout": "TIMEOUT",
+    "cancelled": "CANCELED",
+    "preempted": "PREEMPTED",
+    "no_route": "NO_ROUTE",
+    "busy": "BUSY",
+    "error": "UNKNOWN",
+}
 
 
 @dataclass(frozen=True)
@@ -40,6 +59,8 @@ class PlanOutcome:
         details: status-specific fields: ``field``/``value`` (invalid input),
             ``stale_poses`` (vehicle -> age [s]).
         obstacle: index of the obstacle an invalid start or goal lies in, or None.
+        paths, steering: the nav_msgs/Path and trajectory_msgs/JointTrajectory messages
+            published for a good plan, per vehicle.
     """
 
     status: str
@@ -53,6 +74,8 @@ class PlanOutcome:
     plan_stamp: float | None = None
     details: dict[str, Any] = field(default_factory=dict)
     obstacle: int | None = None
+    paths: tuple[Any, ...] = ()
+    steering: tuple[Any, ...] = ()
 
     @property
     def success(self) -> bool:
@@ -66,13 +89,14 @@ class PlanOutcome:
         return cls(status=status, error=error, inputs=report, details=details)
 
     @classmethod
-    def invalid(cls, status: str, error: ScenarioError, prefix: str,
+    def invalid(cls, status: str, error: ScenarioError | Any, prefix: str,
                 inputs: PlannerInputs | None = None, now: float = math.nan) -> PlanOutcome:
-        """Refused input: ``error`` names the field and the value."""
+        """Refused input: ``error`` (a ScenarioError or ConversionError) names the field and
+        the value."""
         text = f"{prefix}: {error.field} = {error.value!r}: {error.reason}"
         outcome = cls.refused(status, text, inputs, now, field=error.field,
                               value=repr(error.value))
-        return cls(**{**outcome.__dict__, "obstacle": error.obstacle})
+        return dataclasses.replace(outcome, obstacle=getattr(error, "obstacle", None))
 
 
 def to_json(outcome: PlanOutcome) -> dict[str, Any]:
@@ -115,3 +139,57 @@ def progress_document(progress: Any, poses_received: dict[str, int]) -> dict[str
         "elapsed_s": float(progress.elapsed_s),
         "poses_received": poses_received,
     })
+
+
+def error_code(outcome: PlanOutcome) -> int:
+    """The ``PlanPaths.Result`` code of an outcome: NONE for a plan; START_OCCUPIED or
+    GOAL_OCCUPIED when an invalid world has a start or the goal inside an obstacle; the code
+    of the status word; SOLVER_FAILED for every other solver status (infeasible, iteration
+    limit, verification failed ...)."""
+    if outcome.success:
+        return PlanPaths.Result.NONE
+    if outcome.status == "invalid_world" and outcome.obstacle is not None:
+        field_name = str(outcome.details.get("field", ""))
+        return (PlanPaths.Result.START_OCCUPIED if field_name.startswith("start")
+                else PlanPaths.Result.GOAL_OCCUPIED)
+    return getattr(PlanPaths.Result, _CODES.get(outcome.status, "SOLVER_FAILED"))
+
+
+def to_result(outcome: PlanOutcome) -> Any:
+    """The ``PlanPaths.Result`` of an outcome (paths and steering exactly as published)."""
+    result = PlanPaths.Result(error_code=error_code(outcome), error_msg=outcome.error,
+                              status=outcome.status)
+    result.planning_time = seconds_to_duration(outcome.wall_time_s)
+    plan = outcome.result
+    if plan is not None:
+        result.iterations = int(plan.iterations)
+        result.warm_start = outcome.warm_start
+        if math.isfinite(plan.final_time):
+            result.final_time = seconds_to_duration(plan.final_time)
+        if plan.checks is not None:
+            result.checks = PlanChecks(
+                goal_reached=bool(plan.checks.goal_reached),
+                min_obstacle_clearance=_nan_if_infinite(plan.checks.min_obstacle_clearance),
+                min_separation=_nan_if_infinite(plan.checks.min_separation),
+                max_plan_deviation=float(plan.checks.max_plan_deviation))
+    if outcome.success:
+        result.vehicle_names = [v.name for v in plan.vehicles]
+        result.paths = list(outcome.paths)
+        result.steering = list(outcome.steering)
+    return result
+
+
+def _nan_if_infinite(value: float) -> float:
+    # PlanChecks.msg says NaN where there is nothing to measure (no obstacles, one vehicle).
+    return float(value) if math.isfinite(value) else math.nan
+
+
+def to_feedback(progress: Any) -> Any:
+    """One iteration or stage start as ``PlanPaths.Feedback``."""
+    feedback = PlanPaths.Feedback(stage=STAGES.index(progress.stage),
+                                  candidate=progress.candidate,
+                                  iteration=int(progress.iteration),
+                                  objective=float(progress.objective),
+                                  constraint_violation=float(progress.infeasibility))
+    feedback.elapsed_time = seconds_to_duration(progress.elapsed_s)
+    return feedback

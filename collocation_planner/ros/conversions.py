@@ -463,3 +463,57 @@ def plan_markers(
         line.points = [Point(x=float(px), y=float(py), z=0.05) for px, py in zip(x, y)]
         markers.append(line)
     return MarkerArray(markers=markers)
+
+
+# ---------------------------------------------------------------------------------------------
+# The PlanPaths action
+# ---------------------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class PlanRequest:
+    """What a ``PlanPaths`` goal asks for, validated.
+
+    Attributes:
+        starts: explicit start poses by vehicle name (the others start where they are).
+        goal: the goal circle to plan to, or None for the node's.
+        max_solve_time: wall-clock limit [s]; 0 = the node's parameter.
+    """
+
+    starts: dict[str, Pose] = field(default_factory=dict)
+    goal: Circle | None = None
+    max_solve_time: float = 0.0
+
+
+def plan_request_from_goal(goal: Any, vehicle_names: Sequence[str]) -> PlanRequest:
+    """Validate a ``PlanPaths.Goal``.
+
+    Raises:
+        ConversionError: naming the goal field and value: starts for unknown or repeated
+            vehicles, a different number of names and poses, NaN/inf anywhere, a goal radius
+            <= 0, a negative max_solve_time.
+    """
+    names = list(goal.start_vehicles)
+    if len(names) != len(goal.start_poses):
+        raise ConversionError("start_poses", len(goal.start_poses),
+                              f"needs one pose per name in start_vehicles ({len(names)})")
+    starts: dict[str, Pose] = {}
+    for i, (name, pose) in enumerate(zip(names, goal.start_poses)):
+        if name not in vehicle_names:
+            raise ConversionError(f"start_vehicles[{i}]", name,
+                                  f"is not one of the planner's vehicles {list(vehicle_names)}")
+        if name in starts:
+            raise ConversionError(f"start_vehicles[{i}]", name, "names a vehicle twice")
+        starts[name] = pose_from_msg(pose, f"start_poses[{i}]")
+    circle = None
+    if goal.use_goal:
+        for name in ("goal_x", "goal_y", "goal_radius"):
+            if not math.isfinite(getattr(goal, name)):
+                raise ConversionError(name, getattr(goal, name), "must be finite")
+        if goal.goal_radius <= 0.0:
+            raise ConversionError("goal_radius", goal.goal_radius, "must be > 0")
+        circle = Circle(goal.goal_x, goal.goal_y, goal.goal_radius)
+    if not math.isfinite(goal.max_solve_time) or goal.max_solve_time < 0.0:
+        raise ConversionError("max_solve_time", goal.max_solve_time,
+                              "must be a finite number >= 0 (0: the node's max_solve_time)")
+    return PlanRequest(starts, circle, float(goal.max_solve_time))

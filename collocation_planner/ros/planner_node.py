@@ -59,6 +59,7 @@ from .params import (
     scenario_of,
     warn_unknown_keys,
 )
+from .plan_action import PlanPathsServer
 from .qos import LATCHED, POSES, subscribe_latched_and_live
 
 __all__ = ["NODE_NAME", "PlannerNode", "main"]
@@ -133,6 +134,7 @@ class PlannerNode(Node):
                                 callback_group=self._control),
             self.create_timer(GRAPH_SCAN_PERIOD, self._scan_graph, callback_group=self._control),
         ]
+        self._action = PlanPathsServer(self, self._plans)
         guard_parameters(self, lambda: self._values, self._apply_parameters)
         # The NLP of the file's shape is built ahead of the first call, on an executor
         # thread, so that the constructor returns at once.
@@ -141,6 +143,15 @@ class PlannerNode(Node):
         self.get_logger().info(
             f"ready: vehicles {list(self._names)}, {len(base.obstacles)} obstacles, "
             f"N = {base.nodes}; call {self.resolve_service_name('~/plan')} to plan")
+
+    @property
+    def vehicle_names(self) -> tuple[str, ...]:
+        return self._names
+
+    @property
+    def gate(self) -> PlanGate:
+        """Admits one plan at a time (the action server preempts through it)."""
+        return self._gate
 
     # -- inputs ------------------------------------------------------------------------------
 
@@ -274,8 +285,9 @@ class PlannerNode(Node):
         if status == "cancelled" and ticket.reason in ("preempted", "shutdown"):
             status = "preempted" if ticket.reason == "preempted" else "cancelled"
         stamp = self.get_clock().now().to_msg()
+        paths, steering = (), ()
         if result.success:
-            self._publish(scenario, result.vehicles, stamp)
+            paths, steering = self._publish(scenario, result.vehicles, stamp)
             self._last_good = (scenario, result)
             self.get_logger().info(f"plan: tf = {result.final_time:.2f} s, {result.iterations} "
                                    f"iterations; {result.checks}")
@@ -289,7 +301,8 @@ class PlannerNode(Node):
             scenario=scenario, sources=sources, inputs=self._inputs.report(time.monotonic()),
             wall_time_s=time.monotonic() - ticket.started,
             warm_start=result.initial_guess == "warm",
-            plan_stamp=stamp_to_seconds(stamp) if result.success else None)
+            plan_stamp=stamp_to_seconds(stamp) if result.success else None,
+            paths=paths, steering=steering)
 
     def _on_progress(self, forward: Any, progress: Any) -> None:
         """At every Ipopt iteration, on the plan call's thread."""
@@ -302,15 +315,18 @@ class PlannerNode(Node):
         if forward is not None:
             forward(progress)
 
-    def _publish(self, scenario: Any, plans: Any, stamp: Any) -> None:
+    def _publish(self, scenario: Any, plans: Any, stamp: Any) -> tuple[tuple, tuple]:
+        """Publish a good plan; returns the Path and JointTrajectory messages sent."""
         frame = scenario.frame_id
+        paths = tuple(plan_to_path(plan, scenario.vehicle, frame, stamp) for plan in plans)
+        steering = tuple(plan_to_steering(plan, frame, stamp) for plan in plans)
         # Paths first: a simulator replaying the steering can then compare with them.
-        for plan in plans:
-            self._path_publishers[plan.name].publish(
-                plan_to_path(plan, scenario.vehicle, frame, stamp))
-        for plan in plans:
-            self._steering_publishers[plan.name].publish(plan_to_steering(plan, frame, stamp))
+        for plan, path in zip(plans, paths):
+            self._path_publishers[plan.name].publish(path)
+        for plan, stream in zip(plans, steering):
+            self._steering_publishers[plan.name].publish(stream)
         self._markers_publisher.publish(plan_markers(scenario, plans, frame, stamp))
+        return paths, steering
 
     # -- the Trigger services ----------------------------------------------------------------
 
@@ -352,6 +368,7 @@ class PlannerNode(Node):
         if self._gate.stop("shutdown"):
             self._gate.wait_idle(5.0)
             time.sleep(0.1)  # rclpy sends the answer right after the callback returns
+        self._action.destroy()
         self._planner.close()
 
 

@@ -222,6 +222,7 @@ class TestNode:
         self.executor.add_node(self.node)
         self._lock = threading.Lock()
         self.messages: dict[str, list[Any]] = {}
+        self._clients: dict[str, Any] = {}
         self._spinner = threading.Thread(target=self._spin, daemon=True)
         self._spinner.start()
 
@@ -318,6 +319,21 @@ class TestNode:
 
         return answer
 
+    def send_goal(self, action_type: Any, name: str, goal: Any, timeout: float) -> GoalCall:
+        """Send an action goal (waiting up to ``timeout`` [s] for the server); the call."""
+        from rclpy.action import ActionClient
+
+        key = f"action:{name}"
+        client = self._clients.get(key)
+        if client is None:
+            client = self._clients[key] = ActionClient(self.node, action_type, name)
+        if not client.wait_for_server(timeout_sec=timeout):
+            raise TimeoutError(f"action server {name} did not appear within {timeout} s")
+        call = GoalCall(name)
+        future = client.send_goal_async(goal, feedback_callback=call.on_feedback)
+        future.add_done_callback(call.on_accepted)
+        return call
+
     def close(self) -> None:
         self._rclpy.try_shutdown(context=self.context)
         self._spinner.join(5.0)
@@ -325,6 +341,47 @@ class TestNode:
             self.node.destroy_node()
         except Exception:  # already gone with the context
             pass
+
+
+class GoalCall:
+    """One action goal sent by :meth:`TestNode.send_goal`: its feedback as it comes (with
+    arrival times), its acceptance, cancel, and result."""
+
+    def __init__(self, name: str) -> None:
+        self.name = name
+        self.feedback: list[tuple[float, Any]] = []
+        self._accepted = threading.Event()
+        self._done = threading.Event()
+        self._handle: Any = None
+        self._result: Any = None
+
+    def on_feedback(self, message: Any) -> None:
+        self.feedback.append((time.monotonic(), message.feedback))
+
+    def on_accepted(self, future: Any) -> None:
+        self._handle = future.result()
+        self._accepted.set()
+        if self._handle.accepted:
+            result = self._handle.get_result_async()
+            result.add_done_callback(self._on_result)
+        else:
+            self._done.set()
+
+    def _on_result(self, future: Any) -> None:
+        self._result = future.result()
+        self._done.set()
+
+    def result(self, timeout: float) -> tuple[int, Any]:
+        """``(GoalStatus code, result)`` once the goal has ended."""
+        if not self._done.wait(timeout):
+            raise TimeoutError(f"{self.name}: no result within {timeout} s")
+        return self._result.status, self._result.result
+
+    def cancel(self, timeout: float = 10.0) -> None:
+        """Ask the server to cancel this goal (after it was accepted)."""
+        if not self._accepted.wait(timeout):
+            raise TimeoutError(f"{self.name}: goal not accepted within {timeout} s")
+        self._handle.cancel_goal_async()
 
 
 def wait_until_connected(

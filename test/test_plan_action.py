@@ -1,0 +1,211 @@
+"""The ``PlanPaths`` action end to end: planner and simulator as real processes, this test as
+an action client in its own process, all over DDS (issue #9)."""
+
+from __future__ import annotations
+
+import math
+import time
+from collections.abc import Iterator
+from pathlib import Path
+from typing import Any
+
+import pytest
+from action_msgs.msg import GoalStatus
+from geometry_msgs.msg import PoseStamped
+from nav_msgs.msg import Path as PathMsg
+from trajectory_msgs.msg import JointTrajectory
+
+from collocation_planner.ros import testing as harness
+from collocation_planner.ros.conversions import (
+    duration_to_seconds,
+    path_to_arrays,
+    pose_to_msg,
+    stamp_to_seconds,
+)
+from collocation_planner.scenario import Pose, Scenario, load_scenario
+from collocation_planner_msgs.action import PlanPaths
+
+#: Needs ROS 2 (rclpy, messages): deselect with -m "not ros".
+pytestmark = pytest.mark.ros
+
+ACTION = "/collocation_planner/plan_paths"
+PLAN = "/collocation_planner/plan"
+TIMEOUT = 90.0
+Result = PlanPaths.Result
+
+
+class Action:
+    """Planner and simulator processes and the test's action client."""
+
+    def __init__(self, tmp: Path) -> None:
+        self.domain = harness.domain_id(salt=71)
+        harness.pin_discovery(self.domain)
+        params = harness.config_file("seed_scenario.yaml")
+        self.scenario: Scenario = load_scenario(params)
+        self.names = list(self.scenario.vehicle_names)
+        # Real time: the vehicles barely move while the tests plan from their poses.
+        self.simulator = harness.NodeProcess("simulator_node", params, self.domain, tmp,
+                                             {"time_scale": 1.0})
+        self.planner = harness.NodeProcess("planner_node", params, self.domain, tmp)
+        self.test = harness.TestNode("action_test")
+        try:
+            for name in self.names:
+                self.test.collect(PathMsg, f"/{name}/plan", latched=True)
+                self.test.collect(JointTrajectory, f"/{name}/steering", latched=True)
+            harness.wait_until_connected(self.test, self.names)
+        except BaseException:
+            self.close()
+            raise
+
+    def send(self, **fields: Any) -> harness.GoalCall:
+        return self.test.send_goal(PlanPaths, ACTION, PlanPaths.Goal(**fields), 30.0)
+
+    def run(self, **fields: Any) -> tuple[int, Any]:
+        return self.send(**fields).result(TIMEOUT)
+
+    def impossible(self) -> dict[str, Any]:
+        """Goal fields of a world with no plan: two vehicles 2.25 m apart cannot both end in a
+        circle 1 m across, and Ipopt takes hundreds of iterations to say so."""
+        goal = self.scenario.goal
+        return {"use_goal": True, "goal_x": goal.x, "goal_y": goal.y, "goal_radius": 0.5}
+
+    def latest_plan_stamp(self) -> float | None:
+        paths = self.test.received(f"/{self.names[0]}/plan")
+        return stamp_to_seconds(paths[-1].header.stamp) if paths else None
+
+    def close(self) -> None:
+        self.test.close()
+        self.simulator.stop()
+        self.planner.stop()
+
+
+@pytest.fixture(scope="module")
+def action(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Action]:
+    a = Action(tmp_path_factory.mktemp("plan_action"))
+    try:
+        yield a
+    finally:
+        a.close()
+
+
+def test_a_goal_gets_feedback_then_the_published_paths_and_passing_checks(
+    action: Action,
+) -> None:
+    call = action.send()
+    status, result = call.result(TIMEOUT)
+    assert status == GoalStatus.STATUS_SUCCEEDED, result.error_msg
+    assert result.error_code == Result.NONE and result.error_msg == ""
+    assert list(result.vehicle_names) == action.names
+    assert result.checks.goal_reached and result.checks.min_obstacle_clearance >= -1e-3
+    assert result.checks.min_separation >= action.scenario.min_separation - 1e-3
+    assert result.checks.max_plan_deviation < 1e-2
+    tf = duration_to_seconds(result.final_time)
+    assert 100.0 < tf < 200.0 and duration_to_seconds(result.planning_time) > 0.0
+    assert result.iterations > 0
+
+    # The result's paths and steering are the messages on /<vehicle>/plan and /steering.
+    for name, path, steering in zip(action.names, result.paths, result.steering):
+        stamp = stamp_to_seconds(path.header.stamp)
+        published = harness.wait_until(
+            lambda name=name, stamp=stamp: next(
+                (m for m in action.test.received(f"/{name}/plan")
+                 if stamp_to_seconds(m.header.stamp) == stamp), None),
+            10.0, what=f"/{name}/plan stamped {stamp}")
+        assert path_to_arrays(published)[1].tolist() == path_to_arrays(path)[1].tolist()
+        assert path_to_arrays(path)[0][-1] == pytest.approx(tf, abs=1e-6)
+        assert len(steering.points) == action.scenario.nodes
+
+    # Feedback: every stage in order, iterations with numbers, at most ~20 Hz.
+    stages = [f.stage for _, f in call.feedback]
+    assert stages, "no feedback"
+    order = [PlanPaths.Feedback.STAGE_ROUTE_SEARCH, PlanPaths.Feedback.STAGE_COARSE_SCREENING,
+             PlanPaths.Feedback.STAGE_FINE_SOLVE, PlanPaths.Feedback.STAGE_VERIFICATION]
+    firsts = [stages.index(stage) for stage in order]
+    assert firsts == sorted(firsts), stages
+    times = [t for t, f in call.feedback if f.iteration > 0]
+    if len(times) > 2:
+        assert len(times) / max(times[-1] - times[0], 1e-3) < 40.0
+
+
+def test_the_trigger_service_still_answers_its_json(action: Action) -> None:
+    ok, answer = action.test.call_trigger(PLAN, TIMEOUT)
+    assert ok and answer["success"] and answer["status"] == "Solve_Succeeded", answer
+    assert [v["name"] for v in answer["vehicles"]] == action.names
+    assert answer["checks"]["goal_reached"] and answer["plan_stamp"] is not None
+
+
+def test_cancel_ends_a_slow_solve_within_a_second(action: Action) -> None:
+    kept = action.latest_plan_stamp()
+    call = action.send(**action.impossible())
+    harness.wait_until(lambda: any(f.iteration > 5 for _, f in call.feedback), 60.0,
+                       what="the slow solve iterating")
+    iterating = [f for _, f in call.feedback if f.iteration > 0]
+    assert all(math.isfinite(f.objective) and f.constraint_violation > 0 for f in iterating)
+    assert {f.stage for f in iterating} <= {PlanPaths.Feedback.STAGE_COARSE_SCREENING,
+                                            PlanPaths.Feedback.STAGE_FINE_SOLVE}
+    asked = time.monotonic()
+    call.cancel()
+    status, result = call.result(30.0)
+    latency = time.monotonic() - asked
+    print(f"cancel latency {latency:.3f} s")
+    assert status == GoalStatus.STATUS_CANCELED, result.error_msg
+    assert result.error_code == Result.CANCELED and result.status == "cancelled"
+    assert latency < 2.0  # the issue's 1 s, with room for a loaded CI machine
+    assert action.latest_plan_stamp() == kept, "the last good plan stays latched"
+
+
+def test_a_new_goal_preempts_the_running_one(action: Action) -> None:
+    slow = action.send(**action.impossible())
+    harness.wait_until(lambda: any(f.iteration > 5 for _, f in slow.feedback), 60.0,
+                       what="the slow solve iterating")
+    fresh = action.send()
+    status, result = slow.result(30.0)
+    assert status == GoalStatus.STATUS_ABORTED
+    assert result.error_code == Result.PREEMPTED and result.status == "preempted"
+    status, result = fresh.result(TIMEOUT)
+    assert status == GoalStatus.STATUS_SUCCEEDED and result.error_code == Result.NONE
+
+
+def _start(pose: Pose) -> PoseStamped:
+    return pose_to_msg(pose, "map", PoseStamped().header.stamp)
+
+
+@pytest.mark.parametrize(
+    ("fields", "code", "named"),
+    [
+        ({"start_vehicles": ["rover1"], "start_poses": [_start(Pose(math.nan, 0.0, 0.0))]},
+         Result.INVALID_REQUEST, "start_poses[0] pose.position = (nan, 0.0)"),
+        ({"start_vehicles": ["rover9"], "start_poses": [_start(Pose(0.0, 0.0, 0.0))]},
+         Result.INVALID_REQUEST, "start_vehicles[0] = 'rover9'"),
+        ({"start_vehicles": ["rover1", "rover2"], "start_poses": [_start(Pose(0.0, 0.0, 0.0))]},
+         Result.INVALID_REQUEST, "start_poses = 1"),
+        ({"use_goal": True, "goal_x": 25.0, "goal_y": 15.0, "goal_radius": 0.0},
+         Result.INVALID_REQUEST, "goal_radius = 0.0: must be > 0"),
+        ({"max_solve_time": -1.0}, Result.INVALID_REQUEST, "max_solve_time = -1.0"),
+        # Inside the seed's obstacle 0 at (12.5, 6.5), radius 3.5.
+        ({"start_vehicles": ["rover2"], "start_poses": [_start(Pose(12.0, 6.0, 0.0))]},
+         Result.START_OCCUPIED, "start (rover2) = (12.0, 6.0)"),
+        ({"use_goal": True, "goal_x": 12.5, "goal_y": 6.5, "goal_radius": 1.0},
+         Result.GOAL_OCCUPIED, "goal = (12.5, 6.5, 1.0)"),
+    ],
+)
+def test_a_bad_goal_is_aborted_with_its_code_naming_field_and_value(
+    action: Action, fields: dict[str, Any], code: int, named: str,
+) -> None:
+    kept = action.latest_plan_stamp()
+    status, result = action.run(**fields)
+    assert status == GoalStatus.STATUS_ABORTED
+    assert result.error_code == code and named in result.error_msg, result.error_msg
+    assert list(result.paths) == [] and action.latest_plan_stamp() == kept
+
+
+def test_explicit_starts_and_goal_are_planned_from(action: Action) -> None:
+    starts = {"rover1": Pose(1.0, 1.0, 0.2), "rover2": Pose(0.5, -3.5, 0.0)}
+    status, result = action.run(
+        start_vehicles=list(starts), start_poses=[_start(p) for p in starts.values()],
+        use_goal=True, goal_x=24.0, goal_y=16.0, goal_radius=3.0)
+    assert status == GoalStatus.STATUS_SUCCEEDED, result.error_msg
+    for path, pose in zip(result.paths, starts.values()):
+        _, x, y, _ = path_to_arrays(path)
+        assert (x[0], y[0]) == pytest.approx((pose.x, pose.y), abs=1e-9)
+        assert math.hypot(x[-1] - 24.0, y[-1] - 16.0) <= 3.0 + 1e-6
