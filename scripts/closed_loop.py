@@ -4,9 +4,10 @@
     scripts/closed_loop.py SCENARIO.yaml --output DIR [--time-scale X] [--domain-id D]
 
 Starts ``simulator_node`` and ``planner_node`` as their own processes (the installed
-executables, as ``ros2 run`` would start them) with the scenario file, calls
-``/collocation_planner/plan`` from a client node, lets the simulator replay the published
-steering at ``X`` x real time, and waits for its report. Then it prints the report, writes
+executables, as ``ros2 run`` would start them) with the scenario file, sends a goal to the
+``/collocation_planner/plan_paths`` action from a client node (printing its feedback as it
+comes), lets the simulator replay the published steering at ``X`` x real time, and waits for
+its report. Then it prints the report, writes
 ``DIR/closed_loop_report.json`` and ``DIR/closed_loop.png`` (planned vs simulated paths), and
 stops both nodes with SIGINT. The nodes' logs are ``DIR/planner_node.log`` and
 ``DIR/simulator_node.log``.
@@ -23,6 +24,7 @@ import argparse
 import json
 import math
 import sys
+import time
 from pathlib import Path
 from types import SimpleNamespace
 from typing import Any
@@ -43,7 +45,8 @@ from collocation_planner.scenario import (  # noqa: E402
     load_scenario,
 )
 
-PLAN = "/collocation_planner/plan"
+ACTION = "/collocation_planner/plan_paths"
+STAGE_NAMES = ("route search", "coarse screening", "fine solve", "verification")
 REPORT = "/vehicle_simulator/report"
 CLEARANCE_TOLERANCE = 1e-3  # [m]
 SEPARATION_TOLERANCE = 1e-3  # [m]
@@ -83,8 +86,7 @@ def _checks(scenario: Scenario, report: dict[str, Any]) -> dict[str, bool]:
 
 def _print_report(scenario: Scenario, answer: dict[str, Any], report: dict[str, Any]) -> None:
     print(f"plan: {answer['status']}, tf = {answer['final_time']:.2f} s, "
-          f"{answer['iterations']} iterations, solve {answer['solve_time_s']:.2f} s, "
-          f"service call {answer['wall_time_s']:.2f} s")
+          f"{answer['iterations']} iterations, planning time {answer['planning_time_s']:.2f} s")
     print(f"replay report (goal ({report['goal']['x']}, {report['goal']['y']}), "
           f"radius {report['goal']['radius']} m):")
     print(f"  {'vehicle':<10} {'final x':>9} {'final y':>9} {'in goal':>8} {'clearance':>10} "
@@ -99,6 +101,42 @@ def _print_report(scenario: Scenario, answer: dict[str, Any], report: dict[str, 
               f"{str(entry['inside_goal']):>8} {number(entry['min_obstacle_clearance'], 10)} "
               f"{number(entry['min_separation'], 11)} "
               f"{number(entry['max_plan_deviation'], 10, '.2e')}")
+
+
+def _plan_through_the_action(client: harness.TestNode, scenario: Scenario) -> dict[str, Any]:
+    """Send a PlanPaths goal, print its feedback as it comes; the result as a dict."""
+    from collocation_planner.result import json_safe
+    from collocation_planner.ros.conversions import duration_to_seconds, stamp_to_seconds
+    from collocation_planner_msgs.action import PlanPaths
+
+    print(f"goal to {ACTION} ...")
+    call = client.send_goal(PlanPaths, ACTION, PlanPaths.Goal(), 60.0)
+    shown = 0
+    deadline = time.monotonic() + scenario.solver.max_solve_time + 60.0
+    while not call.done and time.monotonic() < deadline:
+        time.sleep(0.02)
+        for _, feedback in call.feedback[shown:]:
+            print(f"  feedback: {STAGE_NAMES[feedback.stage]:<16} {feedback.candidate:<17} "
+                  f"iteration {feedback.iteration:>4}  objective {feedback.objective:10.4f}  "
+                  f"violation {feedback.constraint_violation:9.2e}  "
+                  f"{duration_to_seconds(feedback.elapsed_time):6.2f} s")
+        shown = len(call.feedback)
+    _, result = call.result(1.0)
+    checks = result.checks
+    return {
+        "success": result.error_code == PlanPaths.Result.NONE,
+        "status": result.status, "error_code": result.error_code, "error": result.error_msg,
+        "final_time": duration_to_seconds(result.final_time),
+        "planning_time_s": duration_to_seconds(result.planning_time),
+        "iterations": result.iterations, "warm_start": result.warm_start,
+        "plan_stamp": stamp_to_seconds(result.paths[0].header.stamp) if result.paths else None,
+        "goal": [scenario.goal.x, scenario.goal.y, scenario.goal.radius],
+        "obstacles": [[o.x, o.y, o.radius] for o in scenario.obstacles],
+        "checks": json_safe({"goal_reached": checks.goal_reached,
+                             "min_obstacle_clearance": checks.min_obstacle_clearance,
+                             "min_separation": checks.min_separation,
+                             "max_plan_deviation": checks.max_plan_deviation}),
+    }
 
 
 def _planned_world(scenario: Scenario, answer: dict[str, Any],
@@ -182,10 +220,8 @@ def run(args: argparse.Namespace) -> int:
             client.collect(PathMsg, f"/{name}/plan", latched=True)
             client.collect(JointTrajectory, f"/{name}/steering", latched=True)
             client.collect(PathMsg, f"/{name}/simulated_path", latched=True)
-        client.wait_for_service(PLAN, 60.0)
         harness.wait_until_connected(client, names, 60.0)
-        print(f"calling {PLAN} ...")
-        _, answer = client.call_trigger(PLAN, scenario.solver.max_solve_time + 60.0)
+        answer = _plan_through_the_action(client, scenario)
         document["plan"] = answer
         if not answer["success"]:
             print(f"plan failed ({answer.get('status')}): {answer.get('error')}")

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import math
 
@@ -325,3 +326,48 @@ def test_a_failed_plan_answers_its_reason_and_no_numbers_that_are_not_numbers() 
     assert answer["final_time"] is None and answer["error"] == "timeout: no plan"
     refused = to_json(PlanOutcome.refused("busy", "busy: solving"))
     assert refused == {"success": False, "status": "busy", "error": "busy: solving"}
+
+
+# -- the PlanPaths action ---------------------------------------------------------------------
+
+
+def test_a_plan_paths_goal_becomes_a_validated_request() -> None:
+    from collocation_planner.ros.conversions import plan_request_from_goal
+    from collocation_planner_msgs.action import PlanPaths
+
+    goal = PlanPaths.Goal(start_vehicles=["b"], start_poses=[pose_to_msg(START, "map", STAMP)],
+                          use_goal=True, goal_x=3.0, goal_y=4.0, goal_radius=1.5,
+                          max_solve_time=7.0)
+    request = plan_request_from_goal(goal, ("a", "b"))
+    assert request.starts["b"].x == START.x and request.starts["b"].yaw == pytest.approx(START.yaw)
+    assert request.goal == Circle(3.0, 4.0, 1.5) and request.max_solve_time == 7.0
+    empty = plan_request_from_goal(PlanPaths.Goal(), ("a", "b"))
+    assert empty.starts == {} and empty.goal is None and empty.max_solve_time == 0.0
+    caught_radius = PlanPaths.Goal(use_goal=True, goal_x=1.0, goal_y=1.0, goal_radius=math.inf)
+    with pytest.raises(ConversionError, match="goal_radius = inf: must be finite"):
+        plan_request_from_goal(caught_radius, ("a",))
+
+
+def test_the_action_result_carries_the_outcome_and_its_code() -> None:
+    from collocation_planner.ros.answers import to_result
+    from collocation_planner_msgs.action import PlanPaths
+
+    plan = _plan()
+    checks = PlanChecks(True, math.inf, math.inf, 7e-5)
+    result = PlanResult(success=True, status="Solve_Succeeded", message="planned",
+                        final_time=12.0, nodes=7, iterations=80, build_time_s=0.5,
+                        solve_time_s=1.2, vehicles=(plan,), checks=checks)
+    path = plan_to_path(plan, VEHICLE, "map", STAMP)
+    outcome = dataclasses.replace(_outcome(result), paths=(path,),
+                                  steering=(plan_to_steering(plan, "map", STAMP),))
+    message = to_result(outcome)
+    assert message.error_code == PlanPaths.Result.NONE and list(message.vehicle_names) == [
+        "rover1"]
+    assert message.paths[0] == path and duration_to_seconds(message.final_time) == 12.0
+    assert duration_to_seconds(message.planning_time) == 1.5 and message.iterations == 80
+    assert math.isnan(message.checks.min_obstacle_clearance)  # nothing to measure: NaN
+    failed = to_result(PlanOutcome.refused("stale_pose", "no fresh pose"))
+    assert failed.error_code == PlanPaths.Result.STALE_POSE and failed.paths == []
+    infeasible = PlanResult(False, "Infeasible_Problem_Detected", "infeasible", math.nan,
+                            7, 3, 0, 1)
+    assert to_result(_outcome(infeasible)).error_code == PlanPaths.Result.SOLVER_FAILED

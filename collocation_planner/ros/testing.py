@@ -371,6 +371,11 @@ class GoalCall:
         self._result = future.result()
         self._done.set()
 
+    @property
+    def done(self) -> bool:
+        """The goal has ended (or was refused)."""
+        return self._done.is_set()
+
     def result(self, timeout: float) -> tuple[int, Any]:
         """``(GoalStatus code, result)`` once the goal has ended."""
         if not self._done.wait(timeout):
