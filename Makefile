@@ -34,7 +34,7 @@ ROS_ENV := env \
 	LD_LIBRARY_PATH=$(MSGS_PREFIX)/lib$${LD_LIBRARY_PATH:+:$$LD_LIBRARY_PATH} \
 	PYTHONPATH=$(MSGS_PREFIX)/$(PY_SITE)$${PYTHONPATH:+:$$PYTHONPATH}
 
-.PHONY: all setup build run solve test lint bench clean
+.PHONY: all setup build run solve test lint bench docs clean
 
 all: run
 
@@ -78,6 +78,18 @@ test: build
 
 lint: setup
 	$(BIN)/ruff check collocation_planner test scripts
+
+# Every figure and table under docs/ that the README shows, made again by the code it
+# describes (so that none outlives it).
+docs: setup
+	$(BIN)/python -m collocation_planner parameters > docs/parameters.md
+	$(BIN)/python -m collocation_planner solve config/seed_scenario.yaml \
+		--output $(OUT)/seed_result.json --plot docs/seed_plan.png
+	$(BIN)/python -m collocation_planner solve config/near_goal_scenario.yaml \
+		--output $(OUT)/near_goal_result.json --plot docs/near_goal_plan.png
+	$(BIN)/python -m collocation_planner study nodes config/seed_scenario.yaml --output $(OUT)/study
+	$(BIN)/python -m collocation_planner study weights config/seed_scenario.yaml --output $(OUT)/study
+	cp $(OUT)/study/study_nodes.png $(OUT)/study/study_weights.png docs/
 
 bench: setup
 	$(ROS_ENV) $(BIN)/python -m collocation_planner bench --output $(OUT)/bench.json

@@ -1,4 +1,4 @@
-"""Command line: ``python -m collocation_planner solve|study|bench ...``.
+"""Command line: ``python -m collocation_planner solve|study|bench|parameters ...``.
 
 Exit codes of ``solve``: 0 a plan was made and passed its simulation checks, 1 the solver
 failed (RESULT.json is still written, with the reason), 2 invalid input (the message names the
@@ -40,6 +40,8 @@ def _parser() -> argparse.ArgumentParser:
     study.add_argument(
         "--values", help="comma-separated N (nodes) or control weights (weights)"
     )
+
+    commands.add_parser("parameters", help="print the parameter table as Markdown")
 
     bench = commands.add_parser("bench", help="speed benchmark against textbook baselines")
     bench.add_argument("args", nargs=argparse.REMAINDER, help="see 'bench --help'")
@@ -117,6 +119,11 @@ def main(argv: Sequence[str] | None = None) -> int:
     try:
         if args.command == "solve":
             return _solve(args)
+        if args.command == "parameters":
+            from .parameters import markdown_table
+
+            print(markdown_table(), end="")
+            return EXIT_OK
         return _study(args)
     except ScenarioError as error:
         print(f"error: {error}", file=sys.stderr)

@@ -138,6 +138,10 @@ class PlannerInputs:
         self._rejections: dict[str, tuple[int, list[str]]] = {}
 
     @property
+    def vehicle_names(self) -> tuple[str, ...]:
+        return self._names
+
+    @property
     def obstacles(self) -> dict[MarkerKey, Circle]:
         """A copy of the obstacle store."""
         with self._lock:

@@ -26,6 +26,7 @@ __all__ = [
     "ParameterError",
     "check_number",
     "defaults",
+    "markdown_table",
     "unknown_keys",
 ]
 
@@ -240,3 +241,22 @@ def unknown_keys(names: Iterable[str]) -> list[tuple[str, str | None]]:
     known = list(PARAMETERS)
     return [(name, next(iter(difflib.get_close_matches(name, known, n=1, cutoff=0.6)), None))
             for name in names if name not in PARAMETERS]
+
+
+def markdown_table() -> str:
+    """The table as Markdown (``docs/parameters.md`` is made from it by ``make docs``)."""
+    lines = [
+        "# Parameters",
+        "",
+        "Made by `python -m collocation_planner parameters` from",
+        "`collocation_planner/parameters.py` (`make docs`); do not edit by hand.",
+        "",
+        "| name | node | type | default | range | unit | description |",
+        "|---|---|---|---|---|---|---|",
+    ]
+    for p in PARAMETERS.values():
+        default = "required" if p.required else f"`{p.default!r}`"
+        lines.append(f"| `{p.name}` | {p.node or 'both'} | {p.kind} | {default} | "
+                     f"{p.constraint.replace(f' [{p.unit}]', '') if p.unit else p.constraint} "
+                     f"| {p.unit} | {p.description} |")
+    return "\n".join(lines) + "\n"

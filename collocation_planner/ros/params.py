@@ -81,8 +81,8 @@ def _plain(row: Parameter, value: Any) -> Any:
     """A ROS value as the core takes it: arrays as lists, integers as floats for doubles."""
     if row.kind.endswith("array") and not isinstance(value, (str, bytes, int, float, bool)):
         value = list(value)
-        return [float(v) if row.kind == "double_array" and isinstance(v, int) else v
-                for v in value]
+        return [float(v) if row.kind == "double_array" and isinstance(v, int)
+                and not isinstance(v, bool) else v for v in value]
     if row.kind == "double" and isinstance(value, int) and not isinstance(value, bool):
         return float(value)
     return value

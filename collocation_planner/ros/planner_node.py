@@ -16,14 +16,12 @@ from __future__ import annotations
 
 import dataclasses
 import json
-import re
 import sys
 import time
 import traceback
 from functools import partial
 from typing import Any
 
-from geometry_msgs.msg import PoseStamped
 from nav_msgs.msg import Path
 from rclpy.callback_groups import MutuallyExclusiveCallbackGroup, ReentrantCallbackGroup
 from rclpy.executors import MultiThreadedExecutor
@@ -33,21 +31,17 @@ from std_srvs.srv import Trigger
 from trajectory_msgs.msg import JointTrajectory
 from visualization_msgs.msg import MarkerArray
 
-from ..inputs import PlannerInputs, Throttle, brief, obstacle_store, warm_start_allowed
+from ..inputs import PlannerInputs, obstacle_store, warm_start_allowed
 from ..layout import problem_shape
-from ..parameters import MAX_OBSTACLES, node_parameters
+from ..parameters import node_parameters
 from ..plan_gate import PlanGate, Ticket
 from ..scenario import Circle, Pose, ScenarioError
 from ..solver_process import SolverProcess
 from .answers import PlanOutcome, progress_document, to_json
 from .conversions import (
-    ConversionError,
-    apply_markers,
-    goal_from_msg,
     plan_markers,
     plan_to_path,
     plan_to_steering,
-    pose_from_msg,
     stamp_to_seconds,
 )
 from .main import run_node
@@ -60,7 +54,8 @@ from .params import (
     warn_unknown_keys,
 )
 from .plan_action import PlanPathsServer
-from .qos import LATCHED, POSES, subscribe_latched_and_live
+from .planner_inputs import PlannerSubscriptions
+from .qos import LATCHED
 
 __all__ = ["NODE_NAME", "PlannerNode", "main"]
 
@@ -68,15 +63,9 @@ NODE_NAME = "collocation_planner"
 
 #: Progress messages at most this often [s] (Ipopt iterates every few ms).
 PROGRESS_PERIOD = 0.05
-#: Repeated bad input of one kind is logged at most this often [s].
-WARNING_PERIOD = 5.0
-#: "N obstacles now" at most this often [s] for the same N: a storm of DELETEALL arrays logs
-#: a few lines, a new count is always logged.
-OBSTACLE_LOG_PERIOD = 1.0
 #: How often the graph is scanned for pose topics of vehicles not in the scenario [s].
 GRAPH_SCAN_PERIOD = 2.0
 _OBSTACLE_PARAMETERS = {"obstacles.x", "obstacles.y", "obstacles.radius"}
-_POSE_TOPIC = re.compile(r"/([^/]+)/pose")
 
 
 class PlannerNode(Node):
@@ -100,27 +89,17 @@ class PlannerNode(Node):
         base = scenario_of(self._values)
         self._names = base.vehicle_names
         self._inputs = PlannerInputs(self._names, base.obstacles)
-        self._every = Throttle(WARNING_PERIOD)
-        self._once = Throttle(float("inf"))
-        self._obstacle_log = Throttle(OBSTACLE_LOG_PERIOD)
         self._gate = PlanGate()
         self._closing = False
         self._last_good: tuple[Any, Any] | None = None
         self._last_progress = 0.0
         self._planner = solver if solver is not None else SolverProcess()
 
-        inputs = MutuallyExclusiveCallbackGroup()
         self._plans = ReentrantCallbackGroup()  # plan calls block while they solve
         self._control = MutuallyExclusiveCallbackGroup()
-        self._kept = [
-            self.create_subscription(PoseStamped, f"/{name}/pose", partial(self._on_pose, name),
-                                     POSES, callback_group=inputs)
-            for name in self._names
-        ]
-        self._kept += subscribe_latched_and_live(self, MarkerArray, "/obstacles",
-                                                 self._on_obstacles, inputs)
-        self._kept += subscribe_latched_and_live(self, PoseStamped, "/goal_pose",
-                                                 self._on_goal, inputs)
+        self._subscriptions_kept = PlannerSubscriptions(
+            self, self._inputs, lambda: self._values["frame_id"],
+            MutuallyExclusiveCallbackGroup())
         self._path_publishers = {
             name: self.create_publisher(Path, f"/{name}/plan", LATCHED) for name in self._names}
         self._steering_publishers = {
@@ -128,11 +107,12 @@ class PlannerNode(Node):
             for name in self._names}
         self._markers_publisher = self.create_publisher(MarkerArray, "~/markers", LATCHED)
         self._progress_publisher = self.create_publisher(String, "~/progress", 10)
-        self._kept += [
+        self._kept = [
             self.create_service(Trigger, "~/plan", self._on_plan, callback_group=self._plans),
             self.create_service(Trigger, "~/cancel", self._on_cancel,
                                 callback_group=self._control),
-            self.create_timer(GRAPH_SCAN_PERIOD, self._scan_graph, callback_group=self._control),
+            self.create_timer(GRAPH_SCAN_PERIOD, self._subscriptions_kept.scan_graph,
+                              callback_group=self._control),
         ]
         self._action = PlanPathsServer(self, self._plans)
         guard_parameters(self, lambda: self._values, self._apply_parameters)
@@ -152,71 +132,6 @@ class PlannerNode(Node):
     def gate(self) -> PlanGate:
         """Admits one plan at a time (the action server preempts through it)."""
         return self._gate
-
-    # -- inputs ------------------------------------------------------------------------------
-
-    def _warn(self, throttle: Throttle, key: str, text: str) -> None:
-        if throttle.due(key, time.monotonic()):
-            self.get_logger().warning(text)
-
-    def _frame_check(self, source: str, frame_id: str) -> None:
-        frame = self._values["frame_id"]
-        if frame_id and frame_id != frame:
-            self._warn(self._once, f"frame:{source}", f"{source} is in frame '{frame_id}', the "
-                       f"planner works in '{frame}'; used as is (no transform)")
-
-    def _on_pose(self, name: str, msg: PoseStamped) -> None:
-        source = f"/{name}/pose"
-        try:
-            pose = pose_from_msg(msg, source)
-        except ConversionError as error:
-            self._inputs.reject(source, [str(error)])
-            self._warn(self._every, f"pose:{error.field}",
-                       f"rejected a pose of vehicle '{name}': {error}")
-            return
-        self._frame_check(source, msg.header.frame_id)
-        latency = None
-        if msg.header.stamp.sec or msg.header.stamp.nanosec:
-            latency = (stamp_to_seconds(self.get_clock().now().to_msg())
-                       - stamp_to_seconds(msg.header.stamp))
-        self._inputs.record_pose(name, pose, time.monotonic(), latency)
-
-    def _on_obstacles(self, msg: MarkerArray) -> None:
-        update = self._inputs.update_obstacles(lambda store: apply_markers(store, msg))
-        self._inputs.reject("/obstacles", update.rejected + update.ignored)
-        for text in brief(update.rejected):
-            self.get_logger().warning(f"rejected obstacle {text}")
-        for text in brief(update.ignored):
-            self.get_logger().warning(f"/obstacles: {text}")
-        for frame in update.frames:
-            self._frame_check("/obstacles", frame)
-        count = len(update.obstacles)
-        if count > MAX_OBSTACLES:
-            self.get_logger().warning(
-                f"/obstacles: {count} obstacles now, more than the {MAX_OBSTACLES} the planner "
-                "can plan around; plan calls are refused until some are deleted")
-        elif self._obstacle_log.due(f"obstacles:{count}", time.monotonic()):
-            self.get_logger().info(f"/obstacles: {count} obstacles now")
-
-    def _on_goal(self, msg: PoseStamped) -> None:
-        try:
-            goal = goal_from_msg(msg, radius=1.0)  # the radius stays the parameter's
-        except ConversionError as error:
-            self._inputs.reject("/goal_pose", [str(error)])
-            self.get_logger().warning(f"rejected goal: {error}")
-            return
-        self._frame_check("/goal_pose", msg.header.frame_id)
-        self._inputs.set_goal((goal.x, goal.y))
-        self.get_logger().info(f"/goal_pose: goal centre now ({goal.x:.3f}, {goal.y:.3f})")
-
-    def _scan_graph(self) -> None:
-        """Log, once per name, pose topics of vehicles the scenario does not have."""
-        for topic, types in self.get_topic_names_and_types():
-            match = _POSE_TOPIC.fullmatch(topic)
-            if match and match.group(1) not in self._names and (
-                    "geometry_msgs/msg/PoseStamped" in types):
-                self._warn(self._once, f"unknown:{match.group(1)}", f"ignoring {topic}: vehicle "
-                           f"'{match.group(1)}' is not one of {list(self._names)}")
 
     def _apply_parameters(self, parameters: list[Any]) -> None:
         changed = {p.name for p in parameters}

@@ -330,8 +330,7 @@ class TestNode:
         if not client.wait_for_server(timeout_sec=timeout):
             raise TimeoutError(f"action server {name} did not appear within {timeout} s")
         call = GoalCall(name)
-        future = client.send_goal_async(goal, feedback_callback=call.on_feedback)
-        future.add_done_callback(call.on_accepted)
+        call.sent(client.send_goal_async(goal, feedback_callback=call.on_feedback))
         return call
 
     def close(self) -> None:
@@ -350,43 +349,44 @@ class GoalCall:
     def __init__(self, name: str) -> None:
         self.name = name
         self.feedback: list[tuple[float, Any]] = []
-        self._accepted = threading.Event()
-        self._done = threading.Event()
+        self._lock = threading.Lock()
+        self._send: Any = None
         self._handle: Any = None
         self._result: Any = None
 
     def on_feedback(self, message: Any) -> None:
         self.feedback.append((time.monotonic(), message.feedback))
 
-    def on_accepted(self, future: Any) -> None:
-        self._handle = future.result()
-        self._accepted.set()
-        if self._handle.accepted:
-            result = self._handle.get_result_async()
-            result.add_done_callback(self._on_result)
-        else:
-            self._done.set()
+    def sent(self, future: Any) -> None:
+        self._send = future
 
-    def _on_result(self, future: Any) -> None:
-        self._result = future.result()
-        self._done.set()
+    def _accepted(self) -> Any:
+        """The goal handle once the server answered the goal, else None."""
+        with self._lock:
+            if self._handle is None and self._send is not None and self._send.done():
+                self._handle = self._send.result()
+                if self._handle.accepted:
+                    self._result = self._handle.get_result_async()
+            return self._handle
 
     @property
     def done(self) -> bool:
         """The goal has ended (or was refused)."""
-        return self._done.is_set()
+        handle = self._accepted()
+        return handle is not None and (not handle.accepted or self._result.done())
 
     def result(self, timeout: float) -> tuple[int, Any]:
         """``(GoalStatus code, result)`` once the goal has ended."""
-        if not self._done.wait(timeout):
-            raise TimeoutError(f"{self.name}: no result within {timeout} s")
-        return self._result.status, self._result.result
+        wait_until(lambda: self.done, timeout, what=f"{self.name}: the goal's result")
+        if not self._handle.accepted:
+            raise AssertionError(f"{self.name}: the goal was rejected")
+        answer = self._result.result()
+        return answer.status, answer.result
 
     def cancel(self, timeout: float = 10.0) -> None:
         """Ask the server to cancel this goal (after it was accepted)."""
-        if not self._accepted.wait(timeout):
-            raise TimeoutError(f"{self.name}: goal not accepted within {timeout} s")
-        self._handle.cancel_goal_async()
+        handle = wait_until(self._accepted, timeout, what=f"{self.name}: goal accepted")
+        handle.cancel_goal_async()
 
 
 def wait_until_connected(

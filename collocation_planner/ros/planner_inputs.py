@@ -1,0 +1,137 @@
+"""The planner node's subscriptions: poses, obstacles and the goal pose, converted into the
+core's :class:`~collocation_planner.inputs.PlannerInputs`.
+
+Bad input is refused naming field and value, logged at most once per kind every
+:data:`WARNING_PERIOD`, and kept for the next plan answer. A pose stamped more than
+:data:`FUTURE_STAMP_TOLERANCE` in the future (a clock off, or a bogus stamp) is used as if it
+had been stamped on arrival, with a warning: its latency would be meaningless.
+"""
+
+from __future__ import annotations
+
+import re
+import time
+from functools import partial
+from typing import Any
+
+from geometry_msgs.msg import PoseStamped
+from visualization_msgs.msg import MarkerArray
+
+from ..inputs import PlannerInputs, Throttle, brief
+from ..parameters import MAX_OBSTACLES
+from .conversions import (
+    ConversionError,
+    apply_markers,
+    goal_from_msg,
+    pose_from_msg,
+    stamp_to_seconds,
+)
+from .qos import POSES, subscribe_latched_and_live
+
+__all__ = ["FUTURE_STAMP_TOLERANCE", "PlannerSubscriptions"]
+
+#: Repeated bad input of one kind is logged at most this often [s].
+WARNING_PERIOD = 5.0
+#: "N obstacles now" at most this often [s] for the same N: a storm of DELETEALL arrays logs
+#: a few lines, a new count is always logged.
+OBSTACLE_LOG_PERIOD = 1.0
+#: A pose stamped further than this in the future [s] has a bogus stamp.
+FUTURE_STAMP_TOLERANCE = 1.0
+_POSE_TOPIC = re.compile(r"/([^/]+)/pose")
+
+
+class PlannerSubscriptions:
+    """Subscribes ``node`` to the world topics and writes what it hears into ``inputs``.
+
+    Args:
+        node: the planner node (its logger, clock and graph).
+        inputs: where heard values go.
+        frame_id: a callable giving the planner's frame (a parameter that may change).
+        callback_group: the group of the input callbacks.
+    """
+
+    def __init__(self, node: Any, inputs: PlannerInputs, frame_id: Any,
+                 callback_group: Any) -> None:
+        self._node = node
+        self._inputs = inputs
+        self._frame_id = frame_id
+        self._names = inputs.vehicle_names
+        self._every = Throttle(WARNING_PERIOD)
+        self._once = Throttle(float("inf"))
+        self._obstacle_log = Throttle(OBSTACLE_LOG_PERIOD)
+        self._kept = [
+            node.create_subscription(PoseStamped, f"/{name}/pose", partial(self._on_pose, name),
+                                     POSES, callback_group=callback_group)
+            for name in self._names
+        ]
+        self._kept += subscribe_latched_and_live(node, MarkerArray, "/obstacles",
+                                                 self._on_obstacles, callback_group)
+        self._kept += subscribe_latched_and_live(node, PoseStamped, "/goal_pose",
+                                                 self._on_goal, callback_group)
+
+    def _warn(self, throttle: Throttle, key: str, text: str) -> None:
+        if throttle.due(key, time.monotonic()):
+            self._node.get_logger().warning(text)
+
+    def _frame_check(self, source: str, frame_id: str) -> None:
+        frame = self._frame_id()
+        if frame_id and frame_id != frame:
+            self._warn(self._once, f"frame:{source}", f"{source} is in frame '{frame_id}', the "
+                       f"planner works in '{frame}'; used as is (no transform)")
+
+    def _on_pose(self, name: str, msg: PoseStamped) -> None:
+        source = f"/{name}/pose"
+        try:
+            pose = pose_from_msg(msg, source)
+        except ConversionError as error:
+            self._inputs.reject(source, [str(error)])
+            self._warn(self._every, f"pose:{error.field}",
+                       f"rejected a pose of vehicle '{name}': {error}")
+            return
+        self._frame_check(source, msg.header.frame_id)
+        latency = None
+        if msg.header.stamp.sec or msg.header.stamp.nanosec:
+            latency = (stamp_to_seconds(self._node.get_clock().now().to_msg())
+                       - stamp_to_seconds(msg.header.stamp))
+            if latency < -FUTURE_STAMP_TOLERANCE:
+                self._warn(self._every, f"future:{name}", f"a pose of vehicle '{name}' is "
+                           f"stamped {-latency:.3g} s in the future; used as if stamped now")
+                latency = None
+        self._inputs.record_pose(name, pose, time.monotonic(), latency)
+
+    def _on_obstacles(self, msg: MarkerArray) -> None:
+        update = self._inputs.update_obstacles(lambda store: apply_markers(store, msg))
+        self._inputs.reject("/obstacles", update.rejected + update.ignored)
+        for text in brief(update.rejected):
+            self._node.get_logger().warning(f"rejected obstacle {text}")
+        for text in brief(update.ignored):
+            self._node.get_logger().warning(f"/obstacles: {text}")
+        for frame in update.frames:
+            self._frame_check("/obstacles", frame)
+        count = len(update.obstacles)
+        if count > MAX_OBSTACLES:
+            self._node.get_logger().warning(
+                f"/obstacles: {count} obstacles now, more than the {MAX_OBSTACLES} the planner "
+                "can plan around; plan calls are refused until some are deleted")
+        elif self._obstacle_log.due(f"obstacles:{count}", time.monotonic()):
+            self._node.get_logger().info(f"/obstacles: {count} obstacles now")
+
+    def _on_goal(self, msg: PoseStamped) -> None:
+        try:
+            goal = goal_from_msg(msg, radius=1.0)  # the radius stays the parameter's
+        except ConversionError as error:
+            self._inputs.reject("/goal_pose", [str(error)])
+            self._node.get_logger().warning(f"rejected goal: {error}")
+            return
+        self._frame_check("/goal_pose", msg.header.frame_id)
+        self._inputs.set_goal((goal.x, goal.y))
+        self._node.get_logger().info(f"/goal_pose: goal centre now ({goal.x:.3f}, {goal.y:.3f})")
+
+    def scan_graph(self) -> None:
+        """Log, once per name, pose topics of vehicles the scenario does not have."""
+        for topic, types in self._node.get_topic_names_and_types():
+            match = _POSE_TOPIC.fullmatch(topic)
+            if match and match.group(1) not in self._names and (
+                    "geometry_msgs/msg/PoseStamped" in types):
+                self._warn(self._once, f"unknown:{match.group(1)}", f"ignoring {topic}: vehicle "
+                           f"'{match.group(1)}' is not one of {list(self._names)}")
