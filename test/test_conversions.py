@@ -371,3 +371,23 @@ def test_the_action_result_carries_the_outcome_and_its_code() -> None:
     infeasible = PlanResult(False, "Infeasible_Problem_Detected", "infeasible", math.nan,
                             7, 3, 0, 1)
     assert to_result(_outcome(infeasible)).error_code == PlanPaths.Result.SOLVER_FAILED
+
+
+def test_the_readme_lists_exactly_the_fields_of_the_plan_answer() -> None:
+    """README "The plan answer" is the schema: every field it names is in the answer and
+    every field of the answer is named there."""
+    import re
+    from pathlib import Path
+
+    from collocation_planner.inputs import PlannerInputs
+
+    text = (Path(__file__).resolve().parent.parent / "README.md").read_text()
+    paragraph = text[text.index("**The plan answer**"):]
+    paragraph = paragraph[:paragraph.index("Without a solve")]
+    named = set(re.findall(r"`([a-z_]+)`", paragraph))
+    result = PlanResult(success=False, status="timeout", message="timeout: no plan",
+                        final_time=math.nan, nodes=7, iterations=3, build_time_s=0.0,
+                        solve_time_s=1.0, vehicles=(_plan(),), checks=None)
+    inputs = PlannerInputs(("rover1",), ()).report(now=0.0)
+    outcome = dataclasses.replace(_outcome(result), inputs=inputs)
+    assert named == set(to_json(outcome))
