@@ -12,6 +12,7 @@ from builtin_interfaces.msg import Duration, Time
 from geometry_msgs.msg import PoseStamped, Quaternion
 from hypothesis import given
 from hypothesis import strategies as st
+from small_plans import START, VEHICLE, small_plan
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 from visualization_msgs.msg import Marker, MarkerArray
 
@@ -37,24 +38,15 @@ from collocation_planner.ros.conversions import (
     steering_from_msg,
     yaw_from_quaternion,
 )
-from collocation_planner.scenario import Circle, Pose, Scenario, VehicleParams
-from collocation_planner.simulate import PlanChecks, integrate_steering
-from collocation_planner.trajectory import VehiclePlan
+from collocation_planner.scenario import Circle, Pose, Scenario
+from collocation_planner.simulate import PlanChecks
 
 #: Needs ROS 2 (rclpy, messages): deselect with -m "not ros".
 pytestmark = pytest.mark.ros
 
-VEHICLE = VehicleParams(speed=0.2, wheelbase=2.0)
 STAMP = Time(sec=1000, nanosec=900_000_000)
-START = Pose(1.0, 2.0, 0.3)
 
 
-def _plan(name: str = "rover1", start: Pose = START) -> VehiclePlan:
-    """A small plan whose node states follow the kinematics (so it is a real trajectory)."""
-    t = np.linspace(0.0, 12.0, 7)
-    steering = np.array([0.0, 0.3, 0.5, 0.2, -0.4, -0.1, 0.0])
-    x, y, yaw = integrate_steering(start, t, steering, VEHICLE, t)
-    return VehiclePlan(name, t, x, y, yaw, steering)
 
 
 def _cylinder(ns: str, marker_id: int, x: float, y: float, diameter: float) -> Marker:
@@ -207,7 +199,7 @@ def test_non_finite_marker_position_is_rejected() -> None:
 
 
 def test_path_is_the_collocation_cubic_stamped_from_the_plan_start() -> None:
-    plan = _plan()
+    plan = small_plan()
     path = plan_to_path(plan, VEHICLE, "odom", STAMP, samples_per_interval=10)
     assert path.header.frame_id == "odom" and path.header.stamp == STAMP
     assert len(path.poses) == 10 * (len(plan.t) - 1) + 1
@@ -223,7 +215,7 @@ def test_path_is_the_collocation_cubic_stamped_from_the_plan_start() -> None:
 
 
 def test_steering_stream_has_one_point_per_node_with_rates() -> None:
-    plan = _plan()
+    plan = small_plan()
     msg = plan_to_steering(plan, "map", STAMP)
     assert msg.joint_names == ["steering"] and msg.header.stamp == STAMP
     assert len(msg.points) == len(plan.t)
@@ -249,6 +241,10 @@ def test_steering_stream_has_one_point_per_node_with_rates() -> None:
         (_stream([0.0, 1.0], [0.0, math.nan]), r"points\[1\]\.positions\[0\] = nan"),
         (_stream([0.0, 1.0], [0.0, 2.0]), "exceeds the steering limit"),
         (_stream([0.0], [0.1]), "needs a point after time 0"),
+        # Issue #8: 10 000 points 10 us apart stalled the simulator for 11 s.
+        (_stream([k * 1e-5 for k in range(10_000)], [0.0] * 10_000),
+         "points = 10000: more than the 4100 points"),
+        (_stream([0.0, 1e-5, 1.0], [0.0, 0.0, 0.0]), r"points\[1\]\.time_from_start = 1e-05"),
     ],
 )
 def test_bad_steering_streams_are_rejected_naming_the_field(
@@ -276,7 +272,7 @@ def test_stream_starting_late_holds_its_first_angle_from_zero() -> None:
 
 
 def test_rviz_markers_show_obstacles_goal_and_paths() -> None:
-    plans = (_plan("rover1"), _plan("rover2", Pose(1.0, -2.0, 0.0)))
+    plans = (small_plan("rover1"), small_plan("rover2", Pose(1.0, -2.0, 0.0)))
     scenario = Scenario(
         vehicle_names=("rover1", "rover2"), starts=(Pose(1.0, 2.0, 0.3), Pose(1.0, -2.0, 0.0)),
         goal=Circle(25.0, 15.0, 2.5), obstacles=(Circle(12.0, 6.0, 3.0),), vehicle=VEHICLE,
@@ -307,7 +303,7 @@ def test_the_plan_answer_is_the_cli_result_plus_what_the_node_heard() -> None:
     checks = PlanChecks(True, 0.002, 2.3, 7e-5)
     result = PlanResult(
         success=True, status="Solve_Succeeded", message="planned", final_time=149.6, nodes=7,
-        iterations=80, build_time_s=0.5, solve_time_s=1.2, vehicles=(_plan(),), checks=checks,
+        iterations=80, build_time_s=0.5, solve_time_s=1.2, vehicles=(small_plan(),), checks=checks,
         objective=149.6,
     )
     answer = json.loads(json.dumps(to_json(_outcome(result))))
@@ -352,7 +348,7 @@ def test_the_action_result_carries_the_outcome_and_its_code() -> None:
     from collocation_planner.ros.answers import to_result
     from collocation_planner_msgs.action import PlanPaths
 
-    plan = _plan()
+    plan = small_plan()
     checks = PlanChecks(True, math.inf, math.inf, 7e-5)
     result = PlanResult(success=True, status="Solve_Succeeded", message="planned",
                         final_time=12.0, nodes=7, iterations=80, build_time_s=0.5,
@@ -387,7 +383,7 @@ def test_the_readme_lists_exactly_the_fields_of_the_plan_answer() -> None:
     named = set(re.findall(r"`([a-z_]+)`", paragraph))
     result = PlanResult(success=False, status="timeout", message="timeout: no plan",
                         final_time=math.nan, nodes=7, iterations=3, build_time_s=0.0,
-                        solve_time_s=1.0, vehicles=(_plan(),), checks=None)
+                        solve_time_s=1.0, vehicles=(small_plan(),), checks=None)
     inputs = PlannerInputs(("rover1",), ()).report(now=0.0)
     outcome = dataclasses.replace(_outcome(result), inputs=inputs)
     assert named == set(to_json(outcome))

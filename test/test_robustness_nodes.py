@@ -485,6 +485,14 @@ class TestWorld:
             assert not result.successful and name in result.reason, result.reason
         world.alive()
 
+    def test_a_pose_rate_the_timer_cannot_run_is_refused_and_poses_keep_flowing(
+        self, world: World
+    ) -> None:
+        result = harness.set_parameter(world.test, "vehicle_simulator", "rate", 1e-12)
+        assert not result.successful, result.reason
+        assert "'rate' = 1e-12: must be >= 0.01" in result.reason, result.reason
+        world.alive()
+
     def test_a_valid_runtime_change_is_taken(self, world: World) -> None:
         result = harness.set_parameter(world.test, "collocation_planner", "weights.control", 0.5)
         assert result.successful, result.reason
@@ -885,6 +893,9 @@ STARTUP_CASES = [
     ("planner_node", {"pose_timeout": -3.0}, ("pose_timeout", "-3.0")),
     ("simulator_node", {"vehicle.speed": -0.2}, ("vehicle.speed", "-0.2")),
     ("simulator_node", {"time_scale": 0.0}, ("time_scale", "0.0")),
+    # Issue #8: accepted once, then create_timer raised a TypeError with a traceback.
+    ("simulator_node", {"rate": 1e-12}, ("rate", "1e-12", ">= 0.01")),
+    ("planner_node", {"vehicle.speed": 1e300}, ("vehicle.speed", "1e+300", "<= 100")),
 ]
 
 

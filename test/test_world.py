@@ -6,6 +6,7 @@ import math
 
 import numpy as np
 import pytest
+from small_plans import START, VEHICLE, small_plan
 
 import collocation_planner.world as world_module
 from collocation_planner.inputs import (
@@ -15,22 +16,14 @@ from collocation_planner.inputs import (
     warm_start_allowed,
     world_scenario,
 )
-from collocation_planner.scenario import Circle, Pose, Scenario, ScenarioError, VehicleParams
+from collocation_planner.scenario import Circle, Pose, Scenario, ScenarioError
 from collocation_planner.simulate import integrate_steering
 from collocation_planner.trajectory import VehiclePlan
 from collocation_planner.world import ReplayError, SteeringCommand, World
 
-VEHICLE = VehicleParams(speed=0.2, wheelbase=2.0)
 STAMP_NS = 1000_900_000_000
-START = Pose(1.0, 2.0, 0.3)
 
 
-def _plan(name: str = "rover1", start: Pose = START) -> VehiclePlan:
-    """A small plan whose node states follow the kinematics (so it is a real trajectory)."""
-    t = np.linspace(0.0, 12.0, 7)
-    steering = np.array([0.0, 0.3, 0.5, 0.2, -0.4, -0.1, 0.0])
-    x, y, yaw = integrate_steering(start, t, steering, VEHICLE, t)
-    return VehiclePlan(name, t, x, y, yaw, steering)
 
 
 def _command(plan: VehiclePlan) -> SteeringCommand:
@@ -44,7 +37,7 @@ def _two(**changes: object) -> Scenario:
 
 
 def test_replay_in_slices_matches_one_integration() -> None:
-    plan = _plan()
+    plan = small_plan()
     scenario = Scenario(vehicle_names=("rover1",), starts=(START,),
                         goal=Circle(0.0, 0.0, 1.0), vehicle=VEHICLE)
     world = World(scenario)
@@ -63,9 +56,9 @@ def test_replay_in_slices_matches_one_integration() -> None:
 def test_streams_of_one_plan_start_together_however_late_the_second_arrives() -> None:
     scenario = _two()
     world = World(scenario)
-    world.start("a", _command(_plan("a", scenario.starts[0])), wall=0.0)
+    world.start("a", _command(small_plan("a", scenario.starts[0])), wall=0.0)
     world.advance(100.0)  # "a" is done before "b"'s stream arrives
-    world.start("b", _command(_plan("b", scenario.starts[1])), wall=0.3)
+    world.start("b", _command(small_plan("b", scenario.starts[1])), wall=0.3)
     assert world.tracks["b"].replay.t0 == world.tracks["a"].finished.t0
     world.advance(0.1)
     report = world.report()
@@ -76,7 +69,7 @@ def test_streams_of_one_plan_start_together_however_late_the_second_arrives() ->
 
 
 def test_the_report_measures_clearance_and_deviation_against_the_matching_plan() -> None:
-    plan = _plan()
+    plan = small_plan()
     obstacle = Circle(3.0, 6.0, 0.5)
     scenario = Scenario(vehicle_names=("rover1",), starts=(START,), goal=Circle(0.0, 0.0, 1.0),
                         vehicle=VEHICLE, obstacles=(obstacle,))
@@ -107,7 +100,7 @@ def test_a_replay_that_cannot_be_integrated_is_dropped_and_the_others_go_on(
     scenario = _two()
     world = World(scenario)
     for name, start in zip(scenario.vehicle_names, scenario.starts):
-        world.start(name, _command(_plan(name, start)), wall=0.0)
+        world.start(name, _command(small_plan(name, start)), wall=0.0)
     with pytest.raises(ReplayError, match="a: FloatingPointError") as caught:
         world.advance(100.0)
     assert caught.value.ended == ["b"]

@@ -28,6 +28,7 @@ from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 from visualization_msgs.msg import Marker, MarkerArray
 
 from ..inputs import MarkerKey
+from ..parameters import MAX_NODES
 from ..scenario import Circle, Pose, Scenario, VehicleParams
 from ..trajectory import VehiclePlan
 from ..world import SteeringCommand
@@ -372,6 +373,13 @@ def plan_to_steering(plan: VehiclePlan, frame_id: str, stamp: Time) -> JointTraj
 # ---------------------------------------------------------------------------------------------
 
 
+#: Most points a steering stream may have (four per node of the largest plan) ...
+MAX_STEERING_POINTS = 4 * MAX_NODES
+#: ... and the shortest time between two of them [s]: the simulator integrates every interval,
+#: so a stream of thousands of microsecond intervals would stall its pose timer.
+MIN_STEERING_INTERVAL = 1e-3
+
+
 def steering_from_msg(
     msg: JointTrajectory, source: str = "steering", max_steering: float | None = None
 ) -> SteeringCommand:
@@ -391,6 +399,9 @@ def steering_from_msg(
         )
     if not msg.points:
         raise ConversionError(f"{source} points", [], "a steering stream needs points")
+    if len(msg.points) > MAX_STEERING_POINTS:
+        raise ConversionError(f"{source} points", len(msg.points),
+                              f"more than the {MAX_STEERING_POINTS} points a stream may have")
     times = []
     angles = []
     for k, point in enumerate(msg.points):
@@ -416,6 +427,10 @@ def steering_from_msg(
                 f"{name}.time_from_start", t,
                 f"times must increase strictly (previous point at {times[-1]})",
             )
+        if times and t - times[-1] < MIN_STEERING_INTERVAL:
+            raise ConversionError(
+                f"{name}.time_from_start", t,
+                f"less than {MIN_STEERING_INTERVAL} s after the previous point ({times[-1]})")
         times.append(t)
         angles.append(angle)
     if times[0] > 0.0:

@@ -11,6 +11,7 @@ as the CLI would.
 
 from __future__ import annotations
 
+import sys
 from collections.abc import Callable, Iterable, Mapping, Sequence
 from typing import Any
 
@@ -25,7 +26,14 @@ from rclpy.node import Node
 from rclpy.parameter import Parameter as RosParameter
 from rclpy.utilities import remove_ros_args
 
-from ..parameters import PARAMETERS, Parameter, check_number, defaults, unknown_keys
+from ..parameters import (
+    PARAMETERS,
+    Parameter,
+    check_number,
+    defaults,
+    node_parameters,
+    unknown_keys,
+)
 from ..scenario import (
     PARAMETER_DEFAULTS,
     Scenario,
@@ -36,6 +44,7 @@ from ..scenario import (
 
 __all__ = [
     "check_node_values",
+    "declare_node_parameters",
     "declare_parameters",
     "descriptor",
     "guard_parameters",
@@ -107,6 +116,25 @@ def declare_parameters(node: Node, rows: Mapping[str, Parameter]) -> dict[str, A
         else:
             node.declare_parameter(name, row.default, described)
     return parameter_values(node, rows)
+
+
+def declare_node_parameters(
+    node: Node, kind: str
+) -> tuple[dict[str, Parameter], dict[str, Any], Scenario]:
+    """Declare every parameter a ``kind`` node (``"planner"``, ``"simulator"``) has, check
+    them, and warn about keys of its parameter files that the table does not know.
+
+    Returns:
+        the node's rows, their values and the scenario they describe.
+
+    Raises:
+        ScenarioError (and rclpy's parameter exceptions): a value is invalid, named.
+    """
+    rows = node_parameters(kind)
+    values = declare_parameters(node, rows)
+    check_node_values(values)
+    warn_unknown_keys(node, sys.argv)
+    return rows, values, scenario_of(values)
 
 
 def parameter_values(node: Node, rows: Mapping[str, Parameter]) -> dict[str, Any]:

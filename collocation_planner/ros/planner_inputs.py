@@ -128,7 +128,16 @@ class PlannerSubscriptions:
         self._node.get_logger().info(f"/goal_pose: goal centre now ({goal.x:.3f}, {goal.y:.3f})")
 
     def scan_graph(self) -> None:
-        """Log, once per name, pose topics of vehicles the scenario does not have."""
+        """Warn once about another node of this node's name (ROS does not: both would answer
+        every call and publish every plan), and once per name about pose topics of vehicles
+        the scenario does not have."""
+        node = self._node
+        twins = [n for n, ns in node.get_node_names_and_namespaces()
+                 if n == node.get_name() and ns == node.get_namespace()]
+        if len(twins) > 1:
+            self._warn(self._once, "twin", f"{len(twins)} nodes are named "
+                       f"{node.get_fully_qualified_name()}: every call is answered by each of "
+                       "them and the simulator follows whichever plan came last; start one")
         for topic, types in self._node.get_topic_names_and_types():
             match = _POSE_TOPIC.fullmatch(topic)
             if match and match.group(1) not in self._names and (

@@ -16,7 +16,6 @@ from __future__ import annotations
 
 import dataclasses
 import json
-import sys
 import time
 import traceback
 from functools import partial
@@ -33,7 +32,6 @@ from visualization_msgs.msg import MarkerArray
 
 from ..inputs import PlannerInputs, obstacle_store, warm_start_allowed
 from ..layout import problem_shape
-from ..parameters import node_parameters
 from ..plan_gate import PlanGate, Ticket
 from ..scenario import Circle, Pose, ScenarioError
 from ..solver_process import SolverProcess
@@ -46,12 +44,10 @@ from .conversions import (
 )
 from .main import run_node
 from .params import (
-    check_node_values,
-    declare_parameters,
+    declare_node_parameters,
     guard_parameters,
     parameter_values,
     scenario_of,
-    warn_unknown_keys,
 )
 from .plan_action import PlanPathsServer
 from .planner_inputs import PlannerSubscriptions
@@ -82,11 +78,7 @@ class PlannerNode(Node):
 
     def __init__(self, solver: Any = None) -> None:
         super().__init__(NODE_NAME)
-        self._rows = node_parameters("planner")
-        self._values = declare_parameters(self, self._rows)
-        check_node_values(self._values)
-        warn_unknown_keys(self, sys.argv)
-        base = scenario_of(self._values)
+        self._rows, self._values, base = declare_node_parameters(self, "planner")
         self._names = base.vehicle_names
         self._inputs = PlannerInputs(self._names, base.obstacles)
         self._gate = PlanGate()

@@ -13,7 +13,6 @@ old) at ``time_scale`` x real time, and when a replay ends publishes
 from __future__ import annotations
 
 import json
-import sys
 import time
 from functools import partial
 from typing import Any
@@ -28,7 +27,6 @@ from trajectory_msgs.msg import JointTrajectory
 from visualization_msgs.msg import MarkerArray
 
 from ..inputs import Throttle, brief, obstacle_store
-from ..parameters import node_parameters
 from ..scenario import Circle
 from ..world import ReplayError, World
 from .conversions import (
@@ -46,12 +44,10 @@ from .conversions import (
 )
 from .main import run_node
 from .params import (
-    check_node_values,
-    declare_parameters,
+    declare_node_parameters,
     guard_parameters,
     parameter_values,
     scenario_of,
-    warn_unknown_keys,
 )
 from .qos import LATCHED, subscribe_latched_and_live
 
@@ -77,11 +73,7 @@ class SimulatorNode(Node):
 
     def __init__(self) -> None:
         super().__init__(NODE_NAME)
-        self._rows = node_parameters("simulator")
-        self._values = declare_parameters(self, self._rows)
-        check_node_values(self._values)
-        warn_unknown_keys(self, sys.argv)
-        scenario = scenario_of(self._values)
+        self._rows, self._values, scenario = declare_node_parameters(self, "simulator")
         self._obstacle_log = Throttle(OBSTACLE_LOG_PERIOD)
         self._world = World(scenario)
         self._names = scenario.vehicle_names
