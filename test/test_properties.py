@@ -1,63 +1,68 @@
-"""Property-based: random scenario parameters give a valid Scenario or a ScenarioError naming
-a parameter, never another exception."""
+"""Property-based: a parameter inside its table range is taken, one outside is refused naming
+it and its value, and any valid world leaves its starts outside the obstacles."""
 
 import math
+from pathlib import Path
 
-from hypothesis import HealthCheck, given, settings
+from hypothesis import HealthCheck, event, given, settings
 from hypothesis import strategies as st
 
+from collocation_planner.parameters import PARAMETERS, scenario_parameters
 from collocation_planner.scenario import (
-    PARAMETER_DEFAULTS,
-    Scenario,
     ScenarioError,
+    flatten_parameters,
+    read_parameters_file,
     scenario_from_parameters,
+    scenario_to_parameters,
 )
 
-numbers = st.one_of(
-    st.floats(allow_nan=True, allow_infinity=True, width=64),
-    st.integers(min_value=-10**6, max_value=10**6),
-    st.sampled_from([0.0, -1.0, 1e-300, 1e300]),
-)
-junk = st.one_of(st.none(), st.text(max_size=5), st.booleans(), st.lists(st.text(max_size=3)))
-values = st.one_of(numbers, st.lists(numbers, max_size=4), junk)
-names = st.lists(
-    st.one_of(st.sampled_from(["rover1", "rover2", "r3"]), st.text(max_size=6)), max_size=4
-)
+SEED = flatten_parameters(
+    read_parameters_file(Path(__file__).resolve().parent.parent / "config" / "seed_scenario.yaml"))
+#: Scalar numbers of the scenario, with the table's range.
+SCALARS = sorted(name for name, row in scenario_parameters().items()
+                 if row.kind in ("double", "integer") and row.low is not None)
 
 
 @st.composite
-def parameter_dicts(draw):
-    params = {
-        "vehicles": draw(st.one_of(names, junk)),
-        "start.x": draw(st.lists(numbers, max_size=4)),
-        "start.y": draw(st.lists(numbers, max_size=4)),
-        "start.yaw": draw(st.lists(numbers, max_size=4)),
-        "goal.x": draw(numbers),
-        "goal.y": draw(numbers),
-    }
-    for name in draw(st.lists(st.sampled_from(sorted(PARAMETER_DEFAULTS)), max_size=6)):
-        params[name] = draw(values)
-    for name in draw(st.lists(st.sampled_from(sorted(params)), max_size=2)):
-        params.pop(name, None)
-    return params
+def one_change(draw):
+    """The seed's parameters with one scalar set to a value inside or outside its range."""
+    name = draw(st.sampled_from(SCALARS))
+    row = PARAMETERS[name]
+    inside = draw(st.booleans())
+    if inside:
+        high = min(row.high, 1e4)
+        value = draw(st.floats(row.low, high, exclude_min=row.low_open)
+                     if row.kind == "double" else st.integers(int(row.low), int(min(high, 300))))
+    else:
+        value = draw(st.one_of(
+            st.sampled_from([math.nan, math.inf, -math.inf, "3", None, True]),
+            st.floats(max_value=row.low, exclude_max=not row.low_open),
+            st.floats(min_value=row.high, exclude_min=True),
+        ))
+    return name, value, inside
 
 
-@settings(max_examples=400, deadline=None, suppress_health_check=[HealthCheck.too_slow])
-@given(parameter_dicts())
-def test_random_parameters_validate_or_raise_a_named_error(params):
+@settings(max_examples=300, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(one_change())
+def test_a_value_in_range_is_taken_and_one_out_of_range_is_refused_by_name(change):
+    name, value, inside = change
+    params = {**SEED, name: value}
+    event("inside" if inside else "outside")
     try:
         scenario = scenario_from_parameters(params)
     except ScenarioError as error:
-        assert error.field
-        assert error.field.split(" ")[0].split("[")[0] in PARAMETER_DEFAULTS or error.field in (
-            "obstacles", "start", "goal", "--nodes",
-        ) or error.field.startswith(("start", "obstacles"))
+        if inside:
+            # Only the world can refuse a value in range: a start or the goal now inside an
+            # obstacle, or the starts closer than a new min_separation.
+            assert error.field in ("goal", "start (rover1)", "start (rover2)",
+                                   "start (rover1, rover2)", "weights.time"), error
+            return
+        assert error.field == name, error
+        if PARAMETERS[name].kind == "double":
+            assert f"{value!r}" in str(error), error
         return
-    assert isinstance(scenario, Scenario)
-    assert len(scenario.starts) == len(scenario.vehicle_names) >= 1
-    assert scenario.goal.radius > 0 and math.isfinite(scenario.goal.x)
-    assert all(o.radius > 0 for o in scenario.obstacles)
-    assert scenario.nodes >= 3
+    assert not inside or scenario_to_parameters(scenario)[name] == value
+    assert inside, f"{name} = {value!r} was accepted"
 
 
 @settings(max_examples=200, deadline=None)
