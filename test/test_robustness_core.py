@@ -99,6 +99,11 @@ BAD_FILES = {
     "negative penalty weight": ({"weights": {"penalty": -0.1}}, ("'weights.penalty'", "-0.1")),
     "no vehicles": ({"vehicles": [], "start": {"x": [], "y": [], "yaw": []}},
                     ("'vehicles'", "at least one vehicle")),
+    # Issue #10: a misspelt key planned with the default and exited 0.
+    "misspelt key": ({"min_seperation": 5.0},
+                     ("'min_seperation' = 5.0", "did you mean 'min_separation'?")),
+    "unknown nested key": ({"obstacles": {"vx": [0.1]}},
+                           ("'obstacles.vx'", "is not a known parameter")),
 }
 
 

@@ -899,6 +899,23 @@ STARTUP_CASES = [
 ]
 
 
+def test_a_misspelt_key_in_the_scenario_file_is_warned_about_at_start_up(
+    tmp_path: Path
+) -> None:
+    document = yaml.safe_load(harness.config_file("seed_scenario.yaml").read_text())
+    document["/**"]["ros__parameters"]["min_seperation"] = 5.0
+    params = tmp_path / "misspelt.yaml"
+    params.write_text(yaml.safe_dump(document))
+    process = harness.NodeProcess("planner_node", params, harness.domain_id(salt=59), tmp_path)
+    try:
+        log = harness.wait_until(
+            lambda: "ready:" in process.log() and process.log(), 60.0, what="the planner ready")
+        assert "unknown parameter 'min_seperation' ignored; did you mean 'min_separation'?" in log
+        assert process.alive()
+    finally:
+        process.stop()
+
+
 def test_out_of_range_parameters_stop_both_nodes_at_start_up_naming_the_value(
     tmp_path: Path
 ) -> None:
