@@ -329,8 +329,11 @@ class TestNode:
             client = self._clients[key] = ActionClient(self.node, action_type, name)
         if not client.wait_for_server(timeout_sec=timeout):
             raise TimeoutError(f"action server {name} did not appear within {timeout} s")
-        call = GoalCall(name)
-        call.sent(client.send_goal_async(goal, feedback_callback=call.on_feedback))
+        call = GoalCall(name, self.executor)
+        # On the executor's thread: rclpy's ActionClient registers a request only after
+        # sending it, so an answer that comes back first to another thread is lost.
+        self.executor.create_task(
+            lambda: call.sent(client.send_goal_async(goal, feedback_callback=call.on_feedback)))
         return call
 
     def close(self) -> None:
@@ -346,28 +349,31 @@ class GoalCall:
     """One action goal sent by :meth:`TestNode.send_goal`: its feedback as it comes (with
     arrival times), its acceptance, cancel, and result."""
 
-    def __init__(self, name: str) -> None:
+    def __init__(self, name: str, executor: Any) -> None:
         self.name = name
         self.feedback: list[tuple[float, Any]] = []
-        self._lock = threading.Lock()
-        self._send: Any = None
+        self._executor = executor
         self._handle: Any = None
         self._result: Any = None
+        self._accepted_event = threading.Event()
 
     def on_feedback(self, message: Any) -> None:
         self.feedback.append((time.monotonic(), message.feedback))
 
     def sent(self, future: Any) -> None:
-        self._send = future
+        """Runs on the executor thread, as the callback below does."""
+        future.add_done_callback(self._answered)
+
+    def _answered(self, future: Any) -> None:
+        handle = future.result()
+        if handle.accepted:
+            self._result = handle.get_result_async()
+        self._handle = handle
+        self._accepted_event.set()
 
     def _accepted(self) -> Any:
         """The goal handle once the server answered the goal, else None."""
-        with self._lock:
-            if self._handle is None and self._send is not None and self._send.done():
-                self._handle = self._send.result()
-                if self._handle.accepted:
-                    self._result = self._handle.get_result_async()
-            return self._handle
+        return self._handle if self._accepted_event.is_set() else None
 
     @property
     def done(self) -> bool:
@@ -386,7 +392,7 @@ class GoalCall:
     def cancel(self, timeout: float = 10.0) -> None:
         """Ask the server to cancel this goal (after it was accepted)."""
         handle = wait_until(self._accepted, timeout, what=f"{self.name}: goal accepted")
-        handle.cancel_goal_async()
+        self._executor.create_task(handle.cancel_goal_async)
 
 
 def wait_until_connected(
