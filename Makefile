@@ -61,10 +61,12 @@ install/.built: $(VENV)/.installed $(SOURCES) $(MSGS_SOURCES)
 
 build: install/.built
 
-# The main job: the seed scenario planned, replayed and checked in closed loop.
+# The main job: the seed scenario planned, replayed and checked in closed loop
+# (make run SCENARIO=config/disturbed_scenario.yaml: disturbed, replanned every second).
+SCENARIO ?= config/seed_scenario.yaml
 run: build
 	mkdir -p $(OUT)
-	$(ROS_ENV) $(BIN)/python scripts/closed_loop.py config/seed_scenario.yaml --output $(OUT)
+	$(ROS_ENV) $(BIN)/python scripts/closed_loop.py $(SCENARIO) --output $(OUT)
 
 # The offline planner alone.
 solve: setup

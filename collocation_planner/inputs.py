@@ -147,6 +147,11 @@ class PlannerInputs:
         with self._lock:
             return dict(self._obstacles)
 
+    def poses(self) -> dict[str, Pose]:
+        """The latest pose of every vehicle that has one."""
+        with self._lock:
+            return dict(self._poses)
+
     def pose_counts(self) -> dict[str, int]:
         """Poses heard per vehicle so far."""
         with self._lock:

@@ -188,6 +188,26 @@ NODE_PARAMETERS = (
               node="simulator"),
     Parameter("time_scale", "double", 1.0, "", "simulated seconds per wall-clock second",
               low=0.0, high=1000.0, low_open=True, node="simulator"),
+    Parameter("replan_period", "double", 0.0, "s",
+              "receding horizon: replan from the live poses this often (wall clock), warm, "
+              "while a plan is being followed; 0 = off", low=0.0, high=3600.0, node="planner"),
+    Parameter("disturbance.seed", "integer", 0, "",
+              "seed of the simulator's one random generator (a run is reproducible)",
+              low=0, high=_INT_MAX, node="simulator"),
+    Parameter("disturbance.steering_bias", "double", 0.0, "rad",
+              "added to every commanded steering angle", low=-0.5, high=0.5, node="simulator"),
+    Parameter("disturbance.steering_noise", "double", 0.0, "rad",
+              "standard deviation of a steering error drawn at every stream point, linear in "
+              "between", low=0.0, high=0.5, node="simulator"),
+    Parameter("disturbance.speed_scale_error", "double", 0.0, "",
+              "the vehicles drive at speed * (1 + this)", low=-0.5, high=0.5,
+              node="simulator"),
+    Parameter("disturbance.position_noise", "double", 0.0, "m",
+              "standard deviation of the noise on published pose positions", low=0.0,
+              high=10.0, node="simulator"),
+    Parameter("disturbance.yaw_noise", "double", 0.0, "rad",
+              "standard deviation of the noise on published pose yaws", low=0.0, high=1.0,
+              node="simulator"),
 )
 
 #: Every parameter by name: the scenario's first, then the nodes'.

@@ -17,6 +17,7 @@ with ``success = False`` and the reason, never an exception.
 
 from __future__ import annotations
 
+import dataclasses
 import logging
 import math
 import threading
@@ -27,6 +28,7 @@ from collections.abc import Callable
 
 from .guess import NoRouteError
 from .layout import ProblemShape, problem_shape
+from .refinement import refine
 from .result import PlanResult, Progress
 from .scenario import Scenario, SolverSettings
 from .screening import candidates
@@ -173,6 +175,13 @@ class Planner:
         warm_start: PlanResult | None,
     ) -> PlanResult:
         solutions: list[Solution] = []
+        if (warm_start is not None and warm_start.decision is None
+                and len(warm_start.vehicles) == scenario.vehicle_count):
+            # A trajectory without its decision vector (a plan re-timed by receding-horizon
+            # replanning): its cubic on this mesh, with no multipliers.
+            warm_start = dataclasses.replace(
+                warm_start, nodes=scenario.nodes, multipliers=None,
+                decision=refine(scenario, transcription, warm_start.vehicles))
         if (
             warm_start is not None
             and warm_start.decision is not None

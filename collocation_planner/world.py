@@ -17,6 +17,7 @@ that stream's start and catches up.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import traceback
 from collections import OrderedDict
@@ -36,7 +37,8 @@ from .simulate import (
     min_pair_separation,
 )
 
-__all__ = ["GROUP_WINDOW", "Replay", "ReplayError", "SteeringCommand", "Track", "World"]
+__all__ = ["GROUP_WINDOW", "Disturbance", "Replay", "ReplayError", "SteeringCommand", "Track",
+           "World"]
 
 #: Streams with equal stamps arriving within this wall time [s] start together.
 GROUP_WINDOW = 1.0
@@ -66,6 +68,54 @@ class SteeringCommand:
     def duration(self) -> float:
         """[s]"""
         return float(self.times[-1])
+
+
+@dataclass(frozen=True)
+class Disturbance:
+    """How the simulated world departs from the planner's model (all off by default).
+
+    Attributes:
+        seed: seed of the one random generator: the same seed, the same run.
+        steering_bias: added to every commanded steering angle [rad].
+        steering_noise: standard deviation of an error drawn at every stream point, linear
+            in between, as the commanded steering is [rad].
+        speed_scale_error: the vehicles drive at ``speed * (1 + speed_scale_error)`` [-].
+        position_noise: standard deviation of the noise on measured positions [m].
+        yaw_noise: standard deviation of the noise on measured yaws [rad].
+    """
+
+    seed: int = 0
+    steering_bias: float = 0.0
+    steering_noise: float = 0.0
+    speed_scale_error: float = 0.0
+    position_noise: float = 0.0
+    yaw_noise: float = 0.0
+
+    @classmethod
+    def from_parameters(cls, values: dict[str, Any]) -> Disturbance:
+        """From the ``disturbance.*`` parameters (missing ones are off)."""
+        return cls(**{name: values[f"disturbance.{name}"] for name in cls.__dataclass_fields__
+                      if f"disturbance.{name}" in values})
+
+    def driven(self, command: SteeringCommand, vehicle: VehicleParams, rng: np.random.Generator,
+               ) -> tuple[SteeringCommand, VehicleParams]:
+        """The steering the wheels really follow and the vehicle that really drives."""
+        steering = command.steering + self.steering_bias
+        if self.steering_noise > 0.0:
+            steering = steering + rng.normal(0.0, self.steering_noise, steering.shape)
+        # The wheels stop at the mechanical limit, whatever the command plus the error.
+        steering = np.clip(steering, -math.pi / 2, math.pi / 2)
+        speed = vehicle.speed * (1.0 + self.speed_scale_error)
+        return (SteeringCommand(command.stamp_ns, command.times, steering),
+                dataclasses.replace(vehicle, speed=speed))
+
+    def measured(self, pose: Pose, rng: np.random.Generator) -> Pose:
+        """``pose`` as a noisy sensor reports it."""
+        if self.position_noise <= 0.0 and self.yaw_noise <= 0.0:
+            return pose
+        dx, dy = rng.normal(0.0, self.position_noise, 2) if self.position_noise > 0 else (0, 0)
+        dyaw = rng.normal(0.0, self.yaw_noise) if self.yaw_noise > 0 else 0.0
+        return Pose(pose.x + float(dx), pose.y + float(dy), pose.yaw + float(dyaw))
 
 
 def _pose_dict(x: float, y: float, yaw: float) -> dict[str, float]:
@@ -162,12 +212,23 @@ class Track:
     replay: Replay | None = None
     #: The last replay that ran to its end (the one the report describes).
     finished: Replay | None = None
+    #: Streams started since the last reset, and when the first one started [s].
+    streams: int = 0
+    mission_start: float | None = None
 
     def reset(self, time_now: float) -> None:
         self.t, self.x, self.y, self.yaw = [time_now], [self.start.x], [self.start.y], [
             self.start.yaw]
         self.replay = None
         self.finished = None
+        self.streams = 0
+        self.mission_start = None
+
+    def mission(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Time [s], x, y of everything driven since the first stream after the reset."""
+        t = np.array(self.t)
+        keep = t >= (self.mission_start if self.mission_start is not None else t[-1])
+        return t[keep], np.array(self.x)[keep], np.array(self.y)[keep]
 
     def pose_at(self, t: float) -> Pose:
         """The pose at simulated time ``t`` (held before the first and after the last)."""
@@ -206,10 +267,13 @@ class World:
 
     Args:
         scenario: start poses, vehicle limits, obstacles, goal, separation settings.
+        disturbance: how the world departs from the planner's model.
     """
 
-    def __init__(self, scenario: Scenario) -> None:
+    def __init__(self, scenario: Scenario, disturbance: Disturbance | None = None) -> None:
         self.scenario = scenario
+        self.disturbance = disturbance or Disturbance()
+        self._rng = np.random.default_rng(self.disturbance.seed)
         self.time = 0.0
         self.obstacles: dict[MarkerKey, Circle] = obstacle_store(scenario.obstacles)
         self.goal = scenario.goal
@@ -225,6 +289,8 @@ class World:
         }
 
     def reset(self) -> None:
+        """Every vehicle back at its start; the random generator restarts from its seed."""
+        self._rng = np.random.default_rng(self.disturbance.seed)
         for track in self.tracks.values():
             track.reset(self.time)
 
@@ -247,7 +313,11 @@ class World:
                 break
         track = self.tracks[name]
         start = track.restart_at(t0)
-        track.replay = Replay(command, start, t0, self.scenario.vehicle, wall)
+        driven, vehicle = self.disturbance.driven(command, self.scenario.vehicle, self._rng)
+        track.replay = Replay(driven, start, t0, vehicle, wall)
+        track.streams += 1
+        if track.mission_start is None:
+            track.mission_start = t0
         return track.replay
 
     def advance(self, dt: float) -> list[str]:
@@ -282,7 +352,12 @@ class World:
         return ended
 
     def pose(self, name: str) -> Pose:
+        """Where vehicle ``name`` is now."""
         return self.tracks[name].pose_at(self.time)
+
+    def measured_pose(self, name: str) -> Pose:
+        """Where a (noisy) sensor says vehicle ``name`` is now."""
+        return self.disturbance.measured(self.pose(name), self._rng)
 
     def vehicle_report(self, name: str) -> dict[str, Any] | None:
         track = self.tracks[name]
@@ -290,16 +365,19 @@ class World:
         if replay is None:
             return None
         t_rel, x, y, yaw = replay.arrays()
-        times = replay.t0 + t_rel
         goal = self.goal
         goal_distance = math.hypot(x[-1] - goal.x, y[-1] - goal.y)
-        clearance = min_obstacle_clearance(x, y, obstacles_from_store(self.obstacles))
+        # Clearance and separation over the whole mission (every stream it followed).
+        mt, mx, my = track.mission()
+        clearance = min_obstacle_clearance(mx, my, obstacles_from_store(self.obstacles))
         separation = min(
-            (min_pair_separation(x, y, *other.positions_at(times), goal,
+            (min_pair_separation(mx, my, *other.positions_at(mt), goal,
                                  self.scenario.separation_release_radius)
              for other in self.tracks.values() if other.name != name),
             default=math.inf,
         )
+        inside = np.hypot(mx - goal.x, my - goal.y) <= goal.radius + GOAL_TOLERANCE
+        arrival = float(mt[np.argmax(inside)] - mt[0]) if inside.any() else math.nan
         deviation = math.nan
         plan = self.plans[name].get(replay.stamp_key)
         if plan is not None:
@@ -317,6 +395,8 @@ class World:
             "plan_matched": plan is not None,
             "duration": replay.duration,
             "samples": int(t_rel.size),
+            "arrival_time": json_safe(arrival),
+            "replans": track.streams - 1,
         }
 
     def report(self) -> dict[str, Any]:
@@ -331,9 +411,13 @@ class World:
             values = [v[key] for v in vehicles.values() if v[key] is not None]
             return pick(values) if values else None
 
+        arrivals = [v["arrival_time"] for v in vehicles.values()]
+        spread = (max(arrivals) - min(arrivals)
+                  if vehicles and None not in arrivals else None)
         return {
             "time": self.time,
             "replaying": [name for name, track in self.tracks.items() if track.replay],
+            "arrival_spread": spread,
             "goal": {"x": self.goal.x, "y": self.goal.y, "radius": self.goal.radius},
             "all_inside_goal": bool(vehicles) and all(v["inside_goal"] for v in vehicles.values()),
             "min_obstacle_clearance": worst("min_obstacle_clearance", min),

@@ -43,6 +43,7 @@ from collocation_planner.scenario import (  # noqa: E402
     Scenario,
     ScenarioError,
     load_scenario,
+    read_parameters_file,
 )
 
 ACTION = "/collocation_planner/plan_paths"
@@ -57,8 +58,12 @@ def _parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("scenario", type=Path, help="scenario file (ROS 2 parameters YAML)")
     parser.add_argument("--output", type=Path, required=True, help="directory for the results")
-    parser.add_argument("--time-scale", type=float, default=100.0,
-                        help="simulated seconds per real second (default 100)")
+    parser.add_argument("--time-scale", type=float, default=None,
+                        help="simulated seconds per real second (default: 100, or the "
+                             "file's time_scale when it replans)")
+    parser.add_argument("--replan-period", type=float, default=None,
+                        help="planner's receding-horizon period [s, wall]; 0 = plan once "
+                             "(default: the file's replan_period)")
     parser.add_argument("--domain-id", type=int, default=None,
                         help="ROS domain id 1..232 (default: a private one from the pid)")
     return parser
@@ -90,7 +95,7 @@ def _print_report(scenario: Scenario, answer: dict[str, Any], report: dict[str, 
     print(f"replay report (goal ({report['goal']['x']}, {report['goal']['y']}), "
           f"radius {report['goal']['radius']} m):")
     print(f"  {'vehicle':<10} {'final x':>9} {'final y':>9} {'in goal':>8} {'clearance':>10} "
-          f"{'separation':>11} {'deviation':>10}")
+          f"{'separation':>11} {'deviation':>10} {'arrival':>8} {'replans':>8}")
     for name in scenario.vehicle_names:
         entry = report["vehicles"][name]
 
@@ -100,7 +105,10 @@ def _print_report(scenario: Scenario, answer: dict[str, Any], report: dict[str, 
         print(f"  {name:<10} {entry['final_pose']['x']:>9.3f} {entry['final_pose']['y']:>9.3f} "
               f"{str(entry['inside_goal']):>8} {number(entry['min_obstacle_clearance'], 10)} "
               f"{number(entry['min_separation'], 11)} "
-              f"{number(entry['max_plan_deviation'], 10, '.2e')}")
+              f"{number(entry['max_plan_deviation'], 10, '.2e')} "
+              f"{number(entry.get('arrival_time'), 8, '.1f')} {entry.get('replans', 0):>8}")
+    spread = report.get("arrival_spread")
+    print(f"  arrival spread: {'n/a' if spread is None else f'{spread:.2f} s'}")
 
 
 def _plan_through_the_action(client: harness.TestNode, scenario: Scenario) -> dict[str, Any]:
@@ -149,13 +157,17 @@ def _planned_world(scenario: Scenario, answer: dict[str, Any],
 
 def _figure(scenario: Scenario, answer: dict[str, Any], client: harness.TestNode,
             path: Path) -> None:
-    """planned (from /<v>/plan and /<v>/steering) vs simulated (/<v>/simulated_path)."""
+    """planned (from /<v>/plan and /<v>/steering) vs simulated (/<v>/simulated_path), of the
+    plan ``answer`` made or, when it was replanned, of the last replan."""
     from collocation_planner.plotting import plot_plan
     from collocation_planner.ros.conversions import duration_to_seconds, path_to_arrays
     from collocation_planner.simulate import PlanChecks, SimulatedPath
     from collocation_planner.trajectory import VehiclePlan
 
     stamp = answer["plan_stamp"]
+    latest = client.received(f"/{scenario.vehicle_names[0]}/simulated_path")
+    if latest:  # the replay that ended: the first plan's, or the last replan's
+        stamp = latest[-1].header.stamp.sec + latest[-1].header.stamp.nanosec * 1e-9
 
     def stamped(topic: str) -> Any:
         return next(m for m in client.received(topic)
@@ -191,6 +203,11 @@ def run(args: argparse.Namespace) -> int:
     except ScenarioError as error:
         print(f"error: {error}", file=sys.stderr)
         return 2
+    file_values = read_parameters_file(args.scenario)
+    replan = (args.replan_period if args.replan_period is not None
+              else float(file_values.get("replan_period", 0.0)))
+    if args.time_scale is None:
+        args.time_scale = float(file_values.get("time_scale", 1.0)) if replan > 0 else 100.0
     if not args.time_scale > 0 or not math.isfinite(args.time_scale):
         print(f"error: --time-scale = {args.time_scale}: must be > 0", file=sys.stderr)
         return 2
@@ -201,12 +218,14 @@ def run(args: argparse.Namespace) -> int:
     params_file = args.scenario.resolve()
     names = list(scenario.vehicle_names)
     print(f"closed loop: {params_file.name}, vehicles {names}, time scale {args.time_scale}, "
-          f"ROS domain {domain}")
+          f"replan period {replan} s, ROS domain {domain}")
 
-    document: dict[str, Any] = {"scenario": str(params_file), "time_scale": args.time_scale}
+    document: dict[str, Any] = {"scenario": str(params_file), "time_scale": args.time_scale,
+                                "replan_period": replan}
     simulator = harness.NodeProcess("simulator_node", params_file, domain, output,
                                     {"time_scale": args.time_scale})
-    planner = harness.NodeProcess("planner_node", params_file, domain, output)
+    planner = harness.NodeProcess("planner_node", params_file, domain, output,
+                                  {"replan_period": replan})
     client = None
     held = False
     try:
@@ -227,7 +246,8 @@ def run(args: argparse.Namespace) -> int:
             print(f"plan failed ({answer.get('status')}): {answer.get('error')}")
         else:
             replay = answer["final_time"] / args.time_scale
-            report = harness.wait_for_report(client, names, answer["plan_stamp"], replay + 60.0)
+            report = harness.wait_for_report(client, names, answer["plan_stamp"], replay + 60.0,
+                                             or_later=replan > 0)
             document["report"] = report
             checks = _checks(scenario, report)
             document["checks"] = checks

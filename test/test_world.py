@@ -19,7 +19,7 @@ from collocation_planner.inputs import (
 from collocation_planner.scenario import Circle, Pose, Scenario, ScenarioError
 from collocation_planner.simulate import integrate_steering
 from collocation_planner.trajectory import VehiclePlan
-from collocation_planner.world import ReplayError, SteeringCommand, World
+from collocation_planner.world import Disturbance, ReplayError, SteeringCommand, World
 
 STAMP_NS = 1000_900_000_000
 
@@ -158,3 +158,63 @@ def test_throttle_names_each_kind_once_per_period() -> None:
     assert [throttle.due("nan", t) for t in (0.0, 1.0, 5.0, 5.5)] == [True, False, True, False]
     assert throttle.due("zero quaternion", 1.0)
     assert obstacle_store([Circle(0.0, 0.0, 1.0)]) == {("obstacles", 0): Circle(0.0, 0.0, 1.0)}
+
+
+# -- disturbances and the mission report ------------------------------------------------------
+
+
+def _driven(disturbance: Disturbance) -> tuple[np.ndarray, np.ndarray]:
+    scenario = Scenario(vehicle_names=("rover1",), starts=(START,), goal=Circle(0.0, 0.0, 1.0),
+                        vehicle=VEHICLE)
+    world = World(scenario, disturbance)
+    world.start("rover1", _command(small_plan()), wall=0.0)
+    world.advance(100.0)
+    _, x, y, _ = world.tracks["rover1"].finished.arrays()
+    return x, y
+
+
+def test_disturbances_change_the_driven_path_and_a_seed_repeats_it() -> None:
+    clean = _driven(Disturbance())
+    noisy = Disturbance(seed=3, steering_bias=0.05, steering_noise=0.05, speed_scale_error=-0.1)
+    first, again = _driven(noisy), _driven(noisy)
+    other = _driven(Disturbance(seed=4, steering_bias=0.05, steering_noise=0.05,
+                                speed_scale_error=-0.1))
+    assert np.array_equal(first[0], again[0]) and np.array_equal(first[1], again[1])
+    assert np.hypot(first[0][-1] - clean[0][-1], first[1][-1] - clean[1][-1]) > 0.1
+    assert not np.array_equal(first[0], other[0])
+    # 10 % slower: the same 12 s of steering covers about 10 % less ground.
+    slow = _driven(Disturbance(speed_scale_error=-0.1))
+    length = lambda xy: float(np.hypot(np.diff(xy[0]), np.diff(xy[1])).sum())  # noqa: E731
+    assert length(slow) == pytest.approx(0.9 * length(clean), rel=1e-3)
+
+
+def test_measured_poses_are_noisy_only_when_asked() -> None:
+    scenario = Scenario(vehicle_names=("rover1",), starts=(START,), goal=Circle(0.0, 0.0, 1.0),
+                        vehicle=VEHICLE)
+    assert World(scenario).measured_pose("rover1") == START
+    noisy = World(scenario, Disturbance(position_noise=0.05))
+    errors = [math.hypot(p.x - START.x, p.y - START.y)
+              for p in (noisy.measured_pose("rover1") for _ in range(200))]
+    assert 0.02 < float(np.mean(errors)) < 0.1
+
+
+def test_the_report_counts_replans_and_times_the_arrival_over_the_mission() -> None:
+    plan = small_plan()
+    scenario = Scenario(vehicle_names=("rover1",), starts=(START,),
+                        goal=Circle(float(plan.x[-1]), float(plan.y[-1]), 0.5), vehicle=VEHICLE)
+    world = World(scenario)
+    world.start("rover1", _command(plan), wall=0.0)
+    world.advance(4.0)
+    world.start("rover1", SteeringCommand(STAMP_NS + 1, plan.t[:4], plan.steering[3:]), wall=1.0)
+    world.advance(100.0)
+    entry = world.report()["vehicles"]["rover1"]
+    assert entry["replans"] == 1
+    assert entry["arrival_time"] is None or entry["arrival_time"] > 0.0
+    world.reset()
+    world.start("rover1", _command(plan), wall=2.0)
+    world.advance(100.0)
+    report = world.report()
+    assert report["vehicles"]["rover1"]["replans"] == 0
+    arrival = report["vehicles"]["rover1"]["arrival_time"]
+    assert arrival is not None and 0.0 < arrival <= plan.final_time + 1e-9
+    assert report["arrival_spread"] == 0.0

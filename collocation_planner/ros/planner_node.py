@@ -52,6 +52,7 @@ from .params import (
 from .plan_action import PlanPathsServer
 from .planner_inputs import PlannerSubscriptions
 from .qos import LATCHED
+from .replanner import Replanner
 
 __all__ = ["NODE_NAME", "PlannerNode", "main"]
 
@@ -83,7 +84,8 @@ class PlannerNode(Node):
         self._inputs = PlannerInputs(self._names, base.obstacles)
         self._gate = PlanGate()
         self._closing = False
-        self._last_good: tuple[Any, Any] | None = None
+        #: The plan being followed: its scenario, result and publication time [s, monotonic].
+        self._last_good: tuple[Any, Any, float] | None = None
         self._last_progress = 0.0
         self._planner = solver if solver is not None else SolverProcess()
 
@@ -107,6 +109,7 @@ class PlannerNode(Node):
                               callback_group=self._control),
         ]
         self._action = PlanPathsServer(self, self._plans)
+        self._replanner = Replanner(self, self._plans)
         guard_parameters(self, lambda: self._values, self._apply_parameters)
         # The NLP of the file's shape is built ahead of the first call, on an executor
         # thread, so that the constructor returns at once.
@@ -121,6 +124,20 @@ class PlannerNode(Node):
         return self._names
 
     @property
+    def inputs(self) -> PlannerInputs:
+        return self._inputs
+
+    @property
+    def followed(self) -> tuple[Any, Any, float] | None:
+        """The last good plan: (scenario, PlanResult, monotonic publication time [s])."""
+        return self._last_good
+
+    @property
+    def values(self) -> dict[str, Any]:
+        """The node's current parameter values."""
+        return self._values
+
+    @property
     def gate(self) -> PlanGate:
         """Admits one plan at a time (the action server preempts through it)."""
         return self._gate
@@ -133,6 +150,8 @@ class PlannerNode(Node):
             self._inputs.set_obstacles(obstacle_store(scenario_of(self._values).obstacles))
         if changed & {"goal.x", "goal.y"}:
             self._inputs.set_goal(None)
+        if "replan_period" in changed:
+            self._replanner.restart()
         self.get_logger().info(f"parameters changed: {sorted(changed)}")
 
     # -- planning ----------------------------------------------------------------------------
@@ -146,20 +165,22 @@ class PlannerNode(Node):
 
     def plan(self, ticket: Ticket, starts: dict[str, Pose] | None = None,
              goal: Circle | None = None, max_solve_time: float = 0.0,
-             progress: Any = None) -> PlanOutcome:
+             progress: Any = None, warm: Any = None) -> PlanOutcome:
         """Plan the current world (with a request's overrides) and publish a good plan.
 
+        ``warm`` is a warm start chosen by the caller (receding-horizon replanning); by
+        default the last good plan is one when the world moved by little.
         Never raises: every failure is an outcome (the caller answers it).
         """
         try:
-            return self._plan(ticket, starts, goal, max_solve_time, progress)
+            return self._plan(ticket, starts, goal, max_solve_time, progress, warm)
         except Exception as error:  # every call gets an answer; the node keeps running
             self.get_logger().error("plan call failed:\n" + traceback.format_exc())
             return PlanOutcome.refused("error", f"internal error: {type(error).__name__}: "
                                                 f"{error}")
 
     def _plan(self, ticket: Ticket, starts: dict[str, Pose] | None, goal: Circle | None,
-              max_solve_time: float, progress: Any) -> PlanOutcome:
+              max_solve_time: float, progress: Any, warm: Any) -> PlanOutcome:
         now = time.monotonic()
         stale = self._inputs.stale(self._values["pose_timeout"], now)
         if stale:
@@ -178,8 +199,7 @@ class PlannerNode(Node):
             self.get_logger().warning(f"cannot plan the current world: {error}")
             return PlanOutcome.invalid("invalid_world", error,
                                        "the current world cannot be planned", self._inputs, now)
-        warm = None
-        if self._last_good is not None and warm_start_allowed(
+        if warm is None and self._last_good is not None and warm_start_allowed(
                 self._last_good[0], scenario, lambda a, b: problem_shape(a) == problem_shape(b)):
             warm = self._last_good[1]
         self.get_logger().info(
@@ -195,7 +215,7 @@ class PlannerNode(Node):
         paths, steering = (), ()
         if result.success:
             paths, steering = self._publish(scenario, result.vehicles, stamp)
-            self._last_good = (scenario, result)
+            self._last_good = (scenario, result, time.monotonic())
             self.get_logger().info(f"plan: tf = {result.final_time:.2f} s, {result.iterations} "
                                    f"iterations; {result.checks}")
         else:

@@ -28,7 +28,7 @@ from visualization_msgs.msg import MarkerArray
 
 from ..inputs import Throttle, brief, obstacle_store
 from ..scenario import Circle
-from ..world import ReplayError, World
+from ..world import Disturbance, ReplayError, World
 from .conversions import (
     ConversionError,
     apply_markers,
@@ -75,7 +75,7 @@ class SimulatorNode(Node):
         super().__init__(NODE_NAME)
         self._rows, self._values, scenario = declare_node_parameters(self, "simulator")
         self._obstacle_log = Throttle(OBSTACLE_LOG_PERIOD)
-        self._world = World(scenario)
+        self._world = World(scenario, Disturbance.from_parameters(self._values))
         self._names = scenario.vehicle_names
 
         self._pose_publishers = {
@@ -178,6 +178,7 @@ class SimulatorNode(Node):
     def _apply_parameters(self, parameters: list[Any]) -> None:
         changed = {p.name for p in parameters}
         self._values = parameter_values(self, self._rows)
+        self._world.disturbance = Disturbance.from_parameters(self._values)
         scenario = scenario_of(self._values)
         world = self._world
         world.scenario = scenario
@@ -210,7 +211,7 @@ class SimulatorNode(Node):
         stamp = self._now()
         frame = self._world.scenario.frame_id
         for name, publisher in self._pose_publishers.items():
-            publisher.publish(pose_to_msg(self._world.pose(name), frame, stamp))
+            publisher.publish(pose_to_msg(self._world.measured_pose(name), frame, stamp))
         for name in ended:
             replay = self._world.tracks[name].finished
             assert replay is not None

@@ -425,16 +425,20 @@ def wait_until_connected(
 
 def wait_for_report(
     test_node: TestNode, vehicles: Sequence[str], stamp: float, timeout: float,
-    topic: str = "/vehicle_simulator/report",
+    topic: str = "/vehicle_simulator/report", or_later: bool = False,
 ) -> dict[str, Any]:
-    """The first simulator report where every vehicle finished the replay of plan ``stamp``."""
+    """The first simulator report where every vehicle finished the replay of plan ``stamp``
+    (or, with ``or_later``, of a replan published after it) and none is replaying."""
+
+    def matches(command_stamp: float) -> bool:
+        return command_stamp > stamp - 1e-6 if or_later else abs(command_stamp - stamp) < 1e-6
 
     def complete() -> dict[str, Any] | None:
         for message in reversed(test_node.received(topic)):
             report = json.loads(message.data)
             entries = report.get("vehicles", {})
             if not report.get("replaying") and all(
-                name in entries and abs(entries[name]["command_stamp"] - stamp) < 1e-6
+                name in entries and matches(entries[name]["command_stamp"])
                 for name in vehicles
             ):
                 return report

@@ -1,0 +1,73 @@
+"""Receding-horizon replanning, as plain Python: where the fleet is along the plan it follows,
+where it will be when the next plan is out, and the rest of the plan as a warm start.
+
+A replan starts from poses that move on while it solves; planning from the poses as heard
+would start every vehicle behind where it is when the new steering arrives (measured by
+issue #12: at 1 Hz and 5x time scale the final separation came out 2.18 m for 2.25). So each
+start is predicted forward along the followed plan by the expected latency, and the new plan
+is warm-started from the old one re-timed to begin there: with the same free final time the
+remaining time is the new final time, so the vehicles still arrive together.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from collections.abc import Sequence
+
+import numpy as np
+
+from .result import PlanResult
+from .scenario import Pose, VehicleParams
+from .trajectory import VehiclePlan
+
+__all__ = ["predicted_starts", "progress_along", "remaining_plan"]
+
+#: Samples per collocation interval when a pose is located on a plan.
+_SAMPLES = 20
+
+
+def progress_along(plan: VehiclePlan, pose: Pose, vehicle: VehicleParams) -> float:
+    """The plan time [s] whose planned position is nearest to ``pose``."""
+    times = plan.dense_times(_SAMPLES)
+    x, y, _ = plan.states_at(times, vehicle)
+    return float(times[int(np.argmin(np.hypot(x - pose.x, y - pose.y)))])
+
+
+def predicted_starts(
+    plans: Sequence[VehiclePlan], poses: Sequence[Pose], vehicle: VehicleParams, ahead: float,
+) -> tuple[list[Pose], float]:
+    """Where the vehicles will be ``ahead`` [s of plan time] from now.
+
+    Each vehicle is located on its plan (the fleet's plan time is the median of theirs, since
+    they follow one clock); its start is its pose moved by what its plan does in the next
+    ``ahead`` seconds, so an offset from the plan (a disturbance) is kept, not erased.
+
+    Returns:
+        the predicted poses and the fleet's plan time at which they hold [s].
+    """
+    now = float(np.median([progress_along(p, pose, vehicle) for p, pose in zip(plans, poses)]))
+    later = min(now + max(ahead, 0.0), plans[0].final_time)
+    starts = []
+    for plan, pose in zip(plans, poses):
+        x, y, yaw = plan.states_at(np.array([now, later]), vehicle)
+        starts.append(Pose(pose.x + float(x[1] - x[0]), pose.y + float(y[1] - y[0]),
+                           pose.yaw + float(yaw[1] - yaw[0])))
+    return starts, later
+
+
+def remaining_plan(result: PlanResult, elapsed: float, vehicle: VehicleParams) -> PlanResult:
+    """``result`` from plan time ``elapsed`` [s] on, re-timed to start at 0, on the same number
+    of nodes: a warm start for the replan (no decision vector: the planner interpolates the
+    trajectory onto its mesh; its verification margins are kept)."""
+    final_time = result.final_time - elapsed
+    if not final_time > 0.0 or not math.isfinite(final_time):
+        raise ValueError(f"elapsed = {elapsed!r}: the plan ends at {result.final_time} s")
+    times = elapsed + np.linspace(0.0, final_time, result.nodes)
+    vehicles = []
+    for plan in result.vehicles:
+        x, y, yaw = plan.states_at(times, vehicle)
+        vehicles.append(VehiclePlan(plan.name, times - elapsed, x, y, yaw,
+                                    plan.steering_at(times)))
+    return dataclasses.replace(result, final_time=final_time, vehicles=tuple(vehicles),
+                               decision=None, multipliers=None)

@@ -1,0 +1,86 @@
+"""Receding-horizon replanning in the planner node (``replan_period`` > 0).
+
+Every ``replan_period`` seconds (wall clock), while a plan is being followed, the fleet is
+located on it from the latest poses, each start is predicted forward by the expected latency
+(the last replans' wall time) at the rate the fleet advances along the plan, and the node
+plans from there, warm-started from the rest of the followed plan
+(:mod:`collocation_planner.receding`). A new plan publishes like any other; the simulator
+follows the new streams from where the vehicles are. Each replan's outcome and latency are
+published on ``~/replan`` (std_msgs/String JSON). A replan never waits: if another plan runs
+it is skipped.
+"""
+
+from __future__ import annotations
+
+import json
+import time
+from typing import Any
+
+from std_msgs.msg import String
+
+from ..receding import predicted_starts, remaining_plan
+
+__all__ = ["Replanner"]
+
+#: No replan when less than this much of the followed plan is left [s of plan time]: the last
+#: second is driven open loop.
+MIN_REMAINING = 1.0
+#: Weight of the newest latency in the running estimate.
+LATENCY_WEIGHT = 0.5
+
+
+class Replanner:
+    """The replan timer of ``node`` (a PlannerNode), in ``callback_group``."""
+
+    def __init__(self, node: Any, callback_group: Any) -> None:
+        self._node = node
+        self._group = callback_group
+        self._timer: Any = None
+        self._latency = 0.1  # [s] until a replan has been measured
+        self._publisher = node.create_publisher(String, "~/replan", 10)
+        self.restart()
+
+    def restart(self) -> None:
+        """(Re)start the timer at the ``replan_period`` parameter; 0 stops it."""
+        if self._timer is not None:
+            self._timer.cancel()
+            self._node.destroy_timer(self._timer)
+            self._timer = None
+        period = self._node.values["replan_period"]
+        if period > 0.0:
+            self._timer = self._node.create_timer(period, self._tick,
+                                                  callback_group=self._group)
+
+    def _tick(self) -> None:
+        node = self._node
+        followed = node.followed
+        poses = node.inputs.poses()
+        if followed is None or any(name not in poses for name in node.vehicle_names):
+            return
+        scenario, result, published = followed
+        heard = [poses[name] for name in node.vehicle_names]
+        _, now = predicted_starts(result.vehicles, heard, scenario.vehicle, 0.0)
+        wall = time.monotonic() - published
+        if now <= 0.0 or wall <= 0.0:
+            return  # not moving along it (yet)
+        ahead = now / wall * self._latency  # plan seconds per wall second x latency
+        if result.final_time - now - ahead < MIN_REMAINING:
+            return
+        ticket = node.gate.try_enter()
+        if ticket is None:
+            return
+        try:
+            starts, later = predicted_starts(result.vehicles, heard, scenario.vehicle, ahead)
+            outcome = node.plan(ticket, starts=dict(zip(node.vehicle_names, starts)),
+                                warm=remaining_plan(result, later, scenario.vehicle))
+        finally:
+            node.gate.leave(ticket)
+        self._latency += LATENCY_WEIGHT * (outcome.wall_time_s - self._latency)
+        plan = outcome.result
+        self._publisher.publish(String(data=json.dumps({
+            "success": outcome.success, "status": outcome.status,
+            "latency_s": outcome.wall_time_s, "plan_time_s": now, "ahead_s": ahead,
+            "warm_start": outcome.warm_start,
+            "final_time": plan.final_time if outcome.success else None,
+            "iterations": plan.iterations if plan is not None else 0,
+        })))

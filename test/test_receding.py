@@ -1,0 +1,53 @@
+"""Receding-horizon replanning in the core: the fleet located on its plan, starts predicted
+ahead, and the rest of the plan as a warm start the planner converges from quickly."""
+
+from __future__ import annotations
+
+import math
+
+import pytest
+
+from collocation_planner.receding import predicted_starts, progress_along, remaining_plan
+from collocation_planner.scenario import Pose, Scenario
+
+
+def test_a_pose_is_located_on_its_plan_and_its_offset_is_kept_ahead(
+    planner, seed_scenario: Scenario
+) -> None:
+    result = planner.plan(seed_scenario)
+    assert result.success, result.message
+    plans = result.vehicles
+    x, y, yaw = plans[0].states_at([30.0], seed_scenario.vehicle)
+    assert progress_along(plans[0], Pose(float(x[0]), float(y[0]), 0.0),
+                          seed_scenario.vehicle) == pytest.approx(30.0, abs=0.5)
+    # Both vehicles 30 s along, rover1 0.3 m off its plan to the north.
+    poses = []
+    for plan, dy in zip(plans, (0.3, 0.0)):
+        px, py, pyaw = plan.states_at([30.0], seed_scenario.vehicle)
+        poses.append(Pose(float(px[0]), float(py[0]) + dy, float(pyaw[0])))
+    starts, later = predicted_starts(plans, poses, seed_scenario.vehicle, ahead=4.0)
+    assert later == pytest.approx(34.0, abs=1.0)
+    # The offset from the plan is carried ahead, not erased.
+    for start, dy, plan in zip(starts, (0.3, 0.0), plans):
+        ahead_x, ahead_y, _ = plan.states_at([later], seed_scenario.vehicle)
+        offset = math.hypot(start.x - float(ahead_x[0]), start.y - float(ahead_y[0]))
+        assert offset == pytest.approx(dy, abs=0.15)
+
+
+def test_the_rest_of_a_plan_warm_starts_the_replan_at_the_same_arrival(
+    planner, seed_scenario: Scenario
+) -> None:
+    result = planner.plan(seed_scenario)
+    elapsed = 50.0
+    rest = remaining_plan(result, elapsed, seed_scenario.vehicle)
+    assert rest.final_time == pytest.approx(result.final_time - elapsed)
+    assert rest.decision is None and rest.vehicles[0].t[0] == 0.0
+    starts = [Pose(float(p.x[0]), float(p.y[0]), float(p.yaw[0])) for p in rest.vehicles]
+    replan = planner.plan(seed_scenario.with_starts(starts), warm_start=rest)
+    assert replan.success and replan.initial_guess == "warm", replan.message
+    # One shared, free final time: the remaining time, not a new mission.
+    assert replan.final_time == pytest.approx(result.final_time - elapsed, rel=1e-3)
+    assert replan.iterations < 40  # a cold plan of this world takes 100-150
+    with pytest.raises(ValueError, match="elapsed"):
+        remaining_plan(result, result.final_time + 1.0, seed_scenario.vehicle)
+    assert math.isfinite(replan.checks.max_plan_deviation)
