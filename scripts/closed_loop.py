@@ -49,6 +49,7 @@ from collocation_planner.scenario import (  # noqa: E402
 ACTION = "/collocation_planner/plan_paths"
 STAGE_NAMES = ("route search", "coarse screening", "fine solve", "verification")
 REPORT = "/vehicle_simulator/report"
+REPLAN = "/collocation_planner/replan"
 CLEARANCE_TOLERANCE = 1e-3  # [m]
 SEPARATION_TOLERANCE = 1e-3  # [m]
 DEVIATION_LIMIT = 0.05  # [m]
@@ -109,6 +110,21 @@ def _print_report(scenario: Scenario, answer: dict[str, Any], report: dict[str, 
               f"{number(entry.get('arrival_time'), 8, '.1f')} {entry.get('replans', 0):>8}")
     spread = report.get("arrival_spread")
     print(f"  arrival spread: {'n/a' if spread is None else f'{spread:.2f} s'}")
+
+
+def _replan_statistics(client: harness.TestNode) -> dict[str, Any]:
+    """What ~/replan said during the run: count, failures, latency median and max [s]."""
+    replans = [json.loads(m.data) for m in client.received(REPLAN)]
+    if not replans:
+        return {"count": 0}
+    latency = np.array([r["latency_s"] for r in replans])
+    stats = {"count": len(replans), "failed": sum(not r["success"] for r in replans),
+             "warm": sum(bool(r["warm_start"]) for r in replans),
+             "latency_median_s": float(np.median(latency)), "latency_max_s": float(latency.max()),
+             "iterations": [r["iterations"] for r in replans]}
+    print(f"replans: {stats['count']} ({stats['warm']} warm, {stats['failed']} failed), latency "
+          f"median {stats['latency_median_s']:.3f} s, max {stats['latency_max_s']:.3f} s")
+    return stats
 
 
 def _plan_through_the_action(client: harness.TestNode, scenario: Scenario) -> dict[str, Any]:
@@ -235,6 +251,7 @@ def run(args: argparse.Namespace) -> int:
 
         client = harness.TestNode("closed_loop")
         client.collect(String, REPORT, latched=True)
+        client.collect(String, REPLAN)
         for name in names:
             client.collect(PathMsg, f"/{name}/plan", latched=True)
             client.collect(JointTrajectory, f"/{name}/steering", latched=True)
@@ -252,6 +269,7 @@ def run(args: argparse.Namespace) -> int:
             checks = _checks(scenario, report)
             document["checks"] = checks
             _print_report(scenario, answer, report)
+            document["replans"] = _replan_statistics(client)
             figure = output / "closed_loop.png"
             _figure(scenario, answer, client, figure)
             print(f"figure: {figure}")

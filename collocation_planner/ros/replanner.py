@@ -4,7 +4,8 @@ Every ``replan_period`` seconds (wall clock), while a plan is being followed, th
 located on it from the latest poses, each start is predicted forward by the expected latency
 (the last replans' wall time) at the rate the fleet advances along the plan, and the node
 plans from there, warm-started from the rest of the followed plan
-(:mod:`collocation_planner.receding`). A new plan publishes like any other; the simulator
+(:mod:`collocation_planner.receding`), to a goal circle :data:`GOAL_BUFFER` smaller. A new
+plan publishes like any other; the simulator
 follows the new streams from where the vehicles are. Each replan's outcome and latency are
 published on ``~/replan`` (std_msgs/String JSON). A replan never waits: if another plan runs
 it is skipped.
@@ -19,12 +20,16 @@ from typing import Any
 from std_msgs.msg import String
 
 from ..receding import predicted_starts, remaining_plan
+from ..scenario import Circle
 
 __all__ = ["Replanner"]
 
 #: No replan when less than this much of the followed plan is left [s of plan time]: the last
 #: second is driven open loop.
 MIN_REMAINING = 1.0
+#: Replans aim this much inside the goal circle [m]: the open-loop tail (MIN_REMAINING) of a
+#: disturbed vehicle must not carry it out of a circle a minimum-time plan only touches.
+GOAL_BUFFER = 0.1
 #: Weight of the newest latency in the running estimate.
 LATENCY_WEIGHT = 0.5
 
@@ -71,8 +76,13 @@ class Replanner:
             return
         try:
             starts, later = predicted_starts(result.vehicles, heard, scenario.vehicle, ahead)
+            # The centre as planned (a goal pose may have moved it), the radius of the
+            # parameter: the followed plan's own circle is already the smaller one.
+            radius = node.values["goal.radius"]
+            inner = Circle(scenario.goal.x, scenario.goal.y,
+                           max(radius - GOAL_BUFFER, radius / 2))
             outcome = node.plan(ticket, starts=dict(zip(node.vehicle_names, starts)),
-                                warm=remaining_plan(result, later, scenario.vehicle))
+                                goal=inner, warm=remaining_plan(result, later, scenario.vehicle))
         finally:
             node.gate.leave(ticket)
         self._latency += LATENCY_WEIGHT * (outcome.wall_time_s - self._latency)
