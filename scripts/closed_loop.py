@@ -14,7 +14,8 @@ stops both nodes with SIGINT. The nodes' logs are ``DIR/planner_node.log`` and
 
 Exit status: 0 only if the plan succeeded, every vehicle ended inside the goal circle with
 obstacle clearance >= -1e-3 m, separation >= min_separation - 1e-3 m and deviation from its
-plan <= 0.05 m, and both nodes exited 0 without a traceback; 1 otherwise; 2 for a bad
+plan <= 0.05 m (in a disturbed world: arrival spread <= 2 s instead), and both nodes exited
+0 without a traceback; 1 otherwise; 2 for a bad
 scenario file or arguments. Discovery stays on this machine, on a private domain id.
 """
 
@@ -53,6 +54,7 @@ REPLAN = "/collocation_planner/replan"
 CLEARANCE_TOLERANCE = 1e-3  # [m]
 SEPARATION_TOLERANCE = 1e-3  # [m]
 DEVIATION_LIMIT = 0.05  # [m]
+SPREAD_LIMIT = 2.0  # [s] arrival-time spread of a disturbed fleet
 
 
 def _parser() -> argparse.ArgumentParser:
@@ -70,24 +72,30 @@ def _parser() -> argparse.ArgumentParser:
     return parser
 
 
-def _checks(scenario: Scenario, report: dict[str, Any]) -> dict[str, bool]:
-    """What must hold for every vehicle of the report."""
+def _checks(scenario: Scenario, report: dict[str, Any], disturbed: bool) -> dict[str, bool]:
+    """What must hold for every vehicle of the report. In a disturbed world the vehicles
+    cannot follow a plan exactly, so there the arrival spread is checked instead of the
+    distance from the plan."""
     entries = [report["vehicles"][name] for name in scenario.vehicle_names]
 
     def holds(key: str, ok: Any) -> bool:
         return all(entry[key] is None or ok(entry[key]) for entry in entries)
 
-    return {
+    checks = {
         "inside_goal": all(entry["inside_goal"] for entry in entries),
         "obstacle_clearance": holds("min_obstacle_clearance",
                                     lambda v: v >= -CLEARANCE_TOLERANCE),
         "separation": holds("min_separation",
                             lambda v: v >= scenario.min_separation - SEPARATION_TOLERANCE),
-        "plan_deviation": all(
-            entry["max_plan_deviation"] is not None
-            and entry["max_plan_deviation"] <= DEVIATION_LIMIT for entry in entries
-        ),
     }
+    if disturbed:
+        spread = report.get("arrival_spread")
+        checks["arrival_spread"] = spread is not None and spread <= SPREAD_LIMIT
+    else:
+        checks["plan_deviation"] = all(
+            entry["max_plan_deviation"] is not None
+            and entry["max_plan_deviation"] <= DEVIATION_LIMIT for entry in entries)
+    return checks
 
 
 def _print_report(scenario: Scenario, answer: dict[str, Any], report: dict[str, Any]) -> None:
@@ -266,7 +274,9 @@ def run(args: argparse.Namespace) -> int:
             report = harness.wait_for_report(client, names, answer["plan_stamp"], replay + 60.0,
                                              or_later=replan > 0)
             document["report"] = report
-            checks = _checks(scenario, report)
+            disturbed = any(value for name, value in file_values.items()
+                            if name.startswith("disturbance.") and name != "disturbance.seed")
+            checks = _checks(scenario, report, disturbed)
             document["checks"] = checks
             _print_report(scenario, answer, report)
             document["replans"] = _replan_statistics(client)
