@@ -11,6 +11,7 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 from dataclasses import asdict, dataclass
+from typing import Any
 
 import numpy as np
 from scipy.integrate import solve_ivp
@@ -25,6 +26,7 @@ __all__ = [
     "SimulatedPath",
     "check_paths",
     "integrate_fleet",
+    "integrate_rule",
     "integrate_steering",
     "max_deviation",
     "min_obstacle_clearance",
@@ -143,6 +145,47 @@ def integrate_fleet(
     return out[0::3], out[1::3], out[2::3]
 
 
+def integrate_rule(
+    starts: Sequence[Pose],
+    node_times: np.ndarray,
+    node_steering: np.ndarray,
+    rule: Any,
+    vehicle: VehicleParams,
+    sample_times: np.ndarray,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """:func:`integrate_fleet` for steering given by node times, values and a ``rule``.
+
+    ``rule.pieces(node_times, node_steering)`` is a list of (start [s], end [s], steering
+    of time [rad] per vehicle), each smooth inside (e.g.
+    :class:`~.radau_plan.RadauSteering`); every piece is one DOP853 call, so the error
+    control never steps across a kink. Returns x [m], y [m], yaw [rad], (vehicles, samples).
+    """
+    sample_times = np.asarray(sample_times, dtype=float)
+    state = np.ravel([[p.x, p.y, p.yaw] for p in starts]).astype(float)
+    out = np.tile(state[:, None], (1, sample_times.size))
+    speed, wheelbase = vehicle.speed, vehicle.wheelbase
+    for t0, t1, steering in rule.pieces(node_times, node_steering):
+        inside = (sample_times > t0) & (sample_times <= t1)
+        if t1 <= t0:
+            continue
+
+        def rhs(t: float, z: np.ndarray, steering=steering) -> np.ndarray:
+            rates = np.empty_like(z)
+            rates[0::3], rates[1::3], rates[2::3] = ros_rates(
+                z[2::3], steering(t), speed, wheelbase
+            )
+            return rates
+
+        solution = solve_ivp(
+            rhs, (t0, t1), state, method="DOP853", rtol=RELATIVE_TOLERANCE,
+            atol=ABSOLUTE_TOLERANCE, dense_output=bool(inside.any()),
+        )
+        if inside.any():
+            out[:, inside] = solution.sol(sample_times[inside])
+        state = solution.y[:, -1]
+    return out[0::3], out[1::3], out[2::3]
+
+
 def integrate_steering(
     start: Pose,
     node_times: np.ndarray,
@@ -248,6 +291,15 @@ def simulate_plan(
     if not plans:
         return ()
     times = plans[0].dense_times(samples_per_interval)
+    rule = getattr(plans[0], "steering_rule", None)
+    if rule is not None:  # not linear steering: integrate the plan's own interpolant
+        x, y, yaw = integrate_rule(
+            scenario.starts[: len(plans)], plans[0].t,
+            np.array([plan.steering for plan in plans]), rule, scenario.vehicle, times,
+        )
+        return tuple(
+            SimulatedPath(plan.name, times, x[v], y[v], yaw[v]) for v, plan in enumerate(plans)
+        )
     x, y, yaw = _integrate_intervals(
         scenario.starts[: len(plans)],
         plans[0].t,

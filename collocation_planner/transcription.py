@@ -95,7 +95,7 @@ class Transcription:
         p = ca.vertcat(*parameters.values())
         self._point_times = shape.point_fractions
 
-        h = decision["tf"] / (shape.nodes - 1)
+        h = self._step(decision["tf"])
         defects, ties, points_x, points_y = [], [], [], []
         for v in range(shape.vehicles):
             vehicle = self._vehicle_rows(v, decision, parameters, h)
@@ -106,9 +106,7 @@ class Transcription:
         clearances, slot_radii, penalty_radii = self._clearances(
             points_x, points_y, parameters["obstacle_slots"]
         )
-        # The ground speed is at most V, so consecutive clearance points are at most this
-        # far apart.
-        half_chord = parameters["speed"] * h / (2 * (shape.checks_per_interval + 1))
+        half_chord = self._half_chord(parameters["speed"], decision["tf"])
         obstacle_rows, separation_rows = clearance_constraints(
             clearances, slot_radii, parameters["min_separation"],
             parameters["separation_mask"], half_chord,
@@ -138,6 +136,15 @@ class Transcription:
         self._solver, self._monitor = self._build_solver(
             {"x": z, "p": p, "f": cost, "g": g}, p.numel(), solver_options, on_iteration
         )
+
+    def _step(self, final_time: ca.SX) -> ca.SX:
+        """The time step the collocation equations scale with: one interval [s]."""
+        return final_time / (self.shape.nodes - 1)
+
+    def _half_chord(self, speed: ca.SX, final_time: ca.SX) -> ca.SX:
+        """Half the largest distance [m] covered between consecutive clearance points: the
+        ground speed is at most V and the points are evenly spaced."""
+        return speed * self._step(final_time) / (2 * (self.shape.checks_per_interval + 1))
 
     def _vehicle_rows(
         self, v: int, decision: dict[str, ca.SX], parameters: dict[str, ca.SX], h: ca.SX
