@@ -25,13 +25,16 @@ import traceback
 from collections import OrderedDict
 from collections.abc import Callable
 
+from .collocation_method import CollocationMethod
 from .guess import NoRouteError
 from .layout import ProblemShape, problem_shape
+from .radau_start import radau_candidates
 from .result import PlanResult, Progress
 from .scenario import Scenario, SolverSettings
 from .screening import candidates
 from .session import CONVERGED, NEAR_FEASIBLE, Session, Solution
 from .transcription import Transcription
+from .transcription_radau import RadauShape, RadauTranscription, radau_shape
 from .verification import solve_verified
 
 __all__ = ["DEFAULT_SOLVER_OPTIONS", "WARM_CAP", "Planner", "plan"]
@@ -72,18 +75,24 @@ class Planner:
     Args:
         solver_options: extra CasADi/Ipopt options (``"ipopt.<name>": value``).
         checks_per_interval: clearance points enforced inside every collocation interval.
+        method: the transcription (:class:`~.collocation_method.CollocationMethod`;
+            Hermite-Simpson when None); :meth:`plan` may override it per plan.
 
     A Planner runs one plan at a time; use one per thread.
     """
 
-    def __init__(self, solver_options: dict | None = None, checks_per_interval: int = 1) -> None:
+    def __init__(
+        self, solver_options: dict | None = None, checks_per_interval: int = 1,
+        method: CollocationMethod | None = None,
+    ) -> None:
         self._solver_options = {**DEFAULT_SOLVER_OPTIONS, **(solver_options or {})}
         self._checks_per_interval = checks_per_interval
+        self.method = method or CollocationMethod()
         # Most recently used last; bounded, since a node whose N changes at runtime would
         # otherwise keep every NLP it ever built.
-        self._transcriptions: OrderedDict[tuple[ProblemShape, float], Transcription] = (
-            OrderedDict()
-        )
+        self._transcriptions: OrderedDict[
+            tuple[ProblemShape | RadauShape, float], Transcription
+        ] = OrderedDict()
         self._session: Session | None = None
 
     @property
@@ -91,8 +100,13 @@ class Planner:
         """How many built NLPs this Planner holds (at most ``CACHED_SHAPES``)."""
         return len(self._transcriptions)
 
-    def shape_for(self, scenario: Scenario) -> ProblemShape:
-        """The NLP shape this Planner builds for ``scenario`` (:func:`.layout.problem_shape`)."""
+    def shape_for(self, scenario: Scenario) -> ProblemShape | RadauShape:
+        """The NLP shape this Planner builds for ``scenario`` with its method
+        (:func:`.layout.problem_shape` or :func:`.transcription_radau.radau_shape`)."""
+        if self.method.is_radau:
+            return radau_shape(
+                scenario, self.method.segments, self.method.degree, self._checks_per_interval
+            )
         return problem_shape(scenario, self._checks_per_interval)
 
     def prepare(self, scenario: Scenario) -> float:
@@ -105,7 +119,7 @@ class Planner:
         self._transcriptions.clear()
 
     def transcription(
-        self, shape: ProblemShape, tolerance: float = SolverSettings.tolerance
+        self, shape: ProblemShape | RadauShape, tolerance: float = SolverSettings.tolerance
     ) -> tuple[Transcription, float]:
         """The built NLP for ``shape`` and the time spent building it now [s] (0 if cached).
 
@@ -117,7 +131,8 @@ class Planner:
             return self._transcriptions[key], 0.0
         started = time.perf_counter()
         options = {**self._solver_options, "ipopt.tol": tolerance}
-        built = Transcription(shape, options, on_iteration=self._on_iteration)
+        kind = RadauTranscription if isinstance(shape, RadauShape) else Transcription
+        built = kind(shape, options, on_iteration=self._on_iteration)
         self._transcriptions[key] = built
         while len(self._transcriptions) > CACHED_SHAPES:
             self._transcriptions.popitem(last=False)
@@ -138,6 +153,7 @@ class Planner:
         warm_start: PlanResult | None = None,
         progress: Callable[[Progress], None] | None = None,
         cancel: threading.Event | None = None,
+        method: CollocationMethod | None = None,
     ) -> PlanResult:
         """Plan every vehicle of ``scenario`` to the goal; never raises for a valid scenario.
 
@@ -146,7 +162,10 @@ class Planner:
             warm_start: a previous plan of the same shape; its solution is the first guess.
             progress: called with a :class:`~.result.Progress` at every Ipopt iteration.
             cancel: set it from another thread to stop the solve ("cancelled").
+            method: the transcription for this plan and, from now on, this Planner's.
         """
+        if method is not None:
+            self.method = method
         started = time.perf_counter()
         self._session = session = Session(
             started=started,
@@ -176,7 +195,8 @@ class Planner:
         if (
             warm_start is not None
             and warm_start.decision is not None
-            and warm_start.nodes == scenario.nodes
+            and warm_start.nodes == transcription.shape.nodes
+            and warm_start.method == self.method.name
             and len(warm_start.vehicles) == scenario.vehicle_count
             and warm_start.decision.size == transcription.layout.size
         ):
@@ -187,7 +207,10 @@ class Planner:
         # simulation rejects) is followed by a cold plan in the time left.
         if not any(s.verified for s in solutions) and not session.stop_reason:
             try:
-                starts = candidates(session, scenario, transcription, self._built)
+                if self.method.is_radau:
+                    starts = radau_candidates(session, scenario, transcription)
+                else:
+                    starts = candidates(session, scenario, transcription, self._built)
             except NoRouteError as error:
                 return _failure(session, scenario, "no_route", str(error))
             for label, z0, multipliers in starts:
@@ -264,7 +287,8 @@ def _result(
         status=best.status,
         message=best.note or _describe(best, scenario, transcription),
         final_time=float(best.vehicles[0].final_time) if best.vehicles else math.nan,
-        nodes=scenario.nodes,
+        nodes=transcription.shape.nodes,
+        **_sizes(transcription),
         iterations=session.iterations,
         build_time_s=session.build_time,
         solve_time_s=elapsed - session.build_time,
@@ -276,6 +300,14 @@ def _result(
         multipliers=best.multipliers,
         margins=best.margins,
     )
+
+
+def _sizes(transcription: Transcription) -> dict:
+    """The result's method, segments and degree (Hermite-Simpson: N - 1 cubic intervals)."""
+    shape = transcription.shape
+    if isinstance(shape, RadauShape):
+        return {"method": "radau", "segments": shape.segments, "degree": shape.degree}
+    return {"method": "hermite_simpson", "segments": shape.nodes - 1, "degree": 3}
 
 
 def _failure(session: Session, scenario: Scenario, status: str, message: str) -> PlanResult:

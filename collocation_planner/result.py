@@ -85,7 +85,11 @@ class PlanResult:
             "verification_failed".
         message: a sentence for humans: what happened, and why a failure failed.
         final_time: shared arrival time tf [s] (NaN when there is no trajectory).
-        nodes: collocation nodes N.
+        nodes: state points per vehicle: collocation nodes N (Hermite-Simpson) or K d + 1
+            (Radau).
+        method: ``"hermite_simpson"`` or ``"radau"``.
+        segments: collocation segments (Hermite-Simpson: its N - 1 intervals).
+        degree: state polynomial degree per segment (Hermite-Simpson: 3, the cubic).
         iterations: Ipopt iterations, all candidates and verification rounds together.
         build_time_s: time spent building NLPs for this plan (0 when reused) [s].
         solve_time_s: time spent in everything else: guesses, solves, simulations [s].
@@ -107,6 +111,9 @@ class PlanResult:
     checks: PlanChecks | None = None
     objective: float = math.nan
     initial_guess: str = ""
+    method: str = "hermite_simpson"
+    segments: int | None = None
+    degree: int | None = None
     #: Decision vector and multipliers (lam_x, lam_g) of the solution, for warm starts with
     #: the same problem shape.
     decision: np.ndarray | None = field(default=None, repr=False, compare=False)
@@ -141,6 +148,9 @@ class PlanResult:
                 "message": self.message,
                 "final_time": self.final_time,
                 "nodes": self.nodes,
+                "method": self.method,
+                "segments": self.segments if self.segments is not None else self.nodes - 1,
+                "degree": self.degree if self.degree is not None else 3,
                 "iterations": self.iterations,
                 "build_time_s": self.build_time_s,
                 "solve_time_s": self.solve_time_s,

@@ -125,6 +125,8 @@ def vehicle_plans(
     scenario: Scenario, transcription: Transcription, z: np.ndarray
 ) -> tuple[VehiclePlan, ...]:
     """The node trajectories of decision vector ``z``, named after the scenario's vehicles."""
+    if hasattr(transcription, "vehicle_plans"):  # a transcription with its own interpolant
+        return transcription.vehicle_plans(scenario, z)
     starts = np.array([[p.x, p.y, p.yaw] for p in scenario.starts])
     tf, x, y, yaw, steering = transcription.layout.node_values(z, starts)
     t = np.linspace(0.0, tf, scenario.nodes)

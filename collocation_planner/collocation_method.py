@@ -1,0 +1,117 @@
+"""Which transcription a plan uses: Hermite-Simpson on ``scenario.nodes`` nodes (the default)
+or Radau IIA collocation on K segments of degree d, and how a scenario file says so.
+
+Until the scenario carries the choice itself, the file keys ``collocation.method``,
+``collocation.segments`` and ``collocation.degree`` are read here, beside the scenario.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from .parameters import MAX_NODES, unknown_keys
+from .scenario import Scenario, ScenarioError, read_parameters_file, scenario_from_parameters
+
+__all__ = [
+    "DEFAULT_DEGREE",
+    "DEFAULT_SEGMENTS",
+    "MAX_DEGREE",
+    "METHODS",
+    "CollocationMethod",
+    "load_scenario_and_method",
+    "method_from_parameters",
+]
+
+#: Transcriptions a plan can use.
+METHODS = ("hermite_simpson", "radau")
+#: Radau sizes: the seed's Hermite-Simpson N = 65 accuracy at about a third of its
+#: variables (docs/performance.md, "Radau vs Hermite-Simpson").
+DEFAULT_SEGMENTS = 10
+DEFAULT_DEGREE = 3
+#: Above this degree the Lagrange basis on Radau points is badly conditioned for little gain.
+MAX_DEGREE = 9
+#: File keys this module reads (the parameter table does not know them yet).
+KEYS = ("collocation.method", "collocation.segments", "collocation.degree")
+
+
+def _integer(name: str, value: Any, low: int, high: int) -> int:
+    if isinstance(value, float) and value.is_integer():
+        value = int(value)
+    if isinstance(value, bool) or not isinstance(value, int):
+        raise ScenarioError(name, value, "must be an integer")
+    if not low <= value <= high:
+        raise ScenarioError(name, value, f"must be within [{low}, {high}]")
+    return value
+
+
+@dataclass(frozen=True)
+class CollocationMethod:
+    """A transcription choice.
+
+    Attributes:
+        name: ``"hermite_simpson"`` (N = ``scenario.nodes`` nodes) or ``"radau"``.
+        segments: Radau segments K (1 to 128); unused by Hermite-Simpson.
+        degree: Radau state polynomial degree d (1 to :data:`MAX_DEGREE`); K d + 1 state
+            points, at most the scenario's node limit.
+
+    Raises:
+        ScenarioError: naming ``collocation.method``, ``.segments`` or ``.degree`` and the
+            value at fault.
+    """
+
+    name: str = "hermite_simpson"
+    segments: int = DEFAULT_SEGMENTS
+    degree: int = DEFAULT_DEGREE
+
+    def __post_init__(self) -> None:
+        if self.name not in METHODS:
+            raise ScenarioError("collocation.method", self.name, f"must be one of {METHODS}")
+        object.__setattr__(
+            self, "segments", _integer("collocation.segments", self.segments, 1, 128)
+        )
+        object.__setattr__(
+            self, "degree", _integer("collocation.degree", self.degree, 1, MAX_DEGREE)
+        )
+        if self.is_radau and self.segments * self.degree + 1 > MAX_NODES:
+            raise ScenarioError(
+                "collocation.segments", self.segments,
+                f"gives {self.segments * self.degree + 1} state points at degree "
+                f"{self.degree}; at most {MAX_NODES}",
+            )
+
+    @property
+    def is_radau(self) -> bool:
+        return self.name == "radau"
+
+    def nodes(self, scenario: Scenario) -> int:
+        """State points per vehicle: N for Hermite-Simpson, K d + 1 for Radau."""
+        return self.segments * self.degree + 1 if self.is_radau else scenario.nodes
+
+
+def method_from_parameters(
+    parameters: dict[str, Any], default: CollocationMethod | None = None
+) -> tuple[CollocationMethod, dict[str, Any]]:
+    """The method the dotted ``parameters`` ask for (missing keys from ``default``), and the
+    parameters without its keys."""
+    default = default or CollocationMethod()
+    method = CollocationMethod(
+        parameters.get("collocation.method", default.name),
+        parameters.get("collocation.segments", default.segments),
+        parameters.get("collocation.degree", default.degree),
+    )
+    return method, {k: v for k, v in parameters.items() if k not in KEYS}
+
+
+def load_scenario_and_method(path: str | Path) -> tuple[Scenario, CollocationMethod]:
+    """:func:`.scenario.load_scenario` that also reads the ``collocation`` method keys.
+
+    Raises:
+        ScenarioError: as ``load_scenario``, or a bad method name or size.
+    """
+    method, parameters = method_from_parameters(read_parameters_file(path))
+    for name, closest in unknown_keys(parameters):
+        hint = f"; did you mean '{closest}'?" if closest else ""
+        raise ScenarioError(name, parameters[name], f"is not a known parameter{hint}")
+    return scenario_from_parameters(parameters), method
