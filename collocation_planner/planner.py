@@ -141,6 +141,12 @@ class Planner:
             self._session.build_time += elapsed
         return built, elapsed
 
+    def _coarse(self, scenario: Scenario) -> Transcription:
+        """The Hermite-Simpson NLP of ``scenario``, whatever this Planner's method (a Radau
+        plan screens its guesses on the coarse Hermite-Simpson mesh)."""
+        shape = problem_shape(scenario, self._checks_per_interval)
+        return self.transcription(shape, scenario.solver.tolerance)[0]
+
     def _built(self, scenario: Scenario) -> Transcription:
         return self.transcription(self.shape_for(scenario), scenario.solver.tolerance)[0]
 
@@ -162,10 +168,17 @@ class Planner:
             warm_start: a previous plan of the same shape; its solution is the first guess.
             progress: called with a :class:`~.result.Progress` at every Ipopt iteration.
             cancel: set it from another thread to stop the solve ("cancelled").
-            method: the transcription for this plan and, from now on, this Planner's.
+            method: the transcription for this plan only (default: the Planner's); a warm
+                start is used only if it was planned with the same method and sizes.
         """
-        if method is not None:
-            self.method = method
+        if method is not None and method != self.method:
+            previous, self.method = self.method, method
+            try:
+                return self.plan(
+                    scenario, warm_start=warm_start, progress=progress, cancel=cancel
+                )
+            finally:
+                self.method = previous
         started = time.perf_counter()
         self._session = session = Session(
             started=started,
@@ -196,7 +209,7 @@ class Planner:
             warm_start is not None
             and warm_start.decision is not None
             and warm_start.nodes == transcription.shape.nodes
-            and warm_start.method == self.method.name
+            and _same_method(warm_start, transcription)
             and len(warm_start.vehicles) == scenario.vehicle_count
             and warm_start.decision.size == transcription.layout.size
         ):
@@ -208,7 +221,7 @@ class Planner:
         if not any(s.verified for s in solutions) and not session.stop_reason:
             try:
                 if self.method.is_radau:
-                    starts = radau_candidates(session, scenario, transcription)
+                    starts = radau_candidates(session, scenario, transcription, self._coarse)
                 else:
                     starts = candidates(session, scenario, transcription, self._built)
             except NoRouteError as error:
@@ -308,6 +321,15 @@ def _sizes(transcription: Transcription) -> dict:
     if isinstance(shape, RadauShape):
         return {"method": "radau", "segments": shape.segments, "degree": shape.degree}
     return {"method": "hermite_simpson", "segments": shape.nodes - 1, "degree": 3}
+
+
+def _same_method(warm_start: PlanResult, transcription: Transcription) -> bool:
+    """Whether ``warm_start`` was planned by ``transcription``'s method and sizes (two Radau
+    sizes can share a decision vector length)."""
+    sizes = _sizes(transcription)
+    if sizes["method"] != "radau":
+        return warm_start.method == "hermite_simpson"
+    return (warm_start.method, warm_start.segments, warm_start.degree) == tuple(sizes.values())
 
 
 def _failure(session: Session, scenario: Scenario, status: str, message: str) -> PlanResult:
