@@ -93,7 +93,9 @@ def _steering_at_start(degree: int) -> np.ndarray:
 class RadauShape:
     """What fixes the Radau NLP's structure (the counterpart of
     :class:`~.layout.ProblemShape`): vehicles, obstacle slots, K segments of degree d,
-    clearance checks between consecutive state points, whether the penalty is built."""
+    clearance checks between consecutive state points, whether the penalty is built, and
+    the segment boundaries as fractions of tf (``breaks``, K + 1 increasing values from 0 to
+    1; even when empty)."""
 
     vehicles: int
     obstacles: int
@@ -101,6 +103,19 @@ class RadauShape:
     degree: int
     checks_per_interval: int = 1
     penalty: bool = False
+    breaks: tuple[float, ...] = ()
+
+    @property
+    def boundaries(self) -> np.ndarray:
+        """The K + 1 segment boundaries as fractions of tf."""
+        if self.breaks:
+            return np.asarray(self.breaks, dtype=float)
+        return np.linspace(0.0, 1.0, self.segments + 1)
+
+    @property
+    def widths(self) -> np.ndarray:
+        """(K,) segment lengths as fractions of tf."""
+        return np.diff(self.boundaries)
 
     @property
     def nodes(self) -> int:
@@ -114,10 +129,9 @@ class RadauShape:
     @property
     def node_fractions(self) -> np.ndarray:
         """Times of the state points as fractions of tf."""
-        local = state_points(self.degree)[1:]
-        return np.concatenate(
-            [[0.0], *((k + local) / self.segments for k in range(self.segments))]
-        )
+        local, b = state_points(self.degree)[1:], self.boundaries
+        return np.concatenate([[0.0], *(b[k] + local * (b[k + 1] - b[k])
+                                        for k in range(self.segments))])
 
     @property
     def check_fractions(self) -> np.ndarray:
@@ -143,8 +157,8 @@ class RadauShape:
     def point_fractions(self) -> np.ndarray:
         """Times of the clearance points as fractions of tf, in row order: per gap between
         state points the checks inside it, then its end point."""
-        local = self._local_points()
-        return np.concatenate([(k + local) / self.segments for k in range(self.segments)])
+        local, b = self._local_points(), self.boundaries
+        return np.concatenate([b[k] + local * (b[k + 1] - b[k]) for k in range(self.segments)])
 
     @property
     def chord_fractions(self) -> np.ndarray:
@@ -159,9 +173,11 @@ class RadauShape:
 
 
 def radau_shape(
-    scenario: Scenario, segments: int, degree: int, checks_per_interval: int = 1
+    scenario: Scenario, segments: int, degree: int, checks_per_interval: int = 1,
+    breaks: tuple[float, ...] = (),
 ) -> RadauShape:
-    """The Radau NLP shape for ``scenario`` with K = ``segments`` and d = ``degree``."""
+    """The Radau NLP shape for ``scenario`` with K = ``segments``, d = ``degree`` and the
+    segment ``breaks`` (fractions of tf; even when empty)."""
     return RadauShape(
         scenario.vehicle_count,
         min(len(scenario.obstacles), OBSTACLE_SLOTS),
@@ -169,6 +185,7 @@ def radau_shape(
         degree,
         checks_per_interval,
         penalty=scenario.weights.penalty > 0.0,
+        breaks=tuple(float(b) for b in breaks),
     )
 
 
@@ -184,8 +201,8 @@ class RadauTranscription(Transcription):
     shape: RadauShape
 
     def _step(self, final_time: ca.SX) -> ca.SX:
-        """One segment [s]: the collocation equations scale with it."""
-        return final_time / self.shape.segments
+        """tf [s]: each segment's collocation equations scale with its share of it."""
+        return final_time
 
     def _half_chord(self, speed: ca.SX, final_time: ca.SX) -> ca.SX:
         """Per clearance point, half the largest distance [m] to a neighbouring point."""
@@ -208,7 +225,8 @@ class RadauTranscription(Transcription):
             rows = []
             for k in range(shape.segments):
                 segment = q[axis][:, k * d : (k + 1) * d + 1]
-                rows.append(segment @ derivative - h * rates[axis][:, k * d : (k + 1) * d])
+                step = h * float(shape.widths[k])
+                rows.append(segment @ derivative - step * rates[axis][:, k * d : (k + 1) * d])
                 if axis < 2:
                     points.append(segment @ to_points)
             defects.append(ca.horzcat(*rows))
