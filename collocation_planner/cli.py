@@ -32,9 +32,12 @@ def _parser() -> argparse.ArgumentParser:
     solve.add_argument("--output", type=Path, required=True, help="RESULT.json to write")
     solve.add_argument("--plot", type=Path, help="figure to write (PNG, PDF, SVG)")
     solve.add_argument("--nodes", type=int, help="collocation nodes N (overrides the file)")
+    solve.add_argument("--method", help="hermite_simpson (default) or radau")
+    solve.add_argument("--segments", type=int, help="Radau segments K (overrides the file)")
+    solve.add_argument("--degree", type=int, help="Radau degree d (overrides the file)")
 
     study = commands.add_parser("study", help="the paper's node and control-weight studies")
-    study.add_argument("kind", choices=("nodes", "weights"))
+    study.add_argument("kind", choices=("nodes", "weights", "methods"))
     study.add_argument("scenario", type=Path)
     study.add_argument("--output", type=Path, default=Path("out"), help="directory")
     study.add_argument(
@@ -58,19 +61,43 @@ def _load(path: Path, nodes: int | None = None) -> Scenario:
     return scenario
 
 
+def _method(args: argparse.Namespace):
+    """The scenario file's collocation method with the command line's flags over it."""
+    from .collocation_method import CollocationMethod, load_scenario_and_method
+
+    scenario, method = load_scenario_and_method(args.scenario)
+    flags = {"--method": args.method, "--segments": args.segments, "--degree": args.degree}
+    values = {
+        "name": args.method or method.name,
+        "segments": method.segments if args.segments is None else args.segments,
+        "degree": method.degree if args.degree is None else args.degree,
+    }
+    try:
+        return scenario, CollocationMethod(**values)
+    except ScenarioError as error:
+        flag = {"collocation.method": "--method", "collocation.segments": "--segments",
+                "collocation.degree": "--degree"}.get(error.field, error.field)
+        if flags.get(flag) is None:
+            raise
+        raise ScenarioError(flag, flags[flag], error.reason) from None
+
+
 def _solve(args: argparse.Namespace) -> int:
     from .planner import Planner
     from .simulate import simulate_plan
 
-    scenario = _load(args.scenario, args.nodes)
-    result = Planner().plan(scenario)
+    _load(args.scenario, args.nodes)  # the scenario's own checks first, with --nodes
+    scenario, method = _method(args)
+    if args.nodes is not None:
+        scenario = scenario.replace(nodes=args.nodes)
+    result = Planner(method=method).plan(scenario)
     document = result.to_dict()
     args.output.parent.mkdir(parents=True, exist_ok=True)
     args.output.write_text(json.dumps(document, indent=2) + "\n", encoding="utf-8")
     checks = result.checks
     print(
         f"{'OK' if result.success else 'FAILED'} [{result.status}] {result.message}; "
-        f"N = {result.nodes}, {result.iterations} iterations, "
+        f"{result.method} N = {result.nodes}, {result.iterations} iterations, "
         f"build {result.build_time_s:.2f} s + solve {result.solve_time_s:.2f} s"
     )
     if checks is not None:
@@ -93,6 +120,12 @@ def _solve(args: argparse.Namespace) -> int:
 
 def _study(args: argparse.Namespace) -> int:
     from .study import run_study
+
+    if args.kind == "methods":
+        from .study_methods import run_method_study_cli
+
+        rows = run_method_study_cli(_load(args.scenario), args.output)
+        return EXIT_OK if all(row.get("success") for row in rows) else EXIT_PLAN_FAILED
 
     scenario = _load(args.scenario)
     values = None
