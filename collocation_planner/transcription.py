@@ -127,6 +127,7 @@ class Transcription:
                 ("goal", goal_gap, -np.inf, 0.0),
                 ("obstacles", obstacle_rows, 0.0, np.inf),
                 ("separation", separation_rows, 0.0, np.inf),
+                *self._extra_blocks(decision),
             ]
         )
         self._labels = self._constraint_labels()
@@ -145,6 +146,11 @@ class Transcription:
         """Half the largest distance [m] covered between consecutive clearance points: the
         ground speed is at most V and the points are evenly spaced."""
         return speed * self._step(final_time) / (2 * (self.shape.checks_per_interval + 1))
+
+    def _extra_blocks(self, decision: dict[str, ca.SX]) -> list[tuple[str, ca.SX, float, float]]:
+        """Rows a transcription adds after the separations: none here (linear steering is
+        within its limit wherever its nodes are)."""
+        return []
 
     def _vehicle_rows(
         self, v: int, decision: dict[str, ca.SX], parameters: dict[str, ca.SX], h: ca.SX

@@ -89,6 +89,13 @@ def _steering_at_start(degree: int) -> np.ndarray:
     return lagrange_basis(radau_points(degree), np.array([0.0]))[0]
 
 
+def _steering_checks(degree: int) -> np.ndarray:
+    """Normalised segment times where the steering limit is checked between the Radau
+    points: the segment start and the midpoint of every gap between Radau points."""
+    points = radau_points(degree)
+    return np.concatenate([[0.0], 0.5 * (points[:-1] + points[1:])])
+
+
 @dataclass(frozen=True)
 class RadauShape:
     """What fixes the Radau NLP's structure (the counterpart of
@@ -208,6 +215,20 @@ class RadauTranscription(Transcription):
         """Per clearance point, half the largest distance [m] to a neighbouring point."""
         return speed * final_time / 2 * ca.DM(self.shape.chord_fractions)
 
+    def _extra_blocks(self, decision: dict[str, ca.SX]) -> list[tuple[str, ca.SX, float, float]]:
+        """The steering polynomial at each segment start and between its Radau points: the
+        limit binds along the interpolant the replay follows, not only at the points (a
+        waiting vehicle's free steering otherwise swings past it between them). Bounds are
+        set by :meth:`bounds`, as the limit is not an NLP parameter."""
+        d = self.shape.degree
+        if d < 2:  # piecewise-constant steering is its Radau-point values
+            return [("steering", ca.SX(0, 1), -np.inf, np.inf)]
+        weights = ca.DM(lagrange_basis(radau_points(d), _steering_checks(d)).T)  # (d, d)
+        u = decision["steering"]
+        rows = [ca.vec((u[:, k * d : (k + 1) * d] @ weights).T)
+                for k in range(self.shape.segments)]
+        return [("steering", ca.vertcat(*rows), -np.inf, np.inf)]
+
     def _vehicle_rows(
         self, v: int, decision: dict[str, ca.SX], parameters: dict[str, ca.SX], h: ca.SX
     ) -> tuple[list[ca.SX], list[ca.SX], ca.SX, ca.SX]:
@@ -248,6 +269,11 @@ class RadauTranscription(Transcription):
                 labels += [("obstacle", (v, k, j), f) for j, f in enumerate(self._point_times)]
         for a, b in self.shape.pairs:
             labels += [("separation", (a, b), f) for f in self._point_times]
+        if self.shape.degree > 1:
+            b, between = self.shape.boundaries, _steering_checks(self.shape.degree)
+            for k in range(self.shape.segments):
+                times = b[k] + between * (b[k + 1] - b[k])
+                labels += [("steering", (v,), f) for v in range(nv) for f in times]
         return labels
 
     def node_times(self, final_time: float) -> np.ndarray:
@@ -275,7 +301,10 @@ class RadauTranscription(Transcription):
         )
 
     def bounds(self, max_steering: float) -> tuple[np.ndarray, np.ndarray]:
-        """(lbx, ubx): tf >= 0.01 s, |steering| <= max_steering [rad] at the Radau points."""
+        """(lbx, ubx): tf >= 0.01 s, |steering| <= max_steering [rad] at the Radau points;
+        also sets the bounds of the "steering" rows (the limit between the points)."""
+        self.lbg[self.rows["steering"]] = -max_steering
+        self.ubg[self.rows["steering"]] = max_steering
         lbx = self.layout.pack(tf=1e-2, states=-np.inf, steering=-max_steering)
         ubx = self.layout.pack(tf=np.inf, states=np.inf, steering=max_steering)
         return lbx, ubx

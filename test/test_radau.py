@@ -176,3 +176,21 @@ def test_cli_refuses_a_bad_method_from_the_flag_or_the_file(tmp_path):
     done = run_cli("solve", str(bad), "--output", str(out))
     assert done.returncode == 2 and "collocation.degree" in done.stderr
     assert "Traceback" not in done.stderr and not out.exists()
+
+
+def test_the_steering_limit_binds_between_the_radau_points():
+    # Steering that zigzags within the limit at the Radau points swings past it between them
+    # (the replay follows the polynomial): the "steering" rows see that.
+    shape = RadauShape(vehicles=1, obstacles=0, segments=2, degree=3)
+    transcription = RadauTranscription(shape)
+    t = transcription.node_times(30.0)
+    zigzag = np.where(np.arange(t.size) % 2 == 0, 1.5, -1.5)
+    z = transcription.initial_point(30.0, np.zeros((1, t.size)), np.zeros((1, t.size)),
+                                    np.zeros((1, t.size)), zigzag[None], SPEED, WHEELBASE)
+    lbx, ubx = transcription.bounds(math.pi / 2)
+    assert np.all((z >= lbx) & (z <= ubx))
+    p = transcription.pack(_world(shape, (0.0, 0.0, 0.0)))
+    kinds = {kind for _, kind, _, _ in transcription.violations(z, p, 30.0)}
+    assert "steering" in kinds
+    swing = np.abs(RadauVehiclePlan("solo", t, t, t, t, zigzag, 3).steering_at(t[0] + 0.1))
+    assert swing.max() > math.pi / 2
