@@ -26,9 +26,9 @@ __all__ = [
 
 #: Transcriptions a plan can use.
 METHODS = ("hermite_simpson", "radau")
-#: Radau sizes: the seed's Hermite-Simpson N = 65 accuracy at about a third of its
-#: variables (docs/performance.md, "Radau vs Hermite-Simpson").
-DEFAULT_SEGMENTS = 10
+#: Radau sizes: on the seed the Hermite-Simpson N = 65 final time within 0.01 % at 43 % of
+#: its variables, but a larger deviation (docs/performance.md, "Radau vs Hermite-Simpson").
+DEFAULT_SEGMENTS = 16
 DEFAULT_DEGREE = 3
 #: Above this degree the Lagrange basis on Radau points is badly conditioned for little gain.
 MAX_DEGREE = 9
