@@ -49,6 +49,9 @@ class RadauLayout(DecisionLayout):
       1..N-1 (point 0 is the start pose, a parameter);
     * ``steering``: (vehicles, N - 1) steering [rad] at the Radau points, which are the
       state points 1..N-1.
+
+    ``pack`` is the base class's (it fills the blocks of :attr:`shapes`; there are no
+    midpoints to give).
     """
 
     degree: int = 3
@@ -57,22 +60,6 @@ class RadauLayout(DecisionLayout):
     def shapes(self) -> dict[str, tuple[int, int]]:
         nv, n = self.vehicles, self.nodes
         return {"tf": (1, 1), "states": (3 * nv, n - 1), "steering": (nv, n - 1)}
-
-    def pack(
-        self,
-        tf: float | np.ndarray = 0.0,
-        states: float | np.ndarray = 0.0,
-        steering: float | np.ndarray = 0.0,
-        midpoints: float | np.ndarray = 0.0,
-    ) -> np.ndarray:
-        """A vector laid out like ``z``; ``midpoints`` is ignored (Radau has none)."""
-        values = {"tf": tf, "states": states, "steering": steering}
-        return np.concatenate(
-            [
-                np.broadcast_to(np.asarray(values[name], dtype=float), shape).ravel(order="F")
-                for name, shape in self.shapes.items()
-            ]
-        )
 
     def node_values(
         self, z: np.ndarray, starts: np.ndarray
