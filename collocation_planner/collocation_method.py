@@ -1,8 +1,8 @@
 """Which transcription a plan uses: Hermite-Simpson on ``scenario.nodes`` nodes (the default)
 or Radau IIA collocation on K segments of degree d, and how a scenario file says so.
 
-Until the scenario carries the choice itself, the file keys ``collocation.method``,
-``collocation.segments`` and ``collocation.degree`` are read here, beside the scenario.
+The file keys ``collocation.method``, ``collocation.segments`` and ``collocation.degree``
+(rows of the parameter table) are read here, beside the scenario.
 """
 
 from __future__ import annotations
@@ -32,8 +32,6 @@ DEFAULT_SEGMENTS = 16
 DEFAULT_DEGREE = 3
 #: Above this degree the Lagrange basis on Radau points is badly conditioned for little gain.
 MAX_DEGREE = 9
-#: File keys this module reads (the parameter table does not know them yet).
-KEYS = ("collocation.method", "collocation.segments", "collocation.degree")
 
 
 def _integer(name: str, value: Any, low: int, high: int) -> int:
@@ -94,14 +92,14 @@ def method_from_parameters(
     parameters: dict[str, Any], default: CollocationMethod | None = None
 ) -> tuple[CollocationMethod, dict[str, Any]]:
     """The method the dotted ``parameters`` ask for (missing keys from ``default``), and the
-    parameters without its keys."""
+    parameters (the scenario ignores the method's keys)."""
     default = default or CollocationMethod()
     method = CollocationMethod(
         parameters.get("collocation.method", default.name),
         parameters.get("collocation.segments", default.segments),
         parameters.get("collocation.degree", default.degree),
     )
-    return method, {k: v for k, v in parameters.items() if k not in KEYS}
+    return method, dict(parameters)
 
 
 def load_scenario_and_method(path: str | Path) -> tuple[Scenario, CollocationMethod]:

@@ -20,7 +20,9 @@ SEED = flatten_parameters(
     read_parameters_file(Path(__file__).resolve().parent.parent / "config" / "seed_scenario.yaml"))
 #: Scalar numbers of the scenario, with the table's range.
 SCALARS = sorted(name for name, row in scenario_parameters().items()
-                 if row.kind in ("double", "integer") and row.low is not None)
+                 if row.kind in ("double", "integer") and row.low is not None
+                 # validated by CollocationMethod beside the scenario (test_radau.py)
+                 and name not in ("collocation.segments", "collocation.degree"))
 
 
 @st.composite

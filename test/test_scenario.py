@@ -46,7 +46,9 @@ def test_near_goal_file_moves_rover1_beside_the_goal():
 def test_parameters_round_trip():
     s = scenario_from_parameters(seed_parameters())
     flat = scenario_to_parameters(s)
-    assert set(flat) == set(PARAMETER_DEFAULTS)
+    # The transcription is chosen beside the scenario (collocation_method.py), not in it.
+    method_keys = {"collocation.method", "collocation.segments", "collocation.degree"}
+    assert set(flat) == set(PARAMETER_DEFAULTS) - method_keys
     assert scenario_from_parameters(flat) == s
 
 

@@ -156,6 +156,11 @@ def scenario_of(values: Mapping[str, Any]) -> Scenario:
     Raises:
         ScenarioError: naming the parameter and value at fault.
     """
+    method = values.get("collocation.method", "hermite_simpson")
+    if method != "hermite_simpson":
+        raise ScenarioError("collocation.method", method, "the nodes plan with hermite_simpson "
+                            "only so far: the simulator replays steering linearly between "
+                            "points, not with the Radau interpolant (use the CLI or the API)")
     return scenario_from_parameters({k: v for k, v in values.items() if k in PARAMETER_DEFAULTS})
 
 
