@@ -91,7 +91,8 @@ docs: setup
 		--output $(OUT)/near_goal_result.json --plot docs/near_goal_plan.png
 	$(BIN)/python -m collocation_planner study nodes config/seed_scenario.yaml --output $(OUT)/study
 	$(BIN)/python -m collocation_planner study weights config/seed_scenario.yaml --output $(OUT)/study
-	cp $(OUT)/study/study_nodes.png $(OUT)/study/study_weights.png docs/
+	$(BIN)/python -m collocation_planner study methods config/seed_scenario.yaml --output $(OUT)/study
+	cp $(OUT)/study/study_nodes.png $(OUT)/study/study_weights.png $(OUT)/study/study_methods.png docs/
 
 bench: setup
 	$(ROS_ENV) $(BIN)/python -m collocation_planner bench --output $(OUT)/bench.json

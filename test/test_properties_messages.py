@@ -288,7 +288,7 @@ parameter_values = st.one_of(
 )
 
 
-CURRENT = {**scenario_to_parameters(SEED), **PLANNER_DEFAULTS}
+CURRENT = {**PARAMETER_DEFAULTS, **scenario_to_parameters(SEED), **PLANNER_DEFAULTS}
 
 
 @st.composite
