@@ -75,7 +75,7 @@ class Disturbance:
     """How the simulated world departs from the planner's model (all off by default).
 
     Attributes:
-        seed: seed of the one random generator: the same seed, the same run.
+        seed: seed of every random draw: the same seed, the same run.
         steering_bias: added to every commanded steering angle [rad].
         steering_noise: standard deviation of an error drawn at every stream point, linear
             in between, as the commanded steering is [rad].
@@ -273,7 +273,7 @@ class World:
     def __init__(self, scenario: Scenario, disturbance: Disturbance | None = None) -> None:
         self.scenario = scenario
         self.disturbance = disturbance or Disturbance()
-        self._rng = np.random.default_rng(self.disturbance.seed)
+        self._rng = np.random.default_rng([self.disturbance.seed, 1])
         self.time = 0.0
         self.obstacles: dict[MarkerKey, Circle] = obstacle_store(scenario.obstacles)
         self.goal = scenario.goal
@@ -289,8 +289,8 @@ class World:
         }
 
     def reset(self) -> None:
-        """Every vehicle back at its start; the random generator restarts from its seed."""
-        self._rng = np.random.default_rng(self.disturbance.seed)
+        """Every vehicle back at its start; the random generators restart from the seed."""
+        self._rng = np.random.default_rng([self.disturbance.seed, 1])
         for track in self.tracks.values():
             track.reset(self.time)
 
@@ -313,7 +313,12 @@ class World:
                 break
         track = self.tracks[name]
         start = track.restart_at(t0)
-        driven, vehicle = self.disturbance.driven(command, self.scenario.vehicle, self._rng)
+        # The steering error of a stream depends on the seed, the vehicle and how many
+        # streams it followed, not on how many poses were published before: the same seed
+        # drives the same paths at any rate and time scale.
+        index = list(self.tracks).index(name)
+        rng = np.random.default_rng([self.disturbance.seed, 0, index, track.streams])
+        driven, vehicle = self.disturbance.driven(command, self.scenario.vehicle, rng)
         track.replay = Replay(driven, start, t0, vehicle, wall)
         track.streams += 1
         if track.mission_start is None:

@@ -27,9 +27,10 @@ __all__ = ["Replanner"]
 #: No replan when less than this much of the followed plan is left [s of plan time]: the last
 #: second is driven open loop.
 MIN_REMAINING = 1.0
-#: Replans aim this much inside the goal circle [m]: the open-loop tail (MIN_REMAINING) of a
-#: disturbed vehicle must not carry it out of a circle a minimum-time plan only touches.
-GOAL_BUFFER = 0.1
+#: Replans aim this much inside the goal circle [m]: the open-loop tail of a disturbed
+#: vehicle (up to a replan period plus MIN_REMAINING) must not leave it outside a circle that
+#: a minimum-time plan only touches.
+GOAL_BUFFER = 0.3
 #: Weight of the newest latency in the running estimate.
 LATENCY_WEIGHT = 0.5
 
