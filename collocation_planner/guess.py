@@ -459,15 +459,18 @@ def _minimum_final_time(scenario: Scenario) -> float:
     return 0.5 * scenario.vehicle.wheelbase / scenario.vehicle.speed
 
 
-def _route_for(scenario: Scenario, name: str, pose: Pose, clearance: float) -> np.ndarray:
-    """Shortest route for one vehicle, easing the clearance where it closes a gap or the goal."""
+def _route_for(
+    scenario: Scenario, name: str, pose: Pose, clearance: float, goal: Circle | None = None
+) -> np.ndarray:
+    """Shortest route for one vehicle into ``goal`` (default the scenario's), easing the
+    clearance where it closes a gap or the goal."""
     margin = scenario.obstacle_margin
     # Retry with less clearance: the extra clearance is a nicety, the margin is a constraint.
     attempts = [clearance * share for share in (1.0, 0.5, 0.25, 0.1)] + [min(clearance, 0.01)]
     for attempt in attempts:
         try:
             return shortest_route(
-                (pose.x, pose.y), scenario.goal, scenario.obstacles, margin + attempt
+                (pose.x, pose.y), goal or scenario.goal, scenario.obstacles, margin + attempt
             )
         except NoRouteError:
             continue

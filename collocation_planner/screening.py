@@ -14,16 +14,21 @@ from collections.abc import Callable
 import numpy as np
 
 from .active_set import initial_world
+from .fleet_guess import prioritised_guess
 from .guess import InitialGuess, route_guess, straight_guess
 from .refinement import guess_point, refine, refine_multipliers
 from .scenario import Scenario
 from .session import CONVERGED, Session, Solution, solve_once
 from .transcription import Transcription
 
-__all__ = ["COARSE_NODES", "Candidate", "candidates", "guesses"]
+__all__ = ["COARSE_NODES", "FLEET_VEHICLES", "Candidate", "candidates", "guesses"]
 
 #: Nodes of the coarse mesh on which every initial guess is screened first.
 COARSE_NODES = 17
+#: From this many vehicles on, ``initial_guess: best`` screens the prioritised guess alone
+#: (:mod:`.fleet_guess`): route and straight guesses end on top of each other in the goal and
+#: cost a fleet several times the iterations (docs/performance.md, "Fleets").
+FLEET_VEHICLES = 5
 #: Candidates whose coarse cost is within this fraction of the best get a fine solve.
 SCREEN_TOLERANCE = 0.01
 #: Once a guess has converged on the coarse mesh in K iterations, a later one is stopped
@@ -38,13 +43,19 @@ Candidate = tuple[str, np.ndarray, tuple[np.ndarray, np.ndarray] | None]
 
 
 def guesses(scenario: Scenario, nodes: int | None = None) -> list[InitialGuess]:
-    """The initial guesses ``scenario.solver.initial_guess`` asks for, route first.
+    """The initial guesses ``scenario.solver.initial_guess`` asks for, route first; for a
+    fleet of :data:`FLEET_VEHICLES` or more in ``best`` mode, the prioritised guess alone
+    (route and straight if its goal slots do not fit).
 
     Raises:
         NoRouteError: the route guess finds no way to the goal.
     """
     mode = scenario.solver.initial_guess
     found: list[InitialGuess] = []
+    if mode == "best" and scenario.vehicle_count >= FLEET_VEHICLES:
+        prioritised = prioritised_guess(scenario, nodes)
+        if prioritised is not None:
+            return [prioritised]
     if mode in ("best", "route"):
         found.append(route_guess(scenario, nodes))
     if mode in ("best", "straight"):

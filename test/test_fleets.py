@@ -1,0 +1,61 @@
+"""Fleets (issue #11): the prioritised guess and the 8-vehicle plan, verified densely."""
+
+import itertools
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from collocation_planner.fleet_bench import fleet_family
+from collocation_planner.fleet_guess import goal_slots, prioritised_guess
+from collocation_planner.planner import Planner
+from collocation_planner.scenario import load_scenario
+from collocation_planner.screening import guesses
+from collocation_planner.simulate import simulate_plan
+
+CONFIG = Path(__file__).resolve().parent.parent / "config"
+
+
+@pytest.fixture(scope="module")
+def eight():
+    return load_scenario(CONFIG / "fleet8_scenario.yaml")
+
+
+@pytest.mark.parametrize("name", ["fleet8_scenario.yaml", "fleet16_scenario.yaml"])
+def test_goal_slots_are_apart_inside_the_goal_and_clear_of_obstacles(name):
+    s = load_scenario(CONFIG / name)
+    slots = goal_slots(s)
+    assert slots is not None and len(slots) == s.vehicle_count
+    gaps = [np.hypot(*(a - b)) for a, b in itertools.combinations(slots, 2)]
+    assert min(gaps) > s.min_separation
+    assert np.all(np.hypot(slots[:, 0] - s.goal.x, slots[:, 1] - s.goal.y) < s.goal.radius)
+    for o in s.obstacles:
+        assert np.all(np.hypot(slots[:, 0] - o.x, slots[:, 1] - o.y) > o.radius)
+
+
+def test_the_prioritised_guess_ends_every_vehicle_in_its_own_slot(eight):
+    guess = prioritised_guess(eight, 17)
+    assert guess is not None and guess.label == "prioritised"
+    ends = np.column_stack([guess.x[:, -1], guess.y[:, -1]])
+    gaps = [np.hypot(*(a - b)) for a, b in itertools.combinations(ends, 2)]
+    assert min(gaps) > eight.min_separation
+    assert np.allclose(guess.x[:, 0], [p.x for p in eight.starts])
+    assert np.allclose(guess.yaw[:, 0], [p.yaw for p in eight.starts])
+
+
+def test_best_mode_screens_the_prioritised_guess_alone_for_a_fleet(eight):
+    assert [g.label for g in guesses(eight, 17)] == ["prioritised"]
+    four = fleet_family(load_scenario(CONFIG / "fleet16_scenario.yaml"), 4)
+    assert [g.label for g in guesses(four, 17)] == ["route", "straight"]
+
+
+def test_eight_vehicles_plan_verified_with_separation_along_the_simulated_paths(eight):
+    result = Planner().plan(eight)
+    assert result.success, result.message
+    assert result.iterations <= 400  # behaviour, not speed: the baseline took 1129
+    assert len({v.final_time for v in result.vehicles}) == 1  # one shared final time
+    paths = simulate_plan(eight, result.vehicles)
+    for a, b in itertools.combinations(paths, 2):
+        assert np.min(np.hypot(a.x - b.x, a.y - b.y)) >= eight.min_separation - 1e-3
+    for p in paths:
+        assert np.hypot(p.x[-1] - eight.goal.x, p.y[-1] - eight.goal.y) <= eight.goal.radius
