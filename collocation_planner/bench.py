@@ -47,6 +47,7 @@ import numpy as np
 import scipy
 
 from .baselines import DEFAULT_CAP_S, slsqp_plan, textbook_opti_plan
+from .fleet_bench import fleet_targets, format_fleet, run_fleet
 from .planner import Planner
 from .result import PlanResult, Progress, json_safe
 from .scenario import Pose, Scenario, load_scenario
@@ -102,6 +103,11 @@ def seed_scenario_path() -> Path:
 
 def fleet_scenario_path() -> Path:
     return _config_file("four_vehicle_scenario.yaml")
+
+
+def fleet_family_paths() -> tuple[Path, Path]:
+    """The 8- and 16-vehicle fleet files of issue #11."""
+    return _config_file("fleet8_scenario.yaml"), _config_file("fleet16_scenario.yaml")
 
 
 # ---------------------------------------------------------------------------------------------
@@ -373,6 +379,7 @@ def run_benchmark(
     seed_path: Path | None = None,
     fleet_path: Path | None = None,
     repeats: int = 1,
+    fleets: bool = False,
     log: Callable[[str], None] | None = _stderr,
 ) -> dict:
     """Run the benchmark and return its report (the JSON document).
@@ -388,6 +395,7 @@ def run_benchmark(
         seed_path, fleet_path: scenario files; default the ones in ``config/``.
         repeats: planner measurements per N (median reported, see
             :func:`time_cold_and_warm`); the baselines run once.
+        fleets: also run the fleet section of issue #11 (:mod:`.fleet_bench`).
         log: progress sink (one line per run); None for silence.
     """
     say = log or (lambda _message: None)
@@ -449,6 +457,15 @@ def run_benchmark(
             "ratio": _ratio(four_cold, seed_cold),
         }
 
+    fleet_family = None
+    if fleets:
+        eight_path, sixteen_path = fleet_family_paths()
+        fleet_family = run_fleet(
+            seed.replace(nodes=REFERENCE_NODES), sixteen_path, eight_path,
+            time_cold_interleaved, time_cold_and_warm,
+            lambda s: _with_time_limit(s, baseline_cap_s), repeats, say,
+        )
+
     small, large = _row(rows, REFERENCE_NODES), _row(rows, 257)
     machine["load_average_end"] = list(os.getloadavg())
     report = {
@@ -466,10 +483,12 @@ def run_benchmark(
         },
         "rows": rows,
         "fleet": fleet_report,
+        "fleets": fleet_family,
         "scaling": {
             "cold_257_over_65": _ratio(large["cold"], small["cold"]) if small and large else None
         },
-        "targets": _targets(rows, fleet_report),
+        "targets": _targets(rows, fleet_report)
+        + (fleet_targets(fleet_family, _target) if fleet_family else []),
         "elapsed_s": time.perf_counter() - started,
     }
     if output is not None:
@@ -582,7 +601,9 @@ def format_report(report: dict) -> str:
             f"{_tf(fleet['four'])}) vs seed {fleet['seed']['total_s']:.2f} s "
             f"({fleet['seed']['iterations']} it): {_times(fleet['ratio'])}",
         ]
-    out += ["", "Targets (issue #4)"]
+    if report.get("fleets"):
+        out += format_fleet(report["fleets"])
+    out += ["", "Targets (issues #4 and #11)" if report.get("fleets") else "Targets (issue #4)"]
     for t in report["targets"]:
         verdict = {True: "PASS", False: "FAIL", None: "n/a "}[t["pass"]]
         value = "-" if t["value"] is None else f"{t['value']:.3g}"
@@ -645,6 +666,10 @@ def build_parser() -> argparse.ArgumentParser:
         "--no-fleet", action="store_true", help="skip the four-vehicle comparison"
     )
     parser.add_argument(
+        "--fleet", action="store_true",
+        help="also time the fleet family of issue #11 (2-16 vehicles, warm replan, memory)",
+    )
+    parser.add_argument(
         "--seed-scenario", type=Path, default=None, metavar="YAML",
         help="scenario timed at every N (default config/seed_scenario.yaml)",
     )
@@ -680,6 +705,7 @@ def main(argv: list[str] | None = None) -> int:
         seed_path=args.seed_scenario,
         fleet_path=args.fleet_scenario,
         repeats=repeats,
+        fleets=args.fleet,
     )
     print_report(report)
     if args.output is not None:
