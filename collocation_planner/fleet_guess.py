@@ -24,13 +24,13 @@ import math
 import numpy as np
 
 from .guess import (
-    _TIME_FACTOR,
     DEFAULT_CLEARANCE,
     InitialGuess,
-    _minimum_final_time,
+    _route_final_time,
     _route_for,
     _route_yaw,
-    _steering,
+    node_guess,
+    route_length,
 )
 from .scenario import Circle, Scenario
 
@@ -137,7 +137,7 @@ def _timed_yaw(
         )
     turn = turned / delay if delay > 0.0 else 0.0
     spun = yaw0 + turned
-    s = np.linspace(0.0, 1.0, 2 * len(times)) * float(np.hypot(*np.diff(route, axis=0).T).sum())
+    s = np.linspace(0.0, route_length(route), 2 * len(times))
     along = _route_yaw(route, s, spun, vehicle.wheelbase)
     moving = np.clip((times - delay) / max(travel, 1e-9), 0.0, 1.0) * s[-1]
     yaw = np.interp(moving, s, along)
@@ -163,11 +163,9 @@ def prioritised_guess(scenario: Scenario, nodes: int | None = None) -> InitialGu
                    Circle(*slots[slot_of[v]], _SLOT_RADIUS))
         for v, (name, pose) in enumerate(zip(scenario.vehicle_names, scenario.starts))
     ]
-    lengths = np.array([float(np.hypot(*np.diff(r, axis=0).T).sum()) for r in routes])
+    lengths = np.array([route_length(r) for r in routes])
     speed = scenario.vehicle.speed
-    final_time = max(
-        _TIME_FACTOR * float(lengths.max()) / speed, _minimum_final_time(scenario)
-    )
+    final_time = _route_final_time(scenario, lengths)
     samples = np.linspace(0.0, final_time, _SAMPLES_PER_INTERVAL * (count - 1) + 1)
     clearance = scenario.min_separation * SLOT_SPACING[0]
 
@@ -197,12 +195,4 @@ def prioritised_guess(scenario: Scenario, nodes: int | None = None) -> InitialGu
         xs.append(points[:, 0])
         ys.append(points[:, 1])
         yaws.append(_timed_yaw(scenario, route, pose.yaw, delays[v], travel, node_times))
-    yaw = np.array(yaws)
-    return InitialGuess(
-        final_time=final_time,
-        x=np.array(xs),
-        y=np.array(ys),
-        yaw=yaw,
-        steering=_steering(yaw, final_time / (count - 1), scenario),
-        label="prioritised",
-    )
+    return node_guess(scenario, final_time, xs, ys, yaws, "prioritised")

@@ -502,24 +502,43 @@ def route_guess(
         _route_for(scenario, name, pose, clearance)
         for name, pose in zip(scenario.vehicle_names, scenario.starts, strict=True)
     ]
-    lengths = [float(np.hypot(*np.diff(r, axis=0).T).sum()) for r in routes]
-    final_time = max(
-        _TIME_FACTOR * max(lengths) / scenario.vehicle.speed, _minimum_final_time(scenario)
-    )
+    final_time = _route_final_time(scenario, [route_length(r) for r in routes])
     xs, ys, yaws = [], [], []
     for route, pose in zip(routes, scenario.starts, strict=True):
         x, y, s = _resample(route, count)
         xs.append(x)
         ys.append(y)
         yaws.append(_route_yaw(route, s, pose.yaw, scenario.vehicle.wheelbase))
-    yaw = np.array(yaws)
+    return node_guess(scenario, final_time, xs, ys, yaws, "route")
+
+
+def route_length(route: np.ndarray) -> float:
+    """Length [m] of a polyline (K, 2)."""
+    return float(np.hypot(*np.diff(route, axis=0).T).sum())
+
+
+def _route_final_time(scenario: Scenario, lengths: Sequence[float]) -> float:
+    """The guess's shared final time [s]: the longest route at full speed, plus the margin
+    turning costs."""
+    return max(
+        _TIME_FACTOR * max(lengths) / scenario.vehicle.speed, _minimum_final_time(scenario)
+    )
+
+
+def node_guess(
+    scenario: Scenario, final_time: float, x: Sequence[np.ndarray], y: Sequence[np.ndarray],
+    yaw: Sequence[np.ndarray], label: str,
+) -> InitialGuess:
+    """An :class:`InitialGuess` from node positions and headings (one row per vehicle), with
+    the steering that gives the headings' rates."""
+    yaws = np.array(yaw)
     return InitialGuess(
         final_time=final_time,
-        x=np.array(xs),
-        y=np.array(ys),
-        yaw=yaw,
-        steering=_steering(yaw, final_time / (count - 1), scenario),
-        label="route",
+        x=np.array(x),
+        y=np.array(y),
+        yaw=yaws,
+        steering=_steering(yaws, final_time / (yaws.shape[1] - 1), scenario),
+        label=label,
     )
 
 

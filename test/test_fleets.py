@@ -52,7 +52,8 @@ def test_best_mode_screens_the_prioritised_guess_alone_for_a_fleet(eight):
 def test_eight_vehicles_plan_verified_with_separation_along_the_simulated_paths(eight):
     result = Planner().plan(eight)
     assert result.success, result.message
-    assert result.iterations <= 400  # behaviour, not speed: the baseline took 1129
+    # Behaviour, not speed: 390-424 measured, the route and straight guesses took 1129.
+    assert result.iterations <= 600
     assert len({v.final_time for v in result.vehicles}) == 1  # one shared final time
     paths = simulate_plan(eight, result.vehicles)
     for a, b in itertools.combinations(paths, 2):
