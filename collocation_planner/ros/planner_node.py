@@ -165,22 +165,27 @@ class PlannerNode(Node):
 
     def plan(self, ticket: Ticket, starts: dict[str, Pose] | None = None,
              goal: Circle | None = None, max_solve_time: float = 0.0,
-             progress: Any = None, warm: Any = None) -> PlanOutcome:
+             progress: Any = None, warm: Any = None,
+             separation_margin: float = 0.0) -> PlanOutcome:
         """Plan the current world (with a request's overrides) and publish a good plan.
 
         ``warm`` is a warm start chosen by the caller (receding-horizon replanning); by
         default the last good plan is one when the world moved by little.
+        ``separation_margin`` [m] is planned on top of ``min_separation`` where the starts
+        allow it (a replan's buffer against disturbances).
         Never raises: every failure is an outcome (the caller answers it).
         """
         try:
-            return self._plan(ticket, starts, goal, max_solve_time, progress, warm)
+            return self._plan(ticket, starts, goal, max_solve_time, progress, warm,
+                              separation_margin)
         except Exception as error:  # every call gets an answer; the node keeps running
             self.get_logger().error("plan call failed:\n" + traceback.format_exc())
             return PlanOutcome.refused("error", f"internal error: {type(error).__name__}: "
                                                 f"{error}")
 
     def _plan(self, ticket: Ticket, starts: dict[str, Pose] | None, goal: Circle | None,
-              max_solve_time: float, progress: Any, warm: Any) -> PlanOutcome:
+              max_solve_time: float, progress: Any, warm: Any,
+              separation_margin: float) -> PlanOutcome:
         now = time.monotonic()
         stale = self._inputs.stale(self._values["pose_timeout"], now)
         if stale:
@@ -195,6 +200,12 @@ class PlannerNode(Node):
                 base = base.replace(solver=dataclasses.replace(
                     base.solver, max_solve_time=max_solve_time))
             scenario, sources = self._inputs.world(base, starts, goal)
+            if separation_margin > 0.0:
+                try:
+                    scenario = scenario.replace(
+                        min_separation=scenario.min_separation + separation_margin)
+                except ScenarioError:
+                    pass  # the starts are closer than that already: plan without it
         except ScenarioError as error:
             self.get_logger().warning(f"cannot plan the current world: {error}")
             return PlanOutcome.invalid("invalid_world", error,

@@ -31,6 +31,9 @@ MIN_REMAINING = 1.0
 #: vehicle (up to a replan period plus MIN_REMAINING) must not leave it outside a circle that
 #: a minimum-time plan only touches.
 GOAL_BUFFER = 0.3
+#: ... and keep this much more than min_separation [m], since a disturbed fleet drifts
+#: towards a separation that a minimum-time plan only touches.
+SEPARATION_BUFFER = 0.2
 #: Weight of the newest latency in the running estimate.
 LATENCY_WEIGHT = 0.5
 
@@ -83,7 +86,8 @@ class Replanner:
             inner = Circle(scenario.goal.x, scenario.goal.y,
                            max(radius - GOAL_BUFFER, radius / 2))
             outcome = node.plan(ticket, starts=dict(zip(node.vehicle_names, starts)),
-                                goal=inner, warm=remaining_plan(result, later, scenario.vehicle))
+                                goal=inner, warm=remaining_plan(result, later, scenario.vehicle),
+                                separation_margin=SEPARATION_BUFFER)
         finally:
             node.gate.leave(ticket)
         self._latency += LATENCY_WEIGHT * (outcome.wall_time_s - self._latency)
