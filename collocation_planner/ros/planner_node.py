@@ -26,7 +26,6 @@ from rclpy.callback_groups import MutuallyExclusiveCallbackGroup, ReentrantCallb
 from rclpy.executors import MultiThreadedExecutor
 from rclpy.node import Node
 from std_msgs.msg import String
-from std_srvs.srv import Trigger
 from trajectory_msgs.msg import JointTrajectory
 from visualization_msgs.msg import MarkerArray
 
@@ -35,7 +34,7 @@ from ..layout import problem_shape
 from ..plan_gate import PlanGate, Ticket
 from ..scenario import Circle, Pose, ScenarioError
 from ..solver_process import SolverProcess
-from .answers import PlanOutcome, progress_document, to_json
+from .answers import PlanOutcome, progress_document
 from .conversions import (
     plan_markers,
     plan_to_path,
@@ -50,6 +49,7 @@ from .params import (
     scenario_of,
 )
 from .plan_action import PlanPathsServer
+from .plan_service import PlanServices
 from .planner_inputs import PlannerSubscriptions
 from .qos import LATCHED
 from .replanner import Replanner
@@ -83,7 +83,8 @@ class PlannerNode(Node):
         self._names = base.vehicle_names
         self._inputs = PlannerInputs(self._names, base.obstacles)
         self._gate = PlanGate()
-        self._closing = False
+        #: Set by close(): plan calls are answered "cancelled" from then on.
+        self.closing = False
         #: The plan being followed: its scenario, result and publication time [s, monotonic].
         self._last_good: tuple[Any, Any, float] | None = None
         self._last_progress = 0.0
@@ -101,10 +102,8 @@ class PlannerNode(Node):
             for name in self._names}
         self._markers_publisher = self.create_publisher(MarkerArray, "~/markers", LATCHED)
         self._progress_publisher = self.create_publisher(String, "~/progress", 10)
+        self._plan_services = PlanServices(self, self._plans, self._control)
         self._kept = [
-            self.create_service(Trigger, "~/plan", self._on_plan, callback_group=self._plans),
-            self.create_service(Trigger, "~/cancel", self._on_cancel,
-                                callback_group=self._control),
             self.create_timer(GRAPH_SCAN_PERIOD, self._subscriptions_kept.scan_graph,
                               callback_group=self._control),
         ]
@@ -266,43 +265,10 @@ class PlannerNode(Node):
         self._markers_publisher.publish(plan_markers(scenario, plans, frame, stamp))
         return paths, steering
 
-    # -- the Trigger services ----------------------------------------------------------------
-
-    def _on_plan(self, request: Trigger.Request, response: Trigger.Response) -> Any:
-        ticket = None if self._closing else self._gate.try_enter()
-        if self._closing:
-            outcome = PlanOutcome.refused("cancelled", "the node is shutting down")
-        elif ticket is None:
-            running = self._gate.running
-            age = time.monotonic() - running.started if running else 0.0
-            outcome = PlanOutcome.refused(
-                "busy", f"busy: a plan has been solving for {age:.1f} s; call "
-                f"{self.resolve_service_name('~/cancel')} to stop it, or call again when it "
-                "has answered")
-        else:
-            try:
-                outcome = self.plan(ticket)
-            finally:
-                self._gate.leave(ticket)
-        response.success = outcome.success
-        response.message = json.dumps(to_json(outcome))
-        return response
-
-    def _on_cancel(self, request: Trigger.Request, response: Trigger.Response) -> Any:
-        response.success = self._gate.stop("cancelled")
-        if response.success:
-            self.get_logger().info("cancel requested")
-            answer = {"success": True, "status": "cancel_requested", "message": "the running "
-                      "solve stops within an iteration; its plan call answers 'cancelled'"}
-        else:
-            answer = {"success": False, "status": "idle", "error": "no solve is running"}
-        response.message = json.dumps(answer)
-        return response
-
     def close(self) -> None:
         """Stop a running solve and let its call answer (the context is still valid), then
         stop the solver process; about a second at most."""
-        self._closing = True
+        self.closing = True
         if self._gate.stop("shutdown"):
             self._gate.wait_idle(5.0)
             time.sleep(0.1)  # rclpy sends the answer right after the callback returns
