@@ -141,12 +141,6 @@ class PlannerInputs:
     def vehicle_names(self) -> tuple[str, ...]:
         return self._names
 
-    @property
-    def obstacles(self) -> dict[MarkerKey, Circle]:
-        """A copy of the obstacle store."""
-        with self._lock:
-            return dict(self._obstacles)
-
     def poses(self) -> dict[str, Pose]:
         """The latest pose of every vehicle that has one."""
         with self._lock:

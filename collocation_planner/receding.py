@@ -21,7 +21,7 @@ from .result import PlanResult
 from .scenario import Pose, VehicleParams
 from .trajectory import VehiclePlan
 
-__all__ = ["predicted_starts", "progress_along", "remaining_plan"]
+__all__ = ["fleet_progress", "predicted_starts", "progress_along", "remaining_plan"]
 
 #: Samples per collocation interval when a pose is located on a plan.
 _SAMPLES = 20
@@ -34,19 +34,27 @@ def progress_along(plan: VehiclePlan, pose: Pose, vehicle: VehicleParams) -> flo
     return float(times[int(np.argmin(np.hypot(x - pose.x, y - pose.y)))])
 
 
-def predicted_starts(
-    plans: Sequence[VehiclePlan], poses: Sequence[Pose], vehicle: VehicleParams, ahead: float,
-) -> tuple[list[Pose], float]:
-    """Where the vehicles will be ``ahead`` [s of plan time] from now.
+def fleet_progress(
+    plans: Sequence[VehiclePlan], poses: Sequence[Pose], vehicle: VehicleParams
+) -> float:
+    """The fleet's plan time [s]: the median of where each vehicle is on its plan (they
+    follow one clock, so one vehicle far off its plan does not move it)."""
+    return float(np.median([progress_along(p, pose, vehicle) for p, pose in zip(plans, poses)]))
 
-    Each vehicle is located on its plan (the fleet's plan time is the median of theirs, since
-    they follow one clock); its start is its pose moved by what its plan does in the next
-    ``ahead`` seconds, so an offset from the plan (a disturbance) is kept, not erased.
+
+def predicted_starts(
+    plans: Sequence[VehiclePlan], poses: Sequence[Pose], vehicle: VehicleParams, now: float,
+    ahead: float,
+) -> tuple[list[Pose], float]:
+    """Where the vehicles will be ``ahead`` [s of plan time] after plan time ``now`` [s]
+    (:func:`fleet_progress`).
+
+    Each start is its pose moved by what its plan does in those seconds, so an offset from
+    the plan (a disturbance) is kept, not erased.
 
     Returns:
-        the predicted poses and the fleet's plan time at which they hold [s].
+        the predicted poses and the plan time at which they hold [s].
     """
-    now = float(np.median([progress_along(p, pose, vehicle) for p, pose in zip(plans, poses)]))
     later = min(now + max(ahead, 0.0), plans[0].final_time)
     starts = []
     for plan, pose in zip(plans, poses):

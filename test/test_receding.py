@@ -7,7 +7,12 @@ import math
 
 import pytest
 
-from collocation_planner.receding import predicted_starts, progress_along, remaining_plan
+from collocation_planner.receding import (
+    fleet_progress,
+    predicted_starts,
+    progress_along,
+    remaining_plan,
+)
 from collocation_planner.scenario import Pose, Scenario
 
 
@@ -25,8 +30,10 @@ def test_a_pose_is_located_on_its_plan_and_its_offset_is_kept_ahead(
     for plan, dy in zip(plans, (0.3, 0.0)):
         px, py, pyaw = plan.states_at([30.0], seed_scenario.vehicle)
         poses.append(Pose(float(px[0]), float(py[0]) + dy, float(pyaw[0])))
-    starts, later = predicted_starts(plans, poses, seed_scenario.vehicle, ahead=4.0)
-    assert later == pytest.approx(34.0, abs=1.0)
+    now = fleet_progress(plans, poses, seed_scenario.vehicle)
+    assert now == pytest.approx(30.0, abs=1.0)
+    starts, later = predicted_starts(plans, poses, seed_scenario.vehicle, now, ahead=4.0)
+    assert later == pytest.approx(now + 4.0)
     # The offset from the plan is carried ahead, not erased.
     for start, dy, plan in zip(starts, (0.3, 0.0), plans):
         ahead_x, ahead_y, _ = plan.states_at([later], seed_scenario.vehicle)

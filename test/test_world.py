@@ -209,7 +209,10 @@ def test_the_report_counts_replans_and_times_the_arrival_over_the_mission() -> N
     world.advance(100.0)
     entry = world.report()["vehicles"]["rover1"]
     assert entry["replans"] == 1
-    assert entry["arrival_time"] is None or entry["arrival_time"] > 0.0
+    # It arrives on the second stream; the time counts from the first stream's start.
+    mission_t, _, _ = world.tracks["rover1"].mission()
+    assert mission_t[0] == 0.0 and mission_t[-1] == pytest.approx(4.0 + plan.t[3])
+    assert 4.0 < entry["arrival_time"] <= 4.0 + plan.t[3]
     world.reset()
     world.start("rover1", _command(plan), wall=2.0)
     world.advance(100.0)

@@ -19,7 +19,7 @@ from typing import Any
 
 from std_msgs.msg import String
 
-from ..receding import predicted_starts, remaining_plan
+from ..receding import fleet_progress, predicted_starts, remaining_plan
 from ..scenario import Circle
 
 __all__ = ["Replanner"]
@@ -68,7 +68,7 @@ class Replanner:
             return
         scenario, result, published = followed
         heard = [poses[name] for name in node.vehicle_names]
-        _, now = predicted_starts(result.vehicles, heard, scenario.vehicle, 0.0)
+        now = fleet_progress(result.vehicles, heard, scenario.vehicle)
         wall = time.monotonic() - published
         if now <= 0.0 or wall <= 0.0:
             return  # not moving along it (yet)
@@ -79,7 +79,8 @@ class Replanner:
         if ticket is None:
             return
         try:
-            starts, later = predicted_starts(result.vehicles, heard, scenario.vehicle, ahead)
+            starts, later = predicted_starts(result.vehicles, heard, scenario.vehicle, now,
+                                             ahead)
             # The centre as planned (a goal pose may have moved it), the radius of the
             # parameter: the followed plan's own circle is already the smaller one.
             radius = node.values["goal.radius"]
