@@ -1,5 +1,5 @@
 # The two commands of the README:
-#   make run    set everything up, then run the closed-loop seed scenario
+#   make run    set everything up, then run the closed-loop seed scenario (disturbed, replanned)
 #   make test   set everything up, then run every test
 # Both start from nothing: a Python 3.11 venv in .venv, the package built by colcon in install/.
 
@@ -61,9 +61,10 @@ install/.built: $(VENV)/.installed $(SOURCES) $(MSGS_SOURCES)
 
 build: install/.built
 
-# The main job: the seed scenario planned, replayed and checked in closed loop
-# (make run SCENARIO=config/disturbed_scenario.yaml: disturbed, replanned every second).
-SCENARIO ?= config/seed_scenario.yaml
+# The main job: the seed scenario in a disturbed world with a moving obstacle and a mixed
+# fleet, replanned every second in closed loop (make run SCENARIO=config/seed_scenario.yaml:
+# the undisturbed seed scenario, planned once, replayed and checked against its plan).
+SCENARIO ?= config/disturbed_scenario.yaml
 run: build
 	mkdir -p $(OUT)
 	$(ROS_ENV) $(BIN)/python scripts/closed_loop.py $(SCENARIO) --output $(OUT)

@@ -54,7 +54,8 @@ def assign(
     shape = transcription.shape
     vehicles = vehicle_plans(scenario, transcription, z)
     times = transcription.point_times(vehicles[0].final_time)
-    positions = [plan.states_at(times, scenario.vehicle)[:2] for plan in vehicles]
+    positions = [plan.states_at(times, scenario.vehicle.of(v))[:2]
+                 for v, plan in enumerate(vehicles)]
 
     mask = np.ones((len(shape.pairs), shape.points))
     release = scenario.separation_release_radius
@@ -69,13 +70,13 @@ def assign(
     slots = np.zeros((shape.vehicles, shape.points, count), dtype=int)
     surface = None
     if count:
-        centres = np.array([[o.x, o.y] for o in scenario.obstacles])
+        # Where each obstacle is at each point's time: (points, obstacles).
+        centres_x = np.array([o.x + o.vx * times for o in scenario.obstacles]).T
+        centres_y = np.array([o.y + o.vy * times for o in scenario.obstacles]).T
         radii = np.array([o.radius + scenario.obstacle_margin for o in scenario.obstacles])
         surface = np.stack(
-            [
-                np.hypot(x[:, None] - centres[:, 0], y[:, None] - centres[:, 1]) - radii
-                for x, y in positions
-            ]
+            [np.hypot(x[:, None] - centres_x, y[:, None] - centres_y) - radii
+             for x, y in positions]
         )  # (vehicles, points, obstacles)
         slots = np.argsort(surface, axis=2, kind="stable")[:, :, :count]
     proposal = ActiveSet(mask, slots)
@@ -110,10 +111,11 @@ def world_parameters(
             [[o.x, o.y, r + obstacle_extra] for o, r in zip(scenario.obstacles, radius)]
         ).reshape(-1, 3),
         obstacle_slots=active.obstacle_slots,
+        obstacle_velocities=np.array([[o.vx, o.vy] for o in scenario.obstacles]).reshape(-1, 2),
         min_separation=scenario.min_separation + separation_extra,
         separation_mask=active.separation_mask,
-        speed=scenario.vehicle.speed,
-        wheelbase=scenario.vehicle.wheelbase,
+        speed=scenario.per_vehicle("speed"),
+        wheelbase=scenario.per_vehicle("wheelbase"),
         weights=np.array([w.time, w.goal, w.control, w.penalty]),
         penalty_obstacle_radius=radius,
     )

@@ -52,6 +52,8 @@ def _require_supported(scenario: Scenario) -> None:
             "the baselines enforce the separation everywhere: "
             "separation_release_radius must be 0"
         )
+    if scenario.vehicle.mixed or any(o.moving for o in scenario.obstacles):
+        raise ValueError("the baselines plan uniform fleets around standing obstacles")
 
 
 def _obstacle_radii(scenario: Scenario) -> list[float]:
@@ -225,7 +227,7 @@ def slsqp_plan(
     equal = lbg == ubg
     lower = ~equal & np.isfinite(lbg)
     upper = ~equal & np.isfinite(ubg)
-    lbx, ubx = transcription.bounds(scenario.vehicle.max_steering)
+    lbx, ubx = transcription.bounds(scenario.per_vehicle("max_steering"))
     bounds = [
         (lo if math.isfinite(lo) else None, hi if math.isfinite(hi) else None)
         for lo, hi in zip(lbx, ubx)

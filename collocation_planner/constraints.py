@@ -54,12 +54,13 @@ def clearance_constraints(
     slot_radii: list[list[ca.SX]],
     min_separation: ca.SX,
     separation_mask: ca.SX,
-    half_chord: ca.SX,
+    half_chords: list[list[ca.SX]],
 ) -> tuple[ca.SX, ca.SX]:
     """(obstacle rows, separation rows), each required >= 0.
 
     Obstacle rows are d^2 - (R^2 + c^2), vehicle-major then slot then point, with
-    ``half_chord`` c half the largest distance a vehicle covers between two clearance points:
+    ``half_chords[v][k]`` c half the largest distance vehicle v covers, relative to the
+    obstacle of slot k, between two clearance points:
     if both ends of a straight chord of length 2c lie at sqrt(R^2 + c^2) from the centre, no
     point of it is closer than R, so the path cannot cut the circle between the points.
     Separation rows are mask * (d^2 - d_min^2), pair-major then point; the mask is 0 where
@@ -67,8 +68,8 @@ def clearance_constraints(
     """
     obstacle_rows = [
         d2 - (radius**2 + half_chord**2)
-        for per_vehicle, radii in zip(clearances.obstacle, slot_radii)
-        for d2, radius in zip(per_vehicle, radii)
+        for per_vehicle, radii, chords in zip(clearances.obstacle, slot_radii, half_chords)
+        for d2, radius, half_chord in zip(per_vehicle, radii, chords)
     ]
     points = clearances.pair[0].numel() if clearances.pair else 0
     separation_rows = [

@@ -32,7 +32,7 @@ from .guess import (
     node_guess,
     route_length,
 )
-from .scenario import Circle, Scenario
+from .scenario import Circle, Scenario, VehicleParams
 
 __all__ = ["SLOT_SPACING", "goal_slots", "prioritised_guess"]
 
@@ -117,14 +117,13 @@ def _along(route: np.ndarray, s: np.ndarray) -> np.ndarray:
 
 
 def _timed_yaw(
-    scenario: Scenario, route: np.ndarray, yaw0: float, delay: float, travel: float,
+    vehicle: VehicleParams, route: np.ndarray, yaw0: float, delay: float, travel: float,
     times: np.ndarray,
 ) -> np.ndarray:
     """Heading [rad] at ``times`` of a vehicle that turns on the spot for ``delay`` [s]
     (towards its route), drives the route at full speed for ``travel`` [s], then turns on the
     spot until tf: at full lock the ground speed is V cos(max_steering), zero for a lock of
-    pi/2, so waiting this way is what the kinematics allow."""
-    vehicle = scenario.vehicle
+    pi/2, so waiting this way is what the kinematics allow (``vehicle``: its limits)."""
     spin = vehicle.speed / vehicle.wheelbase * math.sin(vehicle.max_steering)  # [rad/s]
     first = route[min(1, len(route) - 1)] - route[0]
     towards = math.remainder(math.atan2(first[1], first[0]) - yaw0, 2.0 * math.pi)
@@ -164,7 +163,7 @@ def prioritised_guess(scenario: Scenario, nodes: int | None = None) -> InitialGu
         for v, (name, pose) in enumerate(zip(scenario.vehicle_names, scenario.starts))
     ]
     lengths = np.array([route_length(r) for r in routes])
-    speed = scenario.vehicle.speed
+    speeds = scenario.per_vehicle("speed")
     final_time = _route_final_time(scenario, lengths)
     samples = np.linspace(0.0, final_time, _SAMPLES_PER_INTERVAL * (count - 1) + 1)
     clearance = scenario.min_separation * SLOT_SPACING[0]
@@ -172,7 +171,7 @@ def prioritised_guess(scenario: Scenario, nodes: int | None = None) -> InitialGu
     timed: list[np.ndarray] = []  # positions at ``samples`` of the vehicles timed so far
     delays: dict[int, float] = {}
     for v in np.argsort(-lengths, kind="stable"):
-        travel = min(lengths[v] / speed, final_time)
+        travel = min(lengths[v] / speeds[v], final_time)
         best, best_gap = 0.0, -math.inf
         # The earliest start that keeps the clearance wins; else the one that comes closest.
         for delay in np.linspace(0.0, final_time - travel, _DELAY_STEPS):
@@ -190,9 +189,10 @@ def prioritised_guess(scenario: Scenario, nodes: int | None = None) -> InitialGu
     node_times = np.linspace(0.0, final_time, count)
     xs, ys, yaws = [], [], []
     for v, (route, pose) in enumerate(zip(routes, scenario.starts)):
-        travel = min(lengths[v] / speed, final_time)
+        travel = min(lengths[v] / speeds[v], final_time)
         points = _along(route, _pace(lengths[v], delays[v], travel, node_times))
         xs.append(points[:, 0])
         ys.append(points[:, 1])
-        yaws.append(_timed_yaw(scenario, route, pose.yaw, delays[v], travel, node_times))
+        yaws.append(_timed_yaw(scenario.limits(v), route, pose.yaw, delays[v], travel,
+                               node_times))
     return node_guess(scenario, final_time, xs, ys, yaws, "prioritised")

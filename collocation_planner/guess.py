@@ -447,16 +447,18 @@ def _route_yaw(route: np.ndarray, s: np.ndarray, yaw0: float, wheelbase: float) 
 
 def _steering(yaw: np.ndarray, dt: float, scenario: Scenario) -> np.ndarray:
     """Steering [rad] that gives the yaw rate of ``yaw`` (per vehicle row), clipped to limits."""
-    vehicle = scenario.vehicle
+    rows = yaw.shape[0]
+    speed, wheelbase, limit = (scenario.vehicle.column(name, rows)[:, None]
+                               for name in ("speed", "wheelbase", "max_steering"))
     rate = np.gradient(yaw, dt, axis=1) if yaw.shape[1] > 1 else np.zeros_like(yaw)
-    bound = math.sin(vehicle.max_steering)
-    steering = np.arcsin(np.clip(vehicle.wheelbase * rate / vehicle.speed, -bound, bound))
-    return np.clip(steering, -vehicle.max_steering, vehicle.max_steering)
+    bound = np.sin(limit)
+    steering = np.arcsin(np.clip(wheelbase * rate / speed, -bound, bound))
+    return np.clip(steering, -limit, limit)
 
 
 def _minimum_final_time(scenario: Scenario) -> float:
     """Final time [s] when every vehicle is already in the goal: half a wheelbase of travel."""
-    return 0.5 * scenario.vehicle.wheelbase / scenario.vehicle.speed
+    return float(np.max(0.5 * scenario.per_vehicle("wheelbase") / scenario.per_vehicle("speed")))
 
 
 def _route_for(
@@ -504,11 +506,11 @@ def route_guess(
     ]
     final_time = _route_final_time(scenario, [route_length(r) for r in routes])
     xs, ys, yaws = [], [], []
-    for route, pose in zip(routes, scenario.starts, strict=True):
+    for v, (route, pose) in enumerate(zip(routes, scenario.starts, strict=True)):
         x, y, s = _resample(route, count)
         xs.append(x)
         ys.append(y)
-        yaws.append(_route_yaw(route, s, pose.yaw, scenario.vehicle.wheelbase))
+        yaws.append(_route_yaw(route, s, pose.yaw, scenario.vehicle.of(v).wheelbase))
     return node_guess(scenario, final_time, xs, ys, yaws, "route")
 
 
@@ -518,11 +520,15 @@ def route_length(route: np.ndarray) -> float:
 
 
 def _route_final_time(scenario: Scenario, lengths: Sequence[float]) -> float:
-    """The guess's shared final time [s]: the longest route at full speed, plus the margin
-    turning costs."""
-    return max(
-        _TIME_FACTOR * max(lengths) / scenario.vehicle.speed, _minimum_final_time(scenario)
-    )
+    """The guess's shared final time [s]: the slowest arrival (each vehicle's route, one
+    per vehicle, at its full speed), plus the margin turning costs."""
+    return max(_TIME_FACTOR * _longest_drive(scenario, lengths), _minimum_final_time(scenario))
+
+
+def _longest_drive(scenario: Scenario, lengths: Sequence[float]) -> float:
+    """The longest time [s] a vehicle needs for its distance ``lengths[v]`` [m] at full speed."""
+    speeds = scenario.vehicle.column("speed", len(lengths))
+    return float(np.max(np.asarray(lengths, dtype=float) / speeds)) if len(lengths) else 0.0
 
 
 def node_guess(
@@ -570,7 +576,7 @@ def straight_guess(scenario: Scenario, nodes: int | None = None) -> InitialGuess
         yaw = np.full(count, bearing)
         yaw[0] = pose.yaw
         yaws.append(yaw)
-    final_time = max(distances) / scenario.vehicle.speed
+    final_time = _longest_drive(scenario, distances)
     if final_time <= 0.0:
         final_time = _minimum_final_time(scenario)
     return InitialGuess(

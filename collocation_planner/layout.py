@@ -13,6 +13,7 @@ from .scenario import Scenario
 
 __all__ = [
     "OBSTACLE_SLOTS",
+    "SLOT_VALUES",
     "DecisionLayout",
     "ProblemShape",
     "WorldParameters",
@@ -23,6 +24,11 @@ __all__ = [
 
 #: Obstacles each clearance point is kept clear of: the nearest ones to the trajectory.
 OBSTACLE_SLOTS = 3
+
+#: NLP parameters per clearance point and obstacle slot: x, y [m] at plan time 0, vx, vy
+#: [m/s], constraint radius [m], penalty radius [m], speed |v| [m/s] (given, not computed in
+#: the NLP: the derivative of a norm at 0 is NaN).
+SLOT_VALUES = 7
 
 
 @dataclass(frozen=True)
@@ -180,10 +186,12 @@ class WorldParameters:
             each slot of each clearance point is kept clear of.
         min_separation: centre distance every constrained pair must keep [m].
         separation_mask: (pairs, points) 1 where separation is enforced, 0 where released.
-        speed: V [m/s].
-        wheelbase: L [m].
+        speed: (vehicles,) V [m/s] of each vehicle (a scalar: all the same).
+        wheelbase: (vehicles,) L [m] of each vehicle (a scalar: all the same).
         weights: time, goal, control, penalty weights.
         penalty_obstacle_radius: (obstacles,) radius below which the penalty starts [m].
+        obstacle_velocities: (obstacles, 2) vx, vy [m/s]: an obstacle is at its centre at
+            plan time 0 and moves on at this velocity; None = all stand still.
     """
 
     def __post_init__(self) -> None:
@@ -198,10 +206,11 @@ class WorldParameters:
     obstacle_slots: np.ndarray
     min_separation: float
     separation_mask: np.ndarray
-    speed: float
-    wheelbase: float
+    speed: float | np.ndarray
+    wheelbase: float | np.ndarray
     weights: np.ndarray
     penalty_obstacle_radius: np.ndarray
+    obstacle_velocities: np.ndarray | None = None
 
 
 def parameter_sizes(shape: ProblemShape) -> dict[str, int]:
@@ -210,12 +219,12 @@ def parameter_sizes(shape: ProblemShape) -> dict[str, int]:
     return {
         "starts": 3 * nv,
         "goal": 3,
-        # Per clearance point and slot: x, y, constraint radius, penalty radius.
-        "obstacle_slots": 4 * nv * m * shape.points,
+        # Per clearance point and slot: see SLOT_VALUES.
+        "obstacle_slots": SLOT_VALUES * nv * m * shape.points,
         "min_separation": 1,
         "separation_mask": len(shape.pairs) * shape.points,
-        "speed": 1,
-        "wheelbase": 1,
+        "speed": nv,
+        "wheelbase": nv,
         "weights": 4,
     }
 
@@ -223,13 +232,17 @@ def parameter_sizes(shape: ProblemShape) -> dict[str, int]:
 def pack_parameters(shape: ProblemShape, world: WorldParameters) -> np.ndarray:
     """The NLP parameter vector of ``shape`` for ``world``."""
     nv, m, points = shape.vehicles, shape.obstacles, shape.points
+    circles = np.reshape(world.obstacles, (-1, 3))
+    velocities = (np.zeros((len(circles), 2)) if world.obstacle_velocities is None
+                  else np.reshape(world.obstacle_velocities, (-1, 2)))
     per_obstacle = np.column_stack(
-        [np.reshape(world.obstacles, (-1, 3)), world.penalty_obstacle_radius]
+        [circles[:, :2], velocities, circles[:, 2], world.penalty_obstacle_radius,
+         np.hypot(velocities[:, 0], velocities[:, 1])]
     )
-    slot_values = np.zeros((points, 4 * nv * m))
+    slot_values = np.zeros((points, SLOT_VALUES * nv * m))
     for v in range(nv):
         for k in range(m):
-            columns = slice((v * m + k) * 4, (v * m + k) * 4 + 4)
+            columns = slice((v * m + k) * SLOT_VALUES, (v * m + k + 1) * SLOT_VALUES)
             slot_values[:, columns] = per_obstacle[world.obstacle_slots[v, :, k]]
     values = {
         "starts": np.ravel(world.starts),
@@ -237,8 +250,8 @@ def pack_parameters(shape: ProblemShape, world: WorldParameters) -> np.ndarray:
         "obstacle_slots": slot_values.ravel(order="F"),
         "min_separation": [world.min_separation],
         "separation_mask": np.ravel(world.separation_mask),
-        "speed": [world.speed],
-        "wheelbase": [world.wheelbase],
+        "speed": np.broadcast_to(world.speed, (nv,)),
+        "wheelbase": np.broadcast_to(world.wheelbase, (nv,)),
         "weights": np.ravel(world.weights),
     }
     sizes = parameter_sizes(shape)

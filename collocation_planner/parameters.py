@@ -19,6 +19,7 @@ from typing import Any
 __all__ = [
     "COORDINATE_LIMIT",
     "MAX_NODES",
+    "MAX_OBSTACLE_SPEED",
     "MAX_OBSTACLES",
     "NODE_PARAMETERS",
     "PARAMETERS",
@@ -37,6 +38,10 @@ COORDINATE_LIMIT = 1.0e6
 #: Most collocation nodes a scenario may ask for: building the NLP grows with N (about 4 s
 #: for two vehicles at 1025) and cannot be interrupted, so a mistyped N must not hang a node.
 MAX_NODES = 1025
+
+#: Fastest an obstacle may move [m/s]: faster than any ground vehicle the planner steers
+#: (vehicle.speed <= 100 m/s), and a typo of 1e3 is refused rather than planned around.
+MAX_OBSTACLE_SPEED = 100.0
 
 #: Most obstacles a scenario may hold; the route guess cannot be interrupted, so a world of
 #: thousands of markers is refused with a clear error rather than planned.
@@ -82,6 +87,7 @@ class Parameter:
         node: None for a scenario parameter, else the node that alone declares it
             (``"planner"`` or ``"simulator"``).
         read_only: fixed at start-up (topics are made from it).
+        per_vehicle: a ``double`` that may also be a list with one value per vehicle.
     """
 
     name: str
@@ -95,6 +101,7 @@ class Parameter:
     choices: tuple[str, ...] = ()
     node: str | None = None
     read_only: bool = False
+    per_vehicle: bool = False
 
     @property
     def required(self) -> bool:
@@ -121,6 +128,8 @@ def _coordinate(name: str, description: str, array: bool = True,
                      "m", description, low=-COORDINATE_LIMIT, high=COORDINATE_LIMIT)
 
 
+_PER_VEHICLE = "; one value for every vehicle or a list with one per vehicle"
+
 _SCENARIO = (
     Parameter("vehicles", "string_array", None, "",
               "vehicle names, in order; ROS topics are /<name>/...", read_only=True),
@@ -130,12 +139,14 @@ _SCENARIO = (
               "start yaw of each vehicle, counter-clockwise from +x (REP-103)",
               low=-1.0e3, high=1.0e3),
     Parameter("vehicle.speed", "double", 0.2, "m/s",
-              "commanded speed V of every vehicle; the ground speed is V cos(steering)",
-              low=1.0e-3, high=100.0),
-    Parameter("vehicle.wheelbase", "double", 2.0, "m", "distance L between the axles",
-              low=1.0e-2, high=100.0),
+              "commanded speed V; the ground speed is V cos(steering)" + _PER_VEHICLE,
+              low=1.0e-3, high=100.0, per_vehicle=True),
+    Parameter("vehicle.wheelbase", "double", 2.0, "m",
+              "distance L between the axles" + _PER_VEHICLE, low=1.0e-2, high=100.0,
+              per_vehicle=True),
     Parameter("vehicle.max_steering", "double", math.pi / 2, "rad",
-              "largest steering magnitude", low=0.0, high=math.pi / 2, low_open=True),
+              "largest steering magnitude" + _PER_VEHICLE, low=0.0, high=math.pi / 2,
+              low_open=True, per_vehicle=True),
     _coordinate("goal.x", "goal circle centre x", array=False),
     _coordinate("goal.y", "goal circle centre y", array=False),
     Parameter("goal.radius", "double", 1.0, "m", "goal circle radius: every vehicle ends in it",
@@ -145,6 +156,12 @@ _SCENARIO = (
     Parameter("obstacles.radius", "double_array", [], "m",
               "obstacle radii; [] or omitted means none", low=0.0, high=COORDINATE_LIMIT,
               low_open=True),
+    Parameter("obstacles.vx", "double_array", [], "m/s",
+              "obstacle velocities x (the centres are where they are at time 0); [] or "
+              "omitted means all stand still", low=-MAX_OBSTACLE_SPEED, high=MAX_OBSTACLE_SPEED),
+    Parameter("obstacles.vy", "double_array", [], "m/s",
+              "obstacle velocities y; [] or omitted means all stand still",
+              low=-MAX_OBSTACLE_SPEED, high=MAX_OBSTACLE_SPEED),
     Parameter("min_separation", "double", 2.25, "m",
               "smallest allowed centre distance between two vehicles", low=0.0, high=1.0e3),
     Parameter("separation_release_radius", "double", 0.0, "m",

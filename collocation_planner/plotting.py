@@ -64,14 +64,25 @@ def vehicle_color(index: int) -> str:
 # ---------------------------------------------------------------------------------------------
 
 
-def plot_world(ax: Axes, scenario: Scenario, *, starts: bool = True) -> Axes:
+def plot_world(ax: Axes, scenario: Scenario, *, starts: bool = True,
+               until: float = 0.0) -> Axes:
     """Draw the scenario's obstacles, goal circle and (optionally) start poses on ``ax``.
 
     Artists carry a ``gid`` so scripts and tests can find them: ``"obstacle"``,
     ``"obstacle_margin"`` (dashed radius + margin outline, only when the margin is > 0),
-    ``"goal"``, ``"goal_centre"``, ``"start:<name>"``. The axes get an equal aspect ratio.
+    ``"obstacle_track"`` (a moving obstacle's centre from time 0 to ``until`` [s], and its
+    outline then, dotted), ``"goal"``, ``"goal_centre"``, ``"start:<name>"``. The axes get an
+    equal aspect ratio.
     """
     margin = scenario.obstacle_margin
+    moving = [o for o in scenario.obstacles if o.moving]
+    for i, obstacle in enumerate(moving if until > 0.0 else ()):
+        end = obstacle.at(until)
+        ax.plot([obstacle.x, end.x], [obstacle.y, end.y], color="0.3", linestyle=":",
+                marker=">", markevery=[1], gid="obstacle_track",
+                label=f"moving obstacle, 0 to {until:.0f} s" if i == 0 else None)
+        ax.add_patch(CirclePatch((end.x, end.y), end.radius, fill=False, edgecolor="0.3",
+                                 linestyle=":", linewidth=0.8, zorder=1, gid="obstacle_track"))
     for i, obstacle in enumerate(scenario.obstacles):
         ax.add_patch(
             CirclePatch(
@@ -116,8 +127,8 @@ def plot_world(ax: Axes, scenario: Scenario, *, starts: bool = True) -> Axes:
     )
     ax.plot([goal.x], [goal.y], marker="+", color=GOAL_COLOR, markersize=10, gid="goal_centre")
     if starts:
-        arrow = max(scenario.vehicle.wheelbase, 1e-3)
         for i, (name, pose) in enumerate(zip(scenario.vehicle_names, scenario.starts)):
+            arrow = max(scenario.limits(i).wheelbase, 1e-3)
             _start_pose(ax, name, pose, vehicle_color(i), arrow)
     ax.set_aspect("equal", adjustable="datalim")
     ax.set_xlabel("x [m]")
@@ -197,7 +208,7 @@ def _dense(plan: VehiclePlan, scenario: Scenario, samples: int) -> tuple[np.ndar
     if not ok:
         return t, plan.x, plan.y, plan.yaw
     times = plan.dense_times(samples)
-    x, y, yaw = plan.states_at(times, scenario.vehicle)
+    x, y, yaw = plan.states_at(times, scenario.limits(plan.name))
     return times, x, y, yaw
 
 
@@ -211,7 +222,8 @@ def _simulate(plan: VehiclePlan, scenario: Scenario, samples: int) -> SimulatedP
         return None
     times = plan.dense_times(samples)
     start = Pose(float(plan.x[0]), float(plan.y[0]), float(plan.yaw[0]))
-    x, y, yaw = integrate_steering(start, plan.t, plan.steering, scenario.vehicle, times)
+    x, y, yaw = integrate_steering(start, plan.t, plan.steering, scenario.limits(plan.name),
+                                 times)
     return SimulatedPath(plan.name, times, x, y, yaw)
 
 
@@ -246,7 +258,7 @@ def _measured(
     if simulated:
         plans = {s.plan.name: s.plan for s in shown}
         clearance = min(
-            (min_obstacle_clearance(p.x, p.y, scenario.obstacles) for p in simulated),
+            (min_obstacle_clearance(p.x, p.y, scenario.obstacles, p.t) for p in simulated),
             default=math.inf,
         )
         deviations = []
@@ -258,7 +270,7 @@ def _measured(
             inside = (pt >= plan.t[0]) & (pt <= plan.t[-1])
             if not inside.any():
                 continue
-            qx, qy, _ = plan.states_at(pt[inside], scenario.vehicle)
+            qx, qy, _ = plan.states_at(pt[inside], scenario.limits(plan.name))
             deviations.append(
                 max_deviation(np.asarray(path.x)[inside], np.asarray(path.y)[inside], qx, qy)
             )
@@ -279,6 +291,9 @@ def _style_legend(ax: Axes, *, world: bool, simulated: bool, scenario: Scenario 
     if world and scenario is not None:
         if scenario.obstacles:
             handles.append(Patch(facecolor=OBSTACLE_COLOR, edgecolor="0.3", label="obstacle"))
+        if any(o.moving for o in scenario.obstacles):
+            handles.append(Line2D([], [], color="0.3", linestyle=":", marker=">",
+                                  label="moving obstacle's track"))
         if scenario.obstacles and scenario.obstacle_margin > 0:
             handles.append(
                 Patch(fill=False, edgecolor="0.3", linestyle="--", label="obstacle + margin")
@@ -322,7 +337,8 @@ def plot_plan(
     ax_yaw = fig.add_subplot(grid[0, 1], label="heading")
     ax_steer = fig.add_subplot(grid[1, 1], label="steering", sharex=ax_yaw)
 
-    plot_world(ax_map, scenario)
+    final_time = _finite_or_nan(getattr(result, "final_time", math.nan))
+    plot_world(ax_map, scenario, until=final_time if math.isfinite(final_time) else 0.0)
 
     names = list(scenario.vehicle_names)
     shown: list[_Shown] = []
@@ -378,10 +394,12 @@ def plot_plan(
         ax_map.plot(path.x, path.y, gid=f"simulated:{name}", zorder=3.5, **style)
         ax_yaw.plot(path.t, np.degrees(yaw), gid=f"simulated:{name}", **style)
 
-    limit = math.degrees(scenario.vehicle.max_steering)
-    for sign in (1, -1):
-        ax_steer.axhline(sign * limit, color="tab:red", linestyle=":", linewidth=1.2,
-                         label="±max steering" if sign > 0 else None, gid="steering_limit")
+    limits = sorted(set(scenario.per_vehicle("max_steering")))
+    for i, limit in enumerate(np.degrees(limits)):
+        for sign in (1, -1):
+            ax_steer.axhline(sign * limit, color="tab:red", linestyle=":", linewidth=1.2,
+                             label="±max steering" if sign > 0 and i == 0 else None,
+                             gid="steering_limit")
 
     ax_map.set_title("paths")
     ax_yaw.set_title("heading (yaw, CCW from +x)")

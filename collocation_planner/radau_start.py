@@ -37,11 +37,12 @@ def _on_points(
 ) -> np.ndarray:
     """The decision vector of ``plans`` (any interpolant) at the Radau state points."""
     times = transcription.node_times(final_time)
-    states = [plan.states_at(times, scenario.vehicle) for plan in plans]
+    states = [plan.states_at(times, scenario.vehicle.of(v)) for v, plan in enumerate(plans)]
     return transcription.initial_point(
         final_time, *(np.array([s[axis] for s in states]) for axis in range(3)),
         np.array([plan.steering_at(times) for plan in plans]),
-        scenario.vehicle.speed, scenario.vehicle.wheelbase,
+        scenario.vehicle.column("speed", len(plans)),
+        scenario.vehicle.column("wheelbase", len(plans)),
     )
 
 

@@ -38,8 +38,10 @@ def fleet_progress(
     plans: Sequence[VehiclePlan], poses: Sequence[Pose], vehicle: VehicleParams
 ) -> float:
     """The fleet's plan time [s]: the median of where each vehicle is on its plan (they
-    follow one clock, so one vehicle far off its plan does not move it)."""
-    return float(np.median([progress_along(p, pose, vehicle) for p, pose in zip(plans, poses)]))
+    follow one clock, so one vehicle far off its plan does not move it); ``vehicle``: the
+    fleet's limits, shared or per vehicle."""
+    return float(np.median([progress_along(p, pose, vehicle.of(i))
+                            for i, (p, pose) in enumerate(zip(plans, poses))]))
 
 
 def predicted_starts(
@@ -57,8 +59,8 @@ def predicted_starts(
     """
     later = min(now + max(ahead, 0.0), plans[0].final_time)
     starts = []
-    for plan, pose in zip(plans, poses):
-        x, y, yaw = plan.states_at(np.array([now, later]), vehicle)
+    for i, (plan, pose) in enumerate(zip(plans, poses)):
+        x, y, yaw = plan.states_at(np.array([now, later]), vehicle.of(i))
         starts.append(Pose(pose.x + float(x[1] - x[0]), pose.y + float(y[1] - y[0]),
                            pose.yaw + float(yaw[1] - yaw[0])))
     return starts, later
@@ -73,8 +75,8 @@ def remaining_plan(result: PlanResult, elapsed: float, vehicle: VehicleParams) -
         raise ValueError(f"elapsed = {elapsed!r}: the plan ends at {result.final_time} s")
     times = elapsed + np.linspace(0.0, final_time, result.nodes)
     vehicles = []
-    for plan in result.vehicles:
-        x, y, yaw = plan.states_at(times, vehicle)
+    for i, plan in enumerate(result.vehicles):
+        x, y, yaw = plan.states_at(times, vehicle.of(i))
         vehicles.append(VehiclePlan(plan.name, times - elapsed, x, y, yaw,
                                     plan.steering_at(times)))
     return dataclasses.replace(result, final_time=final_time, vehicles=tuple(vehicles),

@@ -21,7 +21,7 @@ def guess_point(
     """The decision vector of ``guess`` for ``transcription``."""
     return transcription.initial_point(
         guess.final_time, guess.x, guess.y, guess.yaw, guess.steering,
-        scenario.vehicle.speed, scenario.vehicle.wheelbase,
+        *_limits(scenario),
     )
 
 
@@ -32,16 +32,21 @@ def refine(
     mesh (its collocation cubic at the new nodes)."""
     final_time = vehicles[0].final_time
     times = np.linspace(0.0, final_time, scenario.nodes)
-    states = [v.states_at(times, scenario.vehicle) for v in vehicles]
+    states = [v.states_at(times, scenario.vehicle.of(i)) for i, v in enumerate(vehicles)]
     return transcription.initial_point(
         final_time,
         np.array([x for x, _, _ in states]),
         np.array([y for _, y, _ in states]),
         np.array([yaw for _, _, yaw in states]),
         np.array([v.steering_at(times) for v in vehicles]),
-        scenario.vehicle.speed,
-        scenario.vehicle.wheelbase,
+        *_limits(scenario),
     )
+
+
+def _limits(scenario: Scenario) -> tuple[np.ndarray, np.ndarray]:
+    """(speed [m/s], wheelbase [m]) of each vehicle."""
+    count = scenario.vehicle_count
+    return scenario.vehicle.column("speed", count), scenario.vehicle.column("wheelbase", count)
 
 
 def _along(values: np.ndarray, t_from: np.ndarray, t_to: np.ndarray) -> np.ndarray:

@@ -18,10 +18,12 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+import numpy as np
 import yaml
 
 from .parameters import (
     MAX_NODES,
+    MAX_OBSTACLE_SPEED,
     MAX_OBSTACLES,
     PARAMETERS,
     ParameterError,
@@ -36,6 +38,8 @@ __all__ = [
     "MAX_OBSTACLES",
     "Circle",
     "Pose",
+    "OBSTACLE_AXES",
+    "VEHICLE_LIMITS",
     "Scenario",
     "ScenarioError",
     "SolverSettings",
@@ -65,22 +69,44 @@ class Circle:
     """A disc with centre ``x``, ``y`` [m] and ``radius`` [m].
 
     ``label`` names where an obstacle came from (e.g. ``"marker test/7"``) in error messages;
-    it takes no part in comparisons.
+    it takes no part in comparisons. An obstacle may move at constant velocity ``vx``, ``vy``
+    [m/s]: ``x``, ``y`` is then its centre at time 0 (of the scenario, of a plan: the start
+    poses' time). The goal circle stands still.
     """
 
     x: float
     y: float
     radius: float
     label: str = field(default="", compare=False, repr=False)
+    vx: float = 0.0
+    vy: float = 0.0
 
     @property
     def name(self) -> str:
         return f" ({self.label})" if self.label else ""
 
+    @property
+    def moving(self) -> bool:
+        return self.vx != 0.0 or self.vy != 0.0
+
+    def at(self, time: float) -> Circle:
+        """The same disc ``time`` [s] later (moved by its velocity), velocity kept."""
+        if not self.moving:
+            return self
+        return dataclasses.replace(self, x=self.x + self.vx * time, y=self.y + self.vy * time)
+
+
+#: An obstacle's parameters, as the table names them ``obstacles.<axis>``.
+OBSTACLE_AXES = ("x", "y", "radius", "vx", "vy")
+
+#: The per-vehicle kinematic limits, in the order of the parameter table.
+VEHICLE_LIMITS = ("speed", "wheelbase", "max_steering")
+
 
 @dataclass(frozen=True)
 class VehicleParams:
-    """Kinematic limits shared by every vehicle.
+    """Kinematic limits: one value for every vehicle, or a tuple with one per vehicle (a mixed
+    fleet; the scenario checks the length).
 
     Attributes:
         speed: commanded speed V [m/s]; the ground speed is V cos(steering).
@@ -88,9 +114,31 @@ class VehicleParams:
         max_steering: largest steering magnitude [rad], at most pi/2.
     """
 
-    speed: float = 0.2
-    wheelbase: float = 2.0
-    max_steering: float = math.pi / 2
+    speed: float | tuple[float, ...] = 0.2
+    wheelbase: float | tuple[float, ...] = 2.0
+    max_steering: float | tuple[float, ...] = math.pi / 2
+
+    @property
+    def mixed(self) -> bool:
+        """Some limit is given per vehicle."""
+        return any(isinstance(getattr(self, n), tuple) for n in VEHICLE_LIMITS)
+
+    def of(self, index: int) -> VehicleParams:
+        """The limits of vehicle ``index`` alone, every field one number."""
+        return VehicleParams(*(_element(getattr(self, n), index) for n in VEHICLE_LIMITS))
+
+    def column(self, name: str, count: int) -> np.ndarray:
+        """Limit ``name`` of each of ``count`` vehicles, shape (count,)."""
+        return np.array([_element(getattr(self, name), i) for i in range(count)], dtype=float)
+
+    @property
+    def slowest(self) -> float:
+        """The smallest speed in the fleet [m/s]."""
+        return min(self.speed) if isinstance(self.speed, tuple) else self.speed
+
+
+def _element(value: float | tuple[float, ...], index: int) -> float:
+    return value[index] if isinstance(value, tuple) else value
 
 
 @dataclass(frozen=True)
@@ -141,7 +189,7 @@ class Scenario:
     Attributes:
         vehicle_names: vehicle names, in order; ROS topics are ``/<name>/...``.
         starts: start pose of each vehicle, in the same order.
-        vehicle: kinematic limits shared by all vehicles.
+        vehicle: kinematic limits, shared or one per vehicle.
         goal: the shared goal circle; every vehicle must end inside it.
         obstacles: circular obstacles (at most :data:`MAX_OBSTACLES`).
         min_separation: smallest allowed centre distance between two vehicles [m].
@@ -173,6 +221,19 @@ class Scenario:
     @property
     def vehicle_count(self) -> int:
         return len(self.vehicle_names)
+
+    def limits(self, vehicle: int | str) -> VehicleParams:
+        """The kinematic limits of one vehicle, by index or name (an unknown name: the first
+        vehicle's, so that a plan of a renamed vehicle can still be drawn)."""
+        if isinstance(vehicle, str):
+            names = self.vehicle_names
+            vehicle = names.index(vehicle) if vehicle in names else 0
+        return self.vehicle.of(vehicle)
+
+    def per_vehicle(self, limit: str) -> np.ndarray:
+        """Kinematic limit ``limit`` (``"speed"``, ``"wheelbase"``, ``"max_steering"``) of
+        every vehicle, shape (vehicles,)."""
+        return self.vehicle.column(limit, self.vehicle_count)
 
     def replace(self, **changes: Any) -> Scenario:
         """A copy with some fields changed, validated again."""
@@ -206,8 +267,19 @@ def _validate(s: Scenario) -> None:
     for name, pose in zip(s.vehicle_names, s.starts):
         for axis in ("x", "y", "yaw"):
             check_number(f"start.{axis}", getattr(pose, axis), f"start.{axis} ({name})")
-    for axis in ("speed", "wheelbase", "max_steering"):
-        check_number(f"vehicle.{axis}", getattr(s.vehicle, axis))
+    for axis in VEHICLE_LIMITS:
+        value = getattr(s.vehicle, axis)
+        if not isinstance(value, tuple):
+            check_number(f"vehicle.{axis}", value)
+            continue
+        if len(value) != len(s.vehicle_names):
+            raise ScenarioError(
+                f"vehicle.{axis}", list(value),
+                f"has {len(value)} entries for {len(s.vehicle_names)} vehicles "
+                f"{list(s.vehicle_names)}: give one value, or one per vehicle",
+            )
+        for i, (name, v) in enumerate(zip(s.vehicle_names, value)):
+            check_number(f"vehicle.{axis}", v, f"vehicle.{axis}[{i}] ({name})")
     for axis in ("x", "y", "radius"):
         check_number(f"goal.{axis}", getattr(s.goal, axis))
     if len(s.obstacles) > MAX_OBSTACLES:
@@ -216,8 +288,15 @@ def _validate(s: Scenario) -> None:
             f"at most {MAX_OBSTACLES} obstacles can be planned around",
         )
     for i, obstacle in enumerate(s.obstacles):
-        for axis in ("x", "y", "radius"):
+        for axis in OBSTACLE_AXES:
             check_number(f"obstacles.{axis}", getattr(obstacle, axis), f"obstacles.{axis}[{i}]")
+        speed = math.hypot(obstacle.vx, obstacle.vy)
+        if speed > MAX_OBSTACLE_SPEED:
+            raise ScenarioError(
+                f"obstacles.vx[{i}], obstacles.vy[{i}]", (obstacle.vx, obstacle.vy),
+                f"obstacle {i}{obstacle.name} moves at {speed:g} m/s, more than "
+                f"{MAX_OBSTACLE_SPEED:g} m/s",
+            )
     for name in ("min_separation", "separation_release_radius", "obstacle_margin"):
         check_number(name, getattr(s, name))
     _check_integer("collocation.nodes", s.nodes)
@@ -322,6 +401,14 @@ def _number_list(params: Mapping[str, Any], name: str) -> list[float]:
     return [check_number(name, v, f"{name}[{i}]") for i, v in enumerate(value)]
 
 
+def _per_vehicle(params: Mapping[str, Any], name: str) -> Any:
+    """One value, or a tuple of one per vehicle (a list in the file)."""
+    value = _get(params, name)
+    if isinstance(value, Sequence) and not isinstance(value, str):
+        return tuple(value)
+    return value
+
+
 def _get(params: Mapping[str, Any], name: str) -> Any:
     return params.get(name, PARAMETER_DEFAULTS[name])
 
@@ -352,15 +439,21 @@ def scenario_from_parameters(parameters: Mapping[str, Any]) -> Scenario:
                 f"has {len(values)} entries for {len(names)} vehicles {names}",
             )
     obstacle_columns = {
-        axis: _number_list(params, f"obstacles.{axis}") for axis in ("x", "y", "radius")
+        axis: _number_list(params, f"obstacles.{axis}") for axis in OBSTACLE_AXES
     }
     lengths = {axis: len(v) for axis, v in obstacle_columns.items()}
+    count = lengths["x"]
+    for axis in ("vx", "vy"):  # optional: [] means every obstacle stands still
+        if not obstacle_columns[axis]:
+            obstacle_columns[axis] = [0.0] * count
+            lengths[axis] = count
     if len(set(lengths.values())) != 1:
         raise ScenarioError(
             "obstacles", lengths,
-            "obstacles.x, obstacles.y and obstacles.radius differ in length (a running node "
-            "takes a new obstacle count only when all three are set in one "
-            "SetParametersAtomically call)",
+            "obstacles.x, obstacles.y, obstacles.radius (and obstacles.vx, obstacles.vy when "
+            "given) differ in length (a running node takes a new obstacle count only when all "
+            "are set in one SetParametersAtomically call; plain SetParameters sets them one "
+            "at a time)",
         )
     nodes = _get(params, "collocation.nodes")
     if isinstance(nodes, float) and nodes.is_integer():
@@ -376,17 +469,11 @@ def scenario_from_parameters(parameters: Mapping[str, Any]) -> Scenario:
         starts=tuple(
             Pose(x, y, yaw) for x, y, yaw in zip(columns["x"], columns["y"], columns["yaw"])
         ),
-        vehicle=VehicleParams(
-            speed=_get(params, "vehicle.speed"),
-            wheelbase=_get(params, "vehicle.wheelbase"),
-            max_steering=_get(params, "vehicle.max_steering"),
-        ),
+        vehicle=VehicleParams(*(_per_vehicle(params, f"vehicle.{n}") for n in VEHICLE_LIMITS)),
         goal=Circle(_get(params, "goal.x"), _get(params, "goal.y"), _get(params, "goal.radius")),
         obstacles=tuple(
-            Circle(x, y, r)
-            for x, y, r in zip(
-                obstacle_columns["x"], obstacle_columns["y"], obstacle_columns["radius"]
-            )
+            Circle(x, y, r, vx=vx, vy=vy)
+            for x, y, r, vx, vy in zip(*(obstacle_columns[axis] for axis in OBSTACLE_AXES))
         ),
         min_separation=_get(params, "min_separation"),
         separation_release_radius=_get(params, "separation_release_radius"),
@@ -416,15 +503,15 @@ def scenario_to_parameters(s: Scenario) -> dict[str, Any]:
         "start.x": [p.x for p in s.starts],
         "start.y": [p.y for p in s.starts],
         "start.yaw": [p.yaw for p in s.starts],
-        "vehicle.speed": s.vehicle.speed,
-        "vehicle.wheelbase": s.vehicle.wheelbase,
-        "vehicle.max_steering": s.vehicle.max_steering,
+        **{f"vehicle.{n}": _listed(getattr(s.vehicle, n)) for n in VEHICLE_LIMITS},
         "goal.x": s.goal.x,
         "goal.y": s.goal.y,
         "goal.radius": s.goal.radius,
         "obstacles.x": [o.x for o in s.obstacles],
         "obstacles.y": [o.y for o in s.obstacles],
         "obstacles.radius": [o.radius for o in s.obstacles],
+        "obstacles.vx": [o.vx for o in s.obstacles],
+        "obstacles.vy": [o.vy for o in s.obstacles],
         "min_separation": s.min_separation,
         "separation_release_radius": s.separation_release_radius,
         "obstacle_margin": s.obstacle_margin,
@@ -440,6 +527,10 @@ def scenario_to_parameters(s: Scenario) -> dict[str, Any]:
         "solver.verify": s.solver.verify,
         "frame_id": s.frame_id,
     }
+
+
+def _listed(value: Any) -> Any:
+    return list(value) if isinstance(value, tuple) else value
 
 
 def read_parameters_file(path: str | Path) -> dict[str, Any]:

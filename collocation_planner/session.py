@@ -150,7 +150,7 @@ def solve_once(
     ``world``, reported as ``stage``; its iterations count towards the session's."""
     session.candidate, session.stage = label, stage
     p = transcription.pack(world)
-    lbx, ubx = transcription.bounds(scenario.vehicle.max_steering)
+    lbx, ubx = transcription.bounds(scenario.per_vehicle("max_steering"))
     result, stats = transcription.solve(np.clip(z0, lbx, ubx), p, lbx, ubx, multipliers)
     session.iterations += int(stats.get("iter_count", 0))
     status = session.stop_reason or str(stats.get("return_status", "unknown"))

@@ -93,7 +93,7 @@ def integrate_fleet(
         node_times: strictly increasing command times [s].
         node_steering: (vehicles, nodes) steering at those times [rad], + = left; linear
             in between, as the transcription assumes.
-        vehicle: speed and wheelbase.
+        vehicle: speed and wheelbase (one for all, or one per vehicle).
         sample_times: where to report the state [s], within [node_times[0], node_times[-1]].
 
     Returns:
@@ -105,7 +105,7 @@ def integrate_fleet(
     count = len(starts)
     out = np.empty((3 * count, sample_times.size))
     state = np.ravel([[p.x, p.y, p.yaw] for p in starts]).astype(float)
-    speed, wheelbase = vehicle.speed, vehicle.wheelbase
+    speed, wheelbase = vehicle.column("speed", count), vehicle.column("wheelbase", count)
     # The steering has a kink at every node; integrating node to node keeps the error
     # controller from stepping across one (and is 3x faster than one call over [0, tf]).
     for k in range(node_times.size - 1):
@@ -163,7 +163,8 @@ def integrate_rule(
     sample_times = np.asarray(sample_times, dtype=float)
     state = np.ravel([[p.x, p.y, p.yaw] for p in starts]).astype(float)
     out = np.tile(state[:, None], (1, sample_times.size))
-    speed, wheelbase = vehicle.speed, vehicle.wheelbase
+    speed = vehicle.column("speed", len(starts))
+    wheelbase = vehicle.column("wheelbase", len(starts))
     for t0, t1, steering in rule.pieces(node_times, node_steering):
         inside = (sample_times > t0) & (sample_times <= t1)
         if t1 <= t0:
@@ -226,7 +227,8 @@ def _integrate_intervals(
     steering = np.atleast_2d(np.asarray(node_steering, dtype=float))
     fractions = np.asarray(fractions, dtype=float)
     count, intervals = steering.shape[0], node_times.size - 1
-    speed, turn = vehicle.speed, vehicle.speed / vehicle.wheelbase
+    speed = vehicle.column("speed", count)[:, None]
+    turn = speed / vehicle.column("wheelbase", count)[:, None]
     start = np.array([[p.x, p.y, p.yaw] for p in starts], dtype=float).reshape(count, 3)
     h = np.diff(node_times)[None, :]  # (1, intervals)
     u0, du = steering[:, :-1], np.diff(steering, axis=1)  # (vehicles, intervals)
@@ -312,16 +314,27 @@ def simulate_plan(
     )
 
 
-def min_obstacle_clearance(x: np.ndarray, y: np.ndarray, obstacles: Sequence[Circle]) -> float:
+def min_obstacle_clearance(
+    x: np.ndarray, y: np.ndarray, obstacles: Sequence[Circle], t: np.ndarray | None = None,
+) -> float:
     """Smallest distance [m] from the samples to any obstacle edge; inf with no obstacles.
 
     The edge is at the obstacle's ``radius`` (a scenario's ``obstacle_margin`` is not added).
+    A moving obstacle is where it is at each sample's time ``t`` [s from plan time 0]
+    (required when an obstacle moves).
     """
     x, y = np.asarray(x, dtype=float).ravel(), np.asarray(y, dtype=float).ravel()
     if not obstacles or x.size == 0:
         return math.inf
-    circles = np.array([[o.x, o.y, o.radius] for o in obstacles], dtype=float)
-    gaps = np.hypot(x[:, None] - circles[:, 0], y[:, None] - circles[:, 1]) - circles[:, 2]
+    circles = np.array([[o.x, o.y, o.radius, o.vx, o.vy] for o in obstacles], dtype=float)
+    centre_x, centre_y = circles[:, 0][None, :], circles[:, 1][None, :]
+    if np.any(circles[:, 3:] != 0.0):
+        if t is None:
+            raise ValueError("moving obstacles need the sample times t")
+        times = np.asarray(t, dtype=float).ravel()[:, None]
+        centre_x = centre_x + circles[:, 3][None, :] * times
+        centre_y = centre_y + circles[:, 4][None, :] * times
+    gaps = np.hypot(x[:, None] - centre_x, y[:, None] - centre_y) - circles[:, 2]
     return float(gaps.min())
 
 
@@ -364,7 +377,7 @@ def check_paths(
         for p in simulated
     )
     clearance = min(
-        (min_obstacle_clearance(p.x, p.y, scenario.obstacles) for p in simulated),
+        (min_obstacle_clearance(p.x, p.y, scenario.obstacles, p.t) for p in simulated),
         default=math.inf,
     )
     separation = min(
@@ -379,6 +392,6 @@ def check_paths(
     if plans is not None:
         deviation = 0.0
         for path, plan in zip(simulated, plans):
-            px, py, _ = plan.states_at(path.t, scenario.vehicle)
+            px, py, _ = plan.states_at(path.t, scenario.vehicle.of(plans.index(plan)))
             deviation = max(deviation, max_deviation(path.x, path.y, px, py))
     return PlanChecks(goal_reached, clearance, separation, deviation)

@@ -53,9 +53,10 @@ def _planned_clearance(scenario: Scenario, result: PlanResult) -> float:
     """Smallest distance [m] of the planned paths, 50 samples between state points, to an
     obstacle edge."""
     clearance = math.inf
-    for plan in result.vehicles:
-        x, y, _ = plan.states_at(plan.dense_times(50), scenario.vehicle)
-        clearance = min(clearance, min_obstacle_clearance(x, y, scenario.obstacles))
+    for v, plan in enumerate(result.vehicles):
+        times = plan.dense_times(50)
+        x, y, _ = plan.states_at(times, scenario.vehicle.of(v))
+        clearance = min(clearance, min_obstacle_clearance(x, y, scenario.obstacles, times))
     return clearance
 
 

@@ -36,6 +36,7 @@ from .constraints import Clearances, clearance_constraints, objective, squared_d
 from .dynamics import ros_rates
 from .ipopt_monitor import IterationMonitor
 from .layout import (
+    SLOT_VALUES,
     DecisionLayout,
     ProblemShape,
     WorldParameters,
@@ -68,6 +69,11 @@ def simpson_defect(q0: Any, q1: Any, dq0: Any, dq_mid: Any, dq1: Any, h: Any) ->
     """Hermite-Simpson defect: zero exactly when the cubic's midpoint slope equals
     ``dq_mid``, the dynamics evaluated at the cubic's midpoint state."""
     return q1 - q0 - h / 6 * (dq0 + 4 * dq_mid + dq1)
+
+def _per_row(value: float | np.ndarray, rows: int) -> np.ndarray:
+    """One value per vehicle as a (vehicles, 1) column, to broadcast over nodes."""
+    return np.broadcast_to(np.asarray(value, dtype=float).reshape(-1), (rows,))[:, None]
+
 
 class Transcription:
     """The symbolic NLP of one :class:`ProblemShape` and its Ipopt solver.
@@ -103,13 +109,19 @@ class Transcription:
             ties += vehicle[1]
             points_x.append(vehicle[2])
             points_y.append(vehicle[3])
-        clearances, slot_radii, penalty_radii = self._clearances(
-            points_x, points_y, parameters["obstacle_slots"]
+        clearances, slot_radii, penalty_radii, slot_speeds = self._clearances(
+            points_x, points_y, parameters["obstacle_slots"], decision["tf"]
         )
-        half_chord = self._half_chord(parameters["speed"], decision["tf"])
+        # Between two points the vehicle moves at most its speed and the obstacle at its own,
+        # so the chord margin grows with their sum.
+        half_chords = [
+            [self._half_chord(parameters["speed"][v] + speed, decision["tf"])
+             for speed in slot_speeds[v]]
+            for v in range(shape.vehicles)
+        ]
         obstacle_rows, separation_rows = clearance_constraints(
             clearances, slot_radii, parameters["min_separation"],
-            parameters["separation_mask"], half_chord,
+            parameters["separation_mask"], half_chords,
         )
         states, goal = decision["states"], parameters["goal"]
         final_x = ca.vertcat(*[states[3 * v, -1] for v in range(shape.vehicles)])
@@ -143,7 +155,8 @@ class Transcription:
         return final_time / (self.shape.nodes - 1)
 
     def _half_chord(self, speed: ca.SX, final_time: ca.SX) -> ca.SX:
-        """Half the largest distance [m] covered between consecutive clearance points: the
+        """Half the largest distance [m] covered between consecutive clearance points at
+        ``speed`` [m/s] (the vehicle's V, plus an obstacle's speed for a moving one): the
         ground speed is at most V and the points are evenly spaced."""
         return speed * self._step(final_time) / (2 * (self.shape.checks_per_interval + 1))
 
@@ -161,7 +174,7 @@ class Transcription:
         clearance points are per interval the checks inside it, then its end node.
         """
         states, midpoints = decision["states"], decision["midpoints"]
-        speed, wheelbase = parameters["speed"], parameters["wheelbase"]
+        speed, wheelbase = parameters["speed"][v], parameters["wheelbase"][v]
         start = parameters["starts"][3 * v : 3 * v + 3]
         px, py, pyaw = (ca.horzcat(start[axis], states[3 * v + axis, :]) for axis in range(3))
         u = decision["steering"][v, :]
@@ -193,20 +206,27 @@ class Transcription:
         return defects, ties, ca.vec(ca.vertcat(*rows_x)), ca.vec(ca.vertcat(*rows_y))
 
     def _clearances(
-        self, points_x: list[ca.SX], points_y: list[ca.SX], obstacle_slots: ca.SX
-    ) -> tuple[Clearances, list[list[ca.SX]], list[list[ca.SX]]]:
-        """(squared distances, constraint radii, penalty radii) of every point and slot."""
+        self, points_x: list[ca.SX], points_y: list[ca.SX], obstacle_slots: ca.SX,
+        final_time: ca.SX,
+    ) -> tuple[Clearances, list[list[ca.SX]], list[list[ca.SX]], list[list[ca.SX]]]:
+        """(squared distances, constraint radii, penalty radii, obstacle speeds [m/s]) of
+        every point and slot; a moving obstacle is where it is at the point's time, a
+        function of the free final time."""
         nv, m = self.shape.vehicles, self.shape.obstacles
-        slots = ca.reshape(obstacle_slots, self.shape.points, 4 * nv * m) if m else None
+        slots = (ca.reshape(obstacle_slots, self.shape.points, SLOT_VALUES * nv * m)
+                 if m else None)
+        times = ca.DM(self._point_times) * final_time
 
         def slot(v: int, k: int, component: int) -> ca.SX:
-            return slots[:, (v * m + k) * 4 + component]
+            return slots[:, (v * m + k) * SLOT_VALUES + component]
 
-        centres = [[(slot(v, k, 0), slot(v, k, 1)) for k in range(m)] for v in range(nv)]
-        radii = [[slot(v, k, 2) for k in range(m)] for v in range(nv)]
-        penalty_radii = [[slot(v, k, 3) for k in range(m)] for v in range(nv)]
+        centres = [[(slot(v, k, 0) + slot(v, k, 2) * times, slot(v, k, 1) + slot(v, k, 3) * times)
+                    for k in range(m)] for v in range(nv)]
+        radii = [[slot(v, k, 4) for k in range(m)] for v in range(nv)]
+        penalty_radii = [[slot(v, k, 5) for k in range(m)] for v in range(nv)]
+        speeds = [[slot(v, k, 6) for k in range(m)] for v in range(nv)]
         clearances = squared_distances(points_x, points_y, centres, self.shape.pairs)
-        return clearances, radii, penalty_radii
+        return clearances, radii, penalty_radii, speeds
 
     def _constraint_blocks(self, blocks: list[tuple[str, ca.SX, float, float]]) -> ca.SX:
         """g from its named blocks (name, rows, lower, upper); sets rows, lbg and ubg."""
@@ -308,17 +328,18 @@ class Transcription:
         y: np.ndarray,
         yaw: np.ndarray,
         steering: np.ndarray,
-        speed: float,
-        wheelbase: float,
+        speed: float | np.ndarray,
+        wheelbase: float | np.ndarray,
     ) -> np.ndarray:
         """Decision vector from node values, each (vehicles, nodes); node 0 states unused.
 
         The midpoint variables are set on the cubic through the nodes, with the node
-        derivatives of the kinematics (``speed`` V [m/s], ``wheelbase`` L [m]).
+        derivatives of the kinematics (``speed`` V [m/s], ``wheelbase`` L [m], one value or
+        one per vehicle).
         """
         nv, n = self.shape.vehicles, self.shape.nodes
         nodes = [np.asarray(a, dtype=float).reshape(nv, n) for a in (x, y, yaw, steering)]
-        rates = ros_rates(nodes[2], nodes[3], speed, wheelbase)
+        rates = ros_rates(nodes[2], nodes[3], _per_row(speed, nv), _per_row(wheelbase, nv))
         h = final_time / (n - 1)
         mids = [
             cubic_midpoint(q[:, :-1], q[:, 1:], dq[:, :-1], dq[:, 1:], h)
@@ -331,12 +352,13 @@ class Transcription:
             midpoints=np.stack(mids, axis=1).reshape(3 * nv, n - 1),
         )
 
-    def bounds(self, max_steering: float) -> tuple[np.ndarray, np.ndarray]:
-        """(lbx, ubx): tf >= 0.01 s, |steering| <= max_steering [rad]."""
-        lbx = self.layout.pack(tf=1e-2, states=-np.inf, steering=-max_steering,
-                               midpoints=-np.inf)
-        ubx = self.layout.pack(tf=np.inf, states=np.inf, steering=max_steering,
-                               midpoints=np.inf)
+    def bounds(self, max_steering: float | np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(lbx, ubx): tf >= 0.01 s, |steering| <= max_steering [rad], one value or one per
+        vehicle."""
+        column = np.broadcast_to(np.asarray(max_steering, dtype=float).reshape(-1),
+                                 (self.shape.vehicles,))[:, None]
+        lbx = self.layout.pack(tf=1e-2, states=-np.inf, steering=-column, midpoints=-np.inf)
+        ubx = self.layout.pack(tf=np.inf, states=np.inf, steering=column, midpoints=np.inf)
         return lbx, ubx
 
     def constraints(self, z: np.ndarray, p: np.ndarray) -> np.ndarray:

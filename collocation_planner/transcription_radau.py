@@ -225,7 +225,7 @@ class RadauTranscription(Transcription):
         start = parameters["starts"][3 * v : 3 * v + 3]
         q = [ca.horzcat(start[axis], states[3 * v + axis, :]) for axis in range(3)]
         u = decision["steering"][v, :]
-        rates = ros_rates(q[2][:, 1:], u, parameters["speed"], parameters["wheelbase"])
+        rates = ros_rates(q[2][:, 1:], u, parameters["speed"][v], parameters["wheelbase"][v])
         derivative = ca.DM(differentiation_matrix(d).T)  # (d + 1, d)
         to_points = ca.DM(interpolation_matrix(d, shape._local_points()).T)
         defects, points = [], []
@@ -287,13 +287,20 @@ class RadauTranscription(Transcription):
             steering=nodes[3][:, 1:],
         )
 
-    def bounds(self, max_steering: float) -> tuple[np.ndarray, np.ndarray]:
-        """(lbx, ubx): tf >= 0.01 s, |steering| <= max_steering [rad] at the Radau points;
-        also sets the bounds of the "steering" rows (the limit between the points)."""
-        self.lbg[self.rows["steering"]] = -max_steering
-        self.ubg[self.rows["steering"]] = max_steering
-        lbx = self.layout.pack(tf=1e-2, states=-np.inf, steering=-max_steering)
-        ubx = self.layout.pack(tf=np.inf, states=np.inf, steering=max_steering)
+    def bounds(self, max_steering: float | np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(lbx, ubx): tf >= 0.01 s, |steering| <= max_steering [rad] (one value, or one per
+        vehicle) at the Radau points; also sets the bounds of the "steering" rows (the limit
+        between the points)."""
+        nv, segments = self.shape.vehicles, self.shape.segments
+        limit = np.broadcast_to(np.asarray(max_steering, dtype=float).reshape(-1), (nv,))
+        rows = self.rows["steering"]
+        if rows.stop > rows.start:  # per segment, each vehicle's checks in turn
+            checks = (rows.stop - rows.start) // (segments * nv)
+            self.lbg[rows] = -np.tile(np.repeat(limit, checks), segments)
+            self.ubg[rows] = np.tile(np.repeat(limit, checks), segments)
+        column = limit[:, None]
+        lbx = self.layout.pack(tf=1e-2, states=-np.inf, steering=-column)
+        ubx = self.layout.pack(tf=np.inf, states=np.inf, steering=column)
         return lbx, ubx
 
     def vehicle_plans(self, scenario: Scenario, z: np.ndarray) -> tuple[RadauVehiclePlan, ...]:

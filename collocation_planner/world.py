@@ -288,6 +288,20 @@ class World:
             name: OrderedDict() for name in self.tracks
         }
 
+    @property
+    def mission_origin(self) -> float | None:
+        """Simulated time [s] the first stream since the reset started; None before."""
+        starts = [t.mission_start for t in self.tracks.values() if t.mission_start is not None]
+        return min(starts) if starts else None
+
+    def obstacles_at(self, time: float) -> dict[MarkerKey, Circle]:
+        """The obstacles at simulated ``time`` [s]. Moving obstacles stand where the scenario
+        (or the last obstacle message) put them until the mission starts and move from then
+        on, so a plan made from the scenario file meets them where it predicted."""
+        origin = self.mission_origin
+        elapsed = 0.0 if origin is None else max(time - origin, 0.0)
+        return {key: circle.at(elapsed) for key, circle in self.obstacles.items()}
+
     def reset(self) -> None:
         """Every vehicle back at its start; the random generators restart from the seed."""
         self._rng = np.random.default_rng([self.disturbance.seed, 1])
@@ -318,7 +332,7 @@ class World:
         # drives the same paths at any rate and time scale.
         index = list(self.tracks).index(name)
         rng = np.random.default_rng([self.disturbance.seed, 0, index, track.streams])
-        driven, vehicle = self.disturbance.driven(command, self.scenario.vehicle, rng)
+        driven, vehicle = self.disturbance.driven(command, self.scenario.limits(name), rng)
         track.replay = Replay(driven, start, t0, vehicle, wall)
         track.streams += 1
         if track.mission_start is None:
@@ -374,7 +388,9 @@ class World:
         goal_distance = math.hypot(x[-1] - goal.x, y[-1] - goal.y)
         # Clearance and separation over the whole mission (every stream it followed).
         mt, mx, my = track.mission()
-        clearance = min_obstacle_clearance(mx, my, obstacles_from_store(self.obstacles))
+        origin = self.mission_origin if self.mission_origin is not None else 0.0
+        clearance = min_obstacle_clearance(mx, my, obstacles_from_store(self.obstacles),
+                                           np.maximum(mt - origin, 0.0))
         separation = min(
             (min_pair_separation(mx, my, *other.positions_at(mt), goal,
                                  self.scenario.separation_release_radius)

@@ -8,9 +8,10 @@ executables, as ``ros2 run`` would start them) with the scenario file, sends a g
 ``/collocation_planner/plan_paths`` action from a client node (printing its feedback as it
 comes), lets the simulator replay the published steering at ``X`` x real time, and waits for
 its report. Then it prints the report, writes
-``DIR/closed_loop_report.json`` and ``DIR/closed_loop.png`` (planned vs simulated paths), and
-stops both nodes with SIGINT. The nodes' logs are ``DIR/planner_node.log`` and
-``DIR/simulator_node.log``.
+``DIR/closed_loop_report.json`` and ``DIR/closed_loop.png`` (the last plan vs its simulated
+replay, the whole driven paths as the poses said, where each replan started, and the track of
+every moving obstacle), and stops both nodes with SIGINT. The nodes' logs are
+``DIR/planner_node.log`` and ``DIR/simulator_node.log``.
 
 Exit status: 0 only if the plan succeeded, every vehicle ended inside the goal circle with
 obstacle clearance >= -1e-3 m, separation >= min_separation - 1e-3 m and deviation from its
@@ -163,7 +164,7 @@ def _plan_through_the_action(client: harness.TestNode, scenario: Scenario) -> di
         "iterations": result.iterations, "warm_start": result.warm_start,
         "plan_stamp": stamp_to_seconds(result.paths[0].header.stamp) if result.paths else None,
         "goal": [scenario.goal.x, scenario.goal.y, scenario.goal.radius],
-        "obstacles": [[o.x, o.y, o.radius] for o in scenario.obstacles],
+        "obstacles": [[o.x, o.y, o.radius, o.vx, o.vy] for o in scenario.obstacles],
         "checks": json_safe({"goal_reached": checks.goal_reached,
                              "min_obstacle_clearance": checks.min_obstacle_clearance,
                              "min_separation": checks.min_separation,
@@ -175,27 +176,26 @@ def _planned_world(scenario: Scenario, answer: dict[str, Any],
                    starts: list[Pose]) -> Scenario:
     """The scenario as the planner saw it (its answer names the goal and obstacles)."""
     goal = Circle(*answer["goal"])
-    obstacles = tuple(Circle(*o) for o in answer["obstacles"])
+    obstacles = tuple(Circle(x, y, r, vx=vx, vy=vy) for x, y, r, vx, vy in answer["obstacles"])
     return scenario.replace(starts=tuple(starts), goal=goal, obstacles=obstacles)
 
 
 def _figure(scenario: Scenario, answer: dict[str, Any], client: harness.TestNode,
             path: Path) -> None:
-    """planned (from /<v>/plan and /<v>/steering) vs simulated (/<v>/simulated_path), of the
-    plan ``answer`` made or, when it was replanned, of the last replan."""
+    """The plan ``answer`` made (from /<v>/plan and /<v>/steering) vs its simulated replay
+    (/<v>/simulated_path) when it was followed to its end; when it was replanned, the first
+    plan, the driven paths and the replan starts (:func:`_draw_mission`) instead."""
     from collocation_planner.plotting import plot_plan
     from collocation_planner.ros.conversions import duration_to_seconds, path_to_arrays
     from collocation_planner.simulate import PlanChecks, SimulatedPath
     from collocation_planner.trajectory import VehiclePlan
 
     stamp = answer["plan_stamp"]
-    latest = client.received(f"/{scenario.vehicle_names[0]}/simulated_path")
-    if latest:  # the replay that ended: the first plan's, or the last replan's
-        stamp = latest[-1].header.stamp.sec + latest[-1].header.stamp.nanosec * 1e-9
 
     def stamped(topic: str) -> Any:
-        return next(m for m in client.received(topic)
-                    if abs(m.header.stamp.sec + m.header.stamp.nanosec * 1e-9 - stamp) < 1e-6)
+        return next((m for m in client.received(topic)
+                     if abs(m.header.stamp.sec + m.header.stamp.nanosec * 1e-9 - stamp) < 1e-6),
+                    None)
 
     plans, simulated, starts = [], [], []
     for name in scenario.vehicle_names:
@@ -207,8 +207,10 @@ def _figure(scenario: Scenario, answer: dict[str, Any], client: harness.TestNode
         plans.append(VehiclePlan(name, node_t, np.interp(node_t, t, x), np.interp(node_t, t, y),
                                  np.interp(node_t, t, yaw), node_steering))
         starts.append(Pose(float(x[0]), float(y[0]), float(yaw[0])))
-        st, sx, sy, syaw = path_to_arrays(stamped(f"/{name}/simulated_path"))
-        simulated.append(SimulatedPath(name, st, sx, sy, syaw))
+        replayed = stamped(f"/{name}/simulated_path")
+        if replayed is not None:  # followed to its end: not replanned
+            st, sx, sy, syaw = path_to_arrays(replayed)
+            simulated.append(SimulatedPath(name, st, sx, sy, syaw))
     checks = answer.get("checks") or {}
     result = SimpleNamespace(
         vehicles=plans, final_time=answer["final_time"], success=answer["success"],
@@ -216,9 +218,38 @@ def _figure(scenario: Scenario, answer: dict[str, Any], client: harness.TestNode
         checks=PlanChecks(**{k: (math.inf if v is None else v) for k, v in checks.items()}),
     )
     world = _planned_world(scenario, answer, starts)
+    # The figure's time 0 is the first plan's: obstacles are drawn where it saw them.
+    world = world.replace(obstacles=tuple(Circle(x, y, r, vx=vx, vy=vy)
+                                          for x, y, r, vx, vy in answer["obstacles"]))
     figure = plot_plan(world, result, simulated,
                        title=f"closed loop over ROS: {', '.join(world.vehicle_names)}")
+    _draw_mission(figure, scenario, client)
     figure.savefig(path, dpi=120)
+
+
+def _draw_mission(figure: Any, scenario: Scenario, client: harness.TestNode) -> None:
+    """On the map: each vehicle's driven path (every pose the simulator published, noise
+    included) and a dot where each of its plans began (the first plan and every replan)."""
+    from collocation_planner.plotting import vehicle_color
+    from collocation_planner.ros.conversions import path_to_arrays, pose_from_msg
+
+    ax = next(a for a in figure.axes if a.get_label() == "map")
+    for i, name in enumerate(scenario.vehicle_names):
+        poses = [pose_from_msg(m) for m in client.received(f"/{name}/pose")]
+        if poses:
+            ax.plot([p.x for p in poses], [p.y for p in poses], color=vehicle_color(i),
+                    linewidth=0.8, alpha=0.6, gid=f"driven:{name}")
+        starts = [path_to_arrays(m) for m in client.received(f"/{name}/plan") if m.poses]
+        ax.plot([s[1][0] for s in starts], [s[2][0] for s in starts], linestyle="none",
+                marker=".", markersize=5, color=vehicle_color(i), gid=f"replans:{name}")
+    from matplotlib.lines import Line2D
+
+    legend = ax.get_legend()
+    handles = list(legend.legend_handles) if legend is not None else []
+    handles += [Line2D([], [], color="0.3", linewidth=0.8, label="driven (poses)"),
+                Line2D([], [], color="0.3", marker=".", linestyle="none",
+                       label="plan starts (replans)")]
+    ax.legend(handles=handles, loc="best", fontsize=8, framealpha=0.85)
 
 
 def run(args: argparse.Namespace) -> int:
@@ -253,6 +284,7 @@ def run(args: argparse.Namespace) -> int:
     client = None
     held = False
     try:
+        from geometry_msgs.msg import PoseStamped
         from nav_msgs.msg import Path as PathMsg
         from std_msgs.msg import String
         from trajectory_msgs.msg import JointTrajectory
@@ -261,6 +293,7 @@ def run(args: argparse.Namespace) -> int:
         client.collect(String, REPORT, latched=True)
         client.collect(String, REPLAN)
         for name in names:
+            client.collect(PoseStamped, f"/{name}/pose")
             client.collect(PathMsg, f"/{name}/plan", latched=True)
             client.collect(JointTrajectory, f"/{name}/steering", latched=True)
             client.collect(PathMsg, f"/{name}/simulated_path", latched=True)
@@ -280,6 +313,10 @@ def run(args: argparse.Namespace) -> int:
             document["checks"] = checks
             _print_report(scenario, answer, report)
             document["replans"] = _replan_statistics(client)
+            # The largest steering any stream commanded, per vehicle [rad]: within its limit.
+            document["steering_peak"] = {
+                name: max((abs(p.positions[0]) for m in client.received(f"/{name}/steering")
+                           for p in m.points), default=None) for name in names}
             figure = output / "closed_loop.png"
             _figure(scenario, answer, client, figure)
             print(f"figure: {figure}")

@@ -11,6 +11,7 @@ from pathlib import Path
 import pytest
 
 from collocation_planner.ros import testing as harness
+from collocation_planner.scenario import load_scenario
 
 #: Needs ROS 2 (rclpy, messages): deselect with -m "not ros".
 pytestmark = pytest.mark.ros
@@ -43,4 +44,11 @@ def test_the_disturbed_fleet_misses_open_loop_and_arrives_when_replanned(
     assert replanned["replans"]["count"] >= 10 and replanned["replans"]["warm"] >= 5
     for entry in replanned["report"]["vehicles"].values():
         assert entry["inside_goal"] and entry["replans"] >= 10
+        # Against every obstacle as it moved, the crossing one included, over the mission.
+        assert entry["min_obstacle_clearance"] >= 0.0
     assert replanned["report"]["arrival_spread"] <= 2.0
+    # A mixed fleet: rover2 steers at most 1.2 rad in every stream it was sent.
+    scenario = load_scenario(SCENARIO)
+    for name, peak in replanned["steering_peak"].items():
+        assert peak <= scenario.limits(name).max_steering + 1e-6, (name, peak)
+    assert replanned["steering_peak"]["rover2"] <= 1.2 + 1e-6

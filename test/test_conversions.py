@@ -23,8 +23,10 @@ from collocation_planner.ros.conversions import (
     ConversionError,
     add_seconds,
     apply_markers,
+    apply_obstacle_array,
     duration_to_seconds,
     goal_from_msg,
+    obstacle_array,
     obstacle_markers,
     path_to_arrays,
     plan_markers,
@@ -193,6 +195,45 @@ def test_bad_scale_is_rejected_naming_ns_id_and_value(diameter: float) -> None:
 def test_non_finite_marker_position_is_rejected() -> None:
     update = apply_markers({}, MarkerArray(markers=[_cylinder("n", 1, math.nan, 0.0, 1.0)]))
     assert update.obstacles == {} and "marker n/1 pose.position" in update.rejected[0]
+
+
+def test_typed_obstacles_carry_velocity_and_round_trip() -> None:
+    store = obstacle_store([Circle(12.0, 22.0, 1.0, vx=0.0, vy=-0.1), Circle(5.0, 4.0, 2.0)])
+    msg = obstacle_array(store, "map", STAMP)
+    assert [o.id for o in msg.obstacles] == ["obstacles/0", "obstacles/1"]
+    assert msg.obstacles[0].vy == -0.1 and msg.header.frame_id == "map"
+    update = apply_obstacle_array({}, msg)
+    assert update.obstacles == store and not update.rejected
+    assert update.obstacles[("obstacles", 0)].moving
+    # An empty id is the scenario's obstacle at that index; a marker moved to 0 velocity
+    # by a typed update keeps its other entries.
+    msg.obstacles[1].id = ""
+    msg.obstacles[1].vx = 0.5
+    moved = apply_obstacle_array(store, msg)
+    assert moved.obstacles[("obstacles", 1)].vx == 0.5
+    # A MarkerArray knows no velocity: a marker for the same key makes it stand still.
+    still = apply_markers(moved.obstacles, MarkerArray(markers=[_cylinder("obstacles", 0,
+                                                                           12.0, 22.0, 2.0)]))
+    assert not still.obstacles[("obstacles", 0)].moving
+
+
+@pytest.mark.parametrize(("field", "value", "named"), [
+    ("vx", math.nan, "obstacles[0] (w/3).vx"),
+    ("radius", 0.0, "obstacles[0] (w/3).radius"),
+    ("vy", 150.0, "obstacles[0] (w/3).vy"),
+    ("id", "no-number", "obstacles[0].id"),
+])
+def test_bad_typed_obstacles_are_refused_naming_field_and_value(
+    field: str, value: object, named: str
+) -> None:
+    from collocation_planner_msgs.msg import Obstacle, ObstacleArray
+
+    store = {("w", 3): Circle(1.0, 1.0, 1.0)}
+    good = {"id": "w/3", "x": 2.0, "y": 2.0, "radius": 1.0, "vx": 0.0, "vy": 0.0}
+    msg = ObstacleArray(obstacles=[Obstacle(**{**good, field: value})])
+    update = apply_obstacle_array(store, msg)
+    assert update.obstacles == store, "a refused obstacle leaves the old one"
+    assert named in update.rejected[0] and repr(value) in update.rejected[0]
 
 
 # -- plan -> Path, JointTrajectory ----------------------------------------------------------

@@ -102,8 +102,8 @@ BAD_FILES = {
     # Issue #10: a misspelt key planned with the default and exited 0.
     "misspelt key": ({"min_seperation": 5.0},
                      ("'min_seperation' = 5.0", "did you mean 'min_separation'?")),
-    "unknown nested key": ({"obstacles": {"vx": [0.1]}},
-                           ("'obstacles.vx'", "is not a known parameter")),
+    "unknown nested key": ({"obstacles": {"spin": [0.1]}},
+                           ("'obstacles.spin'", "is not a known parameter")),
 }
 
 

@@ -268,11 +268,45 @@ def test_replan_respects_a_moved_obstacle_and_a_moved_goal(graph: Graph) -> None
     report = harness.wait_for_report(graph.test, graph.names, answer["plan_stamp"], 30.0)
     assert report["goal"] == {"x": goal[0], "y": goal[1], "radius": goal[2]}
     _check_report(graph, report)
-    graph.answers["moved"] = answer
+    graph.answers["moved"] = graph.answers["last_good"] = answer
+
+
+def test_a_typed_moving_obstacle_is_planned_around_in_time(graph: Graph) -> None:
+    from collocation_planner_msgs.msg import Obstacle, ObstacleArray
+
+    moved = graph.answers["moved"]
+    graph.reset_simulator()
+    # A disc that comes down at 0.1 m/s onto rover1's last plan and is on it at its middle:
+    # only a plan that knows when it will be there can keep clear of it.
+    t, x, y, _ = path_to_arrays(graph.latest(f"/{graph.names[0]}/plan", moved["plan_stamp"]))
+    middle = len(t) // 2
+    speed, radius = 0.1, 1.0
+    start = (float(x[middle]), float(y[middle]) + speed * float(t[middle]))
+    mover = Obstacle(id="obstacles/6", x=start[0], y=start[1], radius=radius, vx=0.0,
+                     vy=-speed)
+    msg = ObstacleArray(obstacles=[mover])
+    msg.header.frame_id = "map"
+    publisher = graph.test.publisher(ObstacleArray, "/obstacle_states")
+    harness.publish_until_logged(publisher, msg, [graph.planner],
+                                 "/obstacle_states: 7 obstacles now")
+
+    def clearance(px: np.ndarray, py: np.ndarray, pt: np.ndarray) -> float:
+        return float((np.hypot(px - start[0], py - (start[1] - speed * pt)) - radius).min())
+
+    assert clearance(x, y, t) < -0.5, "the plan that ignores it drives through it"
+    answer = graph.plan()
+    assert answer["success"], answer
+    assert [start[0], start[1], radius] in answer["obstacles"]
+    assert answer["obstacle_velocities"][answer["obstacles"].index(
+        [start[0], start[1], radius])] == [0.0, -speed]
+    for name in graph.names:
+        pt, px, py, _ = path_to_arrays(graph.latest(f"/{name}/plan", answer["plan_stamp"]))
+        assert clearance(px, py, pt) >= -1e-3, name
+    graph.answers["last_good"] = answer
 
 
 def test_cancel_stops_a_solve_and_the_last_good_plan_stays_latched(graph: Graph) -> None:
-    good = graph.answers["moved"]
+    good = graph.answers["last_good"]
     graph.reset_simulator()
     # A cold seed plan is over in a fraction of a second, before a cancel could reach it. A goal
     # circle 1 m across cannot hold two vehicles kept 2.25 m apart: Ipopt needs about 600

@@ -104,7 +104,8 @@ def to_json(outcome: PlanOutcome) -> dict[str, Any]:
 
     With a solve: RESULT.json's fields (:meth:`PlanResult.to_dict`), ``error`` (= the message)
     on failure, and ``warm_start``, ``wall_time_s``, ``plan_stamp``, ``start_sources``,
-    ``goal``, ``obstacles`` and the input report. Without: ``success`` (false), ``status``,
+    ``goal``, ``obstacles`` (x, y, radius at the plan's time 0), ``obstacle_velocities``
+    (vx, vy) and the input report. Without: ``success`` (false), ``status``,
     ``error``, the details and, where the inputs were read, the input report.
     """
     if outcome.result is None:
@@ -122,6 +123,7 @@ def to_json(outcome: PlanOutcome) -> dict[str, Any]:
         start_sources=outcome.sources,
         goal=[scenario.goal.x, scenario.goal.y, scenario.goal.radius] if scenario else None,
         obstacles=[[o.x, o.y, o.radius] for o in scenario.obstacles] if scenario else [],
+        obstacle_velocities=[[o.vx, o.vy] for o in scenario.obstacles] if scenario else [],
         **outcome.inputs,
     )
     return json_safe(answer)

@@ -27,9 +27,11 @@ from std_msgs.msg import ColorRGBA
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 from visualization_msgs.msg import Marker, MarkerArray
 
-from ..inputs import MarkerKey
-from ..parameters import MAX_NODES
-from ..scenario import Circle, Pose, Scenario, VehicleParams
+from collocation_planner_msgs.msg import Obstacle, ObstacleArray
+
+from ..inputs import OBSTACLE_NAMESPACE, MarkerKey
+from ..parameters import MAX_NODES, MAX_OBSTACLE_SPEED, ParameterError, check_number
+from ..scenario import OBSTACLE_AXES, Circle, Pose, Scenario, VehicleParams
 from ..trajectory import VehiclePlan
 from ..world import SteeringCommand
 
@@ -39,6 +41,8 @@ __all__ = [
     "MarkerUpdate",
     "add_seconds",
     "apply_markers",
+    "apply_obstacle_array",
+    "obstacle_array",
     "duration_to_seconds",
     "goal_from_msg",
     "obstacle_markers",
@@ -275,6 +279,64 @@ def apply_markers(store: Mapping[MarkerKey, Circle], msg: MarkerArray) -> Marker
     return update
 
 
+def _key_of(obstacle: Obstacle, index: int) -> MarkerKey:
+    """The store key an Obstacle's ``id`` names: ``"ns/7"`` is marker (ns, 7); empty is the
+    scenario's obstacle ``index`` (its position in the array)."""
+    if not obstacle.id:
+        return (OBSTACLE_NAMESPACE, index)
+    ns, _, number = obstacle.id.rpartition("/")
+    try:
+        return (ns, int(number))
+    except ValueError:
+        raise ConversionError(f"obstacles[{index}].id", obstacle.id,
+                              "must be '<ns>/<integer id>' (as a marker) or empty") from None
+
+
+def apply_obstacle_array(store: Mapping[MarkerKey, Circle], msg: ObstacleArray) -> MarkerUpdate:
+    """Apply a ``collocation_planner_msgs/ObstacleArray``: each obstacle sets the store entry
+    its ``id`` names (:func:`_key_of`) with centre, radius and velocity; nothing is deleted
+    (a MarkerArray DELETE does that). A refused obstacle leaves its entry as it was."""
+    obstacles = dict(store)
+    update = MarkerUpdate(obstacles)
+    if msg.header.frame_id:
+        update.frames.add(msg.header.frame_id)
+    for index, obstacle in enumerate(msg.obstacles):
+        try:
+            key = _key_of(obstacle, index)
+            label = f"obstacles[{index}] ({obstacle.id or index})"
+            values = {axis: float(getattr(obstacle, axis)) for axis in OBSTACLE_AXES}
+            for axis, value in values.items():
+                check_number(f"obstacles.{axis}", value, f"{label}.{axis}")
+            speed = math.hypot(values["vx"], values["vy"])
+            if speed > MAX_OBSTACLE_SPEED:
+                raise ConversionError(f"{label}.vx, vy", (values["vx"], values["vy"]),
+                                      f"moves at {speed:g} m/s, more than "
+                                      f"{MAX_OBSTACLE_SPEED:g} m/s")
+        except (ConversionError, ParameterError) as error:
+            update.rejected.append(str(error))
+            continue
+        obstacles[key] = Circle(values["x"], values["y"], values["radius"],
+                                label=f"obstacle {obstacle.id or index}",
+                                vx=values["vx"], vy=values["vy"])
+    return update
+
+
+def obstacle_array(
+    store: Mapping[MarkerKey, Circle], frame_id: str, stamp: Time
+) -> ObstacleArray:
+    """The obstacle world as a ``collocation_planner_msgs/ObstacleArray`` (centres at
+    ``stamp``, velocities), ids ``"<ns>/<id>"`` in key order."""
+    msg = ObstacleArray()
+    msg.header.frame_id = frame_id
+    msg.header.stamp = stamp
+    msg.obstacles = [
+        Obstacle(id=f"{ns}/{marker_id}", x=float(c.x), y=float(c.y), radius=float(c.radius),
+                 vx=float(c.vx), vy=float(c.vy))
+        for (ns, marker_id), c in sorted(store.items())
+    ]
+    return msg
+
+
 def obstacle_markers(
     store: Mapping[MarkerKey, Circle], frame_id: str, stamp: Time, height: float = 1.0
 ) -> MarkerArray:
@@ -467,7 +529,7 @@ def plan_markers(
     palette = [(0.12, 0.47, 0.71), (1.0, 0.5, 0.05), (0.17, 0.63, 0.17), (0.84, 0.15, 0.16)]
     for v, plan in enumerate(plans):
         times = plan.dense_times(PATH_SAMPLES_PER_INTERVAL)
-        x, y, _ = plan.states_at(times, scenario.vehicle)
+        x, y, _ = plan.states_at(times, scenario.limits(v))
         r, g, b = palette[v % len(palette)]
         line = Marker(ns="paths", id=v, type=Marker.LINE_STRIP, action=Marker.ADD,
                       color=ColorRGBA(r=r, g=g, b=b, a=1.0))

@@ -94,6 +94,9 @@ def _plain(row: Parameter, value: Any) -> Any:
                 and not isinstance(v, bool) else v for v in value]
     if row.kind == "double" and isinstance(value, int) and not isinstance(value, bool):
         return float(value)
+    if row.per_vehicle and not isinstance(value, (str, bytes, int, float, bool)):
+        return [float(v) if isinstance(v, int) and not isinstance(v, bool) else v
+                for v in value]
     return value
 
 

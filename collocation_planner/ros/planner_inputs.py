@@ -1,5 +1,6 @@
-"""The planner node's subscriptions: poses, obstacles and the goal pose, converted into the
-core's :class:`~collocation_planner.inputs.PlannerInputs`.
+"""The planner node's subscriptions: poses, obstacles (``/obstacles`` markers, standing;
+``/obstacle_states`` typed, with velocities) and the goal pose, converted into the core's
+:class:`~collocation_planner.inputs.PlannerInputs`.
 
 Bad input is refused naming field and value, logged at most once per kind every
 :data:`WARNING_PERIOD`, and kept for the next plan answer. A pose stamped more than
@@ -17,11 +18,15 @@ from typing import Any
 from geometry_msgs.msg import PoseStamped
 from visualization_msgs.msg import MarkerArray
 
+from collocation_planner_msgs.msg import ObstacleArray
+
 from ..inputs import PlannerInputs, Throttle, brief
 from ..parameters import MAX_OBSTACLES
 from .conversions import (
     ConversionError,
+    MarkerUpdate,
     apply_markers,
+    apply_obstacle_array,
     goal_from_msg,
     pose_from_msg,
     stamp_to_seconds,
@@ -66,6 +71,9 @@ class PlannerSubscriptions:
         ]
         self._kept += subscribe_latched_and_live(node, MarkerArray, "/obstacles",
                                                  self._on_obstacles, callback_group)
+        self._kept += subscribe_latched_and_live(node, ObstacleArray, "/obstacle_states",
+                                                 self._on_obstacle_states, callback_group)
+        self._typed_count: int | None = None
         self._kept += subscribe_latched_and_live(node, PoseStamped, "/goal_pose",
                                                  self._on_goal, callback_group)
 
@@ -101,20 +109,35 @@ class PlannerSubscriptions:
 
     def _on_obstacles(self, msg: MarkerArray) -> None:
         update = self._inputs.update_obstacles(lambda store: apply_markers(store, msg))
-        self._inputs.reject("/obstacles", update.rejected + update.ignored)
+        self._heard_obstacles("/obstacles", update)
+        count = len(update.obstacles)
+        if count <= MAX_OBSTACLES and self._obstacle_log.due(f"obstacles:{count}",
+                                                              time.monotonic()):
+            self._node.get_logger().info(f"/obstacles: {count} obstacles now")
+
+    def _on_obstacle_states(self, msg: ObstacleArray) -> None:
+        """Typed obstacles (a simulator publishes them at its rate while they move): logged
+        when their count changes, not per message."""
+        update = self._inputs.update_obstacles(lambda store: apply_obstacle_array(store, msg))
+        self._heard_obstacles("/obstacle_states", update)
+        count = len(update.obstacles)
+        if count != self._typed_count and count <= MAX_OBSTACLES:
+            self._node.get_logger().info(f"/obstacle_states: {count} obstacles now")
+        self._typed_count = count
+
+    def _heard_obstacles(self, source: str, update: MarkerUpdate) -> None:
+        self._inputs.reject(source, update.rejected + update.ignored)
         for text in brief(update.rejected):
             self._node.get_logger().warning(f"rejected obstacle {text}")
         for text in brief(update.ignored):
-            self._node.get_logger().warning(f"/obstacles: {text}")
+            self._node.get_logger().warning(f"{source}: {text}")
         for frame in update.frames:
-            self._frame_check("/obstacles", frame)
+            self._frame_check(source, frame)
         count = len(update.obstacles)
         if count > MAX_OBSTACLES:
             self._node.get_logger().warning(
-                f"/obstacles: {count} obstacles now, more than the {MAX_OBSTACLES} the planner "
+                f"{source}: {count} obstacles now, more than the {MAX_OBSTACLES} the planner "
                 "can plan around; plan calls are refused until some are deleted")
-        elif self._obstacle_log.due(f"obstacles:{count}", time.monotonic()):
-            self._node.get_logger().info(f"/obstacles: {count} obstacles now")
 
     def _on_goal(self, msg: PoseStamped) -> None:
         try:

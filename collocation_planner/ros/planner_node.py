@@ -32,7 +32,7 @@ from visualization_msgs.msg import MarkerArray
 from ..inputs import PlannerInputs, obstacle_store, warm_start_allowed
 from ..layout import problem_shape
 from ..plan_gate import PlanGate, Ticket
-from ..scenario import Circle, Pose, ScenarioError
+from ..scenario import OBSTACLE_AXES, Circle, Pose, ScenarioError
 from ..solver_process import SolverProcess
 from .answers import PlanOutcome, progress_document
 from .conversions import (
@@ -62,7 +62,7 @@ NODE_NAME = "collocation_planner"
 PROGRESS_PERIOD = 0.05
 #: How often the graph is scanned for pose topics of vehicles not in the scenario [s].
 GRAPH_SCAN_PERIOD = 2.0
-_OBSTACLE_PARAMETERS = {"obstacles.x", "obstacles.y", "obstacles.radius"}
+_OBSTACLE_PARAMETERS = {f"obstacles.{axis}" for axis in OBSTACLE_AXES}
 
 
 class PlannerNode(Node):
@@ -165,18 +165,20 @@ class PlannerNode(Node):
     def plan(self, ticket: Ticket, starts: dict[str, Pose] | None = None,
              goal: Circle | None = None, max_solve_time: float = 0.0,
              progress: Any = None, warm: Any = None,
-             separation_margin: float = 0.0) -> PlanOutcome:
+             separation_margin: float = 0.0, obstacle_lead: float = 0.0) -> PlanOutcome:
         """Plan the current world (with a request's overrides) and publish a good plan.
 
         ``warm`` is a warm start chosen by the caller (receding-horizon replanning); by
         default the last good plan is one when the world moved by little.
         ``separation_margin`` [m] is planned on top of ``min_separation`` where the starts
-        allow it (a replan's buffer against disturbances).
+        allow it (a replan's buffer against disturbances). Moving obstacles are planned
+        from where they will be ``obstacle_lead`` [s] after they were heard (a replan's
+        starts are predicted that far ahead too).
         Never raises: every failure is an outcome (the caller answers it).
         """
         try:
             return self._plan(ticket, starts, goal, max_solve_time, progress, warm,
-                              separation_margin)
+                              separation_margin, obstacle_lead)
         except Exception as error:  # every call gets an answer; the node keeps running
             self.get_logger().error("plan call failed:\n" + traceback.format_exc())
             return PlanOutcome.refused("error", f"internal error: {type(error).__name__}: "
@@ -184,7 +186,7 @@ class PlannerNode(Node):
 
     def _plan(self, ticket: Ticket, starts: dict[str, Pose] | None, goal: Circle | None,
               max_solve_time: float, progress: Any, warm: Any,
-              separation_margin: float) -> PlanOutcome:
+              separation_margin: float, obstacle_lead: float) -> PlanOutcome:
         now = time.monotonic()
         stale = self._inputs.stale(self._values["pose_timeout"], now)
         if stale:
@@ -199,6 +201,9 @@ class PlannerNode(Node):
                 base = base.replace(solver=dataclasses.replace(
                     base.solver, max_solve_time=max_solve_time))
             scenario, sources = self._inputs.world(base, starts, goal)
+            if obstacle_lead > 0.0 and any(o.moving for o in scenario.obstacles):
+                scenario = scenario.replace(
+                    obstacles=tuple(o.at(obstacle_lead) for o in scenario.obstacles))
             if separation_margin > 0.0:
                 try:
                     scenario = scenario.replace(
@@ -255,7 +260,8 @@ class PlannerNode(Node):
     def _publish(self, scenario: Any, plans: Any, stamp: Any) -> tuple[tuple, tuple]:
         """Publish a good plan; returns the Path and JointTrajectory messages sent."""
         frame = scenario.frame_id
-        paths = tuple(plan_to_path(plan, scenario.vehicle, frame, stamp) for plan in plans)
+        paths = tuple(plan_to_path(plan, scenario.limits(plan.name), frame, stamp)
+                      for plan in plans)
         steering = tuple(plan_to_steering(plan, frame, stamp) for plan in plans)
         # Paths first: a simulator replaying the steering can then compare with them.
         for plan, path in zip(plans, paths):

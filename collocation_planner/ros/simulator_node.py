@@ -1,7 +1,10 @@
 """``simulator_node``: the world the planner plans in (node name ``vehicle_simulator``).
 
 Glue around the ROS-free :class:`~collocation_planner.world.World`: it publishes each
-vehicle's ``/<vehicle>/pose`` at ``rate`` Hz and ``/obstacles`` (latched), replays every
+vehicle's ``/<vehicle>/pose`` at ``rate`` Hz, ``/obstacles`` (latched markers, where the
+obstacles stand at mission time 0) and ``/obstacle_states``
+(``collocation_planner_msgs/ObstacleArray``: where they are now, with their velocities; at
+every tick while one moves, markers of those on ``~/moving_obstacles``), replays every
 ``/<vehicle>/steering`` stream (heard live, or latched if at most :data:`FRESH_STREAM_AGE` s
 old) at ``time_scale`` x real time, and when a replay ends publishes
 ``/<vehicle>/simulated_path`` and ``~/report`` (String JSON, latched; see
@@ -26,13 +29,16 @@ from std_srvs.srv import Trigger
 from trajectory_msgs.msg import JointTrajectory
 from visualization_msgs.msg import MarkerArray
 
+from collocation_planner_msgs.msg import ObstacleArray
+
 from ..inputs import Throttle, brief, obstacle_store
-from ..scenario import Circle
+from ..scenario import OBSTACLE_AXES, Circle
 from ..world import Disturbance, ReplayError, World
 from .conversions import (
     ConversionError,
     apply_markers,
     goal_from_msg,
+    obstacle_array,
     obstacle_markers,
     path_to_arrays,
     pose_to_msg,
@@ -86,6 +92,12 @@ class SimulatorNode(Node):
             for name in self._names
         }
         self._obstacle_publisher = self.create_publisher(MarkerArray, "/obstacles", LATCHED)
+        # Where the obstacles are now, with their velocities, for planners (at every tick
+        # while any moves); RViz gets the same as markers in namespace "moving".
+        self._states_publisher = self.create_publisher(ObstacleArray, "/obstacle_states",
+                                                       LATCHED)
+        self._moving_publisher = self.create_publisher(MarkerArray, "~/moving_obstacles",
+                                                       LATCHED)
         self._report_publisher = self.create_publisher(String, "~/report", LATCHED)
         self._kept = []
         for name in self._names:
@@ -106,9 +118,7 @@ class SimulatorNode(Node):
 
         self._last_wall = time.monotonic()
         self._timer = self.create_timer(1.0 / self._values["rate"], self._tick)
-        self._obstacle_publisher.publish(
-            obstacle_markers(self._world.obstacles, scenario.frame_id, self._now())
-        )
+        self._publish_obstacles()
         self.get_logger().info(
             f"world: vehicles {list(self._names)}, {len(scenario.obstacles)} obstacles; poses "
             f"at {self._values['rate']} Hz, replays at {self._values['time_scale']} x real time"
@@ -126,7 +136,7 @@ class SimulatorNode(Node):
     def _on_steering(self, name: str, msg: JointTrajectory) -> None:
         try:
             command = steering_from_msg(
-                msg, f"/{name}/steering", self._world.scenario.vehicle.max_steering
+                msg, f"/{name}/steering", self._world.scenario.limits(name).max_steering
             )
         except ConversionError as error:
             self.get_logger().error(f"rejected steering stream for '{name}': {error}")
@@ -184,11 +194,9 @@ class SimulatorNode(Node):
         world.scenario = scenario
         for name, start in zip(scenario.vehicle_names, scenario.starts):
             world.tracks[name].start = start
-        if changed & {"obstacles.x", "obstacles.y", "obstacles.radius"}:
+        if changed & {f"obstacles.{axis}" for axis in OBSTACLE_AXES}:
             world.obstacles = obstacle_store(scenario.obstacles)
-            self._obstacle_publisher.publish(
-                obstacle_markers(world.obstacles, scenario.frame_id, self._now())
-            )
+            self._publish_obstacles()
         if changed & {"goal.x", "goal.y", "goal.radius"}:
             world.goal = scenario.goal if changed & {"goal.x", "goal.y"} else Circle(
                 world.goal.x, world.goal.y, scenario.goal.radius)
@@ -197,6 +205,20 @@ class SimulatorNode(Node):
             self.destroy_timer(self._timer)
             self._timer = self.create_timer(1.0 / self._values["rate"], self._tick)
         self.get_logger().info(f"parameters changed: {sorted(changed)}")
+
+    def _publish_obstacles(self) -> None:
+        """The obstacle world as markers (where they stand at mission time 0) and as typed
+        obstacle states (where they are now)."""
+        frame, stamp = self._world.scenario.frame_id, self._now()
+        self._obstacle_publisher.publish(obstacle_markers(self._world.obstacles, frame, stamp))
+        self._publish_states(frame, stamp)
+
+    def _publish_states(self, frame: str, stamp: Any) -> None:
+        now = self._world.obstacles_at(self._world.time)
+        self._states_publisher.publish(obstacle_array(now, frame, stamp))
+        moving = {("moving", i): circle for i, ((_, _), circle)
+                  in enumerate(sorted(now.items())) if circle.moving}
+        self._moving_publisher.publish(obstacle_markers(moving, frame, stamp))
 
     # -- the clock -----------------------------------------------------------------------------
 
@@ -212,6 +234,8 @@ class SimulatorNode(Node):
         frame = self._world.scenario.frame_id
         for name, publisher in self._pose_publishers.items():
             publisher.publish(pose_to_msg(self._world.measured_pose(name), frame, stamp))
+        if any(circle.moving for circle in self._world.obstacles.values()):
+            self._publish_states(frame, stamp)
         for name in ended:
             replay = self._world.tracks[name].finished
             assert replay is not None
