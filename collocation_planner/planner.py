@@ -30,7 +30,7 @@ from .collocation_method import CollocationMethod
 from .guess import NoRouteError
 from .layout import ProblemShape, problem_shape
 from .radau_start import radau_candidates
-from .refinement import refine
+from .refinement import refine, retimed_multipliers
 from .result import PlanResult, Progress
 from .scenario import Scenario, SolverSettings
 from .screening import candidates
@@ -211,10 +211,11 @@ class Planner:
                 and not self.method.is_radau
                 and len(warm_start.vehicles) == scenario.vehicle_count):
             # A trajectory without its decision vector (a plan re-timed by receding-horizon
-            # replanning): its cubic on this mesh, with no multipliers.
+            # replanning): its cubic on this mesh, with its multipliers re-timed too.
+            z = refine(scenario, transcription, warm_start.vehicles)
             warm_start = dataclasses.replace(
-                warm_start, nodes=transcription.shape.nodes, multipliers=None,
-                decision=refine(scenario, transcription, warm_start.vehicles))
+                warm_start, nodes=transcription.shape.nodes, decision=z,
+                multipliers=retimed_multipliers(scenario, transcription, z, warm_start))
         if (
             warm_start is not None
             and warm_start.decision is not None
@@ -322,6 +323,7 @@ def _result(
         decision=best.decision,
         multipliers=best.multipliers,
         margins=best.margins,
+        obstacle_slots=best.world.obstacle_slots if best.world is not None else None,
     )
 
 

@@ -69,7 +69,8 @@ def predicted_starts(
 def remaining_plan(result: PlanResult, elapsed: float, vehicle: VehicleParams) -> PlanResult:
     """``result`` from plan time ``elapsed`` [s] on, re-timed to start at 0, on the same number
     of nodes: a warm start for the replan (no decision vector: the planner interpolates the
-    trajectory onto its mesh; its verification margins are kept)."""
+    trajectory onto its mesh, and the multipliers over its ``window``; its verification
+    margins are kept)."""
     final_time = result.final_time - elapsed
     if not final_time > 0.0 or not math.isfinite(final_time):
         raise ValueError(f"elapsed = {elapsed!r}: the plan ends at {result.final_time} s")
@@ -79,5 +80,7 @@ def remaining_plan(result: PlanResult, elapsed: float, vehicle: VehicleParams) -
         x, y, yaw = plan.states_at(times, vehicle.of(i))
         vehicles.append(VehiclePlan(plan.name, times - elapsed, x, y, yaw,
                                     plan.steering_at(times)))
+    start, end = result.window
+    share = start + (end - start) * elapsed / result.final_time
     return dataclasses.replace(result, final_time=final_time, vehicles=tuple(vehicles),
-                               decision=None, multipliers=None)
+                               decision=None, window=(share, end))

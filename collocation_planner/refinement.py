@@ -7,12 +7,12 @@ import numpy as np
 
 from .active_set import assign
 from .guess import InitialGuess
+from .result import PlanResult
 from .scenario import Scenario
-from .session import Solution
 from .trajectory import VehiclePlan
 from .transcription import Transcription
 
-__all__ = ["guess_point", "refine", "refine_multipliers"]
+__all__ = ["guess_point", "refine", "refine_multipliers", "retimed_multipliers"]
 
 
 def guess_point(
@@ -56,12 +56,27 @@ def _along(values: np.ndarray, t_from: np.ndarray, t_to: np.ndarray) -> np.ndarr
     return out.reshape(*values.shape[:-1], t_to.size)
 
 
+def retimed_multipliers(
+    scenario: Scenario, transcription: Transcription, z: np.ndarray, plan: PlanResult
+) -> tuple[np.ndarray, np.ndarray] | None:
+    """Multipliers for ``z`` on ``transcription`` from a plan re-timed to start on the way
+    (``plan.window``), whose multipliers were solved on the same shape; None when they
+    cannot be (no multipliers, or another shape)."""
+    if (plan.multipliers is None or plan.obstacle_slots is None
+            or plan.multipliers[1].size != transcription.constraint_count):
+        return None
+    return refine_multipliers(scenario, transcription, z, transcription, plan.multipliers,
+                              plan.obstacle_slots, plan.window)
+
+
 def refine_multipliers(
     scenario: Scenario, fine: Transcription, z: np.ndarray,
-    coarse: Transcription, solution: Solution,
+    coarse: Transcription, multipliers: tuple[np.ndarray, np.ndarray] | None,
+    coarse_slots: np.ndarray, window: tuple[float, float] = (0.0, 1.0),
 ) -> tuple[np.ndarray, np.ndarray] | None:
     """Multipliers (lam_x, lam_g) for the fine-mesh start ``z``, interpolated in time from
-    the coarse ``solution``'s.
+    a coarse solution's ``multipliers`` (its obstacle slots ``coarse_slots``) over the share
+    ``window`` of its time that the fine mesh covers.
 
     Without them the fine solve starts from zero multipliers: a Lagrangian Hessian with no
     constraint curvature, Newton steps that the line search cuts back for many iterations
@@ -70,15 +85,20 @@ def refine_multipliers(
     h / coarse h) to keep the same force per unit time. Obstacle multipliers follow the
     obstacle, whichever slot watches it on either mesh.
     """
-    if solution.multipliers is None:
+    if multipliers is None:
         return None
-    lam_x_c, lam_g_c = solution.multipliers
+    lam_x_c, lam_g_c = multipliers
     cs, fs = coarse.shape, fine.shape
     nv, nc, nf = cs.vehicles, cs.nodes, fs.nodes
-    ratio = (nc - 1) / (nf - 1)
+    start, end = window
+    ratio = (nc - 1) / (nf - 1) * (end - start)
+
+    def within(fractions: np.ndarray) -> np.ndarray:
+        return start + (end - start) * fractions
+
     intervals_c = (np.arange(nc - 1) + 0.5) / (nc - 1)
-    intervals_f = (np.arange(nf - 1) + 0.5) / (nf - 1)
-    points_c, points_f = coarse.point_times(1.0), fine.point_times(1.0)
+    intervals_f = within((np.arange(nf - 1) + 0.5) / (nf - 1))
+    points_c, points_f = coarse.point_times(1.0), within(fine.point_times(1.0))
 
     def block(name: str, *shape: int) -> np.ndarray:
         return lam_g_c[coarse.rows[name]].reshape(*shape)
@@ -101,7 +121,6 @@ def refine_multipliers(
         # (the ones the verified solve will assign from z).
         obstacle_rows = block("obstacles", nv, slots, cs.points)
         per_obstacle = np.zeros((nv, len(scenario.obstacles), cs.points))
-        coarse_slots = solution.world.obstacle_slots  # (vehicles, points, slots)
         fine_slots = assign(scenario, fine, z, None)[0].obstacle_slots
         rows = np.zeros((nv, slots, fs.points))
         for v in range(nv):
@@ -118,6 +137,7 @@ def refine_multipliers(
     # bound of 0.01 s is not).
     steering = coarse.layout.part(lam_x_c, "steering")
     lam_x = fine.layout.pack(
-        steering=ratio * _along(steering, np.linspace(0.0, 1.0, nc), np.linspace(0.0, 1.0, nf))
+        steering=ratio * _along(steering, np.linspace(0.0, 1.0, nc),
+                                within(np.linspace(0.0, 1.0, nf)))
     )
     return lam_x, lam_g

@@ -125,6 +125,13 @@ class PlanResult:
     margins: tuple[float, float, float] = field(
         default=(0.0, 0.0, 0.0), repr=False, compare=False
     )
+    #: The obstacle each slot of each clearance point watched, (vehicles, points, slots), so
+    #: that obstacle multipliers can follow their obstacle onto another mesh.
+    obstacle_slots: np.ndarray | None = field(default=None, repr=False, compare=False)
+    #: The share [start, end] of the solve that ``multipliers`` and ``obstacle_slots`` belong
+    #: to that this result covers: (0, 1) for a plan as solved, later for one re-timed to
+    #: start on the way (:func:`~.receding.remaining_plan`).
+    window: tuple[float, float] = field(default=(0.0, 1.0), repr=False, compare=False)
 
     @classmethod
     def failure(

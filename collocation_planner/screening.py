@@ -111,7 +111,8 @@ def candidates(
         if cost > best + SCREEN_TOLERANCE * abs(best):
             continue
         z = refine(scenario, transcription, solution.vehicles)
-        multipliers = refine_multipliers(scenario, transcription, z, coarse, solution)
+        multipliers = refine_multipliers(scenario, transcription, z, coarse,
+                                         solution.multipliers, solution.world.obstacle_slots)
         refined.append((label, z, multipliers))
     return refined
 

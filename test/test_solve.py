@@ -307,8 +307,7 @@ def test_coarse_multipliers_carried_to_the_same_mesh_are_unchanged(seed_scenario
     # The coarse-to-fine multiplier transfer is an interpolation in time; onto the same mesh
     # (and the same obstacle slots) it must give back the multipliers it was given.
     from collocation_planner.active_set import initial_world
-    from collocation_planner.refinement import refine_multipliers
-    from collocation_planner.session import Solution
+    from collocation_planner.refinement import refine_multipliers, retimed_multipliers
 
     scenario = seed_scenario.replace(nodes=17)
     planner = Planner()
@@ -316,14 +315,14 @@ def test_coarse_multipliers_carried_to_the_same_mesh_are_unchanged(seed_scenario
     assert result.success, result.message
     transcription, _ = planner.transcription(planner.shape_for(scenario))
     world = initial_world(scenario, transcription, result.decision)
-    solution = Solution(
-        status=result.status, decision=result.decision, objective=result.objective,
-        vehicles=result.vehicles, checks=None, world=world,
-        parameters=transcription.pack(world), label="route", multipliers=result.multipliers,
-    )
     lam_x, lam_g = refine_multipliers(
-        scenario, transcription, result.decision, transcription, solution
+        scenario, transcription, result.decision, transcription, result.multipliers,
+        world.obstacle_slots,
     )
+    # A plan re-timed over its whole window is the plan: the same multipliers again (up to
+    # the order in which far, inactive obstacles fill the slots).
+    again = retimed_multipliers(scenario, transcription, result.decision, result)
+    np.testing.assert_allclose(again[1], result.multipliers[1], atol=1e-9)
     np.testing.assert_allclose(lam_g, result.multipliers[1], atol=1e-12)
     steering = transcription.layout.steering
     np.testing.assert_allclose(lam_x[steering], result.multipliers[0][steering], atol=1e-12)
