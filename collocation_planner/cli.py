@@ -32,7 +32,7 @@ def _parser() -> argparse.ArgumentParser:
     solve.add_argument("--output", type=Path, required=True, help="RESULT.json to write")
     solve.add_argument("--plot", type=Path, help="figure to write (PNG, PDF, SVG)")
     solve.add_argument("--nodes", type=int, help="collocation nodes N (overrides the file)")
-    solve.add_argument("--method", help="hermite_simpson (default) or radau")
+    solve.add_argument("--method", help="hermite_simpson or radau (overrides the file)")
     solve.add_argument("--segments", type=int, help="Radau segments K (overrides the file)")
     solve.add_argument("--degree", type=int, help="Radau degree d (overrides the file)")
 
@@ -62,7 +62,8 @@ def _load(path: Path, nodes: int | None = None) -> Scenario:
 
 
 def _method(args: argparse.Namespace):
-    """The scenario file's collocation method with the command line's flags over it."""
+    """The scenario file and its collocation method with the command line's flags over it
+    (the method is applied to the scenario by the caller)."""
     from .collocation_method import CollocationMethod, load_scenario_and_method
 
     scenario, method = load_scenario_and_method(args.scenario)
@@ -90,7 +91,8 @@ def _solve(args: argparse.Namespace) -> int:
     scenario, method = _method(args)
     if args.nodes is not None:
         scenario = scenario.replace(nodes=args.nodes)
-    result = Planner(method=method).plan(scenario)
+    scenario = method.apply(scenario)
+    result = Planner().plan(scenario)
     document = result.to_dict()
     args.output.parent.mkdir(parents=True, exist_ok=True)
     args.output.write_text(json.dumps(document, indent=2) + "\n", encoding="utf-8")

@@ -1,8 +1,11 @@
 """Which transcription a plan uses: Hermite-Simpson on ``scenario.nodes`` nodes (the default)
-or Radau IIA collocation on K segments of degree d, and how a scenario file says so.
+or Radau IIA collocation on K segments of degree d.
 
-The file keys ``collocation.method``, ``collocation.segments`` and ``collocation.degree``
-(rows of the parameter table) are read here, beside the scenario.
+The choice is part of the scenario (its fields ``method``, ``segments``, ``degree``, read from
+the keys ``collocation.method``, ``collocation.segments`` and ``collocation.degree`` of a
+scenario file or of the nodes' parameters); :attr:`.scenario.Scenario.collocation` is the
+:class:`CollocationMethod` that validates them. The CLI flags and the Python API may override
+it per plan (:meth:`CollocationMethod.apply`).
 """
 
 from __future__ import annotations
@@ -11,8 +14,8 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from .parameters import MAX_NODES, unknown_keys
-from .scenario import Scenario, ScenarioError, read_parameters_file, scenario_from_parameters
+from .parameters import MAX_NODES
+from .scenario import Scenario, ScenarioError, load_scenario
 
 __all__ = [
     "DEFAULT_DEGREE",
@@ -21,7 +24,6 @@ __all__ = [
     "METHODS",
     "CollocationMethod",
     "load_scenario_and_method",
-    "method_from_parameters",
 ]
 
 #: Transcriptions a plan can use.
@@ -83,33 +85,22 @@ class CollocationMethod:
     def is_radau(self) -> bool:
         return self.name == "radau"
 
+    def apply(self, scenario: Scenario) -> Scenario:
+        """``scenario`` planned with this method (the method's fields replaced)."""
+        if scenario.collocation == self:
+            return scenario
+        return scenario.replace(method=self.name, segments=self.segments, degree=self.degree)
+
     def nodes(self, scenario: Scenario) -> int:
         """State points per vehicle: N for Hermite-Simpson, K d + 1 for Radau."""
         return self.segments * self.degree + 1 if self.is_radau else scenario.nodes
 
 
-def method_from_parameters(
-    parameters: dict[str, Any], default: CollocationMethod | None = None
-) -> tuple[CollocationMethod, dict[str, Any]]:
-    """The method the dotted ``parameters`` ask for (missing keys from ``default``), and the
-    parameters (the scenario ignores the method's keys)."""
-    default = default or CollocationMethod()
-    method = CollocationMethod(
-        parameters.get("collocation.method", default.name),
-        parameters.get("collocation.segments", default.segments),
-        parameters.get("collocation.degree", default.degree),
-    )
-    return method, dict(parameters)
-
-
 def load_scenario_and_method(path: str | Path) -> tuple[Scenario, CollocationMethod]:
-    """:func:`.scenario.load_scenario` that also reads the ``collocation`` method keys.
+    """:func:`.scenario.load_scenario` and the scenario's collocation method.
 
     Raises:
-        ScenarioError: as ``load_scenario``, or a bad method name or size.
+        ScenarioError: as ``load_scenario`` (a bad method name or size included).
     """
-    method, parameters = method_from_parameters(read_parameters_file(path))
-    for name, closest in unknown_keys(parameters):
-        hint = f"; did you mean '{closest}'?" if closest else ""
-        raise ScenarioError(name, parameters[name], f"is not a known parameter{hint}")
-    return scenario_from_parameters(parameters), method
+    scenario = load_scenario(path)
+    return scenario, scenario.collocation

@@ -155,7 +155,8 @@ _SCENARIO = (
     Parameter("collocation.nodes", "integer", 65, "",
               "collocation nodes N per vehicle", low=3, high=MAX_NODES),
     Parameter("collocation.method", "string", "hermite_simpson", "",
-              "transcription: hermite_simpson or radau (the nodes: hermite_simpson only)",
+              "transcription: hermite_simpson (on collocation.nodes nodes) or radau (on "
+              "collocation.segments segments of collocation.degree)",
               choices=("hermite_simpson", "radau")),
     Parameter("collocation.segments", "integer", 16, "",
               "Radau segments K (unused by hermite_simpson)", low=1, high=128),

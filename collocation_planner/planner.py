@@ -39,7 +39,7 @@ from .transcription import Transcription
 from .transcription_radau import RadauShape, RadauTranscription, radau_shape
 from .verification import solve_verified
 
-__all__ = ["DEFAULT_SOLVER_OPTIONS", "WARM_CAP", "Planner", "plan"]
+__all__ = ["DEFAULT_SOLVER_OPTIONS", "WARM_CAP", "Planner", "plan", "scenario_shape"]
 
 _LOG = logging.getLogger(__name__)
 
@@ -71,14 +71,26 @@ DEFAULT_SOLVER_OPTIONS = {
 }
 
 
+def scenario_shape(
+    scenario: Scenario, checks_per_interval: int = 1
+) -> ProblemShape | RadauShape:
+    """The NLP shape of ``scenario`` with its own collocation method
+    (:func:`.layout.problem_shape` or :func:`.transcription_radau.radau_shape`)."""
+    method = scenario.collocation
+    if method.is_radau:
+        return radau_shape(scenario, method.segments, method.degree, checks_per_interval)
+    return problem_shape(scenario, checks_per_interval)
+
+
 class Planner:
     """Plans scenarios, reusing one built NLP per problem shape.
 
     Args:
         solver_options: extra CasADi/Ipopt options (``"ipopt.<name>": value``).
         checks_per_interval: clearance points enforced inside every collocation interval.
-        method: the transcription (:class:`~.collocation_method.CollocationMethod`;
-            Hermite-Simpson when None); :meth:`plan` may override it per plan.
+        method: the transcription (:class:`~.collocation_method.CollocationMethod`) that
+            overrides every scenario's own (``scenario.collocation``); None plans each
+            scenario with its own method. :meth:`plan` may override both per plan.
 
     A Planner runs one plan at a time; use one per thread.
     """
@@ -89,7 +101,7 @@ class Planner:
     ) -> None:
         self._solver_options = {**DEFAULT_SOLVER_OPTIONS, **(solver_options or {})}
         self._checks_per_interval = checks_per_interval
-        self.method = method or CollocationMethod()
+        self.method = method
         # Most recently used last; bounded, since a node whose N changes at runtime would
         # otherwise keep every NLP it ever built.
         self._transcriptions: OrderedDict[
@@ -102,14 +114,14 @@ class Planner:
         """How many built NLPs this Planner holds (at most ``CACHED_SHAPES``)."""
         return len(self._transcriptions)
 
+    def _effective(self, scenario: Scenario) -> Scenario:
+        """``scenario`` with this Planner's method, if it has one."""
+        return scenario if self.method is None else self.method.apply(scenario)
+
     def shape_for(self, scenario: Scenario) -> ProblemShape | RadauShape:
-        """The NLP shape this Planner builds for ``scenario`` with its method
-        (:func:`.layout.problem_shape` or :func:`.transcription_radau.radau_shape`)."""
-        if self.method.is_radau:
-            return radau_shape(
-                scenario, self.method.segments, self.method.degree, self._checks_per_interval
-            )
-        return problem_shape(scenario, self._checks_per_interval)
+        """The NLP shape this Planner builds for ``scenario`` (:func:`scenario_shape` of it
+        with this Planner's method, if it has one)."""
+        return scenario_shape(self._effective(scenario), self._checks_per_interval)
 
     def prepare(self, scenario: Scenario) -> float:
         """Build the NLP ``scenario`` needs ahead of its first plan; the seconds it took
@@ -150,7 +162,9 @@ class Planner:
         return self.transcription(shape, scenario.solver.tolerance)[0]
 
     def _built(self, scenario: Scenario) -> Transcription:
-        return self.transcription(self.shape_for(scenario), scenario.solver.tolerance)[0]
+        """The NLP of a scenario that carries the method it is planned with."""
+        shape = scenario_shape(scenario, self._checks_per_interval)
+        return self.transcription(shape, scenario.solver.tolerance)[0]
 
     # -----------------------------------------------------------------------------------------
 
@@ -170,17 +184,12 @@ class Planner:
             warm_start: a previous plan of the same shape; its solution is the first guess.
             progress: called with a :class:`~.result.Progress` at every Ipopt iteration.
             cancel: set it from another thread to stop the solve ("cancelled").
-            method: the transcription for this plan only (default: the Planner's); a warm
-                start is used only if it was planned with the same method and sizes.
+            method: the transcription for this plan only (default: the Planner's, else the
+                scenario's own); a warm start is used only if it was planned with the same
+                method and sizes.
         """
-        if method is not None and method != self.method:
-            previous, self.method = self.method, method
-            try:
-                return self.plan(
-                    scenario, warm_start=warm_start, progress=progress, cancel=cancel
-                )
-            finally:
-                self.method = previous
+        # From here on the scenario carries the method it is planned with.
+        scenario = self._effective(scenario) if method is None else method.apply(scenario)
         started = time.perf_counter()
         self._session = session = Session(
             started=started,
@@ -208,7 +217,7 @@ class Planner:
     ) -> PlanResult:
         solutions: list[Solution] = []
         if (warm_start is not None and warm_start.decision is None
-                and not self.method.is_radau
+                and not scenario.collocation.is_radau
                 and len(warm_start.vehicles) == scenario.vehicle_count):
             # A trajectory without its decision vector (a plan re-timed by receding-horizon
             # replanning): its cubic on this mesh, with no multipliers.
@@ -230,7 +239,7 @@ class Planner:
         # simulation rejects) is followed by a cold plan in the time left.
         if not any(s.verified for s in solutions) and not session.stop_reason:
             try:
-                if self.method.is_radau:
+                if scenario.collocation.is_radau:
                     starts = radau_candidates(session, scenario, transcription, self._coarse)
                 else:
                     starts = candidates(session, scenario, transcription, self._built)

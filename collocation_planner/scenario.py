@@ -148,7 +148,11 @@ class Scenario:
         separation_release_radius: no separation constraint while a vehicle is this close to
             the goal centre [m] (the paper uses 5.0; 0.0 keeps it everywhere).
         obstacle_margin: extra clearance added to every obstacle radius [m].
-        nodes: number of collocation nodes N (3 to :data:`MAX_NODES`).
+        nodes: number of collocation nodes N (3 to :data:`MAX_NODES`) of Hermite-Simpson.
+        method: the transcription, ``"hermite_simpson"`` (on ``nodes`` nodes) or ``"radau"``
+            (``segments`` segments of degree ``degree``; see :attr:`collocation`).
+        segments: Radau segments K (1 to 128; unused by Hermite-Simpson).
+        degree: Radau state polynomial degree d (1 to 9; unused by Hermite-Simpson).
         weights: cost weights.
         solver: solver settings.
         frame_id: frame of every published pose.
@@ -166,6 +170,9 @@ class Scenario:
     weights: Weights = field(default_factory=Weights)
     solver: SolverSettings = field(default_factory=SolverSettings)
     frame_id: str = "map"
+    method: str = "hermite_simpson"
+    segments: int = 16
+    degree: int = 3
 
     def __post_init__(self) -> None:
         _validate(self)
@@ -180,6 +187,15 @@ class Scenario:
 
     def with_starts(self, starts: Sequence[Pose]) -> Scenario:
         return self.replace(starts=tuple(starts))
+
+    @property
+    def collocation(self) -> Any:
+        """The :class:`~.collocation_method.CollocationMethod` of ``method``, ``segments``
+        and ``degree`` (the one place that validates them)."""
+        # Imported here: collocation_method builds on this module.
+        from .collocation_method import CollocationMethod
+
+        return CollocationMethod(self.method, self.segments, self.degree)
 
 
 # ---------------------------------------------------------------------------------------------
@@ -236,7 +252,17 @@ def _validate(s: Scenario) -> None:
         )
     if not isinstance(s.frame_id, str) or not s.frame_id:
         raise ScenarioError("frame_id", s.frame_id, "must be a non-empty string")
+    _validate_method(s)
     _validate_world(s)
+
+
+def _validate_method(s: Scenario) -> None:
+    """Method name and sizes, checked by the method itself (names collocation.method,
+    .segments or .degree); the sizes must be integers as given, not 3.0."""
+    for name, value in (("collocation.segments", s.segments), ("collocation.degree", s.degree)):
+        if isinstance(value, bool) or not isinstance(value, int):
+            raise ScenarioError(name, value, "must be an integer")
+    s.collocation  # noqa: B018 - validates
 
 
 def _check_integer(name: str, value: Any) -> None:
@@ -368,6 +394,9 @@ def scenario_from_parameters(parameters: Mapping[str, Any]) -> Scenario:
     iterations = _get(params, "solver.max_iterations")
     if isinstance(iterations, float) and iterations.is_integer():
         iterations = int(iterations)
+    sizes = {name: _get(params, f"collocation.{name}") for name in ("segments", "degree")}
+    sizes = {name: int(v) if isinstance(v, float) and v.is_integer() else v
+             for name, v in sizes.items()}
     verify = _get(params, "solver.verify")
     if not isinstance(verify, bool):
         raise ScenarioError("solver.verify", verify, "must be true or false")
@@ -406,6 +435,8 @@ def scenario_from_parameters(parameters: Mapping[str, Any]) -> Scenario:
             verify=verify,
         ),
         frame_id=_get(params, "frame_id"),
+        method=_get(params, "collocation.method"),
+        **sizes,
     )
 
 
@@ -429,6 +460,9 @@ def scenario_to_parameters(s: Scenario) -> dict[str, Any]:
         "separation_release_radius": s.separation_release_radius,
         "obstacle_margin": s.obstacle_margin,
         "collocation.nodes": s.nodes,
+        "collocation.method": s.method,
+        "collocation.segments": s.segments,
+        "collocation.degree": s.degree,
         "weights.time": s.weights.time,
         "weights.goal": s.weights.goal,
         "weights.control": s.weights.control,

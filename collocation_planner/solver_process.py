@@ -36,10 +36,11 @@ from collections.abc import Callable
 from multiprocessing.connection import Connection
 from typing import Any
 
-from .layout import ProblemShape, problem_shape
-from .planner import Planner
+from .layout import ProblemShape
+from .planner import Planner, scenario_shape
 from .result import PlanResult, Progress
 from .scenario import Scenario
+from .transcription_radau import RadauShape
 
 __all__ = ["CANCEL_GRACE_S", "SolverProcess", "TIMEOUT_GRACE_S"]
 
@@ -76,9 +77,10 @@ class SolverProcess:
         """The child's process id, or None when no child runs."""
         return self._process.pid if self._process is not None else None
 
-    def shape_for(self, scenario: Scenario) -> ProblemShape:
-        """The NLP shape the child builds for ``scenario`` (:func:`.layout.problem_shape`)."""
-        return problem_shape(scenario, self._checks_per_interval)
+    def shape_for(self, scenario: Scenario) -> ProblemShape | RadauShape:
+        """The NLP shape the child builds for ``scenario``
+        (:func:`.planner.scenario_shape`: its own collocation method)."""
+        return scenario_shape(scenario, self._checks_per_interval)
 
     def prepare(self, scenario: Scenario) -> float:
         """Start the child and build the NLP ``scenario`` needs (ahead of the first plan).

@@ -9,7 +9,7 @@ import pytest
 from test_cli import SEED, run_cli, write_scenario
 
 from collocation_planner.collocation_method import CollocationMethod
-from collocation_planner.layout import WorldParameters
+from collocation_planner.layout import ProblemShape, WorldParameters
 from collocation_planner.planner import Planner
 from collocation_planner.radau import differentiation_matrix, radau_points, state_points
 from collocation_planner.radau_plan import RadauVehiclePlan
@@ -81,7 +81,8 @@ def test_straight_run_takes_the_analytic_time_with_radau(planner):
     assert (result.method, result.segments, result.degree, result.nodes) == ("radau", 4, 3, 13)
     assert result.final_time == pytest.approx((math.hypot(18.0, 9.0) - 2.0) / SPEED, rel=1e-6)
     np.testing.assert_allclose(result.vehicles[0].steering, 0.0, atol=1e-6)
-    assert planner.method == CollocationMethod()  # the method applied to that plan only
+    # The method applied to that plan only: the scenario's own (Hermite-Simpson) stays.
+    assert planner.method is None and isinstance(planner.shape_for(scenario), ProblemShape)
 
 
 def test_clearance_rows_see_an_obstacle_between_the_radau_points():

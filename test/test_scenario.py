@@ -46,9 +46,8 @@ def test_near_goal_file_moves_rover1_beside_the_goal():
 def test_parameters_round_trip():
     s = scenario_from_parameters(seed_parameters())
     flat = scenario_to_parameters(s)
-    # The transcription is chosen beside the scenario (collocation_method.py), not in it.
-    method_keys = {"collocation.method", "collocation.segments", "collocation.degree"}
-    assert set(flat) == set(PARAMETER_DEFAULTS) - method_keys
+    # Every scenario row, the collocation method's included (issue #13).
+    assert set(flat) == set(PARAMETER_DEFAULTS)
     assert scenario_from_parameters(flat) == s
 
 

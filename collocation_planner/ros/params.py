@@ -151,16 +151,12 @@ def parameter_values(node: Node, rows: Mapping[str, Parameter]) -> dict[str, Any
 
 
 def scenario_of(values: Mapping[str, Any]) -> Scenario:
-    """The scenario of a node's parameter values (node-only values are ignored).
+    """The scenario of a node's parameter values (node-only values are ignored), its
+    collocation method (``collocation.method``, ``.segments``, ``.degree``) included.
 
     Raises:
         ScenarioError: naming the parameter and value at fault.
     """
-    method = values.get("collocation.method", "hermite_simpson")
-    if method != "hermite_simpson":
-        raise ScenarioError("collocation.method", method, "the nodes plan with hermite_simpson "
-                            "only so far: the simulator replays steering linearly between "
-                            "points, not with the Radau interpolant (use the CLI or the API)")
     return scenario_from_parameters({k: v for k, v in values.items() if k in PARAMETER_DEFAULTS})
 
 

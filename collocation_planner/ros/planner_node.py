@@ -30,7 +30,6 @@ from trajectory_msgs.msg import JointTrajectory
 from visualization_msgs.msg import MarkerArray
 
 from ..inputs import PlannerInputs, obstacle_store, warm_start_allowed
-from ..layout import problem_shape
 from ..plan_gate import PlanGate, Ticket
 from ..scenario import Circle, Pose, ScenarioError
 from ..solver_process import SolverProcess
@@ -116,7 +115,7 @@ class PlannerNode(Node):
                                               callback_group=MutuallyExclusiveCallbackGroup())
         self.get_logger().info(
             f"ready: vehicles {list(self._names)}, {len(base.obstacles)} obstacles, "
-            f"N = {base.nodes}; call {self.resolve_service_name('~/plan')} to plan")
+            f"{_method_text(base)}; call {self.resolve_service_name('~/plan')} to plan")
 
     @property
     def vehicle_names(self) -> tuple[str, ...]:
@@ -149,6 +148,9 @@ class PlannerNode(Node):
             self._inputs.set_obstacles(obstacle_store(scenario_of(self._values).obstacles))
         if changed & {"goal.x", "goal.y"}:
             self._inputs.set_goal(None)
+        if changed & {"collocation.method", "collocation.segments", "collocation.degree"}:
+            # The next plan builds (or takes from the cache) the NLP of the new method.
+            self.get_logger().info(f"plans now use {_method_text(scenario_of(self._values))}")
         if "replan_period" in changed:
             self._replanner.restart()
         self.get_logger().info(f"parameters changed: {sorted(changed)}")
@@ -210,7 +212,8 @@ class PlannerNode(Node):
             return PlanOutcome.invalid("invalid_world", error,
                                        "the current world cannot be planned", self._inputs, now)
         if warm is None and self._last_good is not None and warm_start_allowed(
-                self._last_good[0], scenario, lambda a, b: problem_shape(a) == problem_shape(b)):
+                self._last_good[0], scenario,
+                lambda a, b: self._planner.shape_for(a) == self._planner.shape_for(b)):
             warm = self._last_good[1]
         self.get_logger().info(
             f"planning {list(self._names)} from {sources} with {len(scenario.obstacles)} "
@@ -274,6 +277,13 @@ class PlannerNode(Node):
             time.sleep(0.1)  # rclpy sends the answer right after the callback returns
         self._action.destroy()
         self._planner.close()
+
+
+def _method_text(scenario: Any) -> str:
+    """How the node plans, for its log: "hermite_simpson, N = 65" or "radau, K = 16, d = 3"."""
+    if scenario.collocation.is_radau:
+        return f"radau, K = {scenario.segments}, d = {scenario.degree}"
+    return f"hermite_simpson, N = {scenario.nodes}"
 
 
 def main(args: list[str] | None = None) -> int:
