@@ -8,19 +8,28 @@ points. In segment k, covering (t[k d], t[(k + 1) d]]:
   t[k d + 1], ..., t[(k + 1) d] only; it may jump at a segment start, and ``steering[0]`` is
   segment 0's polynomial extended to t = 0.
 
-:class:`RadauSteering` is that steering rule for the simulator (:mod:`.simulate`), and
-:class:`RadauVehiclePlan` a :class:`~.trajectory.VehiclePlan` that evaluates both.
+:class:`RadauSteering` is that steering rule, and :class:`RadauVehiclePlan` a
+:class:`~.trajectory.VehiclePlan` that evaluates both.
+
+Replays (the planner's checks, :mod:`.simulate`, and the simulator node, :mod:`.world`)
+integrate the steering as its stream (:meth:`RadauSteering.stream`,
+:mod:`.steering_stream`): the polynomials' positions, rates and accelerations at the points,
+quintic in between. That is exact for the steering polynomials of degree d - 1 <= 5 (d <= 6)
+and, with each interval halved, within 3e-6 rad of them at d = 7 and 9; the jumps at segment
+starts are blended over :data:`~.steering_stream.JUMP_WIDTH`. On the seed the replayed paths
+stay within 1e-5 m of the exact polynomials' at every d from 2 to 9, 100 times less than the
+plans' own deviation (scripts/stream_accuracy.py).
 """
 
 from __future__ import annotations
 
-from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
 
 from .radau import lagrange_basis, radau_points, state_points
 from .scenario import VehicleParams
+from .steering_stream import JUMP_WIDTH, Piece, SteeringStream
 from .trajectory import VehiclePlan
 
 __all__ = ["RadauSteering", "RadauVehiclePlan"]
@@ -55,30 +64,50 @@ class RadauSteering:
         index = k[:, None] * d + 1 + np.arange(d)[None, :]  # (times, d)
         return np.sum(basis * values[..., index], axis=-1)
 
-    def pieces(
-        self, node_times: np.ndarray, values: np.ndarray
-    ) -> list[tuple[float, float, Callable[[float], np.ndarray]]]:
-        """(start [s], end [s], steering of time [rad] per row of ``values``) per segment:
-        each piece is smooth, so an integrator may step across it but not across its ends."""
+    def stream(
+        self, node_times: np.ndarray, values: np.ndarray, jump_width: float = JUMP_WIDTH
+    ) -> SteeringStream:
+        """The steering of the values (..., N) at ``node_times`` [s] as a quintic stream.
+
+        Per segment: its start and its Radau points, each with the segment polynomial's
+        value [rad], rate [rad/s] and acceleration [rad/s^2]; where two segments meet, the
+        point at the shared time is replaced by one ``jump_width / 2`` [s] before it on the
+        segment ending there and one as much after it on the segment starting there. Above
+        d = 6 every interval is halved (its midpoint added): the quintics then stay within
+        3e-6 rad of the polynomials (d = 7, 9 on the seed).
+        """
         node_times = np.asarray(node_times, dtype=float)
-        values = np.atleast_2d(np.asarray(values, dtype=float))
+        values = np.asarray(values, dtype=float)
+        rows = values.reshape(-1, values.shape[-1])
         d = self.degree
-        # Monomial coefficients in local time per segment: one small solve, then Horner.
+        segments = (node_times.size - 1) // d
+        inner = radau_points(d)[:-1]
+        if d > 6:
+            edges = np.concatenate([[0.0], radau_points(d)])
+            inner = np.sort(np.concatenate([inner, 0.5 * (edges[:-1] + edges[1:])]))
+        # Monomial coefficients in local time per segment: one small solve each.
         vandermonde = np.vander(radau_points(d), d, increasing=True)
-        out = []
-        for k in range((node_times.size - 1) // d):
+        polynomial = np.polynomial.polynomial
+        times, columns = [], []
+        for k in range(segments):
             t0, t1 = node_times[k * d], node_times[(k + 1) * d]
-            coefficients = np.linalg.solve(vandermonde, values[:, k * d + 1 : (k + 1) * d + 1].T)
+            span = t1 - t0
+            half = 0.5 * jump_width / span
+            s = np.concatenate([[0.0 if k == 0 else half], inner,
+                                [1.0 if k == segments - 1 else 1.0 - half]])
+            c = np.linalg.solve(vandermonde, rows[:, k * d + 1 : (k + 1) * d + 1].T)
+            columns.append(np.stack([
+                polynomial.polyval(s, polynomial.polyder(c, order, axis=0)) / span**order
+                for order in range(3)]))  # (3, rows, points)
+            times.append(t0 + s * span)
+        shape = (*values.shape[:-1], -1)
+        position, rate, acceleration = (q.reshape(shape) for q in np.concatenate(columns, -1))
+        return SteeringStream(np.concatenate(times), position, rate, acceleration)
 
-            def steering(t: float, c=coefficients, t0=t0, span=t1 - t0) -> np.ndarray:
-                s = (t - t0) / span
-                result = c[-1].copy()
-                for row in c[-2::-1]:
-                    result = result * s + row
-                return result
-
-            out.append((float(t0), float(t1), steering))
-        return out
+    def pieces(self, node_times: np.ndarray, values: np.ndarray) -> list[Piece]:
+        """The :meth:`stream`'s smooth pieces (start [s], end [s], steering of time [rad]
+        per row of ``values``), which the replay integrates one by one."""
+        return self.stream(node_times, values).pieces()
 
 
 @dataclass(frozen=True)
@@ -98,6 +127,10 @@ class RadauVehiclePlan(VehiclePlan):
     @property
     def segments(self) -> int:
         return (self.t.size - 1) // self.degree
+
+    def steering_stream(self) -> SteeringStream:
+        """The steering as published and replayed (:meth:`RadauSteering.stream`)."""
+        return self.steering_rule.stream(self.t, self.steering)
 
     def steering_at(self, times: np.ndarray) -> np.ndarray:
         """Steering [rad] at ``times`` [s] by the Radau rule, held outside [0, tf]."""

@@ -1,8 +1,9 @@
 """Replay planned steering through the kinematics with a real integrator, and check the result.
 
 This is the paper's "system vs fmincon" comparison: integrate the vehicle equations from the
-start pose with the planned steering, linearly interpolated between nodes exactly as the
-transcription assumed, and measure how far the simulated path is from the planned one and
+start pose with the planned steering, interpolated between nodes exactly as the
+transcription assumed (linear for Hermite-Simpson; a Radau plan's steering stream,
+:mod:`.steering_stream`), and measure how far the simulated path is from the planned one and
 whether it still meets the goal, obstacle and separation requirements.
 """
 
@@ -19,6 +20,7 @@ from scipy.integrate import solve_ivp
 from .dynamics import ros_rates
 from .result import json_safe
 from .scenario import Circle, Pose, Scenario, VehicleParams
+from .steering_stream import Piece
 from .trajectory import VehiclePlan
 
 __all__ = [
@@ -26,6 +28,7 @@ __all__ = [
     "SimulatedPath",
     "check_paths",
     "integrate_fleet",
+    "integrate_pieces",
     "integrate_rule",
     "integrate_steering",
     "max_deviation",
@@ -153,18 +156,33 @@ def integrate_rule(
     vehicle: VehicleParams,
     sample_times: np.ndarray,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """:func:`integrate_fleet` for steering given by node times, values and a ``rule``.
+    """:func:`integrate_fleet` for steering given by node times, values and a ``rule``:
+    :func:`integrate_pieces` of ``rule.pieces(node_times, node_steering)`` (e.g.
+    :class:`~.radau_plan.RadauSteering`). Returns x [m], y [m], yaw [rad], (vehicles,
+    samples).
+    """
+    return integrate_pieces(starts, rule.pieces(node_times, node_steering), vehicle,
+                            sample_times)
 
-    ``rule.pieces(node_times, node_steering)`` is a list of (start [s], end [s], steering
-    of time [rad] per vehicle), each smooth inside (e.g.
-    :class:`~.radau_plan.RadauSteering`); every piece is one DOP853 call, so the error
-    control never steps across a kink. Returns x [m], y [m], yaw [rad], (vehicles, samples).
+
+def integrate_pieces(
+    starts: Sequence[Pose],
+    pieces: Sequence[Piece],
+    vehicle: VehicleParams,
+    sample_times: np.ndarray,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Integrate several vehicles from ``starts`` under steering given piece by piece.
+
+    ``pieces`` are (start [s], end [s], steering of time [rad] per vehicle), consecutive and
+    each smooth inside (:meth:`.steering_stream.SteeringStream.pieces`); every piece is one
+    DOP853 call, so the error control never steps across a kink. Samples before the first
+    piece hold the start. Returns x [m], y [m], yaw [rad], (vehicles, samples).
     """
     sample_times = np.asarray(sample_times, dtype=float)
     state = np.ravel([[p.x, p.y, p.yaw] for p in starts]).astype(float)
     out = np.tile(state[:, None], (1, sample_times.size))
     speed, wheelbase = vehicle.speed, vehicle.wheelbase
-    for t0, t1, steering in rule.pieces(node_times, node_steering):
+    for t0, t1, steering in pieces:
         inside = (sample_times > t0) & (sample_times <= t1)
         if t1 <= t0:
             continue

@@ -14,6 +14,7 @@ import numpy as np
 
 from .dynamics import ros_rates
 from .scenario import VehicleParams
+from .steering_stream import SteeringStream
 
 __all__ = ["VehiclePlan", "hermite_basis"]
 
@@ -58,6 +59,11 @@ class VehiclePlan:
     def steering_at(self, times: np.ndarray) -> np.ndarray:
         """Steering [rad] at ``times`` [s], linear between nodes, held outside [0, tf]."""
         return np.interp(times, self.t, self.steering)
+
+    def steering_stream(self) -> SteeringStream:
+        """The steering as published on ``/<vehicle>/steering``: the node values, linear in
+        between, with :meth:`steering_rate` for information (:mod:`.steering_stream`)."""
+        return SteeringStream(self.t, self.steering, self.steering_rate())
 
     def steering_rate(self) -> np.ndarray:
         """Steering rate at the nodes [rad/s]: the slope of the linear control, averaged at

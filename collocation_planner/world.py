@@ -5,7 +5,9 @@ The simulator node (:mod:`.ros.simulator_node`) converts messages into
 :class:`SteeringCommand` and planned paths, calls :meth:`World.advance` on its timer and
 publishes :meth:`World.pose` and :meth:`World.report`. Replays integrate the kinematics with
 :func:`~collocation_planner.simulate.integrate_steering`, the same integrator and linear
-steering interpolation as the planner's checks, and the report uses the same check functions
+steering interpolation as the planner's checks (a stream with accelerations, a Radau plan's:
+:func:`~collocation_planner.simulate.integrate_pieces` of its quintic pieces, as the
+checks), and the report uses the same check functions
 (:func:`~collocation_planner.simulate.min_obstacle_clearance` ...), so the planner's checks
 and the simulator's report cannot disagree by construction.
 
@@ -31,11 +33,13 @@ from .result import json_safe
 from .scenario import Circle, Pose, Scenario, VehicleParams
 from .simulate import (
     GOAL_TOLERANCE,
+    integrate_pieces,
     integrate_steering,
     max_deviation,
     min_obstacle_clearance,
     min_pair_separation,
 )
+from .steering_stream import SteeringStream
 
 __all__ = ["GROUP_WINDOW", "Disturbance", "Replay", "ReplayError", "SteeringCommand", "Track",
            "World"]
@@ -57,12 +61,22 @@ class SteeringCommand:
     Attributes:
         stamp_ns: the stream's header stamp [ns] (the plan start it was made for).
         times: strictly increasing times from the stream start [s], starting at 0.
-        steering: steering at those times [rad], + = left, linear in between.
+        steering: steering at those times [rad], + = left, linear in between ...
+        rates, accelerations: ... unless both are given, [rad/s] and [rad/s^2] at those
+            times: then quintic in between (a Radau plan's stream,
+            :mod:`.steering_stream`).
     """
 
     stamp_ns: int
     times: np.ndarray
     steering: np.ndarray
+    rates: np.ndarray | None = None
+    accelerations: np.ndarray | None = None
+
+    @property
+    def stream(self) -> SteeringStream:
+        """The steering as a :class:`~.steering_stream.SteeringStream` (its interpolant)."""
+        return SteeringStream(self.times, self.steering, self.rates, self.accelerations)
 
     @property
     def duration(self) -> float:
@@ -106,7 +120,8 @@ class Disturbance:
         # The wheels stop at the mechanical limit, whatever the command plus the error.
         steering = np.clip(steering, -math.pi / 2, math.pi / 2)
         speed = vehicle.speed * (1.0 + self.speed_scale_error)
-        return (SteeringCommand(command.stamp_ns, command.times, steering),
+        # A quintic stream keeps its rates: the errors are blended by its quintics.
+        return (dataclasses.replace(command, steering=steering),
                 dataclasses.replace(vehicle, speed=speed))
 
     def measured(self, pose: Pose, rng: np.random.Generator) -> Pose:
@@ -179,6 +194,13 @@ class Replay:
         a, b = self.elapsed, min(until, self.duration)
         if b <= a:
             return
+        if self.command.stream.quintic:
+            # The stream's own pieces cut to [a, b]: the interpolant the planner replayed.
+            samples = np.append(self._grid[(self._grid > a) & (self._grid < b)], b)
+            x, y, yaw = (q[0] for q in integrate_pieces(
+                [self._state], self.command.stream.pieces(a, b), self.vehicle, samples))
+            self._append(samples, x, y, yaw, b)
+            return
         times, steering = self.command.times, self.command.steering
         # Integrate [a, b] under the same linear steering: the stream's nodes inside it plus
         # both ends (linear interpolation of a linear function is exact).
@@ -187,12 +209,16 @@ class Replay:
         x, y, yaw = integrate_steering(
             self._state, nodes, np.interp(nodes, times, steering), self.vehicle, samples
         )
+        self._append(samples, x, y, yaw, b)
+
+    def _append(self, samples: np.ndarray, x: np.ndarray, y: np.ndarray, yaw: np.ndarray,
+                until: float) -> None:
         self.t += samples.tolist()
         self.x += x.tolist()
         self.y += y.tolist()
         self.yaw += yaw.tolist()
         self._state = Pose(float(x[-1]), float(y[-1]), float(yaw[-1]))
-        self.elapsed = b
+        self.elapsed = until
 
     def arrays(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """Samples so far: stream time [s], x [m], y [m], yaw [rad]."""

@@ -352,19 +352,22 @@ def path_to_arrays(path: Path) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.n
 
 
 def plan_to_steering(plan: VehiclePlan, frame_id: str, stamp: Time) -> JointTrajectory:
-    """The plan's steering at its nodes: joint "steering", positions [rad, + = left],
-    velocities [rad/s], time_from_start from the plan start ``stamp``."""
+    """The plan's steering stream (:meth:`VehiclePlan.steering_stream`): joint "steering",
+    positions [rad, + = left], velocities [rad/s], and for a Radau plan accelerations
+    [rad/s^2] (quintic between points, :mod:`~collocation_planner.steering_stream`);
+    time_from_start from the plan start ``stamp``."""
+    stream = plan.steering_stream()
     msg = JointTrajectory(joint_names=[STEERING_JOINT])
     msg.header.frame_id = frame_id
     msg.header.stamp = stamp
-    for t, steering, rate in zip(plan.t, plan.steering, plan.steering_rate()):
-        msg.points.append(
-            JointTrajectoryPoint(
-                positions=[float(steering)],
-                velocities=[float(rate)],
-                time_from_start=seconds_to_duration(float(t)),
-            )
-        )
+    for k, t in enumerate(stream.times):
+        point = JointTrajectoryPoint(positions=[float(stream.positions[k])],
+                                     time_from_start=seconds_to_duration(float(t)))
+        if stream.rates is not None:
+            point.velocities = [float(stream.rates[k])]
+        if stream.accelerations is not None:
+            point.accelerations = [float(stream.accelerations[k])]
+        msg.points.append(point)
     return msg
 
 
@@ -383,15 +386,18 @@ MIN_STEERING_INTERVAL = 1e-3
 def steering_from_msg(
     msg: JointTrajectory, source: str = "steering", max_steering: float | None = None
 ) -> SteeringCommand:
-    """Validate a steering stream and return its node times and angles.
+    """Validate a steering stream and return its times and angles (and, when its points
+    carry accelerations, their velocities and accelerations: the quintic stream of a Radau
+    plan; :mod:`~collocation_planner.steering_stream`).
 
     A stream whose first point is later than 0 holds that first angle from 0 (a point at 0 is
-    added), which is also what linear interpolation outside the nodes means.
+    added, at rest), which is also what linear interpolation outside the nodes means.
 
     Raises:
         ConversionError: wrong joint names, no points, a point without exactly one position,
-            NaN/inf values, negative or non-increasing times, or a steering angle beyond
-            ``max_steering``.
+            NaN/inf values, negative or non-increasing times, a steering angle beyond
+            ``max_steering``, or accelerations on some points only or without exactly one
+            velocity and one acceleration.
     """
     if list(msg.joint_names) != [STEERING_JOINT]:
         raise ConversionError(
@@ -404,6 +410,9 @@ def steering_from_msg(
                               f"more than the {MAX_STEERING_POINTS} points a stream may have")
     times = []
     angles = []
+    quintic = any(len(point.accelerations) for point in msg.points)
+    rates: list[float] = []
+    accelerations: list[float] = []
     for k, point in enumerate(msg.points):
         name = f"{source} points[{k}]"
         if len(point.positions) != 1:
@@ -419,6 +428,16 @@ def steering_from_msg(
             )
         if not all(math.isfinite(v) for v in point.velocities):
             raise ConversionError(f"{name}.velocities", list(point.velocities), "must be finite")
+        if quintic:
+            for label, values, kept in (("velocities", point.velocities, rates),
+                                        ("accelerations", point.accelerations, accelerations)):
+                if len(values) != 1:
+                    raise ConversionError(
+                        f"{name}.{label}", list(values), "needs exactly one value: a stream "
+                        "with accelerations has one velocity and one acceleration per point")
+                if not math.isfinite(values[0]):
+                    raise ConversionError(f"{name}.{label}", list(values), "must be finite")
+                kept.append(float(values[0]))
         t = duration_to_seconds(point.time_from_start)
         if t < 0.0:
             raise ConversionError(f"{name}.time_from_start", t, "must be >= 0")
@@ -436,11 +455,16 @@ def steering_from_msg(
     if times[0] > 0.0:
         times.insert(0, 0.0)
         angles.insert(0, angles[0])
+        if quintic:
+            rates.insert(0, 0.0)
+            accelerations.insert(0, 0.0)
     if len(times) < 2:
         raise ConversionError(
             f"{source} points", len(msg.points), "needs a point after time 0 (a duration)"
         )
-    return SteeringCommand(stamp_nanoseconds(msg.header.stamp), np.array(times), np.array(angles))
+    return SteeringCommand(
+        stamp_nanoseconds(msg.header.stamp), np.array(times), np.array(angles),
+        np.array(rates) if quintic else None, np.array(accelerations) if quintic else None)
 
 
 # ---------------------------------------------------------------------------------------------
