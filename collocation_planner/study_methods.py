@@ -84,10 +84,9 @@ def run_method_study(
     rows = []
     for name, size, degree in sizes:
         if name == "radau":
-            method, case = CollocationMethod("radau", size, degree), scenario
+            case = CollocationMethod("radau", size, degree).apply(scenario)
         else:
-            method, case = CollocationMethod(), scenario.replace(nodes=size)
-        planner.method = method
+            case = CollocationMethod().apply(scenario.replace(nodes=size))
         planner.prepare(case)
         cold = planner.plan(case)
         warm = planner.plan(_moved(case), warm_start=cold)
