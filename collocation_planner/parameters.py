@@ -206,8 +206,9 @@ NODE_PARAMETERS = (
     Parameter("disturbance.steering_bias", "double", 0.0, "rad",
               "added to every commanded steering angle", low=-0.5, high=0.5, node="simulator"),
     Parameter("disturbance.steering_noise", "double", 0.0, "rad",
-              "standard deviation of a steering error drawn at every stream point, linear in "
-              "between", low=0.0, high=0.5, node="simulator"),
+              "standard deviation of a steering error drawn at every stream point, "
+              "interpolated as the stream is (linear; a Radau stream: quintic)", low=0.0,
+              high=0.5, node="simulator"),
     Parameter("disturbance.speed_scale_error", "double", 0.0, "",
               "the vehicles drive at speed * (1 + this)", low=-0.5, high=0.5,
               node="simulator"),
