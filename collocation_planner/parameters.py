@@ -172,7 +172,8 @@ _SCENARIO = (
     Parameter("collocation.nodes", "integer", 65, "",
               "collocation nodes N per vehicle", low=3, high=MAX_NODES),
     Parameter("collocation.method", "string", "hermite_simpson", "",
-              "transcription: hermite_simpson or radau (the nodes: hermite_simpson only)",
+              "transcription: hermite_simpson (on collocation.nodes nodes) or radau (on "
+              "collocation.segments segments of collocation.degree)",
               choices=("hermite_simpson", "radau")),
     Parameter("collocation.segments", "integer", 16, "",
               "Radau segments K (unused by hermite_simpson)", low=1, high=128),
@@ -222,8 +223,9 @@ NODE_PARAMETERS = (
     Parameter("disturbance.steering_bias", "double", 0.0, "rad",
               "added to every commanded steering angle", low=-0.5, high=0.5, node="simulator"),
     Parameter("disturbance.steering_noise", "double", 0.0, "rad",
-              "standard deviation of a steering error drawn at every stream point, linear in "
-              "between", low=0.0, high=0.5, node="simulator"),
+              "standard deviation of a steering error drawn at every stream point, "
+              "interpolated as the stream is (linear; a Radau stream: quintic)", low=0.0,
+              high=0.5, node="simulator"),
     Parameter("disturbance.speed_scale_error", "double", 0.0, "",
               "the vehicles drive at speed * (1 + this)", low=-0.5, high=0.5,
               node="simulator"),
