@@ -18,10 +18,22 @@ from collections.abc import Sequence
 import numpy as np
 
 from .result import PlanResult
-from .scenario import Pose, VehicleParams
+from .scenario import Circle, Pose, Scenario, ScenarioError, VehicleParams
 from .trajectory import VehiclePlan
 
-__all__ = ["fleet_progress", "predicted_starts", "progress_along", "remaining_plan"]
+__all__ = [
+    "MARGIN_SPARE",
+    "fleet_progress",
+    "margin_for_starts",
+    "predicted_starts",
+    "progress_along",
+    "remaining_plan",
+    "replan_world",
+]
+
+#: A replan whose start has drifted into an obstacle's margin plans with a margin this much
+#: [m] smaller than the start's clearance (the margin is a buffer, the radius the obstacle).
+MARGIN_SPARE = 0.01
 
 #: Samples per collocation interval when a pose is located on a plan.
 _SAMPLES = 20
@@ -84,3 +96,38 @@ def remaining_plan(result: PlanResult, elapsed: float, vehicle: VehicleParams) -
     share = start + (end - start) * elapsed / result.final_time
     return dataclasses.replace(result, final_time=final_time, vehicles=tuple(vehicles),
                                decision=None, window=(share, end))
+
+
+def margin_for_starts(margin: float, starts: Sequence[Pose], obstacles: Sequence[Circle]) -> float:
+    """The largest obstacle margin [m], at most ``margin``, that every start keeps with
+    :data:`MARGIN_SPARE` to spare; 0 when a start is closer than that to an obstacle itself
+    (the scenario's validation then names it)."""
+    clearances = [math.hypot(p.x - o.x, p.y - o.y) - o.radius for p in starts for o in obstacles]
+    return max(0.0, min([margin, *(c - MARGIN_SPARE for c in clearances)]))
+
+
+def replan_world(scenario: Scenario, margin: float, separation_margin: float,
+                 obstacle_lead: float) -> Scenario:
+    """The world a receding-horizon replan plans in, from ``scenario`` (its starts the
+    predicted ones, any obstacle margin):
+
+    * moving obstacles where they will be ``obstacle_lead`` [s] on (the starts are predicted
+      that far ahead);
+    * the obstacle ``margin`` [m], or less where a disturbed start has drifted into it
+      (:func:`margin_for_starts`): a start inside a margin would make the world invalid and
+      leave the fleet on its old plan, driving deeper in;
+    * ``min_separation`` plus ``separation_margin`` [m] where the starts allow it.
+
+    Raises:
+        ScenarioError: the world cannot be planned even so (a start inside an obstacle).
+    """
+    obstacles = tuple(o.at(obstacle_lead) for o in scenario.obstacles)
+    world = scenario.replace(
+        obstacles=obstacles,
+        obstacle_margin=margin_for_starts(margin, scenario.starts, obstacles))
+    if separation_margin > 0.0:
+        try:
+            world = world.replace(min_separation=world.min_separation + separation_margin)
+        except ScenarioError:
+            pass  # the starts are closer than that already: plan without it
+    return world

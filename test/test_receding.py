@@ -8,12 +8,14 @@ import math
 import pytest
 
 from collocation_planner.receding import (
+    MARGIN_SPARE,
     fleet_progress,
     predicted_starts,
     progress_along,
     remaining_plan,
+    replan_world,
 )
-from collocation_planner.scenario import Pose, Scenario
+from collocation_planner.scenario import Circle, Pose, Scenario, ScenarioError
 
 
 def test_a_pose_is_located_on_its_plan_and_its_offset_is_kept_ahead(
@@ -58,3 +60,36 @@ def test_the_rest_of_a_plan_warm_starts_the_replan_at_the_same_arrival(
     with pytest.raises(ValueError, match="elapsed"):
         remaining_plan(result, result.final_time + 1.0, seed_scenario.vehicle)
     assert math.isfinite(replan.checks.max_plan_deviation)
+
+
+def test_a_replan_from_inside_an_obstacle_margin_plans_with_what_the_start_keeps(
+    planner, seed_scenario: Scenario
+) -> None:
+    # Disturbed, rover1 has drifted 0.3 m into the 0.5 m margin of obstacle 1 (5, 4, r 2):
+    # the scenario refuses such a start, the replan world shrinks the margin to 0.2 m for it.
+    obstacle = seed_scenario.obstacles[1]
+    start = Pose(obstacle.x - obstacle.radius - 0.2, obstacle.y, math.pi / 2)
+    with pytest.raises(ScenarioError) as refused:
+        seed_scenario.replace(obstacle_margin=0.5,
+                              starts=(start, seed_scenario.starts[1]))
+    assert refused.value.obstacle == 1
+    drifted = seed_scenario.replace(obstacle_margin=0.0, starts=(start, seed_scenario.starts[1]))
+    world = replan_world(drifted, margin=0.5, separation_margin=0.2, obstacle_lead=0.0)
+    assert world.obstacle_margin == pytest.approx(0.2 - MARGIN_SPARE)
+    assert world.min_separation == pytest.approx(seed_scenario.min_separation + 0.2)
+    result = planner.plan(world)
+    assert result.success, result.message
+    # An obstacle that will cover a start by the time the replan starts is refused, named.
+    coming = Circle(start.x - 3.0, start.y, 1.0, vx=1.0)
+    with pytest.raises(ScenarioError) as covered:
+        replan_world(drifted.replace(obstacles=drifted.obstacles + (coming,)), margin=0.5,
+                     separation_margin=0.0, obstacle_lead=3.0)
+    assert covered.value.obstacle == len(drifted.obstacles)
+
+
+def test_a_replan_meets_moving_obstacles_where_they_will_be(seed_scenario: Scenario) -> None:
+    mover = Circle(10.0, 20.0, 1.0, vx=0.5, vy=-0.1)
+    scenario = seed_scenario.replace(obstacles=seed_scenario.obstacles + (mover,))
+    world = replan_world(scenario, margin=0.0, separation_margin=0.0, obstacle_lead=4.0)
+    assert world.obstacles[-1] == Circle(12.0, 19.6, 1.0, vx=0.5, vy=-0.1)
+    assert world.obstacles[:-1] == seed_scenario.obstacles, "standing ones stay"

@@ -31,6 +31,7 @@ from visualization_msgs.msg import MarkerArray
 
 from ..inputs import PlannerInputs, obstacle_store, warm_start_allowed
 from ..plan_gate import PlanGate, Ticket
+from ..receding import replan_world
 from ..scenario import OBSTACLE_AXES, Circle, Pose, ScenarioError
 from ..solver_process import SolverProcess
 from .answers import PlanOutcome, progress_document
@@ -166,28 +167,28 @@ class PlannerNode(Node):
 
     def plan(self, ticket: Ticket, starts: dict[str, Pose] | None = None,
              goal: Circle | None = None, max_solve_time: float = 0.0,
-             progress: Any = None, warm: Any = None,
+             progress: Any = None, warm: Any = None, replan: bool = False,
              separation_margin: float = 0.0, obstacle_lead: float = 0.0) -> PlanOutcome:
         """Plan the current world (with a request's overrides) and publish a good plan.
 
         ``warm`` is a warm start chosen by the caller (receding-horizon replanning); by
         default the last good plan is one when the world moved by little.
-        ``separation_margin`` [m] is planned on top of ``min_separation`` where the starts
-        allow it (a replan's buffer against disturbances). Moving obstacles are planned
-        from where they will be ``obstacle_lead`` [s] after they were heard (a replan's
-        starts are predicted that far ahead too).
+        A ``replan`` (receding horizon) plans in :func:`~collocation_planner.receding.
+        replan_world`: ``separation_margin`` [m] on top of ``min_separation`` where the starts
+        allow it, moving obstacles where they will be ``obstacle_lead`` [s] after they were
+        heard, and the obstacle margin shrunk where a start has drifted into it.
         Never raises: every failure is an outcome (the caller answers it).
         """
         try:
             return self._plan(ticket, starts, goal, max_solve_time, progress, warm,
-                              separation_margin, obstacle_lead)
+                              replan, separation_margin, obstacle_lead)
         except Exception as error:  # every call gets an answer; the node keeps running
             self.get_logger().error("plan call failed:\n" + traceback.format_exc())
             return PlanOutcome.refused("error", f"internal error: {type(error).__name__}: "
                                                 f"{error}")
 
     def _plan(self, ticket: Ticket, starts: dict[str, Pose] | None, goal: Circle | None,
-              max_solve_time: float, progress: Any, warm: Any,
+              max_solve_time: float, progress: Any, warm: Any, replan: bool,
               separation_margin: float, obstacle_lead: float) -> PlanOutcome:
         now = time.monotonic()
         stale = self._inputs.stale(self._values["pose_timeout"], now)
@@ -202,16 +203,14 @@ class PlannerNode(Node):
             if max_solve_time > 0.0:
                 base = base.replace(solver=dataclasses.replace(
                     base.solver, max_solve_time=max_solve_time))
-            scenario, sources = self._inputs.world(base, starts, goal)
-            if obstacle_lead > 0.0 and any(o.moving for o in scenario.obstacles):
-                scenario = scenario.replace(
-                    obstacles=tuple(o.at(obstacle_lead) for o in scenario.obstacles))
-            if separation_margin > 0.0:
-                try:
-                    scenario = scenario.replace(
-                        min_separation=scenario.min_separation + separation_margin)
-                except ScenarioError:
-                    pass  # the starts are closer than that already: plan without it
+            if replan:
+                # Validated without the margin first: replan_world gives back what it can.
+                scenario, sources = self._inputs.world(base.replace(obstacle_margin=0.0),
+                                                       starts, goal)
+                scenario = replan_world(scenario, base.obstacle_margin, separation_margin,
+                                        obstacle_lead)
+            else:
+                scenario, sources = self._inputs.world(base, starts, goal)
         except ScenarioError as error:
             self.get_logger().warning(f"cannot plan the current world: {error}")
             return PlanOutcome.invalid("invalid_world", error,

@@ -88,7 +88,8 @@ class Replanner:
                            max(radius - GOAL_BUFFER, radius / 2))
             outcome = node.plan(ticket, starts=dict(zip(node.vehicle_names, starts)),
                                 goal=inner, warm=remaining_plan(result, later, scenario.vehicle),
-                                separation_margin=SEPARATION_BUFFER, obstacle_lead=ahead)
+                                replan=True, separation_margin=SEPARATION_BUFFER,
+                                obstacle_lead=ahead)
         finally:
             node.gate.leave(ticket)
         self._latency += LATENCY_WEIGHT * (outcome.wall_time_s - self._latency)
