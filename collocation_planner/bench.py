@@ -17,6 +17,10 @@ median run reported; the baselines run once. Ipopt's ``max_wall_time`` caps the 
 baseline's iterations, not its solver set-up inside ``opti.solve``, so a capped Opti run can
 take longer than the cap.
 
+The cold plans run without the on-disk NLP cache (:mod:`.nlp_cache`), so that they build;
+``--cache-bench`` adds the first plans of fresh processes with and without it
+(:mod:`.cache_bench`).
+
 It also plans the four-vehicle, twelve-obstacle scenario at N = 65 and compares its cold time
 with the seed's, the two timed in turn at the end of the run (:func:`time_cold_interleaved`).
 The planner is only called through its public API, so the benchmark measures whatever the
@@ -47,7 +51,9 @@ import numpy as np
 import scipy
 
 from .baselines import DEFAULT_CAP_S, slsqp_plan, textbook_opti_plan
+from .cache_bench import cache_targets, format_cache, run_cache_bench
 from .fleet_bench import fleet_targets, format_fleet, run_fleet
+from .nlp_cache import NlpCache
 from .planner import Planner
 from .result import PlanResult, Progress, json_safe
 from .scenario import Pose, Scenario, load_scenario
@@ -167,7 +173,7 @@ def time_cold_and_warm(
     colds: list[dict] = []
     warms: list[dict] = []
     for _ in range(max(1, repeats)):
-        planner = Planner()
+        planner = Planner(cache=NlpCache(None))  # cold means built, whatever is on disk
         cold_result, cold = _timed_plan(planner, scenario)
         colds.append(cold)
         if warm:
@@ -380,6 +386,7 @@ def run_benchmark(
     fleet_path: Path | None = None,
     repeats: int = 1,
     fleets: bool = False,
+    cache_bench: bool = False,
     log: Callable[[str], None] | None = _stderr,
 ) -> dict:
     """Run the benchmark and return its report (the JSON document).
@@ -396,6 +403,8 @@ def run_benchmark(
         repeats: planner measurements per N (median reported, see
             :func:`time_cold_and_warm`); the baselines run once.
         fleets: also run the fleet section of issue #11 (:mod:`.fleet_bench`).
+        cache_bench: also time fresh processes' first plans, cold and with a warm NLP
+            cache, at N = 65 and 257 (:mod:`.cache_bench`).
         log: progress sink (one line per run); None for silence.
     """
     say = log or (lambda _message: None)
@@ -466,6 +475,12 @@ def run_benchmark(
             lambda s: _with_time_limit(s, baseline_cap_s), repeats, say,
         )
 
+    cache_report = None
+    if cache_bench:
+        cache_report = run_cache_bench(
+            seed_file, repeats=repeats, limit_s=baseline_cap_s, log=say
+        )
+
     small, large = _row(rows, REFERENCE_NODES), _row(rows, 257)
     machine["load_average_end"] = list(os.getloadavg())
     report = {
@@ -484,11 +499,13 @@ def run_benchmark(
         "rows": rows,
         "fleet": fleet_report,
         "fleets": fleet_family,
+        "cache": cache_report,
         "scaling": {
             "cold_257_over_65": _ratio(large["cold"], small["cold"]) if small and large else None
         },
         "targets": _targets(rows, fleet_report)
-        + (fleet_targets(fleet_family, _target) if fleet_family else []),
+        + (fleet_targets(fleet_family, _target) if fleet_family else [])
+        + (cache_targets(cache_report, _target) if cache_report else []),
         "elapsed_s": time.perf_counter() - started,
     }
     if output is not None:
@@ -603,7 +620,10 @@ def format_report(report: dict) -> str:
         ]
     if report.get("fleets"):
         out += format_fleet(report["fleets"])
-    out += ["", "Targets (issues #4 and #11)" if report.get("fleets") else "Targets (issue #4)"]
+    if report.get("cache"):
+        out += format_cache(report["cache"])
+    issue_11 = report.get("fleets") or report.get("cache")
+    out += ["", "Targets (issues #4 and #11)" if issue_11 else "Targets (issue #4)"]
     for t in report["targets"]:
         verdict = {True: "PASS", False: "FAIL", None: "n/a "}[t["pass"]]
         value = "-" if t["value"] is None else f"{t['value']:.3g}"
@@ -670,6 +690,11 @@ def build_parser() -> argparse.ArgumentParser:
         help="also time the fleet family of issue #11 (2-16 vehicles, warm replan, memory)",
     )
     parser.add_argument(
+        "--cache-bench", action="store_true",
+        help="also time fresh processes' first plans, cold and with a warm NLP cache "
+        "(N = 65, 257)",
+    )
+    parser.add_argument(
         "--seed-scenario", type=Path, default=None, metavar="YAML",
         help="scenario timed at every N (default config/seed_scenario.yaml)",
     )
@@ -706,6 +731,7 @@ def main(argv: list[str] | None = None) -> int:
         fleet_path=args.fleet_scenario,
         repeats=repeats,
         fleets=args.fleet,
+        cache_bench=args.cache_bench,
     )
     print_report(report)
     if args.output is not None:

@@ -35,6 +35,12 @@ def _parser() -> argparse.ArgumentParser:
     solve.add_argument("--method", help="hermite_simpson (default) or radau")
     solve.add_argument("--segments", type=int, help="Radau segments K (overrides the file)")
     solve.add_argument("--degree", type=int, help="Radau degree d (overrides the file)")
+    cache = solve.add_mutually_exclusive_group()
+    cache.add_argument(
+        "--cache", type=Path, metavar="DIR",
+        help="keep built NLPs in DIR for later processes (default: $COLLOCATION_PLANNER_CACHE)",
+    )
+    cache.add_argument("--no-cache", action="store_true", help="no NLP cache")
 
     study = commands.add_parser("study", help="the paper's node and control-weight studies")
     study.add_argument("kind", choices=("nodes", "weights", "methods"))
@@ -82,6 +88,15 @@ def _method(args: argparse.Namespace):
         raise ScenarioError(flag, flags[flag], error.reason) from None
 
 
+def _cache(args: argparse.Namespace):
+    """The NLP cache the flags ask for; None: the environment's (:mod:`.nlp_cache`)."""
+    from .nlp_cache import NlpCache
+
+    if args.no_cache:
+        return NlpCache(None)
+    return NlpCache(args.cache) if args.cache is not None else None
+
+
 def _solve(args: argparse.Namespace) -> int:
     from .planner import Planner
     from .simulate import simulate_plan
@@ -90,7 +105,7 @@ def _solve(args: argparse.Namespace) -> int:
     scenario, method = _method(args)
     if args.nodes is not None:
         scenario = scenario.replace(nodes=args.nodes)
-    result = Planner(method=method).plan(scenario)
+    result = Planner(method=method, cache=_cache(args)).plan(scenario)
     document = result.to_dict()
     args.output.parent.mkdir(parents=True, exist_ok=True)
     args.output.write_text(json.dumps(document, indent=2) + "\n", encoding="utf-8")

@@ -29,6 +29,7 @@ from collections.abc import Callable
 from .collocation_method import CollocationMethod
 from .guess import NoRouteError
 from .layout import ProblemShape, problem_shape
+from .nlp_cache import NlpCache
 from .radau_start import radau_candidates
 from .refinement import refine
 from .result import PlanResult, Progress
@@ -79,14 +80,18 @@ class Planner:
         checks_per_interval: clearance points enforced inside every collocation interval.
         method: the transcription (:class:`~.collocation_method.CollocationMethod`;
             Hermite-Simpson when None); :meth:`plan` may override it per plan.
+        cache: where built NLPs are kept across processes (:mod:`.nlp_cache`); None: what
+            ``$COLLOCATION_PLANNER_CACHE`` names (by default no cache). What this Planner
+            builds is written there after each :meth:`plan` or :meth:`prepare`.
 
     A Planner runs one plan at a time; use one per thread.
     """
 
     def __init__(
         self, solver_options: dict | None = None, checks_per_interval: int = 1,
-        method: CollocationMethod | None = None,
+        method: CollocationMethod | None = None, cache: NlpCache | None = None,
     ) -> None:
+        self.cache = cache if cache is not None else NlpCache.from_environment()
         self._solver_options = {**DEFAULT_SOLVER_OPTIONS, **(solver_options or {})}
         self._checks_per_interval = checks_per_interval
         self.method = method or CollocationMethod()
@@ -114,7 +119,10 @@ class Planner:
     def prepare(self, scenario: Scenario) -> float:
         """Build the NLP ``scenario`` needs ahead of its first plan; the seconds it took
         (0 if it was built)."""
-        return self.transcription(self.shape_for(scenario), scenario.solver.tolerance)[1]
+        try:
+            return self.transcription(self.shape_for(scenario), scenario.solver.tolerance)[1]
+        finally:
+            self._save_built()
 
     def close(self) -> None:
         """Drop the built NLPs (the :class:`~.solver_process.SolverProcess` interface)."""
@@ -134,7 +142,7 @@ class Planner:
         started = time.perf_counter()
         options = {**self._solver_options, "ipopt.tol": tolerance}
         kind = RadauTranscription if isinstance(shape, RadauShape) else Transcription
-        built = kind(shape, options, on_iteration=self._on_iteration)
+        built = kind(shape, options, on_iteration=self._on_iteration, cache=self.cache)
         self._transcriptions[key] = built
         while len(self._transcriptions) > CACHED_SHAPES:
             self._transcriptions.popitem(last=False)
@@ -142,6 +150,12 @@ class Planner:
         if self._session is not None:
             self._session.build_time += elapsed
         return built, elapsed
+
+    def _save_built(self) -> None:
+        """Hand the NLPs built since the last call to the cache (written in the background,
+        so that no plan waits for it)."""
+        for built in self._transcriptions.values():
+            built.save_derivatives()
 
     def _coarse(self, scenario: Scenario) -> Transcription:
         """The Hermite-Simpson NLP of ``scenario``, whatever this Planner's method (a Radau
@@ -198,6 +212,7 @@ class Planner:
             )
         finally:
             self._session = None
+            self._save_built()
 
     def _plan(
         self,

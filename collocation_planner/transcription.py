@@ -43,6 +43,7 @@ from .layout import (
     parameter_sizes,
     problem_shape,
 )
+from .nlp_cache import DERIVATIVES, NlpCache, NlpSizes, cache_key
 from .trajectory import hermite_basis
 
 __all__ = [
@@ -78,6 +79,11 @@ class Transcription:
         rows: rows of g by kind: "defects", "midpoints", "goal", "obstacles", "separation".
         lbg, ubg: bounds of g.
         variable_count, constraint_count: sizes of z and g.
+        from_cache: whether the solver's derivatives came from ``cache`` (:mod:`.nlp_cache`).
+
+    With a ``cache``, the derivative functions Ipopt needs are loaded from it when it holds
+    this NLP (most of a cold build, :mod:`.nlp_cache`), else generated; freshly generated
+    ones are left in :attr:`unsaved` for the caller to store (:meth:`save_derivatives`).
     """
 
     def __init__(
@@ -85,6 +91,7 @@ class Transcription:
         shape: ProblemShape,
         solver_options: dict | None = None,
         on_iteration: Callable[[int, float, float], bool] | None = None,
+        cache: NlpCache | None = None,
     ) -> None:
         self.shape = shape
         self.layout = shape.layout
@@ -135,7 +142,8 @@ class Transcription:
         self.variable_count = z.numel()
         self.constraint_count = g.numel()
         self._solver, self._monitor = self._build_solver(
-            {"x": z, "p": p, "f": cost, "g": g}, p.numel(), solver_options, on_iteration
+            {"x": z, "p": p, "f": cost, "g": g}, p.numel(), solver_options, on_iteration,
+            cache,
         )
 
     def _step(self, final_time: ca.SX) -> ca.SX:
@@ -222,11 +230,16 @@ class Transcription:
     def _build_solver(
         self, nlp: dict[str, ca.SX], parameter_count: int, solver_options: dict | None,
         on_iteration: Callable[[int, float, float], bool] | None,
+        cache: NlpCache | None = None,
     ) -> tuple[ca.Function, IterationMonitor | None]:
         options = {
             "print_time": False,
             "ipopt.print_level": 0,
             "ipopt.sb": "yes",
+            # lam_p (the parameters' multipliers) is never read; its gradient function is a
+            # derivative generation of its own at every build.
+            "calc_lam_p": False,
+            "no_nlp_grad": True,
             **(solver_options or {}),
         }
         monitor = None
@@ -236,7 +249,36 @@ class Transcription:
                 self.lbg, self.ubg, on_iteration,
             )
             options["iteration_callback"] = monitor
-        return ca.nlpsol("collocation", "ipopt", nlp, options), monitor
+        # The solver is built from a Function rather than the expressions, so that the same
+        # (z, p) -> (f, g) checks a cached entry against this NLP.
+        oracle = ca.Function(
+            "nlp", [nlp["x"], nlp["p"]], [nlp["f"], nlp["g"]], ["x", "p"], ["f", "g"]
+        )
+        self.from_cache = False
+        self.unsaved: tuple[str, NlpSizes, NlpCache] | None = None
+        if cache is not None and cache.enabled:
+            key = cache_key(self.shape, type(self), solver_options)
+            sizes = NlpSizes(self.variable_count, parameter_count, self.constraint_count)
+            derivatives = cache.load(key, sizes, oracle)
+            if derivatives is not None:
+                options.update({option: derivatives[name] for name, option in DERIVATIVES})
+                self.from_cache = True
+            else:
+                self.unsaved = (key, sizes, cache)
+        return ca.nlpsol("collocation", "ipopt", oracle, options), monitor
+
+    def save_derivatives(self) -> None:
+        """Store this NLP's generated derivatives in the cache it was built with, on a
+        background thread (nothing to do if they came from it or there is no cache)."""
+        if self.unsaved is None:
+            return
+        key, sizes, cache = self.unsaved
+        self.unsaved = None
+        try:
+            functions = {name: self._solver.get_function(name) for name, _ in DERIVATIVES}
+        except RuntimeError:  # e.g. a quasi-Newton Hessian: no nlp_hess_l to keep
+            return
+        cache.save_later(key, sizes, functions)
 
     def solve(
         self,

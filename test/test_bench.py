@@ -128,10 +128,11 @@ def test_bench_main_writes_the_documented_report(tmp_path: Path, capsys) -> None
     assert status == 0
     report = json.loads(output.read_text(encoding="utf-8"))
     assert set(report) == {
-        "schema", "machine", "settings", "rows", "fleet", "fleets", "scaling", "targets",
-        "elapsed_s",
+        "schema", "machine", "settings", "rows", "fleet", "fleets", "cache", "scaling",
+        "targets", "elapsed_s",
     }
     assert report["fleets"] is None  # the fleet family runs with --fleet only
+    assert report["cache"] is None  # the fresh-process cache section with --cache-bench only
     assert report["schema"] == SCHEMA
     assert {"date", "cpu_count", "casadi"} <= set(report["machine"])
     (row,) = report["rows"]
@@ -173,3 +174,20 @@ def test_bench_main_writes_the_documented_report(tmp_path: Path, capsys) -> None
 def test_bench_main_rejects_bad_node_lists() -> None:
     with pytest.raises(SystemExit):
         main(["--nodes", "65,two"])
+
+
+def test_the_cache_section_times_fresh_processes_side_by_side(tmp_path: Path) -> None:
+    """Cold and warm-cache first plans, each in a process of its own: the warm ones load
+    every NLP (the coarse mesh and the full one) and plan the same as the cold one."""
+    from collocation_planner.bench import _target
+    from collocation_planner.cache_bench import cache_targets, format_cache, run_cache_bench
+
+    seed = write_scenario(tmp_path / "seed.yaml", one_rover(11).replace(solver=SolverSettings()))
+    report = run_cache_bench(seed, nodes=(11,), repeats=1, limit_s=60.0)
+    (row,) = report["rows"]
+    assert row["nodes"] == 11 and row["same_plan"] and row["all_hits"]
+    assert row["fill"]["cache_stores"] >= 1 and row["cold"]["cache_hits"] == 0
+    assert row["warm"]["cache_hits"] == row["fill"]["cache_stores"]
+    assert row["ratio"] == row["warm"]["total_s"] / row["cold"]["total_s"]
+    assert cache_targets(report, _target) == []  # targets at N = 65 and 257 only
+    assert format_cache(report)[-1].split()[0] == "11"
