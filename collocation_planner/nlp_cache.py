@@ -1,32 +1,38 @@
-"""Built NLP derivatives kept on disk, so that a new process does not pay for them again.
+"""Built NLP derivatives kept on disk as compiled code, so that a new process does not pay for
+them again.
 
 What is cached, and why that and not the solver: most of a cold NLP build is CasADi generating
 the derivative functions Ipopt needs (the objective gradient, the constraint Jacobian and the
 Lagrangian's Hessian: about 0.8 of the build at N = 65 and 0.9 at N = 257; the SX graph of the
 constraints is the rest). The solver itself cannot be stored: its iteration callback
 (:class:`~.ipopt_monitor.IterationMonitor`) is Python. So the three derivative functions are
-serialised (CasADi's own format) and the solver is built from them, which skips their
-generation (:meth:`~.transcription.Transcription._build_solver`).
+stored and the solver is built from them (:meth:`~.transcription.Transcription._build_solver`).
 
-What it saves, measured (docs/performance.md, "NLP cache"): little. Deserialising an SX
-function rebuilds its expression graph, which costs about as much as CasADi's AD generating it
-(seed at N = 65 and 257: the same build time either way; eight vehicles: about 0.6x). Compiled
-C code would load in milliseconds, but gcc needs 10 s and 1 GB for N = 65 and 2 min and 5 GB
-for N = 257. So the cache is off unless asked for.
+Stored as what (docs/performance.md, "NLP cache"): CasADi's serialisation was measured first
+and saves nothing, because reading a serialised SX function rebuilds its expression graph,
+which costs what the AD spends generating it. Compiled C code loads in milliseconds, so an
+entry is a shared library: CasADi generates the C source (work vector on the heap), it is cut
+into functions of :data:`CHUNK_STATEMENTS` statements in translation units of
+:data:`UNIT_STATEMENTS` (gcc's time and memory grow faster than linearly with a function's
+and a file's size: one function for N = 257 took 2 min and 5 GB), and a detached, niced child
+process compiles it with ``gcc -O0`` after the plan that built the NLP: 7 s of CPU for
+N = 65, about 40 s for N = 257. The next process finds it. Without a C compiler nothing is
+stored (logged once).
 
-Where: ``$COLLOCATION_PLANNER_CACHE``: unset, empty or ``off``: no cache; ``on``:
-``$XDG_CACHE_HOME/collocation_planner`` (else ``~/.cache/collocation_planner``); anything
-else: that folder. A missing folder is created; one that cannot be created or written to only
-means nothing is kept.
+Where: ``$COLLOCATION_PLANNER_CACHE``: unset, empty or ``off``: no cache (the default, since
+an entry costs that compile); ``on``: ``$XDG_CACHE_HOME/collocation_planner`` (else
+``~/.cache/collocation_planner``); anything else: that folder. A missing folder is created;
+one that cannot be created or written to only means nothing is kept.
 
-One file per :func:`cache_key`: the problem shape, the transcription class, the CasADi
+One entry per :func:`cache_key`: the problem shape, the transcription class, the CasADi
 version, the CasADi-level solver options and a hash of the package's source files (any edit
-of the package invalidates every entry, which is coarser than needed but never stale). A file
-is a JSON header line (key, payload size and SHA-256, the NLP sizes) and the payload; it is
-written to a temporary file and renamed, and on load it is trusted only if the header's key,
-size and checksum match, it deserialises, the functions have the NLP's sizes and they give
-the same f and g as the freshly built constraint graph at a test point. Anything else is a
-miss: the NLP is built as without a cache (logged once per reason) and the file replaced.
+of the package invalidates every entry, which is coarser than needed but never stale). An
+entry is the library and a JSON header (key, the library's size and SHA-256, the NLP sizes),
+each written to a temporary name and renamed, the header last. On load it is trusted only if
+the header's key, size and checksum match, the library loads, its functions have the NLP's
+sizes and they give the same f and g as the freshly built constraint graph at a test point.
+Anything else is a miss: the NLP is built as without a cache (logged once per reason) and the
+entry compiled again.
 
 Nothing here imports ROS.
 """
@@ -38,9 +44,13 @@ import hashlib
 import json
 import logging
 import os
+import re
+import shutil
+import subprocess
+import sys
 import tempfile
 import threading
-from collections.abc import Sequence
+import time
 from pathlib import Path
 from typing import Any
 
@@ -168,22 +178,25 @@ class NlpSizes:
 
 
 class NlpCache:
-    """The on-disk store of derivative functions, one file per :func:`cache_key`.
+    """The on-disk store of compiled derivative functions, one entry per :func:`cache_key`.
 
     Args:
-        folder: where the files live; None disables the cache (every load misses, nothing
+        folder: where the entries live; None disables the cache (every load misses, nothing
             is written).
+        compiler: the C compiler (default ``$CC``, else ``gcc``).
 
-    ``hits``, ``misses`` and ``stores`` count this object's loads and completed writes;
-    writes run on background threads (:meth:`save_later`), :meth:`wait` joins them.
+    ``hits`` and ``misses`` count this object's loads; ``stores`` the entries its compiles
+    put in place, as far as :meth:`save` or :meth:`wait` saw them finish.
     """
 
-    def __init__(self, folder: str | Path | None) -> None:
+    def __init__(self, folder: str | Path | None, compiler: str | None = None) -> None:
         self.folder = Path(folder).expanduser() if folder is not None else None
+        self.compiler = compiler or os.environ.get("CC") or "gcc"
         self.hits = 0
         self.misses = 0
         self.stores = 0
         self._threads: list[threading.Thread] = []
+        self._children: list[subprocess.Popen] = []
         self._lock = threading.Lock()
 
     @classmethod
@@ -195,10 +208,11 @@ class NlpCache:
     def enabled(self) -> bool:
         return self.folder is not None
 
-    def path(self, key: str) -> Path:
-        """The file of ``key`` (the folder must be set)."""
+    def paths(self, key: str) -> tuple[Path, Path]:
+        """(library, header) of ``key`` (the folder must be set)."""
         assert self.folder is not None
-        return self.folder / f"nlp-{key[:32]}.casadi"
+        stem = self.folder / f"nlp-{key[:32]}"
+        return stem.with_suffix(".so"), stem.with_suffix(".json")
 
     # -----------------------------------------------------------------------------------------
 
@@ -213,18 +227,18 @@ class NlpCache:
         """
         if self.folder is None:
             return None
-        path = self.path(key)
+        library, header_path = self.paths(key)
         try:
-            data = path.read_bytes()
+            header_text = header_path.read_text(encoding="utf-8")
         except FileNotFoundError:
             self._count(hit=False)
             return None
-        except OSError as error:
-            return self._reject("unreadable", f"cannot read {path}: {error}")
+        except (OSError, UnicodeDecodeError) as error:
+            return self._reject("unreadable", f"cannot read {header_path}: {error}")
         try:
-            functions = _decode(data, key, sizes, reference)
+            functions = _open(library, header_text, key, sizes, reference)
         except _Rejected as error:
-            return self._reject(error.reason, f"ignoring {path}: {error}; building the NLP")
+            return self._reject(error.reason, f"ignoring {library}: {error}; building the NLP")
         self._count(hit=True)
         return functions
 
@@ -241,53 +255,126 @@ class NlpCache:
                 self.misses += 1
 
     def save(self, key: str, sizes: NlpSizes, functions: dict[str, ca.Function]) -> bool:
-        """Write ``functions`` under ``key`` (temporary file, then rename); whether it was
-        written. An unwritable folder is logged once, never raised."""
-        if self.folder is None:
-            return False
-        try:
-            self.folder.mkdir(parents=True, exist_ok=True)
-            data = _encode(key, sizes, functions)
-            descriptor, temporary = tempfile.mkstemp(
-                prefix=".nlp-", suffix=".tmp", dir=self.folder
-            )
-            try:
-                with os.fdopen(descriptor, "wb") as stream:
-                    stream.write(data)
-                # The rename is atomic: a reader sees the old file or the whole new one.
-                os.replace(temporary, self.path(key))
-            except BaseException:
-                Path(temporary).unlink(missing_ok=True)
-                raise
-        except OSError as error:
-            _log_once("unwritable", f"cannot write to {self.folder} ({error}); not caching")
-            return False
-        with self._lock:
-            self.stores += 1
-        return True
+        """Compile ``functions`` into the entry of ``key`` and wait for it; whether it is in
+        place. An unwritable folder or a missing compiler is logged once, never raised."""
+        child = self._start(key, sizes, functions)
+        return child is not None and self._finished(child)
 
     def save_later(
         self, key: str, sizes: NlpSizes, functions: dict[str, ca.Function]
     ) -> None:
-        """:meth:`save` on a background thread. Serialising releases the GIL and takes as
-        long as 0.3-0.7 s for N = 257, so it must not sit between a plan and its caller;
-        the thread is not a daemon, so a process that plans and exits still writes."""
+        """:meth:`save` without waiting: the C source is generated on a thread and compiled
+        by a detached child, which finishes even if this process exits first (a CLI call
+        leaves its entry for the next one)."""
         if self.folder is None:
             return
-        thread = threading.Thread(
-            target=self.save, args=(key, sizes, functions), name="nlp-cache-save"
-        )
+
+        def start() -> None:
+            try:
+                child = self._start(key, sizes, functions)
+            except Exception as error:  # noqa: BLE001 - a cache must never break a plan
+                _log_once("generate", f"cannot generate an entry ({error}); not caching")
+                return
+            if child is not None:
+                with self._lock:
+                    self._children.append(child)
+
+        thread = threading.Thread(target=start, name="nlp-cache-save")
         with self._lock:
             self._threads = [t for t in self._threads if t.is_alive()]
             self._threads.append(thread)
         thread.start()
 
     def wait(self, timeout_s: float | None = None) -> None:
-        """Wait for the background writes started so far."""
+        """Wait for the compiles started so far (tests, benchmarks)."""
         with self._lock:
             threads = list(self._threads)
         for thread in threads:
             thread.join(timeout_s)
+        with self._lock:
+            children, self._children = self._children, []
+        for child in children:
+            self._finished(child, timeout_s)
+
+    def _finished(self, child: subprocess.Popen, timeout_s: float | None = None) -> bool:
+        try:
+            code = child.wait(timeout_s)
+        except subprocess.TimeoutExpired:
+            return False
+        if code == 0:
+            with self._lock:
+                self.stores += 1
+            return True
+        _log_once("compile", f"compiling an entry failed (exit {code}; log kept in "
+                             f"{self.folder}/.build-*)")
+        return False
+
+    def _start(
+        self, key: str, sizes: NlpSizes, functions: dict[str, ca.Function]
+    ) -> subprocess.Popen | None:
+        """Generate the sources of ``key``'s entry and start its compile; None when there is
+        nothing to do (no folder, no compiler, another process compiling it) or it failed."""
+        if self.folder is None:
+            return None
+        if shutil.which(self.compiler) is None:
+            _log_once("compiler", f"no C compiler {self.compiler!r}; not caching")
+            return None
+        library, header = self.paths(key)
+        lock = library.with_suffix(".lock")
+        build: Path | None = None
+        locked = False
+        try:
+            self.folder.mkdir(parents=True, exist_ok=True)
+            locked = _take(lock)
+            if not locked:
+                return None  # another process is compiling this entry
+            build = Path(tempfile.mkdtemp(prefix=".build-", dir=self.folder))
+            units = _sources(build, key, functions)
+            manifest = {
+                "key": key, "sizes": dataclasses.asdict(sizes), "compiler": self.compiler,
+                "units": units, "library": str(library), "header": str(header),
+                "lock": str(lock),
+            }
+            (build / "manifest.json").write_text(json.dumps(manifest), encoding="utf-8")
+            # The child imports this module from where this process found it.
+            paths = [str(_PACKAGE.parent), *filter(None, [os.environ.get("PYTHONPATH")])]
+            with open(build / "compile.log", "wb") as log:
+                return subprocess.Popen(
+                    [sys.executable, "-m", "collocation_planner.nlp_cache", str(build)],
+                    stdin=subprocess.DEVNULL, stdout=log, stderr=log,
+                    env={**os.environ, "PYTHONPATH": os.pathsep.join(paths)},
+                    start_new_session=True,  # outlives this process and its signals
+                )
+        except OSError as error:
+            _log_once("unwritable", f"cannot write to {self.folder} ({error}); not caching")
+            if locked:
+                lock.unlink(missing_ok=True)
+            if build is not None:
+                shutil.rmtree(build, ignore_errors=True)
+            return None
+
+
+#: A compile lock older than this is taken to be a dead process's [s].
+STALE_LOCK_S = 3600.0
+#: Statements per generated C function and per translation unit (see the module text).
+CHUNK_STATEMENTS = 400
+UNIT_STATEMENTS = 12000
+
+
+def _take(lock: Path) -> bool:
+    """Create ``lock`` exclusively; a stale one is replaced."""
+    for _ in range(2):
+        try:
+            os.close(os.open(lock, os.O_CREAT | os.O_EXCL | os.O_WRONLY, 0o644))
+            return True
+        except FileExistsError:
+            try:
+                if time.time() - lock.stat().st_mtime < STALE_LOCK_S:
+                    return False
+                lock.unlink()
+            except FileNotFoundError:
+                pass
+    return False
 
 
 class _Rejected(Exception):
@@ -296,43 +383,117 @@ class _Rejected(Exception):
         self.reason = reason
 
 
-def _encode(key: str, sizes: NlpSizes, functions: dict[str, ca.Function]) -> bytes:
-    serializer = ca.StringSerializer()
-    serializer.pack([functions[name] for name, _ in DERIVATIVES])
-    payload = serializer.encode().encode("ascii")
-    header = {
-        "format": FORMAT,
-        "key": key,
-        "bytes": len(payload),
-        "sha256": hashlib.sha256(payload).hexdigest(),
-        "sizes": dataclasses.asdict(sizes),
-        "casadi": ca.__version__,
-    }
-    return json.dumps(header).encode() + b"\n" + payload
+_FUNCTION = re.compile(
+    r"^static int (casadi_f\d+)\(const casadi_real\*\* arg, casadi_real\*\* res, "
+    r"casadi_int\* iw, casadi_real\* w, int mem\) \{$"
+)
+_STATEMENT = re.compile(
+    r"^  (w\[\d+\]=[^;]*;|if \(res\[\d+\]!=0\) res\[\d+\]\[\d+\]=w\[\d+\];)$"
+)
+_CHUNK = ("__attribute__((visibility(\"hidden\"))) void nlpc_chunk{}"
+          "(const casadi_real** arg, casadi_real** res, casadi_real* w)")
 
 
-def _decode(
-    data: bytes, key: str, sizes: NlpSizes, reference: ca.Function
-) -> dict[str, ca.Function]:
-    line, _, payload = data.partition(b"\n")
+def _sources(build: Path, key: str, functions: dict[str, ca.Function]) -> list[str]:
+    """Write the entry's C sources into ``build``; their file names, main unit first.
+
+    CasADi writes each function as one flat list of single-line statements on a heap work
+    vector (``avoid_stack``); those lists are cut into chunk functions, which cannot change
+    what is computed, and the chunks spread over units that share the file's preamble (its
+    helpers renamed per unit by CasADi's own prefix macro, so that they do not collide).
+    """
+    name = f"nlp_{key[:16]}"
+    generator = ca.CodeGenerator(f"{name}.c", {"with_header": False, "avoid_stack": True})
+    for solver_name, _ in DERIVATIVES:
+        generator.add(functions[solver_name])
+    generator.generate(str(build) + os.sep)
+    lines = (build / f"{name}.c").read_text(encoding="utf-8").split("\n")
+    preamble = lines[: lines.index("/* Configuration this file was compiled with */")]
+    main: list[str] = []
+    chunks: list[list[str]] = []
+    i = 0
+    while i < len(lines):
+        match = _FUNCTION.match(lines[i])
+        if match is None:
+            main.append(lines[i])
+            i += 1
+            continue
+        end = lines.index("  return 0;", i)
+        body = lines[i + 1 : end]
+        if lines[end + 1] != "}" or not all(_STATEMENT.match(line) for line in body):
+            raise OSError(f"unexpected generated code in {match.group(1)}")
+        first = len(chunks)
+        chunks += [body[k : k + CHUNK_STATEMENTS] for k in range(0, len(body), CHUNK_STATEMENTS)]
+        calls = range(first, len(chunks))
+        main += [_CHUNK.format(k) + ";" for k in calls] + [lines[i]]
+        main += [f"  nlpc_chunk{k}(arg, res, w);" for k in calls] + ["  return 0;", "}"]
+        i = end + 2
+    (build / f"{name}.c").write_text("\n".join(main), encoding="utf-8")
+    units = [f"{name}.c"]
+    per_unit = max(1, UNIT_STATEMENTS // CHUNK_STATEMENTS)
+    for u, first in enumerate(range(0, len(chunks), per_unit)):
+        text = [f"#define CASADI_CODEGEN_PREFIX\n#define CODEGEN_PREFIX nlpc_unit{u}_",
+                *preamble]
+        for k in range(first, min(first + per_unit, len(chunks))):
+            text += [_CHUNK.format(k) + " {", *chunks[k], "}"]
+        units.append(f"unit{u}.c")
+        (build / units[-1]).write_text("\n".join(text) + "\n", encoding="utf-8")
+    return units
+
+
+def _compile(build: Path) -> None:
+    """The child's work: compile and link ``build``'s units one at a time (bounded memory,
+    one core, lowest priority), then put the library and its header in place."""
+    manifest = json.loads((build / "manifest.json").read_text(encoding="utf-8"))
+    library, header, lock = (Path(manifest[k]) for k in ("library", "header", "lock"))
     try:
-        header = json.loads(line)
+        os.nice(19)
+        objects = []
+        for unit in manifest["units"]:
+            objects.append(str(build / (unit + ".o")))
+            subprocess.run([manifest["compiler"], "-O0", "-fPIC", "-w", "-c", unit,
+                            "-o", objects[-1]], cwd=build, check=True)
+        built = build / "entry.so"
+        subprocess.run([manifest["compiler"], "-shared", "-o", str(built), *objects, "-lm"],
+                       cwd=build, check=True)
+        data = built.read_bytes()
+        document = {
+            "format": FORMAT, "key": manifest["key"], "bytes": len(data),
+            "sha256": hashlib.sha256(data).hexdigest(), "sizes": manifest["sizes"],
+            "casadi": ca.__version__,
+        }
+        staged = build / "entry.json"
+        staged.write_text(json.dumps(document), encoding="utf-8")
+        # Each rename is atomic; the header goes last, so a reader that finds it finds the
+        # library it describes (or, mid-replacement, one whose checksum then fails: a miss).
+        os.replace(built, library)
+        os.replace(staged, header)
+        shutil.rmtree(build, ignore_errors=True)
+    finally:
+        lock.unlink(missing_ok=True)
+
+
+def _open(
+    library: Path, header_text: str, key: str, sizes: NlpSizes, reference: ca.Function
+) -> dict[str, ca.Function]:
+    try:
+        header = json.loads(header_text)
     except ValueError:
         raise _Rejected("corrupt", "its header is not JSON") from None
     if not isinstance(header, dict) or header.get("key") != key:
         raise _Rejected("mismatch", "its header names another NLP")
-    if header.get("bytes") != len(payload):
-        raise _Rejected("truncated", f"{len(payload)} payload bytes, {header.get('bytes')} "
-                                     "written")
-    if header.get("sha256") != hashlib.sha256(payload).hexdigest():
+    try:
+        data = library.read_bytes()
+    except OSError as error:
+        raise _Rejected("unreadable", f"the library cannot be read ({error})") from None
+    if header.get("bytes") != len(data):
+        raise _Rejected("truncated", f"{len(data)} bytes, {header.get('bytes')} written")
+    if header.get("sha256") != hashlib.sha256(data).hexdigest():
         raise _Rejected("corrupt", "its checksum does not match")
     try:
-        loaded = ca.StringDeserializer(payload.decode("ascii")).unpack()
+        functions = {name: ca.external(name, str(library)) for name, _ in DERIVATIVES}
     except Exception as error:  # noqa: BLE001 - a bad entry is a miss, whatever CasADi says
-        raise _Rejected("corrupt", f"it does not deserialise ({type(error).__name__})") from None
-    if not isinstance(loaded, Sequence) or len(loaded) != len(DERIVATIVES):
-        raise _Rejected("mismatch", "it holds other functions")
-    functions = dict(zip((name for name, _ in DERIVATIVES), loaded))
+        raise _Rejected("corrupt", f"it does not load ({type(error).__name__})") from None
     _check(functions, sizes, reference)
     return functions
 
@@ -361,3 +522,7 @@ def _check(functions: dict[str, ca.Function], sizes: NlpSizes, reference: ca.Fun
     for cached, fresh in ((f_cached, f_ref), (g_cached, g_ref)):
         if not np.allclose(cached, fresh, rtol=1e-12, atol=1e-12, equal_nan=True):
             raise _Rejected("stale", "its functions give other values than the NLP")
+
+
+if __name__ == "__main__":
+    _compile(Path(sys.argv[1]))

@@ -188,6 +188,8 @@ def test_the_cache_section_times_fresh_processes_side_by_side(tmp_path: Path) ->
     assert row["nodes"] == 11 and row["same_plan"] and row["all_hits"]
     assert row["fill"]["cache_stores"] >= 1 and row["cold"]["cache_hits"] == 0
     assert row["warm"]["cache_hits"] == row["fill"]["cache_stores"]
-    assert row["ratio"] == row["warm"]["total_s"] / row["cold"]["total_s"]
+    assert row["before"]["cache_hits"] == 0
+    assert row["ratio"] == row["warm"]["total_s"] / row["before"]["total_s"]
+    assert row["warm_over_cold"] == row["warm"]["total_s"] / row["cold"]["total_s"]
     assert cache_targets(report, _target) == []  # targets at N = 65 and 257 only
     assert format_cache(report)[-1].split()[0] == "11"

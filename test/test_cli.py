@@ -1,8 +1,10 @@
 """The offline CLI: exit codes, RESULT.json, figure, clear errors and no traceback."""
 
 import json
+import os
 import subprocess
 import sys
+import time
 from pathlib import Path
 
 import yaml
@@ -94,3 +96,33 @@ def test_bench_subcommand_takes_its_own_options(tmp_path):
     report = json.loads(out.read_text())
     assert [row["nodes"] for row in report["rows"]] == [21]
 
+
+
+def test_solve_cache_flags(tmp_path):
+    """--cache DIR keeps the built NLPs for the next call, which plans the same; --no-cache
+    writes nothing even when the environment names a folder."""
+    folder = tmp_path / "cache"
+    first, second = tmp_path / "first.json", tmp_path / "second.json"
+    written = []
+    for out in (first, second):
+        done = run_cli("solve", str(SEED), "--output", str(out), "--nodes", "21",
+                       "--cache", str(folder))
+        assert done.returncode == 0, done.stderr
+        # The CLI has exited; the detached compile it started puts the entry in place.
+        deadline = time.monotonic() + 240
+        while list(folder.glob("*.lock")) and time.monotonic() < deadline:
+            time.sleep(0.2)
+        written.append({p.name: p.stat().st_mtime_ns for p in folder.glob("nlp-*")})
+    assert written[0] and written[1] == written[0]  # the second call loaded, rewrote nothing
+    a, b = (json.loads(p.read_text()) for p in (first, second))
+    assert (a["iterations"], a["final_time"]) == (b["iterations"], b["final_time"])
+
+    elsewhere = tmp_path / "env-cache"
+    done = subprocess.run(
+        [sys.executable, "-m", "collocation_planner", "solve", str(SEED), "--output",
+         str(tmp_path / "third.json"), "--nodes", "21", "--no-cache"],
+        cwd=ROOT, capture_output=True, text=True, timeout=300,
+        env={**os.environ, "COLLOCATION_PLANNER_CACHE": str(elsewhere)},
+    )
+    assert done.returncode == 0, done.stderr
+    assert not elsewhere.exists()

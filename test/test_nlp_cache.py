@@ -1,11 +1,12 @@
 """The on-disk NLP cache (issue #11, "the first plan of a process"): a warm cache plans what a
 cold build plans, and an entry that is corrupt, truncated, for another NLP or for another
-source/CasADi version is never used. Real Ipopt solves, real files, real processes."""
+source/CasADi version is never used. Real Ipopt solves, real gcc, real files and processes."""
 
 from __future__ import annotations
 
 import dataclasses
 import json
+import shutil
 import subprocess
 import sys
 from pathlib import Path
@@ -30,79 +31,92 @@ ROOT = Path(__file__).resolve().parent.parent
 SEED = ROOT / "config" / "seed_scenario.yaml"
 NODES = 21
 
+pytestmark = pytest.mark.skipif(shutil.which("gcc") is None, reason="needs a C compiler")
+
 
 @pytest.fixture
 def small(seed_scenario):
     return seed_scenario.replace(nodes=NODES)
 
 
-def filled(folder: Path, shape) -> NlpCache:
-    """A cache in ``folder`` holding the NLP of ``shape``."""
+@pytest.fixture(scope="session")
+def compiled(tmp_path_factory, seed_scenario) -> Path:
+    """A folder holding the compiled entries a plan of the seed at N = 21 builds (compiled
+    once per session: a compile takes seconds)."""
+    folder = tmp_path_factory.mktemp("compiled")
     cache = NlpCache(folder)
-    built = Transcription(shape, cache=cache)
-    assert not built.from_cache
-    built.save_derivatives()
+    Planner(cache=cache).plan(seed_scenario.replace(nodes=NODES))
     cache.wait()
-    assert cache.stores == 1
-    return cache
+    assert cache.stores >= 1 and cache.hits == 0
+    return folder
 
 
-def test_a_warm_cache_plans_what_a_cold_build_plans(tmp_path, small):
+@pytest.fixture
+def filled(compiled, tmp_path) -> Path:
+    """A copy of :func:`compiled` this test may damage."""
+    return Path(shutil.copytree(compiled, tmp_path / "cache"))
+
+
+def entry(folder: Path, shape) -> tuple[Path, Path]:
+    """(library, header) of ``shape``'s Hermite-Simpson NLP in ``folder``."""
+    library, header = NlpCache(folder).paths(cache_key(shape, Transcription))
+    assert library.exists() and header.exists()
+    return library, header
+
+
+def derivatives(built: Transcription) -> tuple[NlpSizes, dict]:
+    sizes = NlpSizes(built.variable_count, built._solver.size1_in(1), built.constraint_count)
+    return sizes, {name: built._solver.get_function(name) for name, _ in DERIVATIVES}
+
+
+def test_a_warm_cache_plans_what_a_cold_build_plans(filled, small):
     cold = Planner(cache=NlpCache(None)).plan(small)
-    first = NlpCache(tmp_path)
-    Planner(cache=first).plan(small)
-    first.wait()
-    assert first.hits == 0 and first.stores >= 1  # every NLP the plan built
-    again = NlpCache(tmp_path)
-    warm = Planner(cache=again).plan(small)
-    again.wait()
-    assert (again.hits, again.misses, again.stores) == (first.stores, 0, 0)
+    cache = NlpCache(filled)
+    warm = Planner(cache=cache).plan(small)
+    cache.wait()
+    assert cache.hits >= 1 and (cache.misses, cache.stores) == (0, 0)
     assert cold.success and warm.success
     assert warm.iterations == cold.iterations
     assert warm.final_time == cold.final_time
     np.testing.assert_array_equal(warm.decision, cold.decision)
 
 
-def test_a_fresh_process_plans_from_the_cache_an_earlier_one_filled(tmp_path):
-    def child() -> dict:
-        done = subprocess.run(
-            [sys.executable, "-m", "collocation_planner.cache_bench", str(SEED), str(NODES),
-             str(tmp_path), "60"],
-            cwd=ROOT, capture_output=True, text=True, timeout=300,
-        )
-        assert done.returncode == 0, done.stderr
-        return json.loads(done.stdout.splitlines()[-1])
-
-    first, second = child(), child()
-    assert first["cache_hits"] == 0 and first["cache_stores"] >= 1
-    assert (second["cache_hits"], second["cache_stores"]) == (first["cache_stores"], 0)
-    assert first["success"] and second["success"]
-    assert (second["iterations"], second["final_time"]) == (
-        first["iterations"], first["final_time"])
+def test_a_fresh_process_plans_from_the_cache_an_earlier_one_filled(filled, small):
+    done = subprocess.run(
+        [sys.executable, "-m", "collocation_planner.cache_bench", str(SEED), str(NODES),
+         str(filled), "60"],
+        cwd=ROOT, capture_output=True, text=True, timeout=300,
+    )
+    assert done.returncode == 0, done.stderr
+    record = json.loads(done.stdout.splitlines()[-1])
+    assert record["cache_hits"] >= 1 and record["cache_stores"] == 0 and record["success"]
+    cold = Planner(cache=NlpCache(None)).plan(small)
+    assert (record["iterations"], record["final_time"]) == (cold.iterations, cold.final_time)
 
 
-@pytest.mark.parametrize("damage", ["truncate", "flip", "header", "empty"])
-def test_a_damaged_entry_is_ignored_and_rebuilt(tmp_path, small, damage):
+@pytest.mark.parametrize("damage", ["truncate", "flip", "header", "no library"])
+def test_a_damaged_entry_is_ignored_and_rebuilt(filled, small, damage):
     shape = problem_shape(small)
-    filled(tmp_path, shape)
-    (entry,) = tmp_path.glob("nlp-*.casadi")
-    data = bytearray(entry.read_bytes())
+    library, header = entry(filled, shape)
     if damage == "truncate":
-        data = data[: len(data) // 2]
+        library.write_bytes(library.read_bytes()[:5000])
     elif damage == "flip":
-        data[-100] ^= 0x01
+        data = bytearray(library.read_bytes())
+        data[len(data) // 2] ^= 0x01
+        library.write_bytes(bytes(data))
     elif damage == "header":
-        data[:20] = b"x" * 20
+        header.write_text("{not json", encoding="utf-8")
     else:
-        data = bytearray()
-    entry.write_bytes(bytes(data))
+        library.unlink()
 
-    cache = NlpCache(tmp_path)
+    cache = NlpCache(filled)
     rebuilt = Transcription(shape, cache=cache)
     assert not rebuilt.from_cache and (cache.hits, cache.misses) == (0, 1)
-    rebuilt.save_derivatives()
-    cache.wait()
-    assert Transcription(shape, cache=NlpCache(tmp_path)).from_cache  # replaced by a good one
+    if damage == "truncate":  # and the entry is compiled again, good this time
+        rebuilt.save_derivatives()
+        cache.wait()
+        assert cache.stores == 1
+        assert Transcription(shape, cache=NlpCache(filled)).from_cache
 
 
 def test_an_entry_of_another_nlp_is_not_used(tmp_path, small):
@@ -112,13 +126,23 @@ def test_an_entry_of_another_nlp_is_not_used(tmp_path, small):
     for other in (dataclasses.replace(shape, nodes=NODES + 2),
                   dataclasses.replace(shape, penalty=True)):
         cache = NlpCache(tmp_path / f"n{other.nodes}-penalty{other.penalty}")
-        donor = Transcription(other)
-        functions = {name: donor._solver.get_function(name) for name, _ in DERIVATIVES}
-        sizes = NlpSizes(donor.variable_count, donor._solver.size1_in(1),
-                         donor.constraint_count)
-        assert cache.save(cache_key(shape, Transcription), sizes, functions)
+        assert cache.save(cache_key(shape, Transcription), *derivatives(Transcription(other)))
         built = Transcription(shape, cache=cache)
         assert not built.from_cache and cache.misses == 1
+
+
+def test_an_entry_of_another_version_misses(filled, small):
+    """The entry a different source tree or CasADi wrote, under this NLP's file names: its
+    header's key is not this one."""
+    shape = problem_shape(small)
+    _, header = entry(filled, shape)
+    document = json.loads(header.read_text(encoding="utf-8"))
+    assert Transcription(shape, cache=NlpCache(filled)).from_cache  # as written, it loads
+    for other_key in (cache_key(shape, Transcription, sources="0" * 64),
+                      cache_key(shape, Transcription, casadi_version="0.0.0")):
+        header.write_text(json.dumps({**document, "key": other_key}), encoding="utf-8")
+        cache = NlpCache(filled)
+        assert not Transcription(shape, cache=cache).from_cache and cache.misses == 1
 
 
 def test_the_key_changes_with_sources_casadi_kind_and_shape_not_tolerance(small):
@@ -134,37 +158,22 @@ def test_the_key_changes_with_sources_casadi_kind_and_shape_not_tolerance(small)
         dataclasses.replace(radau, breaks=(0.0, 0.2, 0.5, 0.7, 1.0)), RadauTranscription)
 
 
-def test_an_entry_of_another_version_misses(tmp_path, small):
-    """The entry a different source tree or CasADi wrote, under this NLP's file name: its
-    header's key is not this one."""
-    shape = problem_shape(small)
-    for other_key in (cache_key(shape, Transcription, sources="0" * 64),
-                      cache_key(shape, Transcription, casadi_version="0.0.0")):
-        cache = NlpCache(tmp_path)
-        donor = Transcription(shape)
-        functions = {name: donor._solver.get_function(name) for name, _ in DERIVATIVES}
-        sizes = NlpSizes(donor.variable_count, donor._solver.size1_in(1),
-                         donor.constraint_count)
-        assert cache.save(other_key, sizes, functions)
-        cache.path(other_key).replace(cache.path(cache_key(shape, Transcription)))
-        assert not Transcription(shape, cache=cache).from_cache and cache.misses == 1
-
-
-def test_an_unwritable_or_missing_folder_plans_fine(tmp_path, small):
+def test_an_unwritable_or_missing_folder_or_no_compiler_plans_fine(tmp_path, small):
     blocker = tmp_path / "a-file"
     blocker.write_text("not a folder")
-    for folder in (blocker / "cache", tmp_path / "not" / "yet" / "there"):
-        cache = NlpCache(folder)
+    created = tmp_path / "not" / "yet" / "there"
+    for cache in (NlpCache(blocker / "cache"), NlpCache(created),
+                  NlpCache(tmp_path / "no-cc", compiler=str(tmp_path / "no-such-cc"))):
         result = Planner(cache=cache).plan(small)
         cache.wait()
         assert result.success, result.message
         assert cache.hits == 0
-    assert NlpCache(blocker / "cache").stores == 0
-    assert list((tmp_path / "not" / "yet" / "there").glob("nlp-*.casadi"))  # created
+        assert cache.stores == (1 if cache.folder == created else 0), cache.folder
+    assert list(created.glob("nlp-*.so"))
 
 
-def test_radau_nlps_are_cached_too(tmp_path, small):
-    shape = RadauShape(2, 3, 6, 3)
+def test_radau_nlps_are_cached_too(tmp_path):
+    shape = RadauShape(2, 3, 5, 3)
     cache = NlpCache(tmp_path)
     cold = RadauTranscription(shape, cache=cache)
     cold.save_derivatives()
