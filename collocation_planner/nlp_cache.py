@@ -15,9 +15,9 @@ entry is a shared library: CasADi generates the C source (work vector on the hea
 into functions of :data:`CHUNK_STATEMENTS` statements in translation units of
 :data:`UNIT_STATEMENTS` (gcc's time and memory grow faster than linearly with a function's
 and a file's size: one function for N = 257 took 2 min and 5 GB), and a detached, niced child
-process compiles it with ``gcc -O0`` after the plan that built the NLP: 7 s of CPU for
-N = 65, about 40 s for N = 257. The next process finds it. Without a C compiler nothing is
-stored (logged once).
+process compiles it (:data:`COMPILE_FLAGS`) one unit at a time after the plan that built the
+NLP: about 50 s of CPU and 120 MB for N = 257. The next process finds it. Without a C
+compiler nothing is stored (logged once).
 
 Where: ``$COLLOCATION_PLANNER_CACHE``: unset, empty or ``off``: no cache (the default, since
 an entry costs that compile); ``on``: ``$XDG_CACHE_HOME/collocation_planner`` (else
@@ -359,6 +359,12 @@ STALE_LOCK_S = 3600.0
 #: Statements per generated C function and per translation unit (see the module text).
 CHUNK_STATEMENTS = 400
 UNIT_STATEMENTS = 12000
+#: -O1, not -O0: the -O0 library for N = 257 is 13.5 MB of straight-line code, which Ipopt's
+#: calls fetch from memory after every factorisation has evicted it (its Jacobian took 6 ms a
+#: call in a solve, against 0.9 ms on CasADi's virtual machine); -O1 is 5.2 MB and as fast
+#: as the virtual machine there, and compiles in about the same time. No contraction into
+#: fused multiply-adds, so that the library computes exactly what CasADi does.
+COMPILE_FLAGS = ("-O1", "-ffp-contract=off", "-fPIC", "-w")
 
 
 def _take(lock: Path) -> bool:
@@ -451,7 +457,7 @@ def _compile(build: Path) -> None:
         objects = []
         for unit in manifest["units"]:
             objects.append(str(build / (unit + ".o")))
-            subprocess.run([manifest["compiler"], "-O0", "-fPIC", "-w", "-c", unit,
+            subprocess.run([manifest["compiler"], *COMPILE_FLAGS, "-c", unit,
                             "-o", objects[-1]], cwd=build, check=True)
         built = build / "entry.so"
         subprocess.run([manifest["compiler"], "-shared", "-o", str(built), *objects, "-lm"],
