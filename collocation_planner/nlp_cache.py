@@ -345,8 +345,11 @@ class NlpCache:
                     env={**os.environ, "PYTHONPATH": os.pathsep.join(paths)},
                     start_new_session=True,  # outlives this process and its signals
                 )
-        except OSError as error:
-            _log_once("unwritable", f"cannot write to {self.folder} ({error}); not caching")
+        except (OSError, RuntimeError) as error:
+            if isinstance(error, OSError):
+                _log_once("unwritable", f"cannot write to {self.folder} ({error}); not caching")
+            else:
+                _log_once("generate", f"cannot generate an entry ({error}); not caching")
             if locked:
                 lock.unlink(missing_ok=True)
             if build is not None:
@@ -427,7 +430,9 @@ def _sources(build: Path, key: str, functions: dict[str, ca.Function]) -> list[s
         end = lines.index("  return 0;", i)
         body = lines[i + 1 : end]
         if lines[end + 1] != "}" or not all(_STATEMENT.match(line) for line in body):
-            raise OSError(f"unexpected generated code in {match.group(1)}")
+            # Cutting is only sound for flat single-line statements; anything else (a newer
+            # CasADi's code) is not cached rather than cut wrong.
+            raise RuntimeError(f"unexpected generated code in {match.group(1)}")
         first = len(chunks)
         chunks += [body[k : k + CHUNK_STATEMENTS] for k in range(0, len(body), CHUNK_STATEMENTS)]
         calls = range(first, len(chunks))
