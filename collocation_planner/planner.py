@@ -29,6 +29,7 @@ from collections.abc import Callable
 from .collocation_method import CollocationMethod
 from .guess import NoRouteError
 from .layout import ProblemShape, problem_shape
+from .nlp_cache import NlpCache
 from .radau_start import radau_candidates
 from .refinement import refine, retimed_multipliers
 from .result import PlanResult, Progress
@@ -91,14 +92,18 @@ class Planner:
         method: the transcription (:class:`~.collocation_method.CollocationMethod`) that
             overrides every scenario's own (``scenario.collocation``); None plans each
             scenario with its own method. :meth:`plan` may override both per plan.
+        cache: where built NLPs are kept across processes (:mod:`.nlp_cache`); None: what
+            ``$COLLOCATION_PLANNER_CACHE`` names (by default no cache). What this Planner
+            builds is written there after each :meth:`plan` or :meth:`prepare`.
 
     A Planner runs one plan at a time; use one per thread.
     """
 
     def __init__(
         self, solver_options: dict | None = None, checks_per_interval: int = 1,
-        method: CollocationMethod | None = None,
+        method: CollocationMethod | None = None, cache: NlpCache | None = None,
     ) -> None:
+        self.cache = cache if cache is not None else NlpCache.from_environment()
         self._solver_options = {**DEFAULT_SOLVER_OPTIONS, **(solver_options or {})}
         self._checks_per_interval = checks_per_interval
         self.method = method
@@ -126,7 +131,10 @@ class Planner:
     def prepare(self, scenario: Scenario) -> float:
         """Build the NLP ``scenario`` needs ahead of its first plan; the seconds it took
         (0 if it was built)."""
-        return self.transcription(self.shape_for(scenario), scenario.solver.tolerance)[1]
+        try:
+            return self.transcription(self.shape_for(scenario), scenario.solver.tolerance)[1]
+        finally:
+            self._save_built()
 
     def close(self) -> None:
         """Drop the built NLPs (the :class:`~.solver_process.SolverProcess` interface)."""
@@ -146,7 +154,7 @@ class Planner:
         started = time.perf_counter()
         options = {**self._solver_options, "ipopt.tol": tolerance}
         kind = RadauTranscription if isinstance(shape, RadauShape) else Transcription
-        built = kind(shape, options, on_iteration=self._on_iteration)
+        built = kind(shape, options, on_iteration=self._on_iteration, cache=self.cache)
         self._transcriptions[key] = built
         while len(self._transcriptions) > CACHED_SHAPES:
             self._transcriptions.popitem(last=False)
@@ -154,6 +162,12 @@ class Planner:
         if self._session is not None:
             self._session.build_time += elapsed
         return built, elapsed
+
+    def _save_built(self) -> None:
+        """Hand the NLPs built since the last call to the cache (written in the background,
+        so that no plan waits for it)."""
+        for built in self._transcriptions.values():
+            built.save_derivatives()
 
     def _coarse(self, scenario: Scenario) -> Transcription:
         """The Hermite-Simpson NLP of ``scenario``, whatever this Planner's method (a Radau
@@ -207,6 +221,7 @@ class Planner:
             )
         finally:
             self._session = None
+            self._save_built()
 
     def _plan(
         self,

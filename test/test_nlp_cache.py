@@ -1,0 +1,200 @@
+"""The on-disk NLP cache (issue #11, "the first plan of a process"): a warm cache plans what a
+cold build plans, and an entry that is corrupt, truncated, for another NLP or for another
+source/CasADi version is never used. Real Ipopt solves, real gcc, real files and processes."""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from collocation_planner.layout import problem_shape
+from collocation_planner.nlp_cache import (
+    CACHE_ENV,
+    DERIVATIVES,
+    NlpCache,
+    NlpSizes,
+    cache_key,
+    environment_folder,
+)
+from collocation_planner.planner import Planner
+from collocation_planner.transcription import Transcription
+from collocation_planner.transcription_radau import RadauShape, RadauTranscription
+
+ROOT = Path(__file__).resolve().parent.parent
+SEED = ROOT / "config" / "seed_scenario.yaml"
+NODES = 21
+
+pytestmark = pytest.mark.skipif(shutil.which("gcc") is None, reason="needs a C compiler")
+
+
+@pytest.fixture
+def small(seed_scenario):
+    return seed_scenario.replace(nodes=NODES)
+
+
+@pytest.fixture(scope="session")
+def compiled(tmp_path_factory, seed_scenario) -> Path:
+    """A folder holding the compiled entries a plan of the seed at N = 21 builds (compiled
+    once per session: a compile takes seconds)."""
+    folder = tmp_path_factory.mktemp("compiled")
+    cache = NlpCache(folder)
+    Planner(cache=cache).plan(seed_scenario.replace(nodes=NODES))
+    cache.wait()
+    assert cache.stores >= 1 and cache.hits == 0
+    return folder
+
+
+@pytest.fixture
+def filled(compiled, tmp_path) -> Path:
+    """A copy of :func:`compiled` this test may damage."""
+    return Path(shutil.copytree(compiled, tmp_path / "cache"))
+
+
+def entry(folder: Path, shape) -> tuple[Path, Path]:
+    """(library, header) of ``shape``'s Hermite-Simpson NLP in ``folder``."""
+    library, header = NlpCache(folder).paths(cache_key(shape, Transcription))
+    assert library.exists() and header.exists()
+    return library, header
+
+
+def derivatives(built: Transcription) -> tuple[NlpSizes, dict]:
+    sizes = NlpSizes(built.variable_count, built._solver.size1_in(1), built.constraint_count)
+    return sizes, {name: built._solver.get_function(name) for name, _ in DERIVATIVES}
+
+
+def test_a_warm_cache_plans_what_a_cold_build_plans(filled, small):
+    cold = Planner(cache=NlpCache(None)).plan(small)
+    cache = NlpCache(filled)
+    warm = Planner(cache=cache).plan(small)
+    cache.wait()
+    assert cache.hits >= 1 and (cache.misses, cache.stores) == (0, 0)
+    assert cold.success and warm.success
+    assert warm.iterations == cold.iterations
+    assert warm.final_time == cold.final_time
+    np.testing.assert_array_equal(warm.decision, cold.decision)
+
+
+def test_a_fresh_process_plans_from_the_cache_an_earlier_one_filled(filled, small):
+    done = subprocess.run(
+        [sys.executable, "-m", "collocation_planner.cache_bench", str(SEED), str(NODES),
+         str(filled), "60"],
+        cwd=ROOT, capture_output=True, text=True, timeout=300,
+    )
+    assert done.returncode == 0, done.stderr
+    record = json.loads(done.stdout.splitlines()[-1])
+    assert record["cache_hits"] >= 1 and record["cache_stores"] == 0 and record["success"]
+    cold = Planner(cache=NlpCache(None)).plan(small)
+    assert (record["iterations"], record["final_time"]) == (cold.iterations, cold.final_time)
+
+
+@pytest.mark.parametrize("damage", ["truncate", "flip", "header", "no library"])
+def test_a_damaged_entry_is_ignored_and_rebuilt(filled, small, damage):
+    shape = problem_shape(small)
+    library, header = entry(filled, shape)
+    if damage == "truncate":
+        library.write_bytes(library.read_bytes()[:5000])
+    elif damage == "flip":
+        data = bytearray(library.read_bytes())
+        data[len(data) // 2] ^= 0x01
+        library.write_bytes(bytes(data))
+    elif damage == "header":
+        header.write_text("{not json", encoding="utf-8")
+    else:
+        library.unlink()
+
+    cache = NlpCache(filled)
+    rebuilt = Transcription(shape, cache=cache)
+    assert not rebuilt.from_cache and (cache.hits, cache.misses) == (0, 1)
+    if damage == "truncate":  # and the entry is compiled again, good this time
+        rebuilt.save_derivatives()
+        cache.wait()
+        assert cache.stores == 1
+        assert Transcription(shape, cache=NlpCache(filled)).from_cache
+
+
+def test_an_entry_of_another_nlp_is_not_used(tmp_path, small):
+    """An entry whose header names this NLP but holds another one: wrong sizes (a larger N)
+    or the right sizes with another cost (the penalty term), as a stale entry would."""
+    shape = problem_shape(small)
+    for other in (dataclasses.replace(shape, nodes=NODES + 2),
+                  dataclasses.replace(shape, penalty=True)):
+        cache = NlpCache(tmp_path / f"n{other.nodes}-penalty{other.penalty}")
+        assert cache.save(cache_key(shape, Transcription), *derivatives(Transcription(other)))
+        built = Transcription(shape, cache=cache)
+        assert not built.from_cache and cache.misses == 1
+
+
+def test_an_entry_of_another_version_misses(filled, small):
+    """The entry a different source tree or CasADi wrote, under this NLP's file names: its
+    header's key is not this one."""
+    shape = problem_shape(small)
+    _, header = entry(filled, shape)
+    document = json.loads(header.read_text(encoding="utf-8"))
+    assert Transcription(shape, cache=NlpCache(filled)).from_cache  # as written, it loads
+    for other_key in (cache_key(shape, Transcription, sources="0" * 64),
+                      cache_key(shape, Transcription, casadi_version="0.0.0")):
+        header.write_text(json.dumps({**document, "key": other_key}), encoding="utf-8")
+        cache = NlpCache(filled)
+        assert not Transcription(shape, cache=cache).from_cache and cache.misses == 1
+
+
+def test_the_key_changes_with_sources_casadi_kind_and_shape_not_tolerance(small):
+    shape = problem_shape(small)
+    key = cache_key(shape, Transcription, {"ipopt.tol": 1e-8})
+    assert key == cache_key(shape, Transcription, {"ipopt.tol": 1e-6})
+    assert key != cache_key(shape, Transcription, sources="0" * 64)
+    assert key != cache_key(shape, Transcription, casadi_version="0.0.0")
+    assert key != cache_key(shape, Transcription, {"expand": True})
+    assert key != cache_key(dataclasses.replace(shape, nodes=NODES + 1), Transcription)
+    radau = RadauShape(shape.vehicles, shape.obstacles, 4, 3)
+    assert cache_key(radau, RadauTranscription) != cache_key(
+        dataclasses.replace(radau, breaks=(0.0, 0.2, 0.5, 0.7, 1.0)), RadauTranscription)
+
+
+def test_an_unwritable_or_missing_folder_or_no_compiler_plans_fine(tmp_path, small):
+    blocker = tmp_path / "a-file"
+    blocker.write_text("not a folder")
+    created = tmp_path / "not" / "yet" / "there"
+    for cache in (NlpCache(blocker / "cache"), NlpCache(created),
+                  NlpCache(tmp_path / "no-cc", compiler=str(tmp_path / "no-such-cc"))):
+        result = Planner(cache=cache).plan(small)
+        cache.wait()
+        assert result.success, result.message
+        assert cache.hits == 0
+        assert cache.stores == (1 if cache.folder == created else 0), cache.folder
+    assert list(created.glob("nlp-*.so"))
+
+
+def test_radau_nlps_are_cached_too(tmp_path):
+    shape = RadauShape(2, 3, 5, 3)
+    cache = NlpCache(tmp_path)
+    cold = RadauTranscription(shape, cache=cache)
+    cold.save_derivatives()
+    cache.wait()
+    warm = RadauTranscription(shape, cache=NlpCache(tmp_path))
+    assert warm.from_cache and not cold.from_cache
+    z = np.linspace(0.5, 1.5, warm.variable_count)
+    p = np.linspace(1.0, 2.0, warm._solver.size1_in(1))
+    np.testing.assert_array_equal(
+        warm.constraints_and_jacobian(z, p)[1], cold.constraints_and_jacobian(z, p)[1]
+    )
+
+
+def test_the_environment_chooses_the_folder(monkeypatch, tmp_path):
+    monkeypatch.delenv(CACHE_ENV, raising=False)
+    assert environment_folder() is None  # off unless asked for
+    monkeypatch.setenv(CACHE_ENV, "off")
+    assert environment_folder() is None
+    monkeypatch.setenv(CACHE_ENV, str(tmp_path))
+    assert environment_folder() == tmp_path
+    monkeypatch.setenv(CACHE_ENV, "on")
+    monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path))
+    assert environment_folder() == tmp_path / "collocation_planner"
+    assert NlpCache.from_environment().folder == tmp_path / "collocation_planner"
