@@ -77,6 +77,7 @@ class InitialGuess:
             yaw exactly.
         steering: steering angle [rad], + = left, within +-max_steering.
         label: ``"route"`` or ``"straight"``, the guess that produced it.
+        fractions: node times as fractions of tf, or () for evenly spaced nodes.
     """
 
     final_time: float
@@ -85,6 +86,26 @@ class InitialGuess:
     yaw: np.ndarray
     steering: np.ndarray
     label: str
+    fractions: tuple[float, ...] = ()
+
+    @property
+    def times(self) -> np.ndarray:
+        """Node times as fractions of tf."""
+        if self.fractions:
+            return np.array(self.fractions, dtype=float)
+        return np.linspace(0.0, 1.0, self.x.shape[1])
+
+    def on(self, fractions: np.ndarray) -> InitialGuess:
+        """This guess at other node times (fractions of tf), linearly interpolated."""
+        fractions = np.asarray(fractions, dtype=float)
+
+        def along(values: np.ndarray) -> np.ndarray:
+            return np.array([np.interp(fractions, self.times, row) for row in values])
+
+        return InitialGuess(
+            self.final_time, along(self.x), along(self.y), along(self.yaw),
+            along(self.steering), self.label, tuple(fractions.tolist()),
+        )
 
 
 class NoRouteError(ValueError):
@@ -407,13 +428,16 @@ def shortest_route(
 # ---------------------------------------------------------------------------------------------
 
 
-def _resample(route: np.ndarray, nodes: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """N points equally spaced in arc length along the route; their arc lengths [m] too."""
+def _resample(
+    route: np.ndarray, nodes: int, fractions: Sequence[float] = ()
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """N points along the route, equally spaced in arc length (at ``fractions`` of it if
+    given); their arc lengths [m] too."""
     steps = np.hypot(*np.diff(route, axis=0).T)
     keep = np.concatenate([[True], steps > 0.0])
     route = route[keep]
     arc = np.concatenate([[0.0], np.cumsum(steps[steps > 0.0])])
-    s = np.linspace(0.0, arc[-1], nodes)
+    s = arc[-1] * np.asarray(fractions) if len(fractions) else np.linspace(0.0, arc[-1], nodes)
     if len(route) == 1:
         return np.full(nodes, route[0, 0]), np.full(nodes, route[0, 1]), s
     return np.interp(s, arc, route[:, 0]), np.interp(s, arc, route[:, 1]), s
@@ -445,7 +469,7 @@ def _route_yaw(route: np.ndarray, s: np.ndarray, yaw0: float, wheelbase: float) 
     return yaw
 
 
-def _steering(yaw: np.ndarray, dt: float, scenario: Scenario) -> np.ndarray:
+def _steering(yaw: np.ndarray, dt: float | np.ndarray, scenario: Scenario) -> np.ndarray:
     """Steering [rad] that gives the yaw rate of ``yaw`` (per vehicle row), clipped to limits."""
     vehicle = scenario.vehicle
     rate = np.gradient(yaw, dt, axis=1) if yaw.shape[1] > 1 else np.zeros_like(yaw)
@@ -480,7 +504,8 @@ def _route_for(
 
 
 def route_guess(
-    scenario: Scenario, nodes: int | None = None, *, clearance: float = DEFAULT_CLEARANCE
+    scenario: Scenario, nodes: int | None = None, *, clearance: float = DEFAULT_CLEARANCE,
+    fractions: Sequence[float] = (),
 ) -> InitialGuess:
     """Every vehicle on its shortest collision-free route to the goal, at a constant pace.
 
@@ -493,6 +518,7 @@ def route_guess(
         scenario: the problem.
         nodes: number of nodes N (>= 2); default ``scenario.nodes``.
         clearance: preferred extra distance [m] beyond each obstacle radius + margin.
+        fractions: node times as fractions of tf (a graded mesh); default evenly spaced.
 
     Raises:
         NoRouteError: a vehicle cannot reach the goal; the message and ``vehicle`` name it.
@@ -505,11 +531,11 @@ def route_guess(
     final_time = _route_final_time(scenario, [route_length(r) for r in routes])
     xs, ys, yaws = [], [], []
     for route, pose in zip(routes, scenario.starts, strict=True):
-        x, y, s = _resample(route, count)
+        x, y, s = _resample(route, count, fractions)
         xs.append(x)
         ys.append(y)
         yaws.append(_route_yaw(route, s, pose.yaw, scenario.vehicle.wheelbase))
-    return node_guess(scenario, final_time, xs, ys, yaws, "route")
+    return node_guess(scenario, final_time, xs, ys, yaws, "route", fractions)
 
 
 def route_length(route: np.ndarray) -> float:
@@ -527,22 +553,28 @@ def _route_final_time(scenario: Scenario, lengths: Sequence[float]) -> float:
 
 def node_guess(
     scenario: Scenario, final_time: float, x: Sequence[np.ndarray], y: Sequence[np.ndarray],
-    yaw: Sequence[np.ndarray], label: str,
+    yaw: Sequence[np.ndarray], label: str, fractions: Sequence[float] = (),
 ) -> InitialGuess:
     """An :class:`InitialGuess` from node positions and headings (one row per vehicle), with
-    the steering that gives the headings' rates."""
+    the steering that gives the headings' rates; nodes at ``fractions`` of tf if given."""
     yaws = np.array(yaw)
+    # np.gradient takes a scalar spacing or the node times themselves.
+    dt = final_time * np.asarray(fractions) if len(fractions) else (
+        final_time / (yaws.shape[1] - 1))
     return InitialGuess(
         final_time=final_time,
         x=np.array(x),
         y=np.array(y),
         yaw=yaws,
-        steering=_steering(yaws, final_time / (yaws.shape[1] - 1), scenario),
+        steering=_steering(yaws, dt, scenario),
         label=label,
+        fractions=tuple(fractions),
     )
 
 
-def straight_guess(scenario: Scenario, nodes: int | None = None) -> InitialGuess:
+def straight_guess(
+    scenario: Scenario, nodes: int | None = None, fractions: Sequence[float] = ()
+) -> InitialGuess:
     """Every vehicle on the straight line from its start to the goal centre, steering 0.
 
     tf is the longest distance / V. Yaw is the bearing to the goal (taken within pi of the start
@@ -551,10 +583,11 @@ def straight_guess(scenario: Scenario, nodes: int | None = None) -> InitialGuess
     Args:
         scenario: the problem.
         nodes: number of nodes N (>= 2); default ``scenario.nodes``.
+        fractions: node times as fractions of tf (a graded mesh); default evenly spaced.
     """
     count = scenario.nodes if nodes is None else nodes
     goal = np.array([scenario.goal.x, scenario.goal.y])
-    share = np.linspace(0.0, 1.0, count)
+    share = np.asarray(fractions, dtype=float) if len(fractions) else np.linspace(0.0, 1.0, count)
     xs, ys, yaws, distances = [], [], [], []
     for pose in scenario.starts:
         start = np.array([pose.x, pose.y])
@@ -580,4 +613,5 @@ def straight_guess(scenario: Scenario, nodes: int | None = None) -> InitialGuess
         yaw=np.array(yaws),
         steering=np.zeros((scenario.vehicle_count, count)),
         label="straight",
+        fractions=tuple(fractions),
     )

@@ -121,6 +121,8 @@ class ProblemShape:
         checks_per_interval: points inside each interval where clearances are enforced.
         penalty: include the inverse-square penalty term; it is a large expression (about
             half of the Lagrangian's Hessian), so it is only built when its weight is > 0.
+        mesh: node times as fractions of tf (N values from 0 to 1, increasing), or () for
+            evenly spaced nodes; a far goal gets a graded mesh (:mod:`.mesh`).
     """
 
     vehicles: int
@@ -128,6 +130,7 @@ class ProblemShape:
     nodes: int
     checks_per_interval: int = 1
     penalty: bool = False
+    mesh: tuple[float, ...] = ()
 
     @property
     def pairs(self) -> list[tuple[int, int]]:
@@ -145,10 +148,29 @@ class ProblemShape:
         return (self.nodes - 1) * (1 + self.checks_per_interval)
 
     @property
+    def node_fractions(self) -> np.ndarray:
+        """Times of the nodes as fractions of tf."""
+        if self.mesh:
+            return np.array(self.mesh, dtype=float)
+        return np.linspace(0.0, 1.0, self.nodes)
+
+    @property
+    def interval_fractions(self) -> np.ndarray:
+        """Length of every interval as a fraction of tf, (N - 1,)."""
+        if self.mesh:
+            return np.diff(self.mesh)
+        return np.full(self.nodes - 1, 1.0 / (self.nodes - 1))
+
+    @property
     def point_fractions(self) -> np.ndarray:
         """Times of the clearance points as fractions of tf, in row order: per interval the
         checks inside it, then its end node."""
         n, inner = self.nodes, self.check_fractions
+        if self.mesh:
+            t, w = self.node_fractions, self.interval_fractions
+            return np.concatenate(
+                [t[k] + w[k] * np.append(inner, 1.0) for k in range(n - 1)]
+            )
         return np.concatenate([(k + np.append(inner, 1.0)) / (n - 1) for k in range(n - 1)])
 
     @property
@@ -159,12 +181,15 @@ class ProblemShape:
 def problem_shape(scenario: Scenario, checks_per_interval: int = 1) -> ProblemShape:
     """The NLP shape a planner builds for ``scenario`` (the shape decides whether a built NLP,
     and so a warm start, can be reused)."""
+    from .mesh import mesh_fractions  # the mesh needs the route guess, which needs scenario
+
     return ProblemShape(
         scenario.vehicle_count,
         min(len(scenario.obstacles), OBSTACLE_SLOTS),
         scenario.nodes,
         checks_per_interval,
         penalty=scenario.weights.penalty > 0.0,
+        mesh=mesh_fractions(scenario, scenario.nodes),
     )
 
 

@@ -18,7 +18,11 @@ __all__ = ["guess_point", "refine", "refine_multipliers"]
 def guess_point(
     scenario: Scenario, transcription: Transcription, guess: InitialGuess
 ) -> np.ndarray:
-    """The decision vector of ``guess`` for ``transcription``."""
+    """The decision vector of ``guess`` for ``transcription`` (interpolated in time onto its
+    mesh if the guess was made for another one)."""
+    mesh = getattr(transcription.shape, "node_fractions", None)
+    if mesh is not None and (len(guess.times) != len(mesh) or np.any(guess.times != mesh)):
+        guess = guess.on(mesh)
     return transcription.initial_point(
         guess.final_time, guess.x, guess.y, guess.yaw, guess.steering,
         scenario.vehicle.speed, scenario.vehicle.wheelbase,
@@ -31,7 +35,7 @@ def refine(
     """Decision vector on ``transcription``'s mesh that interpolates a solution on another
     mesh (its collocation cubic at the new nodes)."""
     final_time = vehicles[0].final_time
-    times = np.linspace(0.0, final_time, scenario.nodes)
+    times = final_time * transcription.shape.node_fractions
     states = [v.states_at(times, scenario.vehicle) for v in vehicles]
     return transcription.initial_point(
         final_time,
@@ -70,10 +74,18 @@ def refine_multipliers(
     lam_x_c, lam_g_c = solution.multipliers
     cs, fs = coarse.shape, fine.shape
     nv, nc, nf = cs.vehicles, cs.nodes, fs.nodes
-    ratio = (nc - 1) / (nf - 1)
-    intervals_c = (np.arange(nc - 1) + 0.5) / (nc - 1)
-    intervals_f = (np.arange(nf - 1) + 0.5) / (nf - 1)
+    nodes_c, nodes_f = cs.node_fractions, fs.node_fractions
+    intervals_c = 0.5 * (nodes_c[:-1] + nodes_c[1:])
+    intervals_f = 0.5 * (nodes_f[:-1] + nodes_f[1:])
     points_c, points_f = coarse.point_times(1.0), fine.point_times(1.0)
+    if cs.mesh or fs.mesh:
+        # Local spacing ratios (fine / coarse) at the fine intervals, points and nodes.
+        ratio = fs.interval_fractions / np.interp(intervals_f, intervals_c,
+                                                  cs.interval_fractions)
+        point_ratio = np.interp(points_f, intervals_f, ratio)
+        node_ratio = np.interp(nodes_f, intervals_f, ratio)
+    else:
+        ratio = point_ratio = node_ratio = (nc - 1) / (nf - 1)
 
     def block(name: str, *shape: int) -> np.ndarray:
         return lam_g_c[coarse.rows[name]].reshape(*shape)
@@ -82,14 +94,14 @@ def refine_multipliers(
     lam_g[fine.rows["defects"]] = _along(
         block("defects", nv, 3, nc - 1), intervals_c, intervals_f
     ).ravel()
-    lam_g[fine.rows["midpoints"]] = ratio * _along(
+    lam_g[fine.rows["midpoints"]] = (ratio * _along(
         block("midpoints", nv, 3, nc - 1), intervals_c, intervals_f
-    ).ravel()
+    )).ravel()
     lam_g[fine.rows["goal"]] = lam_g_c[coarse.rows["goal"]]
     if cs.pairs:
-        lam_g[fine.rows["separation"]] = ratio * _along(
+        lam_g[fine.rows["separation"]] = (point_ratio * _along(
             block("separation", len(cs.pairs), cs.points), points_c, points_f
-        ).ravel()
+        )).ravel()
     slots = cs.obstacles
     if slots:
         # Per obstacle instead of per slot, interpolated, then gathered by the fine slots
@@ -104,7 +116,7 @@ def refine_multipliers(
                 per_obstacle[v, coarse_slots[v, :, k], np.arange(cs.points)] += (
                     obstacle_rows[v, k]
                 )
-        fine_per_obstacle = ratio * _along(per_obstacle, points_c, points_f)
+        fine_per_obstacle = point_ratio * _along(per_obstacle, points_c, points_f)
         for v in range(nv):
             for k in range(slots):
                 rows[v, k] = fine_per_obstacle[v, fine_slots[v, :, k], np.arange(fs.points)]
@@ -113,6 +125,6 @@ def refine_multipliers(
     # bound of 0.01 s is not).
     steering = coarse.layout.part(lam_x_c, "steering")
     lam_x = fine.layout.pack(
-        steering=ratio * _along(steering, np.linspace(0.0, 1.0, nc), np.linspace(0.0, 1.0, nf))
+        steering=node_ratio * _along(steering, nodes_c, nodes_f)
     )
     return lam_x, lam_g

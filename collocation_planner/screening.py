@@ -42,10 +42,14 @@ SCREEN_CAP_FACTOR = 1.0
 Candidate = tuple[str, np.ndarray, tuple[np.ndarray, np.ndarray] | None]
 
 
-def guesses(scenario: Scenario, nodes: int | None = None) -> list[InitialGuess]:
+def guesses(
+    scenario: Scenario, nodes: int | None = None, fractions: tuple[float, ...] = ()
+) -> list[InitialGuess]:
     """The initial guesses ``scenario.solver.initial_guess`` asks for, route first; for a
     fleet of :data:`FLEET_VEHICLES` or more in ``best`` mode, the prioritised guess alone
-    (route and straight if its goal slots do not fit).
+    (route and straight if its goal slots do not fit). Route and straight guesses are made
+    at the node times ``fractions`` (of tf) of a graded mesh if given; the prioritised one
+    is interpolated onto them.
 
     Raises:
         NoRouteError: the route guess finds no way to the goal.
@@ -55,11 +59,11 @@ def guesses(scenario: Scenario, nodes: int | None = None) -> list[InitialGuess]:
     if mode == "best" and scenario.vehicle_count >= FLEET_VEHICLES:
         prioritised = prioritised_guess(scenario, nodes)
         if prioritised is not None:
-            return [prioritised]
+            return [prioritised.on(np.array(fractions)) if fractions else prioritised]
     if mode in ("best", "route"):
-        found.append(route_guess(scenario, nodes))
+        found.append(route_guess(scenario, nodes, fractions=fractions))
     if mode in ("best", "straight"):
-        found.append(straight_guess(scenario, nodes))
+        found.append(straight_guess(scenario, nodes, fractions))
     return found
 
 
@@ -83,7 +87,7 @@ def candidates(
     coarse = built(coarse_scenario)
     screened: list[tuple[float, str, Solution]] = []
     fastest: int | None = None
-    for guess in guesses(coarse_scenario, COARSE_NODES):
+    for guess in guesses(coarse_scenario, COARSE_NODES, coarse.shape.mesh):
         if session.stop_reason:
             break
         z0 = guess_point(coarse_scenario, coarse, guess)
@@ -119,5 +123,6 @@ def candidates(
 def _fine_points(scenario: Scenario, transcription: Transcription) -> list[Candidate]:
     """The raw guesses on the full mesh (no screening)."""
     return [
-        (g.label, guess_point(scenario, transcription, g), None) for g in guesses(scenario)
+        (g.label, guess_point(scenario, transcription, g), None)
+        for g in guesses(scenario, None, transcription.shape.mesh)
     ]

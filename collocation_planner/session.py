@@ -129,7 +129,7 @@ def vehicle_plans(
         return transcription.vehicle_plans(scenario, z)
     starts = np.array([[p.x, p.y, p.yaw] for p in scenario.starts])
     tf, x, y, yaw, steering = transcription.layout.node_values(z, starts)
-    t = np.linspace(0.0, tf, scenario.nodes)
+    t = tf * transcription.shape.node_fractions
     return tuple(
         VehiclePlan(name, t, x[v], y[v], np.unwrap(yaw[v]), steering[v])
         for v, name in enumerate(scenario.vehicle_names)

@@ -106,7 +106,7 @@ class Transcription:
         clearances, slot_radii, penalty_radii = self._clearances(
             points_x, points_y, parameters["obstacle_slots"]
         )
-        half_chord = self._half_chord(parameters["speed"], decision["tf"])
+        half_chord = self._per_point(self._half_chord(parameters["speed"], decision["tf"]))
         obstacle_rows, separation_rows = clearance_constraints(
             clearances, slot_radii, parameters["min_separation"],
             parameters["separation_mask"], half_chord,
@@ -139,8 +139,26 @@ class Transcription:
         )
 
     def _step(self, final_time: ca.SX) -> ca.SX:
-        """The time step the collocation equations scale with: one interval [s]."""
+        """The time step the collocation equations scale with: one interval [s] (a row of
+        N - 1 interval lengths on a graded mesh)."""
+        if self.shape.mesh:
+            return final_time * ca.DM(self.shape.interval_fractions).T
         return final_time / (self.shape.nodes - 1)
+
+    def _per_point(self, half_chord: ca.SX) -> ca.SX:
+        """``half_chord`` per clearance point: on a graded mesh a row per interval becomes a
+        column per point, the end node of an interval taking the larger of the chords on
+        either side of it (both ends of a chord need its margin)."""
+        if half_chord.numel() == 1:
+            return half_chord
+        per_interval = ca.vec(half_chord)
+        inner = self.shape.checks_per_interval
+        rows = []
+        for k in range(self.shape.nodes - 1):
+            rows += [per_interval[k]] * inner
+            after = per_interval[k + 1] if k + 2 < self.shape.nodes else per_interval[k]
+            rows.append(ca.fmax(per_interval[k], after))
+        return ca.vertcat(*rows)
 
     def _half_chord(self, speed: ca.SX, final_time: ca.SX) -> ca.SX:
         """Half the largest distance [m] covered between consecutive clearance points: the
@@ -275,13 +293,15 @@ class Transcription:
 
     def _constraint_labels(self) -> list[tuple[str, tuple[int, ...], float]]:
         """(kind, indices, time fraction of tf) for every row of g, to explain violations."""
-        nv, n = self.shape.vehicles, self.shape.nodes
+        nv = self.shape.vehicles
+        nodes = self.shape.node_fractions
+        middles = 0.5 * (nodes[:-1] + nodes[1:])
         labels: list[tuple[str, tuple[int, ...], float]] = []
         for kind in ("defect", "midpoint"):
             for v in range(nv):
                 for axis in ("x", "y", "yaw"):
                     labels += [
-                        (f"{axis} {kind}", (v,), (k + 0.5) / (n - 1)) for k in range(n - 1)
+                        (f"{axis} {kind}", (v,), float(t)) for t in middles
                     ]
         labels += [("goal", (v,), 1.0) for v in range(nv)]
         for v in range(nv):
@@ -319,7 +339,8 @@ class Transcription:
         nv, n = self.shape.vehicles, self.shape.nodes
         nodes = [np.asarray(a, dtype=float).reshape(nv, n) for a in (x, y, yaw, steering)]
         rates = ros_rates(nodes[2], nodes[3], speed, wheelbase)
-        h = final_time / (n - 1)
+        h = final_time * self.shape.interval_fractions if self.shape.mesh else (
+            final_time / (n - 1))
         mids = [
             cubic_midpoint(q[:, :-1], q[:, 1:], dq[:, :-1], dq[:, 1:], h)
             for q, dq in zip(nodes[:3], rates)

@@ -1,0 +1,138 @@
+"""Graded collocation meshes for far goals.
+
+On evenly spaced nodes the interval grows with the distance to the goal: a goal 300 m away
+at N = 65 gives ~4.7 m intervals, 1 km ~16 m. A car-like vehicle turns on a circle of
+radius L / sin(max_steering) (2 m in the seed), so one interval then holds a whole turn: the
+cubic cannot follow it, the dense re-simulation of the steering (verification) drifts off by
+metres over the long straight that follows, and the chord margin c = V h / 4 inflates the
+obstacles until gaps close. The NLP then converges to a plan that fails verification, or to
+none ("infeasible"), however well it is scaled.
+
+A ground vehicle's path to a far goal is mostly straight, and a straight line is exact on any
+mesh. So the nodes are spread by need: :func:`mesh_fractions` puts them densely where the
+route guess turns (at the start, at its corners) or passes obstacles, and lets the intervals
+grow geometrically away from there. Node times are fractions of tf on the shared time grid;
+each vehicle follows its route at a constant pace, so a fraction of tf is the same fraction
+of its route. Near scenarios (evenly spaced intervals of at most :data:`GRADE_ABOVE`) keep
+the even mesh, and with it exactly the results they had.
+"""
+
+from __future__ import annotations
+
+import functools
+import math
+
+import numpy as np
+
+from .guess import DEFAULT_CLEARANCE, NoRouteError, _resample, _route_for, route_length
+from .scenario import Scenario
+
+__all__ = ["GRADE_ABOVE", "mesh_fractions", "turning_radius"]
+
+#: Evenly spaced intervals longer than this many turning radii (of travel along the longest
+#: route) get a graded mesh instead. At 1.5 (3 m in the seed) the seed scenario keeps its even
+#: mesh down to N = 12, its coarse screening mesh (N = 17, 1.9 m) too.
+GRADE_ABOVE = 1.5
+
+#: Desired node spacing at a feature (a turn, an obstacle), in turning radii; only its ratio
+#: to :data:`GROWTH` matters, the node count sets the actual spacing.
+_FINE = 0.25
+
+#: Growth of the desired spacing with the distance from the nearest feature [m per m]: the
+#: intervals grow by about this share from one to the next away from a feature.
+_GROWTH = 0.25
+
+#: No interval is longer than this many times the evenly spaced one: a long interval is
+#: exact on a straight line, but a small steering held over it turns the vehicle a lot, and
+#: the cubic cannot follow that (the verification fails).
+_MAX_STRETCH = 2.5
+
+#: Samples of the normalised time on which the node density is integrated.
+_SAMPLES = 4001
+
+#: Node fractions are rounded to this, so that the same scenario gives the same shape (the
+#: built NLP is cached by shape).
+_DIGITS = 9
+
+
+def turning_radius(scenario: Scenario) -> float:
+    """The tightest turn of the vehicles, L / sin(max_steering) [m]."""
+    vehicle = scenario.vehicle
+    return vehicle.wheelbase / max(math.sin(min(vehicle.max_steering, math.pi / 2)), 1e-6)
+
+
+def mesh_fractions(scenario: Scenario, nodes: int) -> tuple[float, ...]:
+    """Node times as fractions of tf for ``scenario`` at ``nodes`` nodes: () (evenly spaced)
+    unless even intervals would be longer than :data:`GRADE_ABOVE` turning radii, else a
+    graded mesh (see the module docstring). Deterministic; cached per (scenario, nodes)."""
+    return _mesh_fractions(scenario, nodes)
+
+
+@functools.lru_cache(maxsize=64)
+def _mesh_fractions(scenario: Scenario, nodes: int) -> tuple[float, ...]:
+    radius = turning_radius(scenario)
+    routes = []
+    for name, pose in zip(scenario.vehicle_names, scenario.starts, strict=True):
+        try:
+            routes.append((_route_for(scenario, name, pose, DEFAULT_CLEARANCE), pose.yaw))
+        except NoRouteError:
+            return ()  # the planner reports it, with the vehicle's name
+    longest = max(route_length(route) for route, _ in routes)
+    if longest / (nodes - 1) <= GRADE_ABOVE * radius:
+        return ()
+    sigma = np.linspace(0.0, 1.0, _SAMPLES)
+    density = np.zeros(_SAMPLES)
+    for route, yaw in routes:
+        length = route_length(route)
+        if length <= 0.0:
+            continue
+        distance = _feature_distance(scenario, route, yaw, radius)
+        # Nodes per unit of normalised time: the route's length over the desired spacing.
+        density = np.maximum(density, length / (_FINE * radius + _GROWTH * distance))
+    if not density.max() > 0.0:
+        return ()
+    density = np.maximum(density, (nodes - 1) / _MAX_STRETCH)
+    cumulative = np.concatenate(
+        [[0.0], np.cumsum(0.5 * (density[1:] + density[:-1]) * np.diff(sigma))]
+    )
+    fractions = np.interp(np.linspace(0.0, cumulative[-1], nodes), cumulative, sigma)
+    fractions = np.round(fractions, _DIGITS)
+    fractions[0], fractions[-1] = 0.0, 1.0
+    if np.any(np.diff(fractions) <= 0.0):
+        return ()
+    return tuple(float(f) for f in fractions)
+
+
+def _feature_distance(
+    scenario: Scenario, route: np.ndarray, yaw: float, radius: float
+) -> np.ndarray:
+    """Distance [m] from each sample along ``route`` (evenly spaced in arc length, as
+    :data:`_SAMPLES`) to the nearest feature: the turn from the start yaw onto the route, a
+    corner of the route (each as the arc a tightest turn through it takes), the goal or an
+    obstacle."""
+    x, y, s = _resample(route, _SAMPLES)
+    legs = np.diff(route, axis=0)
+    lengths = np.hypot(*legs.T)
+    legs = legs[lengths > 0.0]
+    arc = np.cumsum(lengths[lengths > 0.0])
+    heading = np.arctan2(legs[:, 1], legs[:, 0])
+    # The turns: from the start yaw onto the first leg, then at every corner.
+    turns = np.abs(np.angle(np.exp(1j * np.diff(np.concatenate([[yaw], heading])))))
+    at = np.concatenate([[0.0], arc[:-1]])
+    # A corner's turn takes its arc half before, half after it; the start's all after.
+    half = 0.5 * radius * turns + radius  # plus a radius to settle
+    half[0] = radius * turns[0] + radius
+    distance = np.full(_SAMPLES, np.inf)
+    for where, reach in zip(at, half):
+        distance = np.minimum(distance, np.maximum(np.abs(s - where) - reach, 0.0))
+    # The goal: where the vehicles close in on each other (the separation binds).
+    goal = scenario.goal
+    edge = np.hypot(x - goal.x, y - goal.y) - goal.radius - scenario.min_separation
+    distance = np.minimum(distance, np.maximum(edge - radius, 0.0))
+    if scenario.obstacles:
+        centres = np.array([[o.x, o.y] for o in scenario.obstacles])
+        radii = np.array([o.radius for o in scenario.obstacles]) + scenario.obstacle_margin
+        for centre, r in zip(centres, radii):
+            edge = np.hypot(x - centre[0], y - centre[1]) - r
+            distance = np.minimum(distance, np.maximum(edge - radius, 0.0))
+    return distance
