@@ -35,10 +35,12 @@ import yaml
 from builtin_interfaces.msg import Duration
 from geometry_msgs.msg import PoseStamped
 from nav_msgs.msg import Path as PathMsg
+from rclpy.duration import Duration as RclpyDuration
 from std_msgs.msg import String
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 from visualization_msgs.msg import Marker, MarkerArray
 
+from collocation_planner.ros import planner_inputs
 from collocation_planner.ros import testing as harness
 from collocation_planner.ros.conversions import (
     path_to_arrays,
@@ -647,11 +649,14 @@ POSE_TIMEOUT = 1.0
 
 
 class PosePump:
-    """Publishes each vehicle's pose at ``rate`` Hz on a thread, stamped now."""
+    """Publishes each vehicle's pose at ``rate`` Hz on a thread, stamped now (plus
+    ``ahead[name]`` seconds for a vehicle whose clock runs ahead)."""
 
-    def __init__(self, group: Group, poses: Mapping[str, Pose], rate: float) -> None:
+    def __init__(self, group: Group, poses: Mapping[str, Pose], rate: float,
+                 ahead: Mapping[str, float] | None = None) -> None:
         self.group = group
         self.poses = dict(poses)
+        self.ahead = {name: RclpyDuration(seconds=s) for name, s in (ahead or {}).items()}
         self.period = 1.0 / rate
         self.sent = {name: 0 for name in poses}
         self.publishers = {name: group.publisher(PoseStamped, f"/{name}/pose")
@@ -664,8 +669,9 @@ class PosePump:
         clock = self.group.test.node.get_clock()
         next_time = time.monotonic()
         while not self._stop.is_set():
-            stamp = clock.now().to_msg()
+            now = clock.now()
             for name, pose in list(self.poses.items()):
+                stamp = (now + self.ahead[name]).to_msg() if name in self.ahead else now.to_msg()
                 self.publishers[name].publish(pose_to_msg(pose, "map", stamp))
                 self.sent[name] += 1
             next_time += self.period
@@ -739,6 +745,43 @@ class TestPoses:
             assert answer["success"], answer
         finally:
             pump.stop()
+
+    def test_a_pose_stamped_far_in_the_future_is_warned_about_and_used_as_if_stamped_now(
+        self, lone: Group
+    ) -> None:
+        # rover1's clock runs 1000 s ahead; rover2's is right. planner_inputs documents: the
+        # pose is used (as the start), its latency is not reported, and a warning names it.
+        ahead = 1000.0
+        assert ahead > planner_inputs.FUTURE_STAMP_TOLERANCE
+        poses = {"rover1": Pose(0.4, 0.3, 0.0), "rover2": lone.scenario.starts[1]}
+        pump = PosePump(lone, poses, rate=20.0, ahead={"rover1": ahead})
+        try:
+            answer = plan_until(lone, lambda a: a["start_sources"] == {
+                "rover1": "pose", "rover2": "pose"})
+            log = lone.wait_for_log(lone.planner, "stamped")
+        finally:
+            pump.stop()
+        assert answer["success"], answer
+        assert answer["start_sources"] == {"rover1": "pose", "rover2": "pose"}, answer
+        # Used as if stamped on arrival: not refused as stale, no negative latency.
+        assert answer["pose_latency_s"]["rover1"] is None, answer
+        assert answer["pose_latency_s"]["rover2"] is not None, answer
+        assert 0.0 <= answer["pose_latency_s"]["rover2"] < ahead, answer
+        warning = [line for line in log.splitlines() if "in the future" in line]
+        assert warning and "rover1" in warning[0] and "used as if stamped now" in warning[0]
+        shown = float(warning[0].split("stamped ")[1].split(" s in the future")[0])
+        assert abs(shown - ahead) < 5.0, warning[0]
+        assert not any("rover2" in line for line in warning), warning
+        # The plan starts from the future-stamped pose, not from the scenario's start.
+        def first_point() -> tuple[float, float] | None:
+            paths = lone.test.received("/rover1/plan")
+            if not paths:
+                return None
+            _, x, y, _ = path_to_arrays(paths[-1])
+            return (x[0], y[0]) if math.hypot(x[0] - 0.4, y[0] - 0.3) < 1e-6 else None
+
+        harness.wait_until(first_point, 10.0, what="rover1's plan from the future-stamped pose")
+        lone.alive()
 
     def test_a_hundred_plan_calls_are_all_answered_and_memory_stays_flat(
         self, lone: Group
@@ -934,6 +977,36 @@ def test_out_of_range_parameters_stop_both_nodes_at_start_up_naming_the_value(
         assert code == 2, (process.command, log)
         assert all(text in log for text in shown), (process.command, log)
         assert "cannot start" in log and not harness.traceback_in(log), log
+
+
+def test_a_second_planner_of_the_same_name_warns_at_start_up(tmp_path: Path) -> None:
+    """Two planner nodes named /collocation_planner on one domain: ROS lets both run and
+    answer; the node that finds its twin in the graph says so (planner_inputs.scan_graph)."""
+    domain = harness.domain_id(salt=71)
+    first_dir, second_dir = tmp_path / "first", tmp_path / "second"
+    first_dir.mkdir()
+    second_dir.mkdir()
+    params = harness.config_file("seed_scenario.yaml")
+    first = harness.NodeProcess("planner_node", params, domain, first_dir,
+                                {"collocation.nodes": NODES})
+    second = None
+    try:
+        harness.wait_until(lambda: "ready:" in first.log(), 60.0, what="the first planner")
+        assert "nodes are named" not in first.log()
+        second = harness.NodeProcess("planner_node", params, domain, second_dir,
+                                     {"collocation.nodes": NODES})
+        needle = "2 nodes are named /collocation_planner"
+        log = harness.wait_until(lambda: needle in second.log() and second.log(), 60.0,
+                                 what="the twin warning in the second planner's log")
+        line = next(line for line in log.splitlines() if needle in line)
+        assert "WARN" in line and "start one" in line, line
+        assert log.count(needle) == 1  # once, not every graph scan
+        assert first.alive() and second.alive(), (first.log(), second.log())
+        assert not harness.traceback_in(first.log() + log)
+    finally:
+        if second is not None:
+            second.stop()
+        first.stop()
 
 
 # ---------------------------------------------------------------------------------------------
