@@ -47,6 +47,7 @@ import numpy as np
 import scipy
 
 from .baselines import DEFAULT_CAP_S, slsqp_plan, textbook_opti_plan
+from .far_bench import far_targets, format_far, run_far
 from .fleet_bench import fleet_targets, format_fleet, run_fleet
 from .planner import Planner
 from .result import PlanResult, Progress, json_safe
@@ -380,6 +381,7 @@ def run_benchmark(
     fleet_path: Path | None = None,
     repeats: int = 1,
     fleets: bool = False,
+    far: bool = False,
     log: Callable[[str], None] | None = _stderr,
 ) -> dict:
     """Run the benchmark and return its report (the JSON document).
@@ -396,6 +398,7 @@ def run_benchmark(
         repeats: planner measurements per N (median reported, see
             :func:`time_cold_and_warm`); the baselines run once.
         fleets: also run the fleet section of issue #11 (:mod:`.fleet_bench`).
+        far: also plan the far goals of issue #8 (:mod:`.far_bench`).
         log: progress sink (one line per run); None for silence.
     """
     say = log or (lambda _message: None)
@@ -466,6 +469,12 @@ def run_benchmark(
             lambda s: _with_time_limit(s, baseline_cap_s), repeats, say,
         )
 
+    far_report = None
+    if far:
+        far_report = run_far(_with_time_limit(seed.replace(nodes=REFERENCE_NODES),
+                                              baseline_cap_s),
+                             time_cold_interleaved, repeats, say)
+
     small, large = _row(rows, REFERENCE_NODES), _row(rows, 257)
     machine["load_average_end"] = list(os.getloadavg())
     report = {
@@ -484,11 +493,13 @@ def run_benchmark(
         "rows": rows,
         "fleet": fleet_report,
         "fleets": fleet_family,
+        "far": far_report,
         "scaling": {
             "cold_257_over_65": _ratio(large["cold"], small["cold"]) if small and large else None
         },
         "targets": _targets(rows, fleet_report)
-        + (fleet_targets(fleet_family, _target) if fleet_family else []),
+        + (fleet_targets(fleet_family, _target) if fleet_family else [])
+        + (far_targets(far_report, _target) if far_report else []),
         "elapsed_s": time.perf_counter() - started,
     }
     if output is not None:
@@ -603,6 +614,8 @@ def format_report(report: dict) -> str:
         ]
     if report.get("fleets"):
         out += format_fleet(report["fleets"])
+    if report.get("far"):
+        out += format_far(report["far"])
     out += ["", "Targets (issues #4 and #11)" if report.get("fleets") else "Targets (issue #4)"]
     for t in report["targets"]:
         verdict = {True: "PASS", False: "FAIL", None: "n/a "}[t["pass"]]
@@ -670,6 +683,10 @@ def build_parser() -> argparse.ArgumentParser:
         help="also time the fleet family of issue #11 (2-16 vehicles, warm replan, memory)",
     )
     parser.add_argument(
+        "--far", action="store_true",
+        help="also plan the far goals of issue #8 (250 m - 1 km), iterations vs the seed",
+    )
+    parser.add_argument(
         "--seed-scenario", type=Path, default=None, metavar="YAML",
         help="scenario timed at every N (default config/seed_scenario.yaml)",
     )
@@ -706,6 +723,7 @@ def main(argv: list[str] | None = None) -> int:
         fleet_path=args.fleet_scenario,
         repeats=repeats,
         fleets=args.fleet,
+        far=args.far,
     )
     print_report(report)
     if args.output is not None:

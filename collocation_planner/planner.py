@@ -362,7 +362,18 @@ def _describe(solution: Solution, scenario: Scenario, transcription: Transcripti
         return _stop_message(solution.status, scenario)
     return f"solver failed ({solution.status}): " + _describe_violations(
         solution, scenario, transcription
-    )
+    ) + _mesh_note(transcription)
+
+
+def _mesh_note(transcription: Transcription) -> str:
+    """For a failure on a graded mesh (a far goal): that the mesh, not the world, may be
+    what has no solution."""
+    shape = transcription.shape
+    if not getattr(shape, "mesh", ()):
+        return ""
+    longest = float(max(shape.interval_fractions)) * 100.0
+    return (f"; the goal is far for N = {shape.nodes} (graded mesh, longest interval "
+            f"{longest:.1f} % of tf): the mesh may be too coarse, not the world infeasible")
 
 
 def _describe_violations(

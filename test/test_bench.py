@@ -128,10 +128,11 @@ def test_bench_main_writes_the_documented_report(tmp_path: Path, capsys) -> None
     assert status == 0
     report = json.loads(output.read_text(encoding="utf-8"))
     assert set(report) == {
-        "schema", "machine", "settings", "rows", "fleet", "fleets", "scaling", "targets",
-        "elapsed_s",
+        "schema", "machine", "settings", "rows", "fleet", "fleets", "far", "scaling",
+        "targets", "elapsed_s",
     }
     assert report["fleets"] is None  # the fleet family runs with --fleet only
+    assert report["far"] is None  # the far goals run with --far only
     assert report["schema"] == SCHEMA
     assert {"date", "cpu_count", "casadi"} <= set(report["machine"])
     (row,) = report["rows"]

@@ -358,3 +358,47 @@ def test_a_warm_start_that_stays_infeasible_falls_back_to_a_cold_plan():
     warm_iterations = [p.iteration for p in seen if p.candidate == "warm"]
     assert max(warm_iterations) == WARM_CAP
     assert result.final_time == pytest.approx(cold.final_time, abs=1e-3)
+
+
+# ---------------------------------------------------------------------------------------------
+# Far goals (issue #8 item 1): a graded mesh, the same guarantees
+# ---------------------------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize(
+    ("goal", "obstacles"),
+    [((250.0, 15.0), "seed"), ((0.0, 300.0), "seed"), ((-300.0, 0.0), "far")],
+)
+def test_a_goal_hundreds_of_metres_away_plans_and_verifies(
+    goal: tuple[float, float], obstacles: str, seed_scenario: Scenario
+) -> None:
+    from collocation_planner.far_bench import FAR_OBSTACLE
+    from collocation_planner.mesh import mesh_fractions
+
+    seed = seed_scenario
+    scenario = seed.replace(
+        goal=Circle(goal[0], goal[1], seed.goal.radius),
+        obstacles=seed.obstacles if obstacles == "seed" else (FAR_OBSTACLE,),
+    )
+    mesh = mesh_fractions(scenario, scenario.nodes)
+    assert mesh and len(mesh) == scenario.nodes  # graded: dense at the start, sparse after
+    assert mesh[1] - mesh[0] < 0.5 / (scenario.nodes - 1)
+    result = Planner().plan(scenario)
+    assert result.success, result.message
+    distance = math.hypot(goal[0], goal[1])
+    assert result.final_time > (distance - 10.0) / scenario.vehicle.speed
+    # The planner's own verification, and once more here from the published trajectory.
+    checks = check_paths(scenario, simulate_plan(scenario, result.vehicles), result.vehicles)
+    assert checks.goal_reached
+    assert checks.min_obstacle_clearance >= -1e-3
+    assert checks.min_separation >= scenario.min_separation - 1e-3
+    times = result.vehicles[0].t / result.final_time
+    assert np.allclose(times, mesh)
+
+
+def test_near_scenarios_keep_the_even_mesh(seed_scenario: Scenario) -> None:
+    from collocation_planner.mesh import mesh_fractions
+
+    seed = seed_scenario
+    for nodes in (17, 21, 65, 129):
+        assert mesh_fractions(seed, nodes) == ()
