@@ -756,9 +756,14 @@ class TestPoses:
         poses = {"rover1": Pose(0.4, 0.3, 0.0), "rover2": lone.scenario.starts[1]}
         pump = PosePump(lone, poses, rate=20.0, ahead={"rover1": ahead})
         try:
-            answer = plan_until(lone, lambda a: a["start_sources"] == {
-                "rover1": "pose", "rover2": "pose"})
-            log = lone.wait_for_log(lone.planner, "stamped")
+            # The warning shows the future-stamped poses arrive; the first plan after it
+            # closes the answer window of the previous test's poses (stamped now, from the
+            # same publishers), the second reports only this pump's.
+            log = lone.wait_for_log(lone.planner, "in the future", timeout=15.0)
+            time.sleep(0.3)
+            lone.plan()
+            time.sleep(0.3)
+            answer = lone.plan()
         finally:
             pump.stop()
         assert answer["success"], answer
@@ -773,14 +778,18 @@ class TestPoses:
         assert abs(shown - ahead) < 5.0, warning[0]
         assert not any("rover2" in line for line in warning), warning
         # The plan starts from the future-stamped pose, not from the scenario's start.
+        seen: list[tuple[float, float]] = []
+
         def first_point() -> tuple[float, float] | None:
             paths = lone.test.received("/rover1/plan")
             if not paths:
                 return None
             _, x, y, _ = path_to_arrays(paths[-1])
-            return (x[0], y[0]) if math.hypot(x[0] - 0.4, y[0] - 0.3) < 1e-6 else None
+            seen.append((float(x[0]), float(y[0])))
+            return seen[-1] if math.hypot(x[0] - 0.4, y[0] - 0.3) < 1e-6 else None
 
-        harness.wait_until(first_point, 10.0, what="rover1's plan from the future-stamped pose")
+        harness.wait_until(first_point, 10.0,
+                           what=f"rover1's plan from the future-stamped pose ({seen[-1:]})")
         lone.alive()
 
     def test_a_hundred_plan_calls_are_all_answered_and_memory_stays_flat(
