@@ -503,6 +503,60 @@ def _route_for(
     )
 
 
+#: Angle step [rad] of the start turn of :func:`_turning_route`.
+_TURN_STEP = math.radians(2.0)
+
+#: The start turn's radius, in tightest-turn radii: some room for the optimiser.
+_TURN_SLACK = 1.25
+
+
+def _turning_route(
+    scenario: Scenario, name: str, pose: Pose, clearance: float
+) -> np.ndarray:
+    """The route from ``pose`` that first turns on a circle (:data:`_TURN_SLACK` x the
+    tightest radius) until it heads for the next point of the shortest route, then follows
+    the shortest route from there. Falls back to the plain route where the arc would come
+    within ``obstacle_margin + clearance`` of an obstacle."""
+    route = _route_for(scenario, name, pose, clearance)
+    if len(route) < 2:
+        return route
+    vehicle = scenario.vehicle
+    radius = _TURN_SLACK * vehicle.wheelbase / max(math.sin(vehicle.max_steering), 1e-6)
+    target = route[1]
+    bearing = math.atan2(target[1] - pose.y, target[0] - pose.x)
+    side = 1.0 if math.remainder(bearing - pose.yaw, 2.0 * math.pi) >= 0.0 else -1.0
+    centre = np.array([pose.x - side * radius * math.sin(pose.yaw),
+                       pose.y + side * radius * math.cos(pose.yaw)])
+    points, heading = [np.array([pose.x, pose.y])], pose.yaw
+    for _ in range(int(2.0 * math.pi / _TURN_STEP)):
+        here = points[-1]
+        to_target = math.atan2(target[1] - here[1], target[0] - here[0])
+        if abs(math.remainder(to_target - heading, 2.0 * math.pi)) <= _TURN_STEP:
+            break
+        heading += side * _TURN_STEP
+        points.append(centre + radius * np.array([side * math.sin(heading),
+                                                  -side * math.cos(heading)]))
+    else:
+        return route  # the target is inside the turning circle
+    if len(points) == 1:
+        return route
+    arc = np.array(points)
+    limits = np.array([o.radius + scenario.obstacle_margin + clearance
+                       for o in scenario.obstacles])
+    if len(limits):
+        centres = np.array([[o.x, o.y] for o in scenario.obstacles])
+        gaps = np.hypot(arc[:, None, 0] - centres[None, :, 0],
+                        arc[:, None, 1] - centres[None, :, 1])
+        if (gaps < limits[None, :]).any():
+            return route
+    end = Pose(float(arc[-1, 0]), float(arc[-1, 1]), heading)
+    try:
+        rest = _route_for(scenario, name, end, clearance)
+    except NoRouteError:
+        return route
+    return np.concatenate([arc, rest[1:]])
+
+
 def route_guess(
     scenario: Scenario, nodes: int | None = None, *, clearance: float = DEFAULT_CLEARANCE,
     fractions: Sequence[float] = (),
@@ -524,8 +578,12 @@ def route_guess(
         NoRouteError: a vehicle cannot reach the goal; the message and ``vehicle`` name it.
     """
     count = scenario.nodes if nodes is None else nodes
+    # On a graded mesh (a far goal) the first nodes are dense enough to resolve the turn
+    # from the start yaw onto the route, so the guess makes that turn instead of sliding
+    # along the route while its yaw catches up.
+    plan_route = _turning_route if len(fractions) else _route_for
     routes = [
-        _route_for(scenario, name, pose, clearance)
+        plan_route(scenario, name, pose, clearance)
         for name, pose in zip(scenario.vehicle_names, scenario.starts, strict=True)
     ]
     final_time = _route_final_time(scenario, [route_length(r) for r in routes])

@@ -71,6 +71,16 @@ DEFAULT_SOLVER_OPTIONS = {
 }
 
 
+#: Ipopt options of the NLPs on a graded mesh (a far goal, :mod:`.mesh`), over the defaults.
+#: A cold start from zero multipliers leaves the Lagrangian's Hessian without constraint
+#: curvature: with nothing else on the positions (no obstacle rows near) the first Newton
+#: step is 1e7 long and Ipopt never recovers (measured: open ground, goal at (-300, 0),
+#: N = 33: 3000 iterations, no plan). Ipopt's own least-squares multiplier estimate gives the
+#: first step its curvature (51 iterations). Given multipliers (warm starts, the coarse to
+#: fine transfer) are then not used; the primal start still is.
+GRADED_MESH_OPTIONS = {"ipopt.warm_start_init_point": "no"}
+
+
 class Planner:
     """Plans scenarios, reusing one built NLP per problem shape.
 
@@ -133,6 +143,8 @@ class Planner:
             return self._transcriptions[key], 0.0
         started = time.perf_counter()
         options = {**self._solver_options, "ipopt.tol": tolerance}
+        if getattr(shape, "mesh", ()):
+            options.update(GRADED_MESH_OPTIONS)
         kind = RadauTranscription if isinstance(shape, RadauShape) else Transcription
         built = kind(shape, options, on_iteration=self._on_iteration)
         self._transcriptions[key] = built
