@@ -33,7 +33,7 @@ from .radau_start import radau_candidates
 from .refinement import refine
 from .result import PlanResult, Progress
 from .scenario import Scenario, SolverSettings
-from .screening import candidates
+from .screening import SCREEN_MIN_CAP, candidates
 from .session import CONVERGED, NEAR_FEASIBLE, Session, Solution
 from .transcription import Transcription
 from .transcription_radau import RadauShape, RadauTranscription, radau_shape
@@ -71,14 +71,15 @@ DEFAULT_SOLVER_OPTIONS = {
 }
 
 
-#: Ipopt options of the NLPs on a graded mesh (a far goal, :mod:`.mesh`), over the defaults.
-#: A cold start from zero multipliers leaves the Lagrangian's Hessian without constraint
-#: curvature: with nothing else on the positions (no obstacle rows near) the first Newton
-#: step is 1e7 long and Ipopt never recovers (measured: open ground, goal at (-300, 0),
-#: N = 33: 3000 iterations, no plan). Ipopt's own least-squares multiplier estimate gives the
-#: first step its curvature (51 iterations). Given multipliers (warm starts, the coarse to
-#: fine transfer) are then not used; the primal start still is.
-GRADED_MESH_OPTIONS = {"ipopt.warm_start_init_point": "no"}
+#: Ipopt options of the cold solves (no multipliers given) on a graded mesh (a far goal,
+#: :mod:`.mesh`), over the defaults. A cold start from zero multipliers leaves the
+#: Lagrangian's Hessian without constraint curvature: with nothing else on the positions (no
+#: obstacle rows near) the first Newton step is 1e7 long and Ipopt never recovers (measured:
+#: open ground, goal at (-300, 0), N = 33: 3000 iterations, no plan). Ipopt's own
+#: least-squares multiplier estimate gives the first step its curvature (51 iterations).
+#: Solves with multipliers (warm starts, the coarse-to-fine transfer) keep the defaults:
+#: an estimate at a refined coarse solution cost 40 iterations of growing regularisation.
+GRADED_COLD_OPTIONS = {"ipopt.warm_start_init_point": "no"}
 
 
 class Planner:
@@ -143,10 +144,9 @@ class Planner:
             return self._transcriptions[key], 0.0
         started = time.perf_counter()
         options = {**self._solver_options, "ipopt.tol": tolerance}
-        if getattr(shape, "mesh", ()):
-            options.update(GRADED_MESH_OPTIONS)
         kind = RadauTranscription if isinstance(shape, RadauShape) else Transcription
-        built = kind(shape, options, on_iteration=self._on_iteration)
+        built = kind(shape, options, on_iteration=self._on_iteration,
+                     cold_options=GRADED_COLD_OPTIONS if getattr(shape, "mesh", ()) else None)
         self._transcriptions[key] = built
         while len(self._transcriptions) > CACHED_SHAPES:
             self._transcriptions.popitem(last=False)
@@ -248,13 +248,27 @@ class Planner:
                     starts = candidates(session, scenario, transcription, self._built)
             except NoRouteError as error:
                 return _failure(session, scenario, "no_route", str(error))
+            verified_cost: int | None = None  # iterations of the first verified candidate
             for label, z0, multipliers in starts:
                 if session.stop_reason:
                     break
-                solutions.append(
-                    solve_verified(session, scenario, transcription, label, z0, multipliers)
-                )
-                if solutions[-1].status in ("timeout", "cancelled"):
+                # On a graded mesh (a far goal) a later candidate still far from feasible
+                # after as many iterations as a verified one took is stopped: its
+                # verification rounds can run to thousands of iterations (measured: the seed
+                # field to (250, 15), 925 after a 15-iteration verified plan).
+                if verified_cost is not None and getattr(transcription.shape, "mesh", ()):
+                    session.solve_cap = max(SCREEN_MIN_CAP, verified_cost)
+                before = session.iterations
+                try:
+                    solution = solve_verified(
+                        session, scenario, transcription, label, z0, multipliers
+                    )
+                finally:
+                    session.solve_cap, session.capped = None, False
+                solutions.append(solution)
+                if solution.verified and verified_cost is None:
+                    verified_cost = session.iterations - before
+                if solution.status in ("timeout", "cancelled"):
                     break
         if not solutions:
             reason = session.stop_reason

@@ -85,6 +85,7 @@ class Transcription:
         shape: ProblemShape,
         solver_options: dict | None = None,
         on_iteration: Callable[[int, float, float], bool] | None = None,
+        cold_options: dict | None = None,
     ) -> None:
         self.shape = shape
         self.layout = shape.layout
@@ -134,9 +135,18 @@ class Transcription:
         self._g_function = ca.Function("g", [z, p], [g])
         self.variable_count = z.numel()
         self.constraint_count = g.numel()
+        nlp = {"x": z, "p": p, "f": cost, "g": g}
         self._solver, self._monitor = self._build_solver(
-            {"x": z, "p": p, "f": cost, "g": g}, p.numel(), solver_options, on_iteration
+            nlp, p.numel(), solver_options, on_iteration
         )
+        # A second solver of the same NLP for solves without multipliers, if asked for
+        # (Ipopt fixes its options when built).
+        self._cold_solver = None
+        if cold_options:
+            self._cold_solver, _ = self._build_solver(
+                nlp, p.numel(), {**(solver_options or {}), **cold_options}, None,
+                self._monitor,
+            )
 
     def _step(self, final_time: ca.SX) -> ca.SX:
         """The time step the collocation equations scale with: one interval [s] (a row of
@@ -240,6 +250,7 @@ class Transcription:
     def _build_solver(
         self, nlp: dict[str, ca.SX], parameter_count: int, solver_options: dict | None,
         on_iteration: Callable[[int, float, float], bool] | None,
+        monitor: IterationMonitor | None = None,
     ) -> tuple[ca.Function, IterationMonitor | None]:
         options = {
             "print_time": False,
@@ -247,7 +258,8 @@ class Transcription:
             "ipopt.sb": "yes",
             **(solver_options or {}),
         }
-        monitor = None
+        if monitor is not None:
+            options["iteration_callback"] = monitor
         if on_iteration is not None:
             monitor = IterationMonitor(
                 self.variable_count, self.constraint_count, parameter_count,
@@ -267,15 +279,18 @@ class Transcription:
         """One Ipopt solve: (solution dict with x, f, g, lam_x, lam_g; solver stats).
 
         ``multipliers`` (lam_x, lam_g) of a nearby solution make a warm start; without them
-        the multipliers start at zero.
+        the multipliers start at zero, or as the ``cold_options`` solver sets them.
         """
         if self._monitor is not None:
             self._monitor.iteration = 0
         arguments = {"x0": x0, "p": p, "lbx": lbx, "ubx": ubx, "lbg": self.lbg, "ubg": self.ubg}
         if multipliers is not None:
             arguments["lam_x0"], arguments["lam_g0"] = multipliers
-        solution = self._solver(**arguments)
-        return solution, self._solver.stats()
+        solver = self._solver
+        if multipliers is None and self._cold_solver is not None:
+            solver = self._cold_solver
+        solution = solver(**arguments)
+        return solution, solver.stats()
 
     def objective_and_gradient(self, z: np.ndarray, p: np.ndarray) -> tuple[float, np.ndarray]:
         """The cost and its gradient with respect to z (CasADi's exact derivatives)."""
