@@ -367,9 +367,12 @@ def test_a_warm_start_that_stays_infeasible_falls_back_to_a_cold_plan():
 
 @pytest.mark.parametrize(
     ("goal", "obstacles"),
-    [((250.0, 15.0), "seed"), ((0.0, 300.0), "seed"), ((-300.0, 0.0), "far")],
+    [
+        ((250.0, 15.0), "seed"), ((0.0, 300.0), "seed"), ((1000.0, 15.0), "seed"),
+        ((-300.0, 0.0), "open"), ((-1000.0, 0.0), "far"),
+    ],
 )
-def test_a_goal_hundreds_of_metres_away_plans_and_verifies(
+def test_a_goal_250_m_to_1_km_away_plans_and_verifies(
     goal: tuple[float, float], obstacles: str, seed_scenario: Scenario
 ) -> None:
     from collocation_planner.far_bench import FAR_OBSTACLE
@@ -378,7 +381,7 @@ def test_a_goal_hundreds_of_metres_away_plans_and_verifies(
     seed = seed_scenario
     scenario = seed.replace(
         goal=Circle(goal[0], goal[1], seed.goal.radius),
-        obstacles=seed.obstacles if obstacles == "seed" else (FAR_OBSTACLE,),
+        obstacles={"seed": seed.obstacles, "open": (), "far": (FAR_OBSTACLE,)}[obstacles],
     )
     mesh = mesh_fractions(scenario, scenario.nodes)
     assert mesh and len(mesh) == scenario.nodes  # graded: dense at the start, sparse after
