@@ -52,6 +52,7 @@ import scipy
 
 from .baselines import DEFAULT_CAP_S, slsqp_plan, textbook_opti_plan
 from .cache_bench import cache_targets, format_cache, run_cache_bench
+from .far_bench import far_targets, format_far, run_far
 from .fleet_bench import fleet_targets, format_fleet, run_fleet
 from .nlp_cache import NlpCache
 from .planner import Planner
@@ -387,6 +388,7 @@ def run_benchmark(
     repeats: int = 1,
     fleets: bool = False,
     cache_bench: bool = False,
+    far: bool = False,
     log: Callable[[str], None] | None = _stderr,
 ) -> dict:
     """Run the benchmark and return its report (the JSON document).
@@ -405,6 +407,7 @@ def run_benchmark(
         fleets: also run the fleet section of issue #11 (:mod:`.fleet_bench`).
         cache_bench: also time fresh processes' first plans, cold and with a warm NLP
             cache, at N = 65 and 257 (:mod:`.cache_bench`).
+        far: also plan the far goals of issue #8 (:mod:`.far_bench`).
         log: progress sink (one line per run); None for silence.
     """
     say = log or (lambda _message: None)
@@ -480,6 +483,11 @@ def run_benchmark(
         cache_report = run_cache_bench(
             seed_file, repeats=repeats, limit_s=baseline_cap_s, log=say
         )
+    far_report = None
+    if far:
+        far_report = run_far(_with_time_limit(seed.replace(nodes=REFERENCE_NODES),
+                                              baseline_cap_s),
+                             time_cold_interleaved, repeats, say)
 
     small, large = _row(rows, REFERENCE_NODES), _row(rows, 257)
     machine["load_average_end"] = list(os.getloadavg())
@@ -500,12 +508,14 @@ def run_benchmark(
         "fleet": fleet_report,
         "fleets": fleet_family,
         "cache": cache_report,
+        "far": far_report,
         "scaling": {
             "cold_257_over_65": _ratio(large["cold"], small["cold"]) if small and large else None
         },
         "targets": _targets(rows, fleet_report)
         + (fleet_targets(fleet_family, _target) if fleet_family else [])
-        + (cache_targets(cache_report, _target) if cache_report else []),
+        + (cache_targets(cache_report, _target) if cache_report else [])
+        + (far_targets(far_report, _target) if far_report else []),
         "elapsed_s": time.perf_counter() - started,
     }
     if output is not None:
@@ -622,8 +632,11 @@ def format_report(report: dict) -> str:
         out += format_fleet(report["fleets"])
     if report.get("cache"):
         out += format_cache(report["cache"])
-    issue_11 = report.get("fleets") or report.get("cache")
-    out += ["", "Targets (issues #4 and #11)" if issue_11 else "Targets (issue #4)"]
+    if report.get("far"):
+        out += format_far(report["far"])
+    issues = ["#4"] + (["#11"] if report.get("fleets") or report.get("cache") else []) + (
+        ["#8"] if report.get("far") else [])
+    out += ["", f"Targets (issue{'s' if len(issues) > 1 else ''} {', '.join(issues)})"]
     for t in report["targets"]:
         verdict = {True: "PASS", False: "FAIL", None: "n/a "}[t["pass"]]
         value = "-" if t["value"] is None else f"{t['value']:.3g}"
@@ -695,6 +708,10 @@ def build_parser() -> argparse.ArgumentParser:
         "(N = 65, 257)",
     )
     parser.add_argument(
+        "--far", action="store_true",
+        help="also plan the far goals of issue #8 (250 m - 1 km), iterations vs the seed",
+    )
+    parser.add_argument(
         "--seed-scenario", type=Path, default=None, metavar="YAML",
         help="scenario timed at every N (default config/seed_scenario.yaml)",
     )
@@ -732,6 +749,7 @@ def main(argv: list[str] | None = None) -> int:
         repeats=repeats,
         fleets=args.fleet,
         cache_bench=args.cache_bench,
+        far=args.far,
     )
     print_report(report)
     if args.output is not None:

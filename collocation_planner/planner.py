@@ -34,7 +34,7 @@ from .radau_start import radau_candidates
 from .refinement import refine, retimed_multipliers
 from .result import PlanResult, Progress
 from .scenario import Scenario, SolverSettings
-from .screening import candidates
+from .screening import SCREEN_MIN_CAP, candidates
 from .session import CONVERGED, NEAR_FEASIBLE, Session, Solution
 from .transcription import Transcription
 from .transcription_radau import RadauShape, RadauTranscription, radau_shape
@@ -81,6 +81,30 @@ def scenario_shape(
     if method.is_radau:
         return radau_shape(scenario, method.segments, method.degree, checks_per_interval)
     return problem_shape(scenario, checks_per_interval)
+
+
+#: Ipopt options of the cold solves (no multipliers given) on a graded mesh (a far goal,
+#: :mod:`.mesh`), over the defaults. A cold start from zero multipliers leaves the
+#: Lagrangian's Hessian without constraint curvature: with nothing else on the positions (no
+#: obstacle rows near) the first Newton step is 1e7 long and Ipopt never recovers (measured:
+#: open ground, goal at (-300, 0), N = 33: 3000 iterations, no plan). Ipopt's own
+#: least-squares multiplier estimate gives the first step its curvature (51 iterations).
+#: Solves with multipliers (warm starts, the coarse-to-fine transfer) keep the defaults:
+#: an estimate at a refined coarse solution cost 40 iterations of growing regularisation.
+GRADED_COLD_OPTIONS = {"ipopt.warm_start_init_point": "no"}
+
+#: Ipopt options of warm replans (a previous plan's solution and multipliers), over the
+#: defaults: a start that is nearly optimal should stay near its bounds and active
+#: constraints rather than be pushed 1e-3 into the interior, and needs a smaller barrier.
+#: Measured (docs/performance.md, "Warm replans"): with every start moved 0.5 m along its
+#: heading, the defaults fell back to cold plans on near-goal, four vehicles, the disturbed
+#: seed and 8 vehicles (189-309 iterations); these converged warm in 10, 31, 18 and 9.
+WARM_OPTIONS = {
+    "ipopt.mu_init": 1e-4,
+    "ipopt.warm_start_bound_push": 1e-6,
+    "ipopt.warm_start_mult_bound_push": 1e-6,
+    "ipopt.warm_start_slack_bound_push": 1e-6,
+}
 
 
 class Planner:
@@ -132,7 +156,10 @@ class Planner:
         """Build the NLP ``scenario`` needs ahead of its first plan; the seconds it took
         (0 if it was built)."""
         try:
-            return self.transcription(self.shape_for(scenario), scenario.solver.tolerance)[1]
+            started = time.perf_counter()
+            built, _ = self.transcription(self.shape_for(scenario), scenario.solver.tolerance)
+            built.prepare_variants()  # a node's first replan should not build one
+            return time.perf_counter() - started
         finally:
             self._save_built()
 
@@ -154,7 +181,9 @@ class Planner:
         started = time.perf_counter()
         options = {**self._solver_options, "ipopt.tol": tolerance}
         kind = RadauTranscription if isinstance(shape, RadauShape) else Transcription
-        built = kind(shape, options, on_iteration=self._on_iteration, cache=self.cache)
+        built = kind(shape, options, on_iteration=self._on_iteration, cache=self.cache,
+                     cold_options=GRADED_COLD_OPTIONS if getattr(shape, "mesh", ()) else None,
+                     warm_options=WARM_OPTIONS)
         self._transcriptions[key] = built
         while len(self._transcriptions) > CACHED_SHAPES:
             self._transcriptions.popitem(last=False)
@@ -261,13 +290,27 @@ class Planner:
                     starts = candidates(session, scenario, transcription, self._built)
             except NoRouteError as error:
                 return _failure(session, scenario, "no_route", str(error))
+            verified_cost: int | None = None  # iterations of the first verified candidate
             for label, z0, multipliers in starts:
                 if session.stop_reason:
                     break
-                solutions.append(
-                    solve_verified(session, scenario, transcription, label, z0, multipliers)
-                )
-                if solutions[-1].status in ("timeout", "cancelled"):
+                # On a graded mesh (a far goal) a later candidate still far from feasible
+                # after as many iterations as a verified one took is stopped: its
+                # verification rounds can run to thousands of iterations (measured: the seed
+                # field to (250, 15), 925 after a 15-iteration verified plan).
+                if verified_cost is not None and getattr(transcription.shape, "mesh", ()):
+                    session.solve_cap = max(SCREEN_MIN_CAP, verified_cost)
+                before = session.iterations
+                try:
+                    solution = solve_verified(
+                        session, scenario, transcription, label, z0, multipliers
+                    )
+                finally:
+                    session.solve_cap, session.capped = None, False
+                solutions.append(solution)
+                if solution.verified and verified_cost is None:
+                    verified_cost = session.iterations - before
+                if solution.status in ("timeout", "cancelled"):
                     break
         if not solutions:
             reason = session.stop_reason
@@ -306,14 +349,14 @@ def _warm_solve(
     A replan of a nearby world has nearly the same collocation error, so it starts from the
     margins its predecessor needed instead of measuring them again.
     """
-    session.solve_cap = WARM_CAP
+    session.solve_cap, session.warm = WARM_CAP, True
     try:
         warm = solve_verified(
             session, scenario, transcription, "warm", warm_start.decision,
             warm_start.multipliers, warm_start.margins,
         )
     finally:
-        session.solve_cap = None
+        session.solve_cap, session.warm = None, False
     capped, session.capped = session.capped, False
     return None if capped else warm  # a stuck warm solve is not worth reporting
 
@@ -388,7 +431,18 @@ def _describe(solution: Solution, scenario: Scenario, transcription: Transcripti
         return _stop_message(solution.status, scenario)
     return f"solver failed ({solution.status}): " + _describe_violations(
         solution, scenario, transcription
-    )
+    ) + _mesh_note(transcription)
+
+
+def _mesh_note(transcription: Transcription) -> str:
+    """For a failure on a graded mesh (a far goal): that the mesh, not the world, may be
+    what has no solution."""
+    shape = transcription.shape
+    if not getattr(shape, "mesh", ()):
+        return ""
+    longest = float(max(shape.interval_fractions)) * 100.0
+    return (f"; the goal is far for N = {shape.nodes} (graded mesh, longest interval "
+            f"{longest:.1f} % of tf): the mesh may be too coarse, not the world infeasible")
 
 
 def _describe_violations(

@@ -65,6 +65,7 @@ class Session:
     build_time: float = 0.0
     solve_cap: int | None = None
     capped: bool = False
+    warm: bool = False
 
     def report(self, iteration: int, objective: float, infeasibility: float) -> None:
         """Hand one :class:`Progress` to the callback; a failing callback is logged, since a
@@ -129,7 +130,7 @@ def vehicle_plans(
         return transcription.vehicle_plans(scenario, z)
     starts = np.array([[p.x, p.y, p.yaw] for p in scenario.starts])
     tf, x, y, yaw, steering = transcription.layout.node_values(z, starts)
-    t = np.linspace(0.0, tf, scenario.nodes)
+    t = tf * transcription.shape.node_fractions
     return tuple(
         VehiclePlan(name, t, x[v], y[v], np.unwrap(yaw[v]), steering[v])
         for v, name in enumerate(scenario.vehicle_names)
@@ -151,7 +152,8 @@ def solve_once(
     session.candidate, session.stage = label, stage
     p = transcription.pack(world)
     lbx, ubx = transcription.bounds(scenario.per_vehicle("max_steering"))
-    result, stats = transcription.solve(np.clip(z0, lbx, ubx), p, lbx, ubx, multipliers)
+    result, stats = transcription.solve(np.clip(z0, lbx, ubx), p, lbx, ubx, multipliers,
+                                        warm=session.warm)
     session.iterations += int(stats.get("iter_count", 0))
     status = session.stop_reason or str(stats.get("return_status", "unknown"))
     if status == "User_Requested_Stop":  # the hook's iteration limit, not a cancel

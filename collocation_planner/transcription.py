@@ -98,6 +98,8 @@ class Transcription:
         solver_options: dict | None = None,
         on_iteration: Callable[[int, float, float], bool] | None = None,
         cache: NlpCache | None = None,
+        cold_options: dict | None = None,
+        warm_options: dict | None = None,
     ) -> None:
         self.shape = shape
         self.layout = shape.layout
@@ -121,9 +123,9 @@ class Transcription:
         )
         # Between two points the vehicle moves at most its speed and the obstacle at its own,
         # so the chord margin grows with their sum.
+        unit_chord = self._per_point(self._half_chord(1.0, decision["tf"]))
         half_chords = [
-            [self._half_chord(parameters["speed"][v] + speed, decision["tf"])
-             for speed in slot_speeds[v]]
+            [(parameters["speed"][v] + speed) * unit_chord for speed in slot_speeds[v]]
             for v in range(shape.vehicles)
         ]
         obstacle_rows, separation_rows = clearance_constraints(
@@ -153,14 +155,36 @@ class Transcription:
         self._g_function = ca.Function("g", [z, p], [g])
         self.variable_count = z.numel()
         self.constraint_count = g.numel()
+        nlp = {"x": z, "p": p, "f": cost, "g": g}
         self._solver, self._monitor = self._build_solver(
-            {"x": z, "p": p, "f": cost, "g": g}, p.numel(), solver_options, on_iteration,
-            cache,
+            nlp, p.numel(), solver_options, on_iteration, cache
         )
+        # Ipopt fixes its options when built: solves that want others get a solver of their
+        # own, built on first use from the same NLP and derivative functions (cheap).
+        self._variant_options = {"cold": cold_options, "warm": warm_options}
+        self._variants: dict[str, ca.Function] = {}
 
     def _step(self, final_time: ca.SX) -> ca.SX:
-        """The time step the collocation equations scale with: one interval [s]."""
+        """The time step the collocation equations scale with: one interval [s] (a row of
+        N - 1 interval lengths on a graded mesh)."""
+        if self.shape.mesh:
+            return final_time * ca.DM(self.shape.interval_fractions).T
         return final_time / (self.shape.nodes - 1)
+
+    def _per_point(self, half_chord: ca.SX) -> ca.SX:
+        """``half_chord`` per clearance point: on a graded mesh a row per interval becomes a
+        column per point, the end node of an interval taking the larger of the chords on
+        either side of it (both ends of a chord need its margin)."""
+        if not getattr(self.shape, "mesh", ()):
+            return half_chord
+        per_interval = ca.vec(half_chord)
+        inner = self.shape.checks_per_interval
+        rows = []
+        for k in range(self.shape.nodes - 1):
+            rows += [per_interval[k]] * inner
+            after = per_interval[k + 1] if k + 2 < self.shape.nodes else per_interval[k]
+            rows.append(ca.fmax(per_interval[k], after))
+        return ca.vertcat(*rows)
 
     def _half_chord(self, speed: ca.SX, final_time: ca.SX) -> ca.SX:
         """Half the largest distance [m] covered between consecutive clearance points at
@@ -285,7 +309,25 @@ class Transcription:
                 self.from_cache = True
             else:
                 self.unsaved = (key, sizes, cache)
+        self._oracle, self._options = oracle, options
         return ca.nlpsol("collocation", "ipopt", oracle, options), monitor
+
+    def _solver_for(self, kind: str | None) -> ca.Function:
+        """The solver of ``kind`` (``"cold"``, ``"warm"``; the main one when None or when no
+        options were given for it)."""
+        extra = self._variant_options.get(kind) if kind else None
+        if not extra:
+            return self._solver
+        if kind not in self._variants:
+            derivatives = {option: self._solver.get_function(name) for name, option in DERIVATIVES}
+            self._variants[kind] = ca.nlpsol(f"collocation_{kind}", "ipopt", self._oracle,
+                                             {**self._options, **extra, **derivatives})
+        return self._variants[kind]
+
+    def prepare_variants(self) -> None:
+        """Build every solver variant now rather than at its first solve."""
+        for kind in self._variant_options:
+            self._solver_for(kind)
 
     def save_derivatives(self) -> None:
         """Store this NLP's generated derivatives in the cache it was built with, on a
@@ -307,19 +349,22 @@ class Transcription:
         lbx: np.ndarray,
         ubx: np.ndarray,
         multipliers: tuple[np.ndarray, np.ndarray] | None = None,
+        warm: bool = False,
     ) -> tuple[dict, dict]:
         """One Ipopt solve: (solution dict with x, f, g, lam_x, lam_g; solver stats).
 
         ``multipliers`` (lam_x, lam_g) of a nearby solution make a warm start; without them
-        the multipliers start at zero.
+        the multipliers start at zero, or as the ``cold_options`` solver sets them. A ``warm``
+        solve (a replan from a previous plan) uses the ``warm_options`` solver.
         """
         if self._monitor is not None:
             self._monitor.iteration = 0
         arguments = {"x0": x0, "p": p, "lbx": lbx, "ubx": ubx, "lbg": self.lbg, "ubg": self.ubg}
         if multipliers is not None:
             arguments["lam_x0"], arguments["lam_g0"] = multipliers
-        solution = self._solver(**arguments)
-        return solution, self._solver.stats()
+        solver = self._solver_for("warm" if warm else "cold" if multipliers is None else None)
+        solution = solver(**arguments)
+        return solution, solver.stats()
 
     def objective_and_gradient(self, z: np.ndarray, p: np.ndarray) -> tuple[float, np.ndarray]:
         """The cost and its gradient with respect to z (CasADi's exact derivatives)."""
@@ -337,13 +382,15 @@ class Transcription:
 
     def _constraint_labels(self) -> list[tuple[str, tuple[int, ...], float]]:
         """(kind, indices, time fraction of tf) for every row of g, to explain violations."""
-        nv, n = self.shape.vehicles, self.shape.nodes
+        nv = self.shape.vehicles
+        nodes = self.shape.node_fractions
+        middles = 0.5 * (nodes[:-1] + nodes[1:])
         labels: list[tuple[str, tuple[int, ...], float]] = []
         for kind in ("defect", "midpoint"):
             for v in range(nv):
                 for axis in ("x", "y", "yaw"):
                     labels += [
-                        (f"{axis} {kind}", (v,), (k + 0.5) / (n - 1)) for k in range(n - 1)
+                        (f"{axis} {kind}", (v,), float(t)) for t in middles
                     ]
         labels += [("goal", (v,), 1.0) for v in range(nv)]
         for v in range(nv):
@@ -382,7 +429,8 @@ class Transcription:
         nv, n = self.shape.vehicles, self.shape.nodes
         nodes = [np.asarray(a, dtype=float).reshape(nv, n) for a in (x, y, yaw, steering)]
         rates = ros_rates(nodes[2], nodes[3], _per_row(speed, nv), _per_row(wheelbase, nv))
-        h = final_time / (n - 1)
+        h = final_time * self.shape.interval_fractions if self.shape.mesh else (
+            final_time / (n - 1))
         mids = [
             cubic_midpoint(q[:, :-1], q[:, 1:], dq[:, :-1], dq[:, 1:], h)
             for q, dq in zip(nodes[:3], rates)
