@@ -146,6 +146,12 @@ class PlanResult:
             solve_time_s=time.perf_counter() - started - build_time_s,
         )
 
+    @property
+    def sizes(self) -> tuple[int, int]:
+        """(segments, degree) of the transcription (Hermite-Simpson: N - 1 cubics)."""
+        return (self.segments if self.segments is not None else self.nodes - 1,
+                self.degree if self.degree is not None else 3)
+
     def to_dict(self) -> dict:
         """The RESULT.json document (issue #2); NaN and inf become None."""
         return json_safe(
@@ -156,8 +162,8 @@ class PlanResult:
                 "final_time": self.final_time,
                 "nodes": self.nodes,
                 "method": self.method,
-                "segments": self.segments if self.segments is not None else self.nodes - 1,
-                "degree": self.degree if self.degree is not None else 3,
+                "segments": self.sizes[0],
+                "degree": self.sizes[1],
                 "iterations": self.iterations,
                 "build_time_s": self.build_time_s,
                 "solve_time_s": self.solve_time_s,

@@ -403,6 +403,11 @@ def test_the_action_result_carries_the_outcome_and_its_code() -> None:
     assert message.paths[0] == path and duration_to_seconds(message.final_time) == 12.0
     assert duration_to_seconds(message.planning_time) == 1.5 and message.iterations == 80
     assert math.isnan(message.checks.min_obstacle_clearance)  # nothing to measure: NaN
+    assert (message.method, message.nodes, message.segments, message.degree) == (
+        "hermite_simpson", 7, 6, 3)
+    radau = to_result(dataclasses.replace(outcome, result=dataclasses.replace(
+        result, method="radau", segments=2, degree=3)))
+    assert (radau.method, radau.nodes, radau.segments, radau.degree) == ("radau", 7, 2, 3)
     failed = to_result(PlanOutcome.refused("stale_pose", "no fresh pose"))
     assert failed.error_code == PlanPaths.Result.STALE_POSE and failed.paths == []
     infeasible = PlanResult(False, "Infeasible_Problem_Detected", "infeasible", math.nan,

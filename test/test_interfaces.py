@@ -75,6 +75,10 @@ def test_result_fields(msgs: ModuleType) -> None:
         "iterations": "uint32",
         "warm_start": "boolean",
         "checks": "collocation_planner_msgs/PlanChecks",
+        "method": "string",
+        "nodes": "uint32",
+        "segments": "uint32",
+        "degree": "uint32",
     }
     result = result_type(
         vehicle_names=["rover1"], paths=[Path()], steering=[JointTrajectory()],

@@ -236,6 +236,17 @@ def test_too_many_radau_points_are_refused_and_the_node_still_plans(graph: Graph
     graph.alive()
 
 
+def test_the_action_result_says_which_method_planned(graph: Graph) -> None:
+    from collocation_planner_msgs.action import PlanPaths
+
+    call = graph.test.send_goal(PlanPaths, f"/{PLANNER}/plan_paths", PlanPaths.Goal(), 30.0)
+    _, result = call.result(120.0)
+    assert result.error_code == PlanPaths.Result.NONE, result.error_msg
+    assert (result.method, result.nodes, result.segments, result.degree) == (
+        "radau", 49, 12, 4)
+    assert all(len(p.accelerations) == 1 for p in result.steering[0].points)
+
+
 def test_a_bad_method_at_start_up_stops_the_node_naming_it(graph: Graph) -> None:
     logs = graph.tmp / "bad_start"
     logs.mkdir()

@@ -166,6 +166,9 @@ def to_result(outcome: PlanOutcome) -> Any:
     if plan is not None:
         result.iterations = int(plan.iterations)
         result.warm_start = outcome.warm_start
+        result.method = plan.method
+        result.nodes = int(plan.nodes)
+        result.segments, result.degree = (int(size) for size in plan.sizes)
         if math.isfinite(plan.final_time):
             result.final_time = seconds_to_duration(plan.final_time)
         if plan.checks is not None:
