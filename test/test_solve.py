@@ -4,6 +4,7 @@ import math
 import pickle
 import threading
 import time
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -404,3 +405,21 @@ def test_near_scenarios_keep_the_even_mesh(seed_scenario: Scenario) -> None:
     seed = seed_scenario
     for nodes in (17, 21, 65, 129):
         assert mesh_fractions(seed, nodes) == ()
+
+
+@pytest.mark.parametrize("name", ["near_goal", "four_vehicle"])
+def test_a_warm_replan_after_every_start_moved_half_a_metre_stays_warm(name: str) -> None:
+    # With Ipopt's default warm-start pushes these replans drifted off their start for ~200
+    # iterations and fell back to cold plans; the warm solver keeps them near it.
+    from collocation_planner.bench import moved_starts
+    from collocation_planner.scenario import load_scenario
+
+    scenario = load_scenario(Path(__file__).resolve().parent.parent / "config"
+                             / f"{name}_scenario.yaml")
+    planner = Planner()
+    cold = planner.plan(scenario)
+    assert cold.success, cold.message
+    warm = planner.plan(moved_starts(scenario), warm_start=cold)
+    assert warm.success, warm.message
+    assert warm.initial_guess == "warm", "no cold fallback"
+    assert warm.iterations < cold.iterations / 3
