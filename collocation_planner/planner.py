@@ -30,7 +30,7 @@ from .collocation_method import CollocationMethod
 from .guess import NoRouteError
 from .layout import ProblemShape, problem_shape
 from .nlp_cache import NlpCache
-from .radau_start import radau_candidates
+from .radau_start import on_radau_points, radau_candidates
 from .refinement import refine, retimed_multipliers
 from .result import PlanResult, Progress
 from .scenario import Scenario, SolverSettings
@@ -261,14 +261,19 @@ class Planner:
     ) -> PlanResult:
         solutions: list[Solution] = []
         if (warm_start is not None and warm_start.decision is None
-                and not scenario.collocation.is_radau
                 and len(warm_start.vehicles) == scenario.vehicle_count):
             # A trajectory without its decision vector (a plan re-timed by receding-horizon
-            # replanning): its cubic on this mesh, with its multipliers re-timed too.
-            z = refine(scenario, transcription, warm_start.vehicles)
-            warm_start = dataclasses.replace(
-                warm_start, nodes=transcription.shape.nodes, decision=z,
-                multipliers=retimed_multipliers(scenario, transcription, z, warm_start))
+            # replanning): its cubic on this mesh, with its multipliers re-timed too; on
+            # Radau's state points without multipliers (their rows follow the polynomials).
+            if isinstance(transcription, RadauTranscription):
+                z = on_radau_points(scenario, transcription, warm_start.final_time,
+                                    warm_start.vehicles)
+                multipliers = None
+            else:
+                z = refine(scenario, transcription, warm_start.vehicles)
+                multipliers = retimed_multipliers(scenario, transcription, z, warm_start)
+            warm_start = dataclasses.replace(warm_start, nodes=transcription.shape.nodes,
+                                             decision=z, multipliers=multipliers)
         if (
             warm_start is not None
             and warm_start.decision is not None

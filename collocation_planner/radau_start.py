@@ -31,7 +31,7 @@ __all__ = ["GUESS_OVERSAMPLING", "radau_candidates"]
 GUESS_OVERSAMPLING = 4
 
 
-def _on_points(
+def on_radau_points(
     scenario: Scenario, transcription: RadauTranscription, final_time: float,
     plans: tuple[VehiclePlan, ...],
 ) -> np.ndarray:
@@ -55,7 +55,7 @@ def _raw(scenario: Scenario, transcription: RadauTranscription) -> list[Candidat
             VehiclePlan(name, t, guess.x[v], guess.y[v], guess.yaw[v], guess.steering[v])
             for v, name in enumerate(scenario.vehicle_names)
         )
-        out.append((guess.label, _on_points(scenario, transcription, guess.final_time, plans),
+        out.append((guess.label, on_radau_points(scenario, transcription, guess.final_time, plans),
                     None))
     return out
 
@@ -88,6 +88,7 @@ def radau_candidates(
     if not screened:
         return _raw(scenario, transcription)
     return [
-        (label, _on_points(scenario, transcription, s.vehicles[0].final_time, s.vehicles), None)
+        (label, on_radau_points(scenario, transcription, s.vehicles[0].final_time,
+                                 s.vehicles), None)
         for _, label, s in sorted(screened, key=lambda c: c[0])
     ]

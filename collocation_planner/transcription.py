@@ -355,14 +355,19 @@ class Transcription:
 
         ``multipliers`` (lam_x, lam_g) of a nearby solution make a warm start; without them
         the multipliers start at zero, or as the ``cold_options`` solver sets them. A ``warm``
-        solve (a replan from a previous plan) uses the ``warm_options`` solver.
+        solve (a replan from a previous plan) with multipliers uses the ``warm_options``
+        solver.
         """
         if self._monitor is not None:
             self._monitor.iteration = 0
         arguments = {"x0": x0, "p": p, "lbx": lbx, "ubx": ubx, "lbg": self.lbg, "ubg": self.ubg}
         if multipliers is not None:
             arguments["lam_x0"], arguments["lam_g0"] = multipliers
-        solver = self._solver_for("warm" if warm else "cold" if multipliers is None else None)
+        # The warm solver keeps a start near its bounds because its multipliers say which
+        # are active; without them (a re-timed Radau plan) that start stalls (38 iterations
+        # against 13 on the seed), so it gets the solver of a start without multipliers.
+        kind = "cold" if multipliers is None else "warm" if warm else None
+        solver = self._solver_for(kind)
         solution = solver(**arguments)
         return solution, solver.stats()
 

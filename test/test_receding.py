@@ -93,3 +93,21 @@ def test_a_replan_meets_moving_obstacles_where_they_will_be(seed_scenario: Scena
     world = replan_world(scenario, margin=0.0, separation_margin=0.0, obstacle_lead=4.0)
     assert world.obstacles[-1] == Circle(12.0, 19.6, 1.0, vx=0.5, vy=-0.1)
     assert world.obstacles[:-1] == seed_scenario.obstacles, "standing ones stay"
+
+
+def test_a_radau_plan_replans_warm_from_its_remaining_part(seed_scenario: Scenario) -> None:
+    from collocation_planner.planner import Planner
+
+    scenario = seed_scenario.replace(method="radau", segments=12, degree=3)
+    planner = Planner()
+    result = planner.plan(scenario)
+    assert result.success and result.method == "radau", result.message
+    elapsed = 40.0
+    rest = remaining_plan(result, elapsed, scenario.vehicle)
+    starts = tuple(Pose(float(p.x[0]), float(p.y[0]), float(p.yaw[0])) for p in rest.vehicles)
+    replan = planner.plan(scenario.with_starts(starts), warm_start=rest)
+    assert replan.success, replan.message
+    assert replan.initial_guess == "warm" and replan.method == "radau"
+    assert replan.iterations < result.iterations / 2
+    # The same shared arrival: what remained of the plan, within what a replan may gain.
+    assert replan.final_time == pytest.approx(result.final_time - elapsed, rel=0.01)
