@@ -64,10 +64,12 @@ class Action:
         return self.send(**fields).result(TIMEOUT)
 
     def impossible(self) -> dict[str, Any]:
-        """Goal fields of a world with no plan: two vehicles 2.25 m apart cannot both end in a
-        circle 1 m across, and Ipopt takes hundreds of iterations to say so."""
-        goal = self.scenario.goal
-        return {"use_goal": True, "goal_x": goal.x, "goal_y": goal.y, "goal_radius": 0.5}
+        """Goal fields of a world with no plan that no up-front check refuses: the circle
+        (18.5, 15.5), radius 1.15 m, passes the packing bound (1.125 m for two vehicles 2.25 m
+        apart), but the seed's obstacle 4 at (17.5, 15.5), radius 1.8 m, leaves free only a
+        cap 2.11 m across, too small for two vehicles 2.25 m apart. Ipopt takes about 990
+        iterations (7 s at N = 65 here) to say so."""
+        return {"use_goal": True, "goal_x": 18.5, "goal_y": 15.5, "goal_radius": 1.15}
 
     def latest_plan_stamp(self) -> float | None:
         paths = self.test.received(f"/{self.names[0]}/plan")

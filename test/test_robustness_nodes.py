@@ -230,9 +230,13 @@ class Group:
 # ---------------------------------------------------------------------------------------------
 
 
-#: A world with no plan (see the infeasible test), and the values it replaces.
-INFEASIBLE = {"goal.radius": 0.5, "collocation.nodes": 65}
-FEASIBLE = {"goal.radius": 2.5, "collocation.nodes": NODES}
+#: A world with no plan (see the infeasible test), and the values it replaces (set in this
+#: order, each step a valid world). The goal circle (18.5, 15.5), radius 1.15 m, is big enough
+#: for the packing bound (1.125 m for two vehicles 2.25 m apart) but the seed's obstacle 4 at
+#: (17.5, 15.5), radius 1.8 m, covers all of it but a cap 2.11 m across: no two points of it
+#: are 2.25 m apart. At N = 65 Ipopt takes about 990 iterations (7 s here) to say so.
+INFEASIBLE = {"goal.x": 18.5, "goal.y": 15.5, "goal.radius": 1.15, "collocation.nodes": 65}
+FEASIBLE = {"goal.x": 25.0, "goal.y": 15.0, "goal.radius": 2.5, "collocation.nodes": NODES}
 
 
 class World(Group):
@@ -507,9 +511,10 @@ class TestWorld:
     ) -> None:
         world.reset()
         good = world.answers["good"]
-        # Two vehicles 2.25 m apart cannot both be inside a goal circle 1 m across. At N = 65
-        # Ipopt takes about 600 iterations (over a second) to say so: long enough for the
-        # time limit, cancel and kill tests below, which keep this world.
+        # Two vehicles 2.25 m apart cannot both end in the free cap of the goal circle
+        # (INFEASIBLE), which no up-front check can prove. At N = 65 Ipopt takes about 990
+        # iterations (several seconds) to say so: long enough for the time limit, cancel and
+        # kill tests below, which keep this world.
         for name, value in INFEASIBLE.items():
             assert harness.set_parameter(world.test, "collocation_planner", name, value).successful
         answer = world.plan()
@@ -524,7 +529,7 @@ class TestWorld:
         world.alive()
 
     def test_max_solve_time_ends_a_long_solve_with_timeout(self, world: World) -> None:
-        # Still infeasible (INFEASIBLE): unlimited, Ipopt takes ~600 iterations.
+        # Still infeasible (INFEASIBLE): unlimited, Ipopt takes ~990 iterations.
         assert harness.set_parameter(world.test, "collocation_planner", "max_solve_time",
                              0.3).successful
         try:

@@ -308,11 +308,14 @@ def test_a_typed_moving_obstacle_is_planned_around_in_time(graph: Graph) -> None
 def test_cancel_stops_a_solve_and_the_last_good_plan_stays_latched(graph: Graph) -> None:
     good = graph.answers["last_good"]
     graph.reset_simulator()
-    # A cold seed plan is over in a fraction of a second, before a cancel could reach it. A goal
-    # circle 1 m across cannot hold two vehicles kept 2.25 m apart: Ipopt needs about 600
-    # iterations (over a second) to find that out. This world stays for the SIGINT test below.
-    result = harness.set_parameter(graph.test, "collocation_planner", "goal.radius", 0.5)
-    assert result.successful, result.reason
+    # A cold seed plan is over in a fraction of a second, before a cancel could reach it. The
+    # goal circle (18.5, 15.5), radius 1.15 m, passes the packing bound (1.125 m for two
+    # vehicles 2.25 m apart), but the seed's obstacle 4 at (17.5, 15.5), radius 1.8 m, leaves
+    # free only a cap 2.11 m across: no plan, and Ipopt needs about 990 iterations (7 s at
+    # N = 65 here) to find that out. This world stays for the SIGINT test below.
+    for name, value in (("goal.x", 18.5), ("goal.y", 15.5), ("goal.radius", 1.15)):
+        result = harness.set_parameter(graph.test, "collocation_planner", name, value)
+        assert result.successful, result.reason
     graph.test.clear(PROGRESS)
     call = graph.test.call_trigger_async(PLAN, 10.0)
     harness.wait_until(lambda: graph.test.received(PROGRESS), 30.0, what="solve progress")
