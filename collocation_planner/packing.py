@@ -11,8 +11,13 @@ n (s/2)^2 <= (R + s/2)^2 gives r_n >= sqrt(n), and r_n >= r_13. All are lower bo
 fleet this module refuses provably cannot fit, and one it accepts may still be hard to plan.
 
 With ``separation_release_radius`` > 0 the separation is released for every pair with a
-vehicle within that distance of the goal centre, so the whole fleet may end together in the
-released disc: then nothing is refused.
+vehicle within that distance of the goal centre. The released disc and the goal circle share
+their centre, so however small the release radius, the whole fleet may end together inside
+both (each vehicle released once it is in): no packing bound holds and nothing is refused.
+
+:func:`collocation_planner.scenario.load_scenario` (so the CLI, the nodes, their parameter
+changes and the action's goal overrides) refuses a world this module refuses, naming
+``goal.radius``, its value and the radius needed.
 """
 
 from __future__ import annotations
@@ -65,7 +70,10 @@ def goal_packing_error(
     separation_release_radius: float = 0.0,
 ) -> str | None:
     """Why the fleet cannot fit in the goal circle (radius ``goal_radius`` [m]), or None if
-    the bound allows it or a release radius > 0 lets the vehicles share the goal."""
+    the bound allows it or a release radius > 0 lets the vehicles share the goal.
+
+    The reason names the radius needed and says what holds: with no release the separation
+    is kept up to and inside the goal."""
     if separation_release_radius > 0.0:
         return None
     needed = required_goal_radius(vehicles, min_separation)
@@ -73,5 +81,9 @@ def goal_packing_error(
         return None
     return (
         f"{vehicles} vehicles kept {min_separation} m apart cannot all end inside a goal "
-        f"circle of radius {goal_radius} m: it needs a radius of at least {needed:.3f} m"
+        f"circle of radius {goal_radius} m: it needs a radius of at least {needed:.3f} m "
+        f"(disks of radius min_separation / 2 around the vehicles must fit, disjoint, in the "
+        f"circle of radius goal.radius + min_separation / 2). With separation_release_radius "
+        f"= 0 the separation holds inside the goal too; a release radius > 0 lets the "
+        f"vehicles share the goal"
     )

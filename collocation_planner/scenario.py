@@ -21,6 +21,7 @@ from typing import Any
 import numpy as np
 import yaml
 
+from .packing import goal_packing_error
 from .parameters import (
     MAX_NODES,
     MAX_OBSTACLE_SPEED,
@@ -351,7 +352,8 @@ def _check_integer(name: str, value: Any) -> None:
 
 
 def _validate_world(s: Scenario) -> None:
-    """Reject worlds that no plan can satisfy, naming the vehicle or obstacle at fault."""
+    """Reject worlds that no plan can satisfy, naming the vehicle or obstacle at fault, or
+    the goal radius a fleet provably cannot fit in (:mod:`.packing`)."""
     for name, pose in zip(s.vehicle_names, s.starts):
         for i, obstacle in enumerate(s.obstacles):
             limit = obstacle.radius + s.obstacle_margin
@@ -374,6 +376,11 @@ def _validate_world(s: Scenario) -> None:
                 f"({obstacle.x}, {obstacle.y})",
                 obstacle=i,
             )
+    # After the obstacle checks: a goal inside an obstacle is named as such (GOAL_OCCUPIED).
+    packing = goal_packing_error(s.vehicle_count, s.min_separation, s.goal.radius,
+                                 s.separation_release_radius)
+    if packing is not None:
+        raise ScenarioError("goal.radius", s.goal.radius, packing)
 
 
 def _validate_start_separation(s: Scenario) -> None:

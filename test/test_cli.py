@@ -64,6 +64,17 @@ def test_invalid_scenario_exits_2_naming_the_parameter_and_writes_nothing(tmp_pa
     assert not out.exists()
 
 
+def test_a_goal_too_small_for_the_fleet_exits_2_naming_the_radius_it_needs(tmp_path):
+    # Two vehicles 2.25 m apart need a goal radius of 1.125 m (the packing bound).
+    bad = write_scenario(tmp_path, goal={"x": 25.0, "y": 15.0, "radius": 1.0})
+    out = tmp_path / "result.json"
+    done = run_cli("solve", str(bad), "--output", str(out))
+    assert done.returncode == 2, done.stderr
+    assert "'goal.radius' = 1.0" in done.stderr and "1.125 m" in done.stderr, done.stderr
+    assert "Traceback" not in done.stderr
+    assert not out.exists()
+
+
 def test_unequal_vehicle_lists_and_bad_nodes_exit_2(tmp_path):
     bad = write_scenario(tmp_path, start={"x": [0.0, 0.0], "y": [0.0], "yaw": [0.0, 0.0]})
     done = run_cli("solve", str(bad), "--output", str(tmp_path / "r.json"))

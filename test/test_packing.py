@@ -10,7 +10,14 @@ from collocation_planner.packing import (
     required_goal_radius,
     unit_packing_radius,
 )
-from collocation_planner.scenario import load_scenario
+from collocation_planner.planner import Planner
+from collocation_planner.scenario import (
+    Circle,
+    ScenarioError,
+    load_scenario,
+    read_parameters_file,
+    scenario_from_parameters,
+)
 
 CONFIG = Path(__file__).resolve().parent.parent / "config"
 
@@ -62,3 +69,45 @@ def test_the_fleet_files_hold_their_fleets_with_room_to_spare():
         assert s.vehicle_count == vehicles
         assert s.goal.radius > 1.5 * required_goal_radius(vehicles, s.min_separation)
         assert math.isclose(s.min_separation, 2.25)
+
+
+SEED = CONFIG / "seed_scenario.yaml"
+
+
+def test_a_goal_too_small_for_the_fleet_is_refused_naming_field_value_and_radius_needed():
+    seed = load_scenario(SEED)
+    with pytest.raises(ScenarioError) as refused:
+        seed.replace(goal=Circle(seed.goal.x, seed.goal.y, 1.1))
+    error = refused.value
+    assert (error.field, error.value) == ("goal.radius", 1.1)
+    assert "1.125 m" in error.reason and "separation_release_radius = 0" in error.reason
+    # Parameters (the nodes' path, and their parameter changes) are refused the same way.
+    parameters = {**read_parameters_file(SEED), "goal.radius": 1.1}
+    with pytest.raises(ScenarioError) as from_parameters:
+        scenario_from_parameters(parameters)
+    assert (from_parameters.value.field, from_parameters.value.value) == ("goal.radius", 1.1)
+
+
+def test_a_goal_inside_an_obstacle_is_named_as_such_before_the_packing_bound():
+    seed = load_scenario(SEED)
+    with pytest.raises(ScenarioError) as refused:
+        seed.replace(goal=Circle(12.5, 6.5, 1.0))  # inside obstacle 0, and too small
+    assert refused.value.field == "goal" and refused.value.obstacle == 0
+
+
+def test_a_goal_just_big_enough_is_accepted_and_planned():
+    seed = load_scenario(SEED)
+    scenario = seed.replace(goal=Circle(seed.goal.x, seed.goal.y, 1.2))
+    result = Planner().plan(scenario)
+    assert result.success, result.message
+    ends = [(v.x[-1], v.y[-1]) for v in result.vehicles]
+    assert all(math.hypot(x - 25.0, y - 15.0) <= 1.2 + 1e-6 for x, y in ends)
+    assert math.dist(*ends) >= 2.25 - 1e-6
+
+
+def test_any_release_radius_lets_a_too_small_goal_through():
+    # Released within 0.5 m of the goal centre: both vehicles may end at the centre.
+    seed = load_scenario(SEED)
+    released = seed.replace(separation_release_radius=0.5,
+                            goal=Circle(seed.goal.x, seed.goal.y, 0.8))
+    assert released.goal.radius == 0.8

@@ -189,6 +189,10 @@ def _start(pose: Pose) -> PoseStamped:
          Result.START_OCCUPIED, "start (rover2) = (12.0, 6.0)"),
         ({"use_goal": True, "goal_x": 12.5, "goal_y": 6.5, "goal_radius": 1.0},
          Result.GOAL_OCCUPIED, "goal = (12.5, 6.5, 1.0)"),
+        # Two vehicles kept 2.25 m apart need a goal radius of 1.125 m (packing bound).
+        ({"use_goal": True, "goal_x": 25.0, "goal_y": 15.0, "goal_radius": 1.0},
+         Result.INVALID_WORLD, "goal.radius = 1.0: 2 vehicles kept 2.25 m apart cannot all end "
+         "inside a goal circle of radius 1.0 m: it needs a radius of at least 1.125 m"),
     ],
 )
 def test_a_bad_goal_is_aborted_with_its_code_naming_field_and_value(
@@ -211,3 +215,13 @@ def test_explicit_starts_and_goal_are_planned_from(action: Action) -> None:
         _, x, y, _ = path_to_arrays(path)
         assert (x[0], y[0]) == pytest.approx((pose.x, pose.y), abs=1e-9)
         assert math.hypot(x[-1] - 24.0, y[-1] - 16.0) <= 3.0 + 1e-6
+
+
+def test_a_goal_just_big_enough_for_the_fleet_is_planned(action: Action) -> None:
+    status, result = action.run(use_goal=True, goal_x=25.0, goal_y=15.0, goal_radius=1.2)
+    assert status == GoalStatus.STATUS_SUCCEEDED, result.error_msg
+    ends = [path_to_arrays(path)[1:3] for path in result.paths]
+    for x, y in ends:
+        assert math.hypot(x[-1] - 25.0, y[-1] - 15.0) <= 1.2 + 1e-6
+    assert math.dist((ends[0][0][-1], ends[0][1][-1]),
+                     (ends[1][0][-1], ends[1][1][-1])) >= 2.25 - 1e-3

@@ -506,6 +506,18 @@ class TestWorld:
         assert harness.set_parameter(world.test, "collocation_planner", "weights.control",
                              0.0).successful
 
+    def test_a_goal_too_small_for_the_fleet_is_refused_and_the_node_keeps_running(
+        self, world: World
+    ) -> None:
+        # Two vehicles kept 2.25 m apart need a goal radius of 1.125 m (packing bound).
+        result = harness.set_parameter(world.test, "collocation_planner", "goal.radius", 1.0)
+        assert not result.successful
+        assert "'goal.radius' = 1.0" in result.reason and "1.125 m" in result.reason, \
+            result.reason
+        assert harness.get_parameter(world.test, "collocation_planner", "goal.radius") == \
+            FEASIBLE["goal.radius"]
+        world.alive()
+
     def test_an_infeasible_problem_names_the_violated_constraints_and_keeps_the_last_plan(
         self, world: World
     ) -> None:
