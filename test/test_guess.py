@@ -311,7 +311,7 @@ def test_route_guess_names_the_vehicle_whose_goal_is_enclosed():
     scenario = Scenario(
         vehicle_names=("rover1", "rover2"),
         starts=(Pose(15.0, 0.0, 0.0), Pose(15.0, 5.0, 0.0)),
-        goal=Circle(0.0, 0.0, 1.0),
+        goal=Circle(0.0, 0.0, 1.2),  # big enough for two vehicles 2.25 m apart (packing)
         obstacles=_ring(12, 4.0, 1.2),
     )
     with pytest.raises(NoRouteError, match="rover1: no collision-free route") as error:

@@ -203,7 +203,7 @@ def test_plot_world_on_a_foreign_axes():
     scenario = Scenario(
         vehicle_names=("a", "b"),
         starts=(Pose(0.0, 0.0, 0.0), Pose(0.0, 5.0, math.pi / 2)),
-        goal=Circle(10.0, 0.0, 1.0),
+        goal=Circle(10.0, 0.0, 1.2),  # big enough for two vehicles 2.25 m apart (packing)
         obstacles=(Circle(5.0, 0.0, 1.0),),
         obstacle_margin=0.5,
     )

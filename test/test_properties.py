@@ -55,9 +55,12 @@ def test_a_value_in_range_is_taken_and_one_out_of_range_is_refused_by_name(chang
     except ScenarioError as error:
         if inside:
             # Only the world can refuse a value in range: a start or the goal now inside an
-            # obstacle, or the starts closer than a new min_separation.
-            assert error.field in ("goal", "start (rover1)", "start (rover2)",
+            # obstacle, the starts closer than a new min_separation, or a goal circle too
+            # small for the fleet at its min_separation (packing bound).
+            assert error.field in ("goal", "goal.radius", "start (rover1)", "start (rover2)",
                                    "start (rover1, rover2)", "weights.time"), error
+            if error.field == "goal.radius":
+                assert name in ("goal.radius", "min_separation"), error
             return
         assert error.field == name, error
         if PARAMETERS[name].kind == "double":
