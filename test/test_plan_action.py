@@ -22,7 +22,7 @@ from collocation_planner.ros.conversions import (
     pose_to_msg,
     stamp_to_seconds,
 )
-from collocation_planner.scenario import Pose, Scenario, load_scenario
+from collocation_planner.scenario import Pose
 from collocation_planner_msgs.action import PlanPaths
 
 #: Needs ROS 2 (rclpy, messages): deselect with -m "not ros".
@@ -34,28 +34,18 @@ TIMEOUT = 90.0
 Result = PlanPaths.Result
 
 
-class Action:
+class Action(harness.NodeGroup):
     """Planner and simulator processes and the test's action client."""
 
     def __init__(self, tmp: Path) -> None:
-        self.domain = harness.domain_id(salt=71)
-        harness.pin_discovery(self.domain)
-        params = harness.config_file("seed_scenario.yaml")
-        self.scenario: Scenario = load_scenario(params)
-        self.names = list(self.scenario.vehicle_names)
         # Real time: the vehicles barely move while the tests plan from their poses.
-        self.simulator = harness.NodeProcess("simulator_node", params, self.domain, tmp,
-                                             {"time_scale": 1.0})
-        self.planner = harness.NodeProcess("planner_node", params, self.domain, tmp)
-        self.test = harness.TestNode("action_test")
-        try:
-            for name in self.names:
-                self.test.collect(PathMsg, f"/{name}/plan", latched=True)
-                self.test.collect(JointTrajectory, f"/{name}/steering", latched=True)
-            harness.wait_until_connected(self.test, self.names)
-        except BaseException:
-            self.close()
-            raise
+        super().__init__(tmp, 71, "action_test", simulator={"time_scale": 1.0})
+
+    def connect(self) -> None:
+        for name in self.names:
+            self.test.collect(PathMsg, f"/{name}/plan", latched=True)
+            self.test.collect(JointTrajectory, f"/{name}/steering", latched=True)
+        super().connect()
 
     def send(self, **fields: Any) -> harness.GoalCall:
         return self.test.send_goal(PlanPaths, ACTION, PlanPaths.Goal(**fields), 30.0)
@@ -75,19 +65,11 @@ class Action:
         paths = self.test.received(f"/{self.names[0]}/plan")
         return stamp_to_seconds(paths[-1].header.stamp) if paths else None
 
-    def close(self) -> None:
-        self.test.close()
-        self.simulator.stop()
-        self.planner.stop()
 
 
 @pytest.fixture(scope="module")
 def action(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Action]:
-    a = Action(tmp_path_factory.mktemp("plan_action"))
-    try:
-        yield a
-    finally:
-        a.close()
+    yield from harness.module_group(Action(tmp_path_factory.mktemp("plan_action")))
 
 
 def test_a_goal_gets_feedback_then_the_published_paths_and_passing_checks(

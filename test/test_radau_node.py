@@ -26,7 +26,6 @@ from collocation_planner.ros.conversions import (
     stamp_to_seconds,
     steering_from_msg,
 )
-from collocation_planner.scenario import Scenario, load_scenario
 from collocation_planner.trajectory import VehiclePlan
 from collocation_planner.transcription_radau import RadauShape
 
@@ -85,33 +84,21 @@ def test_accelerations_on_some_points_only_are_refused_naming_the_point() -> Non
 # -- the nodes -------------------------------------------------------------------------------
 
 
-class Graph:
+class Graph(harness.NodeGroup):
     """Simulator and planner (collocation.method radau) processes and the test node."""
 
     def __init__(self, tmp: Path) -> None:
-        self.tmp = tmp
-        self.domain = harness.domain_id(salt=113)
-        harness.pin_discovery(self.domain)
-        self.params_file = harness.config_file("seed_scenario.yaml")
-        self.scenario: Scenario = load_scenario(self.params_file)
-        self.names = list(self.scenario.vehicle_names)
-        self.simulator = harness.NodeProcess(
-            "simulator_node", self.params_file, self.domain, tmp,
-            {"time_scale": TIME_SCALE, "rate": 100.0})
-        self.planner = harness.NodeProcess("planner_node", self.params_file, self.domain, tmp,
-                                           RADAU)
-        self.test = harness.TestNode("radau_test")
         self.answers: dict[str, dict[str, Any]] = {}
-        try:
-            self.test.collect(String, REPORT, latched=True)
-            for name in self.names:
-                self.test.collect(JointTrajectory, f"/{name}/steering", latched=True)
-                self.test.collect(PoseStamped, f"/{name}/pose")
-            self.test.wait_for_service(PLAN, 30.0)
-            harness.wait_until_connected(self.test, self.names)
-        except BaseException:
-            self.close()
-            raise
+        super().__init__(tmp, 113, "radau_test", planner=RADAU,
+                         simulator={"time_scale": TIME_SCALE, "rate": 100.0})
+
+    def connect(self) -> None:
+        self.test.collect(String, REPORT, latched=True)
+        for name in self.names:
+            self.test.collect(JointTrajectory, f"/{name}/steering", latched=True)
+            self.test.collect(PoseStamped, f"/{name}/pose")
+        self.test.wait_for_service(PLAN, 30.0)
+        super().connect()
 
     def plan_and_replay(self) -> tuple[dict[str, Any], dict[str, Any]]:
         """A plan from the start poses, and the simulator's report of its replay."""
@@ -131,22 +118,14 @@ class Graph:
         return harness.set_parameter(self.test, PLANNER, name, value)
 
     def alive(self) -> None:
-        assert self.planner.alive() and self.simulator.alive()
+        super().alive()
         assert not harness.traceback_in(self.planner.log())
 
-    def close(self) -> None:
-        self.test.close()
-        self.simulator.stop()
-        self.planner.stop()
 
 
 @pytest.fixture(scope="module")
 def graph(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Graph]:
-    g = Graph(tmp_path_factory.mktemp("radau_node"))
-    try:
-        yield g
-    finally:
-        g.close()
+    yield from harness.module_group(Graph(tmp_path_factory.mktemp("radau_node")))
 
 
 def _deviations(graph: Graph, answer: dict[str, Any], report: dict[str, Any]) -> float:

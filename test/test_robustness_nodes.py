@@ -48,7 +48,7 @@ from collocation_planner.ros.conversions import (
     seconds_to_duration,
     stamp_to_seconds,
 )
-from collocation_planner.scenario import MAX_OBSTACLES, Pose, Scenario, load_scenario
+from collocation_planner.scenario import MAX_OBSTACLES, Pose
 
 #: Needs ROS 2 (rclpy, messages): deselect with -m "not ros".
 pytestmark = pytest.mark.ros
@@ -143,43 +143,28 @@ def count_in(text: str, needle: str) -> int:
     return text.count(needle)
 
 
-class Group:
-    """Node processes on one private domain, the test node and what it collects."""
+class Group(harness.NodeGroup):
+    """Node processes on one private domain, the test node and what it collects (no
+    simulator when ``simulator`` is None)."""
 
     def __init__(self, tmp: Path, salt: int, params_file: Path, planner: Mapping[str, Any],
                  simulator: Mapping[str, Any] | None) -> None:
-        self.domain = harness.domain_id(salt=salt)
-        harness.pin_discovery(self.domain)
-        self.params_file = params_file
-        self.scenario: Scenario = load_scenario(params_file)
-        self.names = list(self.scenario.vehicle_names)
-        self.simulator = None
-        self.processes = []
-        if simulator is not None:
-            self.simulator = harness.NodeProcess("simulator_node", params_file, self.domain, tmp,
-                                                 simulator)
-            self.processes.append(self.simulator)
-        self.planner = harness.NodeProcess("planner_node", params_file, self.domain, tmp,
-                                           planner)
-        self.processes.append(self.planner)
-        self.test = harness.TestNode(f"robustness_{salt}")
         self._publishers: dict[str, Any] = {}
         self.answers: dict[str, Any] = {}  # what one test leaves for a later one of its class
-        try:
-            self.test.collect(String, PROGRESS)
+        super().__init__(tmp, salt, f"robustness_{salt}", params_file, planner, simulator,
+                         with_simulator=simulator is not None)
+
+    def connect(self) -> None:
+        self.test.collect(String, PROGRESS)
+        for name in self.names:
+            self.test.collect(PathMsg, f"/{name}/plan", latched=True)
+        if self.simulator is not None:
+            self.test.collect(String, REPORT, latched=True)
             for name in self.names:
-                self.test.collect(PathMsg, f"/{name}/plan", latched=True)
-            if self.simulator is not None:
-                self.test.collect(String, REPORT, latched=True)
-                for name in self.names:
-                    self.test.collect(PoseStamped, f"/{name}/pose")
-                self.test.wait_for_service(RESET, 30.0)
-            self.test.wait_for_service(PLAN, 30.0)
-            if self.simulator is not None:
-                harness.wait_until_connected(self.test, self.names)
-        except BaseException:
-            self.close()
-            raise
+                self.test.collect(PoseStamped, f"/{name}/pose")
+            self.test.wait_for_service(RESET, 30.0)
+        self.test.wait_for_service(PLAN, 30.0)
+        super().connect()
 
     def plan(self, timeout: float = SOLVE_TIMEOUT) -> dict[str, Any]:
         success, answer = self.test.call_trigger(PLAN, timeout)
@@ -215,14 +200,6 @@ class Group:
             timeout, what=f"'{needle}' {times} x in the {process.executable} log",
         )
 
-    def alive(self) -> None:
-        for process in self.processes:
-            assert process.alive(), process.log()
-
-    def close(self) -> None:
-        self.test.close()
-        for process in self.processes:
-            process.stop()
 
 
 # ---------------------------------------------------------------------------------------------

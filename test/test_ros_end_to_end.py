@@ -33,7 +33,7 @@ from collocation_planner.ros.conversions import (
     pose_to_msg,
     stamp_to_seconds,
 )
-from collocation_planner.scenario import Pose, Scenario, load_scenario
+from collocation_planner.scenario import Pose
 
 #: Needs ROS 2 (rclpy, messages): deselect with -m "not ros".
 pytestmark = pytest.mark.ros
@@ -49,29 +49,15 @@ PROGRESS = "/collocation_planner/progress"
 SOLVE_TIMEOUT = 90.0
 
 
-class Graph:
+class Graph(harness.NodeGroup):
     """The two node processes, the test node and what it has collected."""
 
     def __init__(self, tmp: Path) -> None:
-        self.domain = harness.domain_id(salt=31)
-        harness.pin_discovery(self.domain)
-        self.params_file = harness.config_file("seed_scenario.yaml")
-        self.scenario: Scenario = load_scenario(self.params_file)
-        self.names = list(self.scenario.vehicle_names)
-        self.simulator = harness.NodeProcess(
-            "simulator_node", self.params_file, self.domain, tmp,
-            {"time_scale": TIME_SCALE, "rate": POSE_RATE},
-        )
-        self.planner = harness.NodeProcess("planner_node", self.params_file, self.domain, tmp)
-        self.test = harness.TestNode("e2e_test")
-        try:
-            self._connect()
-        except BaseException:  # don't leave the node processes behind
-            self.close()
-            raise
         self.answers: dict[str, dict[str, Any]] = {}
+        super().__init__(tmp, 31, "e2e_test",
+                         simulator={"time_scale": TIME_SCALE, "rate": POSE_RATE})
 
-    def _connect(self) -> None:
+    def connect(self) -> None:
         self.test.collect(String, REPORT, latched=True)
         self.test.collect(String, PROGRESS)
         for name in self.names:
@@ -80,7 +66,7 @@ class Graph:
             self.test.collect(PoseStamped, f"/{name}/pose")
         self.test.wait_for_service(PLAN, 30.0)
         self.test.wait_for_service(RESET, 30.0)
-        harness.wait_until_connected(self.test, self.names)
+        super().connect()
 
     def plan(self) -> dict[str, Any]:
         success, answer = self.test.call_trigger(PLAN, SOLVE_TIMEOUT)
@@ -107,19 +93,11 @@ class Graph:
                            what=f"planner and simulator subscribed to {topic}")
         harness.publish_until_logged(publisher, msg, [self.planner, self.simulator], needle)
 
-    def close(self) -> None:
-        self.test.close()
-        self.simulator.stop()
-        self.planner.stop()
 
 
 @pytest.fixture(scope="module")
 def graph(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Graph]:
-    g = Graph(tmp_path_factory.mktemp("ros_e2e"))
-    try:
-        yield g
-    finally:
-        g.close()
+    yield from harness.module_group(Graph(tmp_path_factory.mktemp("ros_e2e")))
 
 
 def _check_streams(graph: Graph, answer: dict[str, Any], goal: Any) -> dict[str, np.ndarray]:
@@ -312,8 +290,12 @@ def test_cancel_stops_a_solve_and_the_last_good_plan_stays_latched(graph: Graph)
     # goal circle (18.5, 15.5), radius 1.15 m, passes the packing bound (1.125 m for two
     # vehicles 2.25 m apart), but the seed's obstacle 4 at (17.5, 15.5), radius 1.8 m, leaves
     # free only a cap 2.11 m across: no plan, and Ipopt needs about 990 iterations (7 s at
-    # N = 65 here) to find that out. This world stays for the SIGINT test below.
-    for name, value in (("goal.x", 18.5), ("goal.y", 15.5), ("goal.radius", 1.15)):
+    # N = 65 here) to find that out. This world stays for the SIGINT test below. The file's
+    # obstacles first: the tests above moved obstacle 4 by a marker and added a typed one, and
+    # setting an obstacle parameter replaces what the topics said.
+    xs = [o.x for o in graph.scenario.obstacles]
+    for name, value in (("obstacles.x", xs), ("goal.x", 18.5), ("goal.y", 15.5),
+                        ("goal.radius", 1.15)):
         result = harness.set_parameter(graph.test, "collocation_planner", name, value)
         assert result.successful, result.reason
     graph.test.clear(PROGRESS)

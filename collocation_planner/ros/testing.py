@@ -10,6 +10,8 @@
 * :class:`TestNode` is the rclpy node a test talks through: latched/volatile subscriptions
   that collect messages, service calls with timeouts, and waiting on conditions while
   spinning.
+* :class:`NodeGroup` is a planner (and a simulator) on one private domain with a test node:
+  what every end-to-end test module starts once (:func:`module_group`).
 """
 
 from __future__ import annotations
@@ -23,7 +25,7 @@ import subprocess
 import sys
 import threading
 import time
-from collections.abc import Callable, Mapping, Sequence
+from collections.abc import Callable, Iterator, Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -393,6 +395,76 @@ class GoalCall:
         """Ask the server to cancel this goal (after it was accepted)."""
         handle = wait_until(self._accepted, timeout, what=f"{self.name}: goal accepted")
         self._executor.create_task(handle.cancel_goal_async)
+
+
+class NodeGroup:
+    """A planner process, a simulator process (unless ``with_simulator`` is false) and a test
+    node, on the private domain of ``salt``, all from one scenario file (default the seed's).
+
+    Subclasses subscribe and wait in :meth:`connect`; if it (or anything in the set-up)
+    fails, every process started is stopped before the error goes on.
+
+    Args:
+        tmp: where the node logs go.
+        salt: picks the ROS domain (:func:`domain_id`); one per test module.
+        test_name: the test node's name.
+        params_file: the scenario file.
+        planner, simulator: parameter overrides of each node.
+    """
+
+    def __init__(self, tmp: Path, salt: int, test_name: str, params_file: Path | None = None,
+                 planner: Mapping[str, Any] | None = None,
+                 simulator: Mapping[str, Any] | None = None, with_simulator: bool = True,
+                 ) -> None:
+        from ..scenario import load_scenario
+
+        self.tmp = tmp
+        self.domain = domain_id(salt=salt)
+        pin_discovery(self.domain)
+        self.params_file = params_file or config_file("seed_scenario.yaml")
+        self.scenario = load_scenario(self.params_file)
+        self.names = list(self.scenario.vehicle_names)
+        self.processes: list[NodeProcess] = []
+        self.simulator: NodeProcess | None = None
+        self.test: TestNode | None = None
+        try:
+            if with_simulator:
+                self.simulator = NodeProcess("simulator_node", self.params_file, self.domain,
+                                             tmp, simulator)
+                self.processes.append(self.simulator)
+            self.planner = NodeProcess("planner_node", self.params_file, self.domain, tmp,
+                                       planner)
+            self.processes.append(self.planner)
+            self.test = TestNode(test_name)
+            self.connect()
+        except BaseException:
+            self.close()
+            raise
+
+    def connect(self) -> None:
+        """Subscribe to what the tests read and wait for the nodes: here, for planner and
+        simulator to see each other (nothing without a simulator)."""
+        if self.simulator is not None:
+            wait_until_connected(self.test, self.names)
+
+    def alive(self) -> None:
+        """Every process still runs."""
+        for process in self.processes:
+            assert process.alive(), process.log()
+
+    def close(self) -> None:
+        if self.test is not None:
+            self.test.close()
+        for process in self.processes:
+            process.stop()
+
+
+def module_group(group: NodeGroup) -> Iterator[NodeGroup]:
+    """Body of a module-scoped fixture: yields ``group``, closes it afterwards."""
+    try:
+        yield group
+    finally:
+        group.close()
 
 
 def wait_until_connected(
