@@ -54,6 +54,8 @@ class PlanOutcome:
         sources: per vehicle where its start came from (request, pose, scenario).
         inputs: what the node heard (:meth:`PlannerInputs.report`), or {}.
         wall_time_s: wall time of the call [s].
+        streams_s: wall time from the call's start until the new steering streams were
+            published [s] (None without a plan): what a following vehicle waits for.
         warm_start: the plan came from a warm start.
         plan_stamp: header stamp of the published plan [s], or None.
         details: status-specific fields: ``field``/``value`` (invalid input),
@@ -70,6 +72,7 @@ class PlanOutcome:
     sources: dict[str, str] = field(default_factory=dict)
     inputs: dict[str, Any] = field(default_factory=dict)
     wall_time_s: float = 0.0
+    streams_s: float | None = None
     warm_start: bool = False
     plan_stamp: float | None = None
     details: dict[str, Any] = field(default_factory=dict)

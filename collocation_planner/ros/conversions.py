@@ -23,7 +23,7 @@ from geometry_msgs.msg import Pose as PoseMsg
 from nav_msgs.msg import Path
 from rclpy.duration import Duration as RosDuration
 from rclpy.time import Time as RosTime
-from std_msgs.msg import ColorRGBA
+from std_msgs.msg import ColorRGBA, Header
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 from visualization_msgs.msg import Marker, MarkerArray
 
@@ -390,16 +390,28 @@ def samples_to_path(
     t: Sequence[float], x: Sequence[float], y: Sequence[float], yaw: Sequence[float],
     frame_id: str, stamp: Time,
 ) -> Path:
-    """Sampled poses as a Path; pose ``k`` is stamped ``stamp + t[k]``."""
+    """Sampled poses as a Path; pose ``k`` is stamped ``stamp + t[k]``.
+
+    The stamps and quaternions are computed for all samples at once: a replan publishes
+    about 1300 poses per vehicle, and building each stamp through rclpy's Time took most of
+    a replan's latency beyond the solve (36 ms of ~120 for two vehicles).
+    """
     path = Path()
     path.header.frame_id = frame_id
     path.header.stamp = stamp
-    for tk, xk, yk, yawk in zip(t, x, y, yaw):
-        pose = PoseStamped()
-        pose.header.frame_id = frame_id
-        pose.header.stamp = add_seconds(stamp, float(tk))
-        pose.pose = _pose_msg(xk, yk, yawk)
-        path.poses.append(pose)
+    base = stamp_nanoseconds(stamp)
+    nanoseconds = base + np.round(np.asarray(t, dtype=float) * 1e9).astype(np.int64)
+    seconds, remainders = np.divmod(nanoseconds, 1_000_000_000)
+    half = 0.5 * np.asarray(yaw, dtype=float)
+    columns = zip(seconds.tolist(), remainders.tolist(), np.asarray(x, dtype=float).tolist(),
+                  np.asarray(y, dtype=float).tolist(), np.sin(half).tolist(),
+                  np.cos(half).tolist())
+    path.poses = [
+        PoseStamped(header=Header(frame_id=frame_id, stamp=Time(sec=sec, nanosec=nsec)),
+                    pose=PoseMsg(position=Point(x=xk, y=yk, z=0.0),
+                                 orientation=Quaternion(x=0.0, y=0.0, z=qz, w=qw)))
+        for sec, nsec, xk, yk, qz, qw in columns
+    ]
     return path
 
 

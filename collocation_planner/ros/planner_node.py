@@ -229,9 +229,11 @@ class PlannerNode(Node):
         if status == "cancelled" and ticket.reason in ("preempted", "shutdown"):
             status = "preempted" if ticket.reason == "preempted" else "cancelled"
         stamp = self.get_clock().now().to_msg()
-        paths, steering = (), ()
+        paths, steering, streams_s = (), (), None
         if result.success:
-            paths, steering = self._publish(scenario, result.vehicles, stamp)
+            paths, steering = self._publish(scenario, result.vehicles, stamp,
+                                            lambda: time.monotonic() - ticket.started)
+            streams_s = self._streams_s
             self._last_good = (scenario, result, time.monotonic())
             self.get_logger().info(f"plan: tf = {result.final_time:.2f} s, {result.iterations} "
                                    f"iterations; {result.checks}")
@@ -243,7 +245,7 @@ class PlannerNode(Node):
         return PlanOutcome(
             status=status, error="" if result.success else result.message, result=result,
             scenario=scenario, sources=sources, inputs=self._inputs.report(time.monotonic()),
-            wall_time_s=time.monotonic() - ticket.started,
+            wall_time_s=time.monotonic() - ticket.started, streams_s=streams_s,
             warm_start=result.initial_guess == "warm",
             plan_stamp=stamp_to_seconds(stamp) if result.success else None,
             paths=paths, steering=steering)
@@ -259,17 +261,23 @@ class PlannerNode(Node):
         if forward is not None:
             forward(progress)
 
-    def _publish(self, scenario: Any, plans: Any, stamp: Any) -> tuple[tuple, tuple]:
-        """Publish a good plan; returns the Path and JointTrajectory messages sent."""
+    def _publish(self, scenario: Any, plans: Any, stamp: Any,
+                 elapsed: Any) -> tuple[tuple, tuple]:
+        """Publish a good plan; returns the Path and JointTrajectory messages sent, and keeps
+        in ``_streams_s`` what ``elapsed()`` said once the steering streams were out.
+
+        The streams go first, since the vehicles wait for them; the dense paths (a
+        simulator compares a replay with them when it ends) and the markers follow.
+        """
         frame = scenario.frame_id
-        paths = tuple(plan_to_path(plan, scenario.limits(plan.name), frame, stamp)
-                      for plan in plans)
         steering = tuple(plan_to_steering(plan, frame, stamp) for plan in plans)
-        # Paths first: a simulator replaying the steering can then compare with them.
-        for plan, path in zip(plans, paths):
-            self._path_publishers[plan.name].publish(path)
         for plan, stream in zip(plans, steering):
             self._steering_publishers[plan.name].publish(stream)
+        self._streams_s = elapsed()
+        paths = tuple(plan_to_path(plan, scenario.limits(plan.name), frame, stamp)
+                      for plan in plans)
+        for plan, path in zip(plans, paths):
+            self._path_publishers[plan.name].publish(path)
         self._markers_publisher.publish(plan_markers(scenario, plans, frame, stamp))
         return paths, steering
 

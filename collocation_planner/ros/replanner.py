@@ -6,9 +6,10 @@ located on it from the latest poses, each start is predicted forward by the expe
 plans from there, warm-started from the rest of the followed plan
 (:mod:`collocation_planner.receding`), to a goal circle :data:`GOAL_BUFFER` smaller. A new
 plan publishes like any other; the simulator
-follows the new streams from where the vehicles are. Each replan's outcome and latency are
-published on ``~/replan`` (std_msgs/String JSON). A replan never waits: if another plan runs
-it is skipped.
+follows the new streams from where the vehicles are. Each replan's outcome and latency (from
+the timer tick to the new steering streams on the wire; ``call_s``: the whole plan call,
+paths and markers included) are published on ``~/replan`` (std_msgs/String JSON). A
+replan never waits: if another plan runs it is skipped.
 """
 
 from __future__ import annotations
@@ -61,6 +62,7 @@ class Replanner:
                                                   callback_group=self._group)
 
     def _tick(self) -> None:
+        started = time.monotonic()
         node = self._node
         followed = node.followed
         poses = node.inputs.poses()
@@ -78,6 +80,7 @@ class Replanner:
         ticket = node.gate.try_enter()
         if ticket is None:
             return
+        ticket_wait = ticket.started - started
         try:
             starts, later = predicted_starts(result.vehicles, heard, scenario.vehicle, now,
                                              ahead)
@@ -92,11 +95,15 @@ class Replanner:
                                 obstacle_lead=ahead)
         finally:
             node.gate.leave(ticket)
-        self._latency += LATENCY_WEIGHT * (outcome.wall_time_s - self._latency)
+        # Latency: from this tick to the new streams on the wire (what the vehicles wait for).
+        latency = time.monotonic() - started if outcome.streams_s is None else (
+            outcome.streams_s + ticket_wait)
+        self._latency += LATENCY_WEIGHT * (latency - self._latency)
         plan = outcome.result
         self._publisher.publish(String(data=json.dumps({
             "success": outcome.success, "status": outcome.status,
-            "latency_s": outcome.wall_time_s, "plan_time_s": now, "ahead_s": ahead,
+            "latency_s": latency, "call_s": outcome.wall_time_s,
+            "plan_time_s": now, "ahead_s": ahead,
             "warm_start": outcome.warm_start,
             "final_time": plan.final_time if outcome.success else None,
             "iterations": plan.iterations if plan is not None else 0,
