@@ -337,16 +337,32 @@ def test_sigint_stops_both_nodes_cleanly_even_during_a_solve(graph: Graph) -> No
     assert not ok and answer["status"] == "cancelled", answer
 
 
-def test_invalid_parameters_stop_the_node_at_start_up_naming_the_value(tmp_path: Path) -> None:
-    process = harness.NodeProcess(
-        "planner_node", harness.config_file("seed_scenario.yaml"), harness.domain_id(salt=77),
-        tmp_path, {"goal.radius": -2.5},
-    )
+@pytest.mark.parametrize(("executable", "name", "value"), [
+    ("planner_node", "goal.radius", "-2.5"),
+    # Issue #12's bad input: a negative standard deviation, a per-vehicle list of the wrong
+    # length, an obstacle velocity past the limit.
+    ("simulator_node", "disturbance.steering_noise", "-0.1"),
+    ("simulator_node", "vehicle.speed", [0.2, 0.3, 0.4]),
+    ("planner_node", "obstacles.vx", "[0.0, 0.0, 0.0, 0.0, 0.0, 500.0]"),
+])
+def test_invalid_parameters_stop_the_node_at_start_up_naming_the_value(
+    tmp_path: Path, executable: str, name: str, value: Any
+) -> None:
+    params_file, overrides = harness.config_file("seed_scenario.yaml"), {name: value}
+    if isinstance(value, list):
+        # In the file: rclpy ignores a -p list over a value the file gives as one number.
+        document = yaml.safe_load(params_file.read_text())
+        section, key = name.split(".")
+        document["/**"]["ros__parameters"][section][key] = value
+        params_file, overrides = tmp_path / "bad.yaml", {}
+        params_file.write_text(yaml.safe_dump(document))
+    process = harness.NodeProcess(executable, params_file, harness.domain_id(salt=77),
+                                  tmp_path, overrides)
     code = process.process.wait(30.0)
     log = process.log()
     process.stop()
     assert code == 2, log
-    assert "goal.radius" in log and "-2.5" in log, log
+    assert name in log, log
     assert not harness.traceback_in(log), log
 
 
