@@ -303,7 +303,8 @@ def markdown_table() -> str:
     ]
     for p in PARAMETERS.values():
         default = "required" if p.required else f"`{p.default!r}`"
-        lines.append(f"| `{p.name}` | {p.node or 'both'} | {p.kind} | {default} | "
+        kind = f"{p.kind} or double_array" if p.per_vehicle else p.kind
+        lines.append(f"| `{p.name}` | {p.node or 'both'} | {kind} | {default} | "
                      f"{p.constraint.replace(f' [{p.unit}]', '') if p.unit else p.constraint} "
                      f"| {p.unit} | {p.description} |")
     return "\n".join(lines) + "\n"
