@@ -6,6 +6,7 @@ vehicle at nodes and between them) so that constraints and penalties see the sam
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import casadi as ca
@@ -55,6 +56,7 @@ def clearance_constraints(
     min_separation: ca.SX,
     separation_mask: ca.SX,
     half_chords: list[list[ca.SX]],
+    separation_index: Sequence[int] | None = None,
 ) -> tuple[ca.SX, ca.SX]:
     """(obstacle rows, separation rows), each required >= 0.
 
@@ -64,19 +66,19 @@ def clearance_constraints(
     if both ends of a straight chord of length 2c lie at sqrt(R^2 + c^2) from the centre, no
     point of it is closer than R, so the path cannot cut the circle between the points.
     Separation rows are mask * (d^2 - d_min^2), pair-major then point; the mask is 0 where
-    the separation is released near the goal.
+    the separation is released near the goal. With ``separation_index`` (flat indices into
+    that pair-major grid) only those rows are made.
     """
     obstacle_rows = [
         d2 - (radius**2 + half_chord**2)
         for per_vehicle, radii, chords in zip(clearances.obstacle, slot_radii, half_chords)
         for d2, radius, half_chord in zip(per_vehicle, radii, chords)
     ]
-    points = clearances.pair[0].numel() if clearances.pair else 0
-    separation_rows = [
-        separation_mask[i * points : (i + 1) * points] * (d2 - min_separation**2)
-        for i, d2 in enumerate(clearances.pair)
-    ]
-    return ca.vertcat(*obstacle_rows), ca.vertcat(*separation_rows)
+    d2 = ca.vertcat(*clearances.pair)
+    index = (list(range(d2.numel())) if separation_index is None
+             else [int(i) for i in separation_index])
+    separation_rows = separation_mask[index] * (d2[index] - min_separation**2)
+    return ca.vertcat(*obstacle_rows), separation_rows
 
 
 def objective(

@@ -13,6 +13,7 @@ from .scenario import Scenario
 
 __all__ = [
     "OBSTACLE_SLOTS",
+    "SEPARATION_NODE_VEHICLES",
     "SLOT_VALUES",
     "DecisionLayout",
     "ProblemShape",
@@ -24,6 +25,12 @@ __all__ = [
 
 #: Obstacles each clearance point is kept clear of: the nearest ones to the trajectory.
 OBSTACLE_SLOTS = 3
+
+#: From this many vehicles on, separation rows sit at the nodes only
+#: (:attr:`ProblemShape.separation_at_nodes`): there they are most of the NLP's rows and the
+#: MUMPS factorisation is most of a plan; below it they are a small share and stay at every
+#: clearance point (measurements in docs/performance.md, "Fleets").
+SEPARATION_NODE_VEHICLES = 5
 
 #: NLP parameters per clearance point and obstacle slot: x, y [m] at plan time 0, vx, vy
 #: [m/s], constraint radius [m], penalty radius [m], speed |v| [m/s] (given, not computed in
@@ -129,6 +136,12 @@ class ProblemShape:
             half of the Lagrangian's Hessian), so it is only built when its weight is > 0.
         mesh: node times as fractions of tf (N values from 0 to 1, increasing), or () for
             evenly spaced nodes; a far goal gets a graded mesh (:mod:`.mesh`).
+        separation_at_nodes: separation rows at nodes 1..N-1 only instead of at every
+            clearance point: half the separation rows, for fleets, where they are most of
+            the NLP (:data:`SEPARATION_NODE_VEHICLES`). Between the rows, as between the
+            points of the full rows, the separation is held by the verification replay,
+            which checks it densely and re-solves with a margin (:mod:`.verification`);
+            obstacle rows stay at every point with their chord margins.
     """
 
     vehicles: int
@@ -137,6 +150,7 @@ class ProblemShape:
     checks_per_interval: int = 1
     penalty: bool = False
     mesh: tuple[float, ...] = ()
+    separation_at_nodes: bool = False
 
     @property
     def pairs(self) -> list[tuple[int, int]]:
@@ -196,6 +210,7 @@ def problem_shape(scenario: Scenario, checks_per_interval: int = 1) -> ProblemSh
         checks_per_interval,
         penalty=scenario.weights.penalty > 0.0,
         mesh=mesh_fractions(scenario, scenario.nodes),
+        separation_at_nodes=scenario.vehicle_count >= SEPARATION_NODE_VEHICLES,
     )
 
 

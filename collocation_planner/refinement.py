@@ -125,8 +125,13 @@ def refine_multipliers(
     )).ravel()
     lam_g[fine.rows["goal"]] = lam_g_c[coarse.rows["goal"]]
     if cs.pairs:
-        lam_g[fine.rows["separation"]] = (point_ratio * _along(
-            block("separation", len(cs.pairs), cs.points), points_c, points_f
+        # Each pair's rows sit at the same points of a mesh (every point, or the nodes), and
+        # a row's multiplier scales with the spacing of the rows, not of the points.
+        rows_c, rows_f = coarse.separation_points, fine.separation_points
+        stride = (fs.points / max(rows_f.size, 1)) / (cs.points / max(rows_c.size, 1))
+        row_ratio = np.broadcast_to(point_ratio, points_f.shape)[rows_f] * stride
+        lam_g[fine.rows["separation"]] = (row_ratio * _along(
+            block("separation", len(cs.pairs), rows_c.size), points_c[rows_c], points_f[rows_f]
         )).ravel()
     slots = cs.obstacles
     if slots:

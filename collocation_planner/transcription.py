@@ -128,9 +128,14 @@ class Transcription:
             [(parameters["speed"][v] + speed) * unit_chord for speed in slot_speeds[v]]
             for v in range(shape.vehicles)
         ]
+        # Which cells of the (pairs, points) grid have a separation row, as flat indices.
+        self.separation_points = self._separation_columns()
+        self.separation_index = (
+            np.arange(len(shape.pairs))[:, None] * shape.points + self.separation_points
+        ).ravel()
         obstacle_rows, separation_rows = clearance_constraints(
             clearances, slot_radii, parameters["min_separation"],
-            parameters["separation_mask"], half_chords,
+            parameters["separation_mask"], half_chords, self.separation_index,
         )
         states, goal = decision["states"], parameters["goal"]
         final_x = ca.vertcat(*[states[3 * v, -1] for v in range(shape.vehicles)])
@@ -163,6 +168,17 @@ class Transcription:
         # own, built on first use from the same NLP and derivative functions (cheap).
         self._variant_options = {"cold": cold_options, "warm": warm_options}
         self._variants: dict[str, ca.Function] = {}
+
+    def _separation_columns(self) -> np.ndarray:
+        """The clearance points (columns of the pair-major (pairs, points) grid) where every
+        pair gets a separation row: every point, or the nodes only
+        (:attr:`~.layout.ProblemShape.separation_at_nodes`; a node ends each interval's
+        points)."""
+        shape = self.shape
+        if getattr(shape, "separation_at_nodes", False):
+            stride = shape.checks_per_interval + 1
+            return np.arange(stride - 1, shape.points, stride)
+        return np.arange(shape.points)
 
     def _step(self, final_time: ca.SX) -> ca.SX:
         """The time step the collocation equations scale with: one interval [s] (a row of
@@ -398,8 +414,10 @@ class Transcription:
                 labels += [
                     ("obstacle", (v, k, j), f) for j, f in enumerate(self._point_times)
                 ]
-        for a, b in self.shape.pairs:
-            labels += [("separation", (a, b), f) for f in self._point_times]
+        points = len(self._point_times)
+        pairs = self.shape.pairs
+        labels += [("separation", pairs[i // points], float(self._point_times[i % points]))
+                   for i in self.separation_index]
         return labels
 
     def pack(self, world: WorldParameters) -> np.ndarray:

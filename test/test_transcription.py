@@ -109,3 +109,69 @@ def test_wrong_motion_is_not_feasible():
     )
     g = transcription.constraints(z, parameters((0.0, 0.0, 0.0)))
     assert np.abs(g[transcription.rows["defects"]]).max() > 0.1
+
+
+def _three_vehicles(nodes: int, at_nodes: bool) -> Transcription:
+    return Transcription(
+        ProblemShape(vehicles=3, obstacles=0, nodes=nodes, separation_at_nodes=at_nodes)
+    )
+
+
+def _world(shape: ProblemShape, min_separation: float) -> WorldParameters:
+    return WorldParameters(
+        starts=np.array([[0.0, 0.0, 0.0], [0.0, 3.0, 0.0], [0.0, -4.0, 0.0]]),
+        goal=np.array([20.0, 0.0, 5.0]),
+        obstacles=np.zeros((0, 3)),
+        obstacle_slots=np.zeros((3, shape.points, 0), dtype=int),
+        min_separation=min_separation,
+        separation_mask=np.ones(len(shape.pairs) * shape.points),
+        speed=0.2,
+        wheelbase=2.0,
+        weights=np.array([1.0, 0.0, 0.0, 0.0]),
+        penalty_obstacle_radius=np.zeros(0),
+    )
+
+
+def test_a_fleet_shape_has_separation_rows_at_the_nodes_only():
+    # Three vehicles driving straight along +x, 3 m, 4 m and 7 m apart: each separation row
+    # is d^2 - d_min^2 of its pair at its node, and its label says which pair and when.
+    nodes, d_min = 5, 2.0
+    full, fleet = _three_vehicles(nodes, False), _three_vehicles(nodes, True)
+    pairs = full.shape.pairs
+    assert full.rows["separation"].stop - full.rows["separation"].start == 3 * 2 * (nodes - 1)
+    assert fleet.rows["separation"].stop - fleet.rows["separation"].start == 3 * (nodes - 1)
+    tf = 40.0
+    x = np.tile(np.linspace(0.0, 0.2 * tf, nodes), (3, 1))
+    y = np.array([[0.0], [3.0], [-4.0]]) * np.ones((1, nodes))
+    zeros = np.zeros((3, nodes))
+    gap = {(0, 1): 3.0, (0, 2): 4.0, (1, 2): 7.0}
+    for t in (full, fleet):
+        z = t.initial_point(tf, x, y, zeros, zeros, 0.2, 2.0)
+        rows = t.constraints(z, t.pack(_world(t.shape, d_min)))[t.rows["separation"]]
+        expected = np.repeat([gap[p] ** 2 - d_min**2 for p in pairs], rows.size // 3)
+        np.testing.assert_allclose(rows, expected, atol=1e-9)
+    labels = [label for label in fleet._constraint_labels() if label[0] == "separation"]
+    assert [label[1] for label in labels] == [p for p in pairs for _ in range(nodes - 1)]
+    np.testing.assert_allclose([label[2] for label in labels],
+                               np.tile(fleet.shape.node_fractions[1:], 3))
+
+
+@pytest.mark.parametrize("coarse_at_nodes, fine_at_nodes", [(False, False), (True, True),
+                                                            (False, True)])
+def test_separation_multipliers_keep_their_force_per_unit_time_onto_a_finer_mesh(
+    coarse_at_nodes, fine_at_nodes
+):
+    # A multiplier acts on one row; rows twice as dense carry half of it each, whether rows
+    # sit at every clearance point or at the nodes only (a node row stands for two points).
+    from collocation_planner.refinement import refine_multipliers
+
+    coarse, fine = _three_vehicles(5, coarse_at_nodes), _three_vehicles(9, fine_at_nodes)
+    lam_g = np.zeros(coarse.constraint_count)
+    lam_g[coarse.rows["separation"]] = 0.8
+    z = fine.initial_point(40.0, *np.zeros((4, 3, 9)), 0.2, 2.0)
+    _, fine_lam_g = refine_multipliers(
+        None, fine, z, coarse, (np.zeros(coarse.layout.size), lam_g),
+        np.zeros((3, coarse.shape.points, 0), dtype=int),
+    )
+    per_row = 0.8 * (4 / 8) * (2 if fine_at_nodes and not coarse_at_nodes else 1)
+    np.testing.assert_allclose(fine_lam_g[fine.rows["separation"]], per_row)
