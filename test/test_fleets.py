@@ -50,9 +50,14 @@ def test_best_mode_screens_the_prioritised_guess_alone_for_a_fleet(eight):
 
 
 def test_eight_vehicles_plan_verified_with_separation_along_the_simulated_paths(eight):
-    result = Planner().plan(eight)
+    planner = Planner()
+    # A fleet's separation rows sit at the nodes only: between them the simulated paths
+    # below must still keep the separation (the verification replay re-solves if not).
+    assert planner.shape_for(eight).separation_at_nodes
+    result = planner.plan(eight)
     assert result.success, result.message
-    # Behaviour, not speed: 390-424 measured, the route and straight guesses took 1129.
+    # Behaviour, not speed: 329 measured (390-424 with rows at every point), the route and
+    # straight guesses took 1129.
     assert result.iterations <= 600
     assert len({v.final_time for v in result.vehicles}) == 1  # one shared final time
     paths = simulate_plan(eight, result.vehicles)
