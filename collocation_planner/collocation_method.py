@@ -85,6 +85,13 @@ class CollocationMethod:
     def is_radau(self) -> bool:
         return self.name == "radau"
 
+    def summary(self, nodes: int) -> str:
+        """The method in a few words, for logs: "hermite_simpson, N = 65" (``nodes`` N) or
+        "radau, K = 16, d = 3"."""
+        if self.is_radau:
+            return f"radau, K = {self.segments}, d = {self.degree}"
+        return f"hermite_simpson, N = {nodes}"
+
     def apply(self, scenario: Scenario) -> Scenario:
         """``scenario`` planned with this method (the method's fields replaced)."""
         if scenario.collocation == self:

@@ -15,6 +15,7 @@ import threading
 from collections.abc import Callable, Mapping, Sequence
 from typing import Any
 
+from .receding import ReplanRequest, replan_world
 from .scenario import Circle, Pose, Scenario, ScenarioError
 
 __all__ = [
@@ -211,6 +212,36 @@ class PlannerInputs:
         sources = {name: ("request" if name in overrides else
                           "pose" if name in poses else "scenario") for name in self._names}
         return world_scenario(base, poses, store, goal), sources
+
+    def request_world(
+        self, base: Scenario, starts: Mapping[str, Pose] | None = None,
+        goal: Circle | None = None, max_solve_time: float = 0.0,
+        replan: ReplanRequest | None = None,
+    ) -> tuple[Scenario, dict[str, str]]:
+        """:meth:`world` for one plan call: a request's ``max_solve_time`` [s] (0 = the
+        parameter's) and, for a receding-horizon ``replan``, its world
+        (:func:`~.receding.replan_world`; validated without the obstacle margin first, which
+        that gives back where the starts allow it).
+
+        Raises:
+            ScenarioError: that world cannot be planned, naming field and value.
+        """
+        if max_solve_time > 0.0:
+            base = base.replace(solver=dataclasses.replace(base.solver,
+                                                           max_solve_time=max_solve_time))
+        if replan is None:
+            return self.world(base, starts, goal)
+        scenario, sources = self.world(base.replace(obstacle_margin=0.0), starts, goal)
+        return replan_world(scenario, base.obstacle_margin, replan.separation_margin,
+                            replan.obstacle_lead), sources
+
+    def stale_text(self, timeout: float, now: float) -> tuple[dict[str, float], str]:
+        """(:meth:`stale` poses, the sentence that refuses a plan for them, '' if none)."""
+        stale = self.stale(timeout, now)
+        if not stale:
+            return stale, ""
+        ages = ", ".join(f"{name} ({age:.1f} s ago)" for name, age in stale.items())
+        return stale, f"no fresh pose for {ages}: older than pose_timeout = {timeout} s"
 
     def stale(self, timeout: float, now: float) -> dict[str, float]:
         """Vehicles whose latest pose is older than ``timeout`` [s] (0 = never): name -> age."""

@@ -36,6 +36,13 @@ class Ticket:
             self.reason = reason
         self.event.set()
 
+    def status(self, solver_status: str) -> str:
+        """The plan's status word: the core says only ``"cancelled"`` for a stopped solve;
+        a stop by preemption says ``"preempted"``."""
+        if solver_status == "cancelled" and self.reason == "preempted":
+            return "preempted"
+        return solver_status
+
 
 class PlanGate:
     """Admits one plan at a time (see the module docstring)."""

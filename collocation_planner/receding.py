@@ -14,6 +14,7 @@ from __future__ import annotations
 import dataclasses
 import math
 from collections.abc import Sequence
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -23,6 +24,7 @@ from .trajectory import VehiclePlan
 
 __all__ = [
     "MARGIN_SPARE",
+    "ReplanRequest",
     "fleet_progress",
     "margin_for_starts",
     "predicted_starts",
@@ -96,6 +98,20 @@ def remaining_plan(result: PlanResult, elapsed: float, vehicle: VehicleParams) -
     share = start + (end - start) * elapsed / result.final_time
     return dataclasses.replace(result, final_time=final_time, vehicles=tuple(vehicles),
                                decision=None, window=(share, end))
+
+
+@dataclass(frozen=True)
+class ReplanRequest:
+    """What makes a plan call a receding-horizon replan (:func:`replan_world`).
+
+    Attributes:
+        separation_margin: planned on top of ``min_separation`` where the starts allow [m].
+        obstacle_lead: moving obstacles are planned from where they will be this long after
+            they were heard [s] (the starts are predicted that far ahead).
+    """
+
+    separation_margin: float = 0.0
+    obstacle_lead: float = 0.0
 
 
 def margin_for_starts(margin: float, starts: Sequence[Pose], obstacles: Sequence[Circle]) -> float:

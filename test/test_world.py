@@ -221,3 +221,33 @@ def test_the_report_counts_replans_and_times_the_arrival_over_the_mission() -> N
     arrival = report["vehicles"]["rover1"]["arrival_time"]
     assert arrival is not None and 0.0 < arrival <= plan.final_time + 1e-9
     assert report["arrival_spread"] == 0.0
+
+
+def test_a_replan_request_plans_its_own_world_and_a_plain_one_the_parameters() -> None:
+    from collocation_planner.receding import MARGIN_SPARE, ReplanRequest
+
+    mover = Circle(5.0, 0.0, 1.0, vx=-1.0)
+    base = _two(obstacles=(mover,), obstacle_margin=0.5)
+    inputs = PlannerInputs(base.vehicle_names, base.obstacles)
+    # rover "a" heard 0.3 m inside the margin of where the mover will be 2 s on.
+    inputs.record_pose("a", Pose(1.7, 0.0, 0.0), 0.0, None)
+    with pytest.raises(ScenarioError):  # as a plain world, where the mover will be
+        base.replace(starts=(Pose(1.7, 0.0, 0.0), base.starts[1]), obstacles=(mover.at(2.0),))
+    plain, sources = inputs.request_world(base, max_solve_time=7.0)
+    assert plain.obstacles == (mover,) and plain.obstacle_margin == 0.5
+    assert plain.solver.max_solve_time == 7.0 and sources["a"] == "pose"
+    replan, _ = inputs.request_world(base, replan=ReplanRequest(0.2, obstacle_lead=2.0))
+    assert replan.obstacles[0].x == pytest.approx(3.0)
+    assert replan.obstacle_margin == pytest.approx(0.3 - MARGIN_SPARE)
+    assert replan.min_separation == pytest.approx(base.min_separation + 0.2)
+
+
+def test_a_preempted_plan_says_so_and_other_stops_say_cancelled() -> None:
+    from collocation_planner.plan_gate import Ticket
+
+    for reason, expected in (("preempted", "preempted"), ("shutdown", "cancelled"),
+                             ("cancelled", "cancelled")):
+        ticket = Ticket()
+        ticket.stop(reason)
+        assert ticket.status("cancelled") == expected
+        assert ticket.status("Solve_Succeeded") == "Solve_Succeeded"

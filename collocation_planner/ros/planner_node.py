@@ -14,7 +14,6 @@ while one runs answers ``busy``, an action goal preempts it.
 
 from __future__ import annotations
 
-import dataclasses
 import json
 import time
 import traceback
@@ -31,7 +30,7 @@ from visualization_msgs.msg import MarkerArray
 
 from ..inputs import PlannerInputs, obstacle_store, warm_start_allowed
 from ..plan_gate import PlanGate, Ticket
-from ..receding import replan_world
+from ..receding import ReplanRequest
 from ..scenario import OBSTACLE_AXES, Circle, Pose, ScenarioError
 from ..solver_process import SolverProcess
 from .answers import PlanOutcome, progress_document
@@ -116,7 +115,8 @@ class PlannerNode(Node):
                                               callback_group=MutuallyExclusiveCallbackGroup())
         self.get_logger().info(
             f"ready: vehicles {list(self._names)}, {len(base.obstacles)} obstacles, "
-            f"{_method_text(base)}; call {self.resolve_service_name('~/plan')} to plan")
+            f"{base.collocation.summary(base.nodes)}; call "
+            f"{self.resolve_service_name('~/plan')} to plan")
 
     @property
     def vehicle_names(self) -> tuple[str, ...]:
@@ -151,7 +151,9 @@ class PlannerNode(Node):
             self._inputs.set_goal(None)
         if changed & {"collocation.method", "collocation.segments", "collocation.degree"}:
             # The next plan builds (or takes from the cache) the NLP of the new method.
-            self.get_logger().info(f"plans now use {_method_text(scenario_of(self._values))}")
+            scenario = scenario_of(self._values)
+            self.get_logger().info(
+                f"plans now use {scenario.collocation.summary(scenario.nodes)}")
         if "replan_period" in changed:
             self._replanner.restart()
         self.get_logger().info(f"parameters changed: {sorted(changed)}")
@@ -167,50 +169,35 @@ class PlannerNode(Node):
 
     def plan(self, ticket: Ticket, starts: dict[str, Pose] | None = None,
              goal: Circle | None = None, max_solve_time: float = 0.0,
-             progress: Any = None, warm: Any = None, replan: bool = False,
-             separation_margin: float = 0.0, obstacle_lead: float = 0.0) -> PlanOutcome:
+             progress: Any = None, warm: Any = None,
+             replan: ReplanRequest | None = None) -> PlanOutcome:
         """Plan the current world (with a request's overrides) and publish a good plan.
 
         ``warm`` is a warm start chosen by the caller (receding-horizon replanning); by
         default the last good plan is one when the world moved by little.
-        A ``replan`` (receding horizon) plans in :func:`~collocation_planner.receding.
-        replan_world`: ``separation_margin`` [m] on top of ``min_separation`` where the starts
-        allow it, moving obstacles where they will be ``obstacle_lead`` [s] after they were
-        heard, and the obstacle margin shrunk where a start has drifted into it.
+        A ``replan`` (receding horizon) plans in its world
+        (:meth:`PlannerInputs.request_world <collocation_planner.inputs.PlannerInputs.
+        request_world>`).
         Never raises: every failure is an outcome (the caller answers it).
         """
         try:
-            return self._plan(ticket, starts, goal, max_solve_time, progress, warm,
-                              replan, separation_margin, obstacle_lead)
+            return self._plan(ticket, starts, goal, max_solve_time, progress, warm, replan)
         except Exception as error:  # every call gets an answer; the node keeps running
             self.get_logger().error("plan call failed:\n" + traceback.format_exc())
             return PlanOutcome.refused("error", f"internal error: {type(error).__name__}: "
                                                 f"{error}")
 
     def _plan(self, ticket: Ticket, starts: dict[str, Pose] | None, goal: Circle | None,
-              max_solve_time: float, progress: Any, warm: Any, replan: bool,
-              separation_margin: float, obstacle_lead: float) -> PlanOutcome:
+              max_solve_time: float, progress: Any, warm: Any,
+              replan: ReplanRequest | None) -> PlanOutcome:
         now = time.monotonic()
-        stale = self._inputs.stale(self._values["pose_timeout"], now)
+        stale, text = self._inputs.stale_text(self._values["pose_timeout"], now)
         if stale:
-            ages = ", ".join(f"{name} ({age:.1f} s ago)" for name, age in stale.items())
-            text = (f"no fresh pose for {ages}: older than pose_timeout = "
-                    f"{self._values['pose_timeout']} s")
             self.get_logger().warning(f"cannot plan: {text}")
             return PlanOutcome.refused("stale_pose", text, self._inputs, now, stale_poses=stale)
         try:
-            base = scenario_of(self._values)
-            if max_solve_time > 0.0:
-                base = base.replace(solver=dataclasses.replace(
-                    base.solver, max_solve_time=max_solve_time))
-            if replan:
-                # Validated without the margin first: replan_world gives back what it can.
-                scenario, sources = self._inputs.world(base.replace(obstacle_margin=0.0),
-                                                       starts, goal)
-                scenario = replan_world(scenario, base.obstacle_margin, separation_margin,
-                                        obstacle_lead)
-            else:
-                scenario, sources = self._inputs.world(base, starts, goal)
+            scenario, sources = self._inputs.request_world(
+                scenario_of(self._values), starts, goal, max_solve_time, replan)
         except ScenarioError as error:
             self.get_logger().warning(f"cannot plan the current world: {error}")
             return PlanOutcome.invalid("invalid_world", error,
@@ -225,15 +212,12 @@ class PlannerNode(Node):
             f"{'warm' if warm is not None else 'cold'} start")
         result = self._planner.plan(scenario, warm_start=warm, cancel=ticket.event,
                                     progress=partial(self._on_progress, progress))
-        status = result.status
-        if status == "cancelled" and ticket.reason in ("preempted", "shutdown"):
-            status = "preempted" if ticket.reason == "preempted" else "cancelled"
+        status = ticket.status(result.status)
         stamp = self.get_clock().now().to_msg()
         paths, steering, streams_s = (), (), None
         if result.success:
-            paths, steering = self._publish(scenario, result.vehicles, stamp,
-                                            lambda: time.monotonic() - ticket.started)
-            streams_s = self._streams_s
+            paths, steering, streams_s = self._publish(
+                scenario, result.vehicles, stamp, ticket.started)
             self._last_good = (scenario, result, time.monotonic())
             self.get_logger().info(f"plan: tf = {result.final_time:.2f} s, {result.iterations} "
                                    f"iterations; {result.checks}")
@@ -262,9 +246,9 @@ class PlannerNode(Node):
             forward(progress)
 
     def _publish(self, scenario: Any, plans: Any, stamp: Any,
-                 elapsed: Any) -> tuple[tuple, tuple]:
-        """Publish a good plan; returns the Path and JointTrajectory messages sent, and keeps
-        in ``_streams_s`` what ``elapsed()`` said once the steering streams were out.
+                 started: float) -> tuple[tuple, tuple, float]:
+        """Publish a good plan; returns the Path and JointTrajectory messages sent and the
+        time from ``started`` [s, monotonic] until the steering streams were out [s].
 
         The streams go first, since the vehicles wait for them; the dense paths (a
         simulator compares a replay with them when it ends) and the markers follow.
@@ -273,13 +257,13 @@ class PlannerNode(Node):
         steering = tuple(plan_to_steering(plan, frame, stamp) for plan in plans)
         for plan, stream in zip(plans, steering):
             self._steering_publishers[plan.name].publish(stream)
-        self._streams_s = elapsed()
+        streams_s = time.monotonic() - started
         paths = tuple(plan_to_path(plan, scenario.limits(plan.name), frame, stamp)
                       for plan in plans)
         for plan, path in zip(plans, paths):
             self._path_publishers[plan.name].publish(path)
         self._markers_publisher.publish(plan_markers(scenario, plans, frame, stamp))
-        return paths, steering
+        return paths, steering, streams_s
 
     def close(self) -> None:
         """Stop a running solve and let its call answer (the context is still valid), then
@@ -290,13 +274,6 @@ class PlannerNode(Node):
             time.sleep(0.1)  # rclpy sends the answer right after the callback returns
         self._action.destroy()
         self._planner.close()
-
-
-def _method_text(scenario: Any) -> str:
-    """How the node plans, for its log: "hermite_simpson, N = 65" or "radau, K = 16, d = 3"."""
-    if scenario.collocation.is_radau:
-        return f"radau, K = {scenario.segments}, d = {scenario.degree}"
-    return f"hermite_simpson, N = {scenario.nodes}"
 
 
 def main(args: list[str] | None = None) -> int:

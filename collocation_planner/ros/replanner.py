@@ -20,7 +20,7 @@ from typing import Any
 
 from std_msgs.msg import String
 
-from ..receding import fleet_progress, predicted_starts, remaining_plan
+from ..receding import ReplanRequest, fleet_progress, predicted_starts, remaining_plan
 from ..scenario import Circle
 
 __all__ = ["Replanner"]
@@ -91,8 +91,7 @@ class Replanner:
                            max(radius - GOAL_BUFFER, radius / 2))
             outcome = node.plan(ticket, starts=dict(zip(node.vehicle_names, starts)),
                                 goal=inner, warm=remaining_plan(result, later, scenario.vehicle),
-                                replan=True, separation_margin=SEPARATION_BUFFER,
-                                obstacle_lead=ahead)
+                                replan=ReplanRequest(SEPARATION_BUFFER, obstacle_lead=ahead))
         finally:
             node.gate.leave(ticket)
         # Latency: from this tick to the new streams on the wire (what the vehicles wait for).
