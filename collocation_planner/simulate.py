@@ -409,7 +409,7 @@ def check_paths(
     deviation = math.nan
     if plans is not None:
         deviation = 0.0
-        for path, plan in zip(simulated, plans):
-            px, py, _ = plan.states_at(path.t, scenario.vehicle.of(plans.index(plan)))
+        for v, (path, plan) in enumerate(zip(simulated, plans)):
+            px, py, _ = plan.states_at(path.t, scenario.limits(v))
             deviation = max(deviation, max_deviation(path.x, path.y, px, py))
     return PlanChecks(goal_reached, clearance, separation, deviation)

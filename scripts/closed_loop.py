@@ -217,10 +217,8 @@ def _figure(scenario: Scenario, answer: dict[str, Any], client: harness.TestNode
         status=answer["status"], nodes=len(plans[0].t),
         checks=PlanChecks(**{k: (math.inf if v is None else v) for k, v in checks.items()}),
     )
-    world = _planned_world(scenario, answer, starts)
     # The figure's time 0 is the first plan's: obstacles are drawn where it saw them.
-    world = world.replace(obstacles=tuple(Circle(x, y, r, vx=vx, vy=vy)
-                                          for x, y, r, vx, vy in answer["obstacles"]))
+    world = _planned_world(scenario, answer, starts)
     figure = plot_plan(world, result, simulated,
                        title=f"closed loop over ROS: {', '.join(world.vehicle_names)}")
     _draw_mission(figure, scenario, client)
