@@ -973,10 +973,13 @@ def test_out_of_range_parameters_stop_both_nodes_at_start_up_naming_the_value(
             executable, harness.config_file("seed_scenario.yaml"),
             harness.domain_id(salt=60 + k), log_dir, parameters,
         ))
-    for process, (_, _, shown) in zip(processes, STARTUP_CASES):
-        code = process.process.wait(60.0)
+    try:  # nodes that do not exit must not outlive the test (they would keep publishing)
+        codes = [process.process.wait(60.0) for process in processes]
+    finally:
+        for process in processes:
+            process.stop()
+    for process, code, (_, _, shown) in zip(processes, codes, STARTUP_CASES):
         log = process.log()
-        process.stop()
         assert code == 2, (process.command, log)
         assert all(text in log for text in shown), (process.command, log)
         assert "cannot start" in log and not harness.traceback_in(log), log

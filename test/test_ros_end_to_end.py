@@ -358,9 +358,11 @@ def test_invalid_parameters_stop_the_node_at_start_up_naming_the_value(
         params_file.write_text(yaml.safe_dump(document))
     process = harness.NodeProcess(executable, params_file, harness.domain_id(salt=77),
                                   tmp_path, overrides)
-    code = process.process.wait(30.0)
+    try:  # a node that does not exit must not outlive the test (it would keep publishing)
+        code = process.process.wait(30.0)
+    finally:
+        process.stop()
     log = process.log()
-    process.stop()
     assert code == 2, log
     assert name in log, log
     assert not harness.traceback_in(log), log
