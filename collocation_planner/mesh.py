@@ -44,8 +44,13 @@ _GROWTH = 0.25
 
 #: No interval is longer than this many times the evenly spaced one: a long interval is
 #: exact on a straight line, but a small steering held over it turns the vehicle a lot, and
-#: the cubic cannot follow that (the verification fails).
+#: the cubic cannot follow that (the verification fails). On the coarse screening mesh such
+#: intervals also made Ipopt wander: one interval held 32-57 % of tf before the bound was
+#: enforced (docs/performance.md, "Far goals").
 _MAX_STRETCH = 2.5
+
+#: Fixed-point steps of :func:`_stretch_floor` (each shrinks the error by 1 / 2.5 at least).
+_FLOOR_STEPS = 60
 
 #: Samples of the normalised time on which the node density is integrated.
 _SAMPLES = 4001
@@ -93,7 +98,7 @@ def _mesh_fractions(scenario: Scenario, nodes: int) -> tuple[float, ...]:
         density = np.maximum(density, length / (_FINE * radius + _GROWTH * distance))
     if not density.max() > 0.0:
         return ()
-    density = np.maximum(density, (nodes - 1) / _MAX_STRETCH)
+    density = np.maximum(density, _stretch_floor(density, sigma))
     cumulative = np.concatenate(
         [[0.0], np.cumsum(0.5 * (density[1:] + density[:-1]) * np.diff(sigma))]
     )
@@ -103,6 +108,24 @@ def _mesh_fractions(scenario: Scenario, nodes: int) -> tuple[float, ...]:
     if np.any(np.diff(fractions) <= 0.0):
         return ()
     return tuple(float(f) for f in fractions)
+
+
+def _stretch_floor(density: np.ndarray, sigma: np.ndarray) -> float:
+    """The least node density whose intervals are at most :data:`_MAX_STRETCH` times the
+    evenly spaced one once the nodes are spread over ``max(density, floor)``.
+
+    Nodes are placed at equal steps of the integrated density C, so an interval where the
+    floor holds is C / ((N - 1) floor) long in normalised time: the floor must be at least
+    C / stretch, and C grows with the floor. The fixed point f = C(f) / stretch is a
+    contraction (factor at most 1 / stretch), so a few dozen steps settle it.
+    """
+    def integral(floor: float) -> float:
+        return float(np.trapezoid(np.maximum(density, floor), sigma))
+
+    floor = integral(0.0) / _MAX_STRETCH
+    for _ in range(_FLOOR_STEPS):
+        floor = integral(floor) / _MAX_STRETCH
+    return floor
 
 
 def _feature_distance(
