@@ -61,6 +61,11 @@ _GRID_MIN_STEP = 0.1
 #: Final time margin over "route length / V": turning slows a car-like vehicle down.
 _TIME_FACTOR = 1.05
 
+#: The same on a graded mesh (a far goal): its route already holds the start turn
+#: (:func:`_turning_route`), and 5 % of a long straight interval is metres of defect the
+#: solver must first remove (6 m at (0, 300); docs/performance.md, "Far goals").
+_GRADED_TIME_FACTOR = 1.0
+
 #: Share of the route over which the turn from the start yaw to the route heading is spread.
 _RAMP_SHARE = 0.25
 
@@ -443,8 +448,12 @@ def _resample(
     return np.interp(s, arc, route[:, 0]), np.interp(s, arc, route[:, 1]), s
 
 
-def _route_yaw(route: np.ndarray, s: np.ndarray, yaw0: float, wheelbase: float) -> np.ndarray:
-    """Heading [rad] at arc lengths ``s`` along the route: corners smoothed, from ``yaw0``."""
+def _route_yaw(
+    route: np.ndarray, s: np.ndarray, yaw0: float, wheelbase: float, ramp: bool = True
+) -> np.ndarray:
+    """Heading [rad] at arc lengths ``s`` along the route: corners smoothed, from ``yaw0``;
+    blended in from ``yaw0`` over :data:`_RAMP_SHARE` of the route if ``ramp`` (a route
+    that already turns from ``yaw0``, :func:`_turning_route`, needs none)."""
     delta = np.diff(route, axis=0)
     steps = np.hypot(*delta.T)
     delta, steps = delta[steps > 0.0], steps[steps > 0.0]
@@ -462,9 +471,10 @@ def _route_yaw(route: np.ndarray, s: np.ndarray, yaw0: float, wheelbase: float) 
     high = np.clip(s + half, 0.0, length)
     smooth = (np.interp(high, arc, integral) - np.interp(low, arc, integral)) / (high - low)
     # Blend the start yaw in with a cosine ramp, so the first turn is spread, not a step.
-    ramp_length = _RAMP_SHARE * length
-    share = np.clip(s / ramp_length, 0.0, 1.0)
-    yaw = smooth + (yaw0 - smooth[0]) * 0.5 * (1.0 + np.cos(np.pi * share))
+    yaw = smooth.copy()
+    if ramp:
+        share = np.clip(s / (_RAMP_SHARE * length), 0.0, 1.0)
+        yaw += (yaw0 - smooth[0]) * 0.5 * (1.0 + np.cos(np.pi * share))
     yaw[0] = yaw0
     return yaw
 
@@ -568,7 +578,9 @@ def route_guess(
     The route keeps ``obstacle_margin + clearance`` from every obstacle (less if that closes
     the only way through). Nodes are equally spaced in arc length and share the time grid
     [0, tf], with tf = 1.05 x the longest route / V; a vehicle with a shorter route simply moves
-    slower. A vehicle that starts in the goal stays at its start.
+    slower. A vehicle that starts in the goal stays at its start. On a graded mesh
+    (``fractions``, a far goal) the route first turns from the start yaw on a circle, the yaw
+    is the route's heading and tf the longest route / V.
 
     Args:
         scenario: the problem.
@@ -582,19 +594,24 @@ def route_guess(
     count = scenario.nodes if nodes is None else nodes
     # On a graded mesh (a far goal) the first nodes are dense enough to resolve the turn
     # from the start yaw onto the route, so the guess makes that turn instead of sliding
-    # along the route while its yaw catches up.
-    plan_route = _turning_route if len(fractions) else _route_for
+    # along the route while its yaw catches up. Its yaw is then the route's own heading (a
+    # ramp from the start yaw over a quarter of the route pointed the guess up to 21 degrees
+    # off its straight over the first 75 m of a 300 m route) and its pace the full speed.
+    graded = len(fractions) > 0
+    plan_route = _turning_route if graded else _route_for
     routes = [
         plan_route(scenario, name, pose, clearance)
         for name, pose in zip(scenario.vehicle_names, scenario.starts, strict=True)
     ]
-    final_time = _route_final_time(scenario, [route_length(r) for r in routes])
+    final_time = _route_final_time(scenario, [route_length(r) for r in routes],
+                                   _GRADED_TIME_FACTOR if graded else _TIME_FACTOR)
     xs, ys, yaws = [], [], []
     for v, (route, pose) in enumerate(zip(routes, scenario.starts, strict=True)):
         x, y, s = _resample(route, count, fractions)
         xs.append(x)
         ys.append(y)
-        yaws.append(_route_yaw(route, s, pose.yaw, scenario.vehicle.of(v).wheelbase))
+        yaws.append(_route_yaw(route, s, pose.yaw, scenario.vehicle.of(v).wheelbase,
+                               ramp=not graded))
     return node_guess(scenario, final_time, xs, ys, yaws, "route", fractions)
 
 
@@ -603,10 +620,12 @@ def route_length(route: np.ndarray) -> float:
     return float(np.hypot(*np.diff(route, axis=0).T).sum())
 
 
-def _route_final_time(scenario: Scenario, lengths: Sequence[float]) -> float:
+def _route_final_time(
+    scenario: Scenario, lengths: Sequence[float], factor: float = _TIME_FACTOR
+) -> float:
     """The guess's shared final time [s]: the slowest arrival (each vehicle's route, one
-    per vehicle, at its full speed), plus the margin turning costs."""
-    return max(_TIME_FACTOR * _longest_drive(scenario, lengths), _minimum_final_time(scenario))
+    per vehicle, at its full speed), times ``factor`` for the margin turning costs."""
+    return max(factor * _longest_drive(scenario, lengths), _minimum_final_time(scenario))
 
 
 def _longest_drive(scenario: Scenario, lengths: Sequence[float]) -> float:
