@@ -91,7 +91,11 @@ def scenario_shape(
 #: least-squares multiplier estimate gives the first step its curvature (51 iterations).
 #: Solves with multipliers (warm starts, the coarse-to-fine transfer) keep the defaults:
 #: an estimate at a refined coarse solution cost 40 iterations of growing regularisation.
-GRADED_COLD_OPTIONS = {"ipopt.warm_start_init_point": "no"}
+#: The larger first barrier keeps the cold (screening) solve of a far goal from wandering:
+#: with mu_init = 1e-3 the coarse route solve of the seed field to (1000, 15) took 160
+#: iterations to a local optimum 10 % slower, whose fine solve failed after 2940
+#: (docs/performance.md, "Far goals").
+GRADED_COLD_OPTIONS = {"ipopt.warm_start_init_point": "no", "ipopt.mu_init": 0.1}
 
 #: Ipopt options of warm replans (a previous plan's solution and multipliers), over the
 #: defaults: a start that is nearly optimal should stay near its bounds and active
