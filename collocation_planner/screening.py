@@ -4,7 +4,8 @@ Each guess is first solved on a coarse mesh: that settles which side of each obs
 takes at a fraction of the cost, the coarse optimum (with its multipliers) is a far better
 start for the fine mesh than the raw guess, and candidates whose coarse cost is clearly worse
 than the best are dropped. Once one guess has converged, a later one that is still far from
-feasible after as many iterations is stopped: it has a converged candidate to fall back on.
+feasible after as many iterations (on a far goal's graded mesh: after SCREEN_MIN_CAP) is
+stopped: it has a converged candidate to fall back on.
 """
 
 from __future__ import annotations
@@ -37,6 +38,10 @@ SCREEN_TOLERANCE = 0.01
 #: reaches a better optimum (measurements in docs/performance.md).
 SCREEN_MIN_CAP = 40
 SCREEN_CAP_FACTOR = 1.0
+#: On a graded mesh (a far goal) a later guess gets :data:`SCREEN_MIN_CAP` iterations only,
+#: however long the first took: there the count reflects the long intervals, not how near
+#: a guess is, and a straight guess capped at the route's 50-100 never converged in the
+#: far-goal benchmark (docs/performance.md, "Far goals").
 
 #: A fine-mesh starting point: (label, decision vector, multipliers or None).
 Candidate = tuple[str, np.ndarray, tuple[np.ndarray, np.ndarray] | None]
@@ -93,7 +98,8 @@ def candidates(
         z0 = guess_point(coarse_scenario, coarse, guess)
         world = initial_world(coarse_scenario, coarse, z0)
         if fastest is not None:
-            session.solve_cap = max(SCREEN_MIN_CAP, int(SCREEN_CAP_FACTOR * fastest))
+            session.solve_cap = (SCREEN_MIN_CAP if coarse.shape.mesh
+                                 else max(SCREEN_MIN_CAP, int(SCREEN_CAP_FACTOR * fastest)))
         before = session.iterations
         try:
             solution = solve_once(

@@ -407,6 +407,43 @@ def test_near_scenarios_keep_the_even_mesh(seed_scenario: Scenario) -> None:
         assert mesh_fractions(seed, nodes) == ()
 
 
+@pytest.mark.parametrize("nodes", [17, 65])
+def test_no_interval_of_a_far_goals_mesh_is_longer_than_its_stretch_bound(
+    nodes: int, seed_scenario: Scenario
+) -> None:
+    # Before the bound was enforced one interval of the coarse mesh to (0, 300) held 32 % of
+    # tf (about 100 m): Ipopt wandered there for hundreds of iterations.
+    from collocation_planner.mesh import _MAX_STRETCH, mesh_fractions
+
+    for goal in ((0.0, 300.0), (1000.0, 15.0)):
+        scenario = seed_scenario.replace(goal=Circle(*goal, seed_scenario.goal.radius))
+        mesh = np.array(mesh_fractions(scenario, nodes))
+        assert len(mesh) == nodes and mesh[0] == 0.0 and mesh[-1] == 1.0
+        assert np.diff(mesh).max() <= _MAX_STRETCH / (nodes - 1) + 1e-6
+        assert np.diff(mesh)[0] < 0.5 / (nodes - 1)  # still dense at the start turn
+
+
+def test_a_far_goals_second_guess_is_screened_for_the_minimum_cap_only(
+    seed_scenario: Scenario,
+) -> None:
+    # On a graded mesh the route's coarse solve is long (99 iterations to (1000, 15)); the
+    # straight guess used to get as many and never converged in them. It now runs past
+    # SCREEN_MIN_CAP only while nearly feasible, and the plan is the route's, verified.
+    from collocation_planner.screening import SCREEN_MIN_CAP
+    from collocation_planner.session import NEAR_FEASIBLE
+
+    scenario = seed_scenario.replace(goal=Circle(1000.0, 15.0, seed_scenario.goal.radius))
+    seen: list = []
+    result = Planner().plan(scenario, progress=seen.append)
+    assert result.success, result.message
+    route = [p for p in seen if p.candidate == "route (coarse)" and p.is_iteration]
+    straight = [p for p in seen if p.candidate == "straight (coarse)" and p.is_iteration]
+    assert max(p.iteration for p in route) > SCREEN_MIN_CAP  # the cap had room to act
+    assert straight and max(p.iteration for p in straight) < max(p.iteration for p in route)
+    late = [p for p in straight[:-1] if p.iteration >= SCREEN_MIN_CAP]
+    assert all(p.infeasibility <= NEAR_FEASIBLE for p in late)
+
+
 @pytest.mark.parametrize("name", ["near_goal", "four_vehicle"])
 def test_a_warm_replan_after_every_start_moved_half_a_metre_stays_warm(name: str) -> None:
     # With Ipopt's default warm-start pushes these replans drifted off their start for ~200
