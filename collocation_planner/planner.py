@@ -34,7 +34,7 @@ from .radau_start import on_radau_points, radau_candidates
 from .refinement import refine, retimed_multipliers
 from .result import PlanResult, Progress
 from .scenario import Scenario, SolverSettings
-from .screening import SCREEN_MIN_CAP, candidates
+from .screening import SCREEN_MIN_CAP, Candidate, Stopped, candidates, resumed
 from .session import CONVERGED, NEAR_FEASIBLE, Session, Solution
 from .transcription import Transcription
 from .transcription_radau import RadauShape, RadauTranscription, radau_shape
@@ -292,39 +292,60 @@ class Planner:
         # A warm start that gave no verified plan (stuck at its cap, or converged to one the
         # simulation rejects) is followed by a cold plan in the time left.
         if not any(s.verified for s in solutions) and not session.stop_reason:
+            stopped: list[Stopped] = []
             try:
                 if scenario.collocation.is_radau:
                     starts = radau_candidates(session, scenario, transcription, self._coarse)
                 else:
-                    starts = candidates(session, scenario, transcription, self._built)
+                    starts = candidates(session, scenario, transcription, self._built,
+                                        stopped)
             except NoRouteError as error:
                 return _failure(session, scenario, "no_route", str(error))
-            verified_cost: int | None = None  # iterations of the first verified candidate
-            for label, z0, multipliers in starts:
-                if session.stop_reason:
-                    break
-                # On a graded mesh (a far goal) a later candidate still far from feasible
-                # after as many iterations as a verified one took is stopped: its
-                # verification rounds can run to thousands of iterations (measured: the seed
-                # field to (250, 15), 925 after a 15-iteration verified plan).
-                if verified_cost is not None and getattr(transcription.shape, "mesh", ()):
-                    session.solve_cap = max(SCREEN_MIN_CAP, verified_cost)
-                before = session.iterations
-                try:
-                    solution = solve_verified(
-                        session, scenario, transcription, label, z0, multipliers
-                    )
-                finally:
-                    session.solve_cap, session.capped = None, False
-                solutions.append(solution)
-                if solution.verified and verified_cost is None:
-                    verified_cost = session.iterations - before
-                if solution.status in ("timeout", "cancelled"):
-                    break
+            solutions += self._solve_candidates(session, scenario, transcription, starts)
+            # A far goal whose candidates converged but all failed the simulation: the
+            # guesses the screening cap stopped get their full coarse solve and a fine one,
+            # whose plan may pass. Never reached when one verifies (the far-goal benchmark's
+            # plans are unchanged), nor after an infeasible one (there the fine mesh, not the
+            # guess, failed: the seed field to (700, 700) took 1851 more iterations to fail).
+            if (stopped and not session.stop_reason
+                    and not any(s.verified for s in solutions)
+                    and any(s.status == "verification_failed" for s in solutions)):
+                more = resumed(session, scenario, transcription, self._built, stopped)
+                solutions += self._solve_candidates(session, scenario, transcription, more)
         if not solutions:
             reason = session.stop_reason
             return _failure(session, scenario, reason, _stop_message(reason, scenario))
         return _result(session, scenario, transcription, solutions)
+
+    @staticmethod
+    def _solve_candidates(
+        session: Session, scenario: Scenario, transcription: Transcription,
+        starts: list[Candidate],
+    ) -> list[Solution]:
+        """Each candidate's verified solve, in order, until a timeout or cancel."""
+        solutions: list[Solution] = []
+        verified_cost: int | None = None  # iterations of the first verified candidate
+        for label, z0, multipliers in starts:
+            if session.stop_reason:
+                break
+            # On a graded mesh (a far goal) a later candidate still far from feasible after
+            # as many iterations as a verified one took is stopped: its verification rounds
+            # can run to thousands of iterations (measured: the seed field to (250, 15), 925
+            # after a 15-iteration verified plan).
+            if verified_cost is not None and getattr(transcription.shape, "mesh", ()):
+                session.solve_cap = max(SCREEN_MIN_CAP, verified_cost)
+            before = session.iterations
+            try:
+                solution = solve_verified(session, scenario, transcription, label, z0,
+                                          multipliers)
+            finally:
+                session.solve_cap, session.capped = None, False
+            solutions.append(solution)
+            if solution.verified and verified_cost is None:
+                verified_cost = session.iterations - before
+            if solution.status in ("timeout", "cancelled"):
+                break
+        return solutions
 
     def _on_iteration(self, iteration: int, objective: float, infeasibility: float) -> bool:
         """Ipopt's iteration hook: report progress; True stops the solve (cancel, time limit,

@@ -22,7 +22,8 @@ from .scenario import Scenario
 from .session import CONVERGED, Session, Solution, solve_once
 from .transcription import Transcription
 
-__all__ = ["COARSE_NODES", "FLEET_VEHICLES", "Candidate", "candidates", "guesses"]
+__all__ = ["COARSE_NODES", "FLEET_VEHICLES", "Candidate", "Stopped", "candidates", "guesses",
+           "resumed"]
 
 #: Nodes of the coarse mesh on which every initial guess is screened first.
 COARSE_NODES = 17
@@ -45,6 +46,8 @@ SCREEN_CAP_FACTOR = 1.0
 
 #: A fine-mesh starting point: (label, decision vector, multipliers or None).
 Candidate = tuple[str, np.ndarray, tuple[np.ndarray, np.ndarray] | None]
+#: A guess stopped at the screening cap on a graded mesh: (label, its coarse guess point).
+Stopped = tuple[str, np.ndarray]
 
 
 def guesses(
@@ -77,9 +80,11 @@ def candidates(
     scenario: Scenario,
     transcription: Transcription,
     built: Callable[[Scenario], Transcription],
+    stopped: list[Stopped] | None = None,
 ) -> list[Candidate]:
     """Fine-mesh starting points of the candidates worth a full solve on ``transcription``;
-    ``built`` gives the (cached) NLP of the coarse scenario.
+    ``built`` gives the (cached) NLP of the coarse scenario. On a graded mesh the guesses
+    stopped at the screening cap are appended to ``stopped``, for :func:`resumed`.
 
     Raises:
         NoRouteError: the route guess finds no way to the goal.
@@ -109,12 +114,51 @@ def candidates(
         finally:
             # A capped solve ends as Maximum_Iterations_Exceeded: it is simply not kept.
             session.solve_cap, session.capped = None, False
+        if (stopped is not None and coarse.shape.mesh and solution.status not in CONVERGED
+                and not session.stop_reason):
+            stopped.append((guess.label, z0))
         if solution.status in CONVERGED:
             used = session.iterations - before
             fastest = used if fastest is None else min(fastest, used)
             screened.append((solution.objective, guess.label, solution))
     if not screened:
         return _fine_points(scenario, transcription)
+    return _refined(scenario, transcription, coarse, screened)
+
+
+def resumed(
+    session: Session,
+    scenario: Scenario,
+    transcription: Transcription,
+    built: Callable[[Scenario], Transcription],
+    stopped: list[Stopped],
+) -> list[Candidate]:
+    """The ``stopped`` guesses of a far goal screened again without the cap: the planner's
+    fallback when no screened candidate verified (measured: the seed field to (400, -200),
+    where the route's fine plan swaps the rovers' lanes inside a long interval, between the
+    separation's check points; docs/performance.md, "Far goals")."""
+    coarse_scenario = scenario.replace(nodes=COARSE_NODES)
+    coarse = built(coarse_scenario)
+    screened: list[tuple[float, str, Solution]] = []
+    for label, z0 in stopped:
+        if session.stop_reason:
+            break
+        world = initial_world(coarse_scenario, coarse, z0)
+        solution = solve_once(session, coarse_scenario, coarse, f"{label} (coarse)", z0,
+                              world, stage="coarse_screening")
+        if solution.status in CONVERGED:
+            screened.append((solution.objective, label, solution))
+    return _refined(scenario, transcription, coarse, screened) if screened else []
+
+
+def _refined(
+    scenario: Scenario,
+    transcription: Transcription,
+    coarse: Transcription,
+    screened: list[tuple[float, str, Solution]],
+) -> list[Candidate]:
+    """The converged coarse solutions within :data:`SCREEN_TOLERANCE` of the best, cheapest
+    first, carried to ``transcription`` with their multipliers."""
     best = min(cost for cost, _, _ in screened)
     refined: list[Candidate] = []
     for cost, label, solution in sorted(screened, key=lambda c: c[0]):
