@@ -5,7 +5,8 @@ takes at a fraction of the cost, the coarse optimum (with its multipliers) is a 
 start for the fine mesh than the raw guess, and candidates whose coarse cost is clearly worse
 than the best are dropped. Once one guess has converged, a later one that is still far from
 feasible after as many iterations (on a far goal's graded mesh: after SCREEN_MIN_CAP) is
-stopped: it has a converged candidate to fall back on.
+stopped: it has a converged candidate to fall back on. On a graded mesh the planner resumes
+such a stopped guess (:func:`resumed`) if every candidate's plan fails the simulation.
 """
 
 from __future__ import annotations
