@@ -306,7 +306,7 @@ class Planner:
             # guesses the screening cap stopped get their full coarse solve and a fine one,
             # whose plan may pass. Never reached when one verifies (the far-goal benchmark's
             # plans are unchanged), nor after an infeasible one (there the fine mesh, not the
-            # guess, failed: the seed field to (700, 700) took 1851 more iterations to fail).
+            # guess, failed; docs/performance.md, "Far goals").
             if (stopped and not session.stop_reason
                     and not any(s.verified for s in solutions)
                     and any(s.status == "verification_failed" for s in solutions)):

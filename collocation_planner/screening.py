@@ -47,8 +47,8 @@ SCREEN_CAP_FACTOR = 1.0
 
 #: A fine-mesh starting point: (label, decision vector, multipliers or None).
 Candidate = tuple[str, np.ndarray, tuple[np.ndarray, np.ndarray] | None]
-#: A guess stopped at the screening cap on a graded mesh: (label, its coarse guess point).
-Stopped = tuple[str, np.ndarray]
+#: A guess stopped at the screening cap on a graded mesh: (label, its last coarse iterate).
+Stopped = tuple[str, Solution]
 
 
 def guesses(
@@ -117,7 +117,7 @@ def candidates(
             session.solve_cap, session.capped = None, False
         if (stopped is not None and coarse.shape.mesh and solution.status not in CONVERGED
                 and not session.stop_reason):
-            stopped.append((guess.label, z0))
+            stopped.append((guess.label, solution))
         if solution.status in CONVERGED:
             used = session.iterations - before
             fastest = used if fastest is None else min(fastest, used)
@@ -134,19 +134,20 @@ def resumed(
     built: Callable[[Scenario], Transcription],
     stopped: list[Stopped],
 ) -> list[Candidate]:
-    """The ``stopped`` guesses of a far goal screened again without the cap: the planner's
-    fallback when no screened candidate verified (measured: the seed field to (400, -200),
-    where the route's fine plan swaps the rovers' lanes inside a long interval, between the
-    separation's check points; docs/performance.md, "Far goals")."""
+    """The ``stopped`` guesses of a far goal screened on without the cap, each from its last
+    iterate and multipliers: the planner's fallback when no screened candidate verified
+    (measured: the seed field to (400, -200), where the route's fine plan swaps the rovers'
+    lanes inside a long interval, between the separation's check points; docs/performance.md,
+    "Far goals"; resuming cost a third of the iterations of a restart from the guess)."""
     coarse_scenario = scenario.replace(nodes=COARSE_NODES)
     coarse = built(coarse_scenario)
     screened: list[tuple[float, str, Solution]] = []
-    for label, z0 in stopped:
+    for label, capped in stopped:
         if session.stop_reason:
             break
-        world = initial_world(coarse_scenario, coarse, z0)
-        solution = solve_once(session, coarse_scenario, coarse, f"{label} (coarse)", z0,
-                              world, stage="coarse_screening")
+        solution = solve_once(session, coarse_scenario, coarse, f"{label} (coarse)",
+                              capped.decision, capped.world, capped.multipliers,
+                              stage="coarse_screening")
         if solution.status in CONVERGED:
             screened.append((solution.objective, label, solution))
     return _refined(scenario, transcription, coarse, screened) if screened else []

@@ -444,6 +444,30 @@ def test_a_far_goals_second_guess_is_screened_for_the_minimum_cap_only(
     assert all(p.infeasibility <= NEAR_FEASIBLE for p in late)
 
 
+def test_a_far_goal_whose_candidate_fails_verification_resumes_the_capped_guess(
+    seed_scenario: Scenario,
+) -> None:
+    # To (400, -200) the route's fine plan swaps the rovers' lanes inside a 17 m interval,
+    # between the separation's check points: 4 verification rounds still simulate 2.15 m. The
+    # straight guess, stopped at the screening cap, converges when resumed and verifies.
+    from collocation_planner.screening import SCREEN_MIN_CAP
+
+    scenario = seed_scenario.replace(goal=Circle(400.0, -200.0, seed_scenario.goal.radius))
+    seen: list = []
+    result = Planner().plan(scenario, progress=seen.append)
+    assert result.success, result.message
+    assert result.initial_guess == "straight"
+    coarse = [p.iteration for p in seen
+              if p.candidate == "straight (coarse)" and p.is_iteration]
+    restart = next(i for i in range(1, len(coarse)) if coarse[i] < coarse[i - 1])
+    assert max(coarse[:restart]) <= SCREEN_MIN_CAP  # first stopped at the cap, then resumed
+    assert any(p.stage == "fine_solve" and p.candidate == "straight" for p in seen)
+    checks = check_paths(scenario, simulate_plan(scenario, result.vehicles), result.vehicles)
+    assert checks.goal_reached
+    assert checks.min_separation >= scenario.min_separation - 1e-3
+    assert checks.min_obstacle_clearance >= -1e-3
+
+
 @pytest.mark.parametrize("name", ["near_goal", "four_vehicle"])
 def test_a_warm_replan_after_every_start_moved_half_a_metre_stays_warm(name: str) -> None:
     # With Ipopt's default warm-start pushes these replans drifted off their start for ~200
