@@ -5,7 +5,8 @@ takes at a fraction of the cost, the coarse optimum (with its multipliers) is a 
 start for the fine mesh than the raw guess, and candidates whose coarse cost is clearly worse
 than the best are dropped. Once one guess has converged, a later one that is still far from
 feasible after as many iterations (on a far goal's graded mesh: after SCREEN_MIN_CAP) is
-stopped: it has a converged candidate to fall back on.
+stopped: it has a converged candidate to fall back on. On a graded mesh the planner resumes
+such a stopped guess (:func:`resumed`) if every candidate's plan fails the simulation.
 """
 
 from __future__ import annotations
@@ -22,7 +23,8 @@ from .scenario import Scenario
 from .session import CONVERGED, Session, Solution, solve_once
 from .transcription import Transcription
 
-__all__ = ["COARSE_NODES", "FLEET_VEHICLES", "Candidate", "candidates", "guesses"]
+__all__ = ["COARSE_NODES", "FLEET_VEHICLES", "Candidate", "Stopped", "candidates", "guesses",
+           "resumed"]
 
 #: Nodes of the coarse mesh on which every initial guess is screened first.
 COARSE_NODES = 17
@@ -45,6 +47,8 @@ SCREEN_CAP_FACTOR = 1.0
 
 #: A fine-mesh starting point: (label, decision vector, multipliers or None).
 Candidate = tuple[str, np.ndarray, tuple[np.ndarray, np.ndarray] | None]
+#: A guess stopped at the screening cap on a graded mesh: (label, its last coarse iterate).
+Stopped = tuple[str, Solution]
 
 
 def guesses(
@@ -77,9 +81,11 @@ def candidates(
     scenario: Scenario,
     transcription: Transcription,
     built: Callable[[Scenario], Transcription],
+    stopped: list[Stopped] | None = None,
 ) -> list[Candidate]:
     """Fine-mesh starting points of the candidates worth a full solve on ``transcription``;
-    ``built`` gives the (cached) NLP of the coarse scenario.
+    ``built`` gives the (cached) NLP of the coarse scenario. On a graded mesh the guesses
+    stopped at the screening cap are appended to ``stopped``, for :func:`resumed`.
 
     Raises:
         NoRouteError: the route guess finds no way to the goal.
@@ -109,12 +115,52 @@ def candidates(
         finally:
             # A capped solve ends as Maximum_Iterations_Exceeded: it is simply not kept.
             session.solve_cap, session.capped = None, False
+        if (stopped is not None and coarse.shape.mesh and solution.status not in CONVERGED
+                and not session.stop_reason):
+            stopped.append((guess.label, solution))
         if solution.status in CONVERGED:
             used = session.iterations - before
             fastest = used if fastest is None else min(fastest, used)
             screened.append((solution.objective, guess.label, solution))
     if not screened:
         return _fine_points(scenario, transcription)
+    return _refined(scenario, transcription, coarse, screened)
+
+
+def resumed(
+    session: Session,
+    scenario: Scenario,
+    transcription: Transcription,
+    built: Callable[[Scenario], Transcription],
+    stopped: list[Stopped],
+) -> list[Candidate]:
+    """The ``stopped`` guesses of a far goal screened on without the cap, each from its last
+    iterate and multipliers: the planner's fallback when no screened candidate verified
+    (measured: the seed field to (400, -200), where the route's fine plan swaps the rovers'
+    lanes inside a long interval, between the separation's check points; docs/performance.md,
+    "Far goals"; resuming cost a third of the iterations of a restart from the guess)."""
+    coarse_scenario = scenario.replace(nodes=COARSE_NODES)
+    coarse = built(coarse_scenario)
+    screened: list[tuple[float, str, Solution]] = []
+    for label, capped in stopped:
+        if session.stop_reason:
+            break
+        solution = solve_once(session, coarse_scenario, coarse, f"{label} (coarse)",
+                              capped.decision, capped.world, capped.multipliers,
+                              stage="coarse_screening")
+        if solution.status in CONVERGED:
+            screened.append((solution.objective, label, solution))
+    return _refined(scenario, transcription, coarse, screened) if screened else []
+
+
+def _refined(
+    scenario: Scenario,
+    transcription: Transcription,
+    coarse: Transcription,
+    screened: list[tuple[float, str, Solution]],
+) -> list[Candidate]:
+    """The converged coarse solutions within :data:`SCREEN_TOLERANCE` of the best, cheapest
+    first, carried to ``transcription`` with their multipliers."""
     best = min(cost for cost, _, _ in screened)
     refined: list[Candidate] = []
     for cost, label, solution in sorted(screened, key=lambda c: c[0]):
