@@ -198,9 +198,12 @@ class ProblemShape:
         return DecisionLayout(self.vehicles, self.nodes)
 
 
-def problem_shape(scenario: Scenario, checks_per_interval: int = 1) -> ProblemShape:
+def problem_shape(
+    scenario: Scenario, checks_per_interval: int = 1, stretch: float | None = None
+) -> ProblemShape:
     """The NLP shape a planner builds for ``scenario`` (the shape decides whether a built NLP,
-    and so a warm start, can be reused)."""
+    and so a warm start, can be reused); ``stretch`` overrides the graded mesh's bound on an
+    interval, in even intervals (:func:`.mesh.mesh_fractions`)."""
     from .mesh import mesh_fractions  # the mesh needs the route guess, which needs scenario
 
     return ProblemShape(
@@ -209,7 +212,8 @@ def problem_shape(scenario: Scenario, checks_per_interval: int = 1) -> ProblemSh
         scenario.nodes,
         checks_per_interval,
         penalty=scenario.weights.penalty > 0.0,
-        mesh=mesh_fractions(scenario, scenario.nodes),
+        mesh=(mesh_fractions(scenario, scenario.nodes) if stretch is None
+              else mesh_fractions(scenario, scenario.nodes, stretch)),
         separation_at_nodes=scenario.vehicle_count >= SEPARATION_NODE_VEHICLES,
     )
 

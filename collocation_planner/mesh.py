@@ -27,7 +27,7 @@ import numpy as np
 from .guess import DEFAULT_CLEARANCE, NoRouteError, _resample, _route_for, route_length
 from .scenario import Scenario
 
-__all__ = ["GRADE_ABOVE", "mesh_fractions", "turning_radius"]
+__all__ = ["GRADE_ABOVE", "RESCREEN_STRETCH", "mesh_fractions", "turning_radius"]
 
 #: Evenly spaced intervals longer than this many turning radii (of travel along the longest
 #: route) get a graded mesh instead. At 1.5 (3 m in the seed) the seed scenario keeps its even
@@ -49,7 +49,16 @@ _GROWTH = 0.25
 #: enforced (docs/performance.md, "Far goals").
 _MAX_STRETCH = 2.5
 
-#: Fixed-point steps of :func:`_stretch_floor` (each shrinks the error by 1 / 2.5 at least).
+#: The tighter bound of the planner's last fallback for a far goal: when no candidate gave a
+#: verified plan, the guesses are screened again on a coarse mesh whose intervals are at most
+#: this many even ones. On the 2.5 coarse mesh (180 m intervals to (700, 700)) the coarse
+#: optimum weaved and every fine plan from it failed; at 1.5 it did not, and 4 of 6 failing
+#: goals planned. As the first screen it broke two benchmark goals (docs/performance.md,
+#: "Far goals").
+RESCREEN_STRETCH = 1.5
+
+#: Fixed-point steps of :func:`_stretch_floor` (each shrinks the error by 1 / stretch at
+#: least, 1 / 1.5 at the tightest bound used).
 _FLOOR_STEPS = 60
 
 #: Samples of the normalised time on which the node density is integrated.
@@ -68,15 +77,18 @@ def turning_radius(scenario: Scenario) -> float:
     )
 
 
-def mesh_fractions(scenario: Scenario, nodes: int) -> tuple[float, ...]:
+def mesh_fractions(
+    scenario: Scenario, nodes: int, stretch: float = _MAX_STRETCH
+) -> tuple[float, ...]:
     """Node times as fractions of tf for ``scenario`` at ``nodes`` nodes: () (evenly spaced)
     unless even intervals would be longer than :data:`GRADE_ABOVE` turning radii, else a
-    graded mesh (see the module docstring). Deterministic; cached per (scenario, nodes)."""
-    return _mesh_fractions(scenario, nodes)
+    graded mesh (see the module docstring) with no interval longer than ``stretch`` even
+    ones. Deterministic; cached per (scenario, nodes, stretch)."""
+    return _mesh_fractions(scenario, nodes, stretch)
 
 
 @functools.lru_cache(maxsize=64)
-def _mesh_fractions(scenario: Scenario, nodes: int) -> tuple[float, ...]:
+def _mesh_fractions(scenario: Scenario, nodes: int, stretch: float) -> tuple[float, ...]:
     radius = turning_radius(scenario)
     routes = []
     for name, pose in zip(scenario.vehicle_names, scenario.starts, strict=True):
@@ -98,7 +110,7 @@ def _mesh_fractions(scenario: Scenario, nodes: int) -> tuple[float, ...]:
         density = np.maximum(density, length / (_FINE * radius + _GROWTH * distance))
     if not density.max() > 0.0:
         return ()
-    density = np.maximum(density, _stretch_floor(density, sigma))
+    density = np.maximum(density, _stretch_floor(density, sigma, stretch))
     cumulative = np.concatenate(
         [[0.0], np.cumsum(0.5 * (density[1:] + density[:-1]) * np.diff(sigma))]
     )
@@ -110,8 +122,8 @@ def _mesh_fractions(scenario: Scenario, nodes: int) -> tuple[float, ...]:
     return tuple(float(f) for f in fractions)
 
 
-def _stretch_floor(density: np.ndarray, sigma: np.ndarray) -> float:
-    """The least node density whose intervals are at most :data:`_MAX_STRETCH` times the
+def _stretch_floor(density: np.ndarray, sigma: np.ndarray, stretch: float) -> float:
+    """The least node density whose intervals are at most ``stretch`` times the
     evenly spaced one once the nodes are spread over ``max(density, floor)``.
 
     Nodes are placed at equal steps of the integrated density C, so an interval where the
@@ -122,9 +134,9 @@ def _stretch_floor(density: np.ndarray, sigma: np.ndarray) -> float:
     def integral(floor: float) -> float:
         return float(np.trapezoid(np.maximum(density, floor), sigma))
 
-    floor = integral(0.0) / _MAX_STRETCH
+    floor = integral(0.0) / stretch
     for _ in range(_FLOOR_STEPS):
-        floor = integral(floor) / _MAX_STRETCH
+        floor = integral(floor) / stretch
     return floor
 
 

@@ -29,12 +29,13 @@ from collections.abc import Callable
 from .collocation_method import CollocationMethod
 from .guess import NoRouteError
 from .layout import ProblemShape, problem_shape
+from .mesh import RESCREEN_STRETCH
 from .nlp_cache import NlpCache
 from .radau_start import on_radau_points, radau_candidates
 from .refinement import refine, retimed_multipliers
 from .result import PlanResult, Progress
 from .scenario import Scenario, SolverSettings
-from .screening import SCREEN_MIN_CAP, Candidate, Stopped, candidates, resumed
+from .screening import COARSE_NODES, SCREEN_MIN_CAP, Candidate, Stopped, candidates, resumed
 from .session import CONVERGED, NEAR_FEASIBLE, Session, Solution
 from .transcription import Transcription
 from .transcription_radau import RadauShape, RadauTranscription, radau_shape
@@ -208,6 +209,21 @@ class Planner:
         shape = problem_shape(scenario, self._checks_per_interval)
         return self.transcription(shape, scenario.solver.tolerance)[0]
 
+    def _rescreen_coarse(self, scenario: Scenario) -> Transcription:
+        """The coarse NLP of the last fallback: intervals at most
+        :data:`.mesh.RESCREEN_STRETCH` even ones."""
+        shape = problem_shape(scenario, self._checks_per_interval, RESCREEN_STRETCH)
+        return self.transcription(shape, scenario.solver.tolerance)[0]
+
+    def _rescreen_differs(self, scenario: Scenario) -> bool:
+        """Whether the fallback's coarse mesh differs from the first screen's (else it would
+        repeat it); a fine mesh too small for screening has none."""
+        if scenario.nodes < 1.5 * COARSE_NODES:
+            return False
+        coarse = scenario.replace(nodes=COARSE_NODES)
+        return (problem_shape(coarse, self._checks_per_interval, RESCREEN_STRETCH)
+                != problem_shape(coarse, self._checks_per_interval))
+
     def _built(self, scenario: Scenario) -> Transcription:
         """The NLP of a scenario that carries the method it is planned with."""
         shape = scenario_shape(scenario, self._checks_per_interval)
@@ -311,6 +327,15 @@ class Planner:
                     and not any(s.verified for s in solutions)
                     and any(s.status == "verification_failed" for s in solutions)):
                 more = resumed(session, scenario, transcription, self._built, stopped)
+                solutions += self._solve_candidates(session, scenario, transcription, more)
+            # Still none verified on a graded mesh: screen the guesses again on a coarse mesh
+            # with shorter intervals, where the coarse optimum cannot weave (the seed field to
+            # (700, 700): 180 m coarse intervals, every fine plan from there failed).
+            if (getattr(transcription.shape, "mesh", ()) and not session.stop_reason
+                    and not any(s.verified for s in solutions)
+                    and not scenario.collocation.is_radau
+                    and self._rescreen_differs(scenario)):
+                more = candidates(session, scenario, transcription, self._rescreen_coarse)
                 solutions += self._solve_candidates(session, scenario, transcription, more)
         if not solutions:
             reason = session.stop_reason

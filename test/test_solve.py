@@ -423,6 +423,22 @@ def test_no_interval_of_a_far_goals_mesh_is_longer_than_its_stretch_bound(
         assert np.diff(mesh)[0] < 0.5 / (nodes - 1)  # still dense at the start turn
 
 
+def test_the_rescreen_mesh_of_a_far_goal_keeps_its_tighter_bound(
+    seed_scenario: Scenario,
+) -> None:
+    # The planner's last fallback for a far goal screens again on a coarse mesh whose
+    # intervals are at most RESCREEN_STRETCH even ones: there the coarse optimum to (700, 700)
+    # stopped weaving across 180 m intervals and the plan verified.
+    from collocation_planner.mesh import RESCREEN_STRETCH, mesh_fractions
+
+    scenario = seed_scenario.replace(goal=Circle(700.0, 700.0, seed_scenario.goal.radius))
+    mesh = np.array(mesh_fractions(scenario, 17, RESCREEN_STRETCH))
+    assert len(mesh) == 17 and mesh[0] == 0.0 and mesh[-1] == 1.0
+    assert np.diff(mesh).max() <= RESCREEN_STRETCH / 16 + 1e-6
+    assert np.diff(mesh)[0] < 0.5 / 16  # still dense at the start turn
+    assert tuple(mesh) != mesh_fractions(scenario, 17)  # a different shape, a new screen
+
+
 def test_a_far_goals_second_guess_is_screened_for_the_minimum_cap_only(
     seed_scenario: Scenario,
 ) -> None:
