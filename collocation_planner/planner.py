@@ -27,6 +27,13 @@ from collections import OrderedDict
 from collections.abc import Callable
 
 from .collocation_method import CollocationMethod
+from .continuation import (
+    CONTINUATION_VEHICLES,
+    FLEET_FINE_OPTIONS,
+    continues,
+    fleet_margins,
+    tie_broken,
+)
 from .guess import NoRouteError
 from .layout import ProblemShape, problem_shape
 from .nlp_cache import NlpCache
@@ -34,7 +41,7 @@ from .radau_start import on_radau_points, radau_candidates
 from .refinement import refine, retimed_multipliers
 from .result import PlanResult, Progress
 from .scenario import Scenario, SolverSettings
-from .screening import SCREEN_MIN_CAP, Candidate, Stopped, candidates, resumed
+from .screening import COARSE_NODES, SCREEN_MIN_CAP, Candidate, Stopped, candidates, resumed
 from .session import CONVERGED, NEAR_FEASIBLE, Session, Solution
 from .transcription import Transcription
 from .transcription_radau import RadauShape, RadauTranscription, radau_shape
@@ -184,6 +191,9 @@ class Planner:
             return self._transcriptions[key], 0.0
         started = time.perf_counter()
         options = {**self._solver_options, "ipopt.tol": tolerance}
+        if (isinstance(shape, ProblemShape) and shape.vehicles >= CONTINUATION_VEHICLES
+                and shape.nodes > 2 * COARSE_NODES - 1):
+            options = {**FLEET_FINE_OPTIONS, **options}
         kind = RadauTranscription if isinstance(shape, RadauShape) else Transcription
         built = kind(shape, options, on_iteration=self._on_iteration, cache=self.cache,
                      cold_options=GRADED_COLD_OPTIONS if getattr(shape, "mesh", ()) else None,
@@ -336,8 +346,11 @@ class Planner:
                 session.solve_cap = max(SCREEN_MIN_CAP, verified_cost)
             before = session.iterations
             try:
-                solution = solve_verified(session, scenario, transcription, label, z0,
-                                          multipliers)
+                solution = solve_verified(
+                    session, tie_broken(scenario, COARSE_NODES), transcription, label, z0,
+                    multipliers, margins=fleet_margins(scenario, COARSE_NODES),
+                    resolve_multipliers=not continues(scenario, COARSE_NODES),
+                )
             finally:
                 session.solve_cap, session.capped = None, False
             solutions.append(solution)

@@ -16,6 +16,7 @@ from collections.abc import Callable
 import numpy as np
 
 from .active_set import initial_world
+from .continuation import continues, intermediate_start
 from .fleet_guess import prioritised_guess
 from .guess import InitialGuess, route_guess, straight_guess
 from .refinement import guess_point, refine, refine_multipliers
@@ -124,7 +125,7 @@ def candidates(
             screened.append((solution.objective, guess.label, solution))
     if not screened:
         return _fine_points(scenario, transcription)
-    return _refined(scenario, transcription, coarse, screened)
+    return _refined(session, scenario, transcription, coarse, screened, built)
 
 
 def resumed(
@@ -150,21 +151,30 @@ def resumed(
                               stage="coarse_screening")
         if solution.status in CONVERGED:
             screened.append((solution.objective, label, solution))
-    return _refined(scenario, transcription, coarse, screened) if screened else []
+    return _refined(session, scenario, transcription, coarse, screened, built) if screened else []
 
 
 def _refined(
+    session: Session,
     scenario: Scenario,
     transcription: Transcription,
     coarse: Transcription,
     screened: list[tuple[float, str, Solution]],
+    built: Callable[[Scenario], Transcription],
 ) -> list[Candidate]:
     """The converged coarse solutions within :data:`SCREEN_TOLERANCE` of the best, cheapest
-    first, carried to ``transcription`` with their multipliers."""
+    first, carried to ``transcription`` with their multipliers (a large fleet through an
+    intermediate mesh and without them, :mod:`.continuation`)."""
     best = min(cost for cost, _, _ in screened)
     refined: list[Candidate] = []
     for cost, label, solution in sorted(screened, key=lambda c: c[0]):
         if cost > best + SCREEN_TOLERANCE * abs(best):
+            continue
+        if continues(scenario, COARSE_NODES):
+            start = intermediate_start(session, scenario, transcription, COARSE_NODES,
+                                       solution, built)
+            if start is not None:
+                refined.append((label, *start))
             continue
         z = refine(scenario, transcription, solution.vehicles)
         multipliers = refine_multipliers(scenario, transcription, z, coarse,

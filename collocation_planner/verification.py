@@ -83,9 +83,12 @@ def solve_verified(
     z0: np.ndarray,
     multipliers: tuple[np.ndarray, np.ndarray] | None = None,
     margins: tuple[float, float, float] = (0.0, 0.0, 0.0),
+    resolve_multipliers: bool = True,
 ) -> Solution:
     """Solve from ``z0`` with the verification ``margins`` (obstacle extra, separation
-    extra, goal shrink [m]); tighten them until the simulation agrees with the plan."""
+    extra, goal shrink [m]); tighten them until the simulation agrees with the plan. Each
+    re-solve starts from the previous solution's multipliers unless ``resolve_multipliers``
+    is False (a large fleet, :mod:`.continuation`, whose re-solves stall on them)."""
     obstacle_extra, separation_extra, goal_shrink = margins
     z = z0
     active, _ = assign(scenario, transcription, z, None)
@@ -101,7 +104,8 @@ def solve_verified(
         solution.margins = used
         if solution.status not in CONVERGED:
             return solution
-        z, multipliers = solution.decision, solution.multipliers
+        z = solution.decision
+        multipliers = solution.multipliers if resolve_multipliers else None
         active, active_changed = assign(scenario, transcription, z, active)
         if not scenario.solver.verify:
             solution.verified = not active_changed

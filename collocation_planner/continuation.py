@@ -1,0 +1,97 @@
+"""The coarse-to-fine transfer of a large fleet: through an intermediate mesh, from zero
+multipliers.
+
+A coarse solution holds the separation only at its own rows (every 13 s of a 200 s plan at
+N = 17), and between them a 16-vehicle fleet's refined paths overlap (by 3.3 m^2 at the new
+nodes of N = 65). From that start the fine solve does not recover: Ipopt's regularisation
+grows to 1e5 and its iterations to seconds each. Solved on a mesh of twice the coarse
+intervals first, and handed on without multipliers, each start is nearly feasible on the
+next mesh (docs/performance.md, "Fleets: the 16-vehicle transfer").
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from collections.abc import Callable
+
+import numpy as np
+
+from .active_set import assign, world_parameters
+from .refinement import refine
+from .scenario import Scenario
+from .session import CONVERGED, Session, Solution, solve_once
+from .transcription import Transcription
+
+__all__ = [
+    "CONTINUATION_VEHICLES", "FLEET_CONTROL_WEIGHT", "FLEET_FINE_OPTIONS", "FLEET_MARGINS",
+    "continues", "fleet_margins", "intermediate_start", "tie_broken",
+]
+
+#: Fleets of this many vehicles or more go through the intermediate mesh; 8 vehicles plan
+#: directly from the coarse solution in tens of fine iterations, 16 do not plan that way.
+CONTINUATION_VEHICLES = 12
+
+#: Ipopt options of the meshes finer than the intermediate one for those fleets: with 120 pairs'
+#: separation rows at every node the Jacobian of the active rows is rank-deficient, MUMPS
+#: misjudges the inertia and Ipopt raises the Hessian regularisation instead; a constant
+#: constraint regularisation keeps the steps. On the intermediate mesh it costs more
+#: iterations than it saves (measured in docs/performance.md).
+FLEET_FINE_OPTIONS = {"ipopt.perturb_always_cd": "yes"}
+
+
+#: Steering-change weight [1/rad^2] of those fleets' fine solves, at least: only the last
+#: vehicle fixes tf, the others' minimum-time paths are not unique, and on the fine mesh Ipopt
+#: wandered among them at a constant tf for 1700 iterations; this tie-break costs ~1e-3 s of
+#: tf (measured in docs/performance.md).
+FLEET_CONTROL_WEIGHT = 1e-3
+
+
+#: Verification margins (obstacle extra, separation extra, goal shrink [m]) those fleets
+#: solve with from the start: their converged fine plan replayed 0.036 m closer than the
+#: separation between the node rows, and the re-solve with that margin, starting with its
+#: node rows violated, stalled at 4-6 s an iteration (docs/performance.md).
+FLEET_MARGINS = (0.005, 0.05, 0.005)
+
+
+def fleet_margins(scenario: Scenario, coarse_nodes: int) -> tuple[float, float, float]:
+    """The margins ``scenario``'s fine solve starts with: :data:`FLEET_MARGINS` if it
+    :func:`continues`, else none."""
+    return FLEET_MARGINS if continues(scenario, coarse_nodes) else (0.0, 0.0, 0.0)
+
+
+def tie_broken(scenario: Scenario, coarse_nodes: int) -> Scenario:
+    """``scenario`` with :data:`FLEET_CONTROL_WEIGHT` if it :func:`continues`."""
+    if not continues(scenario, coarse_nodes) or scenario.weights.control >= FLEET_CONTROL_WEIGHT:
+        return scenario
+    return scenario.replace(
+        weights=dataclasses.replace(scenario.weights, control=FLEET_CONTROL_WEIGHT))
+
+
+def continues(scenario: Scenario, coarse_nodes: int) -> bool:
+    """Whether ``scenario``'s coarse solution goes through an intermediate mesh."""
+    return (scenario.vehicle_count >= CONTINUATION_VEHICLES
+            and scenario.nodes > 2 * coarse_nodes - 1)
+
+
+def intermediate_start(
+    session: Session,
+    scenario: Scenario,
+    transcription: Transcription,
+    coarse_nodes: int,
+    solution: Solution,
+    built: Callable[[Scenario], Transcription],
+) -> tuple[np.ndarray, None] | None:
+    """The fine-mesh start of a coarse ``solution``: solved first on the mesh of
+    ``2 (coarse_nodes - 1)`` intervals from the refined coarse paths with zero multipliers,
+    then refined onto ``transcription``'s mesh, again without multipliers; None if the
+    intermediate solve does not converge."""
+    middle = scenario.replace(nodes=2 * (coarse_nodes - 1) + 1)
+    mesh = built(middle)
+    z0 = refine(middle, mesh, solution.vehicles)
+    solved = solve_once(session, middle, mesh, f"{solution.label} (intermediate)", z0,
+                        world_parameters(middle, assign(middle, mesh, z0, None)[0],
+                                         FLEET_MARGINS),
+                        stage="coarse_screening")
+    if solved.status not in CONVERGED:
+        return None
+    return refine(scenario, transcription, solved.vehicles), None
