@@ -6,7 +6,9 @@ N = 17), and between them a 16-vehicle fleet's refined paths overlap (by 3.3 m^2
 nodes of N = 65). From that start the fine solve does not recover: Ipopt's regularisation
 grows to 1e5 and its iterations to seconds each. Solved on a mesh of twice the coarse
 intervals first, and handed on without multipliers, each start is nearly feasible on the
-next mesh (docs/performance.md, "Fleets: the 16-vehicle transfer").
+next mesh (docs/performance.md, "Fleets: the 16-vehicle fine solve, diagnosed"). Both
+solves start with the verification margins, so the replay of the fine plan passes without a
+re-solve (which, started with its rows violated, stalled at seconds an iteration).
 """
 
 from __future__ import annotations

@@ -6,11 +6,12 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from collocation_planner.continuation import continues, fleet_margins, tie_broken
 from collocation_planner.fleet_bench import fleet_family
 from collocation_planner.fleet_guess import goal_slots, prioritised_guess
 from collocation_planner.planner import Planner
 from collocation_planner.scenario import load_scenario
-from collocation_planner.screening import guesses
+from collocation_planner.screening import COARSE_NODES, guesses
 from collocation_planner.simulate import simulate_plan
 
 CONFIG = Path(__file__).resolve().parent.parent / "config"
@@ -65,3 +66,14 @@ def test_eight_vehicles_plan_verified_with_separation_along_the_simulated_paths(
         assert np.min(np.hypot(a.x - b.x, a.y - b.y)) >= eight.min_separation - 1e-3
     for p in paths:
         assert np.hypot(p.x[-1] - eight.goal.x, p.y[-1] - eight.goal.y) <= eight.goal.radius
+
+
+def test_only_large_fleets_take_the_continuation_and_its_margins(eight):
+    # The 16-vehicle plan itself takes minutes (docs/performance.md): here only the gate
+    # that keeps fleets of 8 and fewer on their measured path (329 iterations).
+    sixteen = load_scenario(CONFIG / "fleet16_scenario.yaml")
+    assert continues(sixteen, COARSE_NODES)
+    assert fleet_margins(sixteen, COARSE_NODES)[1] > 0  # separation extra from the start
+    assert not continues(eight, COARSE_NODES)
+    assert fleet_margins(eight, COARSE_NODES) == (0.0, 0.0, 0.0)
+    assert tie_broken(eight, COARSE_NODES) is eight
