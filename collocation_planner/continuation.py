@@ -26,7 +26,7 @@ from .transcription import Transcription
 
 __all__ = [
     "CONTINUATION_VEHICLES", "FLEET_CONTROL_WEIGHT", "FLEET_FINE_OPTIONS", "FLEET_MARGINS",
-    "continues", "fleet_margins", "intermediate_start", "tie_broken",
+    "continued_size", "continues", "fleet_margins", "intermediate_start", "tie_broken",
 ]
 
 #: Fleets of this many vehicles or more go through the intermediate mesh; 8 vehicles plan
@@ -71,8 +71,13 @@ def tie_broken(scenario: Scenario, coarse_nodes: int) -> Scenario:
 
 def continues(scenario: Scenario, coarse_nodes: int) -> bool:
     """Whether ``scenario``'s coarse solution goes through an intermediate mesh."""
-    return (scenario.vehicle_count >= CONTINUATION_VEHICLES
-            and scenario.nodes > 2 * coarse_nodes - 1)
+    return continued_size(scenario.vehicle_count, scenario.nodes, coarse_nodes)
+
+
+def continued_size(vehicles: int, nodes: int, coarse_nodes: int) -> bool:
+    """Whether a fleet of ``vehicles`` planned at ``nodes`` nodes is one that
+    :func:`continues` (the NLP of such a mesh also gets :data:`FLEET_FINE_OPTIONS`)."""
+    return vehicles >= CONTINUATION_VEHICLES and nodes > 2 * coarse_nodes - 1
 
 
 def intermediate_start(

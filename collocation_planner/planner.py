@@ -28,8 +28,8 @@ from collections.abc import Callable
 
 from .collocation_method import CollocationMethod
 from .continuation import (
-    CONTINUATION_VEHICLES,
     FLEET_FINE_OPTIONS,
+    continued_size,
     continues,
     fleet_margins,
     tie_broken,
@@ -192,8 +192,8 @@ class Planner:
             return self._transcriptions[key], 0.0
         started = time.perf_counter()
         options = {**self._solver_options, "ipopt.tol": tolerance}
-        if (isinstance(shape, ProblemShape) and shape.vehicles >= CONTINUATION_VEHICLES
-                and shape.nodes > 2 * COARSE_NODES - 1):
+        if (isinstance(shape, ProblemShape)
+                and continued_size(shape.vehicles, shape.nodes, COARSE_NODES)):
             options = {**FLEET_FINE_OPTIONS, **options}
         kind = RadauTranscription if isinstance(shape, RadauShape) else Transcription
         built = kind(shape, options, on_iteration=self._on_iteration, cache=self.cache,
