@@ -20,6 +20,9 @@
     obstacle_margin: 0.0
     collocation: {nodes: 65}
     weights: {time: 1.0, goal: 0.0, control: 0.0, penalty: 0.0}
+    # A 16-vehicle cold plan takes minutes (164-313 s measured; README "Scaling"), over the
+    # 120 s default.
+    max_solve_time: 900.0
     frame_id: map
     # simulator_node
     rate: 10.0
