@@ -87,11 +87,11 @@ def intermediate_start(
     coarse_nodes: int,
     solution: Solution,
     built: Callable[[Scenario], Transcription],
-) -> tuple[np.ndarray, None] | None:
+) -> np.ndarray | None:
     """The fine-mesh start of a coarse ``solution``: solved first on the mesh of
     ``2 (coarse_nodes - 1)`` intervals from the refined coarse paths with zero multipliers,
-    then refined onto ``transcription``'s mesh, again without multipliers; None if the
-    intermediate solve does not converge."""
+    then refined onto ``transcription``'s mesh (to be solved again without multipliers); None if
+    the intermediate solve does not converge."""
     middle = scenario.replace(nodes=2 * (coarse_nodes - 1) + 1)
     mesh = built(middle)
     z0 = refine(middle, mesh, solution.vehicles)
@@ -101,4 +101,4 @@ def intermediate_start(
                         stage="coarse_screening")
     if solved.status not in CONVERGED:
         return None
-    return refine(scenario, transcription, solved.vehicles), None
+    return refine(scenario, transcription, solved.vehicles)

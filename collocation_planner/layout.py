@@ -212,8 +212,7 @@ def problem_shape(
         scenario.nodes,
         checks_per_interval,
         penalty=scenario.weights.penalty > 0.0,
-        mesh=(mesh_fractions(scenario, scenario.nodes) if stretch is None
-              else mesh_fractions(scenario, scenario.nodes, stretch)),
+        mesh=mesh_fractions(scenario, scenario.nodes, stretch),
         separation_at_nodes=scenario.vehicle_count >= SEPARATION_NODE_VEHICLES,
     )
 

@@ -78,13 +78,13 @@ def turning_radius(scenario: Scenario) -> float:
 
 
 def mesh_fractions(
-    scenario: Scenario, nodes: int, stretch: float = _MAX_STRETCH
+    scenario: Scenario, nodes: int, stretch: float | None = None
 ) -> tuple[float, ...]:
     """Node times as fractions of tf for ``scenario`` at ``nodes`` nodes: () (evenly spaced)
     unless even intervals would be longer than :data:`GRADE_ABOVE` turning radii, else a
     graded mesh (see the module docstring) with no interval longer than ``stretch`` even
-    ones. Deterministic; cached per (scenario, nodes, stretch)."""
-    return _mesh_fractions(scenario, nodes, stretch)
+    ones (default :data:`_MAX_STRETCH`). Deterministic; cached per (scenario, nodes, stretch)."""
+    return _mesh_fractions(scenario, nodes, _MAX_STRETCH if stretch is None else stretch)
 
 
 @functools.lru_cache(maxsize=64)

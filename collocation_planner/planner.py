@@ -18,6 +18,7 @@ with ``success = False`` and the reason, never an exception.
 from __future__ import annotations
 
 import dataclasses
+import functools
 import logging
 import math
 import threading
@@ -213,16 +214,11 @@ class Planner:
         for built in self._transcriptions.values():
             built.save_derivatives()
 
-    def _coarse(self, scenario: Scenario) -> Transcription:
+    def _coarse(self, scenario: Scenario, stretch: float | None = None) -> Transcription:
         """The Hermite-Simpson NLP of ``scenario``, whatever this Planner's method (a Radau
-        plan screens its guesses on the coarse Hermite-Simpson mesh)."""
-        shape = problem_shape(scenario, self._checks_per_interval)
-        return self.transcription(shape, scenario.solver.tolerance)[0]
-
-    def _rescreen_coarse(self, scenario: Scenario) -> Transcription:
-        """The coarse NLP of the last fallback: intervals at most
-        :data:`.mesh.RESCREEN_STRETCH` even ones."""
-        shape = problem_shape(scenario, self._checks_per_interval, RESCREEN_STRETCH)
+        plan screens its guesses on the coarse Hermite-Simpson mesh); ``stretch`` bounds a
+        graded mesh's intervals (the last fallback's :data:`.mesh.RESCREEN_STRETCH`)."""
+        shape = problem_shape(scenario, self._checks_per_interval, stretch)
         return self.transcription(shape, scenario.solver.tolerance)[0]
 
     def _rescreen_differs(self, scenario: Scenario) -> bool:
@@ -345,7 +341,8 @@ class Planner:
                     and not any(s.verified for s in solutions)
                     and not scenario.collocation.is_radau
                     and self._rescreen_differs(scenario)):
-                more = candidates(session, scenario, transcription, self._rescreen_coarse)
+                more = candidates(session, scenario, transcription,
+                                  functools.partial(self._coarse, stretch=RESCREEN_STRETCH))
                 solutions += self._solve_candidates(session, scenario, transcription, more)
         if not solutions:
             reason = session.stop_reason

@@ -171,10 +171,10 @@ def _refined(
         if cost > best + SCREEN_TOLERANCE * abs(best):
             continue
         if continues(scenario, COARSE_NODES):
-            start = intermediate_start(session, scenario, transcription, COARSE_NODES,
-                                       solution, built)
-            if start is not None:
-                refined.append((label, *start))
+            z = intermediate_start(session, scenario, transcription, COARSE_NODES, solution,
+                                   built)
+            if z is not None:
+                refined.append((label, z, None))
             continue
         z = refine(scenario, transcription, solution.vehicles)
         multipliers = refine_multipliers(scenario, transcription, z, coarse,

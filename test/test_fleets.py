@@ -68,7 +68,7 @@ def test_eight_vehicles_plan_verified_with_separation_along_the_simulated_paths(
         assert np.hypot(p.x[-1] - eight.goal.x, p.y[-1] - eight.goal.y) <= eight.goal.radius
 
 
-def test_only_large_fleets_take_the_continuation_and_its_margins(eight):
+def test_the_continuation_gate_takes_sixteen_vehicles_and_leaves_eight_alone(eight):
     # The 16-vehicle plan itself takes minutes (docs/performance.md): here only the gate
     # that keeps fleets of 8 and fewer on their measured path (329 iterations).
     sixteen = load_scenario(CONFIG / "fleet16_scenario.yaml")
