@@ -24,6 +24,8 @@ from .trajectory import VehiclePlan
 
 __all__ = [
     "MARGIN_SPARE",
+    "MIN_PACE_WALL",
+    "Pace",
     "ReplanRequest",
     "fleet_progress",
     "margin_for_starts",
@@ -98,6 +100,30 @@ def remaining_plan(result: PlanResult, elapsed: float, vehicle: VehicleParams) -
     share = start + (end - start) * elapsed / result.final_time
     return dataclasses.replace(result, final_time=final_time, vehicles=tuple(vehicles),
                                decision=None, window=(share, end))
+
+
+#: The fleet's pace along a plan is only measured this long [s of wall time] after the plan
+#: was published; earlier ticks keep the last measured pace. Just after a publish, the offset
+#: between a vehicle and its plan's predicted start, divided by a short time, inflated the
+#: pace: in one CI run a tick 0.21 s after a publish cut the remaining plan from 8.95 s to
+#: 1.60 s (2.7 s of plan time had passed), and the vehicles stopped outside the goal.
+MIN_PACE_WALL = 0.5
+
+
+@dataclass
+class Pace:
+    """The fleet's pace along the plan it follows [plan s / wall s]: how far ahead a replan
+    predicts its starts per second of expected latency."""
+
+    value: float | None = None
+
+    def update(self, progress: float, wall: float) -> float:
+        """The pace after a tick that found the fleet ``progress`` [s of plan time] along a
+        plan published ``wall`` [s] ago (> 0); measured from it only if ``wall`` >=
+        :data:`MIN_PACE_WALL` or nothing was measured yet."""
+        if wall >= MIN_PACE_WALL or self.value is None:
+            self.value = progress / wall
+        return self.value
 
 
 @dataclass(frozen=True)

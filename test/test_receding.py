@@ -9,6 +9,7 @@ import pytest
 
 from collocation_planner.receding import (
     MARGIN_SPARE,
+    Pace,
     fleet_progress,
     predicted_starts,
     progress_along,
@@ -111,3 +112,13 @@ def test_a_radau_plan_replans_warm_from_its_remaining_part(seed_scenario: Scenar
     assert replan.iterations < result.iterations / 2
     # The same shared arrival: what remained of the plan, within what a replan may gain.
     assert replan.final_time == pytest.approx(result.final_time - elapsed, rel=0.01)
+
+
+def test_the_pace_along_a_plan_is_not_measured_right_after_a_publish() -> None:
+    # At 5x a tick 1 s after a publish finds the fleet 5 s along. A tick 0.21 s after the next
+    # publish found it 1.5 s along (the vehicles were past their predicted starts): 7x that
+    # pace, which predicted the starts so far ahead that the rest of the plan was cut short.
+    pace = Pace()
+    assert pace.update(5.0, 1.0) == pytest.approx(5.0)
+    assert pace.update(1.5, 0.21) == pytest.approx(5.0), "kept, not 7.1"
+    assert pace.update(2.4, 0.6) == pytest.approx(4.0), "measured again once long enough"

@@ -20,7 +20,7 @@ from typing import Any
 
 from std_msgs.msg import String
 
-from ..receding import ReplanRequest, fleet_progress, predicted_starts, remaining_plan
+from ..receding import Pace, ReplanRequest, fleet_progress, predicted_starts, remaining_plan
 from ..scenario import Circle
 
 __all__ = ["Replanner"]
@@ -37,13 +37,6 @@ GOAL_BUFFER = 0.3
 SEPARATION_BUFFER = 0.2
 #: Weight of the newest latency in the running estimate.
 LATENCY_WEIGHT = 0.5
-#: The fleet's pace along a plan (plan seconds per wall second) is only measured this long
-#: [s of wall time] after the plan was published; earlier ticks keep the last measured pace.
-#: Just after a publish, the offset between a vehicle and its plan's predicted start, divided
-#: by a short time, inflated the pace: in one CI run a tick 0.21 s after a publish cut the
-#: remaining plan from 8.95 s to 1.60 s (2.7 s of plan time had passed), the vehicles stopped
-#: 2.7-2.9 m from the goal centre, outside its 2.5 m circle.
-MIN_PACE_WALL = 0.5
 
 
 class Replanner:
@@ -54,7 +47,7 @@ class Replanner:
         self._group = callback_group
         self._timer: Any = None
         self._latency = 0.1  # [s] until a replan has been measured
-        self._pace: float | None = None  # [plan s / wall s] until measured
+        self._pace = Pace()
         self._publisher = node.create_publisher(String, "~/replan", 10)
         self.restart()
 
@@ -82,9 +75,7 @@ class Replanner:
         wall = time.monotonic() - published
         if now <= 0.0 or wall <= 0.0:
             return  # not moving along it (yet)
-        if wall >= MIN_PACE_WALL or self._pace is None:
-            self._pace = now / wall
-        ahead = self._pace * self._latency  # plan seconds per wall second x latency
+        ahead = self._pace.update(now, wall) * self._latency  # plan s per wall s x latency
         if result.final_time - now - ahead < MIN_REMAINING:
             return
         ticket = node.gate.try_enter()
