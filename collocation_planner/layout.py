@@ -142,6 +142,9 @@ class ProblemShape:
             points of the full rows, the separation is held by the verification replay,
             which checks it densely and re-solves with a margin (:mod:`.verification`);
             obstacle rows stay at every point with their chord margins.
+        turn_bounds: per interval the largest heading change [rad] of every vehicle, from
+            node to node and from either node to the midpoint; inf where unbounded, () for
+            none (every even mesh): a graded mesh's long intervals (:func:`.mesh.turn_bounds`).
     """
 
     vehicles: int
@@ -151,6 +154,7 @@ class ProblemShape:
     penalty: bool = False
     mesh: tuple[float, ...] = ()
     separation_at_nodes: bool = False
+    turn_bounds: tuple[float, ...] = ()
 
     @property
     def pairs(self) -> list[tuple[int, int]]:
@@ -203,17 +207,21 @@ def problem_shape(
 ) -> ProblemShape:
     """The NLP shape a planner builds for ``scenario`` (the shape decides whether a built NLP,
     and so a warm start, can be reused); ``stretch`` overrides the graded mesh's bound on an
-    interval, in even intervals (:func:`.mesh.mesh_fractions`)."""
-    from .mesh import mesh_fractions  # the mesh needs the route guess, which needs scenario
+    interval, in even intervals (:func:`.mesh.mesh_fractions`); its long intervals get turn
+    bounds (:func:`.mesh.turn_bounds`)."""
+    # The mesh needs the route guess, which needs scenario.
+    from .mesh import mesh_fractions, turn_bounds
 
+    mesh = mesh_fractions(scenario, scenario.nodes, stretch)
     return ProblemShape(
         scenario.vehicle_count,
         min(len(scenario.obstacles), OBSTACLE_SLOTS),
         scenario.nodes,
         checks_per_interval,
         penalty=scenario.weights.penalty > 0.0,
-        mesh=mesh_fractions(scenario, scenario.nodes, stretch),
+        mesh=mesh,
         separation_at_nodes=scenario.vehicle_count >= SEPARATION_NODE_VEHICLES,
+        turn_bounds=turn_bounds(scenario, mesh),
     )
 
 

@@ -27,7 +27,8 @@ import numpy as np
 from .guess import DEFAULT_CLEARANCE, NoRouteError, _resample, _route_for, route_length
 from .scenario import Scenario
 
-__all__ = ["GRADE_ABOVE", "RESCREEN_STRETCH", "mesh_fractions", "turning_radius"]
+__all__ = ["GRADE_ABOVE", "LONG_INTERVAL", "MAX_LONG_INTERVAL_TURN", "RESCREEN_STRETCH",
+           "mesh_fractions", "turn_bounds", "turning_radius"]
 
 #: Evenly spaced intervals longer than this many turning radii (of travel along the longest
 #: route) get a graded mesh instead. At 1.5 (3 m in the seed) the seed scenario keeps its even
@@ -56,6 +57,20 @@ _MAX_STRETCH = 2.5
 #: goals planned. As the first screen it broke two benchmark goals (docs/performance.md,
 #: "Far goals").
 RESCREEN_STRETCH = 1.5
+
+#: Intervals longer than this many turning radii of travel (60 m in the seed) turn every
+#: vehicle by at most :data:`MAX_LONG_INTERVAL_TURN`. Such an interval holds a straight leg
+#: of a far goal's path; without the bound the coarse screening optimum *weaved* there, its
+#: yaw swinging 50-100 degrees from node to node (and via the midpoint) while the positions
+#: ran straight, which the cubic does not represent: the fine plans from it failed the
+#: simulation or did not converge (docs/performance.md, "Far goals"). Shorter intervals,
+#: where the start turn, the corners and the goal are resolved, stay free; at N = 65 that is
+#: every interval of the fine mesh up to 1 km.
+LONG_INTERVAL = 30.0
+
+#: The heading change [rad] allowed over a long interval (:data:`LONG_INTERVAL`): 30 degrees
+#: (measured against 20, 25, 35 and 45, each of which lost a far goal).
+MAX_LONG_INTERVAL_TURN = math.radians(30.0)
 
 #: Fixed-point steps of :func:`_stretch_floor` (each shrinks the error by 1 / stretch at
 #: least, 1 / 1.5 at the tightest bound used).
@@ -88,14 +103,28 @@ def mesh_fractions(
 
 
 @functools.lru_cache(maxsize=64)
+def _routes(scenario: Scenario) -> tuple[tuple[np.ndarray, float], ...] | None:
+    """Every vehicle's shortest route and start yaw [rad]; None if one has no route (the
+    planner reports it, with the vehicle's name)."""
+    try:
+        return tuple((_route_for(scenario, name, pose, DEFAULT_CLEARANCE), pose.yaw)
+                     for name, pose in zip(scenario.vehicle_names, scenario.starts, strict=True))
+    except NoRouteError:
+        return None
+
+
+def _longest_route(scenario: Scenario) -> float | None:
+    """Length [m] of the longest vehicle's route (None: a vehicle has none)."""
+    routes = _routes(scenario)
+    return None if routes is None else max(route_length(route) for route, _ in routes)
+
+
+@functools.lru_cache(maxsize=64)
 def _mesh_fractions(scenario: Scenario, nodes: int, stretch: float) -> tuple[float, ...]:
     radius = turning_radius(scenario)
-    routes = []
-    for name, pose in zip(scenario.vehicle_names, scenario.starts, strict=True):
-        try:
-            routes.append((_route_for(scenario, name, pose, DEFAULT_CLEARANCE), pose.yaw))
-        except NoRouteError:
-            return ()  # the planner reports it, with the vehicle's name
+    routes = _routes(scenario)
+    if routes is None:
+        return ()
     longest = max(route_length(route) for route, _ in routes)
     if longest / (nodes - 1) <= GRADE_ABOVE * radius:
         return ()
@@ -173,3 +202,21 @@ def _feature_distance(
             edge = np.hypot(x - centre[0], y - centre[1]) - r
             distance = np.minimum(distance, np.maximum(edge - radius, 0.0))
     return distance
+
+
+
+def turn_bounds(scenario: Scenario, fractions: tuple[float, ...]) -> tuple[float, ...]:
+    """The largest heading change [rad] every vehicle may make over each interval of the
+    graded mesh ``fractions`` (inf where unbounded): :data:`MAX_LONG_INTERVAL_TURN` over an
+    interval longer than :data:`LONG_INTERVAL` turning radii of travel along the longest
+    route (the guess's pace), except the first, which holds the start turn. () for an even
+    mesh, or when no interval is that long."""
+    if not fractions:
+        return ()
+    longest = _longest_route(scenario)
+    if longest is None:
+        return ()
+    reach = LONG_INTERVAL * turning_radius(scenario)
+    bounds = [MAX_LONG_INTERVAL_TURN if k > 0 and share * longest > reach else math.inf
+              for k, share in enumerate(np.diff(fractions))]
+    return tuple(bounds) if any(math.isfinite(b) for b in bounds) else ()

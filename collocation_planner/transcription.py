@@ -26,6 +26,7 @@ paper's node-only constraints let paths cut through obstacles between nodes.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable
 from typing import Any
 
@@ -208,10 +209,29 @@ class Transcription:
         ground speed is at most V and the points are evenly spaced."""
         return speed * self._step(final_time) / (2 * (self.shape.checks_per_interval + 1))
 
-    def _extra_blocks(self, decision: dict[str, ca.SX]) -> list[tuple[str, ca.SX, float, float]]:
-        """Rows a transcription adds after the separations: none here (linear steering is
-        within its limit wherever its nodes are)."""
-        return []
+    def _extra_blocks(
+        self, decision: dict[str, ca.SX]
+    ) -> list[tuple[str, ca.SX, float | np.ndarray, float | np.ndarray]]:
+        """Rows a transcription adds after the separations (linear steering is within its
+        limit wherever its nodes are): the heading changes over the bounded intervals of a
+        graded mesh (:attr:`~.layout.ProblemShape.turn_bounds`), node to node, first node
+        to midpoint and midpoint to end node, each within the bound (a yaw that swings out
+        and back inside the interval shows at its midpoint)."""
+        bounds = self.shape.turn_bounds
+        if not bounds:
+            return []
+        # Interval 0 (the start turn) is never bounded, so both of an interval's nodes are
+        # decision variables: states column k - 1 is node k.
+        yaw = decision["states"][2::3, :]
+        middle = decision["midpoints"][2::3, :]
+        rows, limits = [], []
+        for k, bound in enumerate(bounds):
+            if math.isfinite(bound):
+                rows += [yaw[:, k] - yaw[:, k - 1], middle[:, k] - yaw[:, k - 1],
+                         yaw[:, k] - middle[:, k]]
+                limits += [bound] * (3 * self.shape.vehicles)
+        limit = np.array(limits)
+        return [("turns", ca.vertcat(*rows), -limit, limit)]
 
     def _vehicle_rows(
         self, v: int, decision: dict[str, ca.SX], parameters: dict[str, ca.SX], h: ca.SX
@@ -423,6 +443,9 @@ class Transcription:
         pairs = self.shape.pairs
         labels += [("separation", pairs[i // points], float(self._point_times[i % points]))
                    for i in self.separation_index]
+        for k, bound in enumerate(self.shape.turn_bounds):
+            if math.isfinite(bound):  # rows as _extra_blocks: 3 kinds, each per vehicle
+                labels += [("turn", (v,), float(middles[k])) for _ in range(3) for v in range(nv)]
         return labels
 
     def pack(self, world: WorldParameters) -> np.ndarray:

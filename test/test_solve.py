@@ -461,12 +461,17 @@ def test_a_far_goals_second_guess_is_screened_for_the_minimum_cap_only(
 
 
 def test_a_far_goal_whose_candidate_fails_verification_resumes_the_capped_guess(
-    seed_scenario: Scenario,
+    seed_scenario: Scenario, monkeypatch: pytest.MonkeyPatch
 ) -> None:
     # To (400, -200) the route's fine plan swaps the rovers' lanes inside a 17 m interval,
     # between the separation's check points: 4 verification rounds still simulate 2.15 m. The
     # straight guess, stopped at the screening cap, converges when resumed and verifies.
+    # With the long intervals' turn bound the route's own plan verifies (251 iterations), so
+    # the bound is lifted here to keep the fallback tested on the case it was made for.
+    from collocation_planner import mesh
     from collocation_planner.screening import SCREEN_MIN_CAP
+
+    monkeypatch.setattr(mesh, "LONG_INTERVAL", math.inf)
 
     scenario = seed_scenario.replace(goal=Circle(400.0, -200.0, seed_scenario.goal.radius))
     seen: list = []
@@ -482,6 +487,56 @@ def test_a_far_goal_whose_candidate_fails_verification_resumes_the_capped_guess(
     assert checks.goal_reached
     assert checks.min_separation >= scenario.min_separation - 1e-3
     assert checks.min_obstacle_clearance >= -1e-3
+
+
+def test_only_the_long_intervals_of_a_far_goals_coarse_mesh_bound_the_turn(
+    seed_scenario: Scenario,
+) -> None:
+    # Across 150 m coarse intervals to (700, 700) the coarse optimum weaved (rover1's yaw
+    # swung 95 degrees between two nodes while its positions ran straight), and no fine plan
+    # from it verified. The turn rows bound the long intervals only: the start turn, the
+    # corners and the goal, and the N = 65 fine mesh, keep their NLP.
+    from collocation_planner.layout import problem_shape
+    from collocation_planner.mesh import (
+        LONG_INTERVAL,
+        MAX_LONG_INTERVAL_TURN,
+        _longest_route,
+        turning_radius,
+    )
+
+    scenario = seed_scenario.replace(goal=Circle(700.0, 700.0, seed_scenario.goal.radius))
+    coarse = problem_shape(scenario.replace(nodes=17))
+    bounds = np.array(coarse.turn_bounds)
+    assert len(bounds) == 16 and not np.isfinite(bounds[0])  # the start turn is free
+    route = _longest_route(scenario)  # 992 m
+    long = np.diff(coarse.mesh) * route > LONG_INTERVAL * turning_radius(scenario) + 1.0
+    assert long.sum() >= 5
+    assert np.all(bounds[long] == MAX_LONG_INTERVAL_TURN)
+    assert not np.isfinite(bounds[np.diff(coarse.mesh) * route < 20.0]).any()
+    assert problem_shape(scenario).turn_bounds == ()  # N = 65: no interval is that long
+    assert problem_shape(seed_scenario).turn_bounds == ()  # the seed keeps its NLP
+    built = Transcription(coarse)
+    rows = built.rows["turns"]
+    assert rows.stop - rows.start == 3 * 2 * int(np.isfinite(bounds).sum())
+    assert np.all(built.ubg[rows] == MAX_LONG_INTERVAL_TURN)
+    assert np.all(built.lbg[rows] == -MAX_LONG_INTERVAL_TURN)
+
+
+@pytest.mark.parametrize("goal", [(700.0, -700.0), (-500.0, -300.0)])
+def test_a_far_goal_that_had_no_plan_plans_in_its_first_screen(
+    goal: tuple[float, float], seed_scenario: Scenario
+) -> None:
+    # Before the long intervals' turn bound both ran every fallback and ended with no plan
+    # after 6411-6559 iterations (up to 112 s); now 164 and 273, the route's first candidate.
+    scenario = seed_scenario.replace(goal=Circle(*goal, seed_scenario.goal.radius))
+    result = Planner().plan(scenario)
+    assert result.success, result.message
+    assert result.iterations < 1000
+    assert result.final_time > (math.hypot(*goal) - 10.0) / scenario.vehicle.speed
+    checks = check_paths(scenario, simulate_plan(scenario, result.vehicles), result.vehicles)
+    assert checks.goal_reached
+    assert checks.min_obstacle_clearance >= -1e-3
+    assert checks.min_separation >= scenario.min_separation - 1e-3
 
 
 @pytest.mark.parametrize("name", ["near_goal", "four_vehicle"])
