@@ -28,7 +28,7 @@ from .guess import DEFAULT_CLEARANCE, NoRouteError, _resample, _route_for, route
 from .scenario import Scenario
 
 __all__ = ["GRADE_ABOVE", "LONG_INTERVAL", "MAX_LONG_INTERVAL_TURN", "RESCREEN_STRETCH",
-           "mesh_fractions", "turn_bounds", "turning_radius"]
+           "interval_lengths", "mesh_fractions", "turn_bounds", "turning_radius"]
 
 #: Evenly spaced intervals longer than this many turning radii (of travel along the longest
 #: route) get a graded mesh instead. At 1.5 (3 m in the seed) the seed scenario keeps its even
@@ -211,12 +211,15 @@ def turn_bounds(scenario: Scenario, fractions: tuple[float, ...]) -> tuple[float
     interval longer than :data:`LONG_INTERVAL` turning radii of travel along the longest
     route (the guess's pace), except the first, which holds the start turn. () for an even
     mesh, or when no interval is that long."""
-    if not fractions:
-        return ()
-    longest = _longest_route(scenario)
-    if longest is None:
-        return ()
+    lengths = interval_lengths(scenario, fractions)
     reach = LONG_INTERVAL * turning_radius(scenario)
-    bounds = [MAX_LONG_INTERVAL_TURN if k > 0 and share * longest > reach else math.inf
-              for k, share in enumerate(np.diff(fractions))]
+    bounds = [MAX_LONG_INTERVAL_TURN if k > 0 and length > reach else math.inf
+              for k, length in enumerate(lengths)]
     return tuple(bounds) if any(math.isfinite(b) for b in bounds) else ()
+
+
+def interval_lengths(scenario: Scenario, fractions: tuple[float, ...]) -> np.ndarray:
+    """Travel [m] along the longest vehicle's route in each interval of the graded mesh
+    ``fractions`` (the guess's constant pace); empty for an even mesh or without a route."""
+    longest = _longest_route(scenario) if fractions else None
+    return np.zeros(0) if longest is None else np.diff(fractions) * longest

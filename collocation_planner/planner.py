@@ -37,7 +37,7 @@ from .continuation import (
 )
 from .guess import NoRouteError
 from .layout import ProblemShape, problem_shape
-from .mesh import RESCREEN_STRETCH
+from .mesh import GRADE_ABOVE, RESCREEN_STRETCH, interval_lengths, turning_radius
 from .nlp_cache import NlpCache
 from .radau_start import on_radau_points, radau_candidates
 from .refinement import refine, retimed_multipliers
@@ -346,7 +346,8 @@ class Planner:
                 solutions += self._solve_candidates(session, scenario, transcription, more)
         if not solutions:
             reason = session.stop_reason
-            return _failure(session, scenario, reason, _stop_message(reason, scenario))
+            note = _mesh_note(scenario, transcription) if reason == "timeout" else ""
+            return _failure(session, scenario, reason, _stop_message(reason, scenario) + note)
         return _result(session, scenario, transcription, solutions)
 
     @staticmethod
@@ -492,22 +493,38 @@ def _describe(solution: Solution, scenario: Scenario, transcription: Transcripti
     if solution.verified:
         tf = solution.vehicles[0].final_time
         return f"planned {scenario.vehicle_count} vehicles to the goal in {tf:.2f} s"
-    if solution.status in ("timeout", "cancelled"):
+    if solution.status == "timeout":
+        return _stop_message(solution.status, scenario) + _mesh_note(scenario, transcription)
+    if solution.status == "cancelled":
         return _stop_message(solution.status, scenario)
     return f"solver failed ({solution.status}): " + _describe_violations(
         solution, scenario, transcription
-    ) + _mesh_note(transcription)
+    ) + _mesh_note(scenario, transcription)
 
 
-def _mesh_note(transcription: Transcription) -> str:
+def _mesh_note(scenario: Scenario, transcription: Transcription) -> str:
     """For a failure on a graded mesh (a far goal): that the mesh, not the world, may be
-    what has no solution."""
+    what has no solution, with the mesh's longest interval (in travel along the longest
+    route and in turning radii) and the node count from which even intervals would resolve
+    a turn."""
     shape = transcription.shape
     if not getattr(shape, "mesh", ()):
         return ""
-    longest = float(max(shape.interval_fractions)) * 100.0
-    return (f"; the goal is far for N = {shape.nodes} (graded mesh, longest interval "
-            f"{longest:.1f} % of tf): the mesh may be too coarse, not the world infeasible")
+    share = float(max(shape.interval_fractions))
+    lengths = interval_lengths(scenario, shape.mesh)
+    if not len(lengths):
+        return (f"; the goal is far for N = {shape.nodes} (graded mesh, longest interval "
+                f"{100.0 * share:.1f} % of tf): the mesh may be too coarse, not the world "
+                "infeasible")
+    radius = turning_radius(scenario)
+    route = float(lengths.sum())
+    even = math.ceil(route / (GRADE_ABOVE * radius)) + 1
+    return (f"; the goal is far for N = {shape.nodes}: its graded mesh has intervals up to "
+            f"{lengths.max():.0f} m ({lengths.max() / radius:.0f} turning radii of "
+            f"{radius:.1f} m, {100.0 * share:.1f} % of tf) along a {route:.0f} m route, so the "
+            "mesh may be too coarse, not the world infeasible; even intervals would resolve "
+            f"a turn from N = {even} on; a nearer waypoint (a few hundred metres) plans more "
+            "reliably")
 
 
 def _describe_violations(

@@ -539,6 +539,24 @@ def test_a_far_goal_that_had_no_plan_plans_in_its_first_screen(
     assert checks.min_separation >= scenario.min_separation - 1e-3
 
 
+def test_a_far_goal_that_fails_says_how_long_its_intervals_are(
+    seed_scenario: Scenario,
+) -> None:
+    # A failure on a graded mesh names the mesh as the likely cause, in metres and turning
+    # radii, with the node count from which even intervals resolve a turn; a timeout too.
+    import dataclasses
+
+    scenario = seed_scenario.replace(goal=Circle(800.0, 200.0, seed_scenario.goal.radius))
+    for solver in (dataclasses.replace(scenario.solver, max_iterations=5),
+                   dataclasses.replace(scenario.solver, max_solve_time=0.5)):
+        result = Planner().plan(scenario.replace(solver=solver))
+        assert not result.success
+        assert "the goal is far for N = 65" in result.message, result.message
+        assert "intervals up to 32 m (16 turning radii" in result.message
+        assert "from N = 276 on" in result.message
+        assert "not the world infeasible" in result.message
+
+
 @pytest.mark.parametrize("name", ["near_goal", "four_vehicle"])
 def test_a_warm_replan_after_every_start_moved_half_a_metre_stays_warm(name: str) -> None:
     # With Ipopt's default warm-start pushes these replans drifted off their start for ~200
