@@ -6,6 +6,7 @@ with a seed plan interleaved before each one so that time ratios see the same lo
 one line per goal with its per-solve breakdown (stage, candidate, iterations) and a summary.
 
     PYTHONPATH=$PWD .venv/bin/python scripts/far_goals.py [--nodes 65] [--only NAME ...]
+        [--extra-only] [--goal X Y GROUND ...] [--json FILE]
 """
 
 from __future__ import annotations
@@ -18,7 +19,7 @@ from pathlib import Path
 
 from collocation_planner.far_bench import FAR_CASES, FAR_OBSTACLE
 from collocation_planner.planner import Planner
-from collocation_planner.scenario import Circle, load_scenario
+from collocation_planner.scenario import Circle, Scenario, load_scenario
 
 #: name -> (goal x, goal y [m], ground): the goals measured beyond the benchmark.
 EXTRA_CASES = {
@@ -39,14 +40,17 @@ EXTRA_CASES = {
 SEED = Path(__file__).resolve().parent.parent / "config" / "seed_scenario.yaml"
 
 
-def scenario_for(seed, goal: tuple[float, float, str]):
+def scenario_for(seed: Scenario, goal: tuple[float, float, str]) -> Scenario:
+    """``seed`` with its goal at (x, y) [m] on ``ground``: "seed" (its obstacle field),
+    "open" (none) or "far" (the far obstacle of ``bench --far``)."""
     x, y, ground = goal
     obstacles = {"seed": seed.obstacles, "open": (), "far": (FAR_OBSTACLE,)}[ground]
     return seed.replace(goal=Circle(x, y, seed.goal.radius), obstacles=obstacles)
 
 
-def planned(scenario) -> dict:
-    """One cold plan by a new Planner: its record and per-solve breakdown."""
+def planned(scenario: Scenario) -> dict:
+    """One cold plan by a new Planner: its record and per-solve breakdown (stage, candidate,
+    Ipopt iterations of each solve, from the progress reports)."""
     solves: list[list] = []
 
     def progress(update) -> None:
