@@ -15,6 +15,10 @@ grow geometrically away from there. Node times are fractions of tf on the shared
 each vehicle follows its route at a constant pace, so a fraction of tf is the same fraction
 of its route. Near scenarios (evenly spaced intervals of at most :data:`GRADE_ABOVE`) keep
 the even mesh, and with it exactly the results they had.
+
+A long interval still leaves the vehicle free to turn a lot inside it, and the coarse
+screening optimum used that freedom to weave; :func:`turn_bounds` caps the heading change
+over the intervals longer than :data:`LONG_INTERVAL` turning radii.
 """
 
 from __future__ import annotations
@@ -202,7 +206,6 @@ def _feature_distance(
             edge = np.hypot(x - centre[0], y - centre[1]) - r
             distance = np.minimum(distance, np.maximum(edge - radius, 0.0))
     return distance
-
 
 
 def turn_bounds(scenario: Scenario, fractions: tuple[float, ...]) -> tuple[float, ...]:
