@@ -203,16 +203,18 @@ class ProblemShape:
 
 
 def problem_shape(
-    scenario: Scenario, checks_per_interval: int = 1, stretch: float | None = None
+    scenario: Scenario, checks_per_interval: int = 1, stretch: float | None = None,
+    chord_reach: float | None = None,
 ) -> ProblemShape:
     """The NLP shape a planner builds for ``scenario`` (the shape decides whether a built NLP,
     and so a warm start, can be reused); ``stretch`` overrides the graded mesh's bound on an
-    interval, in even intervals (:func:`.mesh.mesh_fractions`); its long intervals get turn
-    bounds (:func:`.mesh.turn_bounds`)."""
+    interval, in even intervals, ``chord_reach`` bounds the intervals near obstacles
+    (:func:`.mesh.mesh_fractions`); its long intervals get turn bounds
+    (:func:`.mesh.turn_bounds`)."""
     # The mesh needs the route guess, which needs scenario.
     from .mesh import mesh_fractions, turn_bounds
 
-    mesh = mesh_fractions(scenario, scenario.nodes, stretch)
+    mesh = mesh_fractions(scenario, scenario.nodes, stretch, chord_reach)
     return ProblemShape(
         scenario.vehicle_count,
         min(len(scenario.obstacles), OBSTACLE_SLOTS),

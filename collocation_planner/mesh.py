@@ -31,8 +31,9 @@ import numpy as np
 from .guess import DEFAULT_CLEARANCE, NoRouteError, _resample, _route_for, route_length
 from .scenario import Scenario
 
-__all__ = ["GRADE_ABOVE", "LONG_INTERVAL", "MAX_LONG_INTERVAL_TURN", "RESCREEN_STRETCH",
-           "interval_lengths", "mesh_fractions", "turn_bounds", "turning_radius"]
+__all__ = ["CHORD_REACH", "GRADE_ABOVE", "LONG_INTERVAL", "MAX_LONG_INTERVAL_TURN",
+           "RESCREEN_STRETCH", "interval_lengths", "mesh_fractions", "route_time",
+           "turn_bounds", "turning_radius"]
 
 #: Evenly spaced intervals longer than this many turning radii (of travel along the longest
 #: route) get a graded mesh instead. At 1.5 (3 m in the seed) the seed scenario keeps its even
@@ -76,6 +77,14 @@ LONG_INTERVAL = 30.0
 #: (measured against 20, 25, 35 and 45, each of which lost a far goal).
 MAX_LONG_INTERVAL_TURN = math.radians(30.0)
 
+#: On the detour rescreen's coarse mesh an interval near an obstacle covers at most this many
+#: times the distance [m] from its start to the obstacle's edge plus a turning radius. An
+#: interval's obstacle rows keep the chord margin c = V h / 4 (a quarter of its travel) off
+#: every obstacle, so the first long interval past the seed field to (800, 200) (55 m, from
+#: 10 m past the last obstacle) inflated the obstacles by 14 m and pushed the coarse optimum
+#: onto a detour 13 % slower than the route (docs/performance.md, "Far goals").
+CHORD_REACH = 2.0
+
 #: Fixed-point steps of :func:`_stretch_floor` (each shrinks the error by 1 / stretch at
 #: least, 1 / 1.5 at the tightest bound used).
 _FLOOR_STEPS = 60
@@ -97,13 +106,18 @@ def turning_radius(scenario: Scenario) -> float:
 
 
 def mesh_fractions(
-    scenario: Scenario, nodes: int, stretch: float | None = None
+    scenario: Scenario, nodes: int, stretch: float | None = None,
+    chord_reach: float | None = None,
 ) -> tuple[float, ...]:
     """Node times as fractions of tf for ``scenario`` at ``nodes`` nodes: () (evenly spaced)
     unless even intervals would be longer than :data:`GRADE_ABOVE` turning radii, else a
     graded mesh (see the module docstring) with no interval longer than ``stretch`` even
-    ones (default :data:`_MAX_STRETCH`). Deterministic; cached per (scenario, nodes, stretch)."""
-    return _mesh_fractions(scenario, nodes, _MAX_STRETCH if stretch is None else stretch)
+    ones (default :data:`_MAX_STRETCH`) and, with ``chord_reach`` (the detour rescreen's
+    :data:`CHORD_REACH`), none near an obstacle longer than ``chord_reach`` times its
+    distance to the obstacle's edge plus a turning radius. Deterministic; cached per
+    arguments."""
+    return _mesh_fractions(scenario, nodes, _MAX_STRETCH if stretch is None else stretch,
+                           chord_reach)
 
 
 @functools.lru_cache(maxsize=64)
@@ -117,6 +131,17 @@ def _routes(scenario: Scenario) -> tuple[tuple[np.ndarray, float], ...] | None:
         return None
 
 
+def route_time(scenario: Scenario) -> float | None:
+    """The longest time [s] a vehicle takes along its shortest route at its speed (None: a
+    vehicle has no route); a minimum-time plan takes about this long (the start turn and
+    the goal's radius aside)."""
+    routes = _routes(scenario)
+    if routes is None:
+        return None
+    return max(route_length(route) / scenario.limits(v).speed
+               for v, (route, _) in enumerate(routes))
+
+
 def _longest_route(scenario: Scenario) -> float | None:
     """Length [m] of the longest vehicle's route (None: a vehicle has none)."""
     routes = _routes(scenario)
@@ -124,7 +149,9 @@ def _longest_route(scenario: Scenario) -> float | None:
 
 
 @functools.lru_cache(maxsize=64)
-def _mesh_fractions(scenario: Scenario, nodes: int, stretch: float) -> tuple[float, ...]:
+def _mesh_fractions(
+    scenario: Scenario, nodes: int, stretch: float, chord_reach: float | None
+) -> tuple[float, ...]:
     radius = turning_radius(scenario)
     routes = _routes(scenario)
     if routes is None:
@@ -143,7 +170,9 @@ def _mesh_fractions(scenario: Scenario, nodes: int, stretch: float) -> tuple[flo
         density = np.maximum(density, length / (_FINE * radius + _GROWTH * distance))
     if not density.max() > 0.0:
         return ()
-    density = np.maximum(density, _stretch_floor(density, sigma, stretch))
+    chord_density = (None if chord_reach is None
+                     else _chord_density(scenario, routes, radius, nodes, chord_reach))
+    density = _floored(density, sigma, stretch, chord_density)
     cumulative = np.concatenate(
         [[0.0], np.cumsum(0.5 * (density[1:] + density[:-1]) * np.diff(sigma))]
     )
@@ -153,6 +182,55 @@ def _mesh_fractions(scenario: Scenario, nodes: int, stretch: float) -> tuple[flo
     if np.any(np.diff(fractions) <= 0.0):
         return ()
     return tuple(float(f) for f in fractions)
+
+
+def _chord_density(
+    scenario: Scenario, routes: tuple[tuple[np.ndarray, float], ...], radius: float,
+    nodes: int, chord_reach: float,
+) -> np.ndarray | None:
+    """Per unit of the integrated density C: the least node density at each sample that
+    keeps every vehicle's interval (its route's share, at its constant pace) within
+    ``chord_reach`` times its distance [m] to the nearest obstacle edge plus a turning
+    radius; None without obstacles."""
+    if not scenario.obstacles:
+        return None
+    need = np.zeros(_SAMPLES)
+    for route, _ in routes:
+        length = route_length(route)
+        if length <= 0.0:
+            continue
+        distance = _obstacle_distance(scenario, route)
+        # A density of a / (d + r) nodes per metre spaces the nodes geometrically, each
+        # interval exp(1 / a) - 1 times the distance at its start (plus r) long.
+        per_metre = math.log1p(chord_reach) / (distance + radius)
+        need = np.maximum(need, length * per_metre / (nodes - 1))
+    return need
+
+
+def _floored(
+    density: np.ndarray, sigma: np.ndarray, stretch: float, chord_density: np.ndarray | None
+) -> np.ndarray:
+    """``density`` raised to the stretch floor (:func:`_stretch_floor`) and, near obstacles,
+    to ``chord_density`` times the integrated density (the same fixed point: both floors grow
+    with the integral they are relative to)."""
+    if chord_density is None:
+        return np.maximum(density, _stretch_floor(density, sigma, stretch))
+    total = float(np.trapezoid(density, sigma))
+    for _ in range(_FLOOR_STEPS):
+        floored = np.maximum(np.maximum(density, total / stretch), total * chord_density)
+        total = float(np.trapezoid(floored, sigma))
+    return np.maximum(np.maximum(density, total / stretch), total * chord_density)
+
+
+def _obstacle_distance(scenario: Scenario, route: np.ndarray) -> np.ndarray:
+    """Distance [m] from each sample along ``route`` to the nearest obstacle's edge (its
+    radius plus the scenario's margin), 0 inside."""
+    x, y, _ = _resample(route, _SAMPLES)
+    distance = np.full(_SAMPLES, np.inf)
+    for o in scenario.obstacles:
+        edge = np.hypot(x - o.x, y - o.y) - o.radius - scenario.obstacle_margin
+        distance = np.minimum(distance, np.maximum(edge, 0.0))
+    return distance
 
 
 def _stretch_floor(density: np.ndarray, sigma: np.ndarray, stretch: float) -> float:

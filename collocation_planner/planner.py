@@ -37,7 +37,7 @@ from .continuation import (
 )
 from .guess import NoRouteError
 from .layout import ProblemShape, problem_shape
-from .mesh import GRADE_ABOVE, RESCREEN_STRETCH, interval_lengths, turning_radius
+from .mesh import CHORD_REACH, GRADE_ABOVE, RESCREEN_STRETCH, interval_lengths, turning_radius
 from .nlp_cache import NlpCache
 from .radau_start import on_radau_points, radau_candidates
 from .refinement import refine, retimed_multipliers
@@ -214,11 +214,15 @@ class Planner:
         for built in self._transcriptions.values():
             built.save_derivatives()
 
-    def _coarse(self, scenario: Scenario, stretch: float | None = None) -> Transcription:
+    def _coarse(
+        self, scenario: Scenario, stretch: float | None = None, chord_reach: float | None = None
+    ) -> Transcription:
         """The Hermite-Simpson NLP of ``scenario``, whatever this Planner's method (a Radau
         plan screens its guesses on the coarse Hermite-Simpson mesh); ``stretch`` bounds a
-        graded mesh's intervals (the last fallback's :data:`.mesh.RESCREEN_STRETCH`)."""
-        shape = problem_shape(scenario, self._checks_per_interval, stretch)
+        graded mesh's intervals (the last fallback's :data:`.mesh.RESCREEN_STRETCH`),
+        ``chord_reach`` those near obstacles (the detour rescreen's
+        :data:`.mesh.CHORD_REACH`)."""
+        shape = problem_shape(scenario, self._checks_per_interval, stretch, chord_reach)
         return self.transcription(shape, scenario.solver.tolerance)[0]
 
     def _rescreen_differs(self, scenario: Scenario) -> bool:
@@ -320,7 +324,8 @@ class Planner:
                     starts = radau_candidates(session, scenario, transcription, self._coarse)
                 else:
                     starts = candidates(session, scenario, transcription, self._built,
-                                        stopped)
+                                        stopped, functools.partial(self._coarse,
+                                                                   chord_reach=CHORD_REACH))
             except NoRouteError as error:
                 return _failure(session, scenario, "no_route", str(error))
             solutions += self._solve_candidates(session, scenario, transcription, starts)

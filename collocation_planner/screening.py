@@ -19,6 +19,7 @@ from .active_set import initial_world
 from .continuation import continues, intermediate_start
 from .fleet_guess import prioritised_guess
 from .guess import InitialGuess, route_guess, straight_guess
+from .mesh import route_time
 from .refinement import guess_point, refine, refine_multipliers
 from .scenario import Scenario
 from .session import CONVERGED, Session, Solution, solve_once
@@ -41,6 +42,10 @@ SCREEN_TOLERANCE = 0.01
 #: reaches a better optimum (measurements in docs/performance.md).
 SCREEN_MIN_CAP = 40
 SCREEN_CAP_FACTOR = 1.0
+#: A coarse optimum slower than this many times the route guess's time is a detour
+#: (:func:`candidates` screens again): verified far-goal plans take 0.998-1.017 times it,
+#: the seed field to (800, 200)'s coarse optimum 1.13 (docs/performance.md, "Far goals").
+DETOUR = 1.05
 # On a graded mesh (a far goal) a later guess gets SCREEN_MIN_CAP iterations only, however
 # long the first took: there the count reflects the long intervals, not how near a guess
 # is, and a straight guess capped at the route's 50-100 never converged in the far-goal
@@ -83,10 +88,13 @@ def candidates(
     transcription: Transcription,
     built: Callable[[Scenario], Transcription],
     stopped: list[Stopped] | None = None,
+    detour: Callable[[Scenario], Transcription] | None = None,
 ) -> list[Candidate]:
     """Fine-mesh starting points of the candidates worth a full solve on ``transcription``;
     ``built`` gives the (cached) NLP of the coarse scenario. On a graded mesh the guesses
-    stopped at the screening cap are appended to ``stopped``, for :func:`resumed`.
+    stopped at the screening cap are appended to ``stopped``, for :func:`resumed`, and
+    when the best coarse optimum is a detour (:func:`_is_detour`) the guesses are screened
+    again on ``detour``'s coarse NLP (if given and different).
 
     Raises:
         NoRouteError: the route guess finds no way to the goal.
@@ -97,6 +105,31 @@ def candidates(
         return _fine_points(scenario, transcription)
     coarse_scenario = scenario.replace(nodes=COARSE_NODES)
     coarse = built(coarse_scenario)
+    screened = _screened(session, coarse_scenario, coarse, stopped)
+    if (detour is not None and screened and coarse.shape.mesh and not session.stop_reason
+            and _is_detour(coarse_scenario, min(screened, key=lambda c: c[0])[2])):
+        # The coarse optimum is a detour: screen again on a coarse mesh whose intervals
+        # near the obstacles are short enough for their chord margins, and keep whichever
+        # screen reached the cheaper optimum.
+        other = detour(coarse_scenario)
+        if other.shape != coarse.shape:
+            again = _screened(session, coarse_scenario, other, None)
+            if again and (min(c[0] for c in again) < min(c[0] for c in screened)):
+                coarse, screened = other, again
+    if not screened:
+        return _fine_points(scenario, transcription)
+    return _refined(session, scenario, transcription, coarse, screened, built)
+
+
+def _screened(
+    session: Session,
+    coarse_scenario: Scenario,
+    coarse: Transcription,
+    stopped: list[Stopped] | None,
+) -> list[tuple[float, str, Solution]]:
+    """Every guess solved on the ``coarse`` NLP, a later one capped once one converged:
+    (cost, label, solution) of those that converged. On a graded mesh the guesses stopped
+    at the cap are appended to ``stopped``."""
     screened: list[tuple[float, str, Solution]] = []
     fastest: int | None = None
     for guess in guesses(coarse_scenario, COARSE_NODES, coarse.shape.mesh):
@@ -123,9 +156,15 @@ def candidates(
             used = session.iterations - before
             fastest = used if fastest is None else min(fastest, used)
             screened.append((solution.objective, guess.label, solution))
-    if not screened:
-        return _fine_points(scenario, transcription)
-    return _refined(session, scenario, transcription, coarse, screened, built)
+    return screened
+
+
+def _is_detour(scenario: Scenario, solution: Solution) -> bool:
+    """Whether the coarse ``solution`` takes more than :data:`DETOUR` times the time of the
+    longest route guess at its vehicle's speed (the plans that verify take 0.998-1.017
+    times it)."""
+    bound = route_time(scenario)
+    return bound is not None and solution.vehicles[0].final_time > DETOUR * bound
 
 
 def resumed(

@@ -539,6 +539,29 @@ def test_a_far_goal_that_had_no_plan_plans_in_its_first_screen(
     assert checks.min_separation >= scenario.min_separation - 1e-3
 
 
+def test_a_far_goal_whose_coarse_optimum_is_a_detour_plans_near_its_route_time(
+    seed_scenario: Scenario,
+) -> None:
+    # To (800, 200) the first coarse optimum detours (4645 s against the route's 4120 s: the
+    # first long interval's chord margin inflates the field's last obstacles by 14 m) and
+    # every fine plan from it failed (no plan after 6564 iterations, 29 s); screened again on
+    # a coarse mesh whose intervals near the obstacles are shorter, it plans in 389.
+    import dataclasses
+
+    from collocation_planner.mesh import route_time
+
+    scenario = seed_scenario.replace(goal=Circle(800.0, 200.0, seed_scenario.goal.radius))
+    scenario = scenario.replace(solver=dataclasses.replace(scenario.solver, max_solve_time=10.0))
+    result = Planner().plan(scenario)
+    assert result.success, result.message
+    assert result.iterations < 1000
+    assert result.final_time < 1.01 * route_time(scenario)
+    checks = check_paths(scenario, simulate_plan(scenario, result.vehicles), result.vehicles)
+    assert checks.goal_reached
+    assert checks.min_obstacle_clearance >= -1e-3
+    assert checks.min_separation >= scenario.min_separation - 1e-3
+
+
 def test_a_far_goal_that_fails_says_how_long_its_intervals_are(
     seed_scenario: Scenario,
 ) -> None:
@@ -548,7 +571,7 @@ def test_a_far_goal_that_fails_says_how_long_its_intervals_are(
 
     scenario = seed_scenario.replace(goal=Circle(800.0, 200.0, seed_scenario.goal.radius))
     for solver in (dataclasses.replace(scenario.solver, max_iterations=5),
-                   dataclasses.replace(scenario.solver, max_solve_time=0.5)):
+                   dataclasses.replace(scenario.solver, max_solve_time=0.1)):
         result = Planner().plan(scenario.replace(solver=solver))
         assert not result.success
         assert "the goal is far for N = 65" in result.message, result.message
