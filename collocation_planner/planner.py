@@ -61,6 +61,13 @@ CACHED_SHAPES = 6
 #: can take far longer than planning afresh (see docs/performance.md).
 WARM_CAP = 30
 
+#: On a graded mesh (a far goal) a fine solve or verification round still far from feasible
+#: (:data:`.session.NEAR_FEASIBLE`) after this many iterations is stopped, so that the next
+#: candidate or fallback starts: a solve that long had wandered off (tf 100-40000 s, hundreds
+#: of restoration phases) and none that reached the scenario's 3000 converged, while the
+#: longest that converged took 1242 (docs/performance.md, "Far goals").
+FINE_CAP = 1500
+
 #: Ipopt options, each measured on this NLP (docs/performance.md, "MUMPS options").
 DEFAULT_SOLVER_OPTIONS = {
     "ipopt.linear_solver": "mumps",
@@ -372,6 +379,8 @@ class Planner:
             # after a 15-iteration verified plan).
             if verified_cost is not None and getattr(transcription.shape, "mesh", ()):
                 session.solve_cap = max(SCREEN_MIN_CAP, verified_cost)
+            elif getattr(transcription.shape, "mesh", ()):
+                session.solve_cap = FINE_CAP
             before = session.iterations
             try:
                 solution = solve_verified(

@@ -562,6 +562,20 @@ def test_a_far_goal_whose_coarse_optimum_is_a_detour_plans_near_its_route_time(
     assert checks.min_separation >= scenario.min_separation - 1e-3
 
 
+def test_a_far_goal_stops_a_wandering_fine_solve_for_its_next_fallback(
+    seed_scenario: Scenario,
+) -> None:
+    # To (900, -400) the route's plan fails verification; the resumed straight guess's fine
+    # solve then wandered for the whole 3000-iteration limit before the rescreen's plan
+    # verified (3549 iterations). Stopped at FINE_CAP, the same plan comes 1498 sooner.
+    scenario = seed_scenario.replace(goal=Circle(900.0, -400.0, seed_scenario.goal.radius))
+    result = Planner().plan(scenario)
+    assert result.success, result.message
+    assert result.iterations < 2500
+    checks = check_paths(scenario, simulate_plan(scenario, result.vehicles), result.vehicles)
+    assert checks.goal_reached
+
+
 def test_a_far_goal_that_fails_says_how_long_its_intervals_are(
     seed_scenario: Scenario,
 ) -> None:
