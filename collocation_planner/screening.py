@@ -42,14 +42,15 @@ SCREEN_TOLERANCE = 0.01
 #: reaches a better optimum (measurements in docs/performance.md).
 SCREEN_MIN_CAP = 40
 SCREEN_CAP_FACTOR = 1.0
-#: A coarse optimum slower than this many times the route guess's time is a detour
-#: (:func:`candidates` screens again): verified far-goal plans take 0.998-1.017 times it,
-#: the seed field to (800, 200)'s coarse optimum 1.13 (docs/performance.md, "Far goals").
-DETOUR = 1.05
 # On a graded mesh (a far goal) a later guess gets SCREEN_MIN_CAP iterations only, however
 # long the first took: there the count reflects the long intervals, not how near a guess
 # is, and a straight guess capped at the route's 50-100 never converged in the far-goal
 # benchmark (docs/performance.md, "Far goals").
+
+#: A coarse optimum slower than this many times the route guess's time is a detour
+#: (:func:`candidates` screens again): verified far-goal plans take 0.998-1.017 times it,
+#: the seed field to (800, 200)'s coarse optimum 1.13 (docs/performance.md, "Far goals").
+DETOUR = 1.05
 
 #: A fine-mesh starting point: (label, decision vector, multipliers or None).
 Candidate = tuple[str, np.ndarray, tuple[np.ndarray, np.ndarray] | None]
