@@ -7,7 +7,12 @@ from collections.abc import Callable
 import casadi as ca
 import numpy as np
 
-__all__ = ["IterationMonitor"]
+__all__ = ["FEASIBLE", "IterationMonitor"]
+
+#: An iterate violating no constraint by more than this (m, rad, m^2) is kept as the solve's
+#: fallback: a far goal's fine solve can pass a feasible, near-optimal point and then wander
+#: off for a thousand iterations (docs/performance.md, "Far goals").
+FEASIBLE = 1e-6
 
 
 class IterationMonitor(ca.Callback):
@@ -23,6 +28,9 @@ class IterationMonitor(ca.Callback):
         self._lbg, self._ubg = lbg, ubg
         self.on_iteration = on_iteration
         self.iteration = 0
+        #: (objective, x, lam_x, lam_g) of the cheapest iterate of the current solve whose
+        #: largest violation was at most :data:`FEASIBLE`; reset with ``iteration``.
+        self.feasible: tuple[float, np.ndarray, np.ndarray, np.ndarray] | None = None
         self.construct("iteration_monitor", {})
 
     def get_n_in(self) -> int:
@@ -47,6 +55,10 @@ class IterationMonitor(ca.Callback):
             np.max(np.maximum(self._lbg - g, 0.0) + np.maximum(g - self._ubg, 0.0), initial=0.0)
         )
         objective = float(arg[ca.nlpsol_out().index("f")])
+        if infeasibility <= FEASIBLE and (self.feasible is None or objective < self.feasible[0]):
+            names = ca.nlpsol_out()
+            self.feasible = (objective, *(np.asarray(arg[names.index(n)]).ravel().copy()
+                                          for n in ("x", "lam_x", "lam_g")))
         stop = self.on_iteration(self.iteration, objective, infeasibility)
         self.iteration += 1
         return [1 if stop else 0]

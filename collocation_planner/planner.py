@@ -36,6 +36,7 @@ from .continuation import (
     tie_broken,
 )
 from .guess import NoRouteError
+from .ipopt_monitor import FEASIBLE
 from .layout import ProblemShape, problem_shape
 from .mesh import CHORD_REACH, GRADE_ABOVE, RESCREEN_STRETCH, interval_lengths, turning_radius
 from .nlp_cache import NlpCache
@@ -67,6 +68,13 @@ WARM_CAP = 30
 #: of restoration phases) and none that reached the scenario's 3000 converged, while the
 #: longest that converged took 1242 (docs/performance.md, "Far goals").
 FINE_CAP = 1500
+
+#: On a graded mesh a fine solve that is infeasible again this many iterations after its
+#: first feasible iterate is stopped and answers with its cheapest feasible iterate: from a
+#: good coarse optimum the fine solves reached a feasible point within 26-37 iterations and
+#: then wandered off ((350, 350): 1242 iterations to a 0.4 % better tf; docs/performance.md,
+#: "Far goals").
+AFTER_FEASIBLE = 200
 
 #: Ipopt options, each measured on this NLP (docs/performance.md, "MUMPS options").
 DEFAULT_SOLVER_OPTIONS = {
@@ -381,6 +389,8 @@ class Planner:
                 session.solve_cap = max(SCREEN_MIN_CAP, verified_cost)
             elif getattr(transcription.shape, "mesh", ()):
                 session.solve_cap = FINE_CAP
+            if getattr(transcription.shape, "mesh", ()):
+                session.after_feasible = AFTER_FEASIBLE
             before = session.iterations
             try:
                 solution = solve_verified(
@@ -390,6 +400,7 @@ class Planner:
                 )
             finally:
                 session.solve_cap, session.capped = None, False
+                session.after_feasible = None
             solutions.append(solution)
             if solution.verified and verified_cost is None:
                 verified_cost = session.iterations - before
@@ -416,6 +427,14 @@ class Planner:
             and infeasibility > NEAR_FEASIBLE
         ):
             session.capped = True
+            return True
+        if iteration == 0:
+            session.feasible_at = None
+        if infeasibility <= FEASIBLE and session.feasible_at is None:
+            session.feasible_at = iteration
+        if (session.after_feasible is not None and session.feasible_at is not None
+                and iteration >= session.feasible_at + session.after_feasible
+                and infeasibility > NEAR_FEASIBLE):
             return True
         # The limit applies to each solve; Ipopt's own max_iter is fixed at build time.
         return iteration >= session.max_iterations

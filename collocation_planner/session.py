@@ -51,6 +51,9 @@ class Session:
         build_time: time spent building NLPs during the plan [s].
         solve_cap: iteration cap of the current screening or warm solve (None: only
             ``max_iterations``); ``capped`` says whether the hook stopped a solve there.
+        after_feasible: a solve infeasible again this many iterations after its first
+            feasible iterate (:data:`.ipopt_monitor.FEASIBLE`, at ``feasible_at``) is
+            stopped and ends at its cheapest feasible iterate (None: never).
     """
 
     started: float
@@ -65,6 +68,8 @@ class Session:
     build_time: float = 0.0
     solve_cap: int | None = None
     capped: bool = False
+    after_feasible: int | None = None
+    feasible_at: int | None = None
     warm: bool = False
 
     def report(self, iteration: int, objective: float, infeasibility: float) -> None:
@@ -159,14 +164,23 @@ def solve_once(
     if status == "User_Requested_Stop":  # the hook's iteration limit, not a cancel
         status = "Maximum_Iterations_Exceeded"
     z = np.asarray(result["x"]).ravel()
+    objective = float(result["f"])
+    multipliers = (np.asarray(result["lam_x"]).ravel(), np.asarray(result["lam_g"]).ravel())
+    feasible = transcription.feasible_iterate if session.after_feasible is not None else None
+    if status not in CONVERGED and not session.stop_reason and feasible is not None:
+        # It passed a feasible point and wandered off: that point is the solve's answer
+        # (the verification's simulation judges it like any other).
+        objective, z, *kept = feasible
+        multipliers = (kept[0], kept[1])
+        status = "Solved_To_Acceptable_Level"
     return Solution(
         status=status,
         decision=z,
-        objective=float(result["f"]),
+        objective=objective,
         vehicles=vehicle_plans(scenario, transcription, z),
         checks=None,
         world=world,
         parameters=p,
         label=label,
-        multipliers=(np.asarray(result["lam_x"]).ravel(), np.asarray(result["lam_g"]).ravel()),
+        multipliers=multipliers,
     )

@@ -378,6 +378,12 @@ class Transcription:
             return
         cache.save_later(key, sizes, functions)
 
+    @property
+    def feasible_iterate(self) -> tuple[float, np.ndarray, np.ndarray, np.ndarray] | None:
+        """(objective, x, lam_x, lam_g) of the last solve's cheapest feasible iterate
+        (:data:`.ipopt_monitor.FEASIBLE`), None if it had none or no monitor."""
+        return None if self._monitor is None else self._monitor.feasible
+
     def solve(
         self,
         x0: np.ndarray,
@@ -395,7 +401,7 @@ class Transcription:
         solver.
         """
         if self._monitor is not None:
-            self._monitor.iteration = 0
+            self._monitor.iteration, self._monitor.feasible = 0, None
         arguments = {"x0": x0, "p": p, "lbx": lbx, "ubx": ubx, "lbg": self.lbg, "ubg": self.ubg}
         if multipliers is not None:
             arguments["lam_x0"], arguments["lam_g0"] = multipliers

@@ -467,11 +467,13 @@ def test_a_far_goal_whose_candidate_fails_verification_resumes_the_capped_guess(
     # between the separation's check points: 4 verification rounds still simulate 2.15 m. The
     # straight guess, stopped at the screening cap, converges when resumed and verifies.
     # With the long intervals' turn bound the route's own plan verifies (251 iterations), so
-    # the bound is lifted here to keep the fallback tested on the case it was made for.
-    from collocation_planner import mesh
+    # the bound is lifted here to keep the fallback tested on the case it was made for; so
+    # is the stop after a feasible point (with it the route's plan verifies there too).
+    from collocation_planner import mesh, planner
     from collocation_planner.screening import SCREEN_MIN_CAP
 
     monkeypatch.setattr(mesh, "LONG_INTERVAL", math.inf)
+    monkeypatch.setattr(planner, "AFTER_FEASIBLE", None)
 
     scenario = seed_scenario.replace(goal=Circle(400.0, -200.0, seed_scenario.goal.radius))
     seen: list = []
@@ -574,6 +576,25 @@ def test_a_far_goal_stops_a_wandering_fine_solve_for_its_next_fallback(
     assert result.iterations < 2500
     checks = check_paths(scenario, simulate_plan(scenario, result.vehicles), result.vehicles)
     assert checks.goal_reached
+
+
+def test_a_far_goal_whose_fine_solve_wanders_off_a_feasible_point_answers_with_it(
+    seed_scenario: Scenario,
+) -> None:
+    # To (350, 350) the fine solve from a good coarse optimum is feasible at iteration 26
+    # (tf 2491.4 s), then wanders for 1200 iterations to a 0.3 % better tf (1347 in all).
+    # Stopped 200 iterations after its first feasible point, it answers with that point and
+    # the verification re-solve from it ends at tf 2483.0 s.
+    from collocation_planner.mesh import route_time
+
+    scenario = seed_scenario.replace(goal=Circle(350.0, 350.0, seed_scenario.goal.radius))
+    result = Planner().plan(scenario)
+    assert result.success, result.message
+    assert result.iterations < 700
+    assert result.final_time < 1.005 * route_time(scenario)
+    checks = check_paths(scenario, simulate_plan(scenario, result.vehicles), result.vehicles)
+    assert checks.goal_reached
+    assert checks.min_obstacle_clearance >= -1e-3
 
 
 def test_a_far_goal_that_fails_says_how_long_its_intervals_are(
