@@ -569,7 +569,8 @@ def test_a_far_goal_stops_a_wandering_fine_solve_for_its_next_fallback(
 ) -> None:
     # To (900, -400) the route's plan fails verification; the resumed straight guess's fine
     # solve then wandered for the whole 3000-iteration limit before the rescreen's plan
-    # verified (3549 iterations). Stopped at FINE_CAP, the same plan comes 1498 sooner.
+    # verified (3549 iterations). Stopped at FINE_CAP the same plan came in 2051; with the
+    # stop after a feasible point the straight guess's fine solve answers in 272 (512 in all).
     scenario = seed_scenario.replace(goal=Circle(900.0, -400.0, seed_scenario.goal.radius))
     result = Planner().plan(scenario)
     assert result.success, result.message
