@@ -36,8 +36,9 @@ from .continuation import (
     tie_broken,
 )
 from .guess import NoRouteError
+from .ipopt_monitor import FEASIBLE
 from .layout import ProblemShape, problem_shape
-from .mesh import GRADE_ABOVE, RESCREEN_STRETCH, interval_lengths, turning_radius
+from .mesh import CHORD_REACH, GRADE_ABOVE, RESCREEN_STRETCH, interval_lengths, turning_radius
 from .nlp_cache import NlpCache
 from .radau_start import on_radau_points, radau_candidates
 from .refinement import refine, retimed_multipliers
@@ -60,6 +61,20 @@ CACHED_SHAPES = 6
 #: iterations is abandoned for a cold plan: from a non-unique minimum-time path a warm solve
 #: can take far longer than planning afresh (see docs/performance.md).
 WARM_CAP = 30
+
+#: On a graded mesh (a far goal) a fine solve or verification round still far from feasible
+#: (:data:`.session.NEAR_FEASIBLE`) after this many iterations is stopped, so that the next
+#: candidate or fallback starts: a solve that long had wandered off (tf 100-40000 s, hundreds
+#: of restoration phases) and none that reached the scenario's 3000 converged, while the
+#: longest that converged took 1242 (docs/performance.md, "Far goals").
+FINE_CAP = 1500
+
+#: On a graded mesh a fine solve that is infeasible again this many iterations after its
+#: first feasible iterate is stopped and answers with its cheapest feasible iterate: from a
+#: good coarse optimum the fine solves reached a feasible point within 26-37 iterations and
+#: then wandered off ((350, 350): 1242 iterations to a 0.4 % better tf; docs/performance.md,
+#: "Far goals").
+AFTER_FEASIBLE = 200
 
 #: Ipopt options, each measured on this NLP (docs/performance.md, "MUMPS options").
 DEFAULT_SOLVER_OPTIONS = {
@@ -214,11 +229,15 @@ class Planner:
         for built in self._transcriptions.values():
             built.save_derivatives()
 
-    def _coarse(self, scenario: Scenario, stretch: float | None = None) -> Transcription:
+    def _coarse(
+        self, scenario: Scenario, stretch: float | None = None, chord_reach: float | None = None
+    ) -> Transcription:
         """The Hermite-Simpson NLP of ``scenario``, whatever this Planner's method (a Radau
         plan screens its guesses on the coarse Hermite-Simpson mesh); ``stretch`` bounds a
-        graded mesh's intervals (the last fallback's :data:`.mesh.RESCREEN_STRETCH`)."""
-        shape = problem_shape(scenario, self._checks_per_interval, stretch)
+        graded mesh's intervals (the last fallback's :data:`.mesh.RESCREEN_STRETCH`),
+        ``chord_reach`` those near obstacles (the detour rescreen's
+        :data:`.mesh.CHORD_REACH`)."""
+        shape = problem_shape(scenario, self._checks_per_interval, stretch, chord_reach)
         return self.transcription(shape, scenario.solver.tolerance)[0]
 
     def _rescreen_differs(self, scenario: Scenario) -> bool:
@@ -320,7 +339,8 @@ class Planner:
                     starts = radau_candidates(session, scenario, transcription, self._coarse)
                 else:
                     starts = candidates(session, scenario, transcription, self._built,
-                                        stopped)
+                                        stopped, functools.partial(self._coarse,
+                                                                   chord_reach=CHORD_REACH))
             except NoRouteError as error:
                 return _failure(session, scenario, "no_route", str(error))
             solutions += self._solve_candidates(session, scenario, transcription, starts)
@@ -367,6 +387,10 @@ class Planner:
             # after a 15-iteration verified plan).
             if verified_cost is not None and getattr(transcription.shape, "mesh", ()):
                 session.solve_cap = max(SCREEN_MIN_CAP, verified_cost)
+            elif getattr(transcription.shape, "mesh", ()):
+                session.solve_cap = FINE_CAP
+            if getattr(transcription.shape, "mesh", ()):
+                session.after_feasible = AFTER_FEASIBLE
             before = session.iterations
             try:
                 solution = solve_verified(
@@ -376,6 +400,7 @@ class Planner:
                 )
             finally:
                 session.solve_cap, session.capped = None, False
+                session.after_feasible = None
             solutions.append(solution)
             if solution.verified and verified_cost is None:
                 verified_cost = session.iterations - before
@@ -402,6 +427,14 @@ class Planner:
             and infeasibility > NEAR_FEASIBLE
         ):
             session.capped = True
+            return True
+        if iteration == 0:
+            session.feasible_at = None
+        if infeasibility <= FEASIBLE and session.feasible_at is None:
+            session.feasible_at = iteration
+        if (session.after_feasible is not None and session.feasible_at is not None
+                and iteration >= session.feasible_at + session.after_feasible
+                and infeasibility > NEAR_FEASIBLE):
             return True
         # The limit applies to each solve; Ipopt's own max_iter is fixed at build time.
         return iteration >= session.max_iterations
