@@ -22,12 +22,20 @@ from .simulate import PlanChecks
 from .trajectory import VehiclePlan
 from .transcription import Transcription, WorldParameters
 
-__all__ = ["CONVERGED", "NEAR_FEASIBLE", "Session", "Solution", "solve_once", "vehicle_plans"]
+__all__ = [
+    "CONVERGED", "FEASIBLE_POINT_KEPT", "NEAR_FEASIBLE", "Session", "Solution", "solve_once",
+    "vehicle_plans",
+]
 
 _LOG = logging.getLogger(__name__)
 
-#: Ipopt statuses that mean a usable optimum.
-CONVERGED = ("Solve_Succeeded", "Solved_To_Acceptable_Level")
+#: The status of a solve stopped after it passed a feasible point and wandered off, answered
+#: with its cheapest feasible iterate (:attr:`Session.after_feasible`): not Ipopt's own word,
+#: since Ipopt judged no optimality there; the verification replay judges the plan.
+FEASIBLE_POINT_KEPT = "Feasible_Point_Kept"
+
+#: Statuses that mean a usable solution: Ipopt's two for an optimum, and a kept feasible point.
+CONVERGED = ("Solve_Succeeded", "Solved_To_Acceptable_Level", FEASIBLE_POINT_KEPT)
 
 #: An iteration cap (:attr:`Session.solve_cap`) stops a solve only while its largest
 #: constraint violation (m / rad / m^2) exceeds this: a nearly feasible solve runs on.
@@ -172,7 +180,7 @@ def solve_once(
         # (the verification's simulation judges it like any other).
         objective, z, *kept = feasible
         multipliers = (kept[0], kept[1])
-        status = "Solved_To_Acceptable_Level"
+        status = FEASIBLE_POINT_KEPT
     return Solution(
         status=status,
         decision=z,
