@@ -10,10 +10,19 @@ import numpy as np
 import pytest
 
 from collocation_planner.planner import Planner
-from collocation_planner.result import STAGES
+from collocation_planner.result import STAGES, PlanResult
 from collocation_planner.scenario import Circle, Pose, Scenario, SolverSettings
 from collocation_planner.simulate import check_paths, simulate_plan
 from collocation_planner.transcription import ProblemShape, Transcription, WorldParameters
+
+
+def _assert_replay_holds(scenario: Scenario, result: PlanResult) -> None:
+    """The re-simulated plan reaches the goal, clear of the obstacles and of each other
+    (to 1 mm: the collocation error of a verified plan)."""
+    checks = check_paths(scenario, simulate_plan(scenario, result.vehicles), result.vehicles)
+    assert checks.goal_reached
+    assert checks.min_obstacle_clearance >= -1e-3
+    assert checks.min_separation >= scenario.min_separation - 1e-3
 
 
 def _straight_scenario(**changes) -> Scenario:
@@ -391,10 +400,7 @@ def test_a_goal_250_m_to_1_km_away_plans_and_verifies(
     distance = math.hypot(goal[0], goal[1])
     assert result.final_time > (distance - 10.0) / scenario.vehicle.speed
     # The planner's own verification, and once more here from the published trajectory.
-    checks = check_paths(scenario, simulate_plan(scenario, result.vehicles), result.vehicles)
-    assert checks.goal_reached
-    assert checks.min_obstacle_clearance >= -1e-3
-    assert checks.min_separation >= scenario.min_separation - 1e-3
+    _assert_replay_holds(scenario, result)
     times = result.vehicles[0].t / result.final_time
     assert np.allclose(times, mesh)
 
@@ -485,10 +491,7 @@ def test_a_far_goal_whose_candidate_fails_verification_resumes_the_capped_guess(
     restart = next(i for i in range(1, len(coarse)) if coarse[i] < coarse[i - 1])
     assert max(coarse[:restart]) <= SCREEN_MIN_CAP  # first stopped at the cap, then resumed
     assert any(p.stage == "fine_solve" and p.candidate == "straight" for p in seen)
-    checks = check_paths(scenario, simulate_plan(scenario, result.vehicles), result.vehicles)
-    assert checks.goal_reached
-    assert checks.min_separation >= scenario.min_separation - 1e-3
-    assert checks.min_obstacle_clearance >= -1e-3
+    _assert_replay_holds(scenario, result)
 
 
 def test_only_the_long_intervals_of_a_far_goals_coarse_mesh_bound_the_turn(
@@ -535,10 +538,7 @@ def test_a_far_goal_that_had_no_plan_plans_in_its_first_screen(
     assert result.success, result.message
     assert result.iterations < 1000
     assert result.final_time > (math.hypot(*goal) - 10.0) / scenario.vehicle.speed
-    checks = check_paths(scenario, simulate_plan(scenario, result.vehicles), result.vehicles)
-    assert checks.goal_reached
-    assert checks.min_obstacle_clearance >= -1e-3
-    assert checks.min_separation >= scenario.min_separation - 1e-3
+    _assert_replay_holds(scenario, result)
 
 
 def test_a_far_goal_whose_coarse_optimum_is_a_detour_plans_near_its_route_time(
@@ -558,10 +558,7 @@ def test_a_far_goal_whose_coarse_optimum_is_a_detour_plans_near_its_route_time(
     assert result.success, result.message
     assert result.iterations < 1000
     assert result.final_time < 1.01 * route_time(scenario)
-    checks = check_paths(scenario, simulate_plan(scenario, result.vehicles), result.vehicles)
-    assert checks.goal_reached
-    assert checks.min_obstacle_clearance >= -1e-3
-    assert checks.min_separation >= scenario.min_separation - 1e-3
+    _assert_replay_holds(scenario, result)
 
 
 def test_a_far_goal_stops_a_wandering_fine_solve_for_its_next_fallback(
@@ -575,8 +572,7 @@ def test_a_far_goal_stops_a_wandering_fine_solve_for_its_next_fallback(
     result = Planner().plan(scenario)
     assert result.success, result.message
     assert result.iterations < 2500
-    checks = check_paths(scenario, simulate_plan(scenario, result.vehicles), result.vehicles)
-    assert checks.goal_reached
+    _assert_replay_holds(scenario, result)
 
 
 def test_a_far_goal_whose_fine_solve_wanders_off_a_feasible_point_answers_with_it(
@@ -593,9 +589,7 @@ def test_a_far_goal_whose_fine_solve_wanders_off_a_feasible_point_answers_with_i
     assert result.success, result.message
     assert result.iterations < 700
     assert result.final_time < 1.005 * route_time(scenario)
-    checks = check_paths(scenario, simulate_plan(scenario, result.vehicles), result.vehicles)
-    assert checks.goal_reached
-    assert checks.min_obstacle_clearance >= -1e-3
+    _assert_replay_holds(scenario, result)
 
 
 def test_a_far_goal_that_fails_says_how_long_its_intervals_are(
