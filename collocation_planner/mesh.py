@@ -85,7 +85,7 @@ MAX_LONG_INTERVAL_TURN = math.radians(30.0)
 #: onto a detour 13 % slower than the route (docs/performance.md, "Far goals").
 CHORD_REACH = 2.0
 
-#: Fixed-point steps of :func:`_stretch_floor` (each shrinks the error by 1 / stretch at
+#: Fixed-point steps of :func:`_floored` (each shrinks the error by 1 / stretch at
 #: least, 1 / 1.5 at the tightest bound used).
 _FLOOR_STEPS = 60
 
@@ -199,7 +199,8 @@ def _chord_density(
         length = route_length(route)
         if length <= 0.0:
             continue
-        distance = _obstacle_distance(scenario, route)
+        x, y, _ = _resample(route, _SAMPLES)
+        distance = _obstacle_distance(scenario, x, y)
         # A density of a / (d + r) nodes per metre spaces the nodes geometrically, each
         # interval exp(1 / a) - 1 times the distance at its start (plus r) long.
         per_metre = math.log1p(chord_reach) / (distance + radius)
@@ -210,45 +211,34 @@ def _chord_density(
 def _floored(
     density: np.ndarray, sigma: np.ndarray, stretch: float, chord_density: np.ndarray | None
 ) -> np.ndarray:
-    """``density`` raised to the stretch floor (:func:`_stretch_floor`) and, near obstacles,
-    to ``chord_density`` times the integrated density (the same fixed point: both floors grow
-    with the integral they are relative to)."""
-    if chord_density is None:
-        return np.maximum(density, _stretch_floor(density, sigma, stretch))
+    """``density`` raised to the least floor whose intervals are at most ``stretch`` times
+    the evenly spaced one and, near obstacles, to ``chord_density`` times the integrated
+    density C.
+
+    Nodes are placed at equal steps of C, so an interval where the floor holds is
+    C / ((N - 1) floor) long in normalised time: the floor must be at least C / stretch, and
+    C grows with the floor (the chord floor likewise). The fixed point is a contraction
+    (factor at most 1 / stretch at the chord floor's scale), so a few dozen steps settle it.
+    """
+    relative = np.zeros_like(density) if chord_density is None else chord_density
+
+    def raised(total: float) -> np.ndarray:
+        return np.maximum(np.maximum(density, total / stretch), total * relative)
+
     total = float(np.trapezoid(density, sigma))
     for _ in range(_FLOOR_STEPS):
-        floored = np.maximum(np.maximum(density, total / stretch), total * chord_density)
-        total = float(np.trapezoid(floored, sigma))
-    return np.maximum(np.maximum(density, total / stretch), total * chord_density)
+        total = float(np.trapezoid(raised(total), sigma))
+    return raised(total)
 
 
-def _obstacle_distance(scenario: Scenario, route: np.ndarray) -> np.ndarray:
-    """Distance [m] from each sample along ``route`` to the nearest obstacle's edge (its
-    radius plus the scenario's margin), 0 inside."""
-    x, y, _ = _resample(route, _SAMPLES)
-    distance = np.full(_SAMPLES, np.inf)
+def _obstacle_distance(scenario: Scenario, x: np.ndarray, y: np.ndarray) -> np.ndarray:
+    """Distance [m] from each point ``x``, ``y`` to the nearest obstacle's edge (its radius
+    plus the scenario's margin), 0 inside; inf without obstacles."""
+    distance = np.full(np.shape(x), np.inf)
     for o in scenario.obstacles:
-        edge = np.hypot(x - o.x, y - o.y) - o.radius - scenario.obstacle_margin
+        edge = np.hypot(x - o.x, y - o.y) - (o.radius + scenario.obstacle_margin)
         distance = np.minimum(distance, np.maximum(edge, 0.0))
     return distance
-
-
-def _stretch_floor(density: np.ndarray, sigma: np.ndarray, stretch: float) -> float:
-    """The least node density whose intervals are at most ``stretch`` times the
-    evenly spaced one once the nodes are spread over ``max(density, floor)``.
-
-    Nodes are placed at equal steps of the integrated density C, so an interval where the
-    floor holds is C / ((N - 1) floor) long in normalised time: the floor must be at least
-    C / stretch, and C grows with the floor. The fixed point f = C(f) / stretch is a
-    contraction (factor at most 1 / stretch), so a few dozen steps settle it.
-    """
-    def integral(floor: float) -> float:
-        return float(np.trapezoid(np.maximum(density, floor), sigma))
-
-    floor = integral(0.0) / stretch
-    for _ in range(_FLOOR_STEPS):
-        floor = integral(floor) / stretch
-    return floor
 
 
 def _feature_distance(
@@ -277,13 +267,7 @@ def _feature_distance(
     goal = scenario.goal
     edge = np.hypot(x - goal.x, y - goal.y) - goal.radius - scenario.min_separation
     distance = np.minimum(distance, np.maximum(edge - radius, 0.0))
-    if scenario.obstacles:
-        centres = np.array([[o.x, o.y] for o in scenario.obstacles])
-        radii = np.array([o.radius for o in scenario.obstacles]) + scenario.obstacle_margin
-        for centre, r in zip(centres, radii):
-            edge = np.hypot(x - centre[0], y - centre[1]) - r
-            distance = np.minimum(distance, np.maximum(edge - radius, 0.0))
-    return distance
+    return np.minimum(distance, np.maximum(_obstacle_distance(scenario, x, y) - radius, 0.0))
 
 
 def turn_bounds(scenario: Scenario, fractions: tuple[float, ...]) -> tuple[float, ...]:

@@ -378,6 +378,7 @@ class Planner:
         """Each candidate's verified solve, in order, until a timeout or cancel."""
         solutions: list[Solution] = []
         verified_cost: int | None = None  # iterations of the first verified candidate
+        graded = bool(getattr(transcription.shape, "mesh", ()))
         for label, z0, multipliers in starts:
             if session.stop_reason:
                 break
@@ -385,11 +386,9 @@ class Planner:
             # as many iterations as a verified one took is stopped: its verification rounds
             # can run to thousands of iterations (measured: the seed field to (250, 15), 925
             # after a 15-iteration verified plan).
-            if verified_cost is not None and getattr(transcription.shape, "mesh", ()):
-                session.solve_cap = max(SCREEN_MIN_CAP, verified_cost)
-            elif getattr(transcription.shape, "mesh", ()):
-                session.solve_cap = FINE_CAP
-            if getattr(transcription.shape, "mesh", ()):
+            if graded:
+                session.solve_cap = (FINE_CAP if verified_cost is None
+                                     else max(SCREEN_MIN_CAP, verified_cost))
                 session.after_feasible = AFTER_FEASIBLE
             before = session.iterations
             try:
@@ -415,6 +414,8 @@ class Planner:
         if session is None:
             return False
         session.report(iteration, objective, infeasibility)
+        if iteration == 0:  # a new solve: its first feasible iterate is still to come
+            session.feasible_at = None
         if session.cancel is not None and session.cancel.is_set():
             session.stop_reason = "cancelled"
             return True
@@ -428,8 +429,6 @@ class Planner:
         ):
             session.capped = True
             return True
-        if iteration == 0:
-            session.feasible_at = None
         if infeasibility <= FEASIBLE and session.feasible_at is None:
             session.feasible_at = iteration
         if (session.after_feasible is not None and session.feasible_at is not None
@@ -544,11 +543,8 @@ def _mesh_note(scenario: Scenario, transcription: Transcription) -> str:
     if not getattr(shape, "mesh", ()):
         return ""
     share = float(max(shape.interval_fractions))
+    # A graded mesh exists only where every vehicle has a route, so the lengths do too.
     lengths = interval_lengths(scenario, shape.mesh)
-    if not len(lengths):
-        return (f"; the goal is far for N = {shape.nodes} (graded mesh, longest interval "
-                f"{100.0 * share:.1f} % of tf): the mesh may be too coarse, not the world "
-                "infeasible")
     radius = turning_radius(scenario)
     route = float(lengths.sum())
     even = math.ceil(route / (GRADE_ABOVE * radius)) + 1
