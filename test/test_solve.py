@@ -16,6 +16,25 @@ from collocation_planner.simulate import check_paths, simulate_plan
 from collocation_planner.transcription import ProblemShape, Transcription, WorldParameters
 
 
+def _far_plan(
+    seed_scenario: Scenario, goal: tuple[float, float], max_iterations: int,
+    progress: list | None = None, **solver,
+) -> tuple[Scenario, PlanResult]:
+    """The seed field planned to ``goal`` [m] (``solver`` settings changed; every progress
+    report appended to ``progress``), asserted to succeed within ``max_iterations`` with a
+    replay that holds."""
+    import dataclasses
+
+    scenario = seed_scenario.replace(goal=Circle(*goal, seed_scenario.goal.radius))
+    if solver:
+        scenario = scenario.replace(solver=dataclasses.replace(scenario.solver, **solver))
+    result = Planner().plan(scenario, progress=None if progress is None else progress.append)
+    assert result.success, result.message
+    assert result.iterations < max_iterations
+    _assert_replay_holds(scenario, result)
+    return scenario, result
+
+
 def _assert_replay_holds(scenario: Scenario, result: PlanResult) -> None:
     """The re-simulated plan reaches the goal, clear of the obstacles and of each other
     (to 1 mm: the collocation error of a verified plan)."""
@@ -533,12 +552,8 @@ def test_a_far_goal_that_had_no_plan_plans_in_its_first_screen(
 ) -> None:
     # Before the long intervals' turn bound both ran every fallback and ended with no plan
     # after 6411-6559 iterations (up to 112 s); now 164 and 273, the route's first candidate.
-    scenario = seed_scenario.replace(goal=Circle(*goal, seed_scenario.goal.radius))
-    result = Planner().plan(scenario)
-    assert result.success, result.message
-    assert result.iterations < 1000
+    scenario, result = _far_plan(seed_scenario, goal, 1000)
     assert result.final_time > (math.hypot(*goal) - 10.0) / scenario.vehicle.speed
-    _assert_replay_holds(scenario, result)
 
 
 def test_a_far_goal_whose_coarse_optimum_is_a_detour_plans_near_its_route_time(
@@ -548,17 +563,10 @@ def test_a_far_goal_whose_coarse_optimum_is_a_detour_plans_near_its_route_time(
     # first long interval's chord margin inflates the field's last obstacles by 14 m) and
     # every fine plan from it failed (no plan after 6564 iterations, 29 s); screened again on
     # a coarse mesh whose intervals near the obstacles are shorter, it plans in 389.
-    import dataclasses
-
     from collocation_planner.mesh import route_time
 
-    scenario = seed_scenario.replace(goal=Circle(800.0, 200.0, seed_scenario.goal.radius))
-    scenario = scenario.replace(solver=dataclasses.replace(scenario.solver, max_solve_time=10.0))
-    result = Planner().plan(scenario)
-    assert result.success, result.message
-    assert result.iterations < 1000
+    scenario, result = _far_plan(seed_scenario, (800.0, 200.0), 1000, max_solve_time=10.0)
     assert result.final_time < 1.01 * route_time(scenario)
-    _assert_replay_holds(scenario, result)
 
 
 def test_a_far_goal_stops_a_wandering_fine_solve_for_its_next_fallback(
@@ -568,11 +576,7 @@ def test_a_far_goal_stops_a_wandering_fine_solve_for_its_next_fallback(
     # solve then wandered for the whole 3000-iteration limit before the rescreen's plan
     # verified (3549 iterations). Stopped at FINE_CAP the same plan came in 2051; with the
     # stop after a feasible point the straight guess's fine solve answers in 272 (512 in all).
-    scenario = seed_scenario.replace(goal=Circle(900.0, -400.0, seed_scenario.goal.radius))
-    result = Planner().plan(scenario)
-    assert result.success, result.message
-    assert result.iterations < 2500
-    _assert_replay_holds(scenario, result)
+    _far_plan(seed_scenario, (900.0, -400.0), 2500)
 
 
 def test_a_far_goal_whose_fine_solve_wanders_off_a_feasible_point_answers_with_it(
@@ -583,13 +587,15 @@ def test_a_far_goal_whose_fine_solve_wanders_off_a_feasible_point_answers_with_i
     # Stopped 200 iterations after its first feasible point, it answers with that point and
     # the verification re-solve from it ends at tf 2483.0 s.
     from collocation_planner.mesh import route_time
+    from collocation_planner.planner import AFTER_FEASIBLE
 
-    scenario = seed_scenario.replace(goal=Circle(350.0, 350.0, seed_scenario.goal.radius))
-    result = Planner().plan(scenario)
-    assert result.success, result.message
-    assert result.iterations < 700
+    seen: list = []
+    scenario, result = _far_plan(seed_scenario, (350.0, 350.0), 700, seen)
     assert result.final_time < 1.005 * route_time(scenario)
-    _assert_replay_holds(scenario, result)
+    # The route's fine solve was stopped by the rule (ran past AFTER_FEASIBLE, not to 1242).
+    fine = [p.iteration for p in seen
+            if p.is_iteration and p.stage == "fine_solve" and p.candidate == "route"]
+    assert AFTER_FEASIBLE <= max(fine) < AFTER_FEASIBLE + 100
 
 
 def test_a_far_goal_that_fails_says_how_long_its_intervals_are(
