@@ -121,6 +121,16 @@ def scenario_shape(
 #: (docs/performance.md, "Far goals").
 GRADED_COLD_OPTIONS = {"ipopt.warm_start_init_point": "no", "ipopt.mu_init": 0.1}
 
+#: Ipopt options of every solve on a graded mesh (a far goal), over the defaults: each row of
+#: g is scaled at the starting point so that its largest derivative is at most 1 (Ipopt's
+#: gradient-based scaling; its default bound, 100, scales almost nothing of a near NLP). A far
+#: NLP's rows span three orders there, from the yaw rows (1) through the defects of its long
+#: intervals (hV, up to 60 m/rad) to the obstacle rows in m^2 hundreds of metres from their
+#: obstacle (2d, up to 1200 m): the route's coarse solves took 126-315 iterations in a third
+#: of the far goals measured, with the Hessian regularised by up to 1e11 and restoration
+#: phases; with the rows scaled 22-174 (docs/performance.md, "Far goals").
+GRADED_OPTIONS = {"ipopt.nlp_scaling_max_gradient": 1.0}
+
 #: Ipopt options of warm replans (a previous plan's solution and multipliers), over the
 #: defaults: a start that is nearly optimal should stay near its bounds and active
 #: constraints rather than be pushed 1e-3 into the interior, and needs a smaller barrier.
@@ -208,6 +218,8 @@ class Planner:
             return self._transcriptions[key], 0.0
         started = time.perf_counter()
         options = {**self._solver_options, "ipopt.tol": tolerance}
+        if getattr(shape, "mesh", ()):
+            options = {**options, **GRADED_OPTIONS}
         if (isinstance(shape, ProblemShape)
                 and continued_size(shape.vehicles, shape.nodes, COARSE_NODES)):
             options = {**FLEET_FINE_OPTIONS, **options}

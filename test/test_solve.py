@@ -467,13 +467,14 @@ def test_the_rescreen_mesh_of_a_far_goal_keeps_its_tighter_bound(
 def test_a_far_goals_second_guess_is_screened_for_the_minimum_cap_only(
     seed_scenario: Scenario,
 ) -> None:
-    # On a graded mesh the route's coarse solve is long (99 iterations to (1000, 15)); the
-    # straight guess used to get as many and never converged in them. It now runs past
-    # SCREEN_MIN_CAP only while nearly feasible, and the plan is the route's, verified.
+    # On a graded mesh the route's coarse solve is long (68 iterations to (0, 300), 99
+    # before its rows were scaled); the straight guess used to get as many and never
+    # converged in them. It now runs past SCREEN_MIN_CAP only while nearly feasible, and the
+    # plan is the route's, verified.
     from collocation_planner.screening import SCREEN_MIN_CAP
     from collocation_planner.session import NEAR_FEASIBLE
 
-    scenario = seed_scenario.replace(goal=Circle(1000.0, 15.0, seed_scenario.goal.radius))
+    scenario = seed_scenario.replace(goal=Circle(0.0, 300.0, seed_scenario.goal.radius))
     seen: list = []
     result = Planner().plan(scenario, progress=seen.append)
     assert result.success, result.message
@@ -493,12 +494,14 @@ def test_a_far_goal_whose_candidate_fails_verification_resumes_the_capped_guess(
     # straight guess, stopped at the screening cap, converges when resumed and verifies.
     # With the long intervals' turn bound the route's own plan verifies (251 iterations), so
     # the bound is lifted here to keep the fallback tested on the case it was made for; so
-    # is the stop after a feasible point (with it the route's plan verifies there too).
+    # are the stop after a feasible point and the far NLP's row scaling (with either the
+    # route's plan verifies there too).
     from collocation_planner import mesh, planner
     from collocation_planner.screening import SCREEN_MIN_CAP
 
     monkeypatch.setattr(mesh, "LONG_INTERVAL", math.inf)
     monkeypatch.setattr(planner, "AFTER_FEASIBLE", None)
+    monkeypatch.setattr(planner, "GRADED_OPTIONS", {})
 
     scenario = seed_scenario.replace(goal=Circle(400.0, -200.0, seed_scenario.goal.radius))
     seen: list = []
@@ -580,14 +583,18 @@ def test_a_far_goal_stops_a_wandering_fine_solve_for_its_next_fallback(
 
 
 def test_a_far_goal_whose_fine_solve_wanders_off_a_feasible_point_answers_with_it(
-    seed_scenario: Scenario,
+    seed_scenario: Scenario, monkeypatch: pytest.MonkeyPatch
 ) -> None:
     # To (350, 350) the fine solve from a good coarse optimum is feasible at iteration 26
     # (tf 2491.4 s), then wanders for 1200 iterations to a 0.3 % better tf (1347 in all).
     # Stopped 200 iterations after its first feasible point, it answers with that point and
-    # the verification re-solve from it ends at tf 2483.0 s.
+    # the verification re-solve from it ends at tf 2483.0 s. With the far NLP's rows scaled
+    # that fine solve converges in 73, so the scaling is lifted here to keep the rule tested.
+    from collocation_planner import planner
     from collocation_planner.mesh import route_time
     from collocation_planner.planner import AFTER_FEASIBLE
+
+    monkeypatch.setattr(planner, "GRADED_OPTIONS", {})
 
     seen: list = []
     scenario, result = _far_plan(seed_scenario, (350.0, 350.0), 700, seen)
@@ -596,6 +603,21 @@ def test_a_far_goal_whose_fine_solve_wanders_off_a_feasible_point_answers_with_i
     fine = [p.iteration for p in seen
             if p.is_iteration and p.stage == "fine_solve" and p.candidate == "route"]
     assert AFTER_FEASIBLE <= max(fine) < AFTER_FEASIBLE + 100
+
+
+@pytest.mark.parametrize("goal", [(-300.0, -600.0), (-900.0, -100.0)])
+def test_a_far_goal_plans_within_three_times_the_seeds_iterations(
+    goal: tuple[float, float], seed_scenario: Scenario
+) -> None:
+    # Issue #8's target: 3 x the seed's 59 iterations. Both goals planned in 348 and 329,
+    # 315 and 260 of them the route's coarse solve, whose rows ranged from 1 (yaw) to 1200
+    # (obstacle rows in m^2 far from their obstacle) in their largest derivative. With the far
+    # NLP's rows scaled to 1 the coarse solve takes about 40 and the plan 101 and 159.
+    seen: list = []
+    _far_plan(seed_scenario, goal, 3 * 59 + 1, seen)
+    coarse = [p.iteration for p in seen
+              if p.is_iteration and p.candidate == "route (coarse)"]
+    assert max(coarse) < 80
 
 
 def test_a_far_goal_that_fails_says_how_long_its_intervals_are(
