@@ -38,7 +38,14 @@ from .continuation import (
 from .guess import NoRouteError
 from .ipopt_monitor import FEASIBLE
 from .layout import ProblemShape, problem_shape
-from .mesh import CHORD_REACH, GRADE_ABOVE, RESCREEN_STRETCH, interval_lengths, turning_radius
+from .mesh import (
+    CHORD_REACH,
+    GRADE_ABOVE,
+    RESCREEN_STRETCH,
+    interval_lengths,
+    mesh_fractions,
+    turning_radius,
+)
 from .nlp_cache import NlpCache
 from .radau_start import on_radau_points, radau_candidates
 from .refinement import refine, retimed_multipliers
@@ -121,15 +128,26 @@ def scenario_shape(
 #: (docs/performance.md, "Far goals").
 GRADED_COLD_OPTIONS = {"ipopt.warm_start_init_point": "no", "ipopt.mu_init": 0.1}
 
-#: Ipopt options of every solve on a graded mesh (a far goal), over the defaults: each row of
+#: Ipopt options of every Hermite-Simpson solve of a far goal (one whose coarse screening
+#: mesh is graded, :func:`row_scaled`), over the defaults: each row of
 #: g is scaled at the starting point so that its largest derivative is at most 1 (Ipopt's
 #: gradient-based scaling; its default bound, 100, scales almost nothing of a near NLP). A far
 #: NLP's rows span three orders there, from the yaw rows (1) through the defects of its long
 #: intervals (hV, up to 60 m/rad) to the obstacle rows in m^2 hundreds of metres from their
 #: obstacle (2d, up to 1200 m): the route's coarse solves took 126-315 iterations in a third
 #: of the far goals measured, with the Hessian regularised by up to 1e11 and restoration
-#: phases; with the rows scaled 22-174 (docs/performance.md, "Far goals").
+#: phases; with the rows scaled 22-174 (docs/performance.md, "Far goals"). The fine NLP
+#: needs it as much as the coarse one it starts from, even on an even mesh: with the coarse
+#: solves scaled alone fine solves wandered for thousands of iterations.
 GRADED_OPTIONS = {"ipopt.nlp_scaling_max_gradient": 1.0}
+
+
+def row_scaled(scenario: Scenario) -> bool:
+    """Whether ``scenario``'s NLPs get :data:`GRADED_OPTIONS`: a far goal (its coarse
+    screening mesh is graded) planned with Hermite-Simpson (Radau far plans are unmeasured
+    with it and keep the defaults)."""
+    return (not scenario.collocation.is_radau
+            and bool(mesh_fractions(scenario, COARSE_NODES)))
 
 #: Ipopt options of warm replans (a previous plan's solution and multipliers), over the
 #: defaults: a start that is nearly optimal should stay near its bounds and active
@@ -172,7 +190,7 @@ class Planner:
         # Most recently used last; bounded, since a node whose N changes at runtime would
         # otherwise keep every NLP it ever built.
         self._transcriptions: OrderedDict[
-            tuple[ProblemShape | RadauShape, float], Transcription
+            tuple[ProblemShape | RadauShape, float, bool], Transcription
         ] = OrderedDict()
         self._session: Session | None = None
 
@@ -195,7 +213,8 @@ class Planner:
         (0 if it was built)."""
         try:
             started = time.perf_counter()
-            built, _ = self.transcription(self.shape_for(scenario), scenario.solver.tolerance)
+            built, _ = self.transcription(self.shape_for(scenario), scenario.solver.tolerance,
+                                          row_scaled(self._effective(scenario)))
             built.prepare_variants()  # a node's first replan should not build one
             return time.perf_counter() - started
         finally:
@@ -206,19 +225,24 @@ class Planner:
         self._transcriptions.clear()
 
     def transcription(
-        self, shape: ProblemShape | RadauShape, tolerance: float = SolverSettings.tolerance
+        self, shape: ProblemShape | RadauShape, tolerance: float = SolverSettings.tolerance,
+        scaled: bool | None = None,
     ) -> tuple[Transcription, float]:
-        """The built NLP for ``shape`` and the time spent building it now [s] (0 if cached).
+        """The built NLP for ``shape`` and the time spent building it now [s] (0 if cached);
+        ``scaled``: with :data:`GRADED_OPTIONS` (default: if ``shape`` is a graded
+        Hermite-Simpson mesh; :func:`row_scaled` says which scenarios want it).
 
-        Ipopt fixes its tolerance when the solver is built, so it is part of the cache key.
+        Ipopt fixes its options when the solver is built, so they are part of the cache key.
         """
-        key = (shape, tolerance)
+        if scaled is None:
+            scaled = isinstance(shape, ProblemShape) and bool(shape.mesh)
+        key = (shape, tolerance, scaled)
         if key in self._transcriptions:
             self._transcriptions.move_to_end(key)
             return self._transcriptions[key], 0.0
         started = time.perf_counter()
         options = {**self._solver_options, "ipopt.tol": tolerance}
-        if getattr(shape, "mesh", ()):
+        if scaled:
             options = {**options, **GRADED_OPTIONS}
         if (isinstance(shape, ProblemShape)
                 and continued_size(shape.vehicles, shape.nodes, COARSE_NODES)):
@@ -250,7 +274,7 @@ class Planner:
         ``chord_reach`` those near obstacles (the detour rescreen's
         :data:`.mesh.CHORD_REACH`)."""
         shape = problem_shape(scenario, self._checks_per_interval, stretch, chord_reach)
-        return self.transcription(shape, scenario.solver.tolerance)[0]
+        return self.transcription(shape, scenario.solver.tolerance, row_scaled(scenario))[0]
 
     def _rescreen_differs(self, scenario: Scenario) -> bool:
         """Whether the fallback's coarse mesh differs from the first screen's (else it would
@@ -264,7 +288,7 @@ class Planner:
     def _built(self, scenario: Scenario) -> Transcription:
         """The NLP of a scenario that carries the method it is planned with."""
         shape = scenario_shape(scenario, self._checks_per_interval)
-        return self.transcription(shape, scenario.solver.tolerance)[0]
+        return self.transcription(shape, scenario.solver.tolerance, row_scaled(scenario))[0]
 
     # -----------------------------------------------------------------------------------------
 

@@ -620,6 +620,22 @@ def test_a_far_goal_plans_within_three_times_the_seeds_iterations(
     assert max(coarse) < 80
 
 
+def test_a_far_goal_on_an_even_fine_mesh_is_scaled_as_its_coarse_screen(
+    seed_scenario: Scenario,
+) -> None:
+    # At N = 129 the seed field to (0, 300) has even fine intervals (2.4 m) but a graded
+    # coarse screen. With the coarse rows scaled and the fine ones not, the first
+    # verification round from the fine plan wandered to tf 83124 s: no plan after 3093
+    # iterations. Scaled as its coarse screen, the fine NLP plans it in 136.
+    from collocation_planner.mesh import mesh_fractions
+    from collocation_planner.planner import row_scaled
+
+    scenario, _ = _far_plan(seed_scenario.replace(nodes=129), (0.0, 300.0), 3 * 60 + 1)
+    assert mesh_fractions(scenario, scenario.nodes) == ()  # the fine mesh is even
+    assert row_scaled(scenario)
+    assert not row_scaled(seed_scenario) and not row_scaled(seed_scenario.replace(nodes=129))
+
+
 def test_a_far_goal_that_fails_says_how_long_its_intervals_are(
     seed_scenario: Scenario,
 ) -> None:
