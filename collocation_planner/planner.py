@@ -136,9 +136,9 @@ GRADED_COLD_OPTIONS = {"ipopt.warm_start_init_point": "no", "ipopt.mu_init": 0.1
 #: intervals (hV, up to 60 m/rad) to the obstacle rows in m^2 hundreds of metres from their
 #: obstacle (2d, up to 1200 m): the route's coarse solves took 126-315 iterations in a third
 #: of the far goals measured, with the Hessian regularised by up to 1e11 and restoration
-#: phases; with the rows scaled 22-174 (docs/performance.md, "Far goals"). The fine NLP
-#: needs it as much as the coarse one it starts from, even on an even mesh: with the coarse
-#: solves scaled alone fine solves wandered for thousands of iterations.
+#: phases; with the rows scaled a median of 39 (docs/performance.md, "Far goals"). The fine
+#: NLP needs it as much as the coarse one it starts from, even on an even mesh: with the
+#: coarse solves scaled alone fine solves wandered for thousands of iterations.
 GRADED_OPTIONS = {"ipopt.nlp_scaling_max_gradient": 1.0}
 
 
@@ -148,6 +148,7 @@ def row_scaled(scenario: Scenario) -> bool:
     with it and keep the defaults)."""
     return (not scenario.collocation.is_radau
             and bool(mesh_fractions(scenario, COARSE_NODES)))
+
 
 #: Ipopt options of warm replans (a previous plan's solution and multipliers), over the
 #: defaults: a start that is nearly optimal should stay near its bounds and active
