@@ -77,8 +77,10 @@ LONG_INTERVAL = 30.0
 #: (measured against 20, 25, 35 and 45, each of which lost a far goal).
 MAX_LONG_INTERVAL_TURN = math.radians(30.0)
 
-#: On the detour rescreen's coarse mesh an interval near an obstacle covers at most this many
-#: times the distance [m] from its start to the obstacle's edge plus a turning radius. An
+#: On a far goal's first coarse screen (:data:`.planner.SCREEN_CHORD_REACH`; before the far
+#: NLP's rows were scaled, only on the detour rescreen's) an interval near an obstacle covers
+#: at most this many times the distance [m] from its start to the obstacle's edge plus a
+#: turning radius. An
 #: interval's obstacle rows keep the chord margin c = V h / 4 (a quarter of its travel) off
 #: every obstacle, so the first long interval past the seed field to (800, 200) (55 m, from
 #: 10 m past the last obstacle) inflated the obstacles by 14 m and pushed the coarse optimum
@@ -112,8 +114,8 @@ def mesh_fractions(
     """Node times as fractions of tf for ``scenario`` at ``nodes`` nodes: () (evenly spaced)
     unless even intervals would be longer than :data:`GRADE_ABOVE` turning radii, else a
     graded mesh (see the module docstring) with no interval longer than ``stretch`` even
-    ones (default :data:`_MAX_STRETCH`) and, with ``chord_reach`` (the detour rescreen's
-    :data:`CHORD_REACH`), none near an obstacle longer than ``chord_reach`` times its
+    ones (default :data:`_MAX_STRETCH`) and, with ``chord_reach`` (the first coarse
+    screen's :data:`CHORD_REACH`), none near an obstacle longer than ``chord_reach`` times its
     distance to the obstacle's edge plus a turning radius. Deterministic; cached per
     arguments."""
     return _mesh_fractions(scenario, nodes, _MAX_STRETCH if stretch is None else stretch,

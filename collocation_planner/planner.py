@@ -142,6 +142,20 @@ GRADED_COLD_OPTIONS = {"ipopt.warm_start_init_point": "no", "ipopt.mu_init": 0.1
 GRADED_OPTIONS = {"ipopt.nlp_scaling_max_gradient": 1.0}
 
 
+#: Near obstacles a far goal's first coarse screen (N = 17) has intervals of at most this
+#: many times their distance to the obstacle's edge plus a turning radius
+#: (:data:`.mesh.CHORD_REACH`; None: the stretch bound alone; a detour on the first screen is
+#: screened again on the other mesh). Without the floor the first long interval past the
+#: seed field inflated its last obstacles by its chord margin (up to 14 m): the coarse optima
+#: to (800, 200), (900, 300) and (1000, 400) were detours (174-622 iterations), and fine
+#: solves from optima near the field found worse local optima ((700, -700): 631 iterations in
+#: all). With the far NLP's rows scaled the floor screens the 53 far goals measured in 6047
+#: iterations instead of 10005, every tf within 0.1 % (docs/performance.md, "Far goals").
+#: Before the row scaling the same floor had lost two far goals' plans, so it is measured
+#: with the scaling only.
+SCREEN_CHORD_REACH: float | None = CHORD_REACH
+
+
 def row_scaled(scenario: Scenario) -> bool:
     """Whether ``scenario``'s NLPs get :data:`GRADED_OPTIONS`: a far goal (its coarse
     screening mesh is graded) planned with Hermite-Simpson (Radau far plans are unmeasured
@@ -272,8 +286,8 @@ class Planner:
         """The Hermite-Simpson NLP of ``scenario``, whatever this Planner's method (a Radau
         plan screens its guesses on the coarse Hermite-Simpson mesh); ``stretch`` bounds a
         graded mesh's intervals (the last fallback's :data:`.mesh.RESCREEN_STRETCH`),
-        ``chord_reach`` those near obstacles (the detour rescreen's
-        :data:`.mesh.CHORD_REACH`)."""
+        ``chord_reach`` those near obstacles (the first screen's
+        :data:`SCREEN_CHORD_REACH`)."""
         shape = problem_shape(scenario, self._checks_per_interval, stretch, chord_reach)
         return self.transcription(shape, scenario.solver.tolerance, row_scaled(scenario))[0]
 
@@ -290,6 +304,15 @@ class Planner:
         """The NLP of a scenario that carries the method it is planned with."""
         shape = scenario_shape(scenario, self._checks_per_interval)
         return self.transcription(shape, scenario.solver.tolerance, row_scaled(scenario))[0]
+
+    def _screening(self, scenario: Scenario) -> Transcription:
+        """The NLP a cold Hermite-Simpson plan screens its guesses on: at
+        :data:`.screening.COARSE_NODES` a graded mesh gets the chord floor near obstacles
+        (:data:`SCREEN_CHORD_REACH`; an even mesh, every near scenario, is unchanged), any
+        other node count (a fleet's intermediate mesh) :meth:`_built`'s."""
+        if scenario.nodes != COARSE_NODES:
+            return self._built(scenario)
+        return self._coarse(scenario, chord_reach=SCREEN_CHORD_REACH)
 
     # -----------------------------------------------------------------------------------------
 
@@ -375,9 +398,10 @@ class Planner:
                 if scenario.collocation.is_radau:
                     starts = radau_candidates(session, scenario, transcription, self._coarse)
                 else:
-                    starts = candidates(session, scenario, transcription, self._built,
-                                        stopped, functools.partial(self._coarse,
-                                                                   chord_reach=CHORD_REACH))
+                    # The first screen is on the chord-floored coarse mesh; a detour there
+                    # is screened again on the unfloored one.
+                    starts = candidates(session, scenario, transcription, self._screening,
+                                        stopped, self._coarse)
             except NoRouteError as error:
                 return _failure(session, scenario, "no_route", str(error))
             solutions += self._solve_candidates(session, scenario, transcription, starts)
@@ -389,7 +413,7 @@ class Planner:
             if (stopped and not session.stop_reason
                     and not any(s.verified for s in solutions)
                     and any(s.status == "verification_failed" for s in solutions)):
-                more = resumed(session, scenario, transcription, self._built, stopped)
+                more = resumed(session, scenario, transcription, self._screening, stopped)
                 solutions += self._solve_candidates(session, scenario, transcription, more)
             # Still none verified on a graded mesh: screen the guesses again on a coarse mesh
             # with shorter intervals, where the coarse optimum cannot weave (the seed field to

@@ -109,9 +109,9 @@ def candidates(
     screened = _screened(session, coarse_scenario, coarse, stopped)
     if (detour is not None and screened and coarse.shape.mesh and not session.stop_reason
             and _is_detour(coarse_scenario, min(screened, key=lambda c: c[0])[2])):
-        # The coarse optimum is a detour: screen again on a coarse mesh whose intervals
-        # near the obstacles are short enough for their chord margins, and keep whichever
-        # screen reached the cheaper optimum.
+        # The coarse optimum is a detour: screen again on the other coarse mesh (the
+        # planner's first screen is floored near obstacles, this one is not) and keep
+        # whichever screen reached the cheaper optimum.
         other = detour(coarse_scenario)
         if other.shape != coarse.shape:
             again = _screened(session, coarse_scenario, other, None)

@@ -467,14 +467,14 @@ def test_the_rescreen_mesh_of_a_far_goal_keeps_its_tighter_bound(
 def test_a_far_goals_second_guess_is_screened_for_the_minimum_cap_only(
     seed_scenario: Scenario,
 ) -> None:
-    # On a graded mesh the route's coarse solve is long (68 iterations to (0, 300), 99
-    # before its rows were scaled); the straight guess used to get as many and never
-    # converged in them. It now runs past SCREEN_MIN_CAP only while nearly feasible, and the
-    # plan is the route's, verified.
+    # On a graded mesh the route's coarse solve is long (to (0, 300) 99 iterations before
+    # its rows were scaled; to (900, -400) 55 with the chord floor); the straight guess used
+    # to get as many and never converged in them. It now runs past SCREEN_MIN_CAP only while
+    # nearly feasible, and the plan is verified.
     from collocation_planner.screening import SCREEN_MIN_CAP
     from collocation_planner.session import NEAR_FEASIBLE
 
-    scenario = seed_scenario.replace(goal=Circle(0.0, 300.0, seed_scenario.goal.radius))
+    scenario = seed_scenario.replace(goal=Circle(900.0, -400.0, seed_scenario.goal.radius))
     seen: list = []
     result = Planner().plan(scenario, progress=seen.append)
     assert result.success, result.message
@@ -495,13 +495,15 @@ def test_a_far_goal_whose_candidate_fails_verification_resumes_the_capped_guess(
     # With the long intervals' turn bound the route's own plan verifies (251 iterations), so
     # the bound is lifted here to keep the fallback tested on the case it was made for; so
     # are the stop after a feasible point and the far NLP's row scaling (with either the
-    # route's plan verifies there too).
+    # route's plan verifies there too), and the chord floor of the first screen (without the
+    # scaling it ends with no plan there).
     from collocation_planner import mesh, planner
     from collocation_planner.screening import SCREEN_MIN_CAP
 
     monkeypatch.setattr(mesh, "LONG_INTERVAL", math.inf)
     monkeypatch.setattr(planner, "AFTER_FEASIBLE", None)
     monkeypatch.setattr(planner, "GRADED_OPTIONS", {})
+    monkeypatch.setattr(planner, "SCREEN_CHORD_REACH", None)
 
     scenario = seed_scenario.replace(goal=Circle(400.0, -200.0, seed_scenario.goal.radius))
     seen: list = []
@@ -589,12 +591,15 @@ def test_a_far_goal_whose_fine_solve_wanders_off_a_feasible_point_answers_with_i
     # (tf 2491.4 s), then wanders for 1200 iterations to a 0.3 % better tf (1347 in all).
     # Stopped 200 iterations after its first feasible point, it answers with that point and
     # the verification re-solve from it ends at tf 2483.0 s. With the far NLP's rows scaled
-    # that fine solve converges in 73, so the scaling is lifted here to keep the rule tested.
+    # that fine solve converges in 73, so the scaling is lifted here to keep the rule tested,
+    # and so is the chord floor of the first screen (with it the route's coarse optimum is
+    # another one).
     from collocation_planner import planner
     from collocation_planner.mesh import route_time
     from collocation_planner.planner import AFTER_FEASIBLE
 
     monkeypatch.setattr(planner, "GRADED_OPTIONS", {})
+    monkeypatch.setattr(planner, "SCREEN_CHORD_REACH", None)
 
     seen: list = []
     scenario, result = _far_plan(seed_scenario, (350.0, 350.0), 700, seen)
@@ -618,6 +623,26 @@ def test_a_far_goal_plans_within_three_times_the_seeds_iterations(
     coarse = [p.iteration for p in seen
               if p.is_iteration and p.candidate == "route (coarse)"]
     assert max(coarse) < 80
+
+
+@pytest.mark.parametrize("goal", [(800.0, 200.0), (700.0, -700.0)])
+def test_a_far_goal_past_the_obstacle_field_plans_within_three_times_the_seeds_iterations(
+    goal: tuple[float, float], seed_scenario: Scenario
+) -> None:
+    # Past the seed field the coarse mesh's first long interval (55 m to (800, 200)) inflated
+    # the last obstacles by its chord margin: the route's coarse optimum was a detour (174
+    # iterations, then the detour rescreen: 307 in all), and to (700, -700) the fine solve
+    # from it found a local optimum 4.5 % slower that failed verification (631 in all). With
+    # the chord floor on the first screen both plan from it in about 100, near the route time.
+    from collocation_planner.mesh import route_time
+
+    seen: list = []
+    scenario, result = _far_plan(seed_scenario, goal, 3 * 59 + 1, seen)
+    assert result.final_time < 1.01 * route_time(scenario)
+    coarse = {p.candidate for p in seen if p.is_iteration and p.stage == "coarse_screening"}
+    starts = [p for p in seen if p.is_iteration and p.iteration == 0
+              and p.stage == "coarse_screening"]
+    assert coarse == {"route (coarse)", "straight (coarse)"} and len(starts) == 2  # one screen
 
 
 def test_a_far_goal_on_an_even_fine_mesh_is_scaled_as_its_coarse_screen(
