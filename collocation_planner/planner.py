@@ -51,7 +51,7 @@ from .radau_start import on_radau_points, radau_candidates
 from .refinement import refine, retimed_multipliers
 from .result import PlanResult, Progress
 from .scenario import Scenario, SolverSettings
-from .screening import COARSE_NODES, SCREEN_MIN_CAP, Candidate, Stopped, candidates, resumed
+from .screening import COARSE_NODES, Candidate, Stopped, candidates, resumed
 from .session import CONVERGED, NEAR_FEASIBLE, Session, Solution
 from .transcription import Transcription
 from .transcription_radau import RadauShape, RadauTranscription, radau_shape
@@ -436,22 +436,24 @@ class Planner:
         session: Session, scenario: Scenario, transcription: Transcription,
         starts: list[Candidate],
     ) -> list[Solution]:
-        """Each candidate's verified solve, in order, until a timeout or cancel."""
+        """Each candidate's verified solve, in order (cheapest coarse optimum first), until
+        a timeout or cancel; on a graded mesh until the first verified one."""
         solutions: list[Solution] = []
-        verified_cost: int | None = None  # iterations of the first verified candidate
         graded = bool(getattr(transcription.shape, "mesh", ()))
         for label, z0, multipliers in starts:
             if session.stop_reason:
                 break
-            # On a graded mesh (a far goal) a later candidate still far from feasible after
-            # as many iterations as a verified one took is stopped: its verification rounds
-            # can run to thousands of iterations (measured: the seed field to (250, 15), 925
-            # after a 15-iteration verified plan).
+            # On a graded mesh (a far goal) the first verified plan is the answer: a later
+            # candidate (its coarse optimum within SCREEN_TOLERANCE of the first's) never
+            # gave a better tf over the 53 far goals measured, yet cost 10-70 iterations
+            # more, and before it was capped its verification rounds ran to 925 iterations
+            # after a 15-iteration verified plan (the seed field to (250, 15);
+            # docs/performance.md, "Far goals").
+            if graded and any(s.verified for s in solutions):
+                break
             if graded:
-                session.solve_cap = (FINE_CAP if verified_cost is None
-                                     else max(SCREEN_MIN_CAP, verified_cost))
+                session.solve_cap = FINE_CAP
                 session.after_feasible = AFTER_FEASIBLE
-            before = session.iterations
             try:
                 solution = solve_verified(
                     session, tie_broken(scenario, COARSE_NODES), transcription, label, z0,
@@ -462,8 +464,6 @@ class Planner:
                 session.solve_cap, session.capped = None, False
                 session.after_feasible = None
             solutions.append(solution)
-            if solution.verified and verified_cost is None:
-                verified_cost = session.iterations - before
             if solution.status in ("timeout", "cancelled"):
                 break
         return solutions

@@ -645,6 +645,17 @@ def test_a_far_goal_past_the_obstacle_field_plans_within_three_times_the_seeds_i
     assert coarse == {"route (coarse)", "straight (coarse)"} and len(starts) == 2  # one screen
 
 
+def test_a_far_goal_answers_with_its_first_verified_plan(seed_scenario: Scenario) -> None:
+    # To (900, 300) both guesses' coarse optima are within the screening tolerance: the
+    # straight candidate's plan verified in 19 iterations, then the route candidate's fine
+    # solve and a verification round stopped at its cap cost 67 more for the same tf
+    # (214 in all). Over the 53 far goals measured a later candidate never gave a better tf.
+    seen: list = []
+    _far_plan(seed_scenario, (900.0, 300.0), 3 * 59 + 1, seen)
+    fine = {p.candidate for p in seen if p.is_iteration and p.stage != "coarse_screening"}
+    assert len(fine) == 1
+
+
 def test_a_far_goal_on_an_even_fine_mesh_is_scaled_as_its_coarse_screen(
     seed_scenario: Scenario,
 ) -> None:
