@@ -13,6 +13,8 @@ from .scenario import Scenario
 
 __all__ = [
     "OBSTACLE_SLOTS",
+    "PROXIMAL_VEHICLES",
+    "PROXIMAL_WEIGHT",
     "SEPARATION_NODE_VEHICLES",
     "SLOT_VALUES",
     "DecisionLayout",
@@ -31,6 +33,18 @@ OBSTACLE_SLOTS = 3
 #: MUMPS factorisation is most of a plan; below it they are a small share and stay at every
 #: clearance point (measurements in docs/performance.md, "Fleets").
 SEPARATION_NODE_VEHICLES = 5
+
+#: Fleets of these sizes get a proximal term in their NLP's cost (:attr:`ProblemShape.proximal`):
+#: only the vehicle that arrives last sets tf, so the others' minimum-time paths are not
+#: unique (at the 8-vehicle optimum the only active inequality is that vehicle's goal row),
+#: and Ipopt wandered along them for about a hundred coarse iterations, then a fine solve
+#: started from wherever it stopped. Fleets of 12 or more plan through
+#: :mod:`.continuation` and were not measured with it (docs/performance.md, "Fleets: a
+#: tie-break on every stage").
+PROXIMAL_VEHICLES = range(5, 12)
+#: Weight [1/rad^2] of the proximal term: PROXIMAL_WEIGHT sum (steering - reference)^2 over
+#: every vehicle and node, the reference being each solve's own start.
+PROXIMAL_WEIGHT = 0.1
 
 #: NLP parameters per clearance point and obstacle slot: x, y [m] at plan time 0, vx, vy
 #: [m/s], constraint radius [m], penalty radius [m], speed |v| [m/s] (given, not computed in
@@ -145,6 +159,11 @@ class ProblemShape:
         turn_bounds: per interval the largest heading change [rad] of every vehicle, from
             node to node and from either node to the midpoint; inf where unbounded, () for
             none (every even mesh): a graded mesh's long intervals (:func:`.mesh.turn_bounds`).
+        proximal: the cost has :data:`PROXIMAL_WEIGHT` times the squared distance of the
+            steering from the parameter ``steering_reference``, which every solve sets to its
+            start (:meth:`.transcription.Transcription.solve`): a strictly convex tie-break
+            with its minimum where the solve starts, so among equally fast paths a solve keeps
+            the nearest instead of wandering (fleets, :data:`PROXIMAL_VEHICLES`).
     """
 
     vehicles: int
@@ -155,6 +174,7 @@ class ProblemShape:
     mesh: tuple[float, ...] = ()
     separation_at_nodes: bool = False
     turn_bounds: tuple[float, ...] = ()
+    proximal: bool = False
 
     @property
     def pairs(self) -> list[tuple[int, int]]:
@@ -224,6 +244,7 @@ def problem_shape(
         mesh=mesh,
         separation_at_nodes=scenario.vehicle_count >= SEPARATION_NODE_VEHICLES,
         turn_bounds=turn_bounds(scenario, mesh),
+        proximal=scenario.vehicle_count in PROXIMAL_VEHICLES,
     )
 
 
@@ -269,7 +290,7 @@ class WorldParameters:
 def parameter_sizes(shape: ProblemShape) -> dict[str, int]:
     """NLP parameter name -> length, in the order of the parameter vector p."""
     nv, m = shape.vehicles, shape.obstacles
-    return {
+    sizes = {
         "starts": 3 * nv,
         "goal": 3,
         # Per clearance point and slot: see SLOT_VALUES.
@@ -280,6 +301,10 @@ def parameter_sizes(shape: ProblemShape) -> dict[str, int]:
         "wheelbase": nv,
         "weights": 4,
     }
+    if getattr(shape, "proximal", False):
+        # (vehicles, nodes) column-major, like the steering block of z.
+        sizes["steering_reference"] = nv * shape.nodes
+    return sizes
 
 
 def pack_parameters(shape: ProblemShape, world: WorldParameters) -> np.ndarray:
@@ -308,6 +333,8 @@ def pack_parameters(shape: ProblemShape, world: WorldParameters) -> np.ndarray:
         "weights": np.ravel(world.weights),
     }
     sizes = parameter_sizes(shape)
+    if "steering_reference" in sizes:  # set to each solve's start by Transcription.solve
+        values["steering_reference"] = np.zeros(sizes["steering_reference"])
     for name, size in sizes.items():
         if np.size(values[name]) != size:
             raise ValueError(f"{name} has {np.size(values[name])} values, the shape needs {size}")

@@ -37,6 +37,7 @@ from .constraints import Clearances, clearance_constraints, objective, squared_d
 from .dynamics import ros_rates
 from .ipopt_monitor import IterationMonitor
 from .layout import (
+    PROXIMAL_WEIGHT,
     SLOT_VALUES,
     DecisionLayout,
     ProblemShape,
@@ -147,6 +148,13 @@ class Transcription:
             clearances if shape.penalty else None, penalty_radii,
             parameters["min_separation"], parameters["weights"],
         )
+        self._reference = None  # where steering_reference sits in p
+        if getattr(shape, "proximal", False):
+            reference = ca.reshape(parameters["steering_reference"], *decision["steering"].shape)
+            cost += PROXIMAL_WEIGHT * ca.sumsqr(decision["steering"] - reference)
+            offset = sum(size for name, size in parameter_sizes(shape).items()
+                         if name != "steering_reference")
+            self._reference = slice(offset, offset + reference.numel())
         g = self._constraint_blocks(
             [
                 ("defects", ca.vertcat(*[ca.vec(d) for d in defects]), 0.0, 0.0),
@@ -398,7 +406,9 @@ class Transcription:
         ``multipliers`` (lam_x, lam_g) of a nearby solution make a warm start; without them
         the multipliers start at zero, or as the ``cold_options`` solver sets them. A ``warm``
         solve (a replan from a previous plan) with multipliers uses the ``warm_options``
-        solver.
+        solver. On a :attr:`~.layout.ProblemShape.proximal` shape the steering reference
+        in ``p`` is replaced by ``x0``'s steering, and ``f`` is the cost without that term
+        (Ipopt's progress reports include it).
         """
         if self._monitor is not None:
             self._monitor.iteration, self._monitor.feasible = 0, None
@@ -410,7 +420,18 @@ class Transcription:
         # against 13 on the seed), so it gets the solver of a start without multipliers.
         kind = "cold" if multipliers is None else "warm" if warm else None
         solver = self._solver_for(kind)
+        if self._reference is None:
+            solution = solver(**arguments)
+            return solution, solver.stats()
+        # A proximal shape: the tie-break's reference is this solve's start, and the cost
+        # handed back is the scenario's, without it.
+        reference = self.layout.part(x0, "steering")
+        arguments["p"] = np.array(p, dtype=float)
+        arguments["p"][self._reference] = reference.ravel(order="F")
         solution = solver(**arguments)
+        steering = self.layout.part(np.asarray(solution["x"]).ravel(), "steering")
+        solution["f"] = float(solution["f"]) - PROXIMAL_WEIGHT * float(
+            np.sum((steering - reference) ** 2))
         return solution, solver.stats()
 
     def objective_and_gradient(self, z: np.ndarray, p: np.ndarray) -> tuple[float, np.ndarray]:

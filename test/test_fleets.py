@@ -6,9 +6,11 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from collocation_planner.bench import moved_starts
 from collocation_planner.continuation import continues, fleet_margins, tie_broken
 from collocation_planner.fleet_bench import fleet_family
 from collocation_planner.fleet_guess import goal_slots, prioritised_guess
+from collocation_planner.layout import parameter_sizes, problem_shape
 from collocation_planner.planner import Planner
 from collocation_planner.scenario import load_scenario
 from collocation_planner.screening import COARSE_NODES, guesses
@@ -57,9 +59,10 @@ def test_eight_vehicles_plan_verified_with_separation_along_the_simulated_paths(
     assert planner.shape_for(eight).separation_at_nodes
     result = planner.plan(eight)
     assert result.success, result.message
-    # Behaviour, not speed: 329 measured (390-424 with rows at every point), the route and
-    # straight guesses took 1129.
-    assert result.iterations <= 600
+    # Issue #11's budget: 115 measured with the proximal tie-break (329 without it, 390-424
+    # with separation rows at every point; the route and straight guesses took 1129).
+    assert result.iterations <= 250
+    assert result.final_time <= 198.61  # the tie-break does not slow the fleet
     assert len({v.final_time for v in result.vehicles}) == 1  # one shared final time
     paths = simulate_plan(eight, result.vehicles)
     for a, b in itertools.combinations(paths, 2):
@@ -77,3 +80,27 @@ def test_the_continuation_gate_takes_sixteen_vehicles_and_leaves_eight_alone(eig
     assert not continues(eight, COARSE_NODES)
     assert fleet_margins(eight, COARSE_NODES) == (0.0, 0.0, 0.0)
     assert tie_broken(eight, COARSE_NODES) is eight
+
+
+def test_eight_vehicles_replan_warm_after_their_starts_moved(eight):
+    # Issue #11's warm replan: every start 0.5 m along its heading, from the cold plan's
+    # solution and multipliers, without falling back to a cold plan.
+    planner = Planner()
+    cold = planner.plan(eight)
+    assert cold.success, cold.message
+    warm = planner.plan(moved_starts(eight), warm_start=cold)
+    assert warm.success, warm.message
+    assert warm.initial_guess == "warm"
+    assert warm.iterations <= cold.iterations / 2
+
+
+def test_only_fleets_of_five_to_eleven_get_the_proximal_term(eight):
+    sixteen = load_scenario(CONFIG / "fleet16_scenario.yaml")
+    four = fleet_family(sixteen, 4)
+    assert problem_shape(eight).proximal
+    assert "steering_reference" in parameter_sizes(problem_shape(eight))
+    # Smaller fleets and the seed keep their NLP as measured; 16 vehicles plan through the
+    # continuation, not measured with the term.
+    for other in (four, sixteen, load_scenario(CONFIG / "seed_scenario.yaml")):
+        assert not problem_shape(other).proximal
+        assert "steering_reference" not in parameter_sizes(problem_shape(other))
