@@ -22,6 +22,7 @@ __all__ = [
     "WorldParameters",
     "pack_parameters",
     "parameter_sizes",
+    "parameter_slice",
     "problem_shape",
 ]
 
@@ -34,14 +35,14 @@ OBSTACLE_SLOTS = 3
 #: clearance point (measurements in docs/performance.md, "Fleets").
 SEPARATION_NODE_VEHICLES = 5
 
-#: Fleets of these sizes get a proximal term in their NLP's cost (:attr:`ProblemShape.proximal`):
-#: only the vehicle that arrives last sets tf, so the others' minimum-time paths are not
-#: unique (at the 8-vehicle optimum the only active inequality is that vehicle's goal row),
-#: and Ipopt wandered along them for about a hundred coarse iterations, then a fine solve
-#: started from wherever it stopped. Fleets of 12 or more plan through
-#: :mod:`.continuation` and were not measured with it (docs/performance.md, "Fleets: a
-#: tie-break on every stage").
-PROXIMAL_VEHICLES = range(5, 12)
+#: Fleets of this many vehicles or more get a proximal term in their NLP's cost
+#: (:attr:`ProblemShape.proximal`): only the vehicle that arrives last sets tf, so the
+#: others' minimum-time paths are not unique (at the 8-vehicle optimum the only active
+#: inequality is that vehicle's goal row), and Ipopt wandered along them for about a hundred
+#: coarse iterations, then a fine solve started from wherever it stopped (8 vehicles 329 ->
+#: 115 iterations, 16 vehicles 1284 -> 351; docs/performance.md, "Fleets: a tie-break on
+#: every stage").
+PROXIMAL_VEHICLES = 5
 #: Weight [1/rad^2] of the proximal term: PROXIMAL_WEIGHT sum (steering - reference)^2 over
 #: every vehicle and node, the reference being each solve's own start.
 PROXIMAL_WEIGHT = 0.1
@@ -159,7 +160,9 @@ class ProblemShape:
         turn_bounds: per interval the largest heading change [rad] of every vehicle, from
             node to node and from either node to the midpoint; inf where unbounded, () for
             none (every even mesh): a graded mesh's long intervals (:func:`.mesh.turn_bounds`).
-        proximal: the cost has :data:`PROXIMAL_WEIGHT` times the squared distance of the
+        proximal: the cost has a weight (the parameter ``proximal_weight``, which every solve
+            sets to :attr:`.transcription.Transcription.proximal_weight`, by default
+            :data:`PROXIMAL_WEIGHT`) times the squared distance of the
             steering from the parameter ``steering_reference``, which every solve sets to its
             start (:meth:`.transcription.Transcription.solve`): a strictly convex tie-break
             with its minimum where the solve starts, so among equally fast paths a solve keeps
@@ -244,7 +247,7 @@ def problem_shape(
         mesh=mesh,
         separation_at_nodes=scenario.vehicle_count >= SEPARATION_NODE_VEHICLES,
         turn_bounds=turn_bounds(scenario, mesh),
-        proximal=scenario.vehicle_count in PROXIMAL_VEHICLES,
+        proximal=scenario.vehicle_count >= PROXIMAL_VEHICLES,
     )
 
 
@@ -302,9 +305,21 @@ def parameter_sizes(shape: ProblemShape) -> dict[str, int]:
         "weights": 4,
     }
     if getattr(shape, "proximal", False):
-        # (vehicles, nodes) column-major, like the steering block of z.
+        # (vehicles, nodes) column-major, like the steering block of z; then the term's
+        # weight, so that a solve can drop the term without a rebuild.
         sizes["steering_reference"] = nv * shape.nodes
+        sizes["proximal_weight"] = 1
     return sizes
+
+
+def parameter_slice(shape: ProblemShape, name: str) -> slice:
+    """Where the parameter block ``name`` sits in the NLP parameter vector p."""
+    offset = 0
+    for block, size in parameter_sizes(shape).items():
+        if block == name:
+            return slice(offset, offset + size)
+        offset += size
+    raise KeyError(name)
 
 
 def pack_parameters(shape: ProblemShape, world: WorldParameters) -> np.ndarray:
@@ -333,8 +348,9 @@ def pack_parameters(shape: ProblemShape, world: WorldParameters) -> np.ndarray:
         "weights": np.ravel(world.weights),
     }
     sizes = parameter_sizes(shape)
-    if "steering_reference" in sizes:  # set to each solve's start by Transcription.solve
+    if "steering_reference" in sizes:  # both set by every Transcription.solve
         values["steering_reference"] = np.zeros(sizes["steering_reference"])
+        values["proximal_weight"] = [PROXIMAL_WEIGHT]
     for name, size in sizes.items():
         if np.size(values[name]) != size:
             raise ValueError(f"{name} has {np.size(values[name])} values, the shape needs {size}")

@@ -27,6 +27,8 @@ import traceback
 from collections import OrderedDict
 from collections.abc import Callable
 
+import numpy as np
+
 from .collocation_method import CollocationMethod
 from .continuation import (
     FLEET_FINE_OPTIONS,
@@ -37,7 +39,7 @@ from .continuation import (
 )
 from .guess import NoRouteError
 from .ipopt_monitor import FEASIBLE
-from .layout import ProblemShape, problem_shape
+from .layout import PROXIMAL_WEIGHT, ProblemShape, problem_shape
 from .mesh import (
     CHORD_REACH,
     GRADE_ABOVE,
@@ -455,11 +457,21 @@ class Planner:
                 session.solve_cap = FINE_CAP
                 session.after_feasible = AFTER_FEASIBLE
             try:
-                solution = solve_verified(
-                    session, tie_broken(scenario, COARSE_NODES), transcription, label, z0,
-                    multipliers, margins=fleet_margins(scenario, COARSE_NODES),
-                    resolve_multipliers=not continues(scenario, COARSE_NODES),
-                )
+                solution = _fleet_verified(session, scenario, transcription, label, z0,
+                                           multipliers)
+                # A fleet's tie-break keeps each verification round near the previous one,
+                # so a crossing between the separation's rows can stay where it is (6
+                # vehicles: 2.247 m over every round); the scenario's own cost, solved from
+                # the same start, moves it (docs/performance.md, "Fleets: a tie-break").
+                if (solution.status == "verification_failed" and not session.stop_reason
+                        and transcription.proximal_weight):
+                    solutions.append(solution)
+                    transcription.proximal_weight = 0.0
+                    try:
+                        solution = _fleet_verified(session, scenario, transcription, label,
+                                                   z0, multipliers)
+                    finally:
+                        transcription.proximal_weight = PROXIMAL_WEIGHT
             finally:
                 session.solve_cap, session.capped = None, False
                 session.after_feasible = None
@@ -498,6 +510,18 @@ class Planner:
             return True
         # The limit applies to each solve; Ipopt's own max_iter is fixed at build time.
         return iteration >= session.max_iterations
+
+
+def _fleet_verified(
+    session: Session, scenario: Scenario, transcription: Transcription, label: str,
+    z0: np.ndarray, multipliers: tuple[np.ndarray, np.ndarray] | None,
+) -> Solution:
+    """A cold candidate's verified solve, with a large fleet's tie-break and margins."""
+    return solve_verified(
+        session, tie_broken(scenario, COARSE_NODES), transcription, label, z0, multipliers,
+        margins=fleet_margins(scenario, COARSE_NODES),
+        resolve_multipliers=not continues(scenario, COARSE_NODES),
+    )
 
 
 def _warm_solve(

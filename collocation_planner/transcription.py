@@ -44,6 +44,7 @@ from .layout import (
     WorldParameters,
     pack_parameters,
     parameter_sizes,
+    parameter_slice,
     problem_shape,
 )
 from .nlp_cache import DERIVATIVES, NlpCache, NlpSizes, cache_key
@@ -149,12 +150,14 @@ class Transcription:
             parameters["min_separation"], parameters["weights"],
         )
         self._reference = None  # where steering_reference sits in p
+        #: Weight [1/rad^2] of a proximal shape's tie-break in the next solves (0: the
+        #: scenario's own cost, for a solve the tie-break held back).
+        self.proximal_weight = PROXIMAL_WEIGHT if getattr(shape, "proximal", False) else 0.0
         if getattr(shape, "proximal", False):
             reference = ca.reshape(parameters["steering_reference"], *decision["steering"].shape)
-            cost += PROXIMAL_WEIGHT * ca.sumsqr(decision["steering"] - reference)
-            offset = sum(size for name, size in parameter_sizes(shape).items()
-                         if name != "steering_reference")
-            self._reference = slice(offset, offset + reference.numel())
+            cost += parameters["proximal_weight"] * ca.sumsqr(decision["steering"] - reference)
+            self._reference = parameter_slice(shape, "steering_reference")
+            self._weight = parameter_slice(shape, "proximal_weight")
         g = self._constraint_blocks(
             [
                 ("defects", ca.vertcat(*[ca.vec(d) for d in defects]), 0.0, 0.0),
@@ -428,9 +431,10 @@ class Transcription:
         reference = self.layout.part(x0, "steering")
         arguments["p"] = np.array(p, dtype=float)
         arguments["p"][self._reference] = reference.ravel(order="F")
+        arguments["p"][self._weight] = self.proximal_weight
         solution = solver(**arguments)
         steering = self.layout.part(np.asarray(solution["x"]).ravel(), "steering")
-        solution["f"] = float(solution["f"]) - PROXIMAL_WEIGHT * float(
+        solution["f"] = float(solution["f"]) - self.proximal_weight * float(
             np.sum((steering - reference) ** 2))
         return solution, solver.stats()
 

@@ -73,7 +73,7 @@ def test_eight_vehicles_plan_verified_with_separation_along_the_simulated_paths(
 
 def test_the_continuation_gate_takes_sixteen_vehicles_and_leaves_eight_alone(eight):
     # The 16-vehicle plan itself takes minutes (docs/performance.md): here only the gate
-    # that keeps fleets of 8 and fewer on their measured path (329 iterations).
+    # that keeps fleets of 8 and fewer on their measured path (115 iterations).
     sixteen = load_scenario(CONFIG / "fleet16_scenario.yaml")
     assert continues(sixteen, COARSE_NODES)
     assert fleet_margins(sixteen, COARSE_NODES)[1] > 0  # separation extra from the start
@@ -94,13 +94,28 @@ def test_eight_vehicles_replan_warm_after_their_starts_moved(eight):
     assert warm.iterations <= cold.iterations / 2
 
 
-def test_only_fleets_of_five_to_eleven_get_the_proximal_term(eight):
+def test_only_fleets_of_five_or_more_get_the_proximal_term(eight):
     sixteen = load_scenario(CONFIG / "fleet16_scenario.yaml")
     four = fleet_family(sixteen, 4)
-    assert problem_shape(eight).proximal
-    assert "steering_reference" in parameter_sizes(problem_shape(eight))
-    # Smaller fleets and the seed keep their NLP as measured; 16 vehicles plan through the
-    # continuation, not measured with the term.
-    for other in (four, sixteen, load_scenario(CONFIG / "seed_scenario.yaml")):
+    for fleet in (eight, sixteen):
+        assert problem_shape(fleet).proximal
+        assert "steering_reference" in parameter_sizes(problem_shape(fleet))
+    # Smaller fleets and the seed keep their NLP as measured.
+    for other in (four, load_scenario(CONFIG / "seed_scenario.yaml")):
         assert not problem_shape(other).proximal
         assert "steering_reference" not in parameter_sizes(problem_shape(other))
+
+
+def test_a_fleet_plan_the_tie_break_cannot_verify_is_solved_again_without_it(eight):
+    # Six of the column: the tie-broken plan keeps a crossing between the separation's node
+    # rows where it is through every verification round (replay 2.247 m of 2.25); solved
+    # again from the same start with the scenario's own cost, it verifies at the tf the
+    # planner reached before the tie-break existed (174.764 s).
+    six = eight.replace(vehicle_names=eight.vehicle_names[:6], starts=eight.starts[:6])
+    seen: list = []
+    result = Planner().plan(six, progress=seen.append)
+    assert result.success, result.message
+    assert result.final_time <= 174.77
+    fine_solves = [p for p in seen if p.is_iteration and p.stage == "fine_solve"
+                   and p.iteration == 0]
+    assert len(fine_solves) == 2  # the tie-broken one, then the one without it
