@@ -26,6 +26,7 @@ from .transcription import Transcription
 
 __all__ = [
     "CONTINUATION_VEHICLES", "FLEET_CONTROL_WEIGHT", "FLEET_FINE_OPTIONS", "FLEET_MARGINS",
+    "PROXIMAL_MARGINS",
     "continued_size", "continues", "fleet_margins", "intermediate_start", "tie_broken",
 ]
 
@@ -55,10 +56,27 @@ FLEET_CONTROL_WEIGHT = 1e-3
 FLEET_MARGINS = (0.005, 0.05, 0.005)
 
 
-def fleet_margins(scenario: Scenario, coarse_nodes: int) -> tuple[float, float, float]:
+#: Verification margins (obstacle extra, separation extra, goal shrink [m]) the fine solve of
+#: a fleet with the proximal tie-break (:data:`.layout.PROXIMAL_VEHICLES` to
+#: :data:`CONTINUATION_VEHICLES` - 1 vehicles) starts with: the tie-break keeps the paths
+#: side by side at the separation on the node rows, their replay dipped 0.0006-0.0021 m below
+#: it between the rows and ended 0.0005 m short of the goal tolerance, and the re-solve
+#: that margin asked for cost 18-80 iterations a round (docs/performance.md, "Fleets:
+#: 8 vehicles with the proximal tie-break, per stage").
+PROXIMAL_MARGINS = (0.0, 0.003, 0.0005)
+
+
+def fleet_margins(
+    scenario: Scenario, coarse_nodes: int, proximal: bool = False
+) -> tuple[float, float, float]:
     """The margins ``scenario``'s fine solve starts with: :data:`FLEET_MARGINS` if it
-    :func:`continues`, else none."""
-    return FLEET_MARGINS if continues(scenario, coarse_nodes) else (0.0, 0.0, 0.0)
+    :func:`continues`, :data:`PROXIMAL_MARGINS` for a smaller fleet whose NLP has the
+    ``proximal`` tie-break, else none."""
+    if continues(scenario, coarse_nodes):
+        return FLEET_MARGINS
+    if proximal and scenario.vehicle_count < CONTINUATION_VEHICLES:
+        return PROXIMAL_MARGINS
+    return (0.0, 0.0, 0.0)
 
 
 def tie_broken(scenario: Scenario, coarse_nodes: int) -> Scenario:

@@ -516,10 +516,11 @@ def _fleet_verified(
     session: Session, scenario: Scenario, transcription: Transcription, label: str,
     z0: np.ndarray, multipliers: tuple[np.ndarray, np.ndarray] | None,
 ) -> Solution:
-    """A cold candidate's verified solve, with a large fleet's tie-break and margins."""
+    """A cold candidate's verified solve, with a large fleet's tie-break and margins (a
+    fleet's proximal tie-break, while its weight is on, with its own margins)."""
     return solve_verified(
         session, tie_broken(scenario, COARSE_NODES), transcription, label, z0, multipliers,
-        margins=fleet_margins(scenario, COARSE_NODES),
+        margins=fleet_margins(scenario, COARSE_NODES, bool(transcription.proximal_weight)),
         resolve_multipliers=not continues(scenario, COARSE_NODES),
     )
 

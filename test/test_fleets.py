@@ -6,8 +6,14 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from collocation_planner import continuation
 from collocation_planner.bench import moved_starts
-from collocation_planner.continuation import continues, fleet_margins, tie_broken
+from collocation_planner.continuation import (
+    PROXIMAL_MARGINS,
+    continues,
+    fleet_margins,
+    tie_broken,
+)
 from collocation_planner.fleet_bench import fleet_family
 from collocation_planner.fleet_guess import goal_slots, prioritised_guess
 from collocation_planner.layout import parameter_sizes, problem_shape
@@ -57,11 +63,15 @@ def test_eight_vehicles_plan_verified_with_separation_along_the_simulated_paths(
     # A fleet's separation rows sit at the nodes only: between them the simulated paths
     # below must still keep the separation (the verification replay re-solves if not).
     assert planner.shape_for(eight).separation_at_nodes
-    result = planner.plan(eight)
+    seen: list = []
+    result = planner.plan(eight, progress=seen.append)
     assert result.success, result.message
-    # Issue #11's budget: 115 measured with the proximal tie-break (329 without it, 390-424
-    # with separation rows at every point; the route and straight guesses took 1129).
+    # Issue #11's budget: 84 measured with the proximal tie-break and its margins (115 with
+    # a verification re-solve, 329 without the tie-break, 390-424 with separation rows at
+    # every point; the route and straight guesses took 1129).
     assert result.iterations <= 250
+    # The fine solve starts with the margins its replay asks for: no verification re-solve.
+    assert not any(p.stage == "verification" and p.is_iteration for p in seen)
     assert result.final_time <= 198.61  # the tie-break does not slow the fleet
     assert len({v.final_time for v in result.vehicles}) == 1  # one shared final time
     paths = simulate_plan(eight, result.vehicles)
@@ -79,6 +89,11 @@ def test_the_continuation_gate_takes_sixteen_vehicles_and_leaves_eight_alone(eig
     assert fleet_margins(sixteen, COARSE_NODES)[1] > 0  # separation extra from the start
     assert not continues(eight, COARSE_NODES)
     assert fleet_margins(eight, COARSE_NODES) == (0.0, 0.0, 0.0)
+    # With its proximal tie-break on, eight start with their own small margins; four (no
+    # tie-break) and sixteen (continued) keep theirs.
+    assert fleet_margins(eight, COARSE_NODES, proximal=True) == PROXIMAL_MARGINS
+    assert fleet_margins(sixteen, COARSE_NODES, proximal=True) == fleet_margins(
+        sixteen, COARSE_NODES)
     assert tie_broken(eight, COARSE_NODES) is eight
 
 
@@ -106,11 +121,15 @@ def test_only_fleets_of_five_or_more_get_the_proximal_term(eight):
         assert "steering_reference" not in parameter_sizes(problem_shape(other))
 
 
-def test_a_fleet_plan_the_tie_break_cannot_verify_is_solved_again_without_it(eight):
-    # Six of the column: the tie-broken plan keeps a crossing between the separation's node
-    # rows where it is through every verification round (replay 2.247 m of 2.25); solved
-    # again from the same start with the scenario's own cost, it verifies at the tf the
-    # planner reached before the tie-break existed (174.764 s).
+def test_a_fleet_plan_the_tie_break_cannot_verify_is_solved_again_without_it(
+    eight, monkeypatch
+):
+    # Six of the column, started without the tie-break's margins: the tie-broken plan keeps
+    # a crossing between the separation's node rows where it is through every verification
+    # round (replay 2.247 m of 2.25); solved again from the same start with the scenario's
+    # own cost, it verifies at the tf the planner reached before the tie-break existed
+    # (174.764 s). With the margins it verifies the first time (67 iterations, 174.789 s).
+    monkeypatch.setattr(continuation, "PROXIMAL_MARGINS", (0.0, 0.0, 0.0))
     six = eight.replace(vehicle_names=eight.vehicle_names[:6], starts=eight.starts[:6])
     seen: list = []
     result = Planner().plan(six, progress=seen.append)
