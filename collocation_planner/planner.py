@@ -31,6 +31,7 @@ import numpy as np
 
 from .collocation_method import CollocationMethod
 from .continuation import (
+    CONTINUATION_VEHICLES,
     FLEET_FINE_OPTIONS,
     continued_size,
     continues,
@@ -178,6 +179,13 @@ WARM_OPTIONS = {
     "ipopt.warm_start_mult_bound_push": 1e-6,
     "ipopt.warm_start_slack_bound_push": 1e-6,
 }
+
+#: Proximal weight [1/rad^2] of a warm replan of a fleet of :data:`.layout.PROXIMAL_VEHICLES`
+#: to :data:`.continuation.CONTINUATION_VEHICLES` - 1 vehicles, over the cold stages'
+#: :data:`.layout.PROXIMAL_WEIGHT`: its reference is the previous plan, whose paths the moved
+#: starts barely change, so a stiffer pull there saves iterations (docs/performance.md,
+#: "Fleets: 8 vehicles with the proximal tie-break, per stage").
+WARM_PROXIMAL_WEIGHT = 1.0
 
 
 class Planner:
@@ -534,6 +542,9 @@ def _warm_solve(
     margins its predecessor needed instead of measuring them again.
     """
     session.solve_cap, session.warm = WARM_CAP, True
+    weight = transcription.proximal_weight
+    if weight and scenario.vehicle_count < CONTINUATION_VEHICLES:
+        transcription.proximal_weight = WARM_PROXIMAL_WEIGHT
     try:
         warm = solve_verified(
             session, scenario, transcription, "warm", warm_start.decision,
@@ -541,6 +552,7 @@ def _warm_solve(
         )
     finally:
         session.solve_cap, session.warm = None, False
+        transcription.proximal_weight = weight
     capped, session.capped = session.capped, False
     return None if capped else warm  # a stuck warm solve is not worth reporting
 

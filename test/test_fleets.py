@@ -138,3 +138,17 @@ def test_a_fleet_plan_the_tie_break_cannot_verify_is_solved_again_without_it(
     fine_solves = [p for p in seen if p.is_iteration and p.stage == "fine_solve"
                    and p.iteration == 0]
     assert len(fine_solves) == 2  # the tie-broken one, then the one without it
+
+
+def test_six_vehicles_replan_warm_with_the_stiffer_warm_tie_break(eight):
+    # Six of the column, starts moved 0.5 m: with the cold stages' proximal weight the warm
+    # replan failed verification three rounds running and fell back to a cold plan (149-191
+    # iterations); with WARM_PROXIMAL_WEIGHT it stays near the previous plan and verifies.
+    six = eight.replace(vehicle_names=eight.vehicle_names[:6], starts=eight.starts[:6])
+    planner = Planner()
+    cold = planner.plan(six)
+    assert cold.success, cold.message
+    warm = planner.plan(moved_starts(six), warm_start=cold)
+    assert warm.success, warm.message
+    assert warm.initial_guess == "warm"
+    assert warm.iterations <= 60  # 30 measured
