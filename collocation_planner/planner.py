@@ -187,6 +187,18 @@ WARM_OPTIONS = {
 #: "Fleets: 8 vehicles with the proximal tie-break, per stage").
 WARM_PROXIMAL_WEIGHT = 1.0
 
+#: Ipopt options of the same fleets' warm replans, over :data:`WARM_OPTIONS`: a moved start
+#: moves every separation row the previous plan held at its bound, and from slacks and
+#: multipliers pushed only 1e-6 off their bounds the first ten steps were cut by the fraction
+#: to the boundary to 0.3-20 % (docs/performance.md, "Fleets: 8 vehicles with the proximal
+#: tie-break, per stage").
+FLEET_WARM_OPTIONS = {
+    "ipopt.mu_init": 1e-3,
+    "ipopt.warm_start_bound_push": 1e-3,
+    "ipopt.warm_start_slack_bound_push": 1e-3,
+    "ipopt.warm_start_mult_bound_push": 1e-3,
+}
+
 
 class Planner:
     """Plans scenarios, reusing one built NLP per problem shape.
@@ -272,10 +284,13 @@ class Planner:
         if (isinstance(shape, ProblemShape)
                 and continued_size(shape.vehicles, shape.nodes, COARSE_NODES)):
             options = {**FLEET_FINE_OPTIONS, **options}
+        warm_options = WARM_OPTIONS
+        if getattr(shape, "proximal", False) and shape.vehicles < CONTINUATION_VEHICLES:
+            warm_options = {**WARM_OPTIONS, **FLEET_WARM_OPTIONS}
         kind = RadauTranscription if isinstance(shape, RadauShape) else Transcription
         built = kind(shape, options, on_iteration=self._on_iteration, cache=self.cache,
                      cold_options=GRADED_COLD_OPTIONS if getattr(shape, "mesh", ()) else None,
-                     warm_options=WARM_OPTIONS)
+                     warm_options=warm_options)
         self._transcriptions[key] = built
         while len(self._transcriptions) > CACHED_SHAPES:
             self._transcriptions.popitem(last=False)

@@ -107,6 +107,9 @@ def test_eight_vehicles_replan_warm_after_their_starts_moved(eight):
     assert warm.success, warm.message
     assert warm.initial_guess == "warm"
     assert warm.iterations <= cold.iterations / 2
+    # Issue #11 asks for a fifth of the cold plan's time; the fleet's warm options: 20
+    # iterations (25 with WARM_OPTIONS alone, 27 before the stiffer warm tie-break).
+    assert warm.iterations <= 22
 
 
 def test_only_fleets_of_five_or_more_get_the_proximal_term(eight):
