@@ -59,7 +59,7 @@ FLEET_MARGINS = (0.005, 0.05, 0.005)
 #: Verification margins (obstacle extra, separation extra, goal shrink [m]) the fine solve of
 #: a fleet with the proximal tie-break (:data:`.layout.PROXIMAL_VEHICLES` to
 #: :data:`CONTINUATION_VEHICLES` - 1 vehicles) starts with: the tie-break keeps the paths
-#: side by side at the separation on the node rows, their replay dipped 0.0006-0.0021 m below
+#: side by side at the separation on the node rows, their replay dipped 0.0002-0.0021 m below
 #: it between the rows and ended 0.0005 m short of the goal tolerance, and the re-solve
 #: that margin asked for cost 18-80 iterations a round (docs/performance.md, "Fleets:
 #: 8 vehicles with the proximal tie-break, per stage").

@@ -83,7 +83,7 @@ def test_eight_vehicles_plan_verified_with_separation_along_the_simulated_paths(
 
 def test_the_continuation_gate_takes_sixteen_vehicles_and_leaves_eight_alone(eight):
     # The 16-vehicle plan itself takes minutes (docs/performance.md): here only the gate
-    # that keeps fleets of 8 and fewer on their measured path (115 iterations).
+    # that keeps fleets of 8 and fewer on their measured path (84 iterations).
     sixteen = load_scenario(CONFIG / "fleet16_scenario.yaml")
     assert continues(sixteen, COARSE_NODES)
     assert fleet_margins(sixteen, COARSE_NODES)[1] > 0  # separation extra from the start
