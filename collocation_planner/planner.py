@@ -31,6 +31,7 @@ import numpy as np
 
 from .collocation_method import CollocationMethod
 from .continuation import (
+    CONTINUATION_VEHICLES,
     FLEET_FINE_OPTIONS,
     continued_size,
     continues,
@@ -179,6 +180,25 @@ WARM_OPTIONS = {
     "ipopt.warm_start_slack_bound_push": 1e-6,
 }
 
+#: Proximal weight [1/rad^2] of a warm replan of a fleet of :data:`.layout.PROXIMAL_VEHICLES`
+#: to :data:`.continuation.CONTINUATION_VEHICLES` - 1 vehicles, over the cold stages'
+#: :data:`.layout.PROXIMAL_WEIGHT`: its reference is the previous plan, whose paths the moved
+#: starts barely change, so a stiffer pull there saves iterations (docs/performance.md,
+#: "Fleets: 8 vehicles with the proximal tie-break, per stage").
+WARM_PROXIMAL_WEIGHT = 1.0
+
+#: Ipopt options of the same fleets' warm replans, over :data:`WARM_OPTIONS`: a moved start
+#: moves every separation row the previous plan held at its bound, and from slacks and
+#: multipliers pushed only 1e-6 off their bounds the first ten steps were cut by the fraction
+#: to the boundary to 0.3-20 % (docs/performance.md, "Fleets: 8 vehicles with the proximal
+#: tie-break, per stage").
+FLEET_WARM_OPTIONS = {
+    "ipopt.mu_init": 1e-3,
+    "ipopt.warm_start_bound_push": 1e-3,
+    "ipopt.warm_start_slack_bound_push": 1e-3,
+    "ipopt.warm_start_mult_bound_push": 1e-3,
+}
+
 
 class Planner:
     """Plans scenarios, reusing one built NLP per problem shape.
@@ -264,10 +284,13 @@ class Planner:
         if (isinstance(shape, ProblemShape)
                 and continued_size(shape.vehicles, shape.nodes, COARSE_NODES)):
             options = {**FLEET_FINE_OPTIONS, **options}
+        warm_options = WARM_OPTIONS
+        if getattr(shape, "proximal", False) and shape.vehicles < CONTINUATION_VEHICLES:
+            warm_options = {**WARM_OPTIONS, **FLEET_WARM_OPTIONS}
         kind = RadauTranscription if isinstance(shape, RadauShape) else Transcription
         built = kind(shape, options, on_iteration=self._on_iteration, cache=self.cache,
                      cold_options=GRADED_COLD_OPTIONS if getattr(shape, "mesh", ()) else None,
-                     warm_options=WARM_OPTIONS)
+                     warm_options=warm_options)
         self._transcriptions[key] = built
         while len(self._transcriptions) > CACHED_SHAPES:
             self._transcriptions.popitem(last=False)
@@ -516,10 +539,11 @@ def _fleet_verified(
     session: Session, scenario: Scenario, transcription: Transcription, label: str,
     z0: np.ndarray, multipliers: tuple[np.ndarray, np.ndarray] | None,
 ) -> Solution:
-    """A cold candidate's verified solve, with a large fleet's tie-break and margins."""
+    """A cold candidate's verified solve, with a large fleet's tie-break and margins (a
+    fleet's proximal tie-break, while its weight is on, with its own margins)."""
     return solve_verified(
         session, tie_broken(scenario, COARSE_NODES), transcription, label, z0, multipliers,
-        margins=fleet_margins(scenario, COARSE_NODES),
+        margins=fleet_margins(scenario, COARSE_NODES, bool(transcription.proximal_weight)),
         resolve_multipliers=not continues(scenario, COARSE_NODES),
     )
 
@@ -533,6 +557,9 @@ def _warm_solve(
     margins its predecessor needed instead of measuring them again.
     """
     session.solve_cap, session.warm = WARM_CAP, True
+    weight = transcription.proximal_weight
+    if weight and scenario.vehicle_count < CONTINUATION_VEHICLES:
+        transcription.proximal_weight = WARM_PROXIMAL_WEIGHT
     try:
         warm = solve_verified(
             session, scenario, transcription, "warm", warm_start.decision,
@@ -540,6 +567,7 @@ def _warm_solve(
         )
     finally:
         session.solve_cap, session.warm = None, False
+        transcription.proximal_weight = weight
     capped, session.capped = session.capped, False
     return None if capped else warm  # a stuck warm solve is not worth reporting
 
