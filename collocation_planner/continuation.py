@@ -25,8 +25,9 @@ from .session import CONVERGED, Session, Solution, solve_once
 from .transcription import Transcription
 
 __all__ = [
-    "CONTINUATION_VEHICLES", "FLEET_CONTROL_WEIGHT", "FLEET_FINE_OPTIONS", "FLEET_MARGINS",
-    "continued_size", "continues", "fleet_margins", "intermediate_start", "tie_broken",
+    "CONTINUATION_VEHICLES", "FLEET_CONTROL_WEIGHT", "FLEET_FINE_OPTIONS", "FLEET_FINE_PROXIMAL",
+    "FLEET_MARGINS", "FLEET_SCREEN_PROXIMAL", "continued_size", "continues", "fleet_margins",
+    "intermediate_start", "screen_proximal_weight", "tie_broken",
 ]
 
 #: Fleets of this many vehicles or more go through the intermediate mesh; 8 vehicles plan
@@ -55,6 +56,26 @@ FLEET_CONTROL_WEIGHT = 1e-3
 FLEET_MARGINS = (0.005, 0.05, 0.005)
 
 
+#: Weight [1/rad^2] of the proximal tie-break (:data:`.layout.PROXIMAL_WEIGHT` elsewhere) in
+#: those fleets' coarse screen: held nearer the prioritised guess, the screen settles in a
+#: faster local optimum than at 0.1 (the 16-vehicle file: tf 203.02 s against 208.70 s) and
+#: in fewer iterations (docs/performance.md, "Fleets: 16 vehicles with the proximal
+#: tie-break").
+FLEET_SCREEN_PROXIMAL = 1.0
+
+#: Weight [1/rad^2] of the proximal tie-break on those fleets' fine mesh (its NLP's default,
+#: so the fine solve, the verification rounds and the warm replans): the fine solve from
+#: the intermediate mesh stays nearer its start, in fewer iterations, each of which costs
+#: several of the coarser meshes' (docs/performance.md, as above).
+FLEET_FINE_PROXIMAL = 0.3
+
+
+def screen_proximal_weight(scenario: Scenario, coarse_nodes: int) -> float | None:
+    """The proximal weight of ``scenario``'s coarse screen: :data:`FLEET_SCREEN_PROXIMAL` if
+    it :func:`continues`, else None (the coarse NLP's own)."""
+    return FLEET_SCREEN_PROXIMAL if continues(scenario, coarse_nodes) else None
+
+
 def fleet_margins(scenario: Scenario, coarse_nodes: int) -> tuple[float, float, float]:
     """The margins ``scenario``'s fine solve starts with: :data:`FLEET_MARGINS` if it
     :func:`continues`, else none."""
@@ -76,7 +97,8 @@ def continues(scenario: Scenario, coarse_nodes: int) -> bool:
 
 def continued_size(vehicles: int, nodes: int, coarse_nodes: int) -> bool:
     """Whether a fleet of ``vehicles`` planned at ``nodes`` nodes is one that
-    :func:`continues` (the NLP of such a mesh also gets :data:`FLEET_FINE_OPTIONS`)."""
+    :func:`continues` (the NLP of such a mesh also gets :data:`FLEET_FINE_OPTIONS` and
+    :data:`FLEET_FINE_PROXIMAL`)."""
     return vehicles >= CONTINUATION_VEHICLES and nodes > 2 * coarse_nodes - 1
 
 

@@ -32,6 +32,7 @@ import numpy as np
 from .collocation_method import CollocationMethod
 from .continuation import (
     FLEET_FINE_OPTIONS,
+    FLEET_FINE_PROXIMAL,
     continued_size,
     continues,
     fleet_margins,
@@ -39,7 +40,7 @@ from .continuation import (
 )
 from .guess import NoRouteError
 from .ipopt_monitor import FEASIBLE
-from .layout import PROXIMAL_WEIGHT, ProblemShape, problem_shape
+from .layout import ProblemShape, problem_shape
 from .mesh import (
     CHORD_REACH,
     GRADE_ABOVE,
@@ -261,13 +262,16 @@ class Planner:
         options = {**self._solver_options, "ipopt.tol": tolerance}
         if scaled:
             options = {**options, **GRADED_OPTIONS}
-        if (isinstance(shape, ProblemShape)
-                and continued_size(shape.vehicles, shape.nodes, COARSE_NODES)):
+        continued = (isinstance(shape, ProblemShape)
+                     and continued_size(shape.vehicles, shape.nodes, COARSE_NODES))
+        if continued:
             options = {**FLEET_FINE_OPTIONS, **options}
         kind = RadauTranscription if isinstance(shape, RadauShape) else Transcription
         built = kind(shape, options, on_iteration=self._on_iteration, cache=self.cache,
                      cold_options=GRADED_COLD_OPTIONS if getattr(shape, "mesh", ()) else None,
                      warm_options=WARM_OPTIONS)
+        if continued and built.proximal_weight:
+            built.proximal_weight = FLEET_FINE_PROXIMAL
         self._transcriptions[key] = built
         while len(self._transcriptions) > CACHED_SHAPES:
             self._transcriptions.popitem(last=False)
@@ -466,12 +470,12 @@ class Planner:
                 if (solution.status == "verification_failed" and not session.stop_reason
                         and transcription.proximal_weight):
                     solutions.append(solution)
-                    transcription.proximal_weight = 0.0
+                    weight, transcription.proximal_weight = transcription.proximal_weight, 0.0
                     try:
                         solution = _fleet_verified(session, scenario, transcription, label,
                                                    z0, multipliers)
                     finally:
-                        transcription.proximal_weight = PROXIMAL_WEIGHT
+                        transcription.proximal_weight = weight
             finally:
                 session.solve_cap, session.capped = None, False
                 session.after_feasible = None

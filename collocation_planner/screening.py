@@ -16,7 +16,7 @@ from collections.abc import Callable
 import numpy as np
 
 from .active_set import initial_world
-from .continuation import continues, intermediate_start
+from .continuation import continues, intermediate_start, screen_proximal_weight
 from .fleet_guess import prioritised_guess
 from .guess import InitialGuess, route_guess, straight_guess
 from .mesh import route_time
@@ -106,7 +106,8 @@ def candidates(
         return _fine_points(scenario, transcription)
     coarse_scenario = scenario.replace(nodes=COARSE_NODES)
     coarse = built(coarse_scenario)
-    screened = _screened(session, coarse_scenario, coarse, stopped)
+    screened = _screened(session, coarse_scenario, coarse, stopped,
+                         screen_proximal_weight(scenario, COARSE_NODES))
     if (detour is not None and screened and coarse.shape.mesh and not session.stop_reason
             and _is_detour(coarse_scenario, min(screened, key=lambda c: c[0])[2])):
         # The coarse optimum is a detour: screen again on the other coarse mesh (the
@@ -127,10 +128,12 @@ def _screened(
     coarse_scenario: Scenario,
     coarse: Transcription,
     stopped: list[Stopped] | None,
+    proximal_weight: float | None = None,
 ) -> list[tuple[float, str, Solution]]:
     """Every guess solved on the ``coarse`` NLP, a later one capped once one converged:
     (cost, label, solution) of those that converged. On a graded mesh the guesses stopped
-    at the cap are appended to ``stopped``."""
+    at the cap are appended to ``stopped``. ``proximal_weight``: the tie-break's weight in
+    these solves [1/rad^2] if the NLP has one (default: the NLP's own)."""
     screened: list[tuple[float, str, Solution]] = []
     fastest: int | None = None
     for guess in guesses(coarse_scenario, COARSE_NODES, coarse.shape.mesh):
@@ -142,6 +145,9 @@ def _screened(
             session.solve_cap = (SCREEN_MIN_CAP if coarse.shape.mesh
                                  else max(SCREEN_MIN_CAP, int(SCREEN_CAP_FACTOR * fastest)))
         before = session.iterations
+        weight = coarse.proximal_weight
+        if proximal_weight is not None and weight:
+            coarse.proximal_weight = proximal_weight
         try:
             solution = solve_once(
                 session, coarse_scenario, coarse, f"{guess.label} (coarse)", z0, world,
@@ -150,6 +156,7 @@ def _screened(
         finally:
             # A capped solve ends as Maximum_Iterations_Exceeded: it is simply not kept.
             session.solve_cap, session.capped = None, False
+            coarse.proximal_weight = weight
         if (stopped is not None and coarse.shape.mesh and solution.status not in CONVERGED
                 and not session.stop_reason):
             stopped.append((guess.label, solution))

@@ -7,10 +7,17 @@ import numpy as np
 import pytest
 
 from collocation_planner.bench import moved_starts
-from collocation_planner.continuation import continues, fleet_margins, tie_broken
+from collocation_planner.continuation import (
+    FLEET_FINE_PROXIMAL,
+    FLEET_SCREEN_PROXIMAL,
+    continues,
+    fleet_margins,
+    screen_proximal_weight,
+    tie_broken,
+)
 from collocation_planner.fleet_bench import fleet_family
 from collocation_planner.fleet_guess import goal_slots, prioritised_guess
-from collocation_planner.layout import parameter_sizes, problem_shape
+from collocation_planner.layout import PROXIMAL_WEIGHT, parameter_sizes, problem_shape
 from collocation_planner.planner import Planner
 from collocation_planner.scenario import load_scenario
 from collocation_planner.screening import COARSE_NODES, guesses
@@ -80,6 +87,29 @@ def test_the_continuation_gate_takes_sixteen_vehicles_and_leaves_eight_alone(eig
     assert not continues(eight, COARSE_NODES)
     assert fleet_margins(eight, COARSE_NODES) == (0.0, 0.0, 0.0)
     assert tie_broken(eight, COARSE_NODES) is eight
+    # The screen's tie-break: 1.0 for the large fleet, the coarse NLP's own for eight.
+    assert screen_proximal_weight(sixteen, COARSE_NODES) == FLEET_SCREEN_PROXIMAL
+    assert screen_proximal_weight(eight, COARSE_NODES) is None
+
+
+def test_a_continued_fleets_fine_nlp_gets_its_own_proximal_weight(eight):
+    # 12 vehicles (the gate's smallest fleet) at N = 35 stand in for 16 at N = 65, whose NLP
+    # takes seconds to build: the fine mesh's tie-break is FLEET_FINE_PROXIMAL (16 vehicles:
+    # 351 -> 268 iterations, tf 208.70 -> 203.02 s with the screen's weight; see
+    # docs/performance.md), 8 vehicles keep PROXIMAL_WEIGHT (115 iterations).
+    sixteen = load_scenario(CONFIG / "fleet16_scenario.yaml")
+    twelve = sixteen.replace(vehicle_names=sixteen.vehicle_names[:12],
+                             starts=sixteen.starts[:12], nodes=35)
+    assert continues(twelve, COARSE_NODES)
+    planner = Planner()
+    fine, _ = planner.transcription(planner.shape_for(twelve))
+    assert fine.proximal_weight == FLEET_FINE_PROXIMAL != PROXIMAL_WEIGHT
+    # Its coarse mesh and the intermediate one keep the default (the screen sets its own).
+    for nodes in (COARSE_NODES, 2 * (COARSE_NODES - 1) + 1):
+        coarse, _ = planner.transcription(planner.shape_for(twelve.replace(nodes=nodes)))
+        assert coarse.proximal_weight == PROXIMAL_WEIGHT
+    built, _ = planner.transcription(planner.shape_for(eight.replace(nodes=35)))
+    assert built.proximal_weight == PROXIMAL_WEIGHT
 
 
 def test_eight_vehicles_replan_warm_after_their_starts_moved(eight):
