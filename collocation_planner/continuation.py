@@ -1,5 +1,8 @@
-"""The coarse-to-fine transfer of a large fleet: through an intermediate mesh, from zero
-multipliers.
+"""The coarse-to-fine transfer of a large fleet: from zero multipliers, with the margins
+from the start and the proximal tie-break's own weights (since that tie-break the planner
+goes from the coarse mesh to the fine one directly; :func:`intermediate_start`, the step
+through an intermediate mesh described below, stays for comparison: docs/performance.md,
+"Fleets: 16 vehicles with the proximal tie-break").
 
 A coarse solution holds the separation only at its own rows (every 13 s of a 200 s plan at
 N = 17), and between them a 16-vehicle fleet's refined paths overlap (by 3.3 m^2 at the new
@@ -30,8 +33,9 @@ __all__ = [
     "intermediate_start", "screen_proximal_weight", "tie_broken",
 ]
 
-#: Fleets of this many vehicles or more go through the intermediate mesh; 8 vehicles plan
-#: directly from the coarse solution in tens of fine iterations, 16 do not plan that way.
+#: Fleets of this many vehicles or more get this module's transfer (before the proximal
+#: tie-break 16 vehicles did not plan without it; 8 vehicles plan from the coarse
+#: solution's multipliers in tens of fine iterations).
 CONTINUATION_VEHICLES = 12
 
 #: Ipopt options of the meshes finer than the intermediate one for those fleets: with 120 pairs'
@@ -113,7 +117,8 @@ def intermediate_start(
     """The fine-mesh start of a coarse ``solution``: solved first on the mesh of
     ``2 (coarse_nodes - 1)`` intervals from the refined coarse paths with zero multipliers,
     then refined onto ``transcription``'s mesh (to be solved again without multipliers); None if
-    the intermediate solve does not converge."""
+    the intermediate solve does not converge. Not on the planner's path since the proximal
+    tie-break (16 vehicles: 206 iterations without it, 268 with it)."""
     middle = scenario.replace(nodes=2 * (coarse_nodes - 1) + 1)
     mesh = built(middle)
     z0 = refine(middle, mesh, solution.vehicles)

@@ -16,7 +16,7 @@ from collections.abc import Callable
 import numpy as np
 
 from .active_set import initial_world
-from .continuation import continues, intermediate_start, screen_proximal_weight
+from .continuation import continues, screen_proximal_weight
 from .fleet_guess import prioritised_guess
 from .guess import InitialGuess, route_guess, straight_guess
 from .mesh import route_time
@@ -120,7 +120,7 @@ def candidates(
                 coarse, screened = other, again
     if not screened:
         return _fine_points(scenario, transcription)
-    return _refined(session, scenario, transcription, coarse, screened, built)
+    return _refined(scenario, transcription, coarse, screened)
 
 
 def _screened(
@@ -198,32 +198,31 @@ def resumed(
                               stage="coarse_screening")
         if solution.status in CONVERGED:
             screened.append((solution.objective, label, solution))
-    return _refined(session, scenario, transcription, coarse, screened, built) if screened else []
+    return _refined(scenario, transcription, coarse, screened) if screened else []
 
 
 def _refined(
-    session: Session,
     scenario: Scenario,
     transcription: Transcription,
     coarse: Transcription,
     screened: list[tuple[float, str, Solution]],
-    built: Callable[[Scenario], Transcription],
 ) -> list[Candidate]:
     """The converged coarse solutions within :data:`SCREEN_TOLERANCE` of the best, cheapest
-    first, carried to ``transcription`` with their multipliers (a large fleet through an
-    intermediate mesh and without them, :mod:`.continuation`)."""
+    first, carried to ``transcription`` with their multipliers (a large fleet without them,
+    :mod:`.continuation`)."""
     best = min(cost for cost, _, _ in screened)
     refined: list[Candidate] = []
     for cost, label, solution in sorted(screened, key=lambda c: c[0]):
         if cost > best + SCREEN_TOLERANCE * abs(best):
             continue
-        if continues(scenario, COARSE_NODES):
-            z = intermediate_start(session, scenario, transcription, COARSE_NODES, solution,
-                                   built)
-            if z is not None:
-                refined.append((label, z, None))
-            continue
         z = refine(scenario, transcription, solution.vehicles)
+        if continues(scenario, COARSE_NODES):
+            # Without multipliers and, since the proximal tie-break, without the intermediate
+            # mesh (:func:`.continuation.intermediate_start`): 16 vehicles 268 -> 206
+            # iterations and one NLP fewer to build (docs/performance.md, "Fleets: 16
+            # vehicles with the proximal tie-break").
+            refined.append((label, z, None))
+            continue
         multipliers = refine_multipliers(scenario, transcription, z, coarse,
                                          solution.multipliers, solution.world.obstacle_slots)
         refined.append((label, z, multipliers))

@@ -95,7 +95,7 @@ def test_the_continuation_gate_takes_sixteen_vehicles_and_leaves_eight_alone(eig
 def test_a_continued_fleets_fine_nlp_gets_its_own_proximal_weight(eight):
     # 12 vehicles (the gate's smallest fleet) at N = 35 stand in for 16 at N = 65, whose NLP
     # takes seconds to build: the fine mesh's tie-break is FLEET_FINE_PROXIMAL (16 vehicles:
-    # 351 -> 268 iterations, tf 208.70 -> 203.02 s with the screen's weight; see
+    # 351 -> 206 iterations, tf 208.70 -> 203.24 s with the screen's weight; see
     # docs/performance.md), 8 vehicles keep PROXIMAL_WEIGHT (115 iterations).
     sixteen = load_scenario(CONFIG / "fleet16_scenario.yaml")
     twelve = sixteen.replace(vehicle_names=sixteen.vehicle_names[:12],
@@ -104,10 +104,9 @@ def test_a_continued_fleets_fine_nlp_gets_its_own_proximal_weight(eight):
     planner = Planner()
     fine, _ = planner.transcription(planner.shape_for(twelve))
     assert fine.proximal_weight == FLEET_FINE_PROXIMAL != PROXIMAL_WEIGHT
-    # Its coarse mesh and the intermediate one keep the default (the screen sets its own).
-    for nodes in (COARSE_NODES, 2 * (COARSE_NODES - 1) + 1):
-        coarse, _ = planner.transcription(planner.shape_for(twelve.replace(nodes=nodes)))
-        assert coarse.proximal_weight == PROXIMAL_WEIGHT
+    # Its coarse NLP keeps the default: the screen sets FLEET_SCREEN_PROXIMAL per solve.
+    coarse, _ = planner.transcription(planner.shape_for(twelve.replace(nodes=COARSE_NODES)))
+    assert coarse.proximal_weight == PROXIMAL_WEIGHT
     built, _ = planner.transcription(planner.shape_for(eight.replace(nodes=35)))
     assert built.proximal_weight == PROXIMAL_WEIGHT
 
