@@ -69,8 +69,8 @@ FLEET_SCREEN_PROXIMAL = 1.0
 
 #: Weight [1/rad^2] of the proximal tie-break on those fleets' fine mesh (its NLP's default,
 #: so the fine solve, the verification rounds and the warm replans): the fine solve from
-#: the intermediate mesh stays nearer its start, in fewer iterations, each of which costs
-#: several of the coarser meshes' (docs/performance.md, as above).
+#: the refined coarse optimum stays nearer its start, in fewer iterations, each of which
+#: costs several of the coarse mesh's (docs/performance.md, as above).
 FLEET_FINE_PROXIMAL = 0.3
 
 
