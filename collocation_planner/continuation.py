@@ -1,5 +1,8 @@
-"""The coarse-to-fine transfer of a large fleet: through an intermediate mesh, from zero
-multipliers.
+"""The coarse-to-fine transfer of a large fleet: from zero multipliers, with the margins
+from the start and the proximal tie-break's own weights (since that tie-break the planner
+goes from the coarse mesh to the fine one directly; :func:`intermediate_start`, the step
+through an intermediate mesh described below, stays for comparison: docs/performance.md,
+"Fleets: 16 vehicles with the proximal tie-break").
 
 A coarse solution holds the separation only at its own rows (every 13 s of a 200 s plan at
 N = 17), and between them a 16-vehicle fleet's refined paths overlap (by 3.3 m^2 at the new
@@ -25,13 +28,14 @@ from .session import CONVERGED, Session, Solution, solve_once
 from .transcription import Transcription
 
 __all__ = [
-    "CONTINUATION_VEHICLES", "FLEET_CONTROL_WEIGHT", "FLEET_FINE_OPTIONS", "FLEET_MARGINS",
-    "PROXIMAL_MARGINS",
-    "continued_size", "continues", "fleet_margins", "intermediate_start", "tie_broken",
+    "CONTINUATION_VEHICLES", "FLEET_CONTROL_WEIGHT", "FLEET_FINE_OPTIONS", "FLEET_FINE_PROXIMAL",
+    "FLEET_MARGINS", "FLEET_SCREEN_PROXIMAL", "PROXIMAL_MARGINS", "continued_size", "continues",
+    "fleet_margins", "intermediate_start", "screen_proximal_weight", "tie_broken",
 ]
 
-#: Fleets of this many vehicles or more go through the intermediate mesh; 8 vehicles plan
-#: directly from the coarse solution in tens of fine iterations, 16 do not plan that way.
+#: Fleets of this many vehicles or more get this module's transfer (before the proximal
+#: tie-break 16 vehicles did not plan without it; 8 vehicles plan from the coarse
+#: solution's multipliers in tens of fine iterations).
 CONTINUATION_VEHICLES = 12
 
 #: Ipopt options of the meshes finer than the intermediate one for those fleets: with 120 pairs'
@@ -54,6 +58,26 @@ FLEET_CONTROL_WEIGHT = 1e-3
 #: separation between the node rows, and the re-solve with that margin, starting with its
 #: node rows violated, stalled at 4-6 s an iteration (docs/performance.md).
 FLEET_MARGINS = (0.005, 0.05, 0.005)
+
+
+#: Weight [1/rad^2] of the proximal tie-break (:data:`.layout.PROXIMAL_WEIGHT` elsewhere) in
+#: those fleets' coarse screen: held nearer the prioritised guess, the screen settles in a
+#: faster local optimum than at 0.1 (the 16-vehicle file: tf 203.02 s against 208.70 s) and
+#: in fewer iterations (docs/performance.md, "Fleets: 16 vehicles with the proximal
+#: tie-break").
+FLEET_SCREEN_PROXIMAL = 1.0
+
+#: Weight [1/rad^2] of the proximal tie-break on those fleets' fine mesh (its NLP's default,
+#: so the fine solve, the verification rounds and the warm replans): the fine solve from
+#: the refined coarse optimum stays nearer its start, in fewer iterations, each of which
+#: costs several of the coarse mesh's (docs/performance.md, as above).
+FLEET_FINE_PROXIMAL = 0.3
+
+
+def screen_proximal_weight(scenario: Scenario, coarse_nodes: int) -> float | None:
+    """The proximal weight of ``scenario``'s coarse screen: :data:`FLEET_SCREEN_PROXIMAL` if
+    it :func:`continues`, else None (the coarse NLP's own)."""
+    return FLEET_SCREEN_PROXIMAL if continues(scenario, coarse_nodes) else None
 
 
 #: Verification margins (obstacle extra, separation extra, goal shrink [m]) the fine solve of
@@ -94,7 +118,8 @@ def continues(scenario: Scenario, coarse_nodes: int) -> bool:
 
 def continued_size(vehicles: int, nodes: int, coarse_nodes: int) -> bool:
     """Whether a fleet of ``vehicles`` planned at ``nodes`` nodes is one that
-    :func:`continues` (the NLP of such a mesh also gets :data:`FLEET_FINE_OPTIONS`)."""
+    :func:`continues` (the NLP of such a mesh also gets :data:`FLEET_FINE_OPTIONS` and
+    :data:`FLEET_FINE_PROXIMAL`)."""
     return vehicles >= CONTINUATION_VEHICLES and nodes > 2 * coarse_nodes - 1
 
 
@@ -109,7 +134,8 @@ def intermediate_start(
     """The fine-mesh start of a coarse ``solution``: solved first on the mesh of
     ``2 (coarse_nodes - 1)`` intervals from the refined coarse paths with zero multipliers,
     then refined onto ``transcription``'s mesh (to be solved again without multipliers); None if
-    the intermediate solve does not converge."""
+    the intermediate solve does not converge. Not on the planner's path since the proximal
+    tie-break (16 vehicles: 206 iterations without it, 268 with it)."""
     middle = scenario.replace(nodes=2 * (coarse_nodes - 1) + 1)
     mesh = built(middle)
     z0 = refine(middle, mesh, solution.vehicles)
