@@ -1,36 +1,27 @@
 """The coarse-to-fine transfer of a large fleet: from zero multipliers, with the margins
-from the start and the proximal tie-break's own weights (since that tie-break the planner
-goes from the coarse mesh to the fine one directly; :func:`intermediate_start`, the step
-through an intermediate mesh described below, stays for comparison: docs/performance.md,
-"Fleets: 16 vehicles with the proximal tie-break").
+from the start and the proximal tie-break's own weights.
 
 A coarse solution holds the separation only at its own rows (every 13 s of a 200 s plan at
 N = 17), and between them a 16-vehicle fleet's refined paths overlap (by 3.3 m^2 at the new
-nodes of N = 65). From that start the fine solve does not recover: Ipopt's regularisation
-grows to 1e5 and its iterations to seconds each. Solved on a mesh of twice the coarse
-intervals first, and handed on without multipliers, each start is nearly feasible on the
-next mesh (docs/performance.md, "Fleets: the 16-vehicle fine solve, diagnosed"). Both
-solves start with the verification margins, so the replay of the fine plan passes without a
-re-solve (which, started with its rows violated, stalled at seconds an iteration).
+nodes of N = 65). Before the proximal tie-break the fine solve did not recover from that
+start, and the transfer went through an intermediate mesh of twice the coarse intervals;
+with the tie-break the coarse optimum goes to the fine mesh directly (16 vehicles: 206
+iterations against 268 through the intermediate mesh; docs/performance.md, "Fleets: 16
+vehicles with the proximal tie-break"). Both solves start with the verification margins, so
+the replay of the fine plan passes without a re-solve (which, started with its rows violated,
+stalled at seconds an iteration).
 """
 
 from __future__ import annotations
 
 import dataclasses
-from collections.abc import Callable
 
-import numpy as np
-
-from .active_set import assign, world_parameters
-from .refinement import refine
 from .scenario import Scenario
-from .session import CONVERGED, Session, Solution, solve_once
-from .transcription import Transcription
 
 __all__ = [
     "CONTINUATION_VEHICLES", "FLEET_CONTROL_WEIGHT", "FLEET_FINE_OPTIONS", "FLEET_FINE_PROXIMAL",
     "FLEET_MARGINS", "FLEET_SCREEN_PROXIMAL", "PROXIMAL_MARGINS", "continued_size", "continues",
-    "fleet_margins", "intermediate_start", "screen_proximal_weight", "tie_broken",
+    "fleet_margins", "screen_proximal_weight", "tie_broken",
 ]
 
 #: Fleets of this many vehicles or more get this module's transfer (before the proximal
@@ -121,28 +112,3 @@ def continued_size(vehicles: int, nodes: int, coarse_nodes: int) -> bool:
     :func:`continues` (the NLP of such a mesh also gets :data:`FLEET_FINE_OPTIONS` and
     :data:`FLEET_FINE_PROXIMAL`)."""
     return vehicles >= CONTINUATION_VEHICLES and nodes > 2 * coarse_nodes - 1
-
-
-def intermediate_start(
-    session: Session,
-    scenario: Scenario,
-    transcription: Transcription,
-    coarse_nodes: int,
-    solution: Solution,
-    built: Callable[[Scenario], Transcription],
-) -> np.ndarray | None:
-    """The fine-mesh start of a coarse ``solution``: solved first on the mesh of
-    ``2 (coarse_nodes - 1)`` intervals from the refined coarse paths with zero multipliers,
-    then refined onto ``transcription``'s mesh (to be solved again without multipliers); None if
-    the intermediate solve does not converge. Not on the planner's path since the proximal
-    tie-break (16 vehicles: 206 iterations without it, 268 with it)."""
-    middle = scenario.replace(nodes=2 * (coarse_nodes - 1) + 1)
-    mesh = built(middle)
-    z0 = refine(middle, mesh, solution.vehicles)
-    solved = solve_once(session, middle, mesh, f"{solution.label} (intermediate)", z0,
-                        world_parameters(middle, assign(middle, mesh, z0, None)[0],
-                                         FLEET_MARGINS),
-                        stage="coarse_screening")
-    if solved.status not in CONVERGED:
-        return None
-    return refine(scenario, transcription, solved.vehicles)

@@ -217,10 +217,9 @@ def _refined(
             continue
         z = refine(scenario, transcription, solution.vehicles)
         if continues(scenario, COARSE_NODES):
-            # Without multipliers and, since the proximal tie-break, without the intermediate
-            # mesh (:func:`.continuation.intermediate_start`): 16 vehicles 268 -> 206
-            # iterations and one NLP fewer to build (docs/performance.md, "Fleets: 16
-            # vehicles with the proximal tie-break").
+            # Without multipliers and, since the proximal tie-break, without an intermediate
+            # mesh: 16 vehicles 268 -> 206 iterations and one NLP fewer to build
+            # (docs/performance.md, "Fleets: 16 vehicles with the proximal tie-break").
             refined.append((label, z, None))
             continue
         multipliers = refine_multipliers(scenario, transcription, z, coarse,
