@@ -125,12 +125,7 @@ def test_a_continued_fleets_fine_nlp_gets_its_own_proximal_weight(eight):
 def test_eight_vehicles_replan_warm_after_their_starts_moved(eight):
     # Issue #11's warm replan: every start 0.5 m along its heading, from the cold plan's
     # solution and multipliers, without falling back to a cold plan.
-    planner = Planner()
-    cold = planner.plan(eight)
-    assert cold.success, cold.message
-    warm = planner.plan(moved_starts(eight), warm_start=cold)
-    assert warm.success, warm.message
-    assert warm.initial_guess == "warm"
+    cold, warm = _cold_then_warm(eight)
     assert warm.iterations <= cold.iterations / 2
     # Issue #11 asks for a fifth of the cold plan's time; the fleet's warm options: 20
     # iterations (25 with WARM_OPTIONS alone, 27 before the stiffer warm tie-break).
@@ -173,10 +168,17 @@ def test_six_vehicles_replan_warm_with_the_stiffer_warm_tie_break(eight):
     # replan failed verification three rounds running and fell back to a cold plan (149-191
     # iterations); with WARM_PROXIMAL_WEIGHT it stays near the previous plan and verifies.
     six = eight.replace(vehicle_names=eight.vehicle_names[:6], starts=eight.starts[:6])
+    _, warm = _cold_then_warm(six)
+    assert warm.iterations <= 60  # 30 measured
+
+
+def _cold_then_warm(fleet):
+    """A verified cold plan of ``fleet`` and its verified warm replan from every start moved
+    0.5 m along its heading, without a fallback to a cold plan."""
     planner = Planner()
-    cold = planner.plan(six)
+    cold = planner.plan(fleet)
     assert cold.success, cold.message
-    warm = planner.plan(moved_starts(six), warm_start=cold)
+    warm = planner.plan(moved_starts(fleet), warm_start=cold)
     assert warm.success, warm.message
     assert warm.initial_guess == "warm"
-    assert warm.iterations <= 60  # 30 measured
+    return cold, warm
