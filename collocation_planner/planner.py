@@ -493,12 +493,9 @@ class Planner:
                 if (solution.status == "verification_failed" and not session.stop_reason
                         and transcription.proximal_weight):
                     solutions.append(solution)
-                    weight, transcription.proximal_weight = transcription.proximal_weight, 0.0
-                    try:
+                    with transcription.weighted(0.0):
                         solution = _fleet_verified(session, scenario, transcription, label,
                                                    z0, multipliers)
-                    finally:
-                        transcription.proximal_weight = weight
             finally:
                 session.solve_cap, session.capped = None, False
                 session.after_feasible = None
@@ -561,17 +558,15 @@ def _warm_solve(
     margins its predecessor needed instead of measuring them again.
     """
     session.solve_cap, session.warm = WARM_CAP, True
-    weight = transcription.proximal_weight
-    if weight and scenario.vehicle_count < CONTINUATION_VEHICLES:
-        transcription.proximal_weight = WARM_PROXIMAL_WEIGHT
+    weight = WARM_PROXIMAL_WEIGHT if scenario.vehicle_count < CONTINUATION_VEHICLES else None
     try:
-        warm = solve_verified(
-            session, scenario, transcription, "warm", warm_start.decision,
-            warm_start.multipliers, warm_start.margins,
-        )
+        with transcription.weighted(weight):
+            warm = solve_verified(
+                session, scenario, transcription, "warm", warm_start.decision,
+                warm_start.multipliers, warm_start.margins,
+            )
     finally:
         session.solve_cap, session.warm = None, False
-        transcription.proximal_weight = weight
     capped, session.capped = session.capped, False
     return None if capped else warm  # a stuck warm solve is not worth reporting
 

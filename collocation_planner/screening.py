@@ -145,18 +145,15 @@ def _screened(
             session.solve_cap = (SCREEN_MIN_CAP if coarse.shape.mesh
                                  else max(SCREEN_MIN_CAP, int(SCREEN_CAP_FACTOR * fastest)))
         before = session.iterations
-        weight = coarse.proximal_weight
-        if proximal_weight is not None and weight:
-            coarse.proximal_weight = proximal_weight
         try:
-            solution = solve_once(
-                session, coarse_scenario, coarse, f"{guess.label} (coarse)", z0, world,
-                stage="coarse_screening",
-            )
+            with coarse.weighted(proximal_weight):
+                solution = solve_once(
+                    session, coarse_scenario, coarse, f"{guess.label} (coarse)", z0, world,
+                    stage="coarse_screening",
+                )
         finally:
             # A capped solve ends as Maximum_Iterations_Exceeded: it is simply not kept.
             session.solve_cap, session.capped = None, False
-            coarse.proximal_weight = weight
         if (stopped is not None and coarse.shape.mesh and solution.status not in CONVERGED
                 and not session.stop_reason):
             stopped.append((guess.label, solution))

@@ -26,8 +26,9 @@ paper's node-only constraints let paths cut through obstacles between nodes.
 
 from __future__ import annotations
 
+import contextlib
 import math
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from typing import Any
 
 import casadi as ca
@@ -388,6 +389,18 @@ class Transcription:
         except RuntimeError:  # e.g. a quasi-Newton Hessian: no nlp_hess_l to keep
             return
         cache.save_later(key, sizes, functions)
+
+    @contextlib.contextmanager
+    def weighted(self, proximal_weight: float | None) -> Iterator[None]:
+        """Solves inside run with this :attr:`proximal_weight` [1/rad^2] (None, or a shape
+        without the tie-break: unchanged); the previous weight is restored after."""
+        saved = self.proximal_weight
+        if proximal_weight is not None and saved:
+            self.proximal_weight = proximal_weight
+        try:
+            yield
+        finally:
+            self.proximal_weight = saved
 
     @property
     def feasible_iterate(self) -> tuple[float, np.ndarray, np.ndarray, np.ndarray] | None:
