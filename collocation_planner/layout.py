@@ -348,9 +348,11 @@ def pack_parameters(shape: ProblemShape, world: WorldParameters) -> np.ndarray:
         "weights": np.ravel(world.weights),
     }
     sizes = parameter_sizes(shape)
-    if "steering_reference" in sizes:  # both set by every Transcription.solve
+    if "steering_reference" in sizes:
+        # Every Transcription.solve sets both; outside a solve (a cost evaluated at p) the
+        # weight 0 leaves the scenario's own cost.
         values["steering_reference"] = np.zeros(sizes["steering_reference"])
-        values["proximal_weight"] = [PROXIMAL_WEIGHT]
+        values["proximal_weight"] = [0.0]
     for name, size in sizes.items():
         if np.size(values[name]) != size:
             raise ValueError(f"{name} has {np.size(values[name])} values, the shape needs {size}")

@@ -41,7 +41,7 @@ from .continuation import (
 )
 from .guess import NoRouteError
 from .ipopt_monitor import FEASIBLE
-from .layout import ProblemShape, problem_shape
+from .layout import PROXIMAL_WEIGHT, ProblemShape, problem_shape
 from .mesh import (
     CHORD_REACH,
     GRADE_ABOVE,
@@ -264,16 +264,14 @@ class Planner:
 
     def transcription(
         self, shape: ProblemShape | RadauShape, tolerance: float = SolverSettings.tolerance,
-        scaled: bool | None = None,
+        scaled: bool = False,
     ) -> tuple[Transcription, float]:
         """The built NLP for ``shape`` and the time spent building it now [s] (0 if cached);
-        ``scaled``: with :data:`GRADED_OPTIONS` (default: if ``shape`` is a graded
-        Hermite-Simpson mesh; :func:`row_scaled` says which scenarios want it).
+        ``scaled``: with :data:`GRADED_OPTIONS` (:func:`row_scaled` says which scenarios
+        want it).
 
         Ipopt fixes its options when the solver is built, so they are part of the cache key.
         """
-        if scaled is None:
-            scaled = isinstance(shape, ProblemShape) and bool(shape.mesh)
         key = (shape, tolerance, scaled)
         if key in self._transcriptions:
             self._transcriptions.move_to_end(key)
@@ -292,9 +290,8 @@ class Planner:
         kind = RadauTranscription if isinstance(shape, RadauShape) else Transcription
         built = kind(shape, options, on_iteration=self._on_iteration, cache=self.cache,
                      cold_options=GRADED_COLD_OPTIONS if getattr(shape, "mesh", ()) else None,
-                     warm_options=warm_options)
-        if continued and built.proximal_weight:
-            built.proximal_weight = FLEET_FINE_PROXIMAL
+                     warm_options=warm_options,
+                     proximal_weight=FLEET_FINE_PROXIMAL if continued else PROXIMAL_WEIGHT)
         self._transcriptions[key] = built
         while len(self._transcriptions) > CACHED_SHAPES:
             self._transcriptions.popitem(last=False)
@@ -335,12 +332,9 @@ class Planner:
         return self.transcription(shape, scenario.solver.tolerance, row_scaled(scenario))[0]
 
     def _screening(self, scenario: Scenario) -> Transcription:
-        """The NLP a cold Hermite-Simpson plan screens its guesses on: at
-        :data:`.screening.COARSE_NODES` a graded mesh gets the chord floor near obstacles
-        (:data:`SCREEN_CHORD_REACH`; an even mesh, every near scenario, is unchanged), any
-        other node count (a fleet's intermediate mesh) :meth:`_built`'s."""
-        if scenario.nodes != COARSE_NODES:
-            return self._built(scenario)
+        """The coarse NLP a cold Hermite-Simpson plan screens its guesses on: a graded
+        mesh gets the chord floor near obstacles (:data:`SCREEN_CHORD_REACH`; an even mesh,
+        every near scenario, is unchanged)."""
         return self._coarse(scenario, chord_reach=SCREEN_CHORD_REACH)
 
     # -----------------------------------------------------------------------------------------
@@ -484,7 +478,7 @@ class Planner:
                 session.solve_cap = FINE_CAP
                 session.after_feasible = AFTER_FEASIBLE
             try:
-                solution = _fleet_verified(session, scenario, transcription, label, z0,
+                solution = _candidate_verified(session, scenario, transcription, label, z0,
                                            multipliers)
                 # A fleet's tie-break keeps each verification round near the previous one,
                 # so a crossing between the separation's rows can stay where it is (6
@@ -494,7 +488,7 @@ class Planner:
                         and transcription.proximal_weight):
                     solutions.append(solution)
                     with transcription.weighted(0.0):
-                        solution = _fleet_verified(session, scenario, transcription, label,
+                        solution = _candidate_verified(session, scenario, transcription, label,
                                                    z0, multipliers)
             finally:
                 session.solve_cap, session.capped = None, False
@@ -536,12 +530,13 @@ class Planner:
         return iteration >= session.max_iterations
 
 
-def _fleet_verified(
+def _candidate_verified(
     session: Session, scenario: Scenario, transcription: Transcription, label: str,
     z0: np.ndarray, multipliers: tuple[np.ndarray, np.ndarray] | None,
 ) -> Solution:
-    """A cold candidate's verified solve, with a large fleet's tie-break and margins (a
-    fleet's proximal tie-break, while its weight is on, with its own margins)."""
+    """A cold candidate's verified solve, with the margins and steering-change weight a
+    fleet starts with (:func:`.continuation.fleet_margins`, :func:`.continuation.tie_broken`;
+    the proximal tie-break's margins only while its weight is on)."""
     return solve_verified(
         session, tie_broken(scenario, COARSE_NODES), transcription, label, z0, multipliers,
         margins=fleet_margins(scenario, COARSE_NODES, bool(transcription.proximal_weight)),

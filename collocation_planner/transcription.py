@@ -104,6 +104,7 @@ class Transcription:
         cache: NlpCache | None = None,
         cold_options: dict | None = None,
         warm_options: dict | None = None,
+        proximal_weight: float = PROXIMAL_WEIGHT,
     ) -> None:
         self.shape = shape
         self.layout = shape.layout
@@ -152,8 +153,11 @@ class Transcription:
         )
         self._reference = None  # where steering_reference sits in p
         #: Weight [1/rad^2] of a proximal shape's tie-break in the next solves (0: the
-        #: scenario's own cost, for a solve the tie-break held back).
-        self.proximal_weight = PROXIMAL_WEIGHT if getattr(shape, "proximal", False) else 0.0
+        #: scenario's own cost, for a solve the tie-break held back; always 0 without it).
+        self.proximal_weight = proximal_weight if getattr(shape, "proximal", False) else 0.0
+        # (reference steering, weight) of the last solve's tie-break, to take it out of
+        # every objective handed back.
+        self._tie_break: tuple[np.ndarray, float] | None = None
         if getattr(shape, "proximal", False):
             reference = ca.reshape(parameters["steering_reference"], *decision["steering"].shape)
             cost += parameters["proximal_weight"] * ca.sumsqr(decision["steering"] - reference)
@@ -405,8 +409,20 @@ class Transcription:
     @property
     def feasible_iterate(self) -> tuple[float, np.ndarray, np.ndarray, np.ndarray] | None:
         """(objective, x, lam_x, lam_g) of the last solve's cheapest feasible iterate
-        (:data:`.ipopt_monitor.FEASIBLE`), None if it had none or no monitor."""
-        return None if self._monitor is None else self._monitor.feasible
+        (:data:`.ipopt_monitor.FEASIBLE`; the objective without the tie-break, as
+        :meth:`solve`'s), None if it had none or no monitor."""
+        if self._monitor is None or self._monitor.feasible is None:
+            return None
+        objective, x, lam_x, lam_g = self._monitor.feasible
+        return self._scenario_cost(objective, x), x, lam_x, lam_g
+
+    def _scenario_cost(self, objective: float, z: np.ndarray) -> float:
+        """``objective`` of the last solve at ``z`` without its proximal tie-break."""
+        if self._tie_break is None:
+            return objective
+        reference, weight = self._tie_break
+        steering = self.layout.part(np.ravel(z), "steering")
+        return objective - weight * float(np.sum((steering - reference) ** 2))
 
     def solve(
         self,
@@ -436,19 +452,17 @@ class Transcription:
         # against 13 on the seed), so it gets the solver of a start without multipliers.
         kind = "cold" if multipliers is None else "warm" if warm else None
         solver = self._solver_for(kind)
-        if self._reference is None:
-            solution = solver(**arguments)
-            return solution, solver.stats()
-        # A proximal shape: the tie-break's reference is this solve's start, and the cost
-        # handed back is the scenario's, without it.
-        reference = self.layout.part(x0, "steering")
-        arguments["p"] = np.array(p, dtype=float)
-        arguments["p"][self._reference] = reference.ravel(order="F")
-        arguments["p"][self._weight] = self.proximal_weight
+        self._tie_break = None
+        if self._reference is not None:
+            # A proximal shape: the tie-break's reference is this solve's start, and the
+            # cost handed back is the scenario's, without it.
+            reference = self.layout.part(x0, "steering")
+            arguments["p"] = np.array(p, dtype=float)
+            arguments["p"][self._reference] = reference.ravel(order="F")
+            arguments["p"][self._weight] = self.proximal_weight
+            self._tie_break = (reference, self.proximal_weight)
         solution = solver(**arguments)
-        steering = self.layout.part(np.asarray(solution["x"]).ravel(), "steering")
-        solution["f"] = float(solution["f"]) - self.proximal_weight * float(
-            np.sum((steering - reference) ** 2))
+        solution["f"] = self._scenario_cost(float(solution["f"]), np.asarray(solution["x"]))
         return solution, solver.stats()
 
     def objective_and_gradient(self, z: np.ndarray, p: np.ndarray) -> tuple[float, np.ndarray]:

@@ -182,3 +182,19 @@ def _cold_then_warm(fleet):
     assert warm.success, warm.message
     assert warm.initial_guess == "warm"
     return cold, warm
+
+
+def test_a_fleets_cost_outside_a_solve_is_the_scenarios_own(eight):
+    # The proximal tie-break belongs to the solves (each sets its reference and weight): the
+    # cost evaluated at the packed parameters is the scenario's, here tf alone (0.765 more
+    # when the packed weight was the tie-break's).
+    from collocation_planner.active_set import initial_world
+
+    five = eight.replace(vehicle_names=eight.vehicle_names[:5], starts=eight.starts[:5],
+                         nodes=17)
+    planner = Planner()
+    transcription, _ = planner.transcription(planner.shape_for(five))
+    assert transcription.shape.proximal
+    z = transcription.layout.pack(tf=150.0, states=1.0, steering=0.3, midpoints=1.0)
+    p = transcription.pack(initial_world(five, transcription, z))
+    assert transcription.objective_and_gradient(z, p)[0] == pytest.approx(150.0)
