@@ -562,26 +562,46 @@ def test_a_far_goal_that_had_no_plan_plans_in_its_first_screen(
 
 
 def test_a_far_goal_whose_coarse_optimum_is_a_detour_plans_near_its_route_time(
-    seed_scenario: Scenario,
+    seed_scenario: Scenario, monkeypatch: pytest.MonkeyPatch
 ) -> None:
-    # To (800, 200) the first coarse optimum detours (4645 s against the route's 4120 s: the
-    # first long interval's chord margin inflates the field's last obstacles by 14 m) and
-    # every fine plan from it failed (no plan after 6564 iterations, 29 s); screened again on
-    # a coarse mesh whose intervals near the obstacles are shorter, it plans in 389.
+    # To (800, 200) the unfloored coarse optimum detoured (4645 s against the route's 4120 s:
+    # the first long interval's chord margin inflated the field's last obstacles by 14 m).
+    # The first screen is chord-floored now and no longer detours there, so the detour test
+    # is made to fire (DETOUR below 1): the guesses are screened again on the other coarse
+    # mesh, the cheaper screen is kept, and the plan is at the route's time.
+    from collocation_planner import screening
     from collocation_planner.mesh import route_time
 
-    scenario, result = _far_plan(seed_scenario, (800.0, 200.0), 1000, max_solve_time=10.0)
+    monkeypatch.setattr(screening, "DETOUR", 0.5)
+    seen: list = []
+    scenario, result = _far_plan(seed_scenario, (800.0, 200.0), 1000, seen,
+                                 max_solve_time=10.0)
     assert result.final_time < 1.01 * route_time(scenario)
+    first_fine = next(i for i, p in enumerate(seen) if p.stage == "fine_solve")
+    route_screens = {i for i, p in enumerate(seen[:first_fine]) if p.is_iteration
+                     and p.candidate == "route (coarse)" and p.iteration == 0}
+    assert len(route_screens) == 2  # the first screen and the detour's
 
 
 def test_a_far_goal_stops_a_wandering_fine_solve_for_its_next_fallback(
-    seed_scenario: Scenario,
+    seed_scenario: Scenario, monkeypatch: pytest.MonkeyPatch
 ) -> None:
-    # To (900, -400) the route's plan fails verification; the resumed straight guess's fine
-    # solve then wandered for the whole 3000-iteration limit before the rescreen's plan
-    # verified (3549 iterations). Stopped at FINE_CAP the same plan came in 2051; with the
-    # stop after a feasible point the straight guess's fine solve answers in 272 (512 in all).
-    _far_plan(seed_scenario, (900.0, -400.0), 2500)
+    # To (900, -400), before the far NLP's rows were scaled and its first screen floored,
+    # the route's plan failed verification; the resumed straight guess's fine solve then
+    # wandered for the whole 3000-iteration limit before the rescreen's plan verified (3549
+    # iterations). Stopped at FINE_CAP the same plan came in 2051. The later fixes (and the
+    # stop after a feasible point, which would answer first) are lifted to keep the cap
+    # tested on the case it was made for; with them the goal plans in 118.
+    from collocation_planner import planner
+    from collocation_planner.planner import FINE_CAP
+
+    monkeypatch.setattr(planner, "GRADED_OPTIONS", {})
+    monkeypatch.setattr(planner, "SCREEN_CHORD_REACH", None)
+    monkeypatch.setattr(planner, "AFTER_FEASIBLE", None)
+    seen: list = []
+    _far_plan(seed_scenario, (900.0, -400.0), 2500, seen)
+    fine = [p.iteration for p in seen if p.is_iteration and p.stage == "fine_solve"]
+    assert max(fine) == FINE_CAP  # a fine solve stopped at the cap, and the plan came after
 
 
 def test_a_far_goal_whose_fine_solve_wanders_off_a_feasible_point_answers_with_it(
