@@ -20,7 +20,8 @@ from .scenario import Scenario
 
 __all__ = [
     "CONTINUATION_VEHICLES", "FLEET_CONTROL_WEIGHT", "FLEET_FINE_OPTIONS", "FLEET_FINE_PROXIMAL",
-    "FLEET_MARGINS", "FLEET_SCREEN_PROXIMAL", "PROXIMAL_MARGINS", "continued_size", "continues",
+    "FLEET_MARGINS", "FLEET_ORDERING_OPTIONS", "FLEET_SCREEN_PROXIMAL", "PROXIMAL_MARGINS",
+    "continued_size", "continues",
     "fleet_margins", "screen_proximal_weight", "tie_broken",
 ]
 
@@ -35,6 +36,14 @@ CONTINUATION_VEHICLES = 12
 #: constraint regularisation keeps the steps. On the intermediate mesh it costs more
 #: iterations than it saves (measured in docs/performance.md).
 FLEET_FINE_OPTIONS = {"ipopt.perturb_always_cd": "yes"}
+
+#: Ipopt options of every NLP of those fleets, coarse and fine: MUMPS's METIS ordering
+#: (nested dissection) instead of QAMD (:data:`.planner.DEFAULT_SOLVER_OPTIONS`). Their KKT
+#: systems couple every vehicle with every other at each node's separation rows, and there
+#: an iteration costs ~16 % less: 16 vehicles 14.3 -> 12.1 s a cold plan (208 iterations
+#: against 206, the same tf), while for 2-8 vehicles it is no faster (the four-vehicle plan
+#: 25 % slower; docs/performance.md, "Fleets: the KKT ordering").
+FLEET_ORDERING_OPTIONS = {"ipopt.mumps_pivot_order": 5}
 
 
 #: Steering-change weight [1/rad^2] of those fleets' fine solves, at least: only the last
@@ -103,7 +112,8 @@ def tie_broken(scenario: Scenario, coarse_nodes: int) -> Scenario:
 
 
 def continues(scenario: Scenario, coarse_nodes: int) -> bool:
-    """Whether ``scenario``'s coarse solution goes through an intermediate mesh."""
+    """Whether ``scenario``'s coarse solution is carried to its fine mesh this module's
+    way (zero multipliers, the margins and weights above)."""
     return continued_size(scenario.vehicle_count, scenario.nodes, coarse_nodes)
 
 

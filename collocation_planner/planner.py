@@ -34,6 +34,7 @@ from .continuation import (
     CONTINUATION_VEHICLES,
     FLEET_FINE_OPTIONS,
     FLEET_FINE_PROXIMAL,
+    FLEET_ORDERING_OPTIONS,
     continued_size,
     continues,
     fleet_margins,
@@ -222,7 +223,7 @@ class Planner:
         method: CollocationMethod | None = None, cache: NlpCache | None = None,
     ) -> None:
         self.cache = cache if cache is not None else NlpCache.from_environment()
-        self._solver_options = {**DEFAULT_SOLVER_OPTIONS, **(solver_options or {})}
+        self._solver_options = dict(solver_options or {})
         self._checks_per_interval = checks_per_interval
         self.method = method
         # Most recently used last; bounded, since a node whose N changes at runtime would
@@ -277,13 +278,18 @@ class Planner:
             self._transcriptions.move_to_end(key)
             return self._transcriptions[key], 0.0
         started = time.perf_counter()
-        options = {**self._solver_options, "ipopt.tol": tolerance}
-        if scaled:
-            options = {**options, **GRADED_OPTIONS}
         continued = (isinstance(shape, ProblemShape)
                      and continued_size(shape.vehicles, shape.nodes, COARSE_NODES))
+        # The defaults, then what the shape asks for, then this Planner's own options.
+        options = dict(DEFAULT_SOLVER_OPTIONS)
+        if isinstance(shape, ProblemShape) and shape.vehicles >= CONTINUATION_VEHICLES:
+            options.update(FLEET_ORDERING_OPTIONS)
         if continued:
-            options = {**FLEET_FINE_OPTIONS, **options}
+            options.update(FLEET_FINE_OPTIONS)
+        if scaled:
+            options.update(GRADED_OPTIONS)
+        options.update(self._solver_options)
+        options["ipopt.tol"] = tolerance
         warm_options = WARM_OPTIONS
         if getattr(shape, "proximal", False) and shape.vehicles < CONTINUATION_VEHICLES:
             warm_options = {**WARM_OPTIONS, **FLEET_WARM_OPTIONS}

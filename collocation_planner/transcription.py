@@ -376,6 +376,11 @@ class Transcription:
                                              {**self._options, **extra, **derivatives})
         return self._variants[kind]
 
+    @property
+    def solver_options(self) -> dict:
+        """The CasADi/Ipopt options this NLP's main solver was built with (a copy)."""
+        return dict(self._options)
+
     def prepare_variants(self) -> None:
         """Build every solver variant now rather than at its first solve."""
         for kind in self._variant_options:

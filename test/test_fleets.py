@@ -10,6 +10,7 @@ from collocation_planner import continuation
 from collocation_planner.bench import moved_starts
 from collocation_planner.continuation import (
     FLEET_FINE_PROXIMAL,
+    FLEET_ORDERING_OPTIONS,
     FLEET_SCREEN_PROXIMAL,
     PROXIMAL_MARGINS,
     continues,
@@ -20,7 +21,7 @@ from collocation_planner.continuation import (
 from collocation_planner.fleet_bench import fleet_family
 from collocation_planner.fleet_guess import goal_slots, prioritised_guess
 from collocation_planner.layout import PROXIMAL_WEIGHT, parameter_sizes, problem_shape
-from collocation_planner.planner import Planner
+from collocation_planner.planner import DEFAULT_SOLVER_OPTIONS, Planner
 from collocation_planner.scenario import load_scenario
 from collocation_planner.screening import COARSE_NODES, guesses
 from collocation_planner.simulate import simulate_plan
@@ -120,6 +121,23 @@ def test_a_continued_fleets_fine_nlp_gets_its_own_proximal_weight(eight):
     assert coarse.proximal_weight == PROXIMAL_WEIGHT
     built, _ = planner.transcription(planner.shape_for(eight.replace(nodes=35)))
     assert built.proximal_weight == PROXIMAL_WEIGHT
+
+
+def test_a_large_fleets_nlps_are_ordered_by_metis_unless_the_planner_says_otherwise(eight):
+    # METIS costs a 16-vehicle iteration ~16 % less and the four-vehicle plan 25 % more
+    # (docs/performance.md, "Fleets: the KKT ordering"); a Planner's own options still win.
+    sixteen = load_scenario(CONFIG / "fleet16_scenario.yaml")
+    twelve = sixteen.replace(vehicle_names=sixteen.vehicle_names[:12],
+                             starts=sixteen.starts[:12], nodes=COARSE_NODES)
+    order = "ipopt.mumps_pivot_order"
+    planner = Planner()
+    fleet, _ = planner.transcription(planner.shape_for(twelve))
+    assert fleet.solver_options[order] == FLEET_ORDERING_OPTIONS[order]
+    small, _ = planner.transcription(planner.shape_for(eight.replace(nodes=COARSE_NODES)))
+    assert small.solver_options[order] == DEFAULT_SOLVER_OPTIONS[order] != 5
+    mine = Planner(solver_options={order: 6})
+    built, _ = mine.transcription(mine.shape_for(twelve))
+    assert built.solver_options[order] == 6
 
 
 def test_eight_vehicles_replan_warm_after_their_starts_moved(eight):
