@@ -49,6 +49,7 @@ from .layout import (
     problem_shape,
 )
 from .nlp_cache import DERIVATIVES, NlpCache, NlpSizes, cache_key
+from .separation_derivatives import incidence, nlp_derivatives
 from .trajectory import hermite_basis
 
 __all__ = [
@@ -179,12 +180,25 @@ class Transcription:
         self.constraint_count = g.numel()
         nlp = {"x": z, "p": p, "f": cost, "g": g}
         self._solver, self._monitor = self._build_solver(
-            nlp, p.numel(), solver_options, on_iteration, cache
+            nlp, p.numel(), solver_options, on_iteration, cache,
+            self._closed_form(parameters["separation_mask"]),
         )
         # Ipopt fixes its options when built: solves that want others get a solver of their
         # own, built on first use from the same NLP and derivative functions (cheap).
         self._variant_options = {"cold": cold_options, "warm": warm_options}
         self._variants: dict[str, ca.Function] = {}
+
+    def _closed_form(self, separation_mask: ca.SX) -> tuple[ca.DM, ca.DM, ca.SX] | None:
+        """(E_x, E_y, mask) of the separation rows whose derivatives are built in closed form
+        (:mod:`.separation_derivatives`): a shape's rows at the nodes only; else None."""
+        if not getattr(self.shape, "separation_at_nodes", False) or not self.separation_index.size:
+            return None
+        e_x, e_y = incidence(
+            self.shape.pairs, self.separation_index, self.shape.points,
+            self.shape.checks_per_interval + 1, self.layout.states.start,
+            self.shape.vehicles, self.layout.size,
+        )
+        return e_x, e_y, separation_mask[[int(i) for i in self.separation_index]]
 
     def _separation_columns(self) -> np.ndarray:
         """The clearance points (columns of the pair-major (pairs, points) grid) where every
@@ -327,6 +341,7 @@ class Transcription:
         self, nlp: dict[str, ca.SX], parameter_count: int, solver_options: dict | None,
         on_iteration: Callable[[int, float, float], bool] | None,
         cache: NlpCache | None = None,
+        closed_form: tuple[ca.DM, ca.DM, ca.SX] | None = None,
     ) -> tuple[ca.Function, IterationMonitor | None]:
         options = {
             "print_time": False,
@@ -361,6 +376,8 @@ class Transcription:
                 self.from_cache = True
             else:
                 self.unsaved = (key, sizes, cache)
+        if closed_form is not None and not self.from_cache:
+            options.update(nlp_derivatives(nlp, self.rows["separation"], *closed_form))
         self._oracle, self._options = oracle, options
         return ca.nlpsol("collocation", "ipopt", oracle, options), monitor
 

@@ -175,3 +175,30 @@ def test_separation_multipliers_keep_their_force_per_unit_time_onto_a_finer_mesh
     )
     per_row = 0.8 * (4 / 8) * (2 if fine_at_nodes and not coarse_at_nodes else 1)
     np.testing.assert_allclose(fine_lam_g[fine.rows["separation"]], per_row)
+
+
+@pytest.mark.parametrize("penalty", [False, True])
+def test_a_fleets_closed_form_derivatives_are_the_nlps_own(penalty):
+    # The node separation rows' Jacobian and Hessian are built in closed form
+    # (separation_derivatives.py); CasADi's AD of the same NLP is the reference, at a random
+    # point with random parameters (a separation mask of zeros and ones) and multipliers.
+    import casadi as ca
+
+    from collocation_planner.layout import parameter_slice
+
+    shape = ProblemShape(vehicles=4, obstacles=1, nodes=6, separation_at_nodes=True,
+                         penalty=penalty, proximal=True)
+    built = Transcription(shape)
+    reference = ca.nlpsol("reference", "ipopt", built._oracle,
+                          {"print_time": False, "ipopt.print_level": 0})
+    rng = np.random.default_rng(3)
+    z = rng.normal(size=built.variable_count) * 5.0
+    p = rng.uniform(0.5, 2.0, size=built._oracle.size1_in(1))
+    mask = parameter_slice(shape, "separation_mask")
+    p[mask] = rng.integers(0, 2, size=mask.stop - mask.start)
+    lam_g = rng.normal(size=built.constraint_count)
+    for name, arguments in (("nlp_jac_g", [z, p]), ("nlp_hess_l", [z, p, 0.7, lam_g])):
+        mine, theirs = built._solver.get_function(name), reference.get_function(name)
+        for ours, expected in zip(mine.call(arguments), theirs.call(arguments)):
+            np.testing.assert_allclose(np.asarray(ca.DM(ours)), np.asarray(ca.DM(expected)),
+                                       rtol=1e-10, atol=1e-9)
