@@ -13,6 +13,17 @@ other and Ipopt spends most of a cold plan pulling them apart. Here, instead:
    a start delay, the earliest that keeps ``SLOT_SPACING[0] x min_separation`` from the
    vehicles already timed (moving obstacles to it), and turns on the spot while it waits.
 
+A fleet of :data:`RETIMED_VEHICLES` or more, whose routes run side by side in two columns,
+gets two more steps, each worth little alone (docs/performance.md, "Fleets: the 16-vehicle
+coarse screen with the tie-break"):
+
+5. every vehicle still closer than that to another is timed again against all the others,
+   not only those before it, until no delay changes (:func:`_retimed`);
+6. its guess follows the kinematics at the start (:func:`_turning_start`): it waits
+   spinning at full lock, where the ground speed is zero, and then drives a route that
+   first turns on a circle from the heading it has, instead of sliding along a straight
+   first leg while its heading catches up (metres of defect in the coarse intervals).
+
 The result is an :class:`~.guess.InitialGuess` like the others, solved jointly afterwards, so
 the shared final time and every hard constraint stay the joint problem's.
 """
@@ -20,21 +31,24 @@ the shared final time and every hard constraint stay the joint problem's.
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 
 import numpy as np
 
+from .continuation import CONTINUATION_VEHICLES
 from .guess import (
     DEFAULT_CLEARANCE,
     InitialGuess,
     _route_final_time,
     _route_for,
     _route_yaw,
+    _turning_route,
     node_guess,
     route_length,
 )
-from .scenario import Circle, Scenario, VehicleParams
+from .scenario import Circle, Pose, Scenario, VehicleParams
 
-__all__ = ["SLOT_SPACING", "goal_slots", "prioritised_guess"]
+__all__ = ["RETIMED_VEHICLES", "SLOT_SPACING", "goal_slots", "prioritised_guess"]
 
 #: Slot spacing as a multiple of ``min_separation``, tried in turn until the slots fit: room
 #: for the collocation error and the vehicles' final approach.
@@ -47,6 +61,15 @@ _SLOT_RADIUS = 0.25
 _DELAY_STEPS = 12
 #: Samples of the time grid the separations of the guess are measured at, per interval.
 _SAMPLES_PER_INTERVAL = 4
+
+#: Fleets of this many vehicles or more get steps 5 and 6 of the module docstring. Smaller
+#: fleets keep the guess as it was: on the 8-vehicle starts the steps cost iterations on four
+#: of seven start sets (docs/performance.md, "Fleets: the 16-vehicle coarse screen with the
+#: tie-break").
+RETIMED_VEHICLES = CONTINUATION_VEHICLES
+#: Rounds of :func:`_retimed` at most, and the start delays it tries per vehicle.
+_RETIME_ROUNDS = 3
+_RETIME_DELAY_STEPS = 24
 
 
 def _lattice(radius: float, spacing: float, offset: np.ndarray) -> np.ndarray:
@@ -144,6 +167,78 @@ def _timed_yaw(
     return np.where(times > delay + travel, yaw + spin * (times - delay - travel), yaw)
 
 
+def _gap(path: np.ndarray, others: list[np.ndarray]) -> float:
+    """Least distance [m] of ``path`` to any of ``others`` at the same samples (inf if none)."""
+    return min((float(np.hypot(*(path - other).T).min()) for other in others), default=math.inf)
+
+
+def _retimed(
+    delays: dict[int, float],
+    path_of: Callable[[int, float], np.ndarray],
+    slack: dict[int, float],
+    order: list[int],
+    clearance: float,
+) -> dict[int, float]:
+    """``delays`` [s] with each vehicle (in ``order``) that comes closer than ``clearance``
+    [m] to another re-timed against all the others: the earliest of
+    :data:`_RETIME_DELAY_STEPS` delays over its ``slack`` [s] that keeps the clearance, else
+    the one that comes closest, if it is better than its own; for up to
+    :data:`_RETIME_ROUNDS` rounds, until no delay changes. ``path_of(v, delay)``: vehicle
+    v's positions at the separation samples.
+
+    The first pass times each vehicle against those before it only, so a vehicle timed early
+    is never moved for one timed after it: in a column the one behind, with the longer
+    route, goes first and keeps its start delay of 0 while the one ahead cannot wait for it
+    (16 vehicles: 90 separation rows of the coarse mesh violated; 73 after this).
+    """
+    delays = dict(delays)
+    paths = {v: path_of(v, delays[v]) for v in order}
+    for _ in range(_RETIME_ROUNDS):
+        changed = False
+        for v in order:
+            others = [paths[u] for u in order if u != v]
+            best_gap = _gap(paths[v], others)
+            if best_gap >= clearance:
+                continue
+            for delay in np.linspace(0.0, slack[v], _RETIME_DELAY_STEPS):
+                path = path_of(v, float(delay))
+                gap = _gap(path, others)
+                if gap > best_gap + 1e-9:
+                    delays[v], paths[v], best_gap, changed = float(delay), path, gap, True
+                if gap >= clearance:
+                    break
+        if not changed:
+            break
+    return delays
+
+
+def _turning_start(
+    scenario: Scenario, v: int, slot: Circle, plain_route: np.ndarray, delay: float,
+    final_time: float, times: np.ndarray,
+) -> tuple[np.ndarray, np.ndarray]:
+    """Positions (len(times), 2) [m] and headings [rad] at ``times`` of vehicle ``v`` that
+    spins at full lock for ``delay`` [s] (towards the first leg of its ``plain_route``),
+    drives to ``slot`` at full speed on a route that first turns from the heading it then
+    has (:func:`.guess._turning_route`), and spins at full lock from its arrival to
+    ``final_time`` [s]: dynamically consistent but for the corners of the route."""
+    pose, vehicle = scenario.starts[v], scenario.limits(v)
+    spin = vehicle.speed / vehicle.wheelbase * math.sin(vehicle.max_steering)  # [rad/s]
+    first = plain_route[min(1, len(plain_route) - 1)] - plain_route[0]
+    side = 1.0 if math.remainder(math.atan2(first[1], first[0]) - pose.yaw,
+                                 2.0 * math.pi) >= 0.0 else -1.0
+    spun = pose.yaw + side * spin * delay
+    route = _turning_route(scenario, scenario.vehicle_names[v], Pose(pose.x, pose.y, spun),
+                           DEFAULT_CLEARANCE, slot)
+    length = route_length(route)
+    travel = min(length / vehicle.speed, final_time - delay)
+    points = _along(route, _pace(length, delay, travel, times))
+    s = np.linspace(0.0, length, 2 * len(times))
+    along = _route_yaw(route, s, spun, vehicle.wheelbase, ramp=False)
+    yaw = np.interp(np.clip((times - delay) / max(travel, 1e-9), 0.0, 1.0) * length, s, along)
+    yaw = np.where(times < delay, pose.yaw + side * spin * times, yaw)
+    return points, np.where(times > delay + travel, yaw + spin * (times - delay - travel), yaw)
+
+
 def prioritised_guess(scenario: Scenario, nodes: int | None = None) -> InitialGuess | None:
     """The prioritised guess (see the module docstring) at ``nodes`` nodes (default
     ``scenario.nodes``); None if the goal slots do not fit.
@@ -157,9 +252,9 @@ def prioritised_guess(scenario: Scenario, nodes: int | None = None) -> InitialGu
         return None
     starts = np.array([[p.x, p.y] for p in scenario.starts])
     slot_of = _assign_slots(starts, slots, np.array([scenario.goal.x, scenario.goal.y]))
+    targets = [Circle(*slots[slot_of[v]], _SLOT_RADIUS) for v in range(len(starts))]
     routes = [
-        _route_for(scenario, name, pose, DEFAULT_CLEARANCE,
-                   Circle(*slots[slot_of[v]], _SLOT_RADIUS))
+        _route_for(scenario, name, pose, DEFAULT_CLEARANCE, targets[v])
         for v, (name, pose) in enumerate(zip(scenario.vehicle_names, scenario.starts))
     ]
     lengths = np.array([route_length(r) for r in routes])
@@ -167,32 +262,41 @@ def prioritised_guess(scenario: Scenario, nodes: int | None = None) -> InitialGu
     final_time = _route_final_time(scenario, lengths)
     samples = np.linspace(0.0, final_time, _SAMPLES_PER_INTERVAL * (count - 1) + 1)
     clearance = scenario.min_separation * SLOT_SPACING[0]
+    travels = {v: min(lengths[v] / speeds[v], final_time) for v in range(len(routes))}
 
+    def path_of(v: int, delay: float) -> np.ndarray:
+        return _along(routes[v], _pace(lengths[v], delay, travels[v], samples))
+
+    order = [int(v) for v in np.argsort(-lengths, kind="stable")]
     timed: list[np.ndarray] = []  # positions at ``samples`` of the vehicles timed so far
     delays: dict[int, float] = {}
-    for v in np.argsort(-lengths, kind="stable"):
-        travel = min(lengths[v] / speeds[v], final_time)
+    for v in order:
         best, best_gap = 0.0, -math.inf
         # The earliest start that keeps the clearance wins; else the one that comes closest.
-        for delay in np.linspace(0.0, final_time - travel, _DELAY_STEPS):
-            path = _along(routes[v], _pace(lengths[v], delay, travel, samples))
-            gap = min(
-                (float(np.hypot(*(path - other).T).min()) for other in timed), default=math.inf
-            )
+        for delay in np.linspace(0.0, final_time - travels[v], _DELAY_STEPS):
+            gap = _gap(path_of(v, float(delay)), timed)
             if gap > best_gap + 1e-9:
                 best, best_gap = float(delay), gap
             if gap >= clearance:
                 break
-        delays[int(v)] = best
-        timed.append(_along(routes[v], _pace(lengths[v], best, travel, samples)))
+        delays[v] = best
+        timed.append(path_of(v, best))
 
     node_times = np.linspace(0.0, final_time, count)
+    large = scenario.vehicle_count >= RETIMED_VEHICLES
+    if large:
+        delays = _retimed(delays, path_of, {v: final_time - travels[v] for v in order}, order,
+                          clearance)
     xs, ys, yaws = [], [], []
     for v, (route, pose) in enumerate(zip(routes, scenario.starts)):
-        travel = min(lengths[v] / speeds[v], final_time)
-        points = _along(route, _pace(lengths[v], delays[v], travel, node_times))
+        if large:
+            points, yaw = _turning_start(scenario, v, targets[v], route, delays[v],
+                                         final_time, node_times)
+        else:
+            points = _along(route, _pace(lengths[v], delays[v], travels[v], node_times))
+            yaw = _timed_yaw(scenario.limits(v), route, pose.yaw, delays[v], travels[v],
+                             node_times)
         xs.append(points[:, 0])
         ys.append(points[:, 1])
-        yaws.append(_timed_yaw(scenario.limits(v), route, pose.yaw, delays[v], travel,
-                               node_times))
+        yaws.append(yaw)
     return node_guess(scenario, final_time, xs, ys, yaws, "prioritised")

@@ -523,13 +523,14 @@ _TURN_SLACK = 1.25
 
 
 def _turning_route(
-    scenario: Scenario, name: str, pose: Pose, clearance: float
+    scenario: Scenario, name: str, pose: Pose, clearance: float, goal: Circle | None = None
 ) -> np.ndarray:
     """The route from ``pose`` that first turns on a circle (:data:`_TURN_SLACK` x the
     tightest radius) until it heads for the next point of the shortest route, then follows
     the shortest route from there. Falls back to the plain route where the arc would come
-    within ``obstacle_margin + clearance`` of an obstacle."""
-    route = _route_for(scenario, name, pose, clearance)
+    within ``obstacle_margin + clearance`` of an obstacle. ``goal``: where the route ends
+    (default the scenario's goal)."""
+    route = _route_for(scenario, name, pose, clearance, goal)
     if len(route) < 2:
         return route
     vehicle = scenario.limits(name)
@@ -563,7 +564,7 @@ def _turning_route(
             return route
     end = Pose(float(arc[-1, 0]), float(arc[-1, 1]), heading)
     try:
-        rest = _route_for(scenario, name, end, clearance)
+        rest = _route_for(scenario, name, end, clearance, goal)
     except NoRouteError:
         return route
     return np.concatenate([arc, rest[1:]])
