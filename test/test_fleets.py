@@ -7,6 +7,7 @@ import numpy as np
 import pytest
 
 from collocation_planner import continuation
+from collocation_planner.active_set import initial_world
 from collocation_planner.bench import moved_starts
 from collocation_planner.continuation import (
     FLEET_FINE_PROXIMAL,
@@ -18,9 +19,11 @@ from collocation_planner.continuation import (
     tie_broken,
 )
 from collocation_planner.fleet_bench import fleet_family
-from collocation_planner.fleet_guess import goal_slots, prioritised_guess
+from collocation_planner.fleet_guess import RETIMED_VEHICLES, goal_slots, prioritised_guess
 from collocation_planner.layout import PROXIMAL_WEIGHT, parameter_sizes, problem_shape
+from collocation_planner.nlp_cache import NlpCache
 from collocation_planner.planner import Planner
+from collocation_planner.refinement import guess_point
 from collocation_planner.scenario import load_scenario
 from collocation_planner.screening import COARSE_NODES, guesses
 from collocation_planner.simulate import simulate_plan
@@ -188,8 +191,6 @@ def test_a_fleets_cost_outside_a_solve_is_the_scenarios_own(eight):
     # The proximal tie-break belongs to the solves (each sets its reference and weight): the
     # cost evaluated at the packed parameters is the scenario's, here tf alone (0.765 more
     # when the packed weight was the tie-break's).
-    from collocation_planner.active_set import initial_world
-
     five = eight.replace(vehicle_names=eight.vehicle_names[:5], starts=eight.starts[:5],
                          nodes=17)
     planner = Planner()
@@ -198,3 +199,28 @@ def test_a_fleets_cost_outside_a_solve_is_the_scenarios_own(eight):
     z = transcription.layout.pack(tf=150.0, states=1.0, steering=0.3, midpoints=1.0)
     p = transcription.pack(initial_world(five, transcription, z))
     assert transcription.objective_and_gradient(z, p)[0] == pytest.approx(150.0)
+
+
+def test_sixteen_vehicles_coarse_start_is_nearer_feasible_than_the_first_pass_timing():
+    # Issue #11: the coarse screen of the 16-vehicle plan crawled for ~40 iterations through
+    # the guess's overlaps and start defects (the first-pass timing and a start that slides
+    # along its route while the heading catches up: 192.5 m^2 of separation rows and 107 m
+    # of position defects); re-timed and turning from its heading: 126.8 m^2 and 68.5 m.
+    sixteen = load_scenario(CONFIG / "fleet16_scenario.yaml").replace(nodes=COARSE_NODES)
+    guess = prioritised_guess(sixteen, COARSE_NODES)
+    assert guess is not None and len(guess.x) >= RETIMED_VEHICLES
+    planner = Planner(cache=NlpCache(None))
+    coarse, _ = planner.transcription(planner.shape_for(sixteen))
+    z0 = guess_point(sixteen, coarse, guess)
+    violated: dict[str, float] = {}
+    for amount, kind, _, _ in coarse.violations(
+            z0, coarse.pack(initial_world(sixteen, coarse, z0)), guess.final_time):
+        violated[kind] = violated.get(kind, 0.0) + amount
+    assert violated["separation"] < 150.0
+    assert violated["x defect"] + violated["y defect"] < 85.0
+    # Every vehicle still starts where it is, heading as it does, and ends in its own slot.
+    assert np.allclose(guess.x[:, 0], [p.x for p in sixteen.starts])
+    assert np.allclose(guess.yaw[:, 0], [p.yaw for p in sixteen.starts])
+    ends = np.column_stack([guess.x[:, -1], guess.y[:, -1]])
+    assert min(np.hypot(*(a - b)) for a, b in itertools.combinations(ends, 2)) > (
+        sixteen.min_separation)
