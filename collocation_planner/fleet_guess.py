@@ -63,9 +63,9 @@ _DELAY_STEPS = 12
 _SAMPLES_PER_INTERVAL = 4
 
 #: Fleets of this many vehicles or more get steps 5 and 6 of the module docstring. Smaller
-#: fleets keep the guess as it was: on the 8-vehicle starts the steps cost iterations on four
-#: of seven start sets (docs/performance.md, "Fleets: the 16-vehicle coarse screen with the
-#: tie-break").
+#: fleets keep the guess as it was: on the 8-vehicle file the steps cost iterations on its
+#: own starts, its warm replan and two of five moved start sets (docs/performance.md,
+#: "Fleets: the 16-vehicle coarse screen with the tie-break").
 RETIMED_VEHICLES = CONTINUATION_VEHICLES
 #: Rounds of :func:`_retimed` at most, and the start delays it tries per vehicle.
 _RETIME_ROUNDS = 3
@@ -188,8 +188,7 @@ def _retimed(
 
     The first pass times each vehicle against those before it only, so a vehicle timed early
     is never moved for one timed after it: in a column the one behind, with the longer
-    route, goes first and keeps its start delay of 0 while the one ahead cannot wait for it
-    (16 vehicles: 90 separation rows of the coarse mesh violated; 73 after this).
+    route, goes first and keeps its start delay of 0 while the one ahead cannot wait for it.
     """
     delays = dict(delays)
     paths = {v: path_of(v, delays[v]) for v in order}
