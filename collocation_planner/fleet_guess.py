@@ -62,11 +62,12 @@ _DELAY_STEPS = 12
 #: Samples of the time grid the separations of the guess are measured at, per interval.
 _SAMPLES_PER_INTERVAL = 4
 
-#: Fleets of this many vehicles or more get steps 5 and 6 of the module docstring. Smaller
-#: fleets keep the guess as it was: on the 8-vehicle file the steps cost iterations on its
-#: own starts, its warm replan and two of five moved start sets (docs/performance.md,
-#: "Fleets: the 16-vehicle coarse screen with the tie-break").
-RETIMED_VEHICLES = CONTINUATION_VEHICLES
+#: Fleets of this many vehicles or more get steps 5 and 6 of the module docstring; smaller
+#: ones keep the guess as it was. Measured on the first k vehicles of the 16-vehicle file
+#: and four start sets, the steps pay from 13 vehicles on and cost iterations at 12 (one more
+#: than the first fleet of :mod:`.continuation`) and on the 8-vehicle file
+#: (docs/performance.md, "Fleets: the 16-vehicle coarse screen with the tie-break").
+RETIMED_VEHICLES = CONTINUATION_VEHICLES + 1
 #: Rounds of :func:`_retimed` at most, and the start delays it tries per vehicle.
 _RETIME_ROUNDS = 3
 _RETIME_DELAY_STEPS = 24
