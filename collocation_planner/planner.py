@@ -194,11 +194,25 @@ WARM_PROXIMAL_WEIGHT = 1.0
 #: multipliers pushed only 1e-6 off their bounds the first ten steps were cut by the fraction
 #: to the boundary to 0.3-20 % (docs/performance.md, "Fleets: 8 vehicles with the proximal
 #: tie-break, per stage").
+#:
+#: The start is near the new optimum, so each barrier problem is solved loosely
+#: (``barrier_tol_factor`` 300 against 10) and the barrier falls faster
+#: (``mu_superlinear_decrease_power`` 1.9 against 1.5): the replan spends its iterations on
+#: the moved starts, not on re-centring at every barrier value. A start moved back makes the
+#: filter cut the first steps to 1-3 % for ten iterations; the watchdog, tried after 5 such
+#: steps instead of 10, takes the full ones. Together: the 8-vehicle benchmark replan 20 -> 17
+#: iterations, starts moved -0.3 m warm in 17 (a cold plan of 160 before), 7 vehicles moved
+#: +1.5 m warm in 38 (cold, 371), 5-10 vehicles over five moves 749 -> 560 iterations; a
+#: ``barrier_tol_factor`` of 500 or more sent a start moved back to a cold plan
+#: (docs/performance.md, "Fleets: the 8-vehicle warm replan, per part").
 FLEET_WARM_OPTIONS = {
     "ipopt.mu_init": 1e-3,
     "ipopt.warm_start_bound_push": 1e-3,
     "ipopt.warm_start_slack_bound_push": 1e-3,
     "ipopt.warm_start_mult_bound_push": 1e-3,
+    "ipopt.barrier_tol_factor": 300.0,
+    "ipopt.mu_superlinear_decrease_power": 1.9,
+    "ipopt.watchdog_shortened_iter_trigger": 5,
 }
 
 

@@ -145,9 +145,17 @@ def test_eight_vehicles_replan_warm_after_their_starts_moved(eight):
     # solution and multipliers, without falling back to a cold plan.
     cold, warm = _cold_then_warm(eight)
     assert warm.iterations <= cold.iterations / 2
-    # Issue #11 asks for a fifth of the cold plan's time; the fleet's warm options: 20
-    # iterations (25 with WARM_OPTIONS alone, 27 before the stiffer warm tie-break).
-    assert warm.iterations <= 22
+    # Issue #11 asks for a fifth of the cold plan's time; the fleet's warm options: 17
+    # iterations (20 before their loose barrier problems, 25 with WARM_OPTIONS alone).
+    assert warm.iterations <= 18
+
+
+def test_eight_vehicles_replan_warm_after_their_starts_moved_back(eight):
+    # Every start 0.3 m back: the filter cut the first steps to a few per cent until the warm
+    # cap sent the replan to a cold plan (160 iterations); the fleet's warm options (the
+    # earlier watchdog, the loose barrier problems) keep it warm, in 17.
+    cold, warm = _cold_then_warm(eight, distance=-0.3)
+    assert warm.iterations <= cold.iterations / 2
 
 
 def test_only_fleets_of_five_or_more_get_the_proximal_term(eight):
@@ -190,13 +198,13 @@ def test_six_vehicles_replan_warm_with_the_stiffer_warm_tie_break(eight):
     assert warm.iterations <= 60  # 30 measured
 
 
-def _cold_then_warm(fleet):
+def _cold_then_warm(fleet, distance=0.5):
     """A verified cold plan of ``fleet`` and its verified warm replan from every start moved
-    0.5 m along its heading, without a fallback to a cold plan."""
+    ``distance`` [m] along its heading, without a fallback to a cold plan."""
     planner = Planner()
     cold = planner.plan(fleet)
     assert cold.success, cold.message
-    warm = planner.plan(moved_starts(fleet), warm_start=cold)
+    warm = planner.plan(moved_starts(fleet, distance), warm_start=cold)
     assert warm.success, warm.message
     assert warm.initial_guess == "warm"
     return cold, warm
