@@ -27,6 +27,7 @@ class IterationMonitor(ca.Callback):
         self._sizes = {"x": nx, "lam_x": nx, "g": ng, "lam_g": ng, "lam_p": np_, "f": 1}
         self._lbg, self._ubg = lbg, ubg
         self.on_iteration = on_iteration
+        self._index = {name: i for i, name in enumerate(ca.nlpsol_out())}
         self.iteration = 0
         #: (objective, x, lam_x, lam_g) of the cheapest iterate of the current solve whose
         #: largest violation was at most :data:`FEASIBLE`; reset with ``iteration``.
@@ -49,16 +50,25 @@ class IterationMonitor(ca.Callback):
         size = self._sizes.get(ca.nlpsol_out(i), 0)
         return ca.Sparsity.dense(size, 1) if size else ca.Sparsity(0, 0)
 
-    def eval(self, arg: list) -> list:
-        g = np.asarray(arg[ca.nlpsol_out().index("g")]).ravel()
+    def has_eval_buffer(self) -> bool:
+        return True
+
+    def eval_buffer(self, arg: tuple[memoryview, ...], res: tuple[memoryview, ...]) -> int:
+        """The iteration's report, read from CasADi's raw buffers: building DMs of Ipopt's
+        iterate and arrays of those was two thirds of the hook's time on a fleet (x, g and
+        their multipliers are 3600 + 7900 values on 8 vehicles at N = 65)."""
+        def values(name: str) -> np.ndarray:
+            return np.frombuffer(arg[self._index[name]], dtype=np.float64)
+
+        g = values("g")
         infeasibility = float(
             np.max(np.maximum(self._lbg - g, 0.0) + np.maximum(g - self._ubg, 0.0), initial=0.0)
         )
-        objective = float(arg[ca.nlpsol_out().index("f")])
+        objective = float(values("f")[0])
         if infeasibility <= FEASIBLE and (self.feasible is None or objective < self.feasible[0]):
-            names = ca.nlpsol_out()
-            self.feasible = (objective, *(np.asarray(arg[names.index(n)]).ravel().copy()
-                                          for n in ("x", "lam_x", "lam_g")))
+            # The buffers are Ipopt's own, reused after this call: keep copies.
+            self.feasible = (objective, *(values(n).copy() for n in ("x", "lam_x", "lam_g")))
         stop = self.on_iteration(self.iteration, objective, infeasibility)
         self.iteration += 1
-        return [1 if stop else 0]
+        np.frombuffer(res[0], dtype=np.float64)[0] = 1.0 if stop else 0.0
+        return 0
