@@ -389,7 +389,7 @@ class Transcription:
             return self._solver
         if kind not in self._variants:
             derivatives = {option: self._solver.get_function(name) for name, option in DERIVATIVES}
-            self._variants[kind] = ca.nlpsol(f"collocation_{kind}", "ipopt", self._oracle,
+            self._variants[kind] = ca.nlpsol(f"collocation_{kind}", "ipopt", self._built_oracle(),
                                              {**self._options, **extra, **derivatives})
         return self._variants[kind]
 
@@ -397,6 +397,16 @@ class Transcription:
     def solver_options(self) -> dict:
         """The CasADi/Ipopt options this NLP's main solver was built with (a copy)."""
         return dict(self._options)
+
+    def _built_oracle(self) -> ca.Function:
+        """(z, p) -> (f, g) as calls of the main solver's own f and g functions: a solver
+        built on the symbolic oracle generates both again from its expression graph, which
+        was nearly all of a variant's build (21 ms of 22 on 8 vehicles at N = 65; the first
+        warm replan waits for it)."""
+        z = ca.MX.sym("x", self._oracle.sparsity_in(0))
+        p = ca.MX.sym("p", self._oracle.sparsity_in(1))
+        f, g = (self._solver.get_function(name) for name in ("nlp_f", "nlp_g"))
+        return ca.Function("nlp", [z, p], [f(z, p), g(z, p)], ["x", "p"], ["f", "g"])
 
     def prepare_variants(self) -> None:
         """Build every solver variant now rather than at its first solve."""
