@@ -203,8 +203,11 @@ WARM_PROXIMAL_WEIGHT = 1.0
 #: steps instead of 10, takes the full ones. Together: the 8-vehicle benchmark replan 20 -> 17
 #: iterations, starts moved -0.3 m warm in 17 (a cold plan of 160 before), 7 vehicles moved
 #: +1.5 m warm in 38 (cold, 371), 5-10 vehicles over five moves 749 -> 560 iterations; a
-#: ``barrier_tol_factor`` of 500 or more sent a start moved back to a cold plan
-#: (docs/performance.md, "Fleets: the 8-vehicle warm replan, per part").
+#: ``barrier_tol_factor`` of 500 or more sent a start moved back to a cold plan. Its steps
+#: are taken without the residual check (and refinement) of each linear solve
+#: (``fast_step_computation``): the same iterations and tf on the 50 replans measured (5-10
+#: vehicles), 7-13 % less time (docs/performance.md, "Fleets: the 8-vehicle warm replan, per
+#: part").
 FLEET_WARM_OPTIONS = {
     "ipopt.mu_init": 1e-3,
     "ipopt.warm_start_bound_push": 1e-3,
@@ -213,6 +216,7 @@ FLEET_WARM_OPTIONS = {
     "ipopt.barrier_tol_factor": 300.0,
     "ipopt.mu_superlinear_decrease_power": 1.9,
     "ipopt.watchdog_shortened_iter_trigger": 5,
+    "ipopt.fast_step_computation": "yes",
 }
 
 
