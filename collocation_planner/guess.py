@@ -15,6 +15,7 @@ deterministic, so the same scenario always gives the same guess.
 
 from __future__ import annotations
 
+import functools
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -350,6 +351,34 @@ def _grid_route(
     return _string_pull(points, centres, radii, start_limits)
 
 
+@functools.lru_cache(maxsize=64)
+def _obstacle_graph(
+    goal: tuple[float, float, float], discs: tuple[tuple[float, float, float], ...],
+    clearance: float,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The part of :func:`shortest_route`'s visibility graph that no start changes, kept
+    for the next start in the same world (every vehicle of a fleet, every replan): (polygon
+    vertices, goal targets, the vertices' rows of edge lengths [m] to every graph node, inf
+    where there is no edge; column 0, the start, has none). ``goal`` and ``discs`` are
+    (x, y, radius) [m]; the radii are inflated by ``clearance`` [m]. Nearly all of a route's
+    time went into these rows (8 vehicles: 12 of 20 ms, computed once per vehicle)."""
+    centres = np.array([[x, y] for x, y, _ in discs], dtype=float).reshape(-1, 2)
+    radii = np.array([radius + clearance for _, _, radius in discs], dtype=float)
+    circle = Circle(*goal)
+    vertices = _polygon_vertices(centres, radii)
+    targets = _goal_targets(circle, _GOAL_CUT * circle.radius, centres, radii)
+    others = np.concatenate([vertices, targets])
+    weights = np.full((len(vertices), 1 + len(others)), np.inf)
+    if len(vertices):
+        lengths = np.hypot(*(others[None, :, :] - vertices[:, None, :]).transpose(2, 0, 1))
+        distances = _segment_distances(vertices, others, centres)
+        visible = (distances >= radii[None, None, :] - _EPS).all(axis=2)
+        weights[:, 1:] = np.where(visible, lengths, np.inf)
+    for array in (vertices, targets, weights):
+        array.setflags(write=False)  # shared by every later call
+    return vertices, targets, weights
+
+
 def shortest_route(
     start: tuple[float, float],
     goal: Circle,
@@ -400,23 +429,24 @@ def shortest_route(
         route = _grid_route(origin, goal, cut_radius, centres, radii, start_limits)
         return _cut_at_circle(route, centre, cut_radius)
 
-    vertices = _polygon_vertices(centres, radii)
-    targets = _goal_targets(goal, cut_radius, centres, radii)
+    vertices, targets, vertex_weights = _obstacle_graph(
+        (goal.x, goal.y, goal.radius), tuple((o.x, o.y, o.radius) for o in obstacles), clearance
+    )
     if len(targets) == 0:
         raise NoRouteError(None, f"no free point inside the goal circle at {tuple(centre)}")
     sources = np.concatenate([origin[None, :], vertices])
     nodes = np.concatenate([sources, targets])
 
-    lengths = np.hypot(*(nodes[None, :, :] - sources[:, None, :]).transpose(2, 0, 1))
-    limits = np.broadcast_to(radii, (len(sources), len(radii))).copy()
-    limits[0] = start_limits
+    # The start's own row of the graph: the nodes it sees, within its start limits.
+    lengths = np.hypot(*(nodes - origin).T)
     if len(radii):
-        distances = _segment_distances(sources, nodes, centres)
-        visible = (distances >= limits[:, None, :] - _EPS).all(axis=2)
+        distances = _segment_distances(origin[None, :], nodes, centres)[0]
+        visible = (distances >= start_limits[None, :] - _EPS).all(axis=1)
     else:
-        visible = np.ones(lengths.shape, dtype=bool)
+        visible = np.ones(len(nodes), dtype=bool)
     weights = np.full((len(nodes), len(nodes)), np.inf)
-    weights[: len(sources)] = np.where(visible, lengths, np.inf)
+    weights[0] = np.where(visible, lengths, np.inf)
+    weights[1 : len(sources)] = vertex_weights
     np.fill_diagonal(weights, np.inf)
 
     # Dense input: inf marks "no edge". Only the source rows have edges (targets are ends).
