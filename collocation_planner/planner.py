@@ -201,8 +201,8 @@ WARM_PROXIMAL_WEIGHT = 1.0
 #: the moved starts, not on re-centring at every barrier value. A start moved back makes the
 #: filter cut the first steps to 1-3 % for ten iterations; the watchdog, tried after 5 such
 #: steps instead of 10, takes the full ones. Together: the 8-vehicle benchmark replan 20 -> 17
-#: iterations, starts moved -0.3 m warm in 17 (a cold plan of 160 before), 7 vehicles moved
-#: +1.5 m warm in 38 (cold, 371), 5-10 vehicles over five moves 749 -> 560 iterations; a
+#: iterations, starts moved -0.3 m warm in 17 (a cold plan of 159 before), 7 vehicles moved
+#: +1.5 m warm in 38 (cold, 371), 5-10 vehicles over five moves 833 -> 616 iterations; a
 #: ``barrier_tol_factor`` of 500 or more sent a start moved back to a cold plan. Its steps
 #: are taken without the residual check (and refinement) of each linear solve
 #: (``fast_step_computation``): the same iterations and tf on the 50 replans measured (5-10

@@ -152,7 +152,7 @@ def test_eight_vehicles_replan_warm_after_their_starts_moved(eight):
 
 def test_eight_vehicles_replan_warm_after_their_starts_moved_back(eight):
     # Every start 0.3 m back: the filter cut the first steps to a few per cent until the warm
-    # cap sent the replan to a cold plan (160 iterations); the fleet's warm options (the
+    # cap sent the replan to a cold plan (159 iterations); the fleet's warm options (the
     # earlier watchdog, the loose barrier problems) keep it warm, in 17.
     cold, warm = _cold_then_warm(eight, distance=-0.3)
     assert warm.iterations <= cold.iterations / 2
