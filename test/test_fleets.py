@@ -137,7 +137,8 @@ def test_a_large_fleets_nlps_are_ordered_by_metis_unless_the_planner_says_otherw
     fleet, _ = planner.transcription(planner.shape_for(twelve))
     assert fleet.solver_options[order] == FLEET_ORDERING_OPTIONS[order]
     small, _ = planner.transcription(planner.shape_for(eight.replace(nodes=COARSE_NODES)))
-    assert small.solver_options[order] == DEFAULT_SOLVER_OPTIONS[order] != 5
+    assert (small.solver_options[order] == DEFAULT_SOLVER_OPTIONS[order]
+            != FLEET_ORDERING_OPTIONS[order])
     mine = Planner(solver_options={order: 6})
     built, _ = mine.transcription(mine.shape_for(twelve))
     assert built.solver_options[order] == 6
