@@ -167,6 +167,9 @@ class ProblemShape:
             start (:meth:`.transcription.Transcription.solve`): a strictly convex tie-break
             with its minimum where the solve starts, so among equally fast paths a solve keeps
             the nearest instead of wandering (fleets, :data:`PROXIMAL_VEHICLES`).
+        watched_pairs: flat indices into the pair-major (pairs, points) grid of the only
+            separation rows the NLP has, () for every row (:mod:`.pair_watch`: a large fleet
+            on an even mesh keeps the pairs that come near each other).
     """
 
     vehicles: int
@@ -178,6 +181,7 @@ class ProblemShape:
     separation_at_nodes: bool = False
     turn_bounds: tuple[float, ...] = ()
     proximal: bool = False
+    watched_pairs: tuple[int, ...] = ()
 
     @property
     def pairs(self) -> list[tuple[int, int]]:
@@ -234,10 +238,12 @@ def problem_shape(
     interval, in even intervals, ``chord_reach`` bounds the intervals near obstacles
     (:func:`.mesh.mesh_fractions`); its long intervals get turn bounds
     (:func:`.mesh.turn_bounds`)."""
-    # The mesh needs the route guess, which needs scenario.
+    # The mesh needs the route guess, which needs scenario; the watched pairs the fleet guess.
     from .mesh import mesh_fractions, turn_bounds
+    from .pair_watch import watched_pairs
 
     mesh = mesh_fractions(scenario, scenario.nodes, stretch, chord_reach)
+    at_nodes = scenario.vehicle_count >= SEPARATION_NODE_VEHICLES
     return ProblemShape(
         scenario.vehicle_count,
         min(len(scenario.obstacles), OBSTACLE_SLOTS),
@@ -245,9 +251,11 @@ def problem_shape(
         checks_per_interval,
         penalty=scenario.weights.penalty > 0.0,
         mesh=mesh,
-        separation_at_nodes=scenario.vehicle_count >= SEPARATION_NODE_VEHICLES,
+        separation_at_nodes=at_nodes,
         turn_bounds=turn_bounds(scenario, mesh),
         proximal=scenario.vehicle_count >= PROXIMAL_VEHICLES,
+        watched_pairs=(watched_pairs(scenario, checks_per_interval)
+                       if at_nodes and not mesh else ()),
     )
 
 

@@ -350,9 +350,27 @@ class Planner:
         return (problem_shape(coarse, self._checks_per_interval, RESCREEN_STRETCH)
                 != problem_shape(coarse, self._checks_per_interval))
 
-    def _built(self, scenario: Scenario) -> Transcription:
-        """The NLP of a scenario that carries the method it is planned with."""
+    def _planned_shape(
+        self, scenario: Scenario, warm_start: PlanResult | None = None,
+        every_pair: bool = False,
+    ) -> ProblemShape | RadauShape:
+        """The NLP shape of a scenario that carries the method it is planned with: with the
+        separation rows ``warm_start`` was solved with if it is one of this shape, with every
+        row if ``every_pair`` (else a large fleet's watched pairs, :mod:`.pair_watch`)."""
         shape = scenario_shape(scenario, self._checks_per_interval)
+        if isinstance(shape, ProblemShape) and shape.watched_pairs:
+            if every_pair:
+                shape = dataclasses.replace(shape, watched_pairs=())
+            elif (warm_start is not None and warm_start.method == "hermite_simpson"
+                  and warm_start.nodes == shape.nodes
+                  and len(warm_start.vehicles) == shape.vehicles):
+                shape = dataclasses.replace(shape, watched_pairs=warm_start.watched_pairs)
+        return shape
+
+    def _built(self, scenario: Scenario, shape: ProblemShape | RadauShape | None = None
+               ) -> Transcription:
+        """The NLP of ``shape`` (default: :meth:`_planned_shape` of ``scenario``)."""
+        shape = shape if shape is not None else self._planned_shape(scenario)
         return self.transcription(shape, scenario.solver.tolerance, row_scaled(scenario))[0]
 
     def _screening(self, scenario: Scenario) -> Transcription:
@@ -394,7 +412,25 @@ class Planner:
             progress=progress,
         )
         try:
-            return self._plan(session, scenario, self._built(scenario), warm_start)
+            shape = self._planned_shape(scenario)
+            warm_shape = self._planned_shape(scenario, warm_start)
+            if warm_start is not None and warm_shape != shape:
+                # A warm start solved on other watched pairs replans on its own NLP; if that
+                # does not verify, the cold plan takes the rows this scenario's guess watches.
+                result = self._plan(session, scenario, self._built(scenario, warm_shape),
+                                    warm_start, cold=False)
+                if result is not None:
+                    return result
+                warm_start = None
+            transcription = self._built(scenario, shape)
+            result = self._plan(session, scenario, transcription, warm_start)
+            if (not result.success and not session.stop_reason
+                    and getattr(transcription.shape, "watched_pairs", ())):
+                # The replay checks every pair, the NLP only the watched ones: a plan it
+                # rejected (an unwatched pair came near) is planned again with every row.
+                every = self._planned_shape(scenario, every_pair=True)
+                result = self._plan(session, scenario, self._built(scenario, every), None)
+            return result
         except Exception as error:  # a planner in a robot's stack answers, it does not crash
             _LOG.error("plan failed with an exception:\n%s", traceback.format_exc())
             return _failure(
@@ -410,7 +446,10 @@ class Planner:
         scenario: Scenario,
         transcription: Transcription,
         warm_start: PlanResult | None,
-    ) -> PlanResult:
+        cold: bool = True,
+    ) -> PlanResult | None:
+        """The plan from ``warm_start`` if it verifies, else (if ``cold``, else None) the
+        cold plan in the time left."""
         solutions: list[Solution] = []
         if (warm_start is not None and warm_start.decision is None
                 and len(warm_start.vehicles) == scenario.vehicle_count):
@@ -439,7 +478,7 @@ class Planner:
                 solutions.append(warm)
         # A warm start that gave no verified plan (stuck at its cap, or converged to one the
         # simulation rejects) is followed by a cold plan in the time left.
-        if not any(s.verified for s in solutions) and not session.stop_reason:
+        if not any(s.verified for s in solutions) and not session.stop_reason and cold:
             stopped: list[Stopped] = []
             try:
                 if scenario.collocation.is_radau:
@@ -472,6 +511,8 @@ class Planner:
                 more = candidates(session, scenario, transcription,
                                   functools.partial(self._coarse, stretch=RESCREEN_STRETCH))
                 solutions += self._solve_candidates(session, scenario, transcription, more)
+        if not cold and not session.stop_reason and not any(s.verified for s in solutions):
+            return None
         if not solutions:
             reason = session.stop_reason
             note = _mesh_note(scenario, transcription) if reason == "timeout" else ""
@@ -620,6 +661,7 @@ def _result(
         multipliers=best.multipliers,
         margins=best.margins,
         obstacle_slots=best.world.obstacle_slots if best.world is not None else None,
+        watched_pairs=getattr(transcription.shape, "watched_pairs", ()),
     )
 
 

@@ -124,7 +124,7 @@ def refine_multipliers(
         block("midpoints", nv, 3, nc - 1), intervals_c, intervals_f
     )).ravel()
     lam_g[fine.rows["goal"]] = lam_g_c[coarse.rows["goal"]]
-    if cs.pairs:
+    if cs.pairs and not (getattr(cs, "watched_pairs", ()) or getattr(fs, "watched_pairs", ())):
         # Each pair's rows sit at the same points of a mesh (every point, or the nodes), and
         # a row's multiplier scales with the spacing of the rows, not of the points.
         rows_c, rows_f = coarse.separation_points, fine.separation_points

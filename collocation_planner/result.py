@@ -132,6 +132,9 @@ class PlanResult:
     #: to that this result covers: (0, 1) for a plan as solved, later for one re-timed to
     #: start on the way (:func:`~.receding.remaining_plan`).
     window: tuple[float, float] = field(default=(0.0, 1.0), repr=False, compare=False)
+    #: The separation rows the plan's NLP had (:attr:`~.layout.ProblemShape.watched_pairs`,
+    #: () for every row): a warm replan is solved on the same NLP.
+    watched_pairs: tuple[int, ...] = field(default=(), repr=False, compare=False)
 
     @classmethod
     def failure(

@@ -136,7 +136,8 @@ class Transcription:
         ]
         # Which cells of the (pairs, points) grid have a separation row, as flat indices.
         self.separation_points = self._separation_columns()
-        self.separation_index = (
+        watched = getattr(shape, "watched_pairs", ())
+        self.separation_index = np.array(watched, dtype=int) if watched else (
             np.arange(len(shape.pairs))[:, None] * shape.points + self.separation_points
         ).ravel()
         obstacle_rows, separation_rows = clearance_constraints(

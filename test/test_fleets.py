@@ -251,3 +251,50 @@ def test_sixteen_vehicles_coarse_start_is_nearer_feasible_than_the_first_pass_ti
     ends = np.column_stack([guess.x[:, -1], guess.y[:, -1]])
     assert min(np.hypot(*(a - b)) for a, b in itertools.combinations(ends, 2)) > (
         sixteen.min_separation)
+
+
+def test_a_large_fleet_watches_only_the_pairs_that_come_near(eight):
+    # Issue #11's active set of separation pairs: 16 vehicles keep a node's row for a pair
+    # only where the re-timed guess has them within min_separation + PAIR_WATCH_MARGIN (a
+    # third of the rows; the plan 121 -> 97 iterations, 8.0 -> ~5 s); 8 vehicles keep all.
+    from collocation_planner.pair_watch import PAIR_WATCH_MARGIN
+
+    sixteen = load_scenario(CONFIG / "fleet16_scenario.yaml")
+    shape = Planner().shape_for(sixteen)
+    watched = np.array(shape.watched_pairs)
+    grid = len(shape.pairs) * shape.points
+    stride = shape.checks_per_interval + 1
+    assert 0 < watched.size < 0.5 * grid / stride
+    assert np.all(watched % shape.points % stride == stride - 1)  # node rows only
+    guess = prioritised_guess(sixteen)
+    reach = sixteen.min_separation + PAIR_WATCH_MARGIN
+    kept = set(watched.tolist())
+    for index, (a, b) in enumerate(shape.pairs):
+        gaps = np.hypot(guess.x[a, 1:] - guess.x[b, 1:], guess.y[a, 1:] - guess.y[b, 1:])
+        rows = index * shape.points + np.arange(shape.nodes - 1) * stride + stride - 1
+        assert all((int(r) in kept) == (gap < reach) for r, gap in zip(rows, gaps))
+    assert Planner().shape_for(eight).watched_pairs == ()
+
+
+def test_a_plan_the_watched_pairs_cannot_verify_is_planned_again_with_every_pair(
+    monkeypatch,
+):
+    # An NLP that watches one pair at one node lets the others overlap: the replay, which
+    # checks every pair, rejects that plan, and the planner plans again with every row
+    # (13 vehicles at N = 33: verified, on an NLP with every pair).
+    from collocation_planner import pair_watch
+
+    monkeypatch.setattr(pair_watch, "_watched", lambda scenario, checks: (1,))
+    sixteen = load_scenario(CONFIG / "fleet16_scenario.yaml")
+    thirteen = sixteen.replace(vehicle_names=sixteen.vehicle_names[:13],
+                               starts=sixteen.starts[:13], nodes=33)
+    planner = Planner(cache=NlpCache(None))
+    assert planner.shape_for(thirteen).watched_pairs == (1,)
+    stages = []
+    result = planner.plan(thirteen, progress=lambda p: stages.append(p.stage))
+    assert result.success, result.message
+    assert result.watched_pairs == ()
+    assert result.checks.min_separation >= thirteen.min_separation
+    # Two cold plans, each screened on the coarse mesh first: the watched one, then this.
+    entered = [b for a, b in zip(["start"] + stages, stages) if a != b]
+    assert entered.count("coarse_screening") == 2, entered
