@@ -19,6 +19,7 @@ import itertools
 import numpy as np
 
 from .fleet_guess import RETIMED_VEHICLES, prioritised_guess
+from .guess import NoRouteError
 from .scenario import Scenario
 
 __all__ = ["PAIR_WATCH_MARGIN", "WATCHED_PAIR_VEHICLES", "watched_pairs"]
@@ -36,7 +37,8 @@ def watched_pairs(scenario: Scenario, checks_per_interval: int) -> tuple[int, ..
     """Flat indices into the pair-major (pairs, clearance points) grid of the node rows a
     fleet's NLP keeps (:attr:`~.layout.ProblemShape.watched_pairs`), on an even mesh of
     ``scenario.nodes`` nodes with ``checks_per_interval`` points inside each interval; ()
-    (every row) for a smaller fleet or when the fleet's goal slots do not fit."""
+    (every row) for a smaller fleet, when the fleet's goal slots do not fit or a vehicle
+    has no route."""
     if scenario.vehicle_count < WATCHED_PAIR_VEHICLES:
         return ()
     return _watched(scenario, checks_per_interval)
@@ -45,7 +47,10 @@ def watched_pairs(scenario: Scenario, checks_per_interval: int) -> tuple[int, ..
 @functools.lru_cache(maxsize=8)
 def _watched(scenario: Scenario, checks_per_interval: int) -> tuple[int, ...]:
     # Cached: a plan asks for its shapes several times, and the guess takes ~0.1 s.
-    guess = prioritised_guess(scenario)
+    try:
+        guess = prioritised_guess(scenario)
+    except NoRouteError:  # the plan's own guesses report it, as the failure's reason
+        return ()
     if guess is None:
         return ()
     reach = scenario.min_separation + PAIR_WATCH_MARGIN

@@ -298,3 +298,22 @@ def test_a_plan_the_watched_pairs_cannot_verify_is_planned_again_with_every_pair
     # Two cold plans, each screened on the coarse mesh first: the watched one, then this.
     entered = [b for a, b in zip(["start"] + stages, stages) if a != b]
     assert entered.count("coarse_screening") == 2, entered
+
+
+def test_a_large_fleet_with_no_route_fails_as_no_route():
+    # The watched pairs come from the fleet's guess, which needs every vehicle's route: an
+    # enclosed goal is still the plan's "no_route" answer, not an internal error.
+    import math
+
+    from collocation_planner.scenario import Circle
+
+    sixteen = load_scenario(CONFIG / "fleet16_scenario.yaml")
+    goal = sixteen.goal
+    ring = tuple(Circle(goal.x + (goal.radius + 3.0) * math.cos(a),
+                        goal.y + (goal.radius + 3.0) * math.sin(a), 2.5)
+                 for a in np.linspace(0, 2 * math.pi, 16, endpoint=False))
+    enclosed = sixteen.replace(obstacles=ring)
+    assert Planner().shape_for(enclosed).watched_pairs == ()
+    result = Planner(cache=NlpCache(None)).plan(enclosed)
+    assert not result.success
+    assert result.status == "no_route", result.message
