@@ -1,14 +1,16 @@
 """Which separation rows a large fleet's NLP keeps: the pairs that come near each other.
 
 Every pair of vehicles meets at every node's separation rows, so a fleet's KKT system couples
-each vehicle with every other and an iteration costs the square of the fleet (16 vehicles: 80
-ms on the fine mesh against 20 ms for 8). Along the re-timed prioritised guess
+each vehicle with every other and an iteration grows with the square of the fleet (16
+vehicles: 80 ms on the fine mesh against 20 ms for 8). Along the re-timed prioritised guess
 (:mod:`.fleet_guess`) most pairs stay metres apart at most nodes: a fleet of
 :data:`WATCHED_PAIR_VEHICLES` or more keeps a node's row for a pair only where the guess has
 them closer than ``min_separation + PAIR_WATCH_MARGIN`` (16 vehicles: a third of the rows).
-Nothing is given up: the verification replay checks every pair at every sample, and a plan of
-the watched rows that it does not verify is planned again with every row
-(:meth:`.planner.Planner.plan`). A warm replan keeps the rows its warm start was solved with.
+No guarantee is given up: the verification replay checks every pair at every sample, and a
+plan of the watched rows that it does not verify is planned again with every row
+(:meth:`.planner.Planner.plan`). A warm replan keeps the rows its warm start was solved with,
+and its cold fallback takes its own scenario's. Which local optimum a fleet settles in can
+change (docs/performance.md, "Fleets: watched pairs").
 """
 
 from __future__ import annotations
