@@ -218,6 +218,9 @@ def test_too_many_radau_points_are_refused_and_the_node_still_plans(graph: Graph
 def test_the_action_result_says_which_method_planned(graph: Graph) -> None:
     from collocation_planner_msgs.action import PlanPaths
 
+    # From the start poses, heard afresh: right after the last replay's report the planner
+    # once had no pose younger than pose_timeout (2.6 s) when the goal came.
+    harness.reset_simulator(graph.test, graph.names, graph.scenario.starts)
     call = graph.test.send_goal(PlanPaths, f"/{PLANNER}/plan_paths", PlanPaths.Goal(), 30.0)
     _, result = call.result(120.0)
     assert result.error_code == PlanPaths.Result.NONE, result.error_msg
