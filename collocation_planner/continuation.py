@@ -21,8 +21,7 @@ from .scenario import Scenario
 __all__ = [
     "CONTINUATION_VEHICLES", "FLEET_CONTROL_WEIGHT", "FLEET_FINE_OPTIONS", "FLEET_FINE_PROXIMAL",
     "FLEET_MARGINS", "FLEET_ORDERING_OPTIONS", "FLEET_SCREEN_PROXIMAL", "PROXIMAL_MARGINS",
-    "continued_size", "continues",
-    "fleet_margins", "screen_proximal_weight", "tie_broken",
+    "continued_size", "continues", "fleet_margins", "screen_proximal_weight", "tie_broken",
 ]
 
 #: Fleets of this many vehicles or more get this module's transfer (before the proximal
@@ -30,11 +29,11 @@ __all__ = [
 #: solution's multipliers in tens of fine iterations).
 CONTINUATION_VEHICLES = 12
 
-#: Ipopt options of the meshes finer than the intermediate one for those fleets: with 120 pairs'
-#: separation rows at every node the Jacobian of the active rows is rank-deficient, MUMPS
-#: misjudges the inertia and Ipopt raises the Hessian regularisation instead; a constant
-#: constraint regularisation keeps the steps. On the intermediate mesh it costs more
-#: iterations than it saves (measured in docs/performance.md).
+#: Ipopt options of those fleets' fine meshes: with 120 pairs' separation rows at every node
+#: the Jacobian of the active rows was rank-deficient, MUMPS misjudged the inertia and Ipopt
+#: raised the Hessian regularisation instead; a constant constraint regularisation kept the
+#: steps (measured before the proximal tie-break, in docs/performance.md; since the re-timed
+#: guess the 16-vehicle fine solve takes 55 iterations with or without it).
 FLEET_FINE_OPTIONS = {"ipopt.perturb_always_cd": "yes"}
 
 #: Ipopt options of every NLP of those fleets, coarse and fine: MUMPS's METIS ordering

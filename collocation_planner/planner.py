@@ -350,27 +350,23 @@ class Planner:
         return (problem_shape(coarse, self._checks_per_interval, RESCREEN_STRETCH)
                 != problem_shape(coarse, self._checks_per_interval))
 
-    def _planned_shape(
-        self, scenario: Scenario, warm_start: PlanResult | None = None,
-        every_pair: bool = False,
-    ) -> ProblemShape | RadauShape:
-        """The NLP shape of a scenario that carries the method it is planned with: with the
-        separation rows ``warm_start`` was solved with if it is one of this shape, with every
-        row if ``every_pair`` (else a large fleet's watched pairs, :mod:`.pair_watch`)."""
-        shape = scenario_shape(scenario, self._checks_per_interval)
-        if isinstance(shape, ProblemShape) and shape.watched_pairs:
-            if every_pair:
-                shape = dataclasses.replace(shape, watched_pairs=())
-            elif (warm_start is not None and warm_start.method == "hermite_simpson"
-                  and warm_start.nodes == shape.nodes
-                  and len(warm_start.vehicles) == shape.vehicles):
-                shape = dataclasses.replace(shape, watched_pairs=warm_start.watched_pairs)
+    @staticmethod
+    def _rows_of(shape: ProblemShape | RadauShape, warm_start: PlanResult | None
+                 ) -> ProblemShape | RadauShape:
+        """``shape`` with the separation rows ``warm_start`` was solved with, if it watches
+        pairs (:mod:`.pair_watch`) and ``warm_start`` is a Hermite-Simpson plan of its size."""
+        if (isinstance(shape, ProblemShape) and shape.watched_pairs and warm_start is not None
+                and warm_start.method == "hermite_simpson" and warm_start.nodes == shape.nodes
+                and len(warm_start.vehicles) == shape.vehicles):
+            return dataclasses.replace(shape, watched_pairs=warm_start.watched_pairs)
         return shape
 
     def _built(self, scenario: Scenario, shape: ProblemShape | RadauShape | None = None
                ) -> Transcription:
-        """The NLP of ``shape`` (default: :meth:`_planned_shape` of ``scenario``)."""
-        shape = shape if shape is not None else self._planned_shape(scenario)
+        """The NLP of ``shape`` (default: that of ``scenario``, which carries the method it
+        is planned with)."""
+        if shape is None:
+            shape = scenario_shape(scenario, self._checks_per_interval)
         return self.transcription(shape, scenario.solver.tolerance, row_scaled(scenario))[0]
 
     def _screening(self, scenario: Scenario) -> Transcription:
@@ -412,9 +408,9 @@ class Planner:
             progress=progress,
         )
         try:
-            shape = self._planned_shape(scenario)
-            warm_shape = self._planned_shape(scenario, warm_start)
-            if warm_start is not None and warm_shape != shape:
+            shape = scenario_shape(scenario, self._checks_per_interval)
+            warm_shape = self._rows_of(shape, warm_start)
+            if warm_shape != shape:
                 # A warm start solved on other watched pairs replans on its own NLP; if that
                 # does not verify, the cold plan takes the rows this scenario's guess watches.
                 result = self._plan(session, scenario, self._built(scenario, warm_shape),
@@ -428,7 +424,7 @@ class Planner:
                     and getattr(transcription.shape, "watched_pairs", ())):
                 # The replay checks every pair, the NLP only the watched ones: a plan it
                 # rejected (an unwatched pair came near) is planned again with every row.
-                every = self._planned_shape(scenario, every_pair=True)
+                every = dataclasses.replace(transcription.shape, watched_pairs=())
                 result = self._plan(session, scenario, self._built(scenario, every), None)
             return result
         except Exception as error:  # a planner in a robot's stack answers, it does not crash
@@ -473,6 +469,11 @@ class Planner:
             and len(warm_start.vehicles) == scenario.vehicle_count
             and warm_start.decision.size == transcription.layout.size
         ):
+            if (warm_start.multipliers is not None
+                    and warm_start.multipliers[1].size != transcription.constraint_count):
+                # Multipliers of other rows (another NLP of the same variables) fit none of
+                # these: the solution alone is the start.
+                warm_start = dataclasses.replace(warm_start, multipliers=None)
             warm = _warm_solve(session, scenario, transcription, warm_start)
             if warm is not None:
                 solutions.append(warm)
@@ -544,7 +545,7 @@ class Planner:
                 session.after_feasible = AFTER_FEASIBLE
             try:
                 solution = _candidate_verified(session, scenario, transcription, label, z0,
-                                           multipliers)
+                                               multipliers)
                 # A fleet's tie-break keeps each verification round near the previous one,
                 # so a crossing between the separation's rows can stay where it is (6
                 # vehicles: 2.247 m over every round); the scenario's own cost, solved from
@@ -553,8 +554,8 @@ class Planner:
                         and transcription.proximal_weight):
                     solutions.append(solution)
                     with transcription.weighted(0.0):
-                        solution = _candidate_verified(session, scenario, transcription, label,
-                                                   z0, multipliers)
+                        solution = _candidate_verified(session, scenario, transcription,
+                                                       label, z0, multipliers)
             finally:
                 session.solve_cap, session.capped = None, False
                 session.after_feasible = None

@@ -20,20 +20,21 @@ import casadi as ca
 import numpy as np
 from scipy.sparse import csc_matrix
 
+from .layout import ProblemShape
+
 __all__ = ["incidence", "nlp_derivatives"]
 
 
-def incidence(
-    pairs: list[tuple[int, int]], flat_index: np.ndarray, points: int, stride: int,
-    states_start: int, vehicles: int, size: int,
-) -> tuple[ca.DM, ca.DM]:
-    """(E_x, E_y): per separation row (``flat_index`` into the pair-major (pairs, points)
-    grid, every one at a node: point ``k * stride + stride - 1`` is node ``k + 1``, states
-    column ``k``) +1 at the first vehicle's x (y) and -1 at the second's, in a decision
-    vector of ``size`` whose states block starts at ``states_start`` ((3 vehicles, N - 1),
-    column-major)."""
+def incidence(shape: ProblemShape, flat_index: np.ndarray) -> tuple[ca.DM, ca.DM]:
+    """(E_x, E_y) of ``shape``'s separation rows ``flat_index`` (into its pair-major (pairs,
+    points) grid, every one at a node: point ``k * stride + stride - 1`` is node ``k + 1``,
+    states column ``k``): per row +1 at the first vehicle's x (y) in the decision vector and
+    -1 at the second's."""
+    points, stride = shape.points, shape.checks_per_interval + 1
+    layout = shape.layout
+    states_start, vehicles, size = layout.states.start, shape.vehicles, layout.size
     flat_index = np.asarray(flat_index, dtype=int)
-    pair = np.array(pairs, dtype=int)[flat_index // points]
+    pair = np.array(shape.pairs, dtype=int)[flat_index // points]
     column = (flat_index % points) // stride
     if np.any(flat_index % points % stride != stride - 1):
         raise ValueError("closed-form separation derivatives need every row at a node")

@@ -194,11 +194,7 @@ class Transcription:
         (:mod:`.separation_derivatives`): a shape's rows at the nodes only; else None."""
         if not getattr(self.shape, "separation_at_nodes", False) or not self.separation_index.size:
             return None
-        e_x, e_y = incidence(
-            self.shape.pairs, self.separation_index, self.shape.points,
-            self.shape.checks_per_interval + 1, self.layout.states.start,
-            self.shape.vehicles, self.layout.size,
-        )
+        e_x, e_y = incidence(self.shape, self.separation_index)
         return e_x, e_y, separation_mask[[int(i) for i in self.separation_index]]
 
     def _separation_columns(self) -> np.ndarray:

@@ -317,3 +317,28 @@ def test_a_large_fleet_with_no_route_fails_as_no_route():
     result = Planner(cache=NlpCache(None)).plan(enclosed)
     assert not result.success
     assert result.status == "no_route", result.message
+
+
+def test_a_warm_replan_solves_on_the_rows_its_warm_start_was_planned_with(monkeypatch):
+    # The moved starts' own guess watches other rows than the cold plan's NLP: the warm
+    # replan still solves on the cold plan's NLP (its multipliers fit no other), warm.
+    from collocation_planner import pair_watch
+
+    sixteen = load_scenario(CONFIG / "fleet16_scenario.yaml")
+    thirteen = sixteen.replace(vehicle_names=sixteen.vehicle_names[:13],
+                               starts=sixteen.starts[:13], nodes=33)
+    planner = Planner(cache=NlpCache(None))
+    cold = planner.plan(thirteen)
+    assert cold.success, cold.message
+    assert cold.watched_pairs
+    moved = moved_starts(thirteen, 0.5)
+    other = cold.watched_pairs[1:]  # the moved scenario's guess watches one row fewer
+    real = pair_watch._watched
+    monkeypatch.setattr(pair_watch, "_watched",
+                        lambda scenario, checks: other if scenario == moved else real(
+                            scenario, checks))
+    assert planner.shape_for(moved).watched_pairs == other
+    warm = planner.plan(moved, warm_start=cold)
+    assert warm.success, warm.message
+    assert warm.initial_guess == "warm"
+    assert warm.watched_pairs == cold.watched_pairs

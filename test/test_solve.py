@@ -223,6 +223,22 @@ def test_warm_replan_reuses_the_built_nlp(planner, seed_scenario):
     assert again.final_time < first.final_time  # half a metre closer
 
 
+def test_a_warm_start_whose_multipliers_fit_other_rows_starts_from_its_solution(
+    planner, seed_scenario
+):
+    # Multipliers of another NLP of the same variables (a fleet's other watched pairs) were
+    # handed to Ipopt as they were: "lam_g0 has mismatching shape", an internal error.
+    import dataclasses
+
+    scenario = seed_scenario.replace(nodes=33)
+    first = planner.plan(scenario)
+    lam_x, lam_g = first.multipliers
+    other = dataclasses.replace(first, multipliers=(lam_x, lam_g[:-1]))
+    again = planner.plan(scenario, warm_start=other)
+    assert again.success, again.message
+    assert again.initial_guess == "warm"
+
+
 def test_iteration_limit_from_the_scenario_is_honoured(seed_scenario):
     limited = seed_scenario.replace(
         nodes=33, solver=SolverSettings(max_iterations=3, initial_guess="straight")
