@@ -335,11 +335,22 @@ class World:
             track.reset(self.time)
 
     def add_plan(self, name: str, stamp_key: int, t: np.ndarray, x: np.ndarray,
-                 y: np.ndarray) -> None:
+                 y: np.ndarray) -> bool:
+        """Keep vehicle ``name``'s planned path of stamp ``stamp_key`` [ns]: t from the plan
+        start [s], x [m], y [m].
+
+        Returns:
+            whether it is the plan of the vehicle's finished replay and came after that
+            replay ended (its report, made without it, can now compare the replay with it).
+        """
         plans = self.plans[name]
+        finished = self.tracks[name].finished
+        late = (finished is not None and finished.stamp_key == stamp_key
+                and stamp_key not in plans)
         plans[stamp_key] = (t, x, y)
         while len(plans) > PLANS_KEPT:
             plans.popitem(last=False)
+        return late
 
     def start(self, name: str, command: SteeringCommand, wall: float) -> Replay:
         """Begin replaying ``command`` for vehicle ``name``; returns the new replay."""

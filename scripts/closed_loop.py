@@ -302,11 +302,11 @@ def run(args: argparse.Namespace) -> int:
             print(f"plan failed ({answer.get('status')}): {answer.get('error')}")
         else:
             replay = answer["final_time"] / args.time_scale
-            report = harness.wait_for_report(client, names, answer["plan_stamp"], replay + 60.0,
-                                             or_later=replan > 0)
-            document["report"] = report
             disturbed = any(value for name, value in file_values.items()
                             if name.startswith("disturbance.") and name != "disturbance.seed")
+            report = harness.wait_for_report(client, names, answer["plan_stamp"], replay + 60.0,
+                                             or_later=replan > 0, planned=not disturbed)
+            document["report"] = report
             checks = _checks(scenario, report, disturbed)
             document["checks"] = checks
             _print_report(scenario, answer, report)

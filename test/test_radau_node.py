@@ -105,7 +105,8 @@ class Graph(harness.NodeGroup):
         harness.reset_simulator(self.test, self.names, self.scenario.starts)
         success, answer = self.test.call_trigger(PLAN, SOLVE_TIMEOUT)
         assert success, answer
-        report = harness.wait_for_report(self.test, self.names, answer["plan_stamp"], 60.0)
+        report = harness.wait_for_report(self.test, self.names, answer["plan_stamp"], 60.0,
+                                         planned=True)
         return answer, report
 
     def stream(self, name: str, stamp: float) -> JointTrajectory:

@@ -634,6 +634,32 @@ class TestWorld:
         assert "replacing the running replay" in world.simulator.log()
         world.alive()
 
+    def test_a_plan_that_comes_after_its_replay_ended_revises_the_report(
+        self, world: World
+    ) -> None:
+        # At a high time_scale a stall of the machine between a plan's steering stream and
+        # its Path outlasts the replay; here the Path comes a whole second late.
+        world.reset()
+        msg = JointTrajectory(joint_names=["steering"])
+        msg.header.stamp = world.test.node.get_clock().now().to_msg()
+        msg.points = [JointTrajectoryPoint(positions=[0.1], time_from_start=Duration()),
+                      JointTrajectoryPoint(positions=[-0.1],
+                                           time_from_start=seconds_to_duration(120.0))]
+        stamp = stamp_to_seconds(msg.header.stamp)
+        driven = world.test.collect(PathMsg, "/rover2/simulated_path", latched=True)
+        world.publish(JointTrajectory, "/rover2/steering", msg, settle=0.0)
+        report = harness.wait_for_report(world.test, ["rover2"], stamp, 10.0)
+        assert not report["vehicles"]["rover2"]["plan_matched"], report
+        path = harness.wait_until(
+            lambda: next((m for m in driven if abs(stamp_to_seconds(m.header.stamp) - stamp)
+                          < 1e-6), None), 10.0, what="rover2's simulated path")
+        time.sleep(1.0)
+        world.publish(PathMsg, "/rover2/plan", path, settle=0.0)  # the plan it drove exactly
+        report = harness.wait_for_report(world.test, ["rover2"], stamp, 10.0, planned=True)
+        assert report["vehicles"]["rover2"]["max_plan_deviation"] < 1e-6, report
+        assert "rover2: the plan came after its replay ended" in world.simulator.log()
+        world.alive()
+
 
 # ---------------------------------------------------------------------------------------------
 # The planner alone, poses from the test: missing and stale poses, 100 calls

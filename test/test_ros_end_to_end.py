@@ -165,7 +165,8 @@ def test_seed_plan_replays_inside_the_goal_clear_and_on_the_plan(graph: Graph) -
 
     goal = graph.scenario.goal
     _check_streams(graph, answer, (goal.x, goal.y, goal.radius))
-    report = harness.wait_for_report(graph.test, graph.names, answer["plan_stamp"], 30.0)
+    report = harness.wait_for_report(graph.test, graph.names, answer["plan_stamp"], 30.0,
+                                     planned=True)
     _check_report(graph, report)
 
 
@@ -243,7 +244,8 @@ def test_replan_respects_a_moved_obstacle_and_a_moved_goal(graph: Graph) -> None
     for name, (px, py) in paths.items():
         clearance = np.hypot(px - centre[0], py - centre[1]).min() - radius
         assert clearance >= -1e-3, (name, clearance)
-    report = harness.wait_for_report(graph.test, graph.names, answer["plan_stamp"], 30.0)
+    report = harness.wait_for_report(graph.test, graph.names, answer["plan_stamp"], 30.0,
+                                     planned=True)
     assert report["goal"] == {"x": goal[0], "y": goal[1], "radius": goal[2]}
     _check_report(graph, report)
     graph.answers["moved"] = graph.answers["last_good"] = answer

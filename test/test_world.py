@@ -88,6 +88,26 @@ def test_the_report_measures_clearance_and_deviation_against_the_matching_plan()
     assert entry["min_separation"] is None  # alone: no separation, reported as null
 
 
+def test_a_plan_that_comes_after_its_replay_ended_is_compared_with_it_then() -> None:
+    plan = small_plan()
+    scenario = Scenario(vehicle_names=("rover1",), starts=(START,), goal=Circle(0.0, 0.0, 1.0),
+                        vehicle=VEHICLE)
+    world = World(scenario)
+    t = np.linspace(0.0, plan.final_time, 4001)
+    x, y, _ = integrate_steering(START, plan.t, plan.steering, VEHICLE, t)
+    # Before any replay and for another stamp: nothing to report again.
+    assert not world.add_plan("rover1", STAMP_NS - 1, t, x, y)
+    world.start("rover1", _command(plan), wall=0.0)
+    world.advance(100.0)
+    entry = world.report()["vehicles"]["rover1"]
+    assert not entry["plan_matched"] and entry["max_plan_deviation"] is None
+    assert world.add_plan("rover1", STAMP_NS, t, x + 0.25, y)
+    entry = world.report()["vehicles"]["rover1"]
+    assert entry["plan_matched"] and entry["max_plan_deviation"] == pytest.approx(0.25, abs=1e-5)
+    # The same plan again (a latched copy) changes nothing.
+    assert not world.add_plan("rover1", STAMP_NS, t, x + 0.25, y)
+
+
 def test_a_replay_that_cannot_be_integrated_is_dropped_and_the_others_go_on(
     monkeypatch: pytest.MonkeyPatch,
 ) -> None:

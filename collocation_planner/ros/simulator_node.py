@@ -8,9 +8,10 @@ every tick while one moves, markers of those on ``~/moving_obstacles``), replays
 ``/<vehicle>/steering`` stream (heard live, or latched if at most :data:`FRESH_STREAM_AGE` s
 old) at ``time_scale`` x real time, and when a replay ends publishes
 ``/<vehicle>/simulated_path`` and ``~/report`` (String JSON, latched; see
-:meth:`World.report <collocation_planner.world.World.report>`). It follows ``/obstacles`` and
-``/goal_pose`` too, so the report checks against the world as it is now. ``~/reset``
-(std_srvs/Trigger) puts every vehicle back at its start pose.
+:meth:`World.report <collocation_planner.world.World.report>`), again when a replay's
+``/<vehicle>/plan`` comes after the replay ended (``plan_matched`` turns true). It follows
+``/obstacles`` and ``/goal_pose`` too, so the report checks against the world as it is now.
+``~/reset`` (std_srvs/Trigger) puts every vehicle back at its start pose.
 """
 
 from __future__ import annotations
@@ -157,7 +158,12 @@ class SimulatorNode(Node):
         except ConversionError as error:
             self.get_logger().warning(f"/{name}/plan ignored: {error}")
             return
-        self._world.add_plan(name, stamp_nanoseconds(msg.header.stamp), t, x, y)
+        if self._world.add_plan(name, stamp_nanoseconds(msg.header.stamp), t, x, y):
+            # The replay ended before its plan came (at a high time_scale a stall of a few
+            # tenths of a second is a whole replay): report it again, now against the plan.
+            self.get_logger().info(f"{name}: the plan came after its replay ended; "
+                                   "the report compares them now")
+            self._publish_report([name])
 
     def _on_obstacles(self, msg: MarkerArray) -> None:
         update = apply_markers(self._world.obstacles, msg)
@@ -245,16 +251,20 @@ class SimulatorNode(Node):
                                 stamp_from_nanoseconds(replay.command.stamp_ns))
             )
         if ended:
-            report = self._world.report()
-            self._report_publisher.publish(String(data=json.dumps(report)))
-            for name in ended:
-                entry = report["vehicles"][name]
-                self.get_logger().info(
-                    f"{name}: replay ended at {entry['final_pose']}, inside goal "
-                    f"{entry['inside_goal']}, clearance {entry['min_obstacle_clearance']}, "
-                    f"separation {entry['min_separation']}, deviation "
-                    f"{entry['max_plan_deviation']}"
-                )
+            self._publish_report(ended)
+
+    def _publish_report(self, names: list[str]) -> None:
+        """The report of every vehicle's last finished replay, logging those of ``names``."""
+        report = self._world.report()
+        self._report_publisher.publish(String(data=json.dumps(report)))
+        for name in names:
+            entry = report["vehicles"][name]
+            self.get_logger().info(
+                f"{name}: replay ended at {entry['final_pose']}, inside goal "
+                f"{entry['inside_goal']}, clearance {entry['min_obstacle_clearance']}, "
+                f"separation {entry['min_separation']}, deviation "
+                f"{entry['max_plan_deviation']}"
+            )
 
 
 def main(args: list[str] | None = None) -> int:

@@ -497,10 +497,12 @@ def wait_until_connected(
 
 def wait_for_report(
     test_node: TestNode, vehicles: Sequence[str], stamp: float, timeout: float,
-    topic: str = "/vehicle_simulator/report", or_later: bool = False,
+    topic: str = "/vehicle_simulator/report", or_later: bool = False, planned: bool = False,
 ) -> dict[str, Any]:
     """The first simulator report where every vehicle finished the replay of plan ``stamp``
-    (or, with ``or_later``, of a replan published after it) and none is replaying."""
+    (or, with ``or_later``, of a replan published after it) and none is replaying; with
+    ``planned``, where every such replay is compared with its plan too (a plan that reached
+    the simulator after its replay ended comes in a later report)."""
 
     def matches(command_stamp: float) -> bool:
         return command_stamp > stamp - 1e-6 if or_later else abs(command_stamp - stamp) < 1e-6
@@ -511,6 +513,7 @@ def wait_for_report(
             entries = report.get("vehicles", {})
             if not report.get("replaying") and all(
                 name in entries and matches(entries[name]["command_stamp"])
+                and (entries[name]["plan_matched"] or not planned)
                 for name in vehicles
             ):
                 return report
