@@ -189,11 +189,11 @@ WARM_OPTIONS = {
 #: "Fleets: 8 vehicles with the proximal tie-break, per stage").
 WARM_PROXIMAL_WEIGHT = 1.0
 
-#: Ipopt options of the same fleets' warm replans, over :data:`WARM_OPTIONS`: a moved start
-#: moves every separation row the previous plan held at its bound, and from slacks and
-#: multipliers pushed only 1e-6 off their bounds the first ten steps were cut by the fraction
-#: to the boundary to 0.3-20 % (docs/performance.md, "Fleets: 8 vehicles with the proximal
-#: tie-break, per stage").
+#: Ipopt options of every proximal fleet's warm replans (:data:`.layout.PROXIMAL_VEHICLES`
+#: or more vehicles), over :data:`WARM_OPTIONS`: a moved start moves every separation row
+#: the previous plan held at its bound, and from slacks and multipliers pushed only 1e-6 off
+#: their bounds the first ten steps were cut by the fraction to the boundary to 0.3-20 %
+#: (docs/performance.md, "Fleets: 8 vehicles with the proximal tie-break, per stage").
 #:
 #: The start is near the new optimum, so each barrier problem is solved loosely
 #: (``barrier_tol_factor`` 300 against 10) and the barrier falls faster
@@ -207,7 +207,8 @@ WARM_PROXIMAL_WEIGHT = 1.0
 #: are taken without the residual check (and refinement) of each linear solve
 #: (``fast_step_computation``): the same iterations and tf on the 50 replans measured (5-10
 #: vehicles), 7-13 % less time (docs/performance.md, "Fleets: the 8-vehicle warm replan, per
-#: part").
+#: part"). On 12, 13, 14 and 16 vehicles, over 33 moved starts, 9 cold fallbacks -> 3
+#: (docs/performance.md, "Fleets: warm replans of 12-16 vehicles").
 FLEET_WARM_OPTIONS = {
     "ipopt.mu_init": 1e-3,
     "ipopt.warm_start_bound_push": 1e-3,
@@ -309,7 +310,7 @@ class Planner:
         options.update(self._solver_options)
         options["ipopt.tol"] = tolerance
         warm_options = WARM_OPTIONS
-        if getattr(shape, "proximal", False) and shape.vehicles < CONTINUATION_VEHICLES:
+        if getattr(shape, "proximal", False):
             warm_options = {**WARM_OPTIONS, **FLEET_WARM_OPTIONS}
         kind = RadauTranscription if isinstance(shape, RadauShape) else Transcription
         built = kind(shape, options, on_iteration=self._on_iteration, cache=self.cache,

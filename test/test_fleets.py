@@ -162,6 +162,15 @@ def test_eight_vehicles_replan_warm_after_their_starts_moved_back(eight):
     assert warm.iterations <= cold.iterations / 2
 
 
+def test_sixteen_vehicles_replan_warm_after_their_starts_moved_back():
+    # Every start 0.5 m back: with WARM_OPTIONS alone the first 35 steps barely moved the
+    # start's defect, the warm cap sent the replan to a cold plan (139 iterations in all);
+    # the fleet's warm options keep it warm, in 27.
+    sixteen = load_scenario(CONFIG / "fleet16_scenario.yaml")
+    cold, warm = _cold_then_warm(sixteen, distance=-0.5)
+    assert warm.iterations <= cold.iterations / 2
+
+
 def test_only_fleets_of_five_or_more_get_the_proximal_term(eight):
     sixteen = load_scenario(CONFIG / "fleet16_scenario.yaml")
     four = fleet_family(sixteen, 4)
