@@ -11,6 +11,9 @@ from __future__ import annotations
 
 import json
 import math
+import signal
+import subprocess
+import sys
 import time
 from collections.abc import Iterator
 from pathlib import Path
@@ -368,6 +371,58 @@ def test_invalid_parameters_stop_the_node_at_start_up_naming_the_value(
     assert code == 2, log
     assert name in log, log
     assert not harness.traceback_in(log), log
+
+
+HANGING_NODE = """
+import sys
+import threading
+
+from rclpy.executors import SingleThreadedExecutor
+from rclpy.node import Node
+
+from collocation_planner.ros import main as node_main
+
+node_main.SHUTDOWN_LIMIT = 1.0
+
+
+class Hanging(Node):
+    def __init__(self):
+        super().__init__("hanging_node")
+        self.create_timer(0.1, lambda: print("spinning", flush=True))
+
+    def close(self):
+        threading.Event().wait()  # a teardown that never returns
+
+
+sys.exit(node_main.run_node(None, "hanging_node", Hanging, SingleThreadedExecutor))
+"""
+
+
+def test_a_shutdown_that_hangs_still_ends_the_process_and_logs_where(tmp_path: Path) -> None:
+    # The nodes' own run_node, with a close() that never returns: the process still exits,
+    # with its code, and its log shows every thread's stack, the hanging call among them.
+    script = tmp_path / "hanging_node.py"
+    script.write_text(HANGING_NODE)
+    log_path = tmp_path / "hanging_node.log"
+    with open(log_path, "w", encoding="utf-8") as log:
+        process = subprocess.Popen(
+            [sys.executable, str(script)], stdout=log, stderr=subprocess.STDOUT,
+            env=harness.ros_environment(harness.domain_id(salt=79)), start_new_session=True)
+    try:
+        harness.wait_until(lambda: "spinning" in log_path.read_text(), 30.0,
+                           what="the node spinning")
+        process.send_signal(signal.SIGINT)
+        code = process.wait(10.0)
+    finally:
+        if process.poll() is None:
+            process.kill()
+            process.wait(5.0)
+    text = log_path.read_text()
+    assert code == 0, text
+    assert "shutdown did not finish in 1 s" in text, text
+    # faulthandler's frame of the hanging close(), in the dump of the main thread.
+    assert any("hanging_node.py" in line and line.endswith(" in close")
+               for line in text.splitlines()), text
 
 
 @pytest.mark.parametrize("executable", ["planner_node", "simulator_node"])

@@ -10,10 +10,12 @@ CasADi and SciPy are still being imported ends the process quietly with exit cod
 
 from __future__ import annotations
 
+import faulthandler
 import importlib
 import os
 import signal
 import sys
+import threading
 from collections.abc import Callable
 from typing import Any
 
@@ -21,6 +23,11 @@ __all__ = ["planner_node", "run_node", "simulator_node"]
 
 #: How long one wait of the main loop lasts [s]: a SIGINT is acted on within this time.
 SPIN_PERIOD = 0.1
+#: Longest the shutdown may take [s] before the process ends anyway, with its exit code,
+#: after writing every thread's stack to stderr. A node's close() is bounded by its own
+#: timeouts (about 10 s at worst, a second in practice); in one CI run a planner node still
+#: had not exited 15 s after its SIGINT, with nothing logged after its solve was cancelled.
+SHUTDOWN_LIMIT = 12.0
 
 
 def _exit_quietly(signum: int, frame: Any) -> None:
@@ -76,6 +83,7 @@ def run_node(args: list[str] | None, node_name: str, make_node: Callable[[], Any
         code = 2
     finally:
         _ignore_interrupts()
+        watchdog = _shutdown_watchdog(node_name, code)
         close = getattr(node, "close", None)
         if callable(close):
             close()
@@ -84,7 +92,27 @@ def run_node(args: list[str] | None, node_name: str, make_node: Callable[[], Any
         if node is not None:
             node.destroy_node()
         rclpy.try_shutdown()
+        watchdog.cancel()
+        faulthandler.cancel_dump_traceback_later()
     return code
+
+
+def _shutdown_watchdog(node_name: str, code: int) -> threading.Timer:
+    """Ends the process with ``code`` if the shutdown outlasts :data:`SHUTDOWN_LIMIT`, after
+    faulthandler has written every thread's stack (from its own C thread, so even a thread
+    that holds the GIL cannot stop the dump)."""
+    faulthandler.dump_traceback_later(SHUTDOWN_LIMIT, exit=False)
+
+    def give_up() -> None:
+        sys.stderr.write(f"[{node_name}] shutdown did not finish in {SHUTDOWN_LIMIT:.0f} s "
+                         "(thread stacks above); exiting anyway\n")
+        sys.stderr.flush()
+        os._exit(code)
+
+    timer = threading.Timer(SHUTDOWN_LIMIT + 0.5, give_up)
+    timer.daemon = True
+    timer.start()
+    return timer
 
 
 def _run(module: str) -> int:
