@@ -374,6 +374,7 @@ def test_invalid_parameters_stop_the_node_at_start_up_naming_the_value(
 
 
 HANGING_NODE = """
+import signal
 import sys
 import threading
 
@@ -383,6 +384,8 @@ from rclpy.node import Node
 from collocation_planner.ros import main as node_main
 
 node_main.SHUTDOWN_LIMIT = 1.0
+# As the entry points do: a process started from a background job has SIGINT ignored.
+signal.signal(signal.SIGINT, signal.default_int_handler)
 
 
 class Hanging(Node):
