@@ -1110,3 +1110,40 @@ def test_an_exception_inside_the_solve_is_answered_and_logged_with_its_traceback
     err = capfd.readouterr().err
     assert "plan failed with an error: internal error: RuntimeError" in err
     assert "plan call failed:\nTraceback (most recent call last)" in err and "broken_plan" in err
+
+
+def test_a_plan_that_gets_its_ticket_during_shutdown_is_refused_without_a_solve(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    """An action goal or a replan tick can hold the plan gate while close() runs (their
+    callbacks do not look at ``closing`` before entering it): once the node is closing, the
+    node's one plan path answers "cancelled" and starts no solve, which would otherwise
+    start a new solver process after close() stopped the node's. In this process, as the
+    test above, so that the solver can be watched."""
+    import rclpy
+    from rclpy.signals import SignalHandlerOptions
+
+    from collocation_planner import planner
+    from collocation_planner.ros import planner_node
+
+    harness.pin_discovery(harness.domain_id(salt=54))
+    rclpy.init(args=["--ros-args", "--params-file",
+                     str(harness.config_file("seed_scenario.yaml"))],
+               signal_handler_options=SignalHandlerOptions.NO)
+    node = planner_node.PlannerNode(solver=planner.Planner())
+    try:
+        solves: list[Any] = []
+        monkeypatch.setattr(node._planner, "plan", lambda *a, **k: solves.append(a))
+        node.close()
+        ticket = node.gate.try_enter()
+        assert ticket is not None
+        try:
+            outcome = node.plan(ticket)
+        finally:
+            node.gate.leave(ticket)
+        assert outcome.status == "cancelled" and not outcome.success, outcome
+        assert outcome.error == "the node is shutting down", outcome
+        assert solves == []
+    finally:
+        node.destroy_node()
+        rclpy.try_shutdown()

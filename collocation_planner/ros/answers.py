@@ -85,6 +85,11 @@ class PlanOutcome:
         return self.result is not None and self.result.success
 
     @classmethod
+    def shutting_down(cls) -> PlanOutcome:
+        """The answer to a plan call once the node is closing: no new solve starts."""
+        return cls.refused("cancelled", "the node is shutting down")
+
+    @classmethod
     def refused(cls, status: str, error: str, inputs: PlannerInputs | None = None,
                 now: float = math.nan, **details: Any) -> PlanOutcome:
         """An outcome without a solve; ``inputs`` (reported at ``now``) when it was read."""

@@ -33,7 +33,7 @@ class PlanServices:
         node, gate = self._node, self._node.gate
         ticket = None if node.closing else gate.try_enter()
         if node.closing:
-            outcome = PlanOutcome.refused("cancelled", "the node is shutting down")
+            outcome = PlanOutcome.shutting_down()
         elif ticket is None:
             running = gate.running
             age = time.monotonic() - running.started if running else 0.0

@@ -180,6 +180,10 @@ class PlannerNode(Node):
         request_world>`).
         Never raises: every failure is an outcome (the caller answers it).
         """
+        if self.closing:
+            # An action goal or a replan tick that got its ticket during close(): the solver
+            # process is stopped (or stopping), and a solve now would start a new one.
+            return PlanOutcome.shutting_down()
         try:
             return self._plan(ticket, starts, goal, max_solve_time, progress, warm, replan)
         except Exception as error:  # every call gets an answer; the node keeps running
