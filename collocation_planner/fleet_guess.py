@@ -30,6 +30,7 @@ the shared final time and every hard constraint stay the joint problem's.
 
 from __future__ import annotations
 
+import functools
 import math
 from collections.abc import Callable
 
@@ -148,9 +149,8 @@ def _timed_yaw(
     (towards its route), drives the route at full speed for ``travel`` [s], then turns on the
     spot until tf: at full lock the ground speed is V cos(max_steering), zero for a lock of
     pi/2, so waiting this way is what the kinematics allow (``vehicle``: its limits)."""
-    spin = vehicle.speed / vehicle.wheelbase * math.sin(vehicle.max_steering)  # [rad/s]
-    first = route[min(1, len(route) - 1)] - route[0]
-    towards = math.remainder(math.atan2(first[1], first[0]) - yaw0, 2.0 * math.pi)
+    spin = _spin_rate(vehicle)
+    towards = math.remainder(_first_leg_heading(route) - yaw0, 2.0 * math.pi)
     reach = spin * delay
     if abs(towards) >= reach:
         turned = math.copysign(reach, towards)  # not there yet: the route's ramp turns on
@@ -159,18 +159,56 @@ def _timed_yaw(
             2.0 * math.pi * math.floor((reach - abs(towards)) / (2.0 * math.pi)), towards
         )
     turn = turned / delay if delay > 0.0 else 0.0
-    spun = yaw0 + turned
+    return _driven_yaw(vehicle, route, yaw0 + turned, yaw0 + turn * np.minimum(times, delay),
+                       delay, travel, times)
+
+
+def _spin_rate(vehicle: VehicleParams) -> float:
+    """Heading rate [rad/s] of ``vehicle`` turning on the spot (full lock)."""
+    return vehicle.speed / vehicle.wheelbase * math.sin(vehicle.max_steering)
+
+
+def _first_leg_heading(route: np.ndarray) -> float:
+    """Heading [rad] of ``route``'s first leg."""
+    first = route[min(1, len(route) - 1)] - route[0]
+    return math.atan2(first[1], first[0])
+
+
+def _driven_yaw(
+    vehicle: VehicleParams, route: np.ndarray, spun: float, waiting: np.ndarray,
+    delay: float, travel: float, times: np.ndarray, ramp: bool = True,
+) -> np.ndarray:
+    """Heading [rad] at ``times``: ``waiting`` (one per time) before ``delay`` [s], then
+    along ``route`` from heading ``spun`` [rad] at full speed for ``travel`` [s]
+    (:func:`.guess._route_yaw`, with its ``ramp``), then turning on the spot until tf."""
     s = np.linspace(0.0, route_length(route), 2 * len(times))
-    along = _route_yaw(route, s, spun, vehicle.wheelbase)
+    along = _route_yaw(route, s, spun, vehicle.wheelbase, ramp=ramp)
     moving = np.clip((times - delay) / max(travel, 1e-9), 0.0, 1.0) * s[-1]
-    yaw = np.interp(moving, s, along)
-    yaw = np.where(times < delay, yaw0 + turn * np.minimum(times, delay), yaw)
-    return np.where(times > delay + travel, yaw + spin * (times - delay - travel), yaw)
+    yaw = np.where(times < delay, waiting, np.interp(moving, s, along))
+    return np.where(times > delay + travel,
+                    yaw + _spin_rate(vehicle) * (times - delay - travel), yaw)
 
 
 def _gap(path: np.ndarray, others: list[np.ndarray]) -> float:
     """Least distance [m] of ``path`` to any of ``others`` at the same samples (inf if none)."""
     return min((float(np.hypot(*(path - other).T).min()) for other in others), default=math.inf)
+
+
+def _best_delay(
+    path_of: Callable[[float], np.ndarray], others: list[np.ndarray], slack: float,
+    steps: int, clearance: float, best: tuple[float, float] = (0.0, -math.inf),
+) -> float:
+    """The earliest of ``steps`` start delays [s] over ``slack`` [s] whose path
+    (``path_of(delay)``) keeps ``clearance`` [m] from ``others``, else the one that comes
+    closest; ``best``, a (delay, gap [m]) already had, is kept unless one beats it."""
+    best_delay, best_gap = best
+    for delay in np.linspace(0.0, slack, steps):
+        gap = _gap(path_of(float(delay)), others)
+        if gap > best_gap + 1e-9:
+            best_delay, best_gap = float(delay), gap
+        if gap >= clearance:
+            break
+    return best_delay
 
 
 def _retimed(
@@ -197,16 +235,13 @@ def _retimed(
         changed = False
         for v in order:
             others = [paths[u] for u in order if u != v]
-            best_gap = _gap(paths[v], others)
-            if best_gap >= clearance:
+            gap = _gap(paths[v], others)
+            if gap >= clearance:
                 continue
-            for delay in np.linspace(0.0, slack[v], _RETIME_DELAY_STEPS):
-                path = path_of(v, float(delay))
-                gap = _gap(path, others)
-                if gap > best_gap + 1e-9:
-                    delays[v], paths[v], best_gap, changed = float(delay), path, gap, True
-                if gap >= clearance:
-                    break
+            delay = _best_delay(functools.partial(path_of, v), others, slack[v],
+                                   _RETIME_DELAY_STEPS, clearance, (delays[v], gap))
+            if delay != delays[v]:
+                delays[v], paths[v], changed = delay, path_of(v, delay), True
         if not changed:
             break
     return delays
@@ -222,9 +257,8 @@ def _turning_start(
     has (:func:`.guess._turning_route`), and spins at full lock from its arrival to
     ``final_time`` [s]: dynamically consistent but for the corners of the route."""
     pose, vehicle = scenario.starts[v], scenario.limits(v)
-    spin = vehicle.speed / vehicle.wheelbase * math.sin(vehicle.max_steering)  # [rad/s]
-    first = plain_route[min(1, len(plain_route) - 1)] - plain_route[0]
-    side = 1.0 if math.remainder(math.atan2(first[1], first[0]) - pose.yaw,
+    spin = _spin_rate(vehicle)
+    side = 1.0 if math.remainder(_first_leg_heading(plain_route) - pose.yaw,
                                  2.0 * math.pi) >= 0.0 else -1.0
     spun = pose.yaw + side * spin * delay
     route = _turning_route(scenario, scenario.vehicle_names[v], Pose(pose.x, pose.y, spun),
@@ -232,11 +266,8 @@ def _turning_start(
     length = route_length(route)
     travel = min(length / vehicle.speed, final_time - delay)
     points = _along(route, _pace(length, delay, travel, times))
-    s = np.linspace(0.0, length, 2 * len(times))
-    along = _route_yaw(route, s, spun, vehicle.wheelbase, ramp=False)
-    yaw = np.interp(np.clip((times - delay) / max(travel, 1e-9), 0.0, 1.0) * length, s, along)
-    yaw = np.where(times < delay, pose.yaw + side * spin * times, yaw)
-    return points, np.where(times > delay + travel, yaw + spin * (times - delay - travel), yaw)
+    return points, _driven_yaw(vehicle, route, spun, pose.yaw + side * spin * times, delay,
+                               travel, times, ramp=False)
 
 
 def prioritised_guess(scenario: Scenario, nodes: int | None = None) -> InitialGuess | None:
@@ -271,16 +302,9 @@ def prioritised_guess(scenario: Scenario, nodes: int | None = None) -> InitialGu
     timed: list[np.ndarray] = []  # positions at ``samples`` of the vehicles timed so far
     delays: dict[int, float] = {}
     for v in order:
-        best, best_gap = 0.0, -math.inf
-        # The earliest start that keeps the clearance wins; else the one that comes closest.
-        for delay in np.linspace(0.0, final_time - travels[v], _DELAY_STEPS):
-            gap = _gap(path_of(v, float(delay)), timed)
-            if gap > best_gap + 1e-9:
-                best, best_gap = float(delay), gap
-            if gap >= clearance:
-                break
-        delays[v] = best
-        timed.append(path_of(v, best))
+        delays[v] = _best_delay(functools.partial(path_of, v), timed,
+                                   final_time - travels[v], _DELAY_STEPS, clearance)
+        timed.append(path_of(v, delays[v]))
 
     node_times = np.linspace(0.0, final_time, count)
     large = scenario.vehicle_count >= RETIMED_VEHICLES
