@@ -1,6 +1,10 @@
-"""The planner node's subscriptions: poses, obstacles (``/obstacles`` markers, standing;
-``/obstacle_states`` typed, with velocities) and the goal pose, converted into the core's
+"""The planner node's subscriptions: poses, obstacles (``obstacles`` markers, standing;
+``obstacle_states`` typed, with velocities) and the goal pose, converted into the core's
 :class:`~collocation_planner.inputs.PlannerInputs`.
+
+Every topic name is relative, as Nav2's are: in the default namespace they are ``/<vehicle>/pose``,
+``/obstacles``, ``/obstacle_states`` and ``/goal_pose``; under ``__ns:=/fleet_a`` they are
+``/fleet_a/<vehicle>/pose`` and so on, and every log line and answer names the resolved topic.
 
 Bad input is refused naming field and value, logged at most once per kind every
 :data:`WARNING_PERIOD`, and kept for the next plan answer. A pose stamped more than
@@ -42,7 +46,6 @@ WARNING_PERIOD = 5.0
 OBSTACLE_LOG_PERIOD = 1.0
 #: A pose stamped further than this in the future [s] has a bogus stamp.
 FUTURE_STAMP_TOLERANCE = 1.0
-_POSE_TOPIC = re.compile(r"/([^/]+)/pose")
 
 
 class PlannerSubscriptions:
@@ -64,17 +67,23 @@ class PlannerSubscriptions:
         self._every = Throttle(WARNING_PERIOD)
         self._once = Throttle(float("inf"))
         self._obstacle_log = Throttle(OBSTACLE_LOG_PERIOD)
+        #: Relative name -> the name it resolves to in this node's namespace.
+        self.topics = {relative: node.resolve_topic_name(relative) for relative in (
+            *(f"{name}/pose" for name in self._names), "obstacles", "obstacle_states",
+            "goal_pose")}
+        self._pose_topic = re.compile(re.escape(node.resolve_topic_name("x")[:-1])
+                                      + r"([^/]+)/pose")
         self._kept = [
-            node.create_subscription(PoseStamped, f"/{name}/pose", partial(self._on_pose, name),
+            node.create_subscription(PoseStamped, f"{name}/pose", partial(self._on_pose, name),
                                      POSES, callback_group=callback_group)
             for name in self._names
         ]
-        self._kept += subscribe_latched_and_live(node, MarkerArray, "/obstacles",
+        self._kept += subscribe_latched_and_live(node, MarkerArray, "obstacles",
                                                  self._on_obstacles, callback_group)
-        self._kept += subscribe_latched_and_live(node, ObstacleArray, "/obstacle_states",
+        self._kept += subscribe_latched_and_live(node, ObstacleArray, "obstacle_states",
                                                  self._on_obstacle_states, callback_group)
         self._typed_count: int | None = None
-        self._kept += subscribe_latched_and_live(node, PoseStamped, "/goal_pose",
+        self._kept += subscribe_latched_and_live(node, PoseStamped, "goal_pose",
                                                  self._on_goal, callback_group)
 
     def _warn(self, throttle: Throttle, key: str, text: str) -> None:
@@ -88,7 +97,7 @@ class PlannerSubscriptions:
                        f"planner works in '{frame}'; used as is (no transform)")
 
     def _on_pose(self, name: str, msg: PoseStamped) -> None:
-        source = f"/{name}/pose"
+        source = self.topics[f"{name}/pose"]
         try:
             pose = pose_from_msg(msg, source)
         except ConversionError as error:
@@ -109,20 +118,22 @@ class PlannerSubscriptions:
 
     def _on_obstacles(self, msg: MarkerArray) -> None:
         update = self._inputs.update_obstacles(lambda store: apply_markers(store, msg))
-        self._heard_obstacles("/obstacles", update)
+        source = self.topics["obstacles"]
+        self._heard_obstacles(source, update)
         count = len(update.obstacles)
         if count <= MAX_OBSTACLES and self._obstacle_log.due(f"obstacles:{count}",
                                                               time.monotonic()):
-            self._node.get_logger().info(f"/obstacles: {count} obstacles now")
+            self._node.get_logger().info(f"{source}: {count} obstacles now")
 
     def _on_obstacle_states(self, msg: ObstacleArray) -> None:
         """Typed obstacles (a simulator publishes them at its rate while they move): logged
         when their count changes, not per message."""
         update = self._inputs.update_obstacles(lambda store: apply_obstacle_array(store, msg))
-        self._heard_obstacles("/obstacle_states", update)
+        source = self.topics["obstacle_states"]
+        self._heard_obstacles(source, update)
         count = len(update.obstacles)
         if count != self._typed_count and count <= MAX_OBSTACLES:
-            self._node.get_logger().info(f"/obstacle_states: {count} obstacles now")
+            self._node.get_logger().info(f"{source}: {count} obstacles now")
         self._typed_count = count
 
     def _heard_obstacles(self, source: str, update: MarkerUpdate) -> None:
@@ -140,15 +151,16 @@ class PlannerSubscriptions:
                 "can plan around; plan calls are refused until some are deleted")
 
     def _on_goal(self, msg: PoseStamped) -> None:
+        source = self.topics["goal_pose"]
         try:
             goal = goal_from_msg(msg, radius=1.0)  # the radius stays the parameter's
         except ConversionError as error:
-            self._inputs.reject("/goal_pose", [str(error)])
+            self._inputs.reject(source, [str(error)])
             self._node.get_logger().warning(f"rejected goal: {error}")
             return
-        self._frame_check("/goal_pose", msg.header.frame_id)
+        self._frame_check(source, msg.header.frame_id)
         self._inputs.set_goal((goal.x, goal.y))
-        self._node.get_logger().info(f"/goal_pose: goal centre now ({goal.x:.3f}, {goal.y:.3f})")
+        self._node.get_logger().info(f"{source}: goal centre now ({goal.x:.3f}, {goal.y:.3f})")
 
     def scan_graph(self) -> None:
         """Warn once about another node of this node's name (ROS does not: both would answer
@@ -162,7 +174,7 @@ class PlannerSubscriptions:
                        f"{node.get_fully_qualified_name()}: every call is answered by each of "
                        "them and the simulator follows whichever plan came last; start one")
         for topic, types in self._node.get_topic_names_and_types():
-            match = _POSE_TOPIC.fullmatch(topic)
+            match = self._pose_topic.fullmatch(topic)
             if match and match.group(1) not in self._names and (
                     "geometry_msgs/msg/PoseStamped" in types):
                 self._warn(self._once, f"unknown:{match.group(1)}", f"ignoring {topic}: vehicle "

@@ -95,9 +95,9 @@ class PlannerNode(Node):
             self, self._inputs, lambda: self._values["frame_id"],
             MutuallyExclusiveCallbackGroup())
         self._path_publishers = {
-            name: self.create_publisher(Path, f"/{name}/plan", LATCHED) for name in self._names}
+            name: self.create_publisher(Path, f"{name}/plan", LATCHED) for name in self._names}
         self._steering_publishers = {
-            name: self.create_publisher(JointTrajectory, f"/{name}/steering", LATCHED)
+            name: self.create_publisher(JointTrajectory, f"{name}/steering", LATCHED)
             for name in self._names}
         self._markers_publisher = self.create_publisher(MarkerArray, "~/markers", LATCHED)
         self._progress_publisher = self.create_publisher(String, "~/progress", 10)

@@ -1,5 +1,8 @@
 """``simulator_node``: the world the planner plans in (node name ``vehicle_simulator``).
 
+Its topic names are relative, as the planner's are: the names below are those of the default
+namespace; under ``--ros-args -r __ns:=/fleet_a`` every one of them is under ``/fleet_a``.
+
 Glue around the ROS-free :class:`~collocation_planner.world.World`: it publishes each
 vehicle's ``/<vehicle>/pose`` at ``rate`` Hz, ``/obstacles`` (latched markers, where the
 obstacles stand at mission time 0) and ``/obstacle_states``
@@ -86,16 +89,16 @@ class SimulatorNode(Node):
         self._names = scenario.vehicle_names
 
         self._pose_publishers = {
-            name: self.create_publisher(PoseStamped, f"/{name}/pose", 10) for name in self._names
+            name: self.create_publisher(PoseStamped, f"{name}/pose", 10) for name in self._names
         }
         self._path_publishers = {
-            name: self.create_publisher(Path, f"/{name}/simulated_path", LATCHED)
+            name: self.create_publisher(Path, f"{name}/simulated_path", LATCHED)
             for name in self._names
         }
-        self._obstacle_publisher = self.create_publisher(MarkerArray, "/obstacles", LATCHED)
+        self._obstacle_publisher = self.create_publisher(MarkerArray, "obstacles", LATCHED)
         # Where the obstacles are now, with their velocities, for planners (at every tick
         # while any moves); RViz gets the same as markers in namespace "moving".
-        self._states_publisher = self.create_publisher(ObstacleArray, "/obstacle_states",
+        self._states_publisher = self.create_publisher(ObstacleArray, "obstacle_states",
                                                        LATCHED)
         self._moving_publisher = self.create_publisher(MarkerArray, "~/moving_obstacles",
                                                        LATCHED)
@@ -105,15 +108,15 @@ class SimulatorNode(Node):
             # Live streams always; a latched one only if it is fresh, i.e. published just
             # before we matched the planner (never an old plan replayed after a restart).
             self._kept += subscribe_latched_and_live(
-                self, JointTrajectory, f"/{name}/steering", partial(self._on_steering, name),
+                self, JointTrajectory, f"{name}/steering", partial(self._on_steering, name),
                 accept_latched=self._fresh,
             )
             self._kept += subscribe_latched_and_live(
-                self, Path, f"/{name}/plan", partial(self._on_plan, name)
+                self, Path, f"{name}/plan", partial(self._on_plan, name)
             )
-        self._kept += subscribe_latched_and_live(self, MarkerArray, "/obstacles",
+        self._kept += subscribe_latched_and_live(self, MarkerArray, "obstacles",
                                                  self._on_obstacles)
-        self._kept += subscribe_latched_and_live(self, PoseStamped, "/goal_pose", self._on_goal)
+        self._kept += subscribe_latched_and_live(self, PoseStamped, "goal_pose", self._on_goal)
         self._reset_service = self.create_service(Trigger, "~/reset", self._on_reset)
         guard_parameters(self, lambda: self._values, self._apply_parameters)
 
@@ -137,7 +140,8 @@ class SimulatorNode(Node):
     def _on_steering(self, name: str, msg: JointTrajectory) -> None:
         try:
             command = steering_from_msg(
-                msg, f"/{name}/steering", self._world.scenario.limits(name).max_steering
+                msg, self.resolve_topic_name(f"{name}/steering"),
+                self._world.scenario.limits(name).max_steering
             )
         except ConversionError as error:
             self.get_logger().error(f"rejected steering stream for '{name}': {error}")
@@ -156,7 +160,8 @@ class SimulatorNode(Node):
         try:
             t, x, y, _ = path_to_arrays(msg)
         except ConversionError as error:
-            self.get_logger().warning(f"/{name}/plan ignored: {error}")
+            self.get_logger().warning(f"{self.resolve_topic_name(f'{name}/plan')} ignored: "
+                                      f"{error}")
             return
         if self._world.add_plan(name, stamp_nanoseconds(msg.header.stamp), t, x, y):
             # The replay ended before its plan came (at a high time_scale a stall of a few
@@ -169,9 +174,10 @@ class SimulatorNode(Node):
         update = apply_markers(self._world.obstacles, msg)
         self._world.obstacles = update.obstacles
         for text in brief(update.rejected + update.ignored):
-            self.get_logger().warning(f"/obstacles: {text}")
+            self.get_logger().warning(f"{self.resolve_topic_name('obstacles')}: {text}")
         if self._obstacle_log.due(f"obstacles:{len(update.obstacles)}", time.monotonic()):
-            self.get_logger().info(f"/obstacles: {len(update.obstacles)} obstacles now")
+            self.get_logger().info(f"{self.resolve_topic_name('obstacles')}: "
+                                   f"{len(update.obstacles)} obstacles now")
 
     def _on_goal(self, msg: PoseStamped) -> None:
         try:
@@ -180,7 +186,8 @@ class SimulatorNode(Node):
             self.get_logger().warning(f"rejected goal: {error}")
             return
         self._world.goal = goal
-        self.get_logger().info(f"/goal_pose: goal centre now ({goal.x:.3f}, {goal.y:.3f})")
+        self.get_logger().info(f"{self.resolve_topic_name('goal_pose')}: goal centre now "
+                               f"({goal.x:.3f}, {goal.y:.3f})")
 
     def _on_reset(self, request: Trigger.Request, response: Trigger.Response) -> Any:
         self._world.reset()

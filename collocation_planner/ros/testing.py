@@ -120,6 +120,10 @@ class NodeProcess:
         domain: ROS domain id.
         log_dir: where the log goes.
         parameters: extra ``-p name:=value`` overrides.
+        namespace: the node's namespace (``-r __ns:=...``), '' for the default.
+        log_name: the log file's stem (default ``executable``).
+        env: the environment (default :func:`ros_environment` of ``domain``).
+        prefix: a command the node command is run under (e.g. ``ip netns exec NAME``).
     """
 
     def __init__(
@@ -129,17 +133,24 @@ class NodeProcess:
         domain: int,
         log_dir: Path,
         parameters: Mapping[str, Any] | None = None,
+        namespace: str = "",
+        log_name: str | None = None,
+        env: Mapping[str, str] | None = None,
+        prefix: Sequence[str] = (),
     ) -> None:
         self.executable = executable
-        self.log_path = Path(log_dir) / f"{executable}.log"
-        command = [*node_command(executable), "--ros-args", "--params-file", str(params_file)]
+        self.log_path = Path(log_dir) / f"{log_name or executable}.log"
+        command = [*prefix, *node_command(executable), "--ros-args",
+                   "--params-file", str(params_file)]
+        if namespace:
+            command += ["-r", f"__ns:={namespace}"]
         for name, value in (parameters or {}).items():
             command += ["-p", f"{name}:={value}"]
         self.command = command
         self._log = open(self.log_path, "w", encoding="utf-8")  # noqa: SIM115 - closed in stop
         self.process = subprocess.Popen(
-            command, env=ros_environment(domain), stdout=self._log, stderr=subprocess.STDOUT,
-            cwd=log_dir, start_new_session=True,
+            command, env=dict(env) if env is not None else ros_environment(domain),
+            stdout=self._log, stderr=subprocess.STDOUT, cwd=log_dir, start_new_session=True,
         )
 
     @property
@@ -468,9 +479,11 @@ def module_group(group: NodeGroup) -> Iterator[NodeGroup]:
 
 
 def wait_until_connected(
-    test_node: TestNode, vehicles: Sequence[str], timeout: float = 30.0, settle: float = 0.5
+    test_node: TestNode, vehicles: Sequence[str], timeout: float = 30.0, settle: float = 0.5,
+    namespace: str = "",
 ) -> None:
-    """Wait until the graph shows planner and simulator on each other's topics.
+    """Wait until the graph shows planner and simulator (in ``namespace``, e.g.
+    ``"/fleet_a"``) on each other's topics.
 
     The test node's discovery view stands in for theirs (all on one machine, they discover
     each other at about the same time); ``settle`` [s] gives their own matching a moment.
@@ -484,10 +497,10 @@ def wait_until_connected(
 
     def connected() -> bool:
         return all(
-            "vehicle_simulator" in endpoints("pub", f"/{v}/pose")
-            and "collocation_planner" in endpoints("sub", f"/{v}/pose")
-            and "collocation_planner" in endpoints("pub", f"/{v}/steering")
-            and "vehicle_simulator" in endpoints("sub", f"/{v}/steering")
+            "vehicle_simulator" in endpoints("pub", f"{namespace}/{v}/pose")
+            and "collocation_planner" in endpoints("sub", f"{namespace}/{v}/pose")
+            and "collocation_planner" in endpoints("pub", f"{namespace}/{v}/steering")
+            and "vehicle_simulator" in endpoints("sub", f"{namespace}/{v}/steering")
             for v in vehicles
         )
 
@@ -572,13 +585,14 @@ RESET_SERVICE = "/vehicle_simulator/reset"
 
 
 def reset_simulator(test: TestNode, names: Sequence[str], starts: Sequence[Any],
-                    settle: float = 0.3) -> None:
-    """Call the simulator's reset and wait until every ``/<name>/pose`` is back at its start;
-    then ``settle`` [s] more, so that the planner has heard the same poses."""
-    success, _ = test.call_trigger(RESET_SERVICE, 10.0)
+                    settle: float = 0.3, namespace: str = "") -> None:
+    """Call the simulator's reset (in ``namespace``) and wait until every ``/<name>/pose``
+    is back at its start; then ``settle`` [s] more, so that the planner has heard the same
+    poses."""
+    success, _ = test.call_trigger(namespace + RESET_SERVICE, 10.0)
     assert success
     for name, start in zip(names, starts):
-        topic = f"/{name}/pose"
+        topic = f"{namespace}/{name}/pose"
         test.clear(topic)
         wait_until(
             lambda topic=topic, start=start: any(
