@@ -252,6 +252,13 @@ class PlannerInputs:
         return {name: now - arrivals[name] for name in self._names
                 if name in arrivals and now - arrivals[name] > timeout}
 
+    def pose_ages(self, now: float) -> dict[str, float | None]:
+        """How old each vehicle's latest pose is at ``now`` [s] (None: none heard yet)."""
+        with self._lock:
+            arrivals = dict(self._arrivals)
+        return {name: now - arrivals[name] if name in arrivals else None
+                for name in self._names}
+
     def report(self, now: float) -> dict[str, Any]:
         """What an answer says about the inputs; resets the per-answer records (latency and
         rejections)."""

@@ -214,6 +214,9 @@ NODE_PARAMETERS = (
               node="simulator"),
     Parameter("time_scale", "double", 1.0, "", "simulated seconds per wall-clock second",
               low=0.0, high=1000.0, low_open=True, node="simulator"),
+    Parameter("autostart", "bool", True, "",
+              "configure and activate the managed (lifecycle) node at start-up; false: it "
+              "waits unconfigured for change_state", node="planner", read_only=True),
     Parameter("replan_period", "double", 0.0, "s",
               "receding horizon: replan from the live poses this often (wall clock), warm, "
               "while a plan is being followed; 0 = off", low=0.0, high=3600.0, node="planner"),

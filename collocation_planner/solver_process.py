@@ -77,6 +77,11 @@ class SolverProcess:
         """The child's process id, or None when no child runs."""
         return self._process.pid if self._process is not None else None
 
+    @property
+    def alive(self) -> bool:
+        """A child runs now (none before the first use, after close(), or once it died)."""
+        return self._alive()
+
     def shape_for(self, scenario: Scenario) -> ProblemShape | RadauShape:
         """The NLP shape the child builds for ``scenario``
         (:func:`.planner.scenario_shape`: its own collocation method)."""

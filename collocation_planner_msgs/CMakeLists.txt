@@ -13,6 +13,10 @@ rosidl_generate_interfaces(${PROJECT_NAME}
   "msg/PlanChecks.msg"
   "msg/Obstacle.msg"
   "msg/ObstacleArray.msg"
+  "msg/PlanProgress.msg"
+  "msg/ReplanEvent.msg"
+  "msg/VehicleReport.msg"
+  "msg/SimulatorReport.msg"
   "action/PlanPaths.action"
   DEPENDENCIES builtin_interfaces geometry_msgs nav_msgs std_msgs trajectory_msgs
 )

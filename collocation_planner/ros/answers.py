@@ -15,7 +15,7 @@ from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Any
 
 from collocation_planner_msgs.action import PlanPaths
-from collocation_planner_msgs.msg import PlanChecks
+from collocation_planner_msgs.msg import PlanChecks, PlanProgress
 
 from ..inputs import PlannerInputs
 from ..result import STAGES, json_safe
@@ -25,8 +25,8 @@ from .conversions import seconds_to_duration
 if TYPE_CHECKING:
     from ..result import PlanResult
 
-__all__ = ["PlanOutcome", "error_code", "progress_document", "to_feedback", "to_json",
-           "to_result"]
+__all__ = ["PlanOutcome", "error_code", "progress_document", "progress_message", "to_feedback",
+           "to_json", "to_result"]
 
 #: Status words of failures that are not the solver's, and their PlanPaths result codes.
 _CODES = {
@@ -38,6 +38,7 @@ _CODES = {
     "preempted": "PREEMPTED",
     "no_route": "NO_ROUTE",
     "busy": "BUSY",
+    "inactive": "INACTIVE",
     "error": "UNKNOWN",
 }
 
@@ -88,6 +89,17 @@ class PlanOutcome:
     def shutting_down(cls) -> PlanOutcome:
         """The answer to a plan call once the node is closing: no new solve starts."""
         return cls.refused("cancelled", "the node is shutting down")
+
+    @classmethod
+    def inactive(cls, state: str, change_state: str) -> PlanOutcome:
+        """The answer to a plan call while the (lifecycle) node is not active."""
+        return cls.refused("inactive", f"the planner is not active (lifecycle state '{state}')"
+                           f"; activate it through {change_state}")
+
+    def deactivated(self) -> PlanOutcome:
+        """This outcome of a plan that deactivate stopped, saying so."""
+        return dataclasses.replace(self, error=f"{self.error or self.status}: the planner was "
+                                   "deactivated while it planned")
 
     @classmethod
     def refused(cls, status: str, error: str, inputs: PlannerInputs | None = None,
@@ -149,6 +161,20 @@ def progress_document(progress: Any, poses_received: dict[str, int]) -> dict[str
         "elapsed_s": float(progress.elapsed_s),
         "poses_received": poses_received,
     })
+
+
+def progress_message(progress: Any, poses_received: dict[str, int], stamp: Any) -> Any:
+    """One Ipopt iteration as ``collocation_planner_msgs/PlanProgress`` (the fields of
+    :func:`progress_document`), stamped ``stamp``."""
+    message = PlanProgress(stage=STAGES.index(progress.stage), stage_name=progress.stage,
+                           candidate=progress.candidate, iteration=int(progress.iteration),
+                           objective=float(progress.objective),
+                           infeasibility=float(progress.infeasibility),
+                           elapsed_s=float(progress.elapsed_s),
+                           vehicle_names=list(poses_received),
+                           poses_received=[int(n) for n in poses_received.values()])
+    message.header.stamp = stamp
+    return message
 
 
 def error_code(outcome: PlanOutcome) -> int:

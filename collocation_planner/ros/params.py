@@ -44,6 +44,7 @@ from ..scenario import (
 
 __all__ = [
     "check_node_values",
+    "checked_scenario",
     "declare_node_parameters",
     "declare_parameters",
     "descriptor",
@@ -163,6 +164,16 @@ def scenario_of(values: Mapping[str, Any]) -> Scenario:
     return scenario_from_parameters({k: v for k, v in values.items() if k in PARAMETER_DEFAULTS})
 
 
+def checked_scenario(values: Mapping[str, Any]) -> Scenario:
+    """The scenario of a node's values after every node-only value is range-checked.
+
+    Raises:
+        ScenarioError: naming the parameter and value.
+    """
+    check_node_values(values)
+    return scenario_of(values)
+
+
 def check_node_values(values: Mapping[str, Any]) -> None:
     """Range-check the node-only parameters among ``values``.
 
@@ -171,7 +182,7 @@ def check_node_values(values: Mapping[str, Any]) -> None:
     """
     for name, value in values.items():
         row = PARAMETERS.get(name)
-        if row is not None and row.node is not None:
+        if row is not None and row.node is not None and row.kind in ("double", "integer"):
             check_number(name, value)
 
 

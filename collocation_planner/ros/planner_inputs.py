@@ -86,6 +86,10 @@ class PlannerSubscriptions:
         self._kept += subscribe_latched_and_live(node, PoseStamped, "goal_pose",
                                                  self._on_goal, callback_group)
 
+    def destroy(self) -> None:
+        for subscription in self._kept:
+            self._node.destroy_subscription(subscription)
+
     def _warn(self, throttle: Throttle, key: str, text: str) -> None:
         if throttle.due(key, time.monotonic()):
             self._node.get_logger().warning(text)

@@ -1,9 +1,15 @@
-"""``planner_node``: the collocation planner as a ROS 2 node (node name ``collocation_planner``).
+"""``planner_node``: the collocation planner as a ROS 2 managed node (node name
+``collocation_planner``; its interfaces are listed in the README, "ROS 2 interfaces"). Glue
+only: a plan call (the ``~/plan`` Trigger service, or the ``~/plan_paths`` action) asks the
+inputs heard (:class:`~collocation_planner.inputs.PlannerInputs`) for the world, hands it to
+the solver, and publishes the result.
 
-Glue only: subscription callbacks convert messages into the core's
-:class:`~collocation_planner.inputs.PlannerInputs`; a plan call (the ``~/plan`` Trigger
-service, or the ``~/plan_paths`` action) asks that for the world, hands it to the solver, and
-publishes the result. The interfaces are listed in the README ("ROS 2 interfaces").
+A lifecycle node, as Nav2's planner server is (standard ``~/get_state``, ``~/change_state``
+...): ``configure`` validates the parameters, makes the interfaces
+(:class:`~.planner_interfaces.PlannerInterfaces`) and builds the NLP ahead; ``activate`` lets
+plans run; ``deactivate`` stops a running plan and answers new ones ``inactive``; ``cleanup``
+and ``shutdown`` destroy the interfaces and stop the solver process. ``autostart`` (default)
+configures and activates it at start-up. ``/diagnostics`` comes in every state.
 
 Concurrency, in two sentences: every callback runs on one multi-threaded executor, and a plan
 call blocks its executor thread while the solver process (:class:`SolverProcess`, its own
@@ -14,34 +20,25 @@ while one runs answers ``busy``, an action goal preempts it.
 
 from __future__ import annotations
 
-import json
 import time
 import traceback
 from functools import partial
 from typing import Any
 
-from nav_msgs.msg import Path
 from rclpy.callback_groups import MutuallyExclusiveCallbackGroup, ReentrantCallbackGroup
 from rclpy.executors import MultiThreadedExecutor
-from rclpy.node import Node
-from std_msgs.msg import String
-from trajectory_msgs.msg import JointTrajectory
-from visualization_msgs.msg import MarkerArray
+from rclpy.lifecycle import LifecycleNode, LifecycleState, TransitionCallbackReturn
 
-from ..inputs import PlannerInputs, obstacle_store, warm_start_allowed
+from ..inputs import warm_start_allowed
 from ..plan_gate import PlanGate, Ticket
 from ..receding import ReplanRequest
-from ..scenario import OBSTACLE_AXES, Circle, Pose, ScenarioError
+from ..scenario import Circle, Pose, ScenarioError
 from ..solver_process import SolverProcess
-from .answers import PlanOutcome, progress_document
-from .conversions import (
-    plan_markers,
-    plan_to_path,
-    plan_to_steering,
-    stamp_to_seconds,
-)
+from .answers import PlanOutcome
+from .conversions import stamp_to_seconds
 from .main import run_node
 from .params import (
+    checked_scenario,
     declare_node_parameters,
     guard_parameters,
     parameter_values,
@@ -49,9 +46,8 @@ from .params import (
 )
 from .plan_action import PlanPathsServer
 from .plan_service import PlanServices
-from .planner_inputs import PlannerSubscriptions
-from .qos import LATCHED
-from .replanner import Replanner
+from .planner_health import PlannerHealthPublisher, logged_transition
+from .planner_interfaces import PlannerInterfaces
 
 __all__ = ["NODE_NAME", "PlannerNode", "main"]
 
@@ -59,12 +55,12 @@ NODE_NAME = "collocation_planner"
 
 #: Progress messages at most this often [s] (Ipopt iterates every few ms).
 PROGRESS_PERIOD = 0.05
-#: How often the graph is scanned for pose topics of vehicles not in the scenario [s].
-GRAPH_SCAN_PERIOD = 2.0
-_OBSTACLE_PARAMETERS = {f"obstacles.{axis}" for axis in OBSTACLE_AXES}
+#: How long deactivate waits for a running plan to answer [s] (a cancel takes < 1 s).
+DEACTIVATE_WAIT = 5.0
+_DONE, _FAILED = TransitionCallbackReturn.SUCCESS, TransitionCallbackReturn.FAILURE
 
 
-class PlannerNode(Node):
+class PlannerNode(LifecycleNode):
     """The planner node; see the README for its interfaces.
 
     Args:
@@ -79,52 +75,35 @@ class PlannerNode(Node):
     def __init__(self, solver: Any = None) -> None:
         super().__init__(NODE_NAME)
         self._rows, self._values, base = declare_node_parameters(self, "planner")
-        self._names = base.vehicle_names
-        self._inputs = PlannerInputs(self._names, base.obstacles)
-        self._gate = PlanGate()
+        self.vehicle_names: tuple[str, ...] = base.vehicle_names
+        #: Admits one plan at a time (the action server preempts through it).
+        self.gate = PlanGate()
         #: Set by close(): plan calls are answered "cancelled" from then on.
         self.closing = False
+        #: The lifecycle state's label, as the transitions leave it.
+        self.state = "unconfigured"
         #: The plan being followed: its scenario, result and publication time [s, monotonic].
         self._last_good: tuple[Any, Any, float] | None = None
         self._last_progress = 0.0
         self._planner = solver if solver is not None else SolverProcess()
-
+        self._interfaces: PlannerInterfaces | None = None
         self._plans = ReentrantCallbackGroup()  # plan calls block while they solve
         self._control = MutuallyExclusiveCallbackGroup()
-        self._subscriptions_kept = PlannerSubscriptions(
-            self, self._inputs, lambda: self._values["frame_id"],
-            MutuallyExclusiveCallbackGroup())
-        self._path_publishers = {
-            name: self.create_publisher(Path, f"{name}/plan", LATCHED) for name in self._names}
-        self._steering_publishers = {
-            name: self.create_publisher(JointTrajectory, f"{name}/steering", LATCHED)
-            for name in self._names}
-        self._markers_publisher = self.create_publisher(MarkerArray, "~/markers", LATCHED)
-        self._progress_publisher = self.create_publisher(String, "~/progress", 10)
+        # A call in any lifecycle state is answered ("inactive" unless active).
         self._plan_services = PlanServices(self, self._plans, self._control)
-        self._kept = [
-            self.create_timer(GRAPH_SCAN_PERIOD, self._subscriptions_kept.scan_graph,
-                              callback_group=self._control),
-        ]
         self._action = PlanPathsServer(self, self._plans)
-        self._replanner = Replanner(self, self._plans)
         guard_parameters(self, lambda: self._values, self._apply_parameters)
-        # The NLP of the file's shape is built ahead of the first call, on an executor
-        # thread, so that the constructor returns at once.
-        self._build_timer = self.create_timer(0.0, partial(self._build, base),
-                                              callback_group=MutuallyExclusiveCallbackGroup())
-        self.get_logger().info(
-            f"ready: vehicles {list(self._names)}, {len(base.obstacles)} obstacles, "
-            f"{base.collocation.summary(base.nodes)}; call "
-            f"{self.resolve_service_name('~/plan')} to plan")
+        self.health = PlannerHealthPublisher(self, self._planner)
+        if not self._values["autostart"]:
+            self.get_logger().info(f"unconfigured (autostart false): configure and activate "
+                                   f"it through {self.resolve_service_name('~/change_state')}")
+        elif self.trigger_configure() != _DONE or self.trigger_activate() != _DONE:
+            raise ScenarioError("autostart", True, "configure or activate failed (logged)")
 
     @property
-    def vehicle_names(self) -> tuple[str, ...]:
-        return self._names
-
-    @property
-    def inputs(self) -> PlannerInputs:
-        return self._inputs
+    def inputs(self) -> Any:
+        """The inputs heard (:class:`PlannerInputs`), or None while unconfigured."""
+        return self._interfaces.inputs if self._interfaces is not None else None
 
     @property
     def followed(self) -> tuple[Any, Any, float] | None:
@@ -136,36 +115,74 @@ class PlannerNode(Node):
         """The node's current parameter values."""
         return self._values
 
-    @property
-    def gate(self) -> PlanGate:
-        """Admits one plan at a time (the action server preempts through it)."""
-        return self._gate
-
     def _apply_parameters(self, parameters: list[Any]) -> None:
         changed = {p.name for p in parameters}
         self._values = parameter_values(self, self._rows)
-        # The latest writer wins: new obstacle or goal parameters replace what topics said.
-        if changed & _OBSTACLE_PARAMETERS:
-            self._inputs.set_obstacles(obstacle_store(scenario_of(self._values).obstacles))
-        if changed & {"goal.x", "goal.y"}:
-            self._inputs.set_goal(None)
-        if changed & {"collocation.method", "collocation.segments", "collocation.degree"}:
-            # The next plan builds (or takes from the cache) the NLP of the new method.
-            scenario = scenario_of(self._values)
-            self.get_logger().info(
-                f"plans now use {scenario.collocation.summary(scenario.nodes)}")
-        if "replan_period" in changed:
-            self._replanner.restart()
+        if self._interfaces is not None:  # else configure reads them all
+            self._interfaces.apply(changed, self._values, self.state == "active")
         self.get_logger().info(f"parameters changed: {sorted(changed)}")
 
-    # -- planning ----------------------------------------------------------------------------
+    # -- lifecycle -----------------------------------------------------------------------------
 
-    def _build(self, scenario: Any) -> None:
-        self._build_timer.cancel()
+    @logged_transition
+    def on_configure(self, state: LifecycleState) -> TransitionCallbackReturn:
         try:
-            self.get_logger().info(f"NLP built in {self._planner.prepare(scenario):.2f} s")
-        except Exception:  # the plan call will try again and answer with the reason
-            self.get_logger().error("building the NLP failed:\n" + traceback.format_exc())
+            self._values = parameter_values(self, self._rows)
+            scenario = checked_scenario(self._values)
+        except ScenarioError as error:
+            self.get_logger().error(f"configure failed: {error}")
+            return _FAILED
+        self._interfaces = PlannerInterfaces(self, scenario, self._plans, self._control,
+                                             self._planner)
+        self.state = "inactive"
+        self.get_logger().info(
+            f"configured: vehicles {list(self.vehicle_names)}, {len(scenario.obstacles)} "
+            f"obstacles, {scenario.collocation.summary(scenario.nodes)}")
+        return _DONE
+
+    @logged_transition
+    def on_activate(self, state: LifecycleState) -> TransitionCallbackReturn:
+        self.state = "active"
+        self._interfaces.replanner.restart()
+        self.get_logger().info(f"active; call {self.resolve_service_name('~/plan')} or "
+                               f"{self.resolve_topic_name('~/plan_paths')} to plan")
+        return super().on_activate(state)
+
+    @logged_transition
+    def on_deactivate(self, state: LifecycleState) -> TransitionCallbackReturn:
+        self.state = "inactive"
+        self._interfaces.replanner.stop()
+        if self.gate.stop("deactivated"):
+            self.gate.wait_idle(DEACTIVATE_WAIT)
+        self.get_logger().info("inactive: plan calls are answered 'inactive'")
+        return super().on_deactivate(state)
+
+    @logged_transition
+    def on_cleanup(self, state: LifecycleState) -> TransitionCallbackReturn:
+        self._release()
+        self.get_logger().info("unconfigured: interfaces destroyed, solver process stopped")
+        return super().on_cleanup(state)
+
+    @logged_transition
+    def on_shutdown(self, state: LifecycleState) -> TransitionCallbackReturn:
+        self.closing = True
+        if self.gate.stop("shutdown"):
+            self.gate.wait_idle(DEACTIVATE_WAIT)
+            time.sleep(0.1)  # rclpy sends the answer right after the callback returns
+        self._action.destroy()
+        self._release()
+        self.state = "finalized"
+        return super().on_shutdown(state)
+
+    def _release(self) -> None:  # the solver process starts again on demand
+        if self._interfaces is not None:
+            self._interfaces.destroy()
+            self._interfaces = None
+        self._last_good = None
+        self._planner.close()
+        self.state = "unconfigured"
+
+    # -- planning ----------------------------------------------------------------------------
 
     def plan(self, ticket: Ticket, starts: dict[str, Pose] | None = None,
              goal: Circle | None = None, max_solve_time: float = 0.0,
@@ -184,34 +201,40 @@ class PlannerNode(Node):
             # An action goal or a replan tick that got its ticket during close(): the solver
             # process is stopped (or stopping), and a solve now would start a new one.
             return PlanOutcome.shutting_down()
+        if self.state != "active":
+            return PlanOutcome.inactive(self.state, self.resolve_service_name("~/change_state"))
         try:
-            return self._plan(ticket, starts, goal, max_solve_time, progress, warm, replan)
+            outcome = self._plan(ticket, starts, goal, max_solve_time, progress, warm, replan)
         except Exception as error:  # every call gets an answer; the node keeps running
             self.get_logger().error("plan call failed:\n" + traceback.format_exc())
-            return PlanOutcome.refused("error", f"internal error: {type(error).__name__}: "
-                                                f"{error}")
+            outcome = PlanOutcome.refused("error", f"internal error: {type(error).__name__}: "
+                                                   f"{error}")
+        if ticket.reason == "deactivated":
+            outcome = outcome.deactivated()
+        self.health.record(outcome)
+        return outcome
 
     def _plan(self, ticket: Ticket, starts: dict[str, Pose] | None, goal: Circle | None,
               max_solve_time: float, progress: Any, warm: Any,
               replan: ReplanRequest | None) -> PlanOutcome:
         now = time.monotonic()
-        stale, text = self._inputs.stale_text(self._values["pose_timeout"], now)
+        stale, text = self.inputs.stale_text(self._values["pose_timeout"], now)
         if stale:
             self.get_logger().warning(f"cannot plan: {text}")
-            return PlanOutcome.refused("stale_pose", text, self._inputs, now, stale_poses=stale)
+            return PlanOutcome.refused("stale_pose", text, self.inputs, now, stale_poses=stale)
         try:
-            scenario, sources = self._inputs.request_world(
+            scenario, sources = self.inputs.request_world(
                 scenario_of(self._values), starts, goal, max_solve_time, replan)
         except ScenarioError as error:
             self.get_logger().warning(f"cannot plan the current world: {error}")
             return PlanOutcome.invalid("invalid_world", error,
-                                       "the current world cannot be planned", self._inputs, now)
+                                       "the current world cannot be planned", self.inputs, now)
         if warm is None and self._last_good is not None and warm_start_allowed(
                 self._last_good[0], scenario,
                 lambda a, b: self._planner.shape_for(a) == self._planner.shape_for(b)):
             warm = self._last_good[1]
         self.get_logger().info(
-            f"planning {list(self._names)} from {sources} with {len(scenario.obstacles)} "
+            f"planning {list(self.vehicle_names)} from {sources} with {len(scenario.obstacles)} "
             f"obstacles, goal ({scenario.goal.x:.2f}, {scenario.goal.y:.2f}), "
             f"{'warm' if warm is not None else 'cold'} start")
         result = self._planner.plan(scenario, warm_start=warm, cancel=ticket.event,
@@ -220,7 +243,7 @@ class PlannerNode(Node):
         stamp = self.get_clock().now().to_msg()
         paths, steering, streams_s = (), (), None
         if result.success:
-            paths, steering, streams_s = self._publish(
+            paths, steering, streams_s = self._interfaces.publish(
                 scenario, result.vehicles, stamp, ticket.started)
             self._last_good = (scenario, result, time.monotonic())
             self.get_logger().info(f"plan: tf = {result.final_time:.2f} s, {result.iterations} "
@@ -232,7 +255,7 @@ class PlannerNode(Node):
                 f"no plan ({status}): {result.message}; the last good plan stays latched")
         return PlanOutcome(
             status=status, error="" if result.success else result.message, result=result,
-            scenario=scenario, sources=sources, inputs=self._inputs.report(time.monotonic()),
+            scenario=scenario, sources=sources, inputs=self.inputs.report(time.monotonic()),
             wall_time_s=time.monotonic() - ticket.started, streams_s=streams_s,
             warm_start=result.initial_guess == "warm",
             plan_stamp=stamp_to_seconds(stamp) if result.success else None,
@@ -244,40 +267,16 @@ class PlannerNode(Node):
         if now - self._last_progress < PROGRESS_PERIOD and progress.iteration != 0:
             return
         self._last_progress = now
-        document = progress_document(progress, self._inputs.pose_counts())
-        self._progress_publisher.publish(String(data=json.dumps(document)))
+        self._interfaces.publish_progress(progress, self.get_clock().now().to_msg())
         if forward is not None:
             forward(progress)
 
-    def _publish(self, scenario: Any, plans: Any, stamp: Any,
-                 started: float) -> tuple[tuple, tuple, float]:
-        """Publish a good plan; returns the Path and JointTrajectory messages sent and the
-        time from ``started`` [s, monotonic] until the steering streams were out [s].
-
-        The streams go first, since the vehicles wait for them; the dense paths (a
-        simulator compares a replay with them when it ends) and the markers follow.
-        """
-        frame = scenario.frame_id
-        steering = tuple(plan_to_steering(plan, frame, stamp) for plan in plans)
-        for plan, stream in zip(plans, steering):
-            self._steering_publishers[plan.name].publish(stream)
-        streams_s = time.monotonic() - started
-        paths = tuple(plan_to_path(plan, scenario.limits(plan.name), frame, stamp)
-                      for plan in plans)
-        for plan, path in zip(plans, paths):
-            self._path_publishers[plan.name].publish(path)
-        self._markers_publisher.publish(plan_markers(scenario, plans, frame, stamp))
-        return paths, steering, streams_s
-
     def close(self) -> None:
         """Stop a running solve and let its call answer (the context is still valid), then
-        stop the solver process; about a second at most."""
-        self.closing = True
-        if self._gate.stop("shutdown"):
-            self._gate.wait_idle(5.0)
-            time.sleep(0.1)  # rclpy sends the answer right after the callback returns
-        self._action.destroy()
-        self._planner.close()
+        destroy the interfaces and stop the solver process; about a second at most."""
+        if self.state != "finalized":
+            self.trigger_shutdown()
+        self.health.destroy()
 
 
 def main(args: list[str] | None = None) -> int:

@@ -8,17 +8,21 @@ plans from there, warm-started from the rest of the followed plan
 plan publishes like any other; the simulator
 follows the new streams from where the vehicles are. Each replan's outcome and latency (from
 the timer tick to the new steering streams on the wire; ``call_s``: the whole plan call,
-paths and markers included) are published on ``~/replan`` (std_msgs/String JSON). A
+paths and markers included) are published on ``~/replan`` (std_msgs/String JSON) and
+``~/replan_events`` (``collocation_planner_msgs/ReplanEvent``, the same fields). A
 replan never waits: if another plan runs it is skipped.
 """
 
 from __future__ import annotations
 
 import json
+import math
 import time
 from typing import Any
 
 from std_msgs.msg import String
+
+from collocation_planner_msgs.msg import ReplanEvent
 
 from ..receding import Pace, ReplanRequest, fleet_progress, predicted_starts, remaining_plan
 from ..scenario import Circle
@@ -48,15 +52,19 @@ class Replanner:
         self._timer: Any = None
         self._latency = 0.1  # [s] until a replan has been measured
         self._pace = Pace()
-        self._publisher = node.create_publisher(String, "~/replan", 10)
-        self.restart()
+        self.publisher = node.create_publisher(String, "~/replan", 10)
+        self.typed_publisher = node.create_publisher(ReplanEvent, "~/replan_events", 10)
 
-    def restart(self) -> None:
-        """(Re)start the timer at the ``replan_period`` parameter; 0 stops it."""
+    def stop(self) -> None:
+        """Stop the timer (the node is no longer active)."""
         if self._timer is not None:
             self._timer.cancel()
             self._node.destroy_timer(self._timer)
             self._timer = None
+
+    def restart(self) -> None:
+        """(Re)start the timer at the ``replan_period`` parameter; 0 stops it."""
+        self.stop()
         period = self._node.values["replan_period"]
         if period > 0.0:
             self._timer = self._node.create_timer(period, self._tick,
@@ -100,11 +108,17 @@ class Replanner:
             outcome.streams_s + ticket_wait)
         self._latency += LATENCY_WEIGHT * (latency - self._latency)
         plan = outcome.result
-        self._publisher.publish(String(data=json.dumps({
+        event = {
             "success": outcome.success, "status": outcome.status,
             "latency_s": latency, "call_s": outcome.wall_time_s,
             "plan_time_s": now, "ahead_s": ahead,
             "warm_start": outcome.warm_start,
             "final_time": plan.final_time if outcome.success else None,
             "iterations": plan.iterations if plan is not None else 0,
-        })))
+        }
+        self.publisher.publish(String(data=json.dumps(event)))
+        typed = ReplanEvent(**{**event, "final_time": math.nan if event["final_time"] is None
+                               else float(event["final_time"]),
+                               "iterations": int(event["iterations"])})
+        typed.header.stamp = node.get_clock().now().to_msg()
+        self.typed_publisher.publish(typed)

@@ -11,19 +11,23 @@ every tick while one moves, markers of those on ``~/moving_obstacles``), replays
 ``/<vehicle>/steering`` stream (heard live, or latched if at most :data:`FRESH_STREAM_AGE` s
 old) at ``time_scale`` x real time, and when a replay ends publishes
 ``/<vehicle>/simulated_path`` and ``~/report`` (String JSON, latched; see
-:meth:`World.report <collocation_planner.world.World.report>`), again when a replay's
+:meth:`World.report <collocation_planner.world.World.report>`; the same typed on
+``~/replay_report``, ``collocation_planner_msgs/SimulatorReport``), again when a replay's
 ``/<vehicle>/plan`` comes after the replay ended (``plan_matched`` turns true). It follows
 ``/obstacles`` and ``/goal_pose`` too, so the report checks against the world as it is now.
-``~/reset`` (std_srvs/Trigger) puts every vehicle back at its start pose.
+``~/reset`` (std_srvs/Trigger) puts every vehicle back at its start pose. About once a second
+it publishes ``/diagnostics`` (the replays running, the streams it did not replay).
 """
 
 from __future__ import annotations
 
 import json
 import time
+from collections import deque
 from functools import partial
 from typing import Any
 
+from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import PoseStamped
 from nav_msgs.msg import Path
 from rclpy.executors import SingleThreadedExecutor
@@ -33,7 +37,7 @@ from std_srvs.srv import Trigger
 from trajectory_msgs.msg import JointTrajectory
 from visualization_msgs.msg import MarkerArray
 
-from collocation_planner_msgs.msg import ObstacleArray
+from collocation_planner_msgs.msg import ObstacleArray, SimulatorReport
 
 from ..inputs import Throttle, brief, obstacle_store
 from ..scenario import OBSTACLE_AXES, Circle
@@ -52,6 +56,13 @@ from .conversions import (
     stamp_to_seconds,
     steering_from_msg,
 )
+from .diagnostics import (
+    DIAGNOSTICS_PERIOD,
+    DIAGNOSTICS_TOPIC,
+    SimulatorHealth,
+    diagnostic_array,
+    simulator_statuses,
+)
 from .main import run_node
 from .params import (
     declare_node_parameters,
@@ -60,6 +71,7 @@ from .params import (
     scenario_of,
 )
 from .qos import LATCHED, subscribe_latched_and_live
+from .report_messages import report_message
 
 __all__ = ["NODE_NAME", "SimulatorNode", "main"]
 
@@ -103,13 +115,18 @@ class SimulatorNode(Node):
         self._moving_publisher = self.create_publisher(MarkerArray, "~/moving_obstacles",
                                                        LATCHED)
         self._report_publisher = self.create_publisher(String, "~/report", LATCHED)
+        self._typed_report_publisher = self.create_publisher(SimulatorReport,
+                                                             "~/replay_report", LATCHED)
+        #: (time [s, monotonic], topic, why) of the steering streams not replayed.
+        self._refused: deque[tuple[float, str, str]] = deque(maxlen=32)
+        self._diagnostics = self.create_publisher(DiagnosticArray, DIAGNOSTICS_TOPIC, 10)
         self._kept = []
         for name in self._names:
             # Live streams always; a latched one only if it is fresh, i.e. published just
             # before we matched the planner (never an old plan replayed after a restart).
             self._kept += subscribe_latched_and_live(
                 self, JointTrajectory, f"{name}/steering", partial(self._on_steering, name),
-                accept_latched=self._fresh,
+                accept_latched=partial(self._fresh, name),
             )
             self._kept += subscribe_latched_and_live(
                 self, Path, f"{name}/plan", partial(self._on_plan, name)
@@ -122,6 +139,7 @@ class SimulatorNode(Node):
 
         self._last_wall = time.monotonic()
         self._timer = self.create_timer(1.0 / self._values["rate"], self._tick)
+        self._diagnostics_timer = self.create_timer(DIAGNOSTICS_PERIOD, self._publish_health)
         self._publish_obstacles()
         self.get_logger().info(
             f"world: vehicles {list(self._names)}, {len(scenario.obstacles)} obstacles; poses "
@@ -131,9 +149,22 @@ class SimulatorNode(Node):
     def _now(self) -> Any:
         return self.get_clock().now().to_msg()
 
-    def _fresh(self, msg: JointTrajectory) -> bool:
+    def _fresh(self, name: str, msg: JointTrajectory) -> bool:
         age = stamp_to_seconds(self._now()) - stamp_to_seconds(msg.header.stamp)
-        return 0.0 <= age <= FRESH_STREAM_AGE
+        if 0.0 <= age <= FRESH_STREAM_AGE:
+            return True
+        self._refused.append((time.monotonic(), self.resolve_topic_name(f"{name}/steering"),
+                              f"a latched stream {age:.1f} s old (history, not a command: "
+                              f"older than {FRESH_STREAM_AGE:g} s); plan again to drive"))
+        return False
+
+    def _publish_health(self) -> None:
+        name = self.get_fully_qualified_name()
+        health = SimulatorHealth(
+            node=name, refused_streams=list(self._refused), now=time.monotonic(),
+            replaying=[n for n, track in self._world.tracks.items() if track.replay])
+        self._diagnostics.publish(diagnostic_array(simulator_statuses(health), self._now(),
+                                                   name))
 
     # -- inputs --------------------------------------------------------------------------------
 
@@ -145,6 +176,8 @@ class SimulatorNode(Node):
             )
         except ConversionError as error:
             self.get_logger().error(f"rejected steering stream for '{name}': {error}")
+            self._refused.append((time.monotonic(),
+                                  self.resolve_topic_name(f"{name}/steering"), str(error)))
             return
         replacing = self._world.tracks[name].replay is not None
         replay = self._world.start(name, command, time.monotonic())
@@ -264,6 +297,7 @@ class SimulatorNode(Node):
         """The report of every vehicle's last finished replay, logging those of ``names``."""
         report = self._world.report()
         self._report_publisher.publish(String(data=json.dumps(report)))
+        self._typed_report_publisher.publish(report_message(report, self._now()))
         for name in names:
             entry = report["vehicles"][name]
             self.get_logger().info(

@@ -188,6 +188,32 @@ class NodeProcess:
         return self.process.returncode
 
 
+def descendant_pids(pid: int) -> list[int]:
+    """Every process below ``pid`` (a planner node's solver process, for one)."""
+    found = []
+    for task in Path(f"/proc/{pid}/task").glob("*/children"):
+        try:
+            children = [int(c) for c in task.read_text().split()]
+        except (FileNotFoundError, ProcessLookupError):
+            continue
+        for child in children:
+            found += [child, *descendant_pids(child)]
+    return found
+
+
+def solver_pids(process: NodeProcess) -> list[int]:
+    """The pids of a planner node's solver processes (none before one started)."""
+    found = []
+    for pid in descendant_pids(process.pid):
+        try:
+            if "collocation_planner.solver_process" in Path(
+                    f"/proc/{pid}/cmdline").read_text(errors="replace"):
+                found.append(pid)
+        except (FileNotFoundError, ProcessLookupError):
+            continue
+    return found
+
+
 def wait_until(
     condition: Callable[[], Any], timeout: float, spin: Callable[[float], None] | None = None,
     what: str = "condition",
