@@ -135,17 +135,18 @@ class PlannerNode(LifecycleNode):
         self._interfaces = PlannerInterfaces(self, scenario, self._plans, self._control,
                                              self._planner)
         self.state = "inactive"
-        self.get_logger().info(
-            f"configured: vehicles {list(self.vehicle_names)}, {len(scenario.obstacles)} "
-            f"obstacles, {scenario.collocation.summary(scenario.nodes)}")
+        self.get_logger().info("configured")
         return _DONE
 
     @logged_transition
     def on_activate(self, state: LifecycleState) -> TransitionCallbackReturn:
         self.state = "active"
         self._interfaces.replanner.restart()
-        self.get_logger().info(f"active; call {self.resolve_service_name('~/plan')} or "
-                               f"{self.resolve_topic_name('~/plan_paths')} to plan")
+        scenario = scenario_of(self._values)
+        self.get_logger().info(
+            f"ready: vehicles {list(self.vehicle_names)}, {len(scenario.obstacles)} obstacles, "
+            f"{scenario.collocation.summary(scenario.nodes)}; call "
+            f"{self.resolve_service_name('~/plan')} to plan")
         return super().on_activate(state)
 
     @logged_transition
