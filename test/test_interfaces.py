@@ -18,7 +18,7 @@ ERROR_CODES = {
     "NONE": 0, "UNKNOWN": 900, "INVALID_WORLD": 901, "START_OCCUPIED": 902,
     "GOAL_OCCUPIED": 903, "STALE_POSE": 904, "TIMEOUT": 905, "CANCELED": 906,
     "PREEMPTED": 907, "NO_ROUTE": 908, "SOLVER_FAILED": 909, "BUSY": 910,
-    "INVALID_REQUEST": 911,
+    "INVALID_REQUEST": 911, "INACTIVE": 920,
 }
 STAGES = {
     "STAGE_ROUTE_SEARCH": 0, "STAGE_COARSE_SCREENING": 1, "STAGE_FINE_SOLVE": 2,
@@ -135,3 +135,33 @@ def test_messages(msgs: ModuleType) -> None:
     }
     array = msgs.msg.ObstacleArray(obstacles=[msgs.msg.Obstacle(id="obstacles/3", radius=1.5)])
     assert array.obstacles[0].vx == 0.0
+
+
+def test_the_typed_twins_carry_every_field_of_their_json_topics(msgs: ModuleType) -> None:
+    """PlanProgress, ReplanEvent and SimulatorReport/VehicleReport name each JSON key of
+    ~/progress, ~/replan and ~/report (the report's goal as goal_x, goal_y, goal_radius)."""
+    from collocation_planner.ros.report_messages import report_message
+
+    progress = {"stage", "candidate", "iteration", "objective", "infeasibility", "elapsed_s",
+                "poses_received"}
+    assert progress <= set(fields(msgs.msg.PlanProgress))
+    replan = {"success", "status", "latency_s", "call_s", "plan_time_s", "ahead_s",
+              "warm_start", "final_time", "iterations"}
+    assert replan <= set(fields(msgs.msg.ReplanEvent))
+    pose = {"x": 1.0, "y": 2.0, "yaw": 0.5}
+    entry = {"command_stamp": 12.5, "start_pose": pose, "final_pose": pose,
+             "inside_goal": True, "goal_distance": 0.4, "min_obstacle_clearance": None,
+             "min_separation": 3.0, "max_plan_deviation": 0.01, "plan_matched": True,
+             "duration": 9.0, "samples": 91, "arrival_time": None, "replans": 1}
+    report = {"time": 9.0, "replaying": [], "arrival_spread": None,
+              "goal": {"x": 1.0, "y": 2.0, "radius": 1.5}, "all_inside_goal": True,
+              "min_obstacle_clearance": None, "min_separation": 3.0,
+              "max_plan_deviation": 0.01, "vehicles": {"rover1": entry}}
+    message = report_message(report, msgs.msg.SimulatorReport().header.stamp)
+    assert set(report) - {"goal"} <= set(fields(msgs.msg.SimulatorReport))
+    assert set(entry) <= set(fields(msgs.msg.VehicleReport))
+    assert (message.goal_x, message.goal_radius) == (1.0, 1.5)
+    assert math.isnan(message.min_obstacle_clearance) and math.isnan(message.arrival_spread)
+    vehicle = message.vehicles[0]
+    assert vehicle.name == "rover1" and vehicle.final_pose.theta == 0.5
+    assert math.isnan(vehicle.arrival_time) and vehicle.replans == 1

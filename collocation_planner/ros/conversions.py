@@ -195,8 +195,9 @@ def _pose_msg(x: float, y: float, yaw: float) -> PoseMsg:
                    orientation=quaternion_from_yaw(float(yaw)))
 
 
-def goal_from_msg(msg: PoseStamped, radius: float) -> Circle:
+def goal_from_msg(msg: PoseStamped, radius: float, source: str = "/goal_pose") -> Circle:
     """The goal circle centred at a goal pose (RViz "2D Goal Pose"); the radius stays.
+    ``source`` names the topic in errors.
 
     Raises:
         ConversionError: NaN/inf position.
@@ -204,7 +205,7 @@ def goal_from_msg(msg: PoseStamped, radius: float) -> Circle:
     position = msg.pose.position
     xy = (position.x, position.y)
     if not all(math.isfinite(v) for v in xy):
-        raise ConversionError("/goal_pose pose.position", xy, "must be finite")
+        raise ConversionError(f"{source} pose.position", xy, "must be finite")
     return Circle(float(position.x), float(position.y), radius)
 
 

@@ -157,7 +157,7 @@ class PlannerSubscriptions:
     def _on_goal(self, msg: PoseStamped) -> None:
         source = self.topics["goal_pose"]
         try:
-            goal = goal_from_msg(msg, radius=1.0)  # the radius stays the parameter's
+            goal = goal_from_msg(msg, 1.0, source)  # the radius stays the parameter's
         except ConversionError as error:
             self._inputs.reject(source, [str(error)])
             self._node.get_logger().warning(f"rejected goal: {error}")

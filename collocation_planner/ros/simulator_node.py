@@ -214,7 +214,8 @@ class SimulatorNode(Node):
 
     def _on_goal(self, msg: PoseStamped) -> None:
         try:
-            goal = goal_from_msg(msg, self._world.goal.radius)
+            goal = goal_from_msg(msg, self._world.goal.radius,
+                                 self.resolve_topic_name("goal_pose"))
         except ConversionError as error:
             self.get_logger().warning(f"rejected goal: {error}")
             return
