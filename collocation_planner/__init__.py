@@ -19,34 +19,34 @@ from typing import TYPE_CHECKING, Any
 #: cheap (no CasADi, SciPy or matplotlib), which lets the node entry points take over SIGINT
 #: before anything heavy is imported.
 _EXPORTS = {
-    "Circle": "scenario",
-    "Pose": "scenario",
-    "Scenario": "scenario",
-    "ScenarioError": "scenario",
-    "SolverSettings": "scenario",
-    "VehicleParams": "scenario",
-    "Weights": "scenario",
-    "load_scenario": "scenario",
-    "scenario_from_parameters": "scenario",
-    "scenario_to_parameters": "scenario",
-    "PlanChecks": "simulate",
-    "SimulatedPath": "simulate",
-    "check_paths": "simulate",
-    "integrate_steering": "simulate",
-    "simulate_plan": "simulate",
-    "PlanResult": "result",
-    "Planner": "planner",
-    "Progress": "result",
-    "STAGES": "result",
-    "json_safe": "result",
-    "plan": "planner",
-    "problem_shape": "layout",
-    "max_deviation": "simulate",
-    "min_obstacle_clearance": "simulate",
-    "min_pair_separation": "simulate",
-    "SolverProcess": "solver_process",
-    "VehiclePlan": "trajectory",
-    "plot_plan": "plotting",
+    "Circle": "problem.scenario",
+    "Pose": "problem.scenario",
+    "Scenario": "problem.scenario",
+    "ScenarioError": "problem.scenario",
+    "SolverSettings": "problem.scenario",
+    "VehicleParams": "problem.scenario",
+    "Weights": "problem.scenario",
+    "load_scenario": "problem.scenario",
+    "scenario_from_parameters": "problem.scenario",
+    "scenario_to_parameters": "problem.scenario",
+    "PlanChecks": "simulation.replay",
+    "SimulatedPath": "simulation.replay",
+    "check_paths": "simulation.replay",
+    "integrate_steering": "simulation.replay",
+    "simulate_plan": "simulation.replay",
+    "PlanResult": "simulation.result",
+    "Planner": "solve.planner",
+    "Progress": "simulation.result",
+    "STAGES": "simulation.result",
+    "json_safe": "simulation.result",
+    "plan": "solve.planner",
+    "problem_shape": "transcriptions.layout",
+    "max_deviation": "simulation.replay",
+    "min_obstacle_clearance": "simulation.replay",
+    "min_pair_separation": "simulation.replay",
+    "SolverProcess": "solve.solver_process",
+    "VehiclePlan": "transcriptions.trajectory",
+    "plot_plan": "analysis.plotting",
 }
 
 __all__ = [
@@ -81,11 +81,8 @@ __all__ = [
 ]
 
 if TYPE_CHECKING:
-    from .layout import problem_shape
-    from .planner import Planner, plan
-    from .plotting import plot_plan
-    from .result import STAGES, PlanResult, Progress, json_safe
-    from .scenario import (
+    from collocation_planner.analysis.plotting import plot_plan
+    from collocation_planner.problem.scenario import (
         Circle,
         Pose,
         Scenario,
@@ -97,7 +94,7 @@ if TYPE_CHECKING:
         scenario_from_parameters,
         scenario_to_parameters,
     )
-    from .simulate import (
+    from collocation_planner.simulation.replay import (
         PlanChecks,
         SimulatedPath,
         check_paths,
@@ -107,8 +104,11 @@ if TYPE_CHECKING:
         min_pair_separation,
         simulate_plan,
     )
-    from .solver_process import SolverProcess
-    from .trajectory import VehiclePlan
+    from collocation_planner.simulation.result import STAGES, PlanResult, Progress, json_safe
+    from collocation_planner.solve.planner import Planner, plan
+    from collocation_planner.solve.solver_process import SolverProcess
+    from collocation_planner.transcriptions.layout import problem_shape
+    from collocation_planner.transcriptions.trajectory import VehiclePlan
 
 
 def __getattr__(name: str) -> Any:

@@ -13,7 +13,7 @@ import sys
 from collections.abc import Sequence
 from pathlib import Path
 
-from .scenario import Scenario, ScenarioError, load_scenario
+from collocation_planner.problem.scenario import Scenario, ScenarioError, load_scenario
 
 EXIT_OK = 0
 EXIT_PLAN_FAILED = 1
@@ -70,7 +70,10 @@ def _load(path: Path, nodes: int | None = None) -> Scenario:
 def _method(args: argparse.Namespace):
     """The scenario file and its collocation method with the command line's flags over it
     (the method is applied to the scenario by the caller)."""
-    from .collocation_method import CollocationMethod, load_scenario_and_method
+    from collocation_planner.problem.collocation_method import (
+        CollocationMethod,
+        load_scenario_and_method,
+    )
 
     scenario, method = load_scenario_and_method(args.scenario)
     flags = {"--method": args.method, "--segments": args.segments, "--degree": args.degree}
@@ -91,7 +94,7 @@ def _method(args: argparse.Namespace):
 
 def _cache(args: argparse.Namespace):
     """The NLP cache the flags ask for; None: the environment's (:mod:`.nlp_cache`)."""
-    from .nlp_cache import NlpCache
+    from collocation_planner.transcriptions.nlp_cache import NlpCache
 
     if args.no_cache:
         return NlpCache(None)
@@ -99,8 +102,8 @@ def _cache(args: argparse.Namespace):
 
 
 def _solve(args: argparse.Namespace) -> int:
-    from .planner import Planner
-    from .simulate import simulate_plan
+    from collocation_planner.simulation.replay import simulate_plan
+    from collocation_planner.solve.planner import Planner
 
     _load(args.scenario, args.nodes)  # the scenario's own checks first, with --nodes
     scenario, method = _method(args)
@@ -125,7 +128,7 @@ def _solve(args: argparse.Namespace) -> int:
             f"{checks.max_plan_deviation:.2e} m"
         )
     if args.plot is not None:
-        from .plotting import plot_plan
+        from collocation_planner.analysis.plotting import plot_plan
 
         simulated = simulate_plan(scenario, result.vehicles) if result.vehicles else None
         args.plot.parent.mkdir(parents=True, exist_ok=True)
@@ -136,10 +139,10 @@ def _solve(args: argparse.Namespace) -> int:
 
 
 def _study(args: argparse.Namespace) -> int:
-    from .study import run_study
+    from collocation_planner.analysis.study import run_study
 
     if args.kind == "methods":
-        from .study_methods import run_method_study_cli
+        from collocation_planner.analysis.study_methods import run_method_study_cli
 
         rows = run_method_study_cli(_load(args.scenario), args.output)
         return EXIT_OK if all(row.get("success") for row in rows) else EXIT_PLAN_FAILED
@@ -162,7 +165,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     argv = list(sys.argv[1:] if argv is None else argv)
     if argv[:1] == ["bench"]:
         # argparse's REMAINDER refuses a first argument that starts with "--".
-        from .bench import main as bench_main
+        from collocation_planner.bench.speed import main as bench_main
 
         return bench_main(argv[1:])
     args = _parser().parse_args(argv)
@@ -170,7 +173,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         if args.command == "solve":
             return _solve(args)
         if args.command == "parameters":
-            from .parameters import markdown_table
+            from collocation_planner.problem.parameters import markdown_table
 
             print(markdown_table(), end="")
             return EXIT_OK

@@ -38,8 +38,7 @@ REPO = Path(__file__).resolve().parent.parent
 # tests' own, so both start nodes the same way.
 sys.path.insert(0, str(REPO))
 
-from collocation_planner.ros import testing as harness  # noqa: E402
-from collocation_planner.scenario import (  # noqa: E402
+from collocation_planner.problem.scenario import (  # noqa: E402
     Circle,
     Pose,
     Scenario,
@@ -47,6 +46,7 @@ from collocation_planner.scenario import (  # noqa: E402
     load_scenario,
     read_parameters_file,
 )
+from collocation_planner.ros import testing as harness  # noqa: E402
 
 ACTION = "/collocation_planner/plan_paths"
 STAGE_NAMES = ("route search", "coarse screening", "fine solve", "verification")
@@ -138,8 +138,8 @@ def _replan_statistics(client: harness.TestNode) -> dict[str, Any]:
 
 def _plan_through_the_action(client: harness.TestNode, scenario: Scenario) -> dict[str, Any]:
     """Send a PlanPaths goal, print its feedback as it comes; the result as a dict."""
-    from collocation_planner.result import json_safe
     from collocation_planner.ros.conversions import duration_to_seconds, stamp_to_seconds
+    from collocation_planner.simulation.result import json_safe
     from collocation_planner_msgs.action import PlanPaths
 
     print(f"goal to {ACTION} ...")
@@ -185,10 +185,10 @@ def _figure(scenario: Scenario, answer: dict[str, Any], client: harness.TestNode
     """The plan ``answer`` made (from /<v>/plan and /<v>/steering) vs its simulated replay
     (/<v>/simulated_path) when it was followed to its end; when it was replanned, the first
     plan, the driven paths and the replan starts (:func:`_draw_mission`) instead."""
-    from collocation_planner.plotting import plot_plan
+    from collocation_planner.analysis.plotting import plot_plan
     from collocation_planner.ros.conversions import duration_to_seconds, path_to_arrays
-    from collocation_planner.simulate import PlanChecks, SimulatedPath
-    from collocation_planner.trajectory import VehiclePlan
+    from collocation_planner.simulation.replay import PlanChecks, SimulatedPath
+    from collocation_planner.transcriptions.trajectory import VehiclePlan
 
     stamp = answer["plan_stamp"]
 
@@ -228,7 +228,7 @@ def _figure(scenario: Scenario, answer: dict[str, Any], client: harness.TestNode
 def _draw_mission(figure: Any, scenario: Scenario, client: harness.TestNode) -> None:
     """On the map: each vehicle's driven path (every pose the simulator published, noise
     included) and a dot where each of its plans began (the first plan and every replan)."""
-    from collocation_planner.plotting import vehicle_color
+    from collocation_planner.analysis.plotting import vehicle_color
     from collocation_planner.ros.conversions import path_to_arrays, pose_from_msg
 
     ax = next(a for a in figure.axes if a.get_label() == "map")

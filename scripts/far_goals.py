@@ -17,9 +17,9 @@ import sys
 import time
 from pathlib import Path
 
-from collocation_planner.far_bench import FAR_CASES, FAR_OBSTACLE
-from collocation_planner.planner import Planner
-from collocation_planner.scenario import Circle, Scenario, load_scenario
+from collocation_planner.bench.far import FAR_CASES, FAR_OBSTACLE
+from collocation_planner.problem.scenario import Circle, Scenario, load_scenario
+from collocation_planner.solve.planner import Planner
 
 #: name -> (goal x, goal y [m], ground): the goals measured beyond the benchmark.
 EXTRA_CASES = {

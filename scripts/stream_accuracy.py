@@ -17,12 +17,12 @@ from pathlib import Path
 
 import numpy as np
 
-from collocation_planner.collocation_method import CollocationMethod
-from collocation_planner.planner import Planner
-from collocation_planner.radau import radau_points
-from collocation_planner.scenario import load_scenario
-from collocation_planner.simulate import integrate_pieces
-from collocation_planner.steering_stream import SteeringStream
+from collocation_planner.problem.collocation_method import CollocationMethod
+from collocation_planner.problem.scenario import load_scenario
+from collocation_planner.simulation.replay import integrate_pieces
+from collocation_planner.solve.planner import Planner
+from collocation_planner.transcriptions.radau.points import radau_points
+from collocation_planner.transcriptions.steering_stream import SteeringStream
 
 SEED = Path(__file__).resolve().parents[1] / "config" / "seed_scenario.yaml"
 SIZES = ((2, 24), (3, 16), (4, 12), (5, 10), (6, 8), (7, 7), (9, 5))

@@ -10,8 +10,8 @@ from pathlib import Path
 
 import pytest
 
-from collocation_planner.planner import Planner
-from collocation_planner.scenario import Scenario, load_scenario
+from collocation_planner.problem.scenario import Scenario, load_scenario
+from collocation_planner.solve.planner import Planner
 
 CONFIG = Path(__file__).resolve().parent.parent / "config"
 

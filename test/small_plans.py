@@ -4,9 +4,9 @@ from __future__ import annotations
 
 import numpy as np
 
-from collocation_planner.scenario import Pose, VehicleParams
-from collocation_planner.simulate import integrate_steering
-from collocation_planner.trajectory import VehiclePlan
+from collocation_planner.problem.scenario import Pose, VehicleParams
+from collocation_planner.simulation.replay import integrate_steering
+from collocation_planner.transcriptions.trajectory import VehiclePlan
 
 VEHICLE = VehicleParams(speed=0.2, wheelbase=2.0)
 START = Pose(1.0, 2.0, 0.3)

@@ -10,8 +10,8 @@ from pathlib import Path
 
 import pytest
 
+from collocation_planner.problem.scenario import load_scenario
 from collocation_planner.ros import testing as harness
-from collocation_planner.scenario import load_scenario
 
 #: Needs ROS 2 (rclpy, messages): deselect with -m "not ros".
 pytestmark = pytest.mark.ros

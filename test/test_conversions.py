@@ -16,8 +16,7 @@ from small_plans import START, VEHICLE, small_plan
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 from visualization_msgs.msg import Marker, MarkerArray
 
-from collocation_planner.inputs import obstacle_store, obstacles_from_store
-from collocation_planner.result import PlanResult
+from collocation_planner.problem.scenario import Circle, Pose, Scenario
 from collocation_planner.ros.answers import PlanOutcome, to_json
 from collocation_planner.ros.conversions import (
     ConversionError,
@@ -40,8 +39,9 @@ from collocation_planner.ros.conversions import (
     steering_from_msg,
     yaw_from_quaternion,
 )
-from collocation_planner.scenario import Circle, Pose, Scenario
-from collocation_planner.simulate import PlanChecks
+from collocation_planner.runtime.inputs import obstacle_store, obstacles_from_store
+from collocation_planner.simulation.replay import PlanChecks
+from collocation_planner.simulation.result import PlanResult
 
 #: Needs ROS 2 (rclpy, messages): deselect with -m "not ros".
 pytestmark = pytest.mark.ros
@@ -421,7 +421,7 @@ def test_the_readme_lists_exactly_the_fields_of_the_plan_answer() -> None:
     import re
     from pathlib import Path
 
-    from collocation_planner.inputs import PlannerInputs
+    from collocation_planner.runtime.inputs import PlannerInputs
 
     text = (Path(__file__).resolve().parent.parent / "README.md").read_text()
     paragraph = text[text.index("**The plan answer**"):]

@@ -23,10 +23,11 @@ class Block(importlib.abc.MetaPathFinder):
 sys.meta_path.insert(0, Block())
 import pkgutil
 import collocation_planner
-core = [m.name for m in pkgutil.iter_modules(collocation_planner.__path__) if not m.ispkg
-        and m.name != "__main__"]
+core = [m.name for m in pkgutil.walk_packages(collocation_planner.__path__, "collocation_planner.")
+        if not m.ispkg and not m.name.startswith("collocation_planner.ros")
+        and m.name != "collocation_planner.__main__"]
 for name in core:
-    __import__(f"collocation_planner.{name}")
+    __import__(name)
 from collocation_planner import Planner, load_scenario, simulate_plan
 scenario = load_scenario(sys.argv[1]).replace(nodes=17)
 result = Planner().plan(scenario)

@@ -6,7 +6,7 @@ import casadi as ca
 import numpy as np
 import pytest
 
-from collocation_planner.dynamics import paper_rates, paper_to_ros, ros_rates, ros_to_paper
+from collocation_planner.problem.dynamics import paper_rates, paper_to_ros, ros_rates, ros_to_paper
 
 V, L = 0.2, 2.0
 

@@ -6,10 +6,14 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from collocation_planner import continuation
-from collocation_planner.active_set import initial_world
-from collocation_planner.bench import moved_starts
-from collocation_planner.continuation import (
+from collocation_planner.bench.fleet import fleet_family
+from collocation_planner.bench.speed import moved_starts
+from collocation_planner.guesses.fleet import RETIMED_VEHICLES, goal_slots, prioritised_guess
+from collocation_planner.problem.scenario import load_scenario
+from collocation_planner.simulation.replay import simulate_plan
+from collocation_planner.solve import continuation
+from collocation_planner.solve.active_set import initial_world
+from collocation_planner.solve.continuation import (
     FLEET_FINE_PROXIMAL,
     FLEET_ORDERING_OPTIONS,
     FLEET_SCREEN_PROXIMAL,
@@ -19,15 +23,15 @@ from collocation_planner.continuation import (
     screen_proximal_weight,
     tie_broken,
 )
-from collocation_planner.fleet_bench import fleet_family
-from collocation_planner.fleet_guess import RETIMED_VEHICLES, goal_slots, prioritised_guess
-from collocation_planner.layout import PROXIMAL_WEIGHT, parameter_sizes, problem_shape
-from collocation_planner.nlp_cache import NlpCache
-from collocation_planner.planner import DEFAULT_SOLVER_OPTIONS, Planner
-from collocation_planner.refinement import guess_point
-from collocation_planner.scenario import load_scenario
-from collocation_planner.screening import COARSE_NODES, guesses
-from collocation_planner.simulate import simulate_plan
+from collocation_planner.solve.planner import DEFAULT_SOLVER_OPTIONS, Planner
+from collocation_planner.solve.refinement import guess_point
+from collocation_planner.solve.screening import COARSE_NODES, guesses
+from collocation_planner.transcriptions.layout import (
+    PROXIMAL_WEIGHT,
+    parameter_sizes,
+    problem_shape,
+)
+from collocation_planner.transcriptions.nlp_cache import NlpCache
 
 CONFIG = Path(__file__).resolve().parent.parent / "config"
 
@@ -266,7 +270,7 @@ def test_a_large_fleet_watches_only_the_pairs_that_come_near(eight):
     # Issue #11's active set of separation pairs: 16 vehicles keep a node's row for a pair
     # only where the re-timed guess has them within min_separation + PAIR_WATCH_MARGIN (a
     # third of the rows; the plan 121 -> 97 iterations, 8.0 -> ~5 s); 8 vehicles keep all.
-    from collocation_planner.pair_watch import PAIR_WATCH_MARGIN
+    from collocation_planner.guesses.pair_watch import PAIR_WATCH_MARGIN
 
     sixteen = load_scenario(CONFIG / "fleet16_scenario.yaml")
     shape = Planner().shape_for(sixteen)
@@ -291,7 +295,7 @@ def test_a_plan_the_watched_pairs_cannot_verify_is_planned_again_with_every_pair
     # An NLP that watches one pair at one node lets the others overlap: the replay, which
     # checks every pair, rejects that plan, and the planner plans again with every row
     # (13 vehicles at N = 33: verified, on an NLP with every pair).
-    from collocation_planner import pair_watch
+    from collocation_planner.guesses import pair_watch
 
     monkeypatch.setattr(pair_watch, "_watched", lambda scenario, checks: (1,))
     sixteen = load_scenario(CONFIG / "fleet16_scenario.yaml")
@@ -314,7 +318,7 @@ def test_a_large_fleet_with_no_route_fails_as_no_route():
     # enclosed goal is still the plan's "no_route" answer, not an internal error.
     import math
 
-    from collocation_planner.scenario import Circle
+    from collocation_planner.problem.scenario import Circle
 
     sixteen = load_scenario(CONFIG / "fleet16_scenario.yaml")
     goal = sixteen.goal
@@ -331,7 +335,7 @@ def test_a_large_fleet_with_no_route_fails_as_no_route():
 def test_a_warm_replan_solves_on_the_rows_its_warm_start_was_planned_with(monkeypatch):
     # The moved starts' own guess watches other rows than the cold plan's NLP: the warm
     # replan still solves on the cold plan's NLP (its multipliers fit no other), warm.
-    from collocation_planner import pair_watch
+    from collocation_planner.guesses import pair_watch
 
     sixteen = load_scenario(CONFIG / "fleet16_scenario.yaml")
     thirteen = sixteen.replace(vehicle_names=sixteen.vehicle_names[:13],

@@ -10,7 +10,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from collocation_planner.guess import (
+from collocation_planner.guesses.initial import (
     DEFAULT_CLEARANCE,
     InitialGuess,
     NoRouteError,
@@ -18,7 +18,13 @@ from collocation_planner.guess import (
     shortest_route,
     straight_guess,
 )
-from collocation_planner.scenario import Circle, Pose, Scenario, VehicleParams, load_scenario
+from collocation_planner.problem.scenario import (
+    Circle,
+    Pose,
+    Scenario,
+    VehicleParams,
+    load_scenario,
+)
 
 SEED = Path(__file__).resolve().parents[1] / "config" / "seed_scenario.yaml"
 

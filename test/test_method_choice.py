@@ -7,10 +7,8 @@ import math
 import pytest
 from test_cli import SEED, run_cli, write_scenario
 
-from collocation_planner.collocation_method import CollocationMethod
-from collocation_planner.planner import Planner, scenario_shape
-from collocation_planner.radau_plan import RadauVehiclePlan
-from collocation_planner.scenario import (
+from collocation_planner.problem.collocation_method import CollocationMethod
+from collocation_planner.problem.scenario import (
     Circle,
     Pose,
     Scenario,
@@ -19,7 +17,9 @@ from collocation_planner.scenario import (
     scenario_from_parameters,
     scenario_to_parameters,
 )
-from collocation_planner.transcription_radau import RadauShape
+from collocation_planner.solve.planner import Planner, scenario_shape
+from collocation_planner.transcriptions.radau.plan import RadauVehiclePlan
+from collocation_planner.transcriptions.radau.transcription import RadauShape
 
 
 def test_a_scenario_file_chooses_radau_and_its_sizes(tmp_path):

@@ -8,8 +8,7 @@ import math
 import numpy as np
 import pytest
 
-from collocation_planner.planner import Planner
-from collocation_planner.scenario import (
+from collocation_planner.problem.scenario import (
     Circle,
     Pose,
     Scenario,
@@ -18,8 +17,9 @@ from collocation_planner.scenario import (
     scenario_from_parameters,
     scenario_to_parameters,
 )
-from collocation_planner.simulate import min_obstacle_clearance, simulate_plan
-from collocation_planner.world import SteeringCommand, World
+from collocation_planner.runtime.world import SteeringCommand, World
+from collocation_planner.simulation.replay import min_obstacle_clearance, simulate_plan
+from collocation_planner.solve.planner import Planner
 
 #: Comes down across rover1's seed route: it is at y = 12 around t = 100 s, when rover1
 #: passes x = 12 on the plan that ignores it.

@@ -14,8 +14,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from collocation_planner.layout import problem_shape
-from collocation_planner.nlp_cache import (
+from collocation_planner.solve.planner import Planner
+from collocation_planner.transcriptions.hermite_simpson.transcription import Transcription
+from collocation_planner.transcriptions.layout import problem_shape
+from collocation_planner.transcriptions.nlp_cache import (
     CACHE_ENV,
     DERIVATIVES,
     NlpCache,
@@ -23,9 +25,7 @@ from collocation_planner.nlp_cache import (
     cache_key,
     environment_folder,
 )
-from collocation_planner.planner import Planner
-from collocation_planner.transcription import Transcription
-from collocation_planner.transcription_radau import RadauShape, RadauTranscription
+from collocation_planner.transcriptions.radau.transcription import RadauShape, RadauTranscription
 
 ROOT = Path(__file__).resolve().parent.parent
 SEED = ROOT / "config" / "seed_scenario.yaml"
@@ -83,7 +83,7 @@ def test_a_warm_cache_plans_what_a_cold_build_plans(filled, small):
 
 def test_a_fresh_process_plans_from_the_cache_an_earlier_one_filled(filled, small):
     done = subprocess.run(
-        [sys.executable, "-m", "collocation_planner.cache_bench", str(SEED), str(NODES),
+        [sys.executable, "-m", "collocation_planner.bench.cache", str(SEED), str(NODES),
          str(filled), "60"],
         cwd=ROOT, capture_output=True, text=True, timeout=300,
     )

@@ -5,19 +5,19 @@ from pathlib import Path
 
 import pytest
 
-from collocation_planner.packing import (
+from collocation_planner.problem.packing import (
     goal_packing_error,
     required_goal_radius,
     unit_packing_radius,
 )
-from collocation_planner.planner import Planner
-from collocation_planner.scenario import (
+from collocation_planner.problem.scenario import (
     Circle,
     ScenarioError,
     load_scenario,
     read_parameters_file,
     scenario_from_parameters,
 )
+from collocation_planner.solve.planner import Planner
 
 CONFIG = Path(__file__).resolve().parent.parent / "config"
 

@@ -15,6 +15,7 @@ from geometry_msgs.msg import PoseStamped
 from nav_msgs.msg import Path as PathMsg
 from trajectory_msgs.msg import JointTrajectory
 
+from collocation_planner.problem.scenario import Pose
 from collocation_planner.ros import testing as harness
 from collocation_planner.ros.conversions import (
     duration_to_seconds,
@@ -22,7 +23,6 @@ from collocation_planner.ros.conversions import (
     pose_to_msg,
     stamp_to_seconds,
 )
-from collocation_planner.scenario import Pose
 from collocation_planner_msgs.action import PlanPaths
 
 #: Needs ROS 2 (rclpy, messages): deselect with -m "not ros".

@@ -17,17 +17,17 @@ import numpy as np  # noqa: E402
 import pytest  # noqa: E402
 from matplotlib.figure import Figure  # noqa: E402
 
-from collocation_planner.planner import Planner  # noqa: E402
-from collocation_planner.plotting import plot_plan, plot_world  # noqa: E402
-from collocation_planner.result import PlanResult  # noqa: E402
-from collocation_planner.scenario import (  # noqa: E402
+from collocation_planner.analysis.plotting import plot_plan, plot_world  # noqa: E402
+from collocation_planner.problem.scenario import (  # noqa: E402
     Circle,
     Pose,
     Scenario,
     SolverSettings,
     load_scenario,
 )
-from collocation_planner.simulate import simulate_plan  # noqa: E402
+from collocation_planner.simulation.replay import simulate_plan  # noqa: E402
+from collocation_planner.simulation.result import PlanResult  # noqa: E402
+from collocation_planner.solve.planner import Planner  # noqa: E402
 
 SEED = Path(__file__).resolve().parents[1] / "config" / "seed_scenario.yaml"
 NODES = 21

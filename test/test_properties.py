@@ -7,8 +7,8 @@ from pathlib import Path
 from hypothesis import HealthCheck, event, given, settings
 from hypothesis import strategies as st
 
-from collocation_planner.parameters import PARAMETERS, scenario_parameters
-from collocation_planner.scenario import (
+from collocation_planner.problem.parameters import PARAMETERS, scenario_parameters
+from collocation_planner.problem.scenario import (
     ScenarioError,
     flatten_parameters,
     read_parameters_file,

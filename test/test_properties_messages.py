@@ -20,18 +20,8 @@ from rclpy.parameter import Parameter
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 from visualization_msgs.msg import Marker, MarkerArray
 
-from collocation_planner.inputs import world_scenario
-from collocation_planner.parameters import NODE_PARAMETERS
-from collocation_planner.ros.conversions import (
-    ConversionError,
-    apply_markers,
-    goal_from_msg,
-    pose_from_msg,
-    steering_from_msg,
-    yaw_from_quaternion,
-)
-from collocation_planner.ros.params import validate_change
-from collocation_planner.scenario import (
+from collocation_planner.problem.parameters import NODE_PARAMETERS
+from collocation_planner.problem.scenario import (
     MAX_OBSTACLES,
     PARAMETER_DEFAULTS,
     Circle,
@@ -42,6 +32,16 @@ from collocation_planner.scenario import (
     scenario_from_parameters,
     scenario_to_parameters,
 )
+from collocation_planner.ros.conversions import (
+    ConversionError,
+    apply_markers,
+    goal_from_msg,
+    pose_from_msg,
+    steering_from_msg,
+    yaw_from_quaternion,
+)
+from collocation_planner.ros.params import validate_change
+from collocation_planner.runtime.inputs import world_scenario
 
 #: Needs ROS 2 (rclpy, messages): deselect with -m "not ros".
 pytestmark = pytest.mark.ros

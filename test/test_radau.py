@@ -8,14 +8,18 @@ import numpy as np
 import pytest
 from test_cli import SEED, run_cli, write_scenario
 
-from collocation_planner.collocation_method import CollocationMethod
-from collocation_planner.layout import ProblemShape, WorldParameters
-from collocation_planner.planner import Planner
-from collocation_planner.radau import differentiation_matrix, radau_points, state_points
-from collocation_planner.radau_plan import RadauVehiclePlan
-from collocation_planner.scenario import Circle, Pose, Scenario, ScenarioError
-from collocation_planner.simulate import check_paths, simulate_plan
-from collocation_planner.transcription_radau import RadauShape, RadauTranscription
+from collocation_planner.problem.collocation_method import CollocationMethod
+from collocation_planner.problem.scenario import Circle, Pose, Scenario, ScenarioError
+from collocation_planner.simulation.replay import check_paths, simulate_plan
+from collocation_planner.solve.planner import Planner
+from collocation_planner.transcriptions.layout import ProblemShape, WorldParameters
+from collocation_planner.transcriptions.radau.plan import RadauVehiclePlan
+from collocation_planner.transcriptions.radau.points import (
+    differentiation_matrix,
+    radau_points,
+    state_points,
+)
+from collocation_planner.transcriptions.radau.transcription import RadauShape, RadauTranscription
 
 SPEED, WHEELBASE = 0.2, 2.0
 

@@ -17,7 +17,6 @@ from geometry_msgs.msg import PoseStamped
 from std_msgs.msg import String
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 
-from collocation_planner.radau_plan import RadauVehiclePlan
 from collocation_planner.ros import testing as harness
 from collocation_planner.ros.conversions import (
     ConversionError,
@@ -26,8 +25,9 @@ from collocation_planner.ros.conversions import (
     stamp_to_seconds,
     steering_from_msg,
 )
-from collocation_planner.trajectory import VehiclePlan
-from collocation_planner.transcription_radau import RadauShape
+from collocation_planner.transcriptions.radau.plan import RadauVehiclePlan
+from collocation_planner.transcriptions.radau.transcription import RadauShape
+from collocation_planner.transcriptions.trajectory import VehiclePlan
 
 #: Needs ROS 2 (rclpy, messages): deselect with -m "not ros".
 pytestmark = pytest.mark.ros

@@ -7,7 +7,8 @@ import math
 
 import pytest
 
-from collocation_planner.receding import (
+from collocation_planner.problem.scenario import Circle, Pose, Scenario, ScenarioError
+from collocation_planner.runtime.receding import (
     MARGIN_SPARE,
     Pace,
     fleet_progress,
@@ -16,7 +17,6 @@ from collocation_planner.receding import (
     remaining_plan,
     replan_world,
 )
-from collocation_planner.scenario import Circle, Pose, Scenario, ScenarioError
 
 
 def test_a_pose_is_located_on_its_plan_and_its_offset_is_kept_ahead(
@@ -97,7 +97,7 @@ def test_a_replan_meets_moving_obstacles_where_they_will_be(seed_scenario: Scena
 
 
 def test_a_radau_plan_replans_warm_from_its_remaining_part(seed_scenario: Scenario) -> None:
-    from collocation_planner.planner import Planner
+    from collocation_planner.solve.planner import Planner
 
     scenario = seed_scenario.replace(method="radau", segments=12, degree=3)
     planner = Planner()

@@ -14,10 +14,8 @@ from typing import Any
 import pytest
 import yaml
 
-from collocation_planner import cli, planner, session, verification
-from collocation_planner.inputs import brief, obstacle_store, world_scenario
-from collocation_planner.result import Progress
-from collocation_planner.scenario import (
+from collocation_planner import cli
+from collocation_planner.problem.scenario import (
     MAX_NODES,
     MAX_OBSTACLES,
     Circle,
@@ -26,6 +24,9 @@ from collocation_planner.scenario import (
     ScenarioError,
     load_scenario,
 )
+from collocation_planner.runtime.inputs import brief, obstacle_store, world_scenario
+from collocation_planner.simulation.result import Progress
+from collocation_planner.solve import planner, session, verification
 
 ROOT = Path(__file__).resolve().parent.parent
 SEED = ROOT / "config" / "seed_scenario.yaml"
@@ -170,7 +171,7 @@ def test_an_exception_inside_the_solve_is_a_failed_result_with_its_traceback_log
         raise RuntimeError("injected fault in the simulation check")
 
     monkeypatch.setattr(verification, "simulate_plan", broken)
-    with caplog.at_level(logging.ERROR, logger="collocation_planner.planner"):
+    with caplog.at_level(logging.ERROR, logger="collocation_planner.solve.planner"):
         result = planner.Planner().plan(small_seed)
     assert not result.success and result.status == "error"
     assert result.message == "internal error: RuntimeError: injected fault in the simulation check"

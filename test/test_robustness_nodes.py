@@ -40,6 +40,7 @@ from std_msgs.msg import String
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 from visualization_msgs.msg import Marker, MarkerArray
 
+from collocation_planner.problem.scenario import MAX_OBSTACLES, Pose
 from collocation_planner.ros import planner_inputs
 from collocation_planner.ros import testing as harness
 from collocation_planner.ros.conversions import (
@@ -48,7 +49,6 @@ from collocation_planner.ros.conversions import (
     seconds_to_duration,
     stamp_to_seconds,
 )
-from collocation_planner.scenario import MAX_OBSTACLES, Pose
 
 #: Needs ROS 2 (rclpy, messages): deselect with -m "not ros".
 pytestmark = pytest.mark.ros
@@ -99,7 +99,7 @@ def solver_pid(process: harness.NodeProcess) -> int:
     def find() -> int | None:
         for pid in descendants(process.pid):
             try:
-                if "collocation_planner.solver_process" in Path(
+                if "collocation_planner.solve.solver_process" in Path(
                     f"/proc/{pid}/cmdline").read_text(errors="replace"):
                     return pid
             except FileNotFoundError:
@@ -1060,8 +1060,8 @@ def test_an_exception_inside_the_solve_is_answered_and_logged_with_its_traceback
     from rclpy.executors import MultiThreadedExecutor
     from rclpy.signals import SignalHandlerOptions
 
-    from collocation_planner import planner, verification
     from collocation_planner.ros import planner_node
+    from collocation_planner.solve import planner, verification
 
     harness.pin_discovery(harness.domain_id(salt=53))
     rclpy.init(
@@ -1123,8 +1123,8 @@ def test_a_plan_that_gets_its_ticket_during_shutdown_is_refused_without_a_solve(
     import rclpy
     from rclpy.signals import SignalHandlerOptions
 
-    from collocation_planner import planner
     from collocation_planner.ros import planner_node
+    from collocation_planner.solve import planner
 
     harness.pin_discovery(harness.domain_id(salt=54))
     rclpy.init(args=["--ros-args", "--params-file",

@@ -29,6 +29,7 @@ from std_msgs.msg import String
 from trajectory_msgs.msg import JointTrajectory
 from visualization_msgs.msg import Marker, MarkerArray
 
+from collocation_planner.problem.scenario import Pose
 from collocation_planner.ros import testing as harness
 from collocation_planner.ros.conversions import (
     duration_to_seconds,
@@ -36,7 +37,6 @@ from collocation_planner.ros.conversions import (
     pose_to_msg,
     stamp_to_seconds,
 )
-from collocation_planner.scenario import Pose
 
 #: Needs ROS 2 (rclpy, messages): deselect with -m "not ros".
 pytestmark = pytest.mark.ros

@@ -6,7 +6,7 @@ from pathlib import Path
 import pytest
 import yaml
 
-from collocation_planner.scenario import (
+from collocation_planner.problem.scenario import (
     PARAMETER_DEFAULTS,
     ScenarioError,
     load_scenario,

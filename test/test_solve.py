@@ -9,11 +9,15 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from collocation_planner.planner import Planner
-from collocation_planner.result import STAGES, PlanResult
-from collocation_planner.scenario import Circle, Pose, Scenario, SolverSettings
-from collocation_planner.simulate import check_paths, simulate_plan
-from collocation_planner.transcription import ProblemShape, Transcription, WorldParameters
+from collocation_planner.problem.scenario import Circle, Pose, Scenario, SolverSettings
+from collocation_planner.simulation.replay import check_paths, simulate_plan
+from collocation_planner.simulation.result import STAGES, PlanResult
+from collocation_planner.solve.planner import Planner
+from collocation_planner.transcriptions.hermite_simpson.transcription import (
+    ProblemShape,
+    Transcription,
+    WorldParameters,
+)
 
 
 def _far_plan(
@@ -274,8 +278,8 @@ def test_best_mode_is_no_worse_than_either_guess_alone(planner, seed_scenario):
 def test_stacked_simulation_matches_the_node_to_node_integration(seed_scenario):
     # simulate_plan integrates all intervals as one system; integrate_fleet goes node to
     # node. Random steering, constant on one interval (the closed-form heading's 0/0 case).
-    from collocation_planner.simulate import integrate_fleet
-    from collocation_planner.trajectory import VehiclePlan
+    from collocation_planner.simulation.replay import integrate_fleet
+    from collocation_planner.transcriptions.trajectory import VehiclePlan
 
     rng = np.random.default_rng(3)
     t = np.linspace(0.0, 60.0, 13)
@@ -328,7 +332,7 @@ def test_best_mode_with_a_capped_screen_is_no_worse_than_either_guess_alone():
     # result must still be no worse than either guess solved alone.
     from pathlib import Path
 
-    from collocation_planner.scenario import load_scenario
+    from collocation_planner.problem.scenario import load_scenario
 
     config = Path(__file__).resolve().parents[1] / "config" / "four_vehicle_scenario.yaml"
     scenario = load_scenario(config).replace(nodes=33)
@@ -351,8 +355,8 @@ def test_best_mode_with_a_capped_screen_is_no_worse_than_either_guess_alone():
 def test_coarse_multipliers_carried_to_the_same_mesh_are_unchanged(seed_scenario):
     # The coarse-to-fine multiplier transfer is an interpolation in time; onto the same mesh
     # (and the same obstacle slots) it must give back the multipliers it was given.
-    from collocation_planner.active_set import initial_world
-    from collocation_planner.refinement import refine_multipliers, retimed_multipliers
+    from collocation_planner.solve.active_set import initial_world
+    from collocation_planner.solve.refinement import refine_multipliers, retimed_multipliers
 
     scenario = seed_scenario.replace(nodes=17)
     planner = Planner()
@@ -379,10 +383,10 @@ def test_a_warm_start_that_stays_infeasible_falls_back_to_a_cold_plan():
     import dataclasses
     from pathlib import Path
 
-    from collocation_planner.guess import straight_guess
-    from collocation_planner.planner import WARM_CAP
-    from collocation_planner.refinement import guess_point
-    from collocation_planner.scenario import load_scenario
+    from collocation_planner.guesses.initial import straight_guess
+    from collocation_planner.problem.scenario import load_scenario
+    from collocation_planner.solve.planner import WARM_CAP
+    from collocation_planner.solve.refinement import guess_point
 
     config = Path(__file__).resolve().parents[1] / "config" / "four_vehicle_scenario.yaml"
     scenario = load_scenario(config).replace(nodes=33)
@@ -419,8 +423,8 @@ def test_a_warm_start_that_stays_infeasible_falls_back_to_a_cold_plan():
 def test_a_goal_250_m_to_1_km_away_plans_and_verifies(
     goal: tuple[float, float], obstacles: str, seed_scenario: Scenario
 ) -> None:
-    from collocation_planner.far_bench import FAR_OBSTACLE
-    from collocation_planner.mesh import mesh_fractions
+    from collocation_planner.bench.far import FAR_OBSTACLE
+    from collocation_planner.transcriptions.mesh import mesh_fractions
 
     seed = seed_scenario
     scenario = seed.replace(
@@ -441,7 +445,7 @@ def test_a_goal_250_m_to_1_km_away_plans_and_verifies(
 
 
 def test_near_scenarios_keep_the_even_mesh(seed_scenario: Scenario) -> None:
-    from collocation_planner.mesh import mesh_fractions
+    from collocation_planner.transcriptions.mesh import mesh_fractions
 
     seed = seed_scenario
     for nodes in (17, 21, 65, 129):
@@ -454,7 +458,7 @@ def test_no_interval_of_a_far_goals_mesh_is_longer_than_its_stretch_bound(
 ) -> None:
     # Before the bound was enforced one interval of the coarse mesh to (0, 300) held 32 % of
     # tf (about 100 m): Ipopt wandered there for hundreds of iterations.
-    from collocation_planner.mesh import _MAX_STRETCH, mesh_fractions
+    from collocation_planner.transcriptions.mesh import _MAX_STRETCH, mesh_fractions
 
     for goal in ((0.0, 300.0), (1000.0, 15.0)):
         scenario = seed_scenario.replace(goal=Circle(*goal, seed_scenario.goal.radius))
@@ -470,7 +474,7 @@ def test_the_rescreen_mesh_of_a_far_goal_keeps_its_tighter_bound(
     # The planner's last fallback for a far goal screens again on a coarse mesh whose
     # intervals are at most RESCREEN_STRETCH even ones: there the coarse optimum to (700, 700)
     # stopped weaving across 180 m intervals and the plan verified.
-    from collocation_planner.mesh import RESCREEN_STRETCH, mesh_fractions
+    from collocation_planner.transcriptions.mesh import RESCREEN_STRETCH, mesh_fractions
 
     scenario = seed_scenario.replace(goal=Circle(700.0, 700.0, seed_scenario.goal.radius))
     mesh = np.array(mesh_fractions(scenario, 17, RESCREEN_STRETCH))
@@ -487,8 +491,8 @@ def test_a_far_goals_second_guess_is_screened_for_the_minimum_cap_only(
     # its rows were scaled; to (900, -400) 55 with the chord floor); the straight guess used
     # to get as many and never converged in them. It now runs past SCREEN_MIN_CAP only while
     # nearly feasible, and the plan is verified.
-    from collocation_planner.screening import SCREEN_MIN_CAP
-    from collocation_planner.session import NEAR_FEASIBLE
+    from collocation_planner.solve.screening import SCREEN_MIN_CAP
+    from collocation_planner.solve.session import NEAR_FEASIBLE
 
     scenario = seed_scenario.replace(goal=Circle(900.0, -400.0, seed_scenario.goal.radius))
     seen: list = []
@@ -513,8 +517,9 @@ def test_a_far_goal_whose_candidate_fails_verification_resumes_the_capped_guess(
     # are the stop after a feasible point and the far NLP's row scaling (with either the
     # route's plan verifies there too), and the chord floor of the first screen (without the
     # scaling it ends with no plan there).
-    from collocation_planner import mesh, planner
-    from collocation_planner.screening import SCREEN_MIN_CAP
+    from collocation_planner.solve import planner
+    from collocation_planner.solve.screening import SCREEN_MIN_CAP
+    from collocation_planner.transcriptions import mesh
 
     monkeypatch.setattr(mesh, "LONG_INTERVAL", math.inf)
     monkeypatch.setattr(planner, "AFTER_FEASIBLE", None)
@@ -541,8 +546,8 @@ def test_only_the_long_intervals_of_a_far_goals_coarse_mesh_bound_the_turn(
     # swung 95 degrees between two nodes while its positions ran straight), and no fine plan
     # from it verified. The turn rows bound the long intervals only: the start turn, the
     # corners and the goal, and the N = 65 fine mesh, keep their NLP.
-    from collocation_planner.layout import problem_shape
-    from collocation_planner.mesh import (
+    from collocation_planner.transcriptions.layout import problem_shape
+    from collocation_planner.transcriptions.mesh import (
         LONG_INTERVAL,
         MAX_LONG_INTERVAL_TURN,
         _longest_route,
@@ -585,8 +590,8 @@ def test_a_far_goal_whose_coarse_optimum_is_a_detour_plans_near_its_route_time(
     # The first screen is chord-floored now and no longer detours there, so the detour test
     # is made to fire (DETOUR below 1): the guesses are screened again on the other coarse
     # mesh, the cheaper screen is kept, and the plan is at the route's time.
-    from collocation_planner import screening
-    from collocation_planner.mesh import route_time
+    from collocation_planner.solve import screening
+    from collocation_planner.transcriptions.mesh import route_time
 
     monkeypatch.setattr(screening, "DETOUR", 0.5)
     seen: list = []
@@ -608,8 +613,8 @@ def test_a_far_goal_stops_a_wandering_fine_solve_for_its_next_fallback(
     # iterations). Stopped at FINE_CAP the same plan came in 2051. The later fixes (and the
     # stop after a feasible point, which would answer first) are lifted to keep the cap
     # tested on the case it was made for; with them the goal plans in 118.
-    from collocation_planner import planner
-    from collocation_planner.planner import FINE_CAP
+    from collocation_planner.solve import planner
+    from collocation_planner.solve.planner import FINE_CAP
 
     monkeypatch.setattr(planner, "GRADED_OPTIONS", {})
     monkeypatch.setattr(planner, "SCREEN_CHORD_REACH", None)
@@ -630,9 +635,9 @@ def test_a_far_goal_whose_fine_solve_wanders_off_a_feasible_point_answers_with_i
     # that fine solve converges in 73, so the scaling is lifted here to keep the rule tested,
     # and so is the chord floor of the first screen (with it the route's coarse optimum is
     # another one).
-    from collocation_planner import planner
-    from collocation_planner.mesh import route_time
-    from collocation_planner.planner import AFTER_FEASIBLE
+    from collocation_planner.solve import planner
+    from collocation_planner.solve.planner import AFTER_FEASIBLE
+    from collocation_planner.transcriptions.mesh import route_time
 
     monkeypatch.setattr(planner, "GRADED_OPTIONS", {})
     monkeypatch.setattr(planner, "SCREEN_CHORD_REACH", None)
@@ -670,7 +675,7 @@ def test_a_far_goal_past_the_obstacle_field_plans_within_three_times_the_seeds_i
     # iterations, then the detour rescreen: 307 in all), and to (700, -700) the fine solve
     # from it found a local optimum 4.5 % slower that failed verification (631 in all). With
     # the chord floor on the first screen both plan from it in about 100, near the route time.
-    from collocation_planner.mesh import route_time
+    from collocation_planner.transcriptions.mesh import route_time
 
     seen: list = []
     scenario, result = _far_plan(seed_scenario, goal, 3 * 59 + 1, seen)
@@ -699,8 +704,8 @@ def test_a_far_goal_on_an_even_fine_mesh_is_scaled_as_its_coarse_screen(
     # coarse screen. With the coarse rows scaled and the fine ones not, the first
     # verification round from the fine plan wandered to tf 83124 s: no plan after 3093
     # iterations. Scaled as its coarse screen, the fine NLP plans it in 136.
-    from collocation_planner.mesh import mesh_fractions
-    from collocation_planner.planner import row_scaled
+    from collocation_planner.solve.planner import row_scaled
+    from collocation_planner.transcriptions.mesh import mesh_fractions
 
     scenario, _ = _far_plan(seed_scenario.replace(nodes=129), (0.0, 300.0), 3 * 60 + 1)
     assert mesh_fractions(scenario, scenario.nodes) == ()  # the fine mesh is even
@@ -730,8 +735,8 @@ def test_a_far_goal_that_fails_says_how_long_its_intervals_are(
 def test_a_warm_replan_after_every_start_moved_half_a_metre_stays_warm(name: str) -> None:
     # With Ipopt's default warm-start pushes these replans drifted off their start for ~200
     # iterations and fell back to cold plans; the warm solver keeps them near it.
-    from collocation_planner.bench import moved_starts
-    from collocation_planner.scenario import load_scenario
+    from collocation_planner.bench.speed import moved_starts
+    from collocation_planner.problem.scenario import load_scenario
 
     scenario = load_scenario(Path(__file__).resolve().parent.parent / "config"
                              / f"{name}_scenario.yaml")

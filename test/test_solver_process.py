@@ -13,10 +13,10 @@ from pathlib import Path
 
 import pytest
 
-from collocation_planner.planner import Planner
-from collocation_planner.result import Progress, json_safe
-from collocation_planner.scenario import Scenario, load_scenario
-from collocation_planner.solver_process import CANCEL_GRACE_S, SolverProcess
+from collocation_planner.problem.scenario import Scenario, load_scenario
+from collocation_planner.simulation.result import Progress, json_safe
+from collocation_planner.solve.planner import Planner
+from collocation_planner.solve.solver_process import CANCEL_GRACE_S, SolverProcess
 
 CONFIG = Path(__file__).resolve().parents[1] / "config"
 NODES = 21
@@ -126,8 +126,8 @@ def test_a_script_without_a_main_guard_can_use_it(tmp_path: Path) -> None:
     """multiprocessing's spawn would re-run such a script in the child and fail."""
     script = tmp_path / "notebook_like.py"
     script.write_text(
-        "from collocation_planner.scenario import load_scenario\n"
-        "from collocation_planner.solver_process import SolverProcess\n"
+        "from collocation_planner.problem.scenario import load_scenario\n"
+        "from collocation_planner.solve.solver_process import SolverProcess\n"
         f"scenario = load_scenario({str(CONFIG / 'seed_scenario.yaml')!r})"
         f".replace(nodes={NODES})\n"
         "solver = SolverProcess()\n"

@@ -9,13 +9,13 @@ import math
 import numpy as np
 import pytest
 
-from collocation_planner.radau_plan import RadauSteering, RadauVehiclePlan
-from collocation_planner.scenario import Circle, Pose, Scenario, VehicleParams
-from collocation_planner.simulate import integrate_pieces, simulate_plan
-from collocation_planner.steering_stream import JUMP_WIDTH
-from collocation_planner.trajectory import VehiclePlan
-from collocation_planner.transcription_radau import RadauShape
-from collocation_planner.world import SteeringCommand, World
+from collocation_planner.problem.scenario import Circle, Pose, Scenario, VehicleParams
+from collocation_planner.runtime.world import SteeringCommand, World
+from collocation_planner.simulation.replay import integrate_pieces, simulate_plan
+from collocation_planner.transcriptions.radau.plan import RadauSteering, RadauVehiclePlan
+from collocation_planner.transcriptions.radau.transcription import RadauShape
+from collocation_planner.transcriptions.steering_stream import JUMP_WIDTH
+from collocation_planner.transcriptions.trajectory import VehiclePlan
 
 VEHICLE = VehicleParams(speed=0.5, wheelbase=2.0)
 START = Pose(1.0, -2.0, 0.3)

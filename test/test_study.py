@@ -13,9 +13,7 @@ matplotlib.use("Agg")
 
 import pytest  # noqa: E402
 
-from collocation_planner.planner import Planner  # noqa: E402
-from collocation_planner.scenario import Circle, Pose, Scenario, ScenarioError  # noqa: E402
-from collocation_planner.study import (  # noqa: E402
+from collocation_planner.analysis.study import (  # noqa: E402
     format_table,
     plot_study,
     run_node_study,
@@ -23,6 +21,8 @@ from collocation_planner.study import (  # noqa: E402
     run_weight_study,
     write_study,
 )
+from collocation_planner.problem.scenario import Circle, Pose, Scenario, ScenarioError  # noqa: E402
+from collocation_planner.solve.planner import Planner  # noqa: E402
 
 #: One vehicle that must steer around one obstacle to reach the goal: ~0.2 s per plan.
 SMALL = Scenario(

@@ -5,7 +5,7 @@ import math
 import numpy as np
 import pytest
 
-from collocation_planner.transcription import (
+from collocation_planner.transcriptions.hermite_simpson.transcription import (
     ProblemShape,
     Transcription,
     WorldParameters,
@@ -163,7 +163,7 @@ def test_separation_multipliers_keep_their_force_per_unit_time_onto_a_finer_mesh
 ):
     # A multiplier acts on one row; rows twice as dense carry half of it each, whether rows
     # sit at every clearance point or at the nodes only (a node row stands for two points).
-    from collocation_planner.refinement import refine_multipliers
+    from collocation_planner.solve.refinement import refine_multipliers
 
     coarse, fine = _three_vehicles(5, coarse_at_nodes), _three_vehicles(9, fine_at_nodes)
     lam_g = np.zeros(coarse.constraint_count)
@@ -184,7 +184,7 @@ def test_a_fleets_closed_form_derivatives_are_the_nlps_own(penalty):
     # point with random parameters (a separation mask of zeros and ones) and multipliers.
     import casadi as ca
 
-    from collocation_planner.layout import parameter_slice
+    from collocation_planner.transcriptions.layout import parameter_slice
 
     shape = ProblemShape(vehicles=4, obstacles=1, nodes=6, separation_at_nodes=True,
                          penalty=penalty, proximal=True)

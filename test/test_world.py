@@ -8,18 +8,18 @@ import numpy as np
 import pytest
 from small_plans import START, VEHICLE, small_plan
 
-import collocation_planner.world as world_module
-from collocation_planner.inputs import (
+import collocation_planner.runtime.world as world_module
+from collocation_planner.problem.scenario import Circle, Pose, Scenario, ScenarioError
+from collocation_planner.runtime.inputs import (
     PlannerInputs,
     Throttle,
     obstacle_store,
     warm_start_allowed,
     world_scenario,
 )
-from collocation_planner.scenario import Circle, Pose, Scenario, ScenarioError
-from collocation_planner.simulate import integrate_steering
-from collocation_planner.trajectory import VehiclePlan
-from collocation_planner.world import Disturbance, ReplayError, SteeringCommand, World
+from collocation_planner.runtime.world import Disturbance, ReplayError, SteeringCommand, World
+from collocation_planner.simulation.replay import integrate_steering
+from collocation_planner.transcriptions.trajectory import VehiclePlan
 
 STAMP_NS = 1000_900_000_000
 
@@ -244,7 +244,7 @@ def test_the_report_counts_replans_and_times_the_arrival_over_the_mission() -> N
 
 
 def test_a_replan_request_plans_its_own_world_and_a_plain_one_the_parameters() -> None:
-    from collocation_planner.receding import MARGIN_SPARE, ReplanRequest
+    from collocation_planner.runtime.receding import MARGIN_SPARE, ReplanRequest
 
     mover = Circle(5.0, 0.0, 1.0, vx=-1.0)
     base = _two(obstacles=(mover,), obstacle_margin=0.5)
@@ -263,7 +263,7 @@ def test_a_replan_request_plans_its_own_world_and_a_plain_one_the_parameters() -
 
 
 def test_a_preempted_plan_says_so_and_other_stops_say_cancelled() -> None:
-    from collocation_planner.plan_gate import Ticket
+    from collocation_planner.runtime.plan_gate import Ticket
 
     for reason, expected in (("preempted", "preempted"), ("shutdown", "cancelled"),
                              ("cancelled", "cancelled")):

@@ -14,16 +14,16 @@ import math
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Any
 
+from collocation_planner.problem.scenario import Scenario, ScenarioError
+from collocation_planner.runtime.inputs import PlannerInputs
+from collocation_planner.simulation.result import STAGES, json_safe
 from collocation_planner_msgs.action import PlanPaths
 from collocation_planner_msgs.msg import PlanChecks
 
-from ..inputs import PlannerInputs
-from ..result import STAGES, json_safe
-from ..scenario import Scenario, ScenarioError
 from .conversions import seconds_to_duration
 
 if TYPE_CHECKING:
-    from ..result import PlanResult
+    from collocation_planner.simulation.result import PlanResult
 
 __all__ = ["PlanOutcome", "error_code", "progress_document", "to_feedback", "to_json",
            "to_result"]
@@ -138,7 +138,7 @@ def to_json(outcome: PlanOutcome) -> dict[str, Any]:
 
 
 def progress_document(progress: Any, poses_received: dict[str, int]) -> dict[str, Any]:
-    """One Ipopt iteration (a :class:`~collocation_planner.result.Progress`) as the JSON
+    """One Ipopt iteration (a :class:`~collocation_planner.simulation.result.Progress`) as the JSON
     of ``~/progress``."""
     return json_safe({
         "stage": progress.stage,

@@ -27,13 +27,23 @@ from std_msgs.msg import ColorRGBA, Header
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 from visualization_msgs.msg import Marker, MarkerArray
 
+from collocation_planner.problem.parameters import (
+    MAX_NODES,
+    MAX_OBSTACLE_SPEED,
+    ParameterError,
+    check_number,
+)
+from collocation_planner.problem.scenario import (
+    OBSTACLE_AXES,
+    Circle,
+    Pose,
+    Scenario,
+    VehicleParams,
+)
+from collocation_planner.runtime.inputs import OBSTACLE_NAMESPACE, MarkerKey
+from collocation_planner.runtime.world import SteeringCommand
+from collocation_planner.transcriptions.trajectory import VehiclePlan
 from collocation_planner_msgs.msg import Obstacle, ObstacleArray
-
-from ..inputs import OBSTACLE_NAMESPACE, MarkerKey
-from ..parameters import MAX_NODES, MAX_OBSTACLE_SPEED, ParameterError, check_number
-from ..scenario import OBSTACLE_AXES, Circle, Pose, Scenario, VehicleParams
-from ..trajectory import VehiclePlan
-from ..world import SteeringCommand
 
 __all__ = [
     "STEERING_JOINT",
@@ -428,7 +438,7 @@ def path_to_arrays(path: Path) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.n
 def plan_to_steering(plan: VehiclePlan, frame_id: str, stamp: Time) -> JointTrajectory:
     """The plan's steering stream (:meth:`VehiclePlan.steering_stream`): joint "steering",
     positions [rad, + = left], velocities [rad/s], and for a Radau plan accelerations
-    [rad/s^2] (quintic between points, :mod:`~collocation_planner.steering_stream`);
+    [rad/s^2] (quintic between points, :mod:`~collocation_planner.transcriptions.steering_stream`);
     time_from_start from the plan start ``stamp``."""
     stream = plan.steering_stream()
     msg = JointTrajectory(joint_names=[STEERING_JOINT])
@@ -462,7 +472,7 @@ def steering_from_msg(
 ) -> SteeringCommand:
     """Validate a steering stream and return its times and angles (and, when its points
     carry accelerations, their velocities and accelerations: the quintic stream of a Radau
-    plan; :mod:`~collocation_planner.steering_stream`).
+    plan; :mod:`~collocation_planner.transcriptions.steering_stream`).
 
     A stream whose first point is later than 0 holds that first angle from 0 (a point at 0 is
     added, at rest), which is also what linear interpolation outside the nodes means.

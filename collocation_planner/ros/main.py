@@ -64,7 +64,7 @@ def run_node(args: list[str] | None, node_name: str, make_node: Callable[[], Any
     from rclpy.executors import ExternalShutdownException
     from rclpy.signals import SignalHandlerOptions
 
-    from ..scenario import ScenarioError
+    from collocation_planner.problem.scenario import ScenarioError
 
     node = executor = None
     code = 0

@@ -1,4 +1,4 @@
-"""ROS parameters from the one parameter table (:mod:`collocation_planner.parameters`).
+"""ROS parameters from the one parameter table (:mod:`collocation_planner.problem.parameters`).
 
 Every row a node uses is declared with a :class:`ParameterDescriptor` made from the table
 (description with the unit, range, read-only), so ``ros2 param describe`` prints what the CLI
@@ -26,7 +26,7 @@ from rclpy.node import Node
 from rclpy.parameter import Parameter as RosParameter
 from rclpy.utilities import remove_ros_args
 
-from ..parameters import (
+from collocation_planner.problem.parameters import (
     PARAMETERS,
     Parameter,
     check_number,
@@ -34,7 +34,7 @@ from ..parameters import (
     node_parameters,
     unknown_keys,
 )
-from ..scenario import (
+from collocation_planner.problem.scenario import (
     PARAMETER_DEFAULTS,
     Scenario,
     ScenarioError,

@@ -1,6 +1,6 @@
 """The planner node's subscriptions: poses, obstacles (``/obstacles`` markers, standing;
 ``/obstacle_states`` typed, with velocities) and the goal pose, converted into the core's
-:class:`~collocation_planner.inputs.PlannerInputs`.
+:class:`~collocation_planner.runtime.inputs.PlannerInputs`.
 
 Bad input is refused naming field and value, logged at most once per kind every
 :data:`WARNING_PERIOD`, and kept for the next plan answer. A pose stamped more than
@@ -18,10 +18,10 @@ from typing import Any
 from geometry_msgs.msg import PoseStamped
 from visualization_msgs.msg import MarkerArray
 
+from collocation_planner.problem.parameters import MAX_OBSTACLES
+from collocation_planner.runtime.inputs import PlannerInputs, Throttle, brief
 from collocation_planner_msgs.msg import ObstacleArray
 
-from ..inputs import PlannerInputs, Throttle, brief
-from ..parameters import MAX_OBSTACLES
 from .conversions import (
     ConversionError,
     MarkerUpdate,

@@ -1,14 +1,14 @@
 """``planner_node``: the collocation planner as a ROS 2 node (node name ``collocation_planner``).
 
 Glue only: subscription callbacks convert messages into the core's
-:class:`~collocation_planner.inputs.PlannerInputs`; a plan call (the ``~/plan`` Trigger
+:class:`~collocation_planner.runtime.inputs.PlannerInputs`; a plan call (the ``~/plan`` Trigger
 service, or the ``~/plan_paths`` action) asks that for the world, hands it to the solver, and
 publishes the result. The interfaces are listed in the README ("ROS 2 interfaces").
 
 Concurrency, in two sentences: every callback runs on one multi-threaded executor, and a plan
 call blocks its executor thread while the solver process (:class:`SolverProcess`, its own
 interpreter) computes, so inputs and cancel requests keep being served meanwhile. A
-:class:`~collocation_planner.plan_gate.PlanGate` admits one plan at a time: a Trigger call
+:class:`~collocation_planner.runtime.plan_gate.PlanGate` admits one plan at a time: a Trigger call
 while one runs answers ``busy``, an action goal preempts it.
 """
 
@@ -28,11 +28,12 @@ from std_msgs.msg import String
 from trajectory_msgs.msg import JointTrajectory
 from visualization_msgs.msg import MarkerArray
 
-from ..inputs import PlannerInputs, obstacle_store, warm_start_allowed
-from ..plan_gate import PlanGate, Ticket
-from ..receding import ReplanRequest
-from ..scenario import OBSTACLE_AXES, Circle, Pose, ScenarioError
-from ..solver_process import SolverProcess
+from collocation_planner.problem.scenario import OBSTACLE_AXES, Circle, Pose, ScenarioError
+from collocation_planner.runtime.inputs import PlannerInputs, obstacle_store, warm_start_allowed
+from collocation_planner.runtime.plan_gate import PlanGate, Ticket
+from collocation_planner.runtime.receding import ReplanRequest
+from collocation_planner.solve.solver_process import SolverProcess
+
 from .answers import PlanOutcome, progress_document
 from .conversions import (
     plan_markers,
@@ -176,7 +177,7 @@ class PlannerNode(Node):
         ``warm`` is a warm start chosen by the caller (receding-horizon replanning); by
         default the last good plan is one when the world moved by little.
         A ``replan`` (receding horizon) plans in its world
-        (:meth:`PlannerInputs.request_world <collocation_planner.inputs.PlannerInputs.
+        (:meth:`PlannerInputs.request_world <collocation_planner.runtime.inputs.PlannerInputs.
         request_world>`).
         Never raises: every failure is an outcome (the caller answers it).
         """

@@ -4,7 +4,7 @@ Every ``replan_period`` seconds (wall clock), while a plan is being followed, th
 located on it from the latest poses, each start is predicted forward by the expected latency
 (the last replans' wall time) at the rate the fleet advances along the plan, and the node
 plans from there, warm-started from the rest of the followed plan
-(:mod:`collocation_planner.receding`), to a goal circle :data:`GOAL_BUFFER` smaller. A new
+(:mod:`collocation_planner.runtime.receding`), to a goal circle :data:`GOAL_BUFFER` smaller. A new
 plan publishes like any other; the simulator
 follows the new streams from where the vehicles are. Each replan's outcome and latency (from
 the timer tick to the new steering streams on the wire; ``call_s``: the whole plan call,
@@ -20,8 +20,14 @@ from typing import Any
 
 from std_msgs.msg import String
 
-from ..receding import Pace, ReplanRequest, fleet_progress, predicted_starts, remaining_plan
-from ..scenario import Circle
+from collocation_planner.problem.scenario import Circle
+from collocation_planner.runtime.receding import (
+    Pace,
+    ReplanRequest,
+    fleet_progress,
+    predicted_starts,
+    remaining_plan,
+)
 
 __all__ = ["Replanner"]
 

@@ -1,6 +1,6 @@
 """``simulator_node``: the world the planner plans in (node name ``vehicle_simulator``).
 
-Glue around the ROS-free :class:`~collocation_planner.world.World`: it publishes each
+Glue around the ROS-free :class:`~collocation_planner.runtime.world.World`: it publishes each
 vehicle's ``/<vehicle>/pose`` at ``rate`` Hz, ``/obstacles`` (latched markers, where the
 obstacles stand at mission time 0) and ``/obstacle_states``
 (``collocation_planner_msgs/ObstacleArray``: where they are now, with their velocities; at
@@ -8,7 +8,7 @@ every tick while one moves, markers of those on ``~/moving_obstacles``), replays
 ``/<vehicle>/steering`` stream (heard live, or latched if at most :data:`FRESH_STREAM_AGE` s
 old) at ``time_scale`` x real time, and when a replay ends publishes
 ``/<vehicle>/simulated_path`` and ``~/report`` (String JSON, latched; see
-:meth:`World.report <collocation_planner.world.World.report>`), again when a replay's
+:meth:`World.report <collocation_planner.runtime.world.World.report>`), again when a replay's
 ``/<vehicle>/plan`` comes after the replay ended (``plan_matched`` turns true). It follows
 ``/obstacles`` and ``/goal_pose`` too, so the report checks against the world as it is now.
 ``~/reset`` (std_srvs/Trigger) puts every vehicle back at its start pose.
@@ -30,11 +30,11 @@ from std_srvs.srv import Trigger
 from trajectory_msgs.msg import JointTrajectory
 from visualization_msgs.msg import MarkerArray
 
+from collocation_planner.problem.scenario import OBSTACLE_AXES, Circle
+from collocation_planner.runtime.inputs import Throttle, brief, obstacle_store
+from collocation_planner.runtime.world import Disturbance, ReplayError, World
 from collocation_planner_msgs.msg import ObstacleArray
 
-from ..inputs import Throttle, brief, obstacle_store
-from ..scenario import OBSTACLE_AXES, Circle
-from ..world import Disturbance, ReplayError, World
 from .conversions import (
     ConversionError,
     apply_markers,

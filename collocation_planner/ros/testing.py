@@ -416,7 +416,7 @@ class NodeGroup:
                  planner: Mapping[str, Any] | None = None,
                  simulator: Mapping[str, Any] | None = None, with_simulator: bool = True,
                  ) -> None:
-        from ..scenario import load_scenario
+        from collocation_planner.problem.scenario import load_scenario
 
         self.tmp = tmp
         self.domain = domain_id(salt=salt)

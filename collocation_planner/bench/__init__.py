@@ -1,0 +1,1 @@
+"""Benchmarks: speed, NLP cache, fleets, far goals, corpora of generated worlds, and baselines."""

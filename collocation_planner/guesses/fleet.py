@@ -1,0 +1,326 @@
+"""The prioritised initial guess for fleets: every vehicle its own place in the goal, and its
+route timed around the vehicles planned before it.
+
+The route guess sends every vehicle to the goal centre, so a fleet's guesses end on top of each
+other and Ipopt spends most of a cold plan pulling them apart. Here, instead:
+
+1. the goal circle gets one *slot* per vehicle, points of a hexagonal lattice at least
+   ``min_separation`` apart, on the side the fleet arrives from;
+2. the vehicle furthest from the goal takes the slot nearest to it, then the next furthest:
+   the furthest one sets the final time, so it must not be sent deep into the goal;
+3. each vehicle's shortest route around the obstacles leads to its slot;
+4. in priority order (longest route first) each vehicle drives its route at full speed after
+   a start delay, the earliest that keeps ``SLOT_SPACING[0] x min_separation`` from the
+   vehicles already timed (moving obstacles to it), and turns on the spot while it waits.
+
+A fleet of :data:`RETIMED_VEHICLES` or more, whose routes run side by side in two columns,
+gets two more steps, each worth little alone (docs/performance.md, "Fleets: the 16-vehicle
+coarse screen with the tie-break"):
+
+5. every vehicle still closer than that to another is timed again against all the others,
+   not only those before it, until no delay changes (:func:`_retimed`);
+6. its guess follows the kinematics at the start (:func:`_turning_start`): it waits
+   spinning at full lock, where the ground speed is zero, and then drives a route that
+   first turns on a circle from the heading it has, instead of sliding along a straight
+   first leg while its heading catches up (metres of defect in the coarse intervals).
+
+The result is an :class:`~.guess.InitialGuess` like the others, solved jointly afterwards, so
+the shared final time and every hard constraint stay the joint problem's.
+"""
+
+from __future__ import annotations
+
+import functools
+import math
+from collections.abc import Callable
+
+import numpy as np
+
+from collocation_planner.guesses.initial import (
+    DEFAULT_CLEARANCE,
+    InitialGuess,
+    _route_final_time,
+    _route_for,
+    _route_yaw,
+    _turning_route,
+    node_guess,
+    route_length,
+)
+from collocation_planner.problem.scenario import Circle, Pose, Scenario, VehicleParams
+from collocation_planner.solve.continuation import CONTINUATION_VEHICLES
+
+__all__ = ["RETIMED_VEHICLES", "SLOT_SPACING", "goal_slots", "prioritised_guess"]
+
+#: Slot spacing as a multiple of ``min_separation``, tried in turn until the slots fit: room
+#: for the collocation error and the vehicles' final approach.
+SLOT_SPACING = (1.25, 1.15, 1.05)
+#: Share of the goal radius the slots stay within, tried in turn.
+SLOT_REACH = (0.8, 0.9)
+#: Route end radius around a slot [m]: the route is cut where it enters 0.8 x this.
+_SLOT_RADIUS = 0.25
+#: Start delays tried per vehicle, evenly over its slack (tf - L / V).
+_DELAY_STEPS = 12
+#: Samples of the time grid the separations of the guess are measured at, per interval.
+_SAMPLES_PER_INTERVAL = 4
+
+#: Fleets of this many vehicles or more get steps 5 and 6 of the module docstring; smaller
+#: ones keep the guess as it was. Measured on the first k vehicles of the 16-vehicle file
+#: and four start sets, the steps pay from 13 vehicles on and cost iterations at 12 (one more
+#: than the first fleet of :mod:`.continuation`) and on the 8-vehicle file
+#: (docs/performance.md, "Fleets: the 16-vehicle coarse screen with the tie-break").
+RETIMED_VEHICLES = CONTINUATION_VEHICLES + 1
+#: Rounds of :func:`_retimed` at most, and the start delays it tries per vehicle.
+_RETIME_ROUNDS = 3
+_RETIME_DELAY_STEPS = 24
+
+
+def _lattice(radius: float, spacing: float, offset: np.ndarray) -> np.ndarray:
+    """Points of a hexagonal lattice (``spacing`` [m]) shifted by ``offset``, within
+    ``radius`` of the origin."""
+    reach = int(math.ceil(radius / spacing)) + 2
+    i, j = np.meshgrid(np.arange(-reach, reach + 1), np.arange(-reach, reach + 1))
+    x = spacing * (i + 0.5 * j) + offset[0]
+    y = spacing * (math.sqrt(3.0) / 2.0) * j + offset[1]
+    points = np.column_stack([x.ravel(), y.ravel()])
+    return points[np.hypot(*points.T) <= radius]
+
+
+def goal_slots(scenario: Scenario) -> np.ndarray | None:
+    """(vehicles, 2) points [m] in the goal circle, pairwise further apart than
+    ``min_separation`` and clear of the obstacles, nearest to the side the fleet comes from;
+    None if they do not fit."""
+    goal, count = scenario.goal, scenario.vehicle_count
+    centre = np.array([goal.x, goal.y])
+    starts = np.array([[p.x, p.y] for p in scenario.starts])
+    towards = starts.mean(axis=0) - centre
+    towards = towards / max(float(np.hypot(*towards)), 1e-9)
+    obstacles = np.array([[o.x, o.y, o.radius + scenario.obstacle_margin]
+                          for o in scenario.obstacles]).reshape(-1, 3)
+    for reach in SLOT_REACH:
+        for factor in SLOT_SPACING:
+            spacing = factor * scenario.min_separation
+            for offset in (np.zeros(2), np.array([0.5, 0.5 / math.sqrt(3.0)]) * spacing):
+                points = centre + _lattice(reach * goal.radius, spacing, offset)
+                gap = np.hypot(points[:, None, 0] - obstacles[:, 0],
+                               points[:, None, 1] - obstacles[:, 1]) - obstacles[:, 2]
+                points = points[(gap > DEFAULT_CLEARANCE).all(axis=1)]
+                if len(points) >= count:
+                    entry = centre + towards * reach * goal.radius
+                    order = np.argsort(np.hypot(*(points - entry).T), kind="stable")
+                    return points[order[:count]]
+    return None
+
+
+def _assign_slots(starts: np.ndarray, slots: np.ndarray, centre: np.ndarray) -> np.ndarray:
+    """Slot index per vehicle: the vehicle furthest from the goal ``centre`` takes the free
+    slot nearest to it, then the next furthest, and so on.
+
+    The furthest vehicle sets the final time, so it must not be sent deep into the goal; a
+    minimum-cost assignment that also minimises the longest distance crosses fewer lines
+    but made the 8-vehicle plan's verification diverge (docs/performance.md, "Fleets").
+    """
+    free = list(range(len(slots)))
+    slot_of = np.zeros(len(starts), dtype=int)
+    for v in np.argsort(-np.hypot(*(starts - centre).T), kind="stable"):
+        nearest = min(free, key=lambda k: float(np.hypot(*(slots[k] - starts[v]))))
+        slot_of[v] = nearest
+        free.remove(nearest)
+    return slot_of
+
+
+def _pace(length: float, delay: float, travel: float, times: np.ndarray) -> np.ndarray:
+    """Arc length [m] at ``times`` of a vehicle that waits ``delay`` [s], then covers
+    ``length`` [m] at a constant pace in ``travel`` [s] and stays."""
+    return length * np.clip((times - delay) / max(travel, 1e-9), 0.0, 1.0)
+
+
+def _along(route: np.ndarray, s: np.ndarray) -> np.ndarray:
+    """Points (len(s), 2) [m] at arc lengths ``s`` along ``route``."""
+    steps = np.hypot(*np.diff(route, axis=0).T)
+    arc = np.concatenate([[0.0], np.cumsum(steps)])
+    return np.column_stack([np.interp(s, arc, route[:, 0]), np.interp(s, arc, route[:, 1])])
+
+
+def _timed_yaw(
+    vehicle: VehicleParams, route: np.ndarray, yaw0: float, delay: float, travel: float,
+    times: np.ndarray,
+) -> np.ndarray:
+    """Heading [rad] at ``times`` of a vehicle that turns on the spot for ``delay`` [s]
+    (towards its route), drives the route at full speed for ``travel`` [s], then turns on the
+    spot until tf: at full lock the ground speed is V cos(max_steering), zero for a lock of
+    pi/2, so waiting this way is what the kinematics allow (``vehicle``: its limits)."""
+    spin = _spin_rate(vehicle)
+    towards = math.remainder(_first_leg_heading(route) - yaw0, 2.0 * math.pi)
+    reach = spin * delay
+    if abs(towards) >= reach:
+        turned = math.copysign(reach, towards)  # not there yet: the route's ramp turns on
+    else:  # whole turns on top, so that the spin ends facing the route at nearly full lock
+        turned = towards + math.copysign(
+            2.0 * math.pi * math.floor((reach - abs(towards)) / (2.0 * math.pi)), towards
+        )
+    turn = turned / delay if delay > 0.0 else 0.0
+    return _driven_yaw(vehicle, route, yaw0 + turned, yaw0 + turn * np.minimum(times, delay),
+                       delay, travel, times)
+
+
+def _spin_rate(vehicle: VehicleParams) -> float:
+    """Heading rate [rad/s] of ``vehicle`` turning on the spot (full lock)."""
+    return vehicle.speed / vehicle.wheelbase * math.sin(vehicle.max_steering)
+
+
+def _first_leg_heading(route: np.ndarray) -> float:
+    """Heading [rad] of ``route``'s first leg."""
+    first = route[min(1, len(route) - 1)] - route[0]
+    return math.atan2(first[1], first[0])
+
+
+def _driven_yaw(
+    vehicle: VehicleParams, route: np.ndarray, spun: float, waiting: np.ndarray,
+    delay: float, travel: float, times: np.ndarray, ramp: bool = True,
+) -> np.ndarray:
+    """Heading [rad] at ``times``: ``waiting`` (one per time) before ``delay`` [s], then
+    along ``route`` from heading ``spun`` [rad] at full speed for ``travel`` [s]
+    (:func:`.guess._route_yaw`, with its ``ramp``), then turning on the spot until tf."""
+    s = np.linspace(0.0, route_length(route), 2 * len(times))
+    along = _route_yaw(route, s, spun, vehicle.wheelbase, ramp=ramp)
+    moving = np.clip((times - delay) / max(travel, 1e-9), 0.0, 1.0) * s[-1]
+    yaw = np.where(times < delay, waiting, np.interp(moving, s, along))
+    return np.where(times > delay + travel,
+                    yaw + _spin_rate(vehicle) * (times - delay - travel), yaw)
+
+
+def _gap(path: np.ndarray, others: list[np.ndarray]) -> float:
+    """Least distance [m] of ``path`` to any of ``others`` at the same samples (inf if none)."""
+    return min((float(np.hypot(*(path - other).T).min()) for other in others), default=math.inf)
+
+
+def _best_delay(
+    path_of: Callable[[float], np.ndarray], others: list[np.ndarray], slack: float,
+    steps: int, clearance: float, best: tuple[float, float] = (0.0, -math.inf),
+) -> float:
+    """The earliest of ``steps`` start delays [s] over ``slack`` [s] whose path
+    (``path_of(delay)``) keeps ``clearance`` [m] from ``others``, else the one that comes
+    closest; ``best``, a (delay, gap [m]) already had, is kept unless one beats it."""
+    best_delay, best_gap = best
+    for delay in np.linspace(0.0, slack, steps):
+        gap = _gap(path_of(float(delay)), others)
+        if gap > best_gap + 1e-9:
+            best_delay, best_gap = float(delay), gap
+        if gap >= clearance:
+            break
+    return best_delay
+
+
+def _retimed(
+    delays: dict[int, float],
+    path_of: Callable[[int, float], np.ndarray],
+    slack: dict[int, float],
+    order: list[int],
+    clearance: float,
+) -> dict[int, float]:
+    """``delays`` [s] with each vehicle (in ``order``) that comes closer than ``clearance``
+    [m] to another re-timed against all the others: the earliest of
+    :data:`_RETIME_DELAY_STEPS` delays over its ``slack`` [s] that keeps the clearance, else
+    the one that comes closest, if it is better than its own; for up to
+    :data:`_RETIME_ROUNDS` rounds, until no delay changes. ``path_of(v, delay)``: vehicle
+    v's positions at the separation samples.
+
+    The first pass times each vehicle against those before it only, so a vehicle timed early
+    is never moved for one timed after it: in a column the one behind, with the longer
+    route, goes first and keeps its start delay of 0 while the one ahead cannot wait for it.
+    """
+    delays = dict(delays)
+    paths = {v: path_of(v, delays[v]) for v in order}
+    for _ in range(_RETIME_ROUNDS):
+        changed = False
+        for v in order:
+            others = [paths[u] for u in order if u != v]
+            gap = _gap(paths[v], others)
+            if gap >= clearance:
+                continue
+            delay = _best_delay(functools.partial(path_of, v), others, slack[v],
+                                   _RETIME_DELAY_STEPS, clearance, (delays[v], gap))
+            if delay != delays[v]:
+                delays[v], paths[v], changed = delay, path_of(v, delay), True
+        if not changed:
+            break
+    return delays
+
+
+def _turning_start(
+    scenario: Scenario, v: int, slot: Circle, plain_route: np.ndarray, delay: float,
+    final_time: float, times: np.ndarray,
+) -> tuple[np.ndarray, np.ndarray]:
+    """Positions (len(times), 2) [m] and headings [rad] at ``times`` of vehicle ``v`` that
+    spins at full lock for ``delay`` [s] (towards the first leg of its ``plain_route``),
+    drives to ``slot`` at full speed on a route that first turns from the heading it then
+    has (:func:`.guess._turning_route`), and spins at full lock from its arrival to
+    ``final_time`` [s]: dynamically consistent but for the corners of the route."""
+    pose, vehicle = scenario.starts[v], scenario.limits(v)
+    spin = _spin_rate(vehicle)
+    side = 1.0 if math.remainder(_first_leg_heading(plain_route) - pose.yaw,
+                                 2.0 * math.pi) >= 0.0 else -1.0
+    spun = pose.yaw + side * spin * delay
+    route = _turning_route(scenario, scenario.vehicle_names[v], Pose(pose.x, pose.y, spun),
+                           DEFAULT_CLEARANCE, slot)
+    length = route_length(route)
+    travel = min(length / vehicle.speed, final_time - delay)
+    points = _along(route, _pace(length, delay, travel, times))
+    return points, _driven_yaw(vehicle, route, spun, pose.yaw + side * spin * times, delay,
+                               travel, times, ramp=False)
+
+
+def prioritised_guess(scenario: Scenario, nodes: int | None = None) -> InitialGuess | None:
+    """The prioritised guess (see the module docstring) at ``nodes`` nodes (default
+    ``scenario.nodes``); None if the goal slots do not fit.
+
+    Raises:
+        NoRouteError: a vehicle cannot reach its slot or the goal.
+    """
+    count = scenario.nodes if nodes is None else nodes
+    slots = goal_slots(scenario)
+    if slots is None:
+        return None
+    starts = np.array([[p.x, p.y] for p in scenario.starts])
+    slot_of = _assign_slots(starts, slots, np.array([scenario.goal.x, scenario.goal.y]))
+    targets = [Circle(*slots[slot_of[v]], _SLOT_RADIUS) for v in range(len(starts))]
+    routes = [
+        _route_for(scenario, name, pose, DEFAULT_CLEARANCE, targets[v])
+        for v, (name, pose) in enumerate(zip(scenario.vehicle_names, scenario.starts))
+    ]
+    lengths = np.array([route_length(r) for r in routes])
+    speeds = scenario.per_vehicle("speed")
+    final_time = _route_final_time(scenario, lengths)
+    samples = np.linspace(0.0, final_time, _SAMPLES_PER_INTERVAL * (count - 1) + 1)
+    clearance = scenario.min_separation * SLOT_SPACING[0]
+    travels = {v: min(lengths[v] / speeds[v], final_time) for v in range(len(routes))}
+
+    def path_of(v: int, delay: float) -> np.ndarray:
+        return _along(routes[v], _pace(lengths[v], delay, travels[v], samples))
+
+    order = [int(v) for v in np.argsort(-lengths, kind="stable")]
+    timed: list[np.ndarray] = []  # positions at ``samples`` of the vehicles timed so far
+    delays: dict[int, float] = {}
+    for v in order:
+        delays[v] = _best_delay(functools.partial(path_of, v), timed,
+                                   final_time - travels[v], _DELAY_STEPS, clearance)
+        timed.append(path_of(v, delays[v]))
+
+    node_times = np.linspace(0.0, final_time, count)
+    large = scenario.vehicle_count >= RETIMED_VEHICLES
+    if large:
+        delays = _retimed(delays, path_of, {v: final_time - travels[v] for v in order}, order,
+                          clearance)
+    xs, ys, yaws = [], [], []
+    for v, (route, pose) in enumerate(zip(routes, scenario.starts)):
+        if large:
+            points, yaw = _turning_start(scenario, v, targets[v], route, delays[v],
+                                         final_time, node_times)
+        else:
+            points = _along(route, _pace(lengths[v], delays[v], travels[v], node_times))
+            yaw = _timed_yaw(scenario.limits(v), route, pose.yaw, delays[v], travels[v],
+                             node_times)
+        xs.append(points[:, 0])
+        ys.append(points[:, 1])
+        yaws.append(yaw)
+    return node_guess(scenario, final_time, xs, ys, yaws, "prioritised")

@@ -1,0 +1,3 @@
+"""Solving a scenario: the planner, its stages (screening, refinement, verification) and the
+solver process.
+"""

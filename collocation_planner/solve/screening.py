@@ -1,0 +1,233 @@
+"""Candidates of a cold plan: the initial guesses, screened on a coarse mesh.
+
+Each guess is first solved on a coarse mesh: that settles which side of each obstacle it
+takes at a fraction of the cost, the coarse optimum (with its multipliers) is a far better
+start for the fine mesh than the raw guess, and candidates whose coarse cost is clearly worse
+than the best are dropped. Once one guess has converged, a later one that is still far from
+feasible after as many iterations (on a far goal's graded mesh: after SCREEN_MIN_CAP) is
+stopped: it has a converged candidate to fall back on. On a graded mesh the planner resumes
+such a stopped guess (:func:`resumed`) if every candidate's plan fails the simulation.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+
+import numpy as np
+
+from collocation_planner.guesses.fleet import prioritised_guess
+from collocation_planner.guesses.initial import InitialGuess, route_guess, straight_guess
+from collocation_planner.problem.scenario import Scenario
+from collocation_planner.solve.active_set import initial_world
+from collocation_planner.solve.continuation import continues, screen_proximal_weight
+from collocation_planner.solve.refinement import guess_point, refine, refine_multipliers
+from collocation_planner.solve.session import CONVERGED, Session, Solution, solve_once
+from collocation_planner.transcriptions.hermite_simpson.transcription import Transcription
+from collocation_planner.transcriptions.mesh import route_time
+
+__all__ = ["COARSE_NODES", "FLEET_VEHICLES", "Candidate", "Stopped", "candidates", "guesses",
+           "resumed"]
+
+#: Nodes of the coarse mesh on which every initial guess is screened first.
+COARSE_NODES = 17
+#: From this many vehicles on, ``initial_guess: best`` screens the prioritised guess alone
+#: (:mod:`.fleet_guess`): route and straight guesses end on top of each other in the goal and
+#: cost a fleet several times the iterations (docs/performance.md, "Fleets").
+FLEET_VEHICLES = 5
+#: Candidates whose coarse cost is within this fraction of the best get a fine solve.
+SCREEN_TOLERANCE = 0.01
+#: Once a guess has converged on the coarse mesh in K iterations, a later one is stopped
+#: after max(SCREEN_MIN_CAP, SCREEN_CAP_FACTOR * K) iterations while it is still far from
+#: feasible (:data:`.session.NEAR_FEASIBLE`): a guess that starts inside obstacles rarely
+#: reaches a better optimum (measurements in docs/performance.md).
+SCREEN_MIN_CAP = 40
+SCREEN_CAP_FACTOR = 1.0
+# On a graded mesh (a far goal) a later guess gets SCREEN_MIN_CAP iterations only, however
+# long the first took: there the count reflects the long intervals, not how near a guess
+# is, and a straight guess capped at the route's 50-100 never converged in the far-goal
+# benchmark (docs/performance.md, "Far goals").
+
+#: A coarse optimum slower than this many times the route guess's time is a detour
+#: (:func:`candidates` screens again): verified far-goal plans take 0.998-1.017 times it,
+#: the seed field to (800, 200)'s coarse optimum 1.13 (docs/performance.md, "Far goals").
+DETOUR = 1.05
+
+#: A fine-mesh starting point: (label, decision vector, multipliers or None).
+Candidate = tuple[str, np.ndarray, tuple[np.ndarray, np.ndarray] | None]
+#: A guess stopped at the screening cap on a graded mesh: (label, its last coarse iterate).
+Stopped = tuple[str, Solution]
+
+
+def guesses(
+    scenario: Scenario, nodes: int | None = None, fractions: tuple[float, ...] = ()
+) -> list[InitialGuess]:
+    """The initial guesses ``scenario.solver.initial_guess`` asks for, route first; for a
+    fleet of :data:`FLEET_VEHICLES` or more in ``best`` mode, the prioritised guess alone
+    (route and straight if its goal slots do not fit). Route and straight guesses are made
+    at the node times ``fractions`` (of tf) of a graded mesh if given; the prioritised one
+    is interpolated onto them.
+
+    Raises:
+        NoRouteError: the route guess finds no way to the goal.
+    """
+    mode = scenario.solver.initial_guess
+    found: list[InitialGuess] = []
+    if mode == "best" and scenario.vehicle_count >= FLEET_VEHICLES:
+        prioritised = prioritised_guess(scenario, nodes)
+        if prioritised is not None:
+            return [prioritised.on(np.array(fractions)) if fractions else prioritised]
+    if mode in ("best", "route"):
+        found.append(route_guess(scenario, nodes, fractions=fractions))
+    if mode in ("best", "straight"):
+        found.append(straight_guess(scenario, nodes, fractions))
+    return found
+
+
+def candidates(
+    session: Session,
+    scenario: Scenario,
+    transcription: Transcription,
+    built: Callable[[Scenario], Transcription],
+    stopped: list[Stopped] | None = None,
+    detour: Callable[[Scenario], Transcription] | None = None,
+) -> list[Candidate]:
+    """Fine-mesh starting points of the candidates worth a full solve on ``transcription``;
+    ``built`` gives the (cached) NLP of the coarse scenario. On a graded mesh the guesses
+    stopped at the screening cap are appended to ``stopped``, for :func:`resumed`, and
+    when the best coarse optimum is a detour (:func:`_is_detour`) the guesses are screened
+    again on ``detour``'s coarse NLP (if given and different).
+
+    Raises:
+        NoRouteError: the route guess finds no way to the goal.
+    """
+    mode = scenario.solver.initial_guess
+    session.begin("route_search", "straight" if mode == "straight" else "route")
+    if scenario.nodes < 1.5 * COARSE_NODES:
+        return _fine_points(scenario, transcription)
+    coarse_scenario = scenario.replace(nodes=COARSE_NODES)
+    coarse = built(coarse_scenario)
+    screened = _screened(session, coarse_scenario, coarse, stopped,
+                         screen_proximal_weight(scenario, COARSE_NODES))
+    if (detour is not None and screened and coarse.shape.mesh and not session.stop_reason
+            and _is_detour(coarse_scenario, min(screened, key=lambda c: c[0])[2])):
+        # The coarse optimum is a detour: screen again on the other coarse mesh (the
+        # planner's first screen is floored near obstacles, this one is not) and keep
+        # whichever screen reached the cheaper optimum.
+        other = detour(coarse_scenario)
+        if other.shape != coarse.shape:
+            again = _screened(session, coarse_scenario, other, None)
+            if again and (min(c[0] for c in again) < min(c[0] for c in screened)):
+                coarse, screened = other, again
+    if not screened:
+        return _fine_points(scenario, transcription)
+    return _refined(scenario, transcription, coarse, screened)
+
+
+def _screened(
+    session: Session,
+    coarse_scenario: Scenario,
+    coarse: Transcription,
+    stopped: list[Stopped] | None,
+    proximal_weight: float | None = None,
+) -> list[tuple[float, str, Solution]]:
+    """Every guess solved on the ``coarse`` NLP, a later one capped once one converged:
+    (cost, label, solution) of those that converged. On a graded mesh the guesses stopped
+    at the cap are appended to ``stopped``. ``proximal_weight``: the tie-break's weight in
+    these solves [1/rad^2] if the NLP has one (default: the NLP's own)."""
+    screened: list[tuple[float, str, Solution]] = []
+    fastest: int | None = None
+    for guess in guesses(coarse_scenario, COARSE_NODES, coarse.shape.mesh):
+        if session.stop_reason:
+            break
+        z0 = guess_point(coarse_scenario, coarse, guess)
+        world = initial_world(coarse_scenario, coarse, z0)
+        if fastest is not None:
+            session.solve_cap = (SCREEN_MIN_CAP if coarse.shape.mesh
+                                 else max(SCREEN_MIN_CAP, int(SCREEN_CAP_FACTOR * fastest)))
+        before = session.iterations
+        try:
+            with coarse.weighted(proximal_weight):
+                solution = solve_once(
+                    session, coarse_scenario, coarse, f"{guess.label} (coarse)", z0, world,
+                    stage="coarse_screening",
+                )
+        finally:
+            # A capped solve ends as Maximum_Iterations_Exceeded: it is simply not kept.
+            session.solve_cap, session.capped = None, False
+        if (stopped is not None and coarse.shape.mesh and solution.status not in CONVERGED
+                and not session.stop_reason):
+            stopped.append((guess.label, solution))
+        if solution.status in CONVERGED:
+            used = session.iterations - before
+            fastest = used if fastest is None else min(fastest, used)
+            screened.append((solution.objective, guess.label, solution))
+    return screened
+
+
+def _is_detour(scenario: Scenario, solution: Solution) -> bool:
+    """Whether the coarse ``solution`` takes more than :data:`DETOUR` times the time of the
+    longest route guess at its vehicle's speed (the plans that verify take 0.998-1.017
+    times it)."""
+    bound = route_time(scenario)
+    return bound is not None and solution.vehicles[0].final_time > DETOUR * bound
+
+
+def resumed(
+    session: Session,
+    scenario: Scenario,
+    transcription: Transcription,
+    built: Callable[[Scenario], Transcription],
+    stopped: list[Stopped],
+) -> list[Candidate]:
+    """The ``stopped`` guesses of a far goal screened on without the cap, each from its last
+    iterate and multipliers: the planner's fallback when no screened candidate verified
+    (measured: the seed field to (400, -200), where the route's fine plan swaps the rovers'
+    lanes inside a long interval, between the separation's check points; docs/performance.md,
+    "Far goals"; resuming cost a third of the iterations of a restart from the guess)."""
+    coarse_scenario = scenario.replace(nodes=COARSE_NODES)
+    coarse = built(coarse_scenario)
+    screened: list[tuple[float, str, Solution]] = []
+    for label, capped in stopped:
+        if session.stop_reason:
+            break
+        solution = solve_once(session, coarse_scenario, coarse, f"{label} (coarse)",
+                              capped.decision, capped.world, capped.multipliers,
+                              stage="coarse_screening")
+        if solution.status in CONVERGED:
+            screened.append((solution.objective, label, solution))
+    return _refined(scenario, transcription, coarse, screened) if screened else []
+
+
+def _refined(
+    scenario: Scenario,
+    transcription: Transcription,
+    coarse: Transcription,
+    screened: list[tuple[float, str, Solution]],
+) -> list[Candidate]:
+    """The converged coarse solutions within :data:`SCREEN_TOLERANCE` of the best, cheapest
+    first, carried to ``transcription`` with their multipliers (a large fleet without them,
+    :mod:`.continuation`)."""
+    best = min(cost for cost, _, _ in screened)
+    refined: list[Candidate] = []
+    for cost, label, solution in sorted(screened, key=lambda c: c[0]):
+        if cost > best + SCREEN_TOLERANCE * abs(best):
+            continue
+        z = refine(scenario, transcription, solution.vehicles)
+        if continues(scenario, COARSE_NODES):
+            # Without multipliers and, since the proximal tie-break, without an intermediate
+            # mesh: 16 vehicles 268 -> 206 iterations and one NLP fewer to build
+            # (docs/performance.md, "Fleets: 16 vehicles with the proximal tie-break").
+            refined.append((label, z, None))
+            continue
+        multipliers = refine_multipliers(scenario, transcription, z, coarse,
+                                         solution.multipliers, solution.world.obstacle_slots)
+        refined.append((label, z, multipliers))
+    return refined
+
+
+def _fine_points(scenario: Scenario, transcription: Transcription) -> list[Candidate]:
+    """The raw guesses on the full mesh (no screening)."""
+    return [
+        (g.label, guess_point(scenario, transcription, g), None)
+        for g in guesses(scenario, None, transcription.shape.mesh)
+    ]

@@ -1,0 +1,197 @@
+"""The plan in progress and the one Ipopt solve every stage of it is made of.
+
+A :class:`Session` holds what the iteration hook reads and writes while a plan runs (clock,
+limits, cancel, counters, the candidate being solved); :func:`solve_once` is one Ipopt solve of
+one candidate, the building block of screening, the fine solves and verification.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+import threading
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import numpy as np
+
+from collocation_planner.problem.scenario import Scenario
+from collocation_planner.simulation.replay import PlanChecks
+from collocation_planner.simulation.result import Progress
+from collocation_planner.transcriptions.hermite_simpson.transcription import (
+    Transcription,
+    WorldParameters,
+)
+from collocation_planner.transcriptions.trajectory import VehiclePlan
+
+__all__ = [
+    "CONVERGED", "FEASIBLE_POINT_KEPT", "NEAR_FEASIBLE", "Session", "Solution", "solve_once",
+    "vehicle_plans",
+]
+
+_LOG = logging.getLogger(__name__)
+
+#: The status of a solve stopped after it passed a feasible point and wandered off, answered
+#: with its cheapest feasible iterate (:attr:`Session.after_feasible`): not Ipopt's own word,
+#: since Ipopt judged no optimality there; the verification replay judges the plan.
+FEASIBLE_POINT_KEPT = "Feasible_Point_Kept"
+
+#: Statuses that mean a usable solution: Ipopt's two for an optimum, and a kept feasible point.
+CONVERGED = ("Solve_Succeeded", "Solved_To_Acceptable_Level", FEASIBLE_POINT_KEPT)
+
+#: An iteration cap (:attr:`Session.solve_cap`) stops a solve only while its largest
+#: constraint violation (m / rad / m^2) exceeds this: a nearly feasible solve runs on.
+NEAR_FEASIBLE = 1e-2
+
+
+@dataclass
+class Session:
+    """State of the plan in progress, read by the iteration hook.
+
+    Attributes:
+        started: the plan's ``perf_counter()`` start [s].
+        deadline: ``perf_counter()`` time after which the hook stops the solve [s].
+        max_iterations: Ipopt iterations allowed per solve.
+        cancel: set by another thread to stop the plan.
+        progress: called with every :class:`Progress`.
+        candidate: label of the candidate being solved.
+        stage: the stage running (one of :data:`.result.STAGES`).
+        stop_reason: "timeout" or "cancelled" once the hook has stopped a solve for good.
+        iterations: Ipopt iterations of the plan so far.
+        build_time: time spent building NLPs during the plan [s].
+        solve_cap: iteration cap of the current screening or warm solve (None: only
+            ``max_iterations``); ``capped`` says whether the hook stopped a solve there.
+        after_feasible: a solve infeasible again this many iterations after its first
+            feasible iterate (:data:`.ipopt_monitor.FEASIBLE`, at ``feasible_at``) is
+            stopped and ends at its cheapest feasible iterate (None: never).
+    """
+
+    started: float
+    deadline: float
+    max_iterations: int
+    cancel: threading.Event | None
+    progress: Callable[[Progress], None] | None
+    candidate: str = ""
+    stage: str = ""
+    stop_reason: str = ""
+    iterations: int = 0
+    build_time: float = 0.0
+    solve_cap: int | None = None
+    capped: bool = False
+    after_feasible: int | None = None
+    feasible_at: int | None = None
+    warm: bool = False
+
+    def report(self, iteration: int, objective: float, infeasibility: float) -> None:
+        """Hand one :class:`Progress` to the callback; a failing callback is logged, since a
+        broken progress sink must not break the plan."""
+        if self.progress is None:
+            return
+        update = Progress(
+            self.candidate, iteration, objective, infeasibility,
+            time.perf_counter() - self.started, self.stage,
+        )
+        try:
+            self.progress(update)
+        except Exception:
+            _LOG.exception("progress callback failed")
+
+    def begin(self, stage: str, candidate: str | None = None) -> None:
+        """Enter ``stage`` (for ``candidate``, if given) and report its start."""
+        self.stage = stage
+        if candidate is not None:
+            self.candidate = candidate
+        self.report(0, math.nan, math.nan)
+
+
+@dataclass
+class Solution:
+    """One solved candidate.
+
+    Attributes:
+        status: Ipopt's return status, "timeout", "cancelled" or "verification_failed".
+        decision: the decision vector z.
+        objective: the cost at z.
+        vehicles: node trajectories of z.
+        checks: simulation checks of z (None until verified, or without a finite z).
+        world: the NLP parameters the solve used; ``parameters`` is its packed vector.
+        label: the candidate ("route", "straight", "warm", "... (coarse)").
+        multipliers: (lam_x, lam_g) of the solution.
+        verified: the simulation (or, without verification, the active set) agrees.
+        note: why verification failed, for the result's message.
+        margins: verification margins the solve used: obstacle extra, separation extra,
+            goal shrink [m].
+    """
+
+    status: str
+    decision: np.ndarray
+    objective: float
+    vehicles: tuple[VehiclePlan, ...]
+    checks: PlanChecks | None
+    world: WorldParameters
+    parameters: np.ndarray
+    label: str
+    multipliers: tuple[np.ndarray, np.ndarray] | None = None
+    verified: bool = False
+    note: str = ""
+    margins: tuple[float, float, float] = (0.0, 0.0, 0.0)
+
+
+def vehicle_plans(
+    scenario: Scenario, transcription: Transcription, z: np.ndarray
+) -> tuple[VehiclePlan, ...]:
+    """The node trajectories of decision vector ``z``, named after the scenario's vehicles."""
+    if hasattr(transcription, "vehicle_plans"):  # a transcription with its own interpolant
+        return transcription.vehicle_plans(scenario, z)
+    starts = np.array([[p.x, p.y, p.yaw] for p in scenario.starts])
+    tf, x, y, yaw, steering = transcription.layout.node_values(z, starts)
+    t = tf * transcription.shape.node_fractions
+    return tuple(
+        VehiclePlan(name, t, x[v], y[v], np.unwrap(yaw[v]), steering[v])
+        for v, name in enumerate(scenario.vehicle_names)
+    )
+
+
+def solve_once(
+    session: Session,
+    scenario: Scenario,
+    transcription: Transcription,
+    label: str,
+    z0: np.ndarray,
+    world: WorldParameters,
+    multipliers: tuple[np.ndarray, np.ndarray] | None = None,
+    stage: str = "fine_solve",
+) -> Solution:
+    """One Ipopt solve of candidate ``label`` from ``z0`` (clipped to the bounds) in
+    ``world``, reported as ``stage``; its iterations count towards the session's."""
+    session.candidate, session.stage = label, stage
+    p = transcription.pack(world)
+    lbx, ubx = transcription.bounds(scenario.per_vehicle("max_steering"))
+    result, stats = transcription.solve(np.clip(z0, lbx, ubx), p, lbx, ubx, multipliers,
+                                        warm=session.warm)
+    session.iterations += int(stats.get("iter_count", 0))
+    status = session.stop_reason or str(stats.get("return_status", "unknown"))
+    if status == "User_Requested_Stop":  # the hook's iteration limit, not a cancel
+        status = "Maximum_Iterations_Exceeded"
+    z = np.asarray(result["x"]).ravel()
+    objective = float(result["f"])
+    multipliers = (np.asarray(result["lam_x"]).ravel(), np.asarray(result["lam_g"]).ravel())
+    feasible = transcription.feasible_iterate if session.after_feasible is not None else None
+    if status not in CONVERGED and not session.stop_reason and feasible is not None:
+        # It passed a feasible point and wandered off: that point is the solve's answer
+        # (the verification's simulation judges it like any other).
+        objective, z, *kept = feasible
+        multipliers = (kept[0], kept[1])
+        status = FEASIBLE_POINT_KEPT
+    return Solution(
+        status=status,
+        decision=z,
+        objective=objective,
+        vehicles=vehicle_plans(scenario, transcription, z),
+        checks=None,
+        world=world,
+        parameters=p,
+        label=label,
+        multipliers=multipliers,
+    )

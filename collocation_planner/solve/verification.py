@@ -1,0 +1,153 @@
+"""The simulation-verified solve: solve, replay the steering through the kinematics, and
+tighten internal margins by the measured shortfall until the simulation agrees with the plan.
+
+The simulated paths follow the collocation cubic only up to its error, so a plan whose cubic
+just touches an obstacle, the separation or the goal circle can miss them in simulation; each
+round adds the shortfall (plus a buffer) to the obstacle radii, the separation or the goal
+shrink and solves again from the previous solution.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from collocation_planner.problem.scenario import Scenario
+from collocation_planner.simulation.replay import (
+    GOAL_TOLERANCE,
+    PlanChecks,
+    SimulatedPath,
+    check_paths,
+    simulate_plan,
+)
+from collocation_planner.solve.active_set import assign, world_parameters
+from collocation_planner.solve.session import CONVERGED, Session, Solution, solve_once
+from collocation_planner.transcriptions.hermite_simpson.transcription import Transcription
+from collocation_planner.transcriptions.trajectory import VehiclePlan
+
+__all__ = ["VERIFY_ROUNDS", "VerifiedChecks", "describe_checks", "solve_verified"]
+
+#: Verification targets [m]: stricter than the 1e-3 m users check against, so a plan that
+#: passes here passes there.
+CLEARANCE_TARGET = -2e-4
+VERIFY_ROUNDS = 4
+MARGIN_BUFFER = 5e-4
+
+
+@dataclass(frozen=True)
+class VerifiedChecks(PlanChecks):
+    """PlanChecks plus what the verification loop needs: clearance to the inflated radius [m]
+    and the largest final distance to the goal centre [m]."""
+
+    min_obstacle_clearance_inflated: float = math.inf
+    final_goal_distance: float = 0.0
+
+    @classmethod
+    def of(
+        cls, scenario: Scenario, simulated: tuple[SimulatedPath, ...],
+        plans: tuple[VehiclePlan, ...],
+    ) -> VerifiedChecks:
+        base = check_paths(scenario, simulated, plans)
+        final = max(
+            math.hypot(p.x[-1] - scenario.goal.x, p.y[-1] - scenario.goal.y) for p in simulated
+        )
+        inflated = base.min_obstacle_clearance - scenario.obstacle_margin
+        return cls(
+            goal_reached=base.goal_reached,
+            min_obstacle_clearance=base.min_obstacle_clearance,
+            min_separation=base.min_separation,
+            max_plan_deviation=base.max_plan_deviation,
+            min_obstacle_clearance_inflated=inflated,
+            final_goal_distance=final,
+        )
+
+    def public(self) -> PlanChecks:
+        """The checks a :class:`~.result.PlanResult` reports."""
+        return PlanChecks(
+            self.goal_reached, self.min_obstacle_clearance, self.min_separation,
+            self.max_plan_deviation,
+        )
+
+
+def _simulation_checks(
+    session: Session, scenario: Scenario, solution: Solution
+) -> VerifiedChecks | None:
+    if not np.all(np.isfinite(solution.decision)):
+        return None
+    session.begin("verification")
+    simulated = simulate_plan(scenario, solution.vehicles)
+    return VerifiedChecks.of(scenario, simulated, solution.vehicles)
+
+
+def solve_verified(
+    session: Session,
+    scenario: Scenario,
+    transcription: Transcription,
+    label: str,
+    z0: np.ndarray,
+    multipliers: tuple[np.ndarray, np.ndarray] | None = None,
+    margins: tuple[float, float, float] = (0.0, 0.0, 0.0),
+    resolve_multipliers: bool = True,
+) -> Solution:
+    """Solve from ``z0`` with the verification ``margins`` (obstacle extra, separation
+    extra, goal shrink [m]); tighten them until the simulation agrees with the plan. Each
+    re-solve starts from the previous solution's multipliers unless ``resolve_multipliers``
+    is False (a large fleet, :mod:`.continuation`, whose re-solves stall on them)."""
+    obstacle_extra, separation_extra, goal_shrink = margins
+    z = z0
+    active, _ = assign(scenario, transcription, z, None)
+    solution: Solution | None = None
+    for round_ in range(VERIFY_ROUNDS):
+        used = (obstacle_extra, separation_extra, goal_shrink)
+        world = world_parameters(scenario, active, used)
+        solution = solve_once(
+            session, scenario, transcription, label, z, world, multipliers,
+            stage="fine_solve" if round_ == 0 else "verification",
+        )
+        solution.checks = _simulation_checks(session, scenario, solution)
+        solution.margins = used
+        if solution.status not in CONVERGED:
+            return solution
+        z = solution.decision
+        multipliers = solution.multipliers if resolve_multipliers else None
+        active, active_changed = assign(scenario, transcription, z, active)
+        if not scenario.solver.verify:
+            solution.verified = not active_changed
+            if active_changed:
+                continue
+            return solution
+        checks = solution.checks
+        assert checks is not None
+        clearance_gap = CLEARANCE_TARGET - checks.min_obstacle_clearance_inflated
+        separation_gap = (scenario.min_separation + CLEARANCE_TARGET) - checks.min_separation
+        goal_gap = checks.final_goal_distance - scenario.goal.radius - GOAL_TOLERANCE
+        if clearance_gap <= 0 and separation_gap <= 0 and goal_gap <= 0 and not active_changed:
+            solution.verified = True
+            return solution
+        if clearance_gap > 0:
+            obstacle_extra += clearance_gap + MARGIN_BUFFER
+        if separation_gap > 0:
+            separation_extra += separation_gap + MARGIN_BUFFER
+        if goal_gap > 0:
+            goal_shrink += goal_gap + MARGIN_BUFFER
+    assert solution is not None
+    solution.status = "verification_failed"
+    solution.note = (
+        "the simulated paths still violate the constraints after "
+        f"{VERIFY_ROUNDS} tightened solves: " + describe_checks(scenario, solution)
+    )
+    return solution
+
+
+def describe_checks(scenario: Scenario, solution: Solution) -> str:
+    """The simulation checks of ``solution`` in a sentence, for a failure message."""
+    c = solution.checks
+    if c is None:
+        return "no trajectory"
+    return (
+        f"min obstacle clearance {c.min_obstacle_clearance:.4f} m, min separation "
+        f"{c.min_separation:.4f} m (need {scenario.min_separation}), goal reached "
+        f"{c.goal_reached}"
+    )

@@ -1,0 +1,3 @@
+"""Hermite-Simpson collocation: cubic states, linear controls, the defect at each interval
+midpoint.
+"""

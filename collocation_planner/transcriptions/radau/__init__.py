@@ -1,0 +1,1 @@
+"""Radau IIA (Legendre-Gauss-Radau) orthogonal collocation."""
