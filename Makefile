@@ -14,7 +14,7 @@ export ROS_DOMAIN_ID ?= $(shell echo $$(( $$$$ % 200 + 1 )))
 unexport ROS_LOCALHOST_ONLY
 
 SOURCES := $(shell find collocation_planner -name "*.py") $(wildcard config/*.yaml rviz/*.rviz) \
-	setup.py setup.cfg package.xml
+	setup.py setup.cfg package.xml bin/planner_node
 MSGS_SOURCES := $(wildcard collocation_planner_msgs/msg/*.msg collocation_planner_msgs/action/*.action) \
 	collocation_planner_msgs/CMakeLists.txt collocation_planner_msgs/package.xml
 

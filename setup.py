@@ -14,6 +14,8 @@ setup(
         ("share/" + package_name + "/config", glob("config/*.yaml")),
         ("share/" + package_name + "/rviz", glob("rviz/*.rviz")),
     ],
+    # The nodes' executables are plain launchers, not console scripts: see bin/planner_node.
+    scripts=["bin/planner_node", "bin/simulator_node"],
     install_requires=["setuptools"],
     zip_safe=True,
     maintainer="collocation_planner maintainers",
@@ -23,8 +25,6 @@ setup(
     tests_require=["pytest"],
     entry_points={
         "console_scripts": [
-            "planner_node = collocation_planner.ros.main:planner_node",
-            "simulator_node = collocation_planner.ros.main:simulator_node",
             "collocation_planner = collocation_planner.cli:main",
         ],
     },
