@@ -18,9 +18,9 @@ from pathlib import Path
 import pytest
 from std_msgs.msg import String
 
+from collocation_planner.problem.scenario import load_scenario
 from collocation_planner.ros import testing as harness
 from collocation_planner.ros.conversions import path_to_arrays, stamp_to_seconds
-from collocation_planner.scenario import load_scenario
 from collocation_planner_msgs.action import PlanPaths
 
 pytestmark = pytest.mark.ros

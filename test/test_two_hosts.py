@@ -36,7 +36,7 @@ DRIVER = r'''
 import json, subprocess, sys, time
 from collocation_planner.ros import testing as h
 from collocation_planner.ros.conversions import stamp_to_seconds
-from collocation_planner.scenario import load_scenario
+from collocation_planner.problem.scenario import load_scenario
 from collocation_planner_msgs.action import PlanPaths
 from geometry_msgs.msg import PoseStamped
 from std_msgs.msg import String

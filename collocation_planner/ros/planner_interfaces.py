@@ -1,8 +1,8 @@
 """What a configured planner node serves and publishes, made by its ``configure`` transition
 and destroyed by ``cleanup`` (or ``shutdown``), as Nav2's planner server does.
 
-:class:`PlannerInterfaces` holds the inputs heard (:class:`~collocation_planner.inputs.
-PlannerInputs` and their subscriptions), the plan publishers (``<vehicle>/plan``,
+:class:`PlannerInterfaces` holds the inputs heard (:class:`~collocation_planner.runtime.
+inputs.PlannerInputs` and their subscriptions), the plan publishers (``<vehicle>/plan``,
 ``<vehicle>/steering``, ``~/markers``, ``~/progress``, ``~/plan_progress``) and the
 receding-horizon replanner. They exist while the node is inactive too: the inputs keep being
 heard, so that poses are fresh when it activates. (The ``~/plan`` and ``~/cancel`` services
@@ -24,10 +24,10 @@ from std_msgs.msg import String
 from trajectory_msgs.msg import JointTrajectory
 from visualization_msgs.msg import MarkerArray
 
+from collocation_planner.problem.scenario import OBSTACLE_AXES, Scenario
+from collocation_planner.runtime.inputs import PlannerInputs, obstacle_store
 from collocation_planner_msgs.msg import PlanProgress
 
-from ..inputs import PlannerInputs, obstacle_store
-from ..scenario import OBSTACLE_AXES, Scenario
 from .answers import progress_document, progress_message
 from .conversions import plan_markers, plan_to_path, plan_to_steering
 from .params import scenario_of
@@ -97,7 +97,7 @@ class PlannerInterfaces:
             self.replanner.restart()
 
     def publish_progress(self, progress: Any, stamp: Any) -> None:
-        """One Ipopt iteration (a :class:`~collocation_planner.result.Progress`) on
+        """One Ipopt iteration (a :class:`~collocation_planner.simulation.result.Progress`) on
         ``~/progress`` (JSON) and ``~/plan_progress`` (typed)."""
         counts = self.inputs.pose_counts()
         self.progress.publish(String(data=json.dumps(progress_document(progress, counts))))

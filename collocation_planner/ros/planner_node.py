@@ -1,8 +1,8 @@
 """``planner_node``: the collocation planner as a ROS 2 managed node (node name
 ``collocation_planner``; its interfaces are listed in the README, "ROS 2 interfaces"). Glue
 only: a plan call (the ``~/plan`` Trigger service, or the ``~/plan_paths`` action) asks the
-inputs heard (:class:`~collocation_planner.inputs.PlannerInputs`) for the world, hands it to
-the solver, and publishes the result.
+inputs heard (:class:`~collocation_planner.runtime.inputs.PlannerInputs`) for the world,
+hands it to the solver, and publishes the result.
 
 A lifecycle node, as Nav2's planner server is (standard ``~/get_state``, ``~/change_state``
 ...): ``configure`` validates the parameters, makes the interfaces
@@ -14,7 +14,7 @@ configures and activates it at start-up. ``/diagnostics`` comes in every state.
 Concurrency, in two sentences: every callback runs on one multi-threaded executor, and a plan
 call blocks its executor thread while the solver process (:class:`SolverProcess`, its own
 interpreter) computes, so inputs and cancel requests keep being served meanwhile. A
-:class:`~collocation_planner.plan_gate.PlanGate` admits one plan at a time: a Trigger call
+:class:`~collocation_planner.runtime.plan_gate.PlanGate` admits one plan at a time: a Trigger call
 while one runs answers ``busy``, an action goal preempts it.
 """
 
@@ -29,11 +29,12 @@ from rclpy.callback_groups import MutuallyExclusiveCallbackGroup, ReentrantCallb
 from rclpy.executors import MultiThreadedExecutor
 from rclpy.lifecycle import LifecycleNode, LifecycleState, TransitionCallbackReturn
 
-from ..inputs import warm_start_allowed
-from ..plan_gate import PlanGate, Ticket
-from ..receding import ReplanRequest
-from ..scenario import Circle, Pose, ScenarioError
-from ..solver_process import SolverProcess
+from collocation_planner.problem.scenario import Circle, Pose, ScenarioError
+from collocation_planner.runtime.inputs import warm_start_allowed
+from collocation_planner.runtime.plan_gate import PlanGate, Ticket
+from collocation_planner.runtime.receding import ReplanRequest
+from collocation_planner.solve.solver_process import SolverProcess
+
 from .answers import PlanOutcome
 from .conversions import stamp_to_seconds
 from .main import run_node
@@ -194,7 +195,7 @@ class PlannerNode(LifecycleNode):
         ``warm`` is a warm start chosen by the caller (receding-horizon replanning); by
         default the last good plan is one when the world moved by little.
         A ``replan`` (receding horizon) plans in its world
-        (:meth:`PlannerInputs.request_world <collocation_planner.inputs.PlannerInputs.
+        (:meth:`PlannerInputs.request_world <collocation_planner.runtime.inputs.PlannerInputs.
         request_world>`).
         Never raises: every failure is an outcome (the caller answers it).
         """

@@ -1,6 +1,7 @@
-"""The simulator's JSON report (:meth:`World.report <collocation_planner.world.World.report>`)
-as the typed ``collocation_planner_msgs/SimulatorReport`` it also publishes
-(``~/replay_report``): the same fields, NaN where the JSON has null."""
+"""The simulator's JSON report (:meth:`World.report
+<collocation_planner.runtime.world.World.report>`) as the typed
+``collocation_planner_msgs/SimulatorReport`` it also publishes (``~/replay_report``): the
+same fields, NaN where the JSON has null."""
 
 from __future__ import annotations
 

@@ -206,7 +206,7 @@ def solver_pids(process: NodeProcess) -> list[int]:
     found = []
     for pid in descendant_pids(process.pid):
         try:
-            if "collocation_planner.solver_process" in Path(
+            if "collocation_planner.solve.solver_process" in Path(
                     f"/proc/{pid}/cmdline").read_text(errors="replace"):
                 found.append(pid)
         except (FileNotFoundError, ProcessLookupError):
@@ -453,7 +453,7 @@ class NodeGroup:
                  planner: Mapping[str, Any] | None = None,
                  simulator: Mapping[str, Any] | None = None, with_simulator: bool = True,
                  ) -> None:
-        from ..scenario import load_scenario
+        from collocation_planner.problem.scenario import load_scenario
 
         self.tmp = tmp
         self.domain = domain_id(salt=salt)
