@@ -21,8 +21,19 @@ compiler nothing is stored (logged once).
 
 Where: ``$COLLOCATION_PLANNER_CACHE``: unset, empty or ``off``: no cache (the default, since
 an entry costs that compile); ``on``: ``$XDG_CACHE_HOME/collocation_planner`` (else
-``~/.cache/collocation_planner``); anything else: that folder. A missing folder is created;
-one that cannot be created or written to only means nothing is kept.
+``~/.cache/collocation_planner``); anything else: that folder. A missing folder is created
+0700 (its missing parents with the umask, as pip does); one that cannot be created or written
+to only means nothing is kept.
+
+Whom it trusts (docs/nlp_cache_security.md): an entry is machine code this process runs, so
+the cache is used only from a folder owned by the current user and not writable by group or
+others (else it is disabled, logged once, as pip does with a cache it does not own), and an
+entry only if it is a regular file owned by the user and not writable by group or others,
+opened without following a link and without blocking (a FIFO is refused, not waited on) and
+read from the descriptor that was checked. A library must be a complete ELF file for this
+machine (every segment and the section table inside the file: ``dlopen`` of a truncated one
+dies of SIGBUS) and match its header's size and SHA-256; the verified bytes are then copied to
+a private file that is what is loaded, so nothing can swap the file between check and load.
 
 One entry per :func:`cache_key`: the problem shape, the transcription class, the CasADi
 version, the CasADi-level solver options and a hash of the package's source files (any edit
@@ -40,12 +51,15 @@ Nothing here imports ROS.
 from __future__ import annotations
 
 import dataclasses
+import errno
 import hashlib
 import json
 import logging
 import os
 import re
 import shutil
+import stat
+import struct
 import subprocess
 import sys
 import tempfile
@@ -229,16 +243,24 @@ class NlpCache:
             return None
         library, header_path = self.paths(key)
         try:
-            header_text = header_path.read_text(encoding="utf-8")
-        except FileNotFoundError:
-            self._count(hit=False)
-            return None
-        except (OSError, UnicodeDecodeError) as error:
-            return self._reject("unreadable", f"cannot read {header_path}: {error}")
+            folder = _open_folder(self.folder)
+        except _Rejected as error:
+            return self._reject(error.reason, str(error))
         try:
-            functions = _open(library, header_text, key, sizes, reference)
+            try:
+                header = _read_entry(folder, header_path, HEADER_LIMIT)
+            except FileNotFoundError:
+                self._count(hit=False)
+                return None
+            try:
+                data = _read_entry(folder, library, LIBRARY_LIMIT)
+            except FileNotFoundError:
+                raise _Rejected("unreadable", "the library is missing") from None
+            functions = _open(data, header, key, sizes, reference)
         except _Rejected as error:
             return self._reject(error.reason, f"ignoring {library}: {error}; building the NLP")
+        finally:
+            os.close(folder)
         self._count(hit=True)
         return functions
 
@@ -324,7 +346,11 @@ class NlpCache:
         build: Path | None = None
         locked = False
         try:
-            self.folder.mkdir(parents=True, exist_ok=True)
+            os.close(_open_folder(self.folder))
+        except _Rejected as error:
+            _log_once(error.reason, str(error))
+            return None
+        try:
             locked = _take(lock)
             if not locked:
                 return None  # another process is compiling this entry
@@ -384,6 +410,146 @@ def _take(lock: Path) -> bool:
             except FileNotFoundError:
                 pass
     return False
+
+
+#: Largest header read [bytes]: a real one is about 300 bytes.
+HEADER_LIMIT = 64 * 1024
+#: Largest library read [bytes]: the N = 257 seed's is 5.2 MB; this only bounds the memory a
+#: planted file can make a load take.
+LIBRARY_LIMIT = 1 << 30
+
+
+def _untrusted(status: os.stat_result) -> str | None:
+    """Why a folder or file with ``status`` may hold what someone else wrote, or None."""
+    user = os.geteuid()
+    if status.st_uid != user:
+        return f"is owned by uid {status.st_uid}, not by this user (uid {user})"
+    if status.st_mode & (stat.S_IWGRP | stat.S_IWOTH):
+        return f"is writable by group or others (mode {stat.S_IMODE(status.st_mode):04o})"
+    return None
+
+
+def _open_folder(folder: Path) -> int:
+    """A descriptor of the cache ``folder`` (created 0700 if missing, its missing parents with
+    the umask), once its owner and mode are checked on that descriptor.
+
+    Raises:
+        _Rejected: it cannot be made or opened, or it is not to be trusted.
+    """
+    try:
+        folder.parent.mkdir(parents=True, exist_ok=True)
+        try:
+            os.mkdir(folder, 0o700)
+        except FileExistsError:
+            pass
+        descriptor = os.open(folder, os.O_RDONLY | os.O_DIRECTORY | os.O_CLOEXEC)
+    except OSError as error:
+        raise _Rejected("unwritable", f"cannot use {folder} ({error.strerror}); "
+                                      "not caching") from None
+    problem = _untrusted(os.fstat(descriptor))
+    if problem is not None:
+        os.close(descriptor)
+        raise _Rejected("untrusted folder", f"the folder {folder} {problem}: it could hold "
+                                            "code someone else planted; not using the cache")
+    return descriptor
+
+
+def _read_entry(folder: int, path: Path, limit: int) -> bytes:
+    """The bytes of entry ``path`` in the open ``folder``, read from the descriptor whose
+    type, owner and mode were checked: no link is followed and nothing blocks (a FIFO is
+    refused, not waited on).
+
+    Raises:
+        FileNotFoundError: there is no such entry.
+        _Rejected: it is not a regular file of this user's, or too big, or unreadable.
+    """
+    flags = os.O_RDONLY | os.O_NOFOLLOW | os.O_NONBLOCK | os.O_CLOEXEC
+    try:
+        descriptor = os.open(path.name, flags, dir_fd=folder)
+    except FileNotFoundError:
+        raise
+    except OSError as error:
+        if error.errno == errno.ELOOP:
+            raise _Rejected("untrusted entry", f"{path.name} is a symbolic link") from None
+        raise _Rejected("unreadable", f"{path.name} cannot be opened ({error.strerror})"
+                        ) from None
+    try:
+        status = os.fstat(descriptor)
+        if not stat.S_ISREG(status.st_mode):
+            raise _Rejected("untrusted entry", f"{path.name} is not a regular file")
+        problem = _untrusted(status)
+        if problem is not None:
+            raise _Rejected("untrusted entry", f"{path.name} {problem}")
+        if status.st_size > limit:
+            raise _Rejected("oversized", f"{path.name} has {status.st_size} bytes, more than "
+                                         f"{limit}")
+        chunks, remaining = [], status.st_size + 1  # one more: a file still growing shows
+        while remaining > 0:
+            chunk = os.read(descriptor, remaining)
+            if not chunk:
+                break
+            chunks.append(chunk)
+            remaining -= len(chunk)
+    except OSError as error:
+        raise _Rejected("unreadable", f"{path.name} cannot be read ({error.strerror})"
+                        ) from None
+    finally:
+        os.close(descriptor)
+    data = b"".join(chunks)
+    if len(data) != status.st_size:
+        raise _Rejected("truncated", f"{path.name} changed while it was read")
+    return data
+
+
+def _host_elf_ident() -> bytes:
+    """The ELF identification and machine bytes (``e_ident[0:7]``, ``e_machine``) of this
+    interpreter: a library must have the same to load here."""
+    global _host_ident
+    if _host_ident is None:
+        try:
+            with open("/proc/self/exe", "rb") as executable:
+                head = executable.read(20)
+        except OSError:
+            head = b""
+        _host_ident = head[:7] + head[18:20] if head[:4] == b"\x7fELF" else b""
+    return _host_ident
+
+
+_host_ident: bytes | None = None
+
+
+def _elf_problem(data: bytes) -> str | None:
+    """Why ``data`` is not a complete 64-bit ELF shared library for this machine, or None.
+
+    Complete means the program headers, every segment's file bytes and the section table
+    lie inside the file: ``dlopen`` maps segments past a truncated file's end and the
+    process dies of SIGBUS when it touches them.
+    """
+    if len(data) < 64 or data[:4] != b"\x7fELF":
+        return "it is not an ELF file"
+    host = _host_elf_ident()
+    if data[4] != 2 or (host and data[:7] + data[18:20] != host):
+        return "it is not a library for this machine"
+    order = "<" if data[5] == 1 else ">"
+    (kind,) = struct.unpack_from(order + "H", data, 16)
+    if kind != 3:  # ET_DYN
+        return "it is not a shared library"
+    program_offset, section_offset = struct.unpack_from(order + "QQ", data, 32)
+    program_size, programs, section_size, sections = struct.unpack_from(order + "HHHH", data, 54)
+    size = len(data)
+    if programs and program_size < 56:  # an ELF64 program header is 56 bytes
+        return "it is not a shared library"
+    if program_offset + programs * program_size > size or (
+        section_offset and section_offset + sections * section_size > size
+    ):
+        return f"it is truncated ({size} bytes, its tables lie beyond)"
+    for k in range(programs):
+        entry = program_offset + k * program_size
+        (offset,) = struct.unpack_from(order + "Q", data, entry + 8)  # p_offset
+        (file_size,) = struct.unpack_from(order + "Q", data, entry + 32)  # p_filesz
+        if offset + file_size > size:
+            return f"it is truncated ({size} bytes, segment {k} ends at {offset + file_size})"
+    return None
 
 
 class _Rejected(Exception):
@@ -475,6 +641,9 @@ def _compile(build: Path) -> None:
         }
         staged = build / "entry.json"
         staged.write_text(json.dumps(document), encoding="utf-8")
+        # Whatever the umask: a loader refuses an entry that group or others may write.
+        for path in (built, staged):
+            os.chmod(path, 0o600)
         # Each rename is atomic; the header goes last, so a reader that finds it finds the
         # library it describes (or, mid-replacement, one whose checksum then fails: a miss).
         os.replace(built, library)
@@ -485,28 +654,42 @@ def _compile(build: Path) -> None:
 
 
 def _open(
-    library: Path, header_text: str, key: str, sizes: NlpSizes, reference: ca.Function
+    data: bytes, header_bytes: bytes, key: str, sizes: NlpSizes, reference: ca.Function
 ) -> dict[str, ca.Function]:
+    """The functions of an entry's library ``data``, checked against its header and the NLP."""
     try:
-        header = json.loads(header_text)
-    except ValueError:
+        header = json.loads(header_bytes.decode("utf-8"))
+    except ValueError:  # UnicodeDecodeError included
         raise _Rejected("corrupt", "its header is not JSON") from None
     if not isinstance(header, dict) or header.get("key") != key:
         raise _Rejected("mismatch", "its header names another NLP")
-    try:
-        data = library.read_bytes()
-    except OSError as error:
-        raise _Rejected("unreadable", f"the library cannot be read ({error})") from None
     if header.get("bytes") != len(data):
         raise _Rejected("truncated", f"{len(data)} bytes, {header.get('bytes')} written")
     if header.get("sha256") != hashlib.sha256(data).hexdigest():
         raise _Rejected("corrupt", "its checksum does not match")
-    try:
-        functions = {name: ca.external(name, str(library)) for name, _ in DERIVATIVES}
-    except Exception as error:  # noqa: BLE001 - a bad entry is a miss, whatever CasADi says
-        raise _Rejected("corrupt", f"it does not load ({type(error).__name__})") from None
+    problem = _elf_problem(data)
+    if problem is not None:
+        raise _Rejected("corrupt", problem)
+    functions = _load_private_copy(data)
     _check(functions, sizes, reference)
     return functions
+
+
+def _load_private_copy(data: bytes) -> dict[str, ca.Function]:
+    """The derivative functions of library ``data``, loaded from a private copy of the very
+    bytes that were checked (in a fresh 0700 folder; removed once loaded: the mapping stays),
+    so that no one can change the file between the check and ``dlopen``."""
+    private = tempfile.mkdtemp(prefix="collocation-planner-nlp-")
+    try:
+        descriptor, path = tempfile.mkstemp(suffix=".so", dir=private)
+        with os.fdopen(descriptor, "wb") as file:
+            file.write(data)
+        try:
+            return {name: ca.external(name, path) for name, _ in DERIVATIVES}
+        except Exception as error:  # noqa: BLE001 - a bad entry is a miss, whatever CasADi says
+            raise _Rejected("corrupt", f"it does not load ({type(error).__name__})") from None
+    finally:
+        shutil.rmtree(private, ignore_errors=True)
 
 
 def _check(functions: dict[str, ca.Function], sizes: NlpSizes, reference: ca.Function) -> None:

@@ -5,8 +5,12 @@ source/CasADi version is never used. Real Ipopt solves, real gcc, real files and
 from __future__ import annotations
 
 import dataclasses
+import hashlib
 import json
+import logging
+import os
 import shutil
+import signal
 import subprocess
 import sys
 from pathlib import Path
@@ -14,6 +18,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from collocation_planner import nlp_cache
 from collocation_planner.layout import problem_shape
 from collocation_planner.nlp_cache import (
     CACHE_ENV,
@@ -198,3 +203,130 @@ def test_the_environment_chooses_the_folder(monkeypatch, tmp_path):
     monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path))
     assert environment_folder() == tmp_path / "collocation_planner"
     assert NlpCache.from_environment().folder == tmp_path / "collocation_planner"
+
+
+# --- whom the cache trusts --------------------------------------------------------------------
+
+OTHER_USER = 65534  # nobody
+as_root = pytest.mark.skipif(os.geteuid() != 0, reason="giving a file to another user needs root")
+
+
+@pytest.fixture
+def fresh_log(monkeypatch):
+    """Every reason is logged afresh (the cache logs each reason once per process)."""
+    monkeypatch.setattr(nlp_cache, "_logged", set())
+
+
+def cache_warnings(caplog) -> list[str]:
+    return [r.getMessage() for r in caplog.records
+            if r.name == nlp_cache.__name__ and r.levelno == logging.WARNING]
+
+
+@pytest.mark.parametrize("how", [
+    pytest.param("another owner", marks=as_root), "group-writable", "world-writable",
+    pytest.param("planted", marks=as_root),
+])
+def test_a_folder_others_may_write_is_not_used(filled, small, fresh_log, caplog, how):
+    """The entry loads from the folder as it was made; once another user owns the folder or
+    others may write to it, nothing in it is loaded and nothing is written to it, and that is
+    said once. ``planted``: the whole entry (library and a matching header) and its folder
+    belong to another user and the folder is writable by all."""
+    shape = problem_shape(small)
+    library, header = entry(filled, shape)
+    assert Transcription(shape, cache=NlpCache(filled)).from_cache
+    if how in ("another owner", "planted"):
+        os.chown(filled, OTHER_USER, OTHER_USER)
+    if how == "planted":
+        for path in (library, header):
+            os.chown(path, OTHER_USER, OTHER_USER)
+    os.chmod(filled, {"group-writable": 0o770, "world-writable": 0o777,
+                      "planted": 0o777}.get(how, 0o755))
+    before = sorted(p.name for p in filled.iterdir())
+    cache = NlpCache(filled)
+    for _ in range(2):
+        built = Transcription(shape, cache=cache)
+        assert not built.from_cache
+        built.save_derivatives()
+    cache.wait()
+    assert (cache.hits, cache.misses, cache.stores) == (0, 2, 0)
+    assert sorted(p.name for p in filled.iterdir()) == before  # nothing written either
+    warnings = cache_warnings(caplog)
+    assert len(warnings) == 1 and str(filled) in warnings[0], warnings
+
+
+@pytest.mark.parametrize("how", [
+    "library is a link", "header is a link",
+    pytest.param("library of another user", marks=as_root),
+    pytest.param("header of another user", marks=as_root), "library writable by others",
+])
+def test_an_entry_that_is_not_a_regular_file_of_this_user_is_not_used(
+    filled, small, tmp_path, fresh_log, caplog, how
+):
+    shape = problem_shape(small)
+    library, header = entry(filled, shape)
+    target = library if how.startswith("library") else header
+    if how.endswith("link"):  # to an identical copy: only the link itself is wrong
+        copy = tmp_path / ("copy" + target.suffix)
+        shutil.copyfile(target, copy)
+        target.unlink()
+        target.symlink_to(copy)
+    elif how.endswith("another user"):
+        os.chown(target, OTHER_USER, OTHER_USER)
+    else:
+        os.chmod(target, 0o666)
+    cache = NlpCache(filled)
+    assert not Transcription(shape, cache=cache).from_cache
+    assert (cache.hits, cache.misses) == (0, 1)
+    warnings = cache_warnings(caplog)
+    assert len(warnings) == 1 and target.name in warnings[0], warnings
+
+
+def test_a_missing_folder_is_made_private_and_entries_are_the_users_alone(
+    compiled, tmp_path, small
+):
+    folder = tmp_path / "not" / "yet" / "cache"
+    cache = NlpCache(folder)
+    assert not Transcription(problem_shape(small), cache=cache).from_cache
+    assert folder.is_dir() and folder.stat().st_mode & 0o777 == 0o700
+    for path in entry(compiled, problem_shape(small)):
+        assert path.stat().st_mode & 0o777 == 0o600, path
+
+
+def solve_with_cache(folder: Path, tmp_path: Path) -> subprocess.CompletedProcess:
+    return subprocess.run(
+        [sys.executable, "-m", "collocation_planner", "solve", str(SEED), "--nodes", str(NODES),
+         "--cache", str(folder), "--output", str(tmp_path / "RESULT.json")],
+        cwd=ROOT, capture_output=True, text=True, timeout=240,
+    )
+
+
+@pytest.mark.parametrize("which", ["header", "library"])
+def test_a_fifo_in_the_cache_does_not_hang_the_cli(filled, small, tmp_path, which):
+    library, header = entry(filled, problem_shape(small))
+    target = header if which == "header" else library
+    target.unlink()
+    os.mkfifo(target)
+    try:
+        done = solve_with_cache(filled, tmp_path)
+    except subprocess.TimeoutExpired:
+        pytest.fail(f"solve --cache waited on a FIFO in place of the {which}")
+    assert done.returncode == 0, done.stderr
+    assert "is not a regular file" in done.stderr
+
+
+def test_a_truncated_library_with_a_matching_header_does_not_kill_the_process(
+    filled, small, tmp_path
+):
+    """The header's size and checksum are the truncated file's (as the user's own header
+    would be for a library cut short after it was written): only the ELF check stands
+    between it and a SIGBUS in dlopen."""
+    library, header = entry(filled, problem_shape(small))
+    data = library.read_bytes()[: library.stat().st_size // 2]
+    library.write_bytes(data)
+    document = json.loads(header.read_text(encoding="utf-8"))
+    document.update(bytes=len(data), sha256=hashlib.sha256(data).hexdigest())
+    header.write_text(json.dumps(document), encoding="utf-8")
+    done = solve_with_cache(filled, tmp_path)
+    assert done.returncode != -signal.SIGBUS, "dlopen of the truncated library: SIGBUS"
+    assert done.returncode == 0, done.stderr
+    assert "truncated" in done.stderr
