@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import difflib
 import math
+import reprlib
 from collections.abc import Iterable, Mapping
 from dataclasses import dataclass
 from typing import Any
@@ -21,6 +22,7 @@ __all__ = [
     "MAX_NODES",
     "MAX_OBSTACLE_SPEED",
     "MAX_OBSTACLES",
+    "MAX_PLAN_DURATION",
     "NODE_PARAMETERS",
     "PARAMETERS",
     "Parameter",
@@ -28,6 +30,8 @@ __all__ = [
     "check_number",
     "defaults",
     "markdown_table",
+    "quoted",
+    "shortened",
     "unknown_keys",
 ]
 
@@ -47,7 +51,37 @@ MAX_OBSTACLE_SPEED = 100.0
 #: thousands of markers is refused with a clear error rather than planned.
 MAX_OBSTACLES = 500
 
+#: Longest plan a scenario may need [s] (about 116 days). A published pose is stamped with
+#: the plan's start plus its time, and ``builtin_interfaces/Time`` holds seconds in an int32,
+#: which ends on 2038-01-19: beyond, a stamp wraps to 1901 without a word. 1e7 s keeps every
+#: stamp valid until late 2037 and is far beyond any mission (1e6 m at 0.1 m/s).
+MAX_PLAN_DURATION = 1.0e7
+
 _INT_MAX = 2**31 - 1
+
+#: Longest quotation of a value in an error message [characters]: a rejected value may be a
+#: list of thousands of numbers, or a tree a few YAML aliases expand to gigabytes, whose whole
+#: repr would be the message.
+QUOTE_LIMIT = 240
+
+_QUOTER = reprlib.Repr()
+_QUOTER.maxlevel = 4
+_QUOTER.maxlist = _QUOTER.maxtuple = _QUOTER.maxset = _QUOTER.maxdict = 16  # a 16-fleet
+_QUOTER.maxstring = _QUOTER.maxother = QUOTE_LIMIT
+_QUOTER.maxlong = 40
+
+
+def quoted(value: Any) -> str:
+    """``repr(value)`` for an error message, at most :data:`QUOTE_LIMIT` characters, made
+    without building the whole repr (long lists, deep nesting and long strings elided with
+    ``...``). Every message that quotes a value goes through this."""
+    return shortened(_QUOTER.repr(value))
+
+
+def shortened(text: str) -> str:
+    """``text`` cut to :data:`QUOTE_LIMIT` characters (ending ``...`` when cut): for quoted
+    text that is not a value of ours, such as a YAML parser's message."""
+    return text if len(text) <= QUOTE_LIMIT else text[: QUOTE_LIMIT - 3] + "..."
 
 
 class ParameterError(ValueError):
@@ -67,7 +101,7 @@ class ParameterError(ValueError):
         self.value = value
         self.reason = reason
         self.obstacle = obstacle
-        super().__init__(f"invalid parameter '{field}' = {value!r}: {reason}")
+        super().__init__(f"invalid parameter '{field}' = {quoted(value)}: {reason}")
 
 
 @dataclass(frozen=True)

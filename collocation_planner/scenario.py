@@ -26,17 +26,22 @@ from .parameters import (
     MAX_NODES,
     MAX_OBSTACLE_SPEED,
     MAX_OBSTACLES,
+    MAX_PLAN_DURATION,
     PARAMETERS,
     ParameterError,
     check_number,
     defaults,
+    quoted,
     scenario_parameters,
+    shortened,
     unknown_keys,
 )
 
 __all__ = [
     "MAX_NODES",
     "MAX_OBSTACLES",
+    "MAX_SCENARIO_BYTES",
+    "MAX_YAML_ALIASES",
     "Circle",
     "Pose",
     "OBSTACLE_AXES",
@@ -366,6 +371,7 @@ def _validate_world(s: Scenario) -> None:
                     obstacle=i,
                 )
     _validate_start_separation(s)
+    _validate_duration(s)
     for i, obstacle in enumerate(s.obstacles):
         limit = obstacle.radius + s.obstacle_margin
         if math.hypot(s.goal.x - obstacle.x, s.goal.y - obstacle.y) + s.goal.radius <= limit:
@@ -381,6 +387,22 @@ def _validate_world(s: Scenario) -> None:
                                  s.separation_release_radius)
     if packing is not None:
         raise ScenarioError("goal.radius", s.goal.radius, packing)
+
+
+def _validate_duration(s: Scenario) -> None:
+    """Refuse a goal so far for a vehicle's speed that even the straight drive would outlast
+    :data:`MAX_PLAN_DURATION` (its pose stamps would pass 2038, where ROS time ends)."""
+    for index, (name, pose) in enumerate(zip(s.vehicle_names, s.starts)):
+        distance = max(0.0, math.hypot(pose.x - s.goal.x, pose.y - s.goal.y) - s.goal.radius)
+        speed = _element(s.vehicle.speed, index)
+        if distance / speed > MAX_PLAN_DURATION:
+            raise ScenarioError(
+                f"goal, vehicle.speed ({name})", (s.goal.x, s.goal.y, speed),
+                f"{name} is {distance:.6g} m from the goal circle: at {speed:g} m/s the plan "
+                f"would last at least {distance / speed:.3g} s, more than the longest plan, "
+                f"{MAX_PLAN_DURATION:g} s (its pose stamps must stay within ROS time, which "
+                "ends in 2038); move goal.x, goal.y closer or raise vehicle.speed",
+            )
 
 
 def _validate_start_separation(s: Scenario) -> None:
@@ -574,20 +596,93 @@ def _listed(value: Any) -> Any:
     return list(value) if isinstance(value, tuple) else value
 
 
+#: Largest scenario file read [bytes]. The largest valid scenario is far below: 500 obstacles
+#: (:data:`MAX_OBSTACLES`) and 64 vehicles, every number written with 17 digits, is about
+#: 60 kB (the shipped ones are 0.9-2.1 kB); above this, a YAML parse takes seconds and memory
+#: (a 100 MB file parsed for minutes).
+MAX_SCENARIO_BYTES = 1 << 20
+#: Most YAML aliases (``*name``) a scenario file may use. rcl refuses every alias in a node's
+#: parameters file ("Will not support aliasing"), so a file that uses them serves the CLI
+#: only; a few are allowed for hand-written files, while k aliases can expand a 1.5 kB file
+#: to about 1.4**k values (a 1.4-1.8 kB file exhausted the memory).
+MAX_YAML_ALIASES = 8
+
+
+class _ScenarioLoader(yaml.SafeLoader):
+    """PyYAML's safe loader that also refuses more than :data:`MAX_YAML_ALIASES` aliases and
+    a key given twice in one mapping (PyYAML keeps the last silently)."""
+
+    def __init__(self, text: str, path: str) -> None:
+        super().__init__(text)
+        self.path = path
+        self.aliases = 0
+
+    def compose_node(self, parent: Any, index: Any) -> Any:
+        if self.check_event(yaml.AliasEvent):
+            self.aliases += 1
+            if self.aliases > MAX_YAML_ALIASES:
+                line = self.peek_event().start_mark.line + 1
+                raise ScenarioError(
+                    "file", self.path,
+                    f"uses more than {MAX_YAML_ALIASES} YAML aliases (line {line}): a ROS 2 "
+                    "parameters file may not use aliases at all (rcl refuses them)")
+        return super().compose_node(parent, index)
+
+    def construct_mapping(self, node: yaml.MappingNode, deep: bool = False) -> dict:
+        first_lines: dict[Any, int] = {}
+        for key_node, _ in node.value:
+            if key_node.tag == "tag:yaml.org,2002:merge":
+                continue  # "<<: *base" keys may be overridden, by YAML's merge rule
+            key = self.construct_object(key_node, deep=deep)
+            line = key_node.start_mark.line + 1
+            try:
+                first = first_lines.setdefault(key, line)
+            except TypeError:
+                continue  # an unhashable key: PyYAML's own error names it
+            if first != line:
+                raise ScenarioError(
+                    "file", self.path,
+                    f"gives the key {quoted(key)} twice in one mapping (lines {first} and "
+                    f"{line}); give each key once")
+        return super().construct_mapping(node, deep=deep)
+
+
+def _read_text(path: str | Path) -> str:
+    """The file's text, at most :data:`MAX_SCENARIO_BYTES` bytes of UTF-8."""
+    try:
+        with open(path, "rb") as file:
+            data = file.read(MAX_SCENARIO_BYTES + 1)
+    except OSError as error:
+        raise ScenarioError("file", str(path), f"cannot be read ({error.strerror})") from None
+    if len(data) > MAX_SCENARIO_BYTES:
+        raise ScenarioError(
+            "file", str(path),
+            f"is larger than {MAX_SCENARIO_BYTES} bytes, far beyond any valid scenario")
+    try:
+        return data.decode("utf-8")
+    except UnicodeDecodeError as error:
+        raise ScenarioError(
+            "file", str(path),
+            f"is not UTF-8 text (byte 0x{data[error.start]:02x} at offset {error.start})"
+        ) from None
+
+
 def read_parameters_file(path: str | Path) -> dict[str, Any]:
     """The dotted parameters of a ROS 2 parameters file's ``/**`` section.
 
     Raises:
-        ScenarioError: the file cannot be read or is not a ROS 2 parameters file.
+        ScenarioError: the file cannot be read, is above :data:`MAX_SCENARIO_BYTES`, is not
+            UTF-8, uses more than :data:`MAX_YAML_ALIASES` aliases, gives a key twice or is
+            not a ROS 2 parameters file.
     """
+    loader = _ScenarioLoader(_read_text(path), str(path))
     try:
-        text = Path(path).read_text(encoding="utf-8")
-    except OSError as error:
-        raise ScenarioError("file", str(path), f"cannot be read ({error.strerror})") from None
-    try:
-        document = yaml.safe_load(text)
+        document = loader.get_single_data()
     except yaml.YAMLError as error:
-        raise ScenarioError("file", str(path), f"is not valid YAML ({error})") from None
+        raise ScenarioError(
+            "file", str(path), f"is not valid YAML ({shortened(str(error))})") from None
+    finally:
+        loader.dispose()
     if not isinstance(document, Mapping):
         raise ScenarioError("file", str(path), "is not a ROS 2 parameters file")
     section = None

@@ -7,7 +7,11 @@ import pytest
 import yaml
 
 from collocation_planner.scenario import (
+    MAX_OBSTACLES,
+    MAX_SCENARIO_BYTES,
     PARAMETER_DEFAULTS,
+    Circle,
+    Pose,
     ScenarioError,
     load_scenario,
     scenario_from_parameters,
@@ -127,3 +131,108 @@ def test_missing_section_and_missing_file(tmp_path):
         load_scenario(bad)
     with pytest.raises(ScenarioError, match="cannot be read"):
         load_scenario(tmp_path / "missing.yaml")
+
+
+# --- files no one should have to parse --------------------------------------------------------
+
+SEED_TEXT = (CONFIG / "seed_scenario.yaml").read_text()
+
+
+def alias_bomb(levels: int, fan_out: int = 9) -> str:
+    """The seed with ``min_separation`` an alias tree of fan_out**levels numbers, in a file
+    of about 40 * fan_out * levels bytes more."""
+    lines = ["bomb:", f"  l0: &l0 [{', '.join(['1.0'] * fan_out)}]"]
+    for level in range(1, levels + 1):
+        lines.append(f"  l{level}: &l{level} [{', '.join([f'*l{level - 1}'] * fan_out)}]")
+    assert "min_separation: 2.25" in SEED_TEXT
+    return "\n".join(lines) + "\n" + SEED_TEXT.replace(
+        "min_separation: 2.25", f"min_separation: *l{levels}")
+
+
+def test_an_alias_bomb_is_refused_at_once_naming_the_file(tmp_path):
+    path = tmp_path / "bomb.yaml"
+    path.write_text(alias_bomb(levels=5))  # 9**5 = 59049 numbers behind one key
+    assert path.stat().st_size < 2000
+    with pytest.raises(ScenarioError) as raised:
+        load_scenario(path)
+    assert raised.value.field == "file" and str(path) in str(raised.value)
+    assert "aliases" in raised.value.reason and len(str(raised.value)) < 1000
+
+
+def test_a_few_aliases_still_load(tmp_path):
+    text = SEED_TEXT.replace("radius: 2.5}", "radius: &r 2.5}").replace(
+        "separation_release_radius: 0.0", "separation_release_radius: *r")
+    path = tmp_path / "few.yaml"
+    path.write_text(text)
+    assert load_scenario(path).separation_release_radius == 2.5
+
+
+def test_every_quoted_value_is_capped():
+    """A value of 100 000 numbers (or what aliases expand to) is quoted in a few hundred
+    characters; a short one exactly as repr gives it."""
+    error = ScenarioError("obstacles.x", [[0.5] * 1000] * 100, "must be a list of numbers")
+    assert len(str(error)) < 400 and "obstacles.x" in str(error)
+    assert "'goal.radius' = -2.5:" in str(ScenarioError("goal.radius", -2.5, "must be > 0"))
+    assert str(ScenarioError("file", "a" * 10_000, "cannot be read")).count("a") < 300
+
+
+def test_a_file_above_the_size_limit_is_refused_before_it_is_parsed(tmp_path):
+    path = tmp_path / "huge.yaml"
+    path.write_text(SEED_TEXT + ("# padding\n" * (MAX_SCENARIO_BYTES // 10 + 1)))
+    with pytest.raises(ScenarioError) as raised:
+        load_scenario(path)
+    assert raised.value.field == "file" and "larger than" in raised.value.reason
+
+
+def test_the_size_limit_is_far_above_the_largest_valid_scenario(tmp_path):
+    """500 obstacles and 64 vehicles, every number with 17 significant digits: a valid file
+    an order of magnitude below the limit."""
+    base = scenario_from_parameters(seed_parameters())
+    odd = 0.12345678901234567
+    names = tuple(f"vehicle_{i:02d}" for i in range(64))
+    largest = base.replace(
+        vehicle_names=names,
+        starts=tuple(Pose(3.0 * i + odd, -100.0 + odd, odd) for i in range(64)),
+        goal=Circle(100.0 + odd, -2000.0 + odd, 500.0 + odd),
+        obstacles=tuple(Circle(1000.0 + 3.0 * (i % 50) + odd, 1000.0 + 3.0 * (i // 50) + odd,
+                               1.0 + odd) for i in range(MAX_OBSTACLES)),
+    )
+    path = tmp_path / "largest.yaml"
+    path.write_text(yaml.safe_dump({"/**": {"ros__parameters": scenario_to_parameters(largest)}}))
+    assert load_scenario(path) == largest
+    assert path.stat().st_size * 10 < MAX_SCENARIO_BYTES, path.stat().st_size
+
+
+def test_a_key_given_twice_is_refused_naming_the_key_and_both_lines(tmp_path):
+    lines = SEED_TEXT.splitlines()
+    at = next(i for i, line in enumerate(lines) if line.strip().startswith("min_separation"))
+    lines.insert(at + 1, lines[at].replace(lines[at].split(":")[1], " 9.0"))
+    path = tmp_path / "twice.yaml"
+    path.write_text("\n".join(lines) + "\n")
+    with pytest.raises(ScenarioError) as raised:
+        load_scenario(path)
+    assert raised.value.field == "file"
+    assert f"'min_separation' twice in one mapping (lines {at + 1} and {at + 2})" in str(
+        raised.value)
+
+
+def test_a_file_that_is_not_utf8_is_refused_naming_the_byte(tmp_path):
+    path = tmp_path / "latin1.yaml"
+    path.write_bytes(SEED_TEXT.encode() + "# caf\xe9\n".encode("latin-1"))
+    with pytest.raises(ScenarioError) as raised:
+        load_scenario(path)
+    assert raised.value.field == "file" and "not UTF-8" in raised.value.reason
+    assert "0xe9" in raised.value.reason
+
+
+def test_a_goal_no_plan_can_reach_before_2038_is_refused_naming_the_fields():
+    """1e6 m at 0.002 m/s is a plan of 5e8 s (its stamps would wrap to 1901); 1e6 m at
+    0.2 m/s (5e6 s) is still a scenario."""
+    params = seed_parameters()
+    params["goal"] = {"x": 1.0e6, "y": 0.0, "radius": 2.5}
+    assert scenario_from_parameters(params).goal.x == 1.0e6
+    params["vehicle"]["speed"] = 0.002
+    with pytest.raises(ScenarioError) as raised:
+        scenario_from_parameters(params)
+    assert raised.value.field == "goal, vehicle.speed (rover1)"
+    assert "2038" in raised.value.reason and "goal.x" in raised.value.reason

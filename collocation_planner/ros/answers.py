@@ -18,6 +18,7 @@ from collocation_planner_msgs.action import PlanPaths
 from collocation_planner_msgs.msg import PlanChecks
 
 from ..inputs import PlannerInputs
+from ..parameters import quoted
 from ..result import STAGES, json_safe
 from ..scenario import Scenario, ScenarioError
 from .conversions import seconds_to_duration
@@ -101,9 +102,9 @@ class PlanOutcome:
                 inputs: PlannerInputs | None = None, now: float = math.nan) -> PlanOutcome:
         """Refused input: ``error`` (a ScenarioError or ConversionError) names the field and
         the value."""
-        text = f"{prefix}: {error.field} = {error.value!r}: {error.reason}"
+        text = f"{prefix}: {error.field} = {quoted(error.value)}: {error.reason}"
         outcome = cls.refused(status, text, inputs, now, field=error.field,
-                              value=repr(error.value))
+                              value=quoted(error.value))
         return dataclasses.replace(outcome, obstacle=getattr(error, "obstacle", None))
 
 
