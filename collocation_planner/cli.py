@@ -2,13 +2,15 @@
 
 Exit codes of ``solve``: 0 a plan was made and passed its simulation checks, 1 the solver
 failed (RESULT.json is still written, with the reason), 2 invalid input (the message names the
-parameter and its value; nothing is written).
+parameter and its value; nothing is written), checked before any solve: the scenario file
+and the flags, ``--output`` and ``--plot`` included.
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import os
 import sys
 from collections.abc import Sequence
 from pathlib import Path
@@ -98,11 +100,45 @@ def _cache(args: argparse.Namespace):
     return NlpCache(args.cache) if args.cache is not None else None
 
 
+def _check_writable(flag: str, path: Path) -> None:
+    """Refuse, naming ``flag`` and ``path``, an output file that cannot be written: a folder,
+    a path under a file, or a folder this user may not write to (checked before the solve,
+    which would otherwise be lost)."""
+    if path.is_dir():
+        raise ScenarioError(flag, str(path), "is a folder: give a file name")
+    ancestor = path.parent
+    while not ancestor.exists() and ancestor != ancestor.parent:
+        ancestor = ancestor.parent  # the first existing one: the rest is created
+    if not ancestor.is_dir():
+        raise ScenarioError(flag, str(path), f"lies under {ancestor}, which is not a folder")
+    if not os.access(ancestor, os.W_OK | os.X_OK):
+        raise ScenarioError(flag, str(path), f"cannot be written: {ancestor} is not writable")
+
+
+def _check_outputs(args: argparse.Namespace) -> None:
+    """``--output`` and ``--plot`` can be written, and the figure's format is one matplotlib
+    writes (a name without a suffix is a PNG)."""
+    _check_writable("--output", args.output)
+    if args.plot is None:
+        return
+    _check_writable("--plot", args.plot)
+    from matplotlib.backend_bases import FigureCanvasBase
+
+    formats = sorted(FigureCanvasBase.get_supported_filetypes())
+    suffix = args.plot.suffix.lower().lstrip(".")
+    if suffix and suffix not in formats:
+        raise ScenarioError(
+            "--plot", str(args.plot),
+            f"has an unknown figure format '.{suffix}': use one of "
+            f"{', '.join('.' + f for f in formats)}")
+
+
 def _solve(args: argparse.Namespace) -> int:
     from .planner import Planner
     from .simulate import simulate_plan
 
     _load(args.scenario, args.nodes)  # the scenario's own checks first, with --nodes
+    _check_outputs(args)
     scenario, method = _method(args)
     if args.nodes is not None:
         scenario = scenario.replace(nodes=args.nodes)

@@ -137,3 +137,53 @@ def test_solve_cache_flags(tmp_path):
     )
     assert done.returncode == 0, done.stderr
     assert not elsewhere.exists()
+
+
+def assert_refused_before_solving(done: subprocess.CompletedProcess, *shown: str) -> None:
+    assert done.returncode == 2, (done.returncode, done.stderr)
+    assert "Traceback" not in done.stderr and len(done.stderr) < 2000, done.stderr
+    assert all(text in done.stderr for text in shown), done.stderr
+    assert "result:" not in done.stdout and "iterations" not in done.stdout, done.stdout
+
+
+def test_an_output_that_cannot_be_written_exits_2_before_solving(tmp_path):
+    blocker = tmp_path / "a-file"
+    blocker.write_text("not a folder")
+    for output in (tmp_path, blocker / "result.json", blocker / "deeper" / "result.json"):
+        done = run_cli("solve", str(SEED), "--nodes", "21", "--output", str(output))
+        assert_refused_before_solving(done, "--output", str(output))
+    figure = blocker / "fig.png"
+    done = run_cli("solve", str(SEED), "--nodes", "21", "--output",
+                   str(tmp_path / "result.json"), "--plot", str(figure))
+    assert_refused_before_solving(done, "--plot", str(figure))
+    assert not (tmp_path / "result.json").exists()
+
+
+def test_a_figure_of_an_unknown_format_exits_2_before_solving(tmp_path):
+    result = tmp_path / "result.json"
+    done = run_cli("solve", str(SEED), "--nodes", "21", "--output", str(result),
+                   "--plot", str(tmp_path / "x.xyz"))
+    assert_refused_before_solving(done, "--plot", "x.xyz", ".png", ".svg")
+    assert not result.exists()
+
+
+def test_files_no_one_should_parse_exit_2_at_once_naming_the_file(tmp_path):
+    seed = SEED.read_text()
+    bomb = tmp_path / "bomb.yaml"  # 9**8 = 43 million numbers behind one key, in 1.3 kB
+    levels = ["bomb:", f"  l0: &l0 [{', '.join(['1.0'] * 9)}]"]
+    levels += [f"  l{k}: &l{k} [{', '.join([f'*l{k - 1}'] * 9)}]" for k in range(1, 9)]
+    bomb.write_text("\n".join(levels) + "\n" + seed.replace("min_separation: 2.25",
+                                                            "min_separation: *l8"))
+    latin1 = tmp_path / "latin1.yaml"
+    latin1.write_bytes(seed.encode() + "# caf\xe9\n".encode("latin-1"))
+    twice = tmp_path / "twice.yaml"
+    twice.write_text(seed.replace("min_separation: 2.25", "min_separation: 2.25\n"
+                                                          "    min_separation: 9.0"))
+    huge = tmp_path / "huge.yaml"
+    with open(huge, "w") as file:
+        file.write(seed)
+        file.write("# padding to 100 MB\n" * 5_000_000)
+    for path, shown in ((bomb, "aliases"), (latin1, "UTF-8"), (twice, "twice"),
+                        (huge, "larger than")):
+        done = run_cli("solve", str(path), "--output", str(tmp_path / "result.json"))
+        assert_refused_before_solving(done, str(path), shown)
