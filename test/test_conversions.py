@@ -35,7 +35,9 @@ from collocation_planner.ros.conversions import (
     pose_from_msg,
     pose_to_msg,
     quaternion_from_yaw,
+    samples_to_path,
     seconds_to_duration,
+    stamp_from_nanoseconds,
     stamp_to_seconds,
     steering_from_msg,
     yaw_from_quaternion,
@@ -135,6 +137,20 @@ def test_times_carry_nanoseconds() -> None:
     assert stamp_to_seconds(add_seconds(STAMP, 149.6316353)) == pytest.approx(1150.5316353)
     assert seconds_to_duration(2.9999999999) == Duration(sec=3, nanosec=0)
     assert duration_to_seconds(seconds_to_duration(12.345678901)) == pytest.approx(12.345678901)
+
+
+def test_a_stamp_past_2038_is_refused_not_wrapped() -> None:
+    """builtin_interfaces/Time holds int32 seconds: a pose stamped now + 5e8 s (a 1e6 m
+    drive at 0.002 m/s) would go out as 1901. The last representable second still works."""
+    now = Time(sec=1_798_000_000, nanosec=0)  # December 2026
+    with pytest.raises(ConversionError, match="2038") as raised:
+        samples_to_path([0.0, 5.0e8], [0.0, 1.0], [0.0, 0.0], [0.0, 0.0], "map", now)
+    assert raised.value.field == "header.stamp"
+    with pytest.raises(ConversionError, match="2038"):
+        stamp_from_nanoseconds(2**31 * 1_000_000_000)
+    last = samples_to_path([0.0, 2**31 - 1 - now.sec], [0.0, 1.0], [0.0, 0.0], [0.0, 0.0],
+                           "map", now)
+    assert last.poses[-1].header.stamp == Time(sec=2**31 - 1, nanosec=0)
 
 
 # -- MarkerArray -> obstacles ---------------------------------------------------------------

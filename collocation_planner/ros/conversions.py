@@ -30,7 +30,7 @@ from visualization_msgs.msg import Marker, MarkerArray
 from collocation_planner_msgs.msg import Obstacle, ObstacleArray
 
 from ..inputs import OBSTACLE_NAMESPACE, MarkerKey
-from ..parameters import MAX_NODES, MAX_OBSTACLE_SPEED, ParameterError, check_number
+from ..parameters import MAX_NODES, MAX_OBSTACLE_SPEED, ParameterError, check_number, quoted
 from ..scenario import OBSTACLE_AXES, Circle, Pose, Scenario, VehicleParams
 from ..trajectory import VehiclePlan
 from ..world import SteeringCommand
@@ -90,7 +90,7 @@ class ConversionError(ValueError):
         self.field = field
         self.value = value
         self.reason = reason
-        super().__init__(f"{field} = {value!r}: {reason}")
+        super().__init__(f"{field} = {quoted(value)}: {reason}")
 
 
 # ---------------------------------------------------------------------------------------------
@@ -108,8 +108,24 @@ def stamp_nanoseconds(stamp: Time) -> int:
     return RosTime.from_msg(stamp).nanoseconds
 
 
+#: The last second a ``builtin_interfaces/Time`` holds (int32 seconds: 2038-01-19 03:14:07).
+LAST_STAMP_SECOND = 2**31 - 1
+
+
+def _check_stamp_seconds(seconds: int) -> None:
+    """A stamp past :data:`LAST_STAMP_SECOND` would be serialised wrapped (to 1901)."""
+    if seconds > LAST_STAMP_SECOND:
+        raise ConversionError("header.stamp", f"{seconds} s", "lies past 2038-01-19, the end "
+                              "of builtin_interfaces/Time (int32 seconds)")
+
+
 def stamp_from_nanoseconds(nanoseconds: int) -> Time:
-    """Integer nanoseconds as a ``builtin_interfaces/Time``."""
+    """Integer nanoseconds as a ``builtin_interfaces/Time``.
+
+    Raises:
+        ConversionError: the time lies past what the message can hold (2038).
+    """
+    _check_stamp_seconds(nanoseconds // 1_000_000_000)
     return RosTime(nanoseconds=nanoseconds).to_msg()
 
 
@@ -402,6 +418,8 @@ def samples_to_path(
     base = stamp_nanoseconds(stamp)
     nanoseconds = base + np.round(np.asarray(t, dtype=float) * 1e9).astype(np.int64)
     seconds, remainders = np.divmod(nanoseconds, 1_000_000_000)
+    if len(seconds):
+        _check_stamp_seconds(int(seconds.max()))
     half = 0.5 * np.asarray(yaw, dtype=float)
     columns = zip(seconds.tolist(), remainders.tolist(), np.asarray(x, dtype=float).tolist(),
                   np.asarray(y, dtype=float).tolist(), np.sin(half).tolist(),
