@@ -1011,6 +1011,31 @@ def test_out_of_range_parameters_stop_both_nodes_at_start_up_naming_the_value(
         assert "cannot start" in log and not harness.traceback_in(log), log
 
 
+@pytest.mark.parametrize("text", [
+    "/**:\n  ros__parameters:\n    vehicles: [rover1, 3.5\n",  # not YAML
+    "/**:\n  ros__parameters:\n    a: &a 1.0\n    b: *a\n",  # rcl refuses aliases
+])
+def test_a_params_file_rcl_cannot_parse_stops_both_nodes_with_exit_2(
+    tmp_path: Path, text: str
+) -> None:
+    """rcl's RCLError from rclpy.init ended both nodes with a traceback and exit 1."""
+    params = tmp_path / "broken.yaml"
+    params.write_text(text)
+    processes = [harness.NodeProcess(executable, params, harness.domain_id(salt=80 + k),
+                                     tmp_path, {})
+                 for k, executable in enumerate(("planner_node", "simulator_node"))]
+    try:
+        codes = [process.process.wait(60.0) for process in processes]
+    finally:
+        for process in processes:
+            process.stop()
+    for process, code in zip(processes, codes):
+        log = process.log()
+        assert code == 2, (process.command, log)
+        assert "cannot start" in log and str(params) in log, log
+        assert not harness.traceback_in(log), log
+
+
 def test_a_second_planner_of_the_same_name_warns_at_start_up(tmp_path: Path) -> None:
     """Two planner nodes named /collocation_planner on one domain: ROS lets both run and
     answer; the node that finds its twin in the graph says so (planner_inputs.scan_graph)."""

@@ -30,6 +30,10 @@ SPIN_PERIOD = 0.1
 SHUTDOWN_LIMIT = 12.0
 
 
+class _InvalidArguments(ValueError):
+    """The node's ROS command line (its parameters files included) cannot be parsed."""
+
+
 def _exit_quietly(signum: int, frame: Any) -> None:
     # Not sys.exit: a SystemExit raised while a C extension (rclpy's pybind11 module) is
     # initialising comes out as an import error with a traceback. Nothing has started yet
@@ -55,13 +59,16 @@ def run_node(args: list[str] | None, node_name: str, make_node: Callable[[], Any
 
     Returns:
         0 after a normal shutdown (SIGINT or SIGTERM included), 2 when the parameters are
-        invalid (logged with the parameter and value).
+        invalid (logged with the parameter and value) or rcl cannot parse the command line
+        or a parameters file (logged with rcl's reason).
     """
     # Imported here, not at the top: the entry points import this module before they hand
     # SIGINT over (the node module that calls this has imported rclpy already).
     import rclpy
     from rclpy.exceptions import InvalidParameterTypeException, InvalidParameterValueException
     from rclpy.executors import ExternalShutdownException
+    from rclpy.impl.implementation_singleton import rclpy_implementation
+    from rclpy.logging import get_logger
     from rclpy.signals import SignalHandlerOptions
 
     from ..scenario import ScenarioError
@@ -69,7 +76,12 @@ def run_node(args: list[str] | None, node_name: str, make_node: Callable[[], Any
     node = executor = None
     code = 0
     try:  # from the first line: a Ctrl-C may come while rclpy is still initialising
-        rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
+        try:
+            rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
+        except rclpy_implementation.RCLError as error:
+            # rcl cannot parse the command line, a --params-file included; its message names
+            # the file and the line (cut before the C source locations it appends).
+            raise _InvalidArguments(str(error).split(", at /")[0]) from None
         signal.signal(signal.SIGTERM, _interrupt)  # ros2 launch's second step ends us too
         executor = make_executor()
         node = make_node()
@@ -78,8 +90,9 @@ def run_node(args: list[str] | None, node_name: str, make_node: Callable[[], Any
             executor.spin_once(timeout_sec=SPIN_PERIOD)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
-    except (ScenarioError, InvalidParameterTypeException, InvalidParameterValueException) as error:
-        rclpy.logging.get_logger(node_name).fatal(f"cannot start: {error}")
+    except (ScenarioError, InvalidParameterTypeException, InvalidParameterValueException,
+            _InvalidArguments) as error:
+        get_logger(node_name).fatal(f"cannot start: {error}")
         code = 2
     finally:
         _ignore_interrupts()
