@@ -330,3 +330,27 @@ def test_a_truncated_library_with_a_matching_header_does_not_kill_the_process(
     assert done.returncode != -signal.SIGBUS, "dlopen of the truncated library: SIGBUS"
     assert done.returncode == 0, done.stderr
     assert "truncated" in done.stderr
+
+
+def test_an_edit_anywhere_in_the_core_changes_the_key(tmp_path):
+    """The source hash covers every sub-package (an edit of the dynamics must not reuse an
+    entry), not the ROS layer (a node edit keeps the cache)."""
+    def hash_of(edited: str | None) -> str:
+        copy = tmp_path / (edited or "none").replace("/", "_")
+        shutil.copytree(ROOT / "collocation_planner", copy / "collocation_planner",
+                        ignore=shutil.ignore_patterns("__pycache__"))
+        if edited is not None:
+            with open(copy / "collocation_planner" / edited, "a", encoding="utf-8") as file:
+                file.write("\n# edited\n")
+        done = subprocess.run(
+            [sys.executable, "-c", "from collocation_planner.transcriptions.nlp_cache import "
+             "source_hash; print(source_hash())"],
+            cwd=copy, capture_output=True, text=True, timeout=120, check=True,
+            env={**os.environ, "PYTHONPATH": str(copy)},
+        )
+        return done.stdout.strip()
+
+    unchanged = hash_of(None)
+    assert hash_of("problem/dynamics.py") != unchanged
+    assert hash_of("transcriptions/hermite_simpson/transcription.py") != unchanged
+    assert hash_of("ros/planner_node.py") == unchanged

@@ -78,6 +78,7 @@ __all__ = [
     "cache_key",
     "default_folder",
     "environment_folder",
+    "source_files",
     "source_hash",
 ]
 
@@ -92,7 +93,8 @@ DERIVATIVES = (("nlp_grad_f", "grad_f"), ("nlp_jac_g", "jac_g"), ("nlp_hess_l", 
 #: Version of the file layout below; part of the key.
 FORMAT = 1
 
-_PACKAGE = Path(__file__).resolve().parent
+#: The package's folder (``collocation_planner/``); this module lives in a sub-package.
+_PACKAGE = Path(__file__).resolve().parents[1]
 _logged: set[str] = set()
 _logged_lock = threading.Lock()
 
@@ -124,15 +126,23 @@ def environment_folder() -> Path | None:
 _source_hash: str | None = None
 
 
+def source_files() -> list[Path]:
+    """The package's core source files, every ``*.py`` in it and its sub-packages except
+    the ROS layer (``ros/``), in a fixed order."""
+    return sorted(path for path in _PACKAGE.rglob("*.py")
+                  if path.relative_to(_PACKAGE).parts[0] != "ros")
+
+
 def source_hash() -> str:
-    """SHA-256 of the package's core source files (every ``*.py`` beside this module, by
-    name and content). All of them, not a list of the modules that build the NLP today: a
-    list would go stale when a new module starts shaping the NLP."""
+    """SHA-256 of :func:`source_files`, by path and content. All of them, not a list of the
+    modules that build the NLP today: a list would go stale when a new module starts shaping
+    the NLP."""
     global _source_hash
     if _source_hash is None:
         digest = hashlib.sha256()
-        for path in sorted(_PACKAGE.glob("*.py")):
-            digest.update(path.name.encode() + b"\0" + path.read_bytes() + b"\0")
+        for path in source_files():
+            name = path.relative_to(_PACKAGE).as_posix()
+            digest.update(name.encode() + b"\0" + path.read_bytes() + b"\0")
         _source_hash = digest.hexdigest()
     return _source_hash
 
