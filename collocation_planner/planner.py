@@ -233,6 +233,9 @@ class Planner:
         cache: where built NLPs are kept across processes (:mod:`.nlp_cache`); None: what
             ``$COLLOCATION_PLANNER_CACHE`` names (by default no cache). What this Planner
             builds is written there after each :meth:`plan` or :meth:`prepare`.
+        on_build: called with True when an NLP build starts and with False when it ends
+            (a build has no iteration hook, so whoever waits for a plan learns this way that
+            it cannot be stopped for a while; :mod:`.solver_process`).
 
     A Planner runs one plan at a time; use one per thread.
     """
@@ -240,7 +243,9 @@ class Planner:
     def __init__(
         self, solver_options: dict | None = None, checks_per_interval: int = 1,
         method: CollocationMethod | None = None, cache: NlpCache | None = None,
+        on_build: Callable[[bool], None] | None = None,
     ) -> None:
+        self._on_build = on_build
         self.cache = cache if cache is not None else NlpCache.from_environment()
         self._solver_options = dict(solver_options or {})
         self._checks_per_interval = checks_per_interval
@@ -271,10 +276,11 @@ class Planner:
         (0 if it was built)."""
         try:
             started = time.perf_counter()
-            built, _ = self.transcription(self.shape_for(scenario), scenario.solver.tolerance,
-                                          row_scaled(self._effective(scenario)))
+            built, elapsed = self.transcription(self.shape_for(scenario),
+                                                scenario.solver.tolerance,
+                                                row_scaled(self._effective(scenario)))
             built.prepare_variants()  # a node's first replan should not build one
-            return time.perf_counter() - started
+            return time.perf_counter() - started if elapsed > 0.0 else 0.0
         finally:
             self._save_built()
 
@@ -296,6 +302,23 @@ class Planner:
         if key in self._transcriptions:
             self._transcriptions.move_to_end(key)
             return self._transcriptions[key], 0.0
+        if self._on_build is not None:
+            self._on_build(True)
+        try:
+            built, elapsed = self._new_transcription(shape, tolerance, scaled)
+        finally:
+            if self._on_build is not None:
+                self._on_build(False)
+        self._transcriptions[key] = built
+        while len(self._transcriptions) > CACHED_SHAPES:
+            self._transcriptions.popitem(last=False)
+        if self._session is not None:
+            self._session.build_time += elapsed
+        return built, elapsed
+
+    def _new_transcription(self, shape: ProblemShape | RadauShape, tolerance: float,
+                           scaled: bool) -> tuple[Transcription, float]:
+        """A new NLP for ``shape`` and its build time [s]."""
         started = time.perf_counter()
         continued = (isinstance(shape, ProblemShape)
                      and continued_size(shape.vehicles, shape.nodes, COARSE_NODES))
@@ -317,13 +340,7 @@ class Planner:
                      cold_options=GRADED_COLD_OPTIONS if getattr(shape, "mesh", ()) else None,
                      warm_options=warm_options,
                      proximal_weight=FLEET_FINE_PROXIMAL if continued else PROXIMAL_WEIGHT)
-        self._transcriptions[key] = built
-        while len(self._transcriptions) > CACHED_SHAPES:
-            self._transcriptions.popitem(last=False)
-        elapsed = time.perf_counter() - started
-        if self._session is not None:
-            self._session.build_time += elapsed
-        return built, elapsed
+        return built, time.perf_counter() - started
 
     def _save_built(self) -> None:
         """Hand the NLPs built since the last call to the cache (written in the background,

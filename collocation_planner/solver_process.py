@@ -10,8 +10,15 @@ share only the CPU cores.
 
 It also fences the node off from the solver: a child that dies (a native crash, the
 out-of-memory killer) answers the call with status ``error`` and the next call starts a new
-child; a child that does not stop when asked (cancel, ``max_solve_time``) is killed after a
-grace period, so cancel and timeouts hold even inside an NLP build.
+child; a child that does not stop a solve when asked (cancel, ``max_solve_time``) is killed
+after a grace period.
+
+An NLP build has no iteration hook and cannot be stopped, but it is worth keeping: the child
+says when one starts and ends, and a plan that is cancelled or runs out of time while the
+child builds (its own NLP, or the start-up build it queued behind) is answered at once and
+the child goes on building; the next plan finds the NLP built. Requests carry ids, so a late
+answer to a request that was already answered is dropped, and a cancel reaches only the
+request it was meant for.
 
 :class:`SolverProcess` has the interface of a :class:`~.planner.Planner` (``shape_for``,
 ``prepare``, ``plan``, ``close``), so a node can run either; the process is the default, a
@@ -44,13 +51,17 @@ from .transcription_radau import RadauShape
 
 __all__ = ["CANCEL_GRACE_S", "SolverProcess", "TIMEOUT_GRACE_S"]
 
-#: How long a child may take to stop after a cancel before it is killed [s] (an Ipopt
-#: iteration takes milliseconds; an NLP build, which has no iteration hook, up to seconds).
+#: How long a child may take to stop a solve after a cancel before it is killed [s] (an
+#: Ipopt iteration takes milliseconds). A cancel during an NLP build is answered at once.
 CANCEL_GRACE_S = 1.0
-#: How long past ``max_solve_time`` a child may run before it is killed [s].
+#: How long past ``max_solve_time`` a solve may run before its child is killed [s]; a plan
+#: still waiting for an NLP build at ``max_solve_time`` is answered then.
 TIMEOUT_GRACE_S = 5.0
 #: How often the parent looks at the cancel event and the child's health [s].
 _POLL_S = 0.02
+
+#: What the child is doing for its current request (its "phase" messages).
+_IDLE, _BUILDING, _SOLVING = "idle", "building", "solving"
 
 
 class SolverProcess:
@@ -66,16 +77,15 @@ class SolverProcess:
     def __init__(self, solver_options: dict | None = None, checks_per_interval: int = 1) -> None:
         self._planner_args = (solver_options, checks_per_interval)
         self._checks_per_interval = checks_per_interval
-        self._lock = threading.Lock()  # one request at a time
-        self._send_lock = threading.Lock()  # a cancel may come from another thread
-        self._process: subprocess.Popen | None = None
-        self._connection: Connection | None = None
+        self._lock = threading.Lock()  # one plan at a time; a build only while it is sent
+        self._child: _Child | None = None
         self.starts = 0  #: children started so far (more than one: one died or was killed)
 
     @property
     def pid(self) -> int | None:
         """The child's process id, or None when no child runs."""
-        return self._process.pid if self._process is not None else None
+        child = self._child
+        return child.pid if child is not None else None
 
     def shape_for(self, scenario: Scenario) -> ProblemShape | RadauShape:
         """The NLP shape the child builds for ``scenario``
@@ -85,6 +95,9 @@ class SolverProcess:
     def prepare(self, scenario: Scenario) -> float:
         """Start the child and build the NLP ``scenario`` needs (ahead of the first plan).
 
+        A plan called meanwhile does not wait for this call: it is queued in the child and
+        answered within its own limits.
+
         Returns:
             the child's build time [s] (0 if it was built).
 
@@ -92,9 +105,15 @@ class SolverProcess:
             RuntimeError: the child could not start or failed to build (with its traceback).
         """
         with self._lock:
-            connection = self._started()
-            self._send(connection, ("build", scenario))
-            kind, payload = self._receive(connection)
+            child = self._started()
+            request, box = child.request("build", scenario)
+        try:
+            while True:
+                kind, payload = box.get()
+                if kind != "progress":
+                    break
+        finally:
+            child.forget(request)
         if kind != "built":
             raise RuntimeError(f"the solver process failed to build the NLP:\n{payload}")
         return float(payload)
@@ -110,57 +129,180 @@ class SolverProcess:
         """:meth:`Planner.plan <.planner.Planner.plan>` in the child; never raises.
 
         ``progress`` runs on the calling thread. Setting ``cancel`` stops the child's solve
-        within an iteration, or kills the child after :data:`CANCEL_GRACE_S`.
+        within an iteration, or kills the child after :data:`CANCEL_GRACE_S`; during an NLP
+        build it answers at once and the build goes on.
         """
         started = time.perf_counter()
         with self._lock:
             try:
-                connection = self._started()
-                self._send(connection, ("plan", scenario, warm_start))
+                child = self._started()
+                request, box = child.request("plan", scenario, warm_start)
             except Exception as error:  # noqa: BLE001 - every call gets an answer
                 self._discard()
                 return PlanResult.failure(
                     scenario, "error", "internal error: the solver process could not take the "
                     f"plan: {type(error).__name__}: {error}", started,
                 )
-            return self._await_result(connection, scenario, progress, cancel, started)
+            try:
+                return _Wait(self, child, request, box, scenario, warm_start, progress,
+                             cancel, started).answer()
+            finally:
+                child.forget(request)
 
     def close(self) -> None:
-        """Stop the child (a running plan is cancelled first)."""
-        self._send_cancel()
+        """Stop the child (a running plan is cancelled first; a build is not waited for)."""
+        child = self._child
+        if child is not None:
+            child.cancel_all()
         if not self._lock.acquire(timeout=CANCEL_GRACE_S + 2.0):
-            process = self._process  # a build that does not stop: no need to wait for it
-            if process is not None:
-                process.kill()
+            if child is not None:
+                child.kill()
             return
         try:
-            if self._connection is not None:
-                try:
-                    self._send(self._connection, ("stop",))
-                except OSError:
-                    pass
-            if self._process is not None:
-                try:
-                    self._process.wait(2.0)
-                except subprocess.TimeoutExpired:
-                    pass
+            child = self._child
+            if child is not None and child.idle_within(CANCEL_GRACE_S):
+                child.stop(2.0)
             self._discard()
         finally:
             self._lock.release()
 
     # -----------------------------------------------------------------------------------------
 
-    def _started(self) -> Connection:
-        """The connection to a live child, starting one if there is none."""
-        if self._alive() and self._connection is not None:
-            return self._connection
+    def _started(self) -> _Child:
+        """A live child, starting one if there is none."""
+        child = self._child
+        if child is not None and child.alive():
+            return child
         self._discard()
+        self._child = _Child(self._planner_args)
+        self.starts += 1
+        return self._child
+
+    def _discard(self) -> None:
+        """Forget the child, killing it if it still runs."""
+        child, self._child = self._child, None
+        if child is not None:
+            child.kill()
+
+
+class _Wait:
+    """One plan call waiting for its answer from the child (see :meth:`SolverProcess.plan`)."""
+
+    def __init__(self, owner: SolverProcess, child: _Child, request: int, box: queue.Queue,
+                 scenario: Scenario, warm_start: PlanResult | None,
+                 progress: Callable[[Progress], None] | None,
+                 cancel: threading.Event | None, started: float) -> None:
+        self.owner, self.child, self.request, self.box = owner, child, request, box
+        self.scenario, self.warm_start = scenario, warm_start
+        self.progress, self.cancel, self.started = progress, cancel, started
+        self.limit_at = time.monotonic() + scenario.solver.max_solve_time
+        self.cancelled_at = math.inf
+
+    def answer(self) -> PlanResult:
+        while True:
+            if (self.cancel is not None and self.cancel.is_set()
+                    and not math.isfinite(self.cancelled_at)):
+                self.child.cancel(self.request)
+                self.cancelled_at = time.monotonic()
+            try:
+                kind, payload = self.box.get(timeout=_POLL_S)
+            except queue.Empty:
+                if not self.child.alive():
+                    kind, payload = self._last_word()
+                else:
+                    kind, payload = "", None
+            if not kind:
+                stopped = self._overdue()
+                if stopped is not None:
+                    return stopped
+                continue
+            if kind == "progress" and self.progress is not None:
+                self.progress(payload)
+            elif kind == "result":
+                return payload
+            elif kind == "died":
+                self.owner._discard()
+                return self._failure("error", f"internal error: {payload}")
+
+    def _last_word(self) -> tuple[str, Any]:
+        """The message of a child that has ended: what it still sent, else that it died (its
+        reader says so once the socket closes; a grandchild may hold it open)."""
+        try:
+            return self.box.get(timeout=1.0)
+        except queue.Empty:
+            return "died", self.child.death()
+
+    def _overdue(self) -> PlanResult | None:
+        """The answer when the plan must end now without the child's, else None."""
+        now = time.monotonic()
+        current, phase, cancelled = self.child.doing()
+        if current != self.request or phase == _BUILDING:
+            # Building its NLP, or not begun (queued behind a build or a cancelled plan):
+            # answer on time and let the child go on; it skips or stops this request later.
+            if math.isfinite(self.cancelled_at):
+                return self._failure("cancelled", "cancelled: the solve was stopped on "
+                                     f"request {self._note(current, phase)}")
+            if now >= self.limit_at:
+                self.child.cancel(self.request)
+                return self._failure("timeout", "timeout: no plan within max_solve_time = "
+                                     f"{self.scenario.solver.max_solve_time} s "
+                                     f"{self._note(current, phase)}")
+            if phase == _SOLVING and now >= cancelled + CANCEL_GRACE_S:
+                # An earlier plan that ignores its cancel: replace the child, send this again.
+                self.owner._discard()
+                return None if self._resent() else self._failure(
+                    "error", "internal error: the solver process could not take the plan")
+            return None
+        if now >= min(self.limit_at + TIMEOUT_GRACE_S, self.cancelled_at + CANCEL_GRACE_S):
+            self.owner._discard()  # it did not stop when asked
+            return self._stopped()
+        return None
+
+    def _note(self, current: int, phase: str) -> str:
+        if phase != _BUILDING:
+            return "(before the solver process began it)"
+        what = "while it waited for" if current != self.request else "during"
+        return (f"({what} an NLP build in the solver process, which goes on: the next plan "
+                "uses the NLP)")
+
+    def _resent(self) -> bool:
+        try:
+            child = self.owner._started()
+            request, box = child.request("plan", self.scenario, self.warm_start)
+        except Exception:  # noqa: BLE001 - answered by the caller
+            return False
+        self.child.forget(self.request)
+        self.child, self.request, self.box = child, request, box
+        if math.isfinite(self.cancelled_at):
+            child.cancel(request)
+        return True
+
+    def _failure(self, status: str, message: str) -> PlanResult:
+        return PlanResult.failure(self.scenario, status, message, self.started)
+
+    def _stopped(self) -> PlanResult:
+        if math.isfinite(self.cancelled_at):
+            return self._failure("cancelled", "cancelled: the solve was stopped on request (the "
+                                 "solver process did not stop and was restarted)")
+        return self._failure(
+            "timeout", f"timeout: no plan within max_solve_time = "
+            f"{self.scenario.solver.max_solve_time} s (the solver process did not stop and "
+            "was restarted)")
+
+
+class _Child:
+    """One child process, the thread that reads its messages, and a mailbox per request.
+
+    Messages are ``(kind, request id, payload)``; the child works through its requests in
+    the order they were sent and says which one it works on with ``("phase", id, phase)``.
+    """
+
+    def __init__(self, planner_args: tuple) -> None:
         # A fresh interpreter running this module (not fork: a ROS node's DDS and executor
         # threads must not be copied; not multiprocessing's spawn: it re-runs the caller's
         # main script). One socket carries pickled requests one way and answers the other.
         ours, theirs = socket.socketpair()
-        command = [sys.executable, "-m", __name__, str(theirs.fileno()),
-                   repr(self._planner_args)]
+        command = [sys.executable, "-m", __name__, str(theirs.fileno()), repr(planner_args)]
         # The child imports exactly the modules this process has (e.g. an installed package
         # that was found through the start script's location, not through PYTHONPATH).
         env = {**os.environ, "PYTHONPATH": os.pathsep.join(p for p in sys.path if p)}
@@ -169,118 +311,124 @@ class SolverProcess:
                                              stdin=subprocess.DEVNULL, env=env)
         finally:
             theirs.close()
-        self.starts += 1
         self._connection = Connection(ours.detach())
-        return self._connection
+        self._send_lock = threading.Lock()  # a cancel may come from another thread
+        self._guard = threading.Lock()  # the fields below
+        self._next_id = 0
+        self._boxes: dict[int, queue.Queue] = {}
+        self._cancelled: dict[int, float] = {}  # request id -> monotonic time of its cancel
+        self._phase: tuple[int, str] = (0, _IDLE)
+        self._died: str | None = None
+        threading.Thread(target=self._read, name="solver-process-reader", daemon=True).start()
 
-    def _alive(self) -> bool:
-        return self._process is not None and self._process.poll() is None
+    @property
+    def pid(self) -> int:
+        return self._process.pid
 
-    def _send(self, connection: Connection, message: tuple) -> None:
-        with self._send_lock:
-            connection.send(message)
+    def alive(self) -> bool:
+        return self._died is None and self._process.poll() is None
 
-    def _send_cancel(self) -> None:
-        connection = self._connection
-        if connection is not None:
-            try:
-                self._send(connection, ("cancel",))
-            except OSError:
-                pass
+    def request(self, kind: str, *payload: Any) -> tuple[int, queue.Queue]:
+        """Send a request; its id and the mailbox its answers arrive in."""
+        with self._guard:
+            self._next_id += 1
+            request = self._next_id
+            box: queue.Queue = queue.Queue()
+            self._boxes[request] = box
+        self._send((kind, request, *payload))
+        return request, box
 
-    def _discard(self) -> None:
-        """Forget the child, killing it if it still runs."""
-        if self._alive():
-            self._process.kill()
-        if self._process is not None:
-            try:
-                self._process.wait(2.0)
-            except subprocess.TimeoutExpired:
-                pass
-        if self._connection is not None:
-            self._connection.close()
-        self._process = self._connection = None
+    def forget(self, request: int) -> None:
+        """The request has been answered: drop whatever the child still says about it."""
+        with self._guard:
+            self._boxes.pop(request, None)
 
-    def _next_message(self, connection: Connection) -> tuple[str, Any] | None:
-        """The child's next message, or None if it has sent none within a poll period.
-
-        Raises:
-            _ChildDied: the child is gone (the message says how); it has been discarded.
-        """
+    def cancel(self, request: int) -> None:
+        with self._guard:
+            self._cancelled.setdefault(request, time.monotonic())
         try:
-            if connection.poll(_POLL_S) or (not self._alive() and connection.poll(0)):
-                return connection.recv()
-        except (EOFError, OSError):
-            raise _ChildDied(self._died()) from None
-        if not self._alive():
-            raise _ChildDied(self._died())
-        return None
+            self._send(("cancel", request))
+        except OSError:
+            pass
 
-    def _receive(self, connection: Connection) -> tuple[str, Any]:
-        """The child's next message, however long it takes ("died", text if it died)."""
+    def cancel_all(self) -> None:
+        with self._guard:
+            requests = list(self._boxes)
+        for request in requests:
+            self.cancel(request)
+
+    def doing(self) -> tuple[int, str, float]:
+        """(the request the child works on, its phase, when that request was cancelled [s,
+        monotonic; inf if not])."""
+        with self._guard:
+            current, phase = self._phase
+            return current, phase, self._cancelled.get(current, math.inf)
+
+    def idle_within(self, timeout: float) -> bool:
+        """Whether the child finishes its requests within ``timeout`` [s]."""
+        deadline = time.monotonic() + timeout
+        while time.monotonic() < deadline:
+            with self._guard:
+                if self._phase[1] == _IDLE:
+                    return True
+            time.sleep(_POLL_S)
+        return False
+
+    def stop(self, timeout: float) -> None:
+        """Ask the child to end and wait up to ``timeout`` [s] for it."""
+        try:
+            self._send(("stop", 0))
+            self._process.wait(timeout)
+        except (OSError, subprocess.TimeoutExpired):
+            pass
+
+    def kill(self) -> None:
+        if self._process.poll() is None:
+            self._process.kill()
+        try:
+            self._process.wait(2.0)
+        except subprocess.TimeoutExpired:
+            pass
+
+    def _send(self, message: tuple) -> None:
+        with self._send_lock:
+            self._connection.send(message)
+
+    def _read(self) -> None:
         while True:
             try:
-                message = self._next_message(connection)
-            except _ChildDied as died:
-                return "died", str(died)
-            if message is not None:
-                return message
+                kind, request, payload = self._connection.recv()
+            except (EOFError, OSError, TypeError, ValueError):
+                break
+            with self._guard:
+                if kind == "phase":
+                    self._phase = (request, payload)
+                    # The child serves requests in order: earlier ones are done or skipped.
+                    done = [r for r in self._cancelled
+                            if r < request or (r == request and payload == _IDLE)]
+                    for r in done:
+                        del self._cancelled[r]
+                    continue
+                box = self._boxes.get(request)
+            if box is not None:
+                box.put((kind, payload))
+        self._connection.close()
+        text = self.death()
+        with self._guard:
+            self._died = text
+            boxes = list(self._boxes.values())
+        for box in boxes:
+            box.put(("died", text))
 
-    def _died(self) -> str:
+    def death(self) -> str:
+        """How the (ended) child ended, as a sentence."""
         try:
             code = self._process.wait(2.0)
         except subprocess.TimeoutExpired:
             code = None
-        self._discard()
         how = (f"was killed by signal {-code}" if code is not None and code < 0
                else f"ended with exit code {code}")
         return f"the solver process {how}; the next plan starts a new one"
-
-    def _await_result(
-        self,
-        connection: Connection,
-        scenario: Scenario,
-        progress: Callable[[Progress], None] | None,
-        cancel: threading.Event | None,
-        started: float,
-    ) -> PlanResult:
-        kill_at = time.monotonic() + scenario.solver.max_solve_time + TIMEOUT_GRACE_S
-        cancelled_at = math.inf
-        while True:
-            if cancel is not None and cancel.is_set() and not math.isfinite(cancelled_at):
-                self._send_cancel()
-                cancelled_at = time.monotonic()
-            try:
-                message = self._next_message(connection)
-            except _ChildDied as died:
-                return PlanResult.failure(scenario, "error", f"internal error: {died}", started)
-            if message is None:
-                if time.monotonic() >= min(kill_at, cancelled_at + CANCEL_GRACE_S):
-                    self._discard()  # it did not stop when asked
-                    return self._stopped(scenario, cancelled_at, started)
-                continue
-            kind, payload = message
-            if kind == "progress" and progress is not None:
-                progress(payload)
-            elif kind == "result":
-                return payload
-
-    @staticmethod
-    def _stopped(scenario: Scenario, cancelled_at: float, started: float) -> PlanResult:
-        if math.isfinite(cancelled_at):
-            return PlanResult.failure(
-                scenario, "cancelled", "cancelled: the solve was stopped on request (the "
-                "solver process did not stop and was restarted)", started,
-            )
-        return PlanResult.failure(
-            scenario, "timeout", f"timeout: no plan within max_solve_time = "
-            f"{scenario.solver.max_solve_time} s (the solver process did not stop and was "
-            "restarted)", started,
-        )
-
-
-class _ChildDied(Exception):
-    """The solver process is gone."""
 
 
 def _serve(connection: Connection, solver_options: dict | None,
@@ -288,50 +436,82 @@ def _serve(connection: Connection, solver_options: dict | None,
     """The child: answer requests until told to stop or the parent goes away.
 
     A reader thread takes every request as it comes, so that a cancel reaches the solve
-    while the main thread is busy in it; it clears the cancel flag before handing on a plan,
-    so a cancel that arrives too late for one plan cannot stop the next.
+    while the main thread is busy in it; a cancel names its request, so one that arrives too
+    late for one plan cannot stop the next, and a request cancelled before it began is
+    skipped.
     """
     # A terminal's Ctrl-C reaches the whole process group; the parent decides what stops.
     signal.signal(signal.SIGINT, signal.SIG_IGN)
-    cancel = threading.Event()
     requests: queue.Queue = queue.Queue()
+    guard = threading.Lock()
+    cancelled: set[int] = set()
+    running: dict[int, threading.Event] = {}
+    begun = [0]  # the newest request taken up: a cancel of an older one that is not running
+    # came too late and is dropped
 
     def read() -> None:
         while True:
             try:
                 request = connection.recv()
             except (EOFError, OSError):
-                request = ("stop",)
+                request = ("stop", 0)
             if request[0] == "cancel":
-                cancel.set()
+                with guard:
+                    if request[1] in running:
+                        running[request[1]].set()
+                    elif request[1] > begun[0]:
+                        cancelled.add(request[1])
                 continue
-            if request[0] == "plan":
-                cancel.clear()
             requests.put(request)
             if request[0] == "stop":
                 return
 
     threading.Thread(target=read, name="requests", daemon=True).start()
-    solver = Planner(solver_options, checks_per_interval)
+    phase = [0, _IDLE]  # the request being served and what it does when not building
+
+    def on_build(building: bool) -> None:
+        connection.send(("phase", phase[0], _BUILDING if building else phase[1]))
+
+    solver = Planner(solver_options, checks_per_interval, on_build=on_build)
     while True:
-        request = requests.get()
+        kind, request, *payload = requests.get()
+        if kind == "stop":
+            return
+        event = threading.Event()
+        with guard:
+            begun[0] = request
+            if request in cancelled:  # answered already: nothing waits for it
+                cancelled.discard(request)
+                continue
+            running[request] = event
+        phase[:] = [request, _BUILDING if kind == "build" else _SOLVING]
         try:
-            if request[0] == "stop":
-                return
-            if request[0] == "build":
-                try:
-                    connection.send(("built", solver.prepare(request[1])))
-                except Exception:  # noqa: BLE001 - reported to the parent
-                    connection.send(("build_failed", traceback.format_exc()))
-            elif request[0] == "plan":
-                _, scenario, warm_start = request
+            connection.send(("phase", request, phase[1]))
+            if kind == "build":
+                _build(connection, solver, request, payload[0])
+            elif kind == "plan":
+                scenario, warm_start = payload
                 result = solver.plan(
-                    scenario, warm_start=warm_start, cancel=cancel,
-                    progress=lambda update: connection.send(("progress", update)),
+                    scenario, warm_start=warm_start, cancel=event,
+                    progress=lambda update, r=request: connection.send(("progress", r, update)),
                 )
-                connection.send(("result", result))
+                connection.send(("result", request, result))
+            connection.send(("phase", request, _IDLE))
         except OSError:  # the parent has gone
             return
+        finally:
+            with guard:
+                running.pop(request, None)
+                cancelled.discard(request)
+
+
+def _build(connection: Connection, solver: Planner, request: int, scenario: Scenario) -> None:
+    try:
+        connection.send(("built", request, solver.prepare(scenario)))
+    except OSError:
+        raise
+    except Exception:  # noqa: BLE001 - reported to the parent
+        connection.send(("build_failed", request, traceback.format_exc()))
 
 
 if __name__ == "__main__":

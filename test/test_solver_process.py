@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import os
 import signal
 import subprocess
@@ -16,7 +17,7 @@ import pytest
 from collocation_planner.planner import Planner
 from collocation_planner.result import Progress, json_safe
 from collocation_planner.scenario import Scenario, load_scenario
-from collocation_planner.solver_process import CANCEL_GRACE_S, SolverProcess
+from collocation_planner.solver_process import SolverProcess
 
 CONFIG = Path(__file__).resolve().parents[1] / "config"
 NODES = 21
@@ -76,20 +77,63 @@ def test_cancel_stops_the_solve_and_the_next_plan_is_not_cancelled(
     assert solver.plan(seed).success
 
 
-def test_a_cancel_during_an_nlp_build_kills_and_replaces_the_process(
+#: A seed NLP whose build takes seconds (3 s here, about 2 s of it the fine NLP).
+BIG_NODES = 513
+
+
+def _big(seed: Scenario, max_solve_time: float | None = None) -> Scenario:
+    big = seed.replace(nodes=BIG_NODES)
+    if max_solve_time is None:
+        return big
+    return big.replace(solver=dataclasses.replace(big.solver, max_solve_time=max_solve_time))
+
+
+def test_a_cancel_during_an_nlp_build_answers_at_once_and_keeps_the_build(
     solver: SolverProcess, seed: Scenario
 ) -> None:
-    # Building the NLP has no iteration hook; a big one takes seconds.
-    big = seed.replace(nodes=1025)
+    solver.prepare(seed)
+    child = solver.pid
     cancel = threading.Event()
+    # A plan builds its own NLP first (no iteration hook there); the cancel comes meanwhile.
     threading.Timer(0.5, cancel.set).start()
-    started = time.monotonic()
-    result = solver.plan(big, cancel=cancel)
-    took = time.monotonic() - started
+    asked = time.monotonic()
+    result = solver.plan(_big(seed), cancel=cancel)
+    answered = time.monotonic() - asked
     assert result.status == "cancelled", result.message
-    assert "restarted" in result.message
-    assert took < 0.5 + CANCEL_GRACE_S + 3.0, took
-    assert solver.plan(seed).success and solver.starts == 2
+    assert "during an NLP build" in result.message
+    # The child went on building: preparing the same shape now only waits for that build.
+    assert solver.prepare(_big(seed)) == 0.0
+    built = time.monotonic() - asked
+    print(f"cancel answered after {answered:.2f} s, the build ended after {built:.2f} s")
+    assert answered < 0.5 * built
+    assert solver.pid == child and solver.starts == 1
+
+
+def test_a_plan_queued_behind_a_build_answers_at_its_limit_and_keeps_the_build(
+    solver: SolverProcess, seed: Scenario
+) -> None:
+    # The planner node's start-up build: prepare() on one thread, a plan on another.
+    build: dict[str, float] = {}
+    started = time.monotonic()
+
+    def prepare() -> None:
+        build["time"] = solver.prepare(_big(seed))
+        build["ended"] = time.monotonic() - started
+
+    building = threading.Thread(target=prepare)
+    building.start()
+    time.sleep(0.2)
+    result = solver.plan(_big(seed, max_solve_time=0.5))
+    answered = time.monotonic() - started
+    child = solver.pid
+    building.join()
+    print(f"timeout answered after {answered:.2f} s, the build ended after "
+          f"{build['ended']:.2f} s")
+    assert result.status == "timeout", result.message
+    assert build["time"] > 0.0 and answered < build["ended"]
+    assert solver.prepare(_big(seed)) == 0.0
+    assert solver.pid == child and solver.starts == 1
+    assert solver.plan(seed).success, "the queued plan's late answer is not taken as this one's"
 
 
 def test_a_killed_process_answers_error_and_the_next_plan_starts_a_new_one(
