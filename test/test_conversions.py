@@ -385,6 +385,38 @@ def test_a_plan_paths_goal_becomes_a_validated_request() -> None:
         plan_request_from_goal(caught_radius, ("a",))
 
 
+@pytest.mark.parametrize(
+    ("fields", "named"),
+    [
+        ({"max_solve_time": 1e300}, "max_solve_time = 1e+300: must be > 0 and <= 86400 [s]"),
+        ({"use_goal": True, "goal_x": 1e300, "goal_y": 0.0, "goal_radius": 1.0},
+         "goal_x = 1e+300: must be >= -1e+06 and <= 1e+06 [m]"),
+        ({"use_goal": True, "goal_x": 0.0, "goal_y": 0.0, "goal_radius": 2e6},
+         "goal_radius = 2000000.0: must be > 0 and <= 1e+06 [m]"),
+        ({"start_vehicles": ["a"], "start_poses": [pose_to_msg(Pose(5e6, 0.0, 0.0), "map",
+                                                               STAMP)]},
+         "start_poses[0].pose.position.x = 5000000.0: must be >= -1e+06 and <= 1e+06 [m]"),
+        ({"start_vehicles": ["b"], "start_poses": [pose_to_msg(START, "odom", STAMP)]},
+         "start_poses[0].header.frame_id = 'odom': the planner works in 'map'"),
+    ],
+)
+def test_an_out_of_range_goal_field_is_named_as_the_goals(fields: dict, named: str) -> None:
+    from collocation_planner.ros.conversions import plan_request_from_goal
+    from collocation_planner_msgs.action import PlanPaths
+
+    with pytest.raises(ConversionError) as raised:
+        plan_request_from_goal(PlanPaths.Goal(**fields), ("a", "b"), "map")
+    assert named in str(raised.value)
+
+
+def test_a_start_pose_without_a_frame_is_taken_in_the_planners() -> None:
+    from collocation_planner.ros.conversions import plan_request_from_goal
+    from collocation_planner_msgs.action import PlanPaths
+
+    goal = PlanPaths.Goal(start_vehicles=["a"], start_poses=[pose_to_msg(START, "", STAMP)])
+    assert plan_request_from_goal(goal, ("a",), "map").starts["a"].x == START.x
+
+
 def test_the_action_result_carries_the_outcome_and_its_code() -> None:
     from collocation_planner.ros.answers import to_result
     from collocation_planner_msgs.action import PlanPaths

@@ -150,8 +150,8 @@ def test_a_new_goal_preempts_the_running_one(action: Action) -> None:
     assert status == GoalStatus.STATUS_SUCCEEDED and result.error_code == Result.NONE
 
 
-def _start(pose: Pose) -> PoseStamped:
-    return pose_to_msg(pose, "map", PoseStamped().header.stamp)
+def _start(pose: Pose, frame_id: str = "map") -> PoseStamped:
+    return pose_to_msg(pose, frame_id, PoseStamped().header.stamp)
 
 
 @pytest.mark.parametrize(
@@ -166,6 +166,14 @@ def _start(pose: Pose) -> PoseStamped:
         ({"use_goal": True, "goal_x": 25.0, "goal_y": 15.0, "goal_radius": 0.0},
          Result.INVALID_REQUEST, "goal_radius = 0.0: must be > 0"),
         ({"max_solve_time": -1.0}, Result.INVALID_REQUEST, "max_solve_time = -1.0"),
+        # Out of the parameter table's ranges: the goal's fields, not the node's parameters.
+        ({"max_solve_time": 1e300}, Result.INVALID_REQUEST, "max_solve_time = 1e+300: must be"),
+        ({"use_goal": True, "goal_x": 1e300, "goal_y": 15.0, "goal_radius": 7.0},
+         Result.INVALID_REQUEST, "goal_x = 1e+300: must be >= -1e+06 and <= 1e+06 [m]"),
+        ({"start_vehicles": ["rover2"], "start_poses": [_start(Pose(5e6, 0.0, 0.0))]},
+         Result.INVALID_REQUEST, "start_poses[0].pose.position.x = 5000000.0: must be"),
+        ({"start_vehicles": ["rover1"], "start_poses": [_start(Pose(0.0, 0.0, 0.0), "odom")]},
+         Result.INVALID_REQUEST, "start_poses[0].header.frame_id = 'odom'"),
         # Inside the seed's obstacle 0 at (12.5, 6.5), radius 3.5.
         ({"start_vehicles": ["rover2"], "start_poses": [_start(Pose(12.0, 6.0, 0.0))]},
          Result.START_OCCUPIED, "start (rover2) = (12.0, 6.0)"),

@@ -598,13 +598,24 @@ class PlanRequest:
     max_solve_time: float = 0.0
 
 
-def plan_request_from_goal(goal: Any, vehicle_names: Sequence[str]) -> PlanRequest:
-    """Validate a ``PlanPaths.Goal``.
+def plan_request_from_goal(goal: Any, vehicle_names: Sequence[str],
+                           frame_id: str | None = None) -> PlanRequest:
+    """Validate a ``PlanPaths.Goal``: every number against the range of its scenario
+    parameter (:data:`~collocation_planner.parameters.PARAMETERS`: ``start.x``, ``goal.x``,
+    ``goal.radius``, ``max_solve_time`` ...), so that a bad field is named as the goal's.
+
+    Args:
+        goal: the goal message.
+        vehicle_names: the planner's vehicles.
+        frame_id: the planner's frame; a start pose stamped in another frame is refused
+            (the planner has no transforms), one with an empty ``frame_id`` is taken as in
+            it. None accepts every frame.
 
     Raises:
         ConversionError: naming the goal field and value: starts for unknown or repeated
-            vehicles, a different number of names and poses, NaN/inf anywhere, a goal radius
-            <= 0, a negative max_solve_time.
+            vehicles, a different number of names and poses, a start pose in another frame,
+            NaN/inf anywhere, a coordinate beyond the parameter table's range, a goal radius
+            <= 0, a max_solve_time < 0 or beyond its range.
     """
     names = list(goal.start_vehicles)
     if len(names) != len(goal.start_poses):
@@ -617,16 +628,36 @@ def plan_request_from_goal(goal: Any, vehicle_names: Sequence[str]) -> PlanReque
                                   f"is not one of the planner's vehicles {list(vehicle_names)}")
         if name in starts:
             raise ConversionError(f"start_vehicles[{i}]", name, "names a vehicle twice")
-        starts[name] = pose_from_msg(pose, f"start_poses[{i}]")
+        label = f"start_poses[{i}]"
+        stamped = pose.header.frame_id
+        if frame_id is not None and stamped and stamped != frame_id:
+            raise ConversionError(f"{label}.header.frame_id", stamped,
+                                  f"the planner works in '{frame_id}' and has no transforms: "
+                                  f"send start poses in '{frame_id}' (or with an empty "
+                                  "frame_id)")
+        starts[name] = pose_from_msg(pose, label)
+        for axis in ("x", "y"):
+            _goal_number(f"start.{axis}", getattr(starts[name], axis),
+                         f"{label}.pose.position.{axis}")
     circle = None
     if goal.use_goal:
-        for name in ("goal_x", "goal_y", "goal_radius"):
-            if not math.isfinite(getattr(goal, name)):
-                raise ConversionError(name, getattr(goal, name), "must be finite")
-        if goal.goal_radius <= 0.0:
-            raise ConversionError("goal_radius", goal.goal_radius, "must be > 0")
-        circle = Circle(goal.goal_x, goal.goal_y, goal.goal_radius)
-    if not math.isfinite(goal.max_solve_time) or goal.max_solve_time < 0.0:
-        raise ConversionError("max_solve_time", goal.max_solve_time,
-                              "must be a finite number >= 0 (0: the node's max_solve_time)")
-    return PlanRequest(starts, circle, float(goal.max_solve_time))
+        values = [_goal_number(row, getattr(goal, name), name) for row, name in
+                  (("goal.x", "goal_x"), ("goal.y", "goal_y"), ("goal.radius", "goal_radius"))]
+        circle = Circle(*values)
+    max_solve_time = float(goal.max_solve_time)
+    if max_solve_time != 0.0:
+        _goal_number("max_solve_time", max_solve_time, "max_solve_time",
+                     " (or 0: the node's max_solve_time)")
+    return PlanRequest(starts, circle, max_solve_time)
+
+
+def _goal_number(row: str, value: float, field_name: str, note: str = "") -> float:
+    """``value`` checked against the parameter table's row ``row``, named ``field_name``.
+
+    Raises:
+        ConversionError: not finite or out of the row's range.
+    """
+    try:
+        return check_number(row, float(value), field_name)
+    except ParameterError as error:
+        raise ConversionError(field_name, value, error.reason + note) from None

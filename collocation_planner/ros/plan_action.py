@@ -48,7 +48,8 @@ class PlanPathsServer:
     def _execute(self, goal_handle: Any) -> Any:
         node = self._node
         try:
-            request = plan_request_from_goal(goal_handle.request, node.vehicle_names)
+            request = plan_request_from_goal(goal_handle.request, node.vehicle_names,
+                                             node.values["frame_id"])
         except ConversionError as error:
             node.get_logger().warning(f"plan_paths: refused goal: {error}")
             goal_handle.abort()
