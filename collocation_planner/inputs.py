@@ -17,6 +17,7 @@ from typing import Any
 
 from .receding import ReplanRequest, replan_world
 from .scenario import Circle, Pose, Scenario, ScenarioError
+from .simulate import GOAL_TOLERANCE
 
 __all__ = [
     "OBSTACLE_NAMESPACE",
@@ -28,6 +29,7 @@ __all__ = [
     "brief",
     "obstacle_store",
     "obstacles_from_store",
+    "vehicles_in_goal",
     "warm_start_allowed",
     "world_scenario",
 ]
@@ -90,6 +92,18 @@ def world_scenario(
                       for key in sorted(store))
     return base.replace(starts=poses, obstacles=obstacles,
                         goal=base.goal if goal is None else goal)
+
+
+def vehicles_in_goal(scenario: Scenario) -> bool:
+    """Whether every vehicle of ``scenario`` starts inside its goal circle, as a plan's
+    checks count one in (within :data:`~.simulate.GOAL_TOLERANCE` [m]): nothing to plan.
+
+    Such a plan would be a few hundredths of a second long, its stream points closer than
+    any follower accepts; a node answers it at once instead (docs/answer_limits.md).
+    """
+    goal = scenario.goal
+    return all(math.hypot(start.x - goal.x, start.y - goal.y) <= goal.radius + GOAL_TOLERANCE
+               for start in scenario.starts)
 
 
 def warm_start_allowed(previous: Scenario, scenario: Scenario,

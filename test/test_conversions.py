@@ -365,6 +365,28 @@ def test_a_failed_plan_answers_its_reason_and_no_numbers_that_are_not_numbers() 
     assert refused == {"success": False, "status": "busy", "error": "busy: solving"}
 
 
+def test_vehicles_inside_the_goal_are_answered_as_a_success_without_a_solve() -> None:
+    from collocation_planner.inputs import vehicles_in_goal
+    from collocation_planner.ros.answers import error_code, to_result
+    from collocation_planner_msgs.action import PlanPaths
+
+    inside = Scenario(vehicle_names=("rover1",), starts=(Pose(3.5, 4.0, 0.2),),
+                      goal=Circle(3.0, 4.0, 1.0), vehicle=VEHICLE)
+    assert vehicles_in_goal(inside)
+    assert not vehicles_in_goal(inside.with_starts([Pose(4.0 + 1e-3, 4.0, 0.2)]))
+    from collocation_planner.ros.conversions import samples_to_path
+
+    path = samples_to_path([0.0], [3.5], [4.0], [0.2], "map", STAMP)
+    outcome = PlanOutcome.at_goal(inside, {"rover1": "request"}, {}, (path,), 0.01)
+    answer = json.loads(json.dumps(to_json(outcome)))
+    assert answer["success"] is True and answer["status"] == "at_goal"
+    assert answer["final_time"] == 0.0 and answer["vehicles"][0]["x"] == 3.5
+    result = to_result(outcome)
+    assert error_code(outcome) == PlanPaths.Result.NONE == result.error_code
+    assert list(result.vehicle_names) == ["rover1"] and len(result.paths) == 1
+    assert list(result.steering) == [] and duration_to_seconds(result.final_time) == 0.0
+
+
 # -- the PlanPaths action ---------------------------------------------------------------------
 
 

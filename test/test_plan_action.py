@@ -21,6 +21,7 @@ from collocation_planner.ros.conversions import (
     path_to_arrays,
     pose_to_msg,
     stamp_to_seconds,
+    steering_from_msg,
 )
 from collocation_planner.scenario import Pose
 from collocation_planner_msgs.action import PlanPaths
@@ -215,3 +216,39 @@ def test_a_goal_just_big_enough_for_the_fleet_is_planned(action: Action) -> None
         assert math.hypot(x[-1] - 25.0, y[-1] - 15.0) <= 1.2 + 1e-6
     assert math.dist((ends[0][0][-1], ends[0][1][-1]),
                      (ends[1][0][-1], ends[1][1][-1])) >= 2.25 - 1e-3
+
+
+def test_vehicles_inside_the_goal_get_at_once_a_plan_that_holds_them(action: Action) -> None:
+    # As after a replay ended: every vehicle is inside the goal circle already.
+    kept = action.latest_plan_stamp()
+    starts = {"rover1": Pose(24.0, 15.0, 0.3), "rover2": Pose(26.5, 15.2, -1.0)}
+    status, result = action.run(
+        start_vehicles=list(starts), start_poses=[_start(p) for p in starts.values()],
+        use_goal=True, goal_x=25.0, goal_y=15.0, goal_radius=3.0)
+    assert status == GoalStatus.STATUS_SUCCEEDED, result.error_msg
+    assert result.error_code == Result.NONE and result.status == "at_goal"
+    assert duration_to_seconds(result.final_time) == 0.0 and list(result.steering) == []
+    assert list(result.vehicle_names) == action.names
+    for path, pose in zip(result.paths, starts.values()):
+        t, x, y, yaw = path_to_arrays(path)
+        assert t.tolist() == [0.0] and path.header.frame_id == "map"
+        assert (x[0], y[0], yaw[0]) == pytest.approx((pose.x, pose.y, pose.yaw), abs=1e-9)
+    assert action.latest_plan_stamp() == kept, "nothing to publish: the last plan stays"
+
+
+def test_every_stream_the_planner_answers_passes_the_simulators_check(action: Action) -> None:
+    # rover1 a millimetre outside the goal: the fastest plan lasts hundredths of a second,
+    # too short for a stream whose points must be 1 ms apart.
+    kept = action.latest_plan_stamp()
+    starts = {"rover1": Pose(25.0 - 3.001, 15.0, 0.0), "rover2": Pose(26.5, 15.2, -1.0)}
+    status, result = action.run(
+        start_vehicles=list(starts), start_poses=[_start(p) for p in starts.values()],
+        use_goal=True, goal_x=25.0, goal_y=15.0, goal_radius=3.0)
+    if result.error_code == Result.NONE:
+        for name, stream in zip(result.vehicle_names, result.steering):
+            steering_from_msg(stream, f"/{name}/steering")  # what the simulator applies
+        return
+    assert status == GoalStatus.STATUS_ABORTED
+    assert result.error_code == Result.SOLVER_FAILED and result.status == "stream_refused"
+    assert "/rover" in result.error_msg and "after the previous point" in result.error_msg
+    assert list(result.steering) == [] and action.latest_plan_stamp() == kept

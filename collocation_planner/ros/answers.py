@@ -3,8 +3,9 @@ service's JSON document and the ``PlanPaths`` action result.
 
 Both forms are made from the same outcome, so the service and the action cannot disagree.
 The status words (``invalid_world``, ``stale_pose``, ``busy``, ``cancelled``, ``preempted``,
-``timeout``, ``no_route``, ``error``, Ipopt's statuses ...) are the error vocabulary; the
-action's ``error_code`` is a function of them (:func:`error_code`).
+``timeout``, ``no_route``, ``error``, ``stream_refused``, Ipopt's statuses ...) are the error
+vocabulary; the action's ``error_code`` is a function of them (:func:`error_code`).
+``at_goal`` is a success without a solve: every vehicle is inside the goal already.
 """
 
 from __future__ import annotations
@@ -25,8 +26,13 @@ from .conversions import seconds_to_duration
 if TYPE_CHECKING:
     from ..result import PlanResult
 
-__all__ = ["PlanOutcome", "error_code", "progress_document", "to_feedback", "to_json",
-           "to_result"]
+__all__ = ["AT_GOAL", "PlanOutcome", "error_code", "progress_document", "refused_stream",
+           "to_feedback", "to_json", "to_result"]
+
+#: The status of a plan call whose vehicles are all inside the goal already: answered at once
+#: with success, final time 0 and a one-pose path per vehicle (where it is), and nothing
+#: published, as Nav2's planners answer a goal equal to the start.
+AT_GOAL = "at_goal"
 
 #: Status words of failures that are not the solver's, and their PlanPaths result codes.
 _CODES = {
@@ -39,6 +45,7 @@ _CODES = {
     "no_route": "NO_ROUTE",
     "busy": "BUSY",
     "error": "UNKNOWN",
+    "stream_refused": "SOLVER_FAILED",
 }
 
 
@@ -82,7 +89,14 @@ class PlanOutcome:
 
     @property
     def success(self) -> bool:
-        return self.result is not None and self.result.success
+        return self.status == AT_GOAL or (self.result is not None and self.result.success)
+
+    @classmethod
+    def at_goal(cls, scenario: Scenario, sources: dict[str, str], inputs: dict[str, Any],
+                paths: tuple[Any, ...], wall_time_s: float) -> PlanOutcome:
+        """Every vehicle of ``scenario`` is inside its goal: ``paths`` hold each where it is."""
+        return cls(status=AT_GOAL, scenario=scenario, sources=sources, inputs=inputs,
+                   wall_time_s=wall_time_s, paths=paths)
 
     @classmethod
     def shutting_down(cls) -> PlanOutcome:
@@ -107,6 +121,16 @@ class PlanOutcome:
         return dataclasses.replace(outcome, obstacle=getattr(error, "obstacle", None))
 
 
+def refused_stream(result: PlanResult, error: Any) -> PlanResult:
+    """``result`` as a failure (``stream_refused``): a steering stream of its plan would be
+    refused by the follower (``error``, a ConversionError naming topic, point and value), so
+    it is not published."""
+    return dataclasses.replace(
+        result, success=False, status="stream_refused",
+        message=f"the plan (tf = {result.final_time:.3g} s) is not published: its follower "
+                f"would refuse the steering stream: {error}")
+
+
 def to_json(outcome: PlanOutcome) -> dict[str, Any]:
     """The Trigger service's JSON answer (README "The plan answer").
 
@@ -116,6 +140,16 @@ def to_json(outcome: PlanOutcome) -> dict[str, Any]:
     (vx, vy) and the input report. Without: ``success`` (false), ``status``,
     ``error``, the details and, where the inputs were read, the input report.
     """
+    if outcome.status == AT_GOAL:
+        scenario = outcome.scenario
+        return json_safe({
+            "success": True, "status": AT_GOAL, "final_time": 0.0,
+            "message": "every vehicle is inside the goal already: nothing to plan",
+            "vehicles": [{"name": name, "x": pose.x, "y": pose.y, "yaw": pose.yaw}
+                         for name, pose in zip(scenario.vehicle_names, scenario.starts)],
+            "wall_time_s": outcome.wall_time_s, "start_sources": outcome.sources,
+            "goal": [scenario.goal.x, scenario.goal.y, scenario.goal.radius],
+            **outcome.inputs})
     if outcome.result is None:
         return json_safe({"success": False, "status": outcome.status, "error": outcome.error,
                           **outcome.details, **outcome.inputs})
@@ -170,6 +204,10 @@ def to_result(outcome: PlanOutcome) -> Any:
     result = PlanPaths.Result(error_code=error_code(outcome), error_msg=outcome.error,
                               status=outcome.status)
     result.planning_time = seconds_to_duration(outcome.wall_time_s)
+    if outcome.status == AT_GOAL:
+        result.vehicle_names = list(outcome.scenario.vehicle_names)
+        result.paths = list(outcome.paths)  # final_time 0, no steering: nothing to drive
+        return result
     plan = outcome.result
     if plan is not None:
         result.iterations = int(plan.iterations)

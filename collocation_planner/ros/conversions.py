@@ -59,6 +59,7 @@ __all__ = [
     "stamp_nanoseconds",
     "stamp_to_seconds",
     "steering_from_msg",
+    "steering_streams",
     "yaw_from_quaternion",
 ]
 
@@ -539,6 +540,23 @@ def steering_from_msg(
     return SteeringCommand(
         stamp_nanoseconds(msg.header.stamp), np.array(times), np.array(angles),
         np.array(rates) if quintic else None, np.array(accelerations) if quintic else None)
+
+
+def steering_streams(scenario: Scenario, plans: Sequence[VehiclePlan],
+                     stamp: Time) -> tuple[JointTrajectory, ...]:
+    """Each plan's steering stream (:func:`plan_to_steering`), checked by the rule every
+    follower applies to it (:func:`steering_from_msg`, the simulator node's own check), so
+    that the planner never publishes a stream its follower refuses.
+
+    Raises:
+        ConversionError: a stream the follower would refuse, naming its topic, the point and
+            the value (e.g. a plan so short that its points are under 1 ms apart).
+    """
+    streams = tuple(plan_to_steering(plan, scenario.frame_id, stamp) for plan in plans)
+    for plan, stream in zip(plans, streams):
+        steering_from_msg(stream, f"/{plan.name}/steering",
+                          scenario.limits(plan.name).max_steering)
+    return streams
 
 
 # ---------------------------------------------------------------------------------------------

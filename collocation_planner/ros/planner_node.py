@@ -28,17 +28,19 @@ from std_msgs.msg import String
 from trajectory_msgs.msg import JointTrajectory
 from visualization_msgs.msg import MarkerArray
 
-from ..inputs import PlannerInputs, obstacle_store, warm_start_allowed
+from ..inputs import PlannerInputs, obstacle_store, vehicles_in_goal, warm_start_allowed
 from ..plan_gate import PlanGate, Ticket
 from ..receding import ReplanRequest
 from ..scenario import OBSTACLE_AXES, Circle, Pose, ScenarioError
 from ..solver_process import SolverProcess
-from .answers import PlanOutcome, progress_document
+from .answers import PlanOutcome, progress_document, refused_stream
 from .conversions import (
+    ConversionError,
     plan_markers,
     plan_to_path,
-    plan_to_steering,
+    samples_to_path,
     stamp_to_seconds,
+    steering_streams,
 )
 from .main import run_node
 from .params import (
@@ -206,6 +208,8 @@ class PlannerNode(Node):
             self.get_logger().warning(f"cannot plan the current world: {error}")
             return PlanOutcome.invalid("invalid_world", error,
                                        "the current world cannot be planned", self._inputs, now)
+        if replan is None and vehicles_in_goal(scenario):
+            return self._at_goal(ticket, scenario, sources)
         if warm is None and self._last_good is not None and warm_start_allowed(
                 self._last_good[0], scenario,
                 lambda a, b: self._planner.shape_for(a) == self._planner.shape_for(b)):
@@ -216,12 +220,17 @@ class PlannerNode(Node):
             f"{'warm' if warm is not None else 'cold'} start")
         result = self._planner.plan(scenario, warm_start=warm, cancel=ticket.event,
                                     progress=partial(self._on_progress, progress))
-        status = ticket.status(result.status)
         stamp = self.get_clock().now().to_msg()
         paths, steering, streams_s = (), (), None
         if result.success:
-            paths, steering, streams_s = self._publish(
-                scenario, result.vehicles, stamp, ticket.started)
+            try:
+                steering = steering_streams(scenario, result.vehicles, stamp)
+            except ConversionError as error:
+                result = refused_stream(result, error)
+        status = ticket.status(result.status)
+        if result.success:
+            paths, streams_s = self._publish(
+                scenario, result.vehicles, steering, stamp, ticket.started)
             self._last_good = (scenario, result, time.monotonic())
             self.get_logger().info(f"plan: tf = {result.final_time:.2f} s, {result.iterations} "
                                    f"iterations; {result.checks}")
@@ -249,16 +258,29 @@ class PlannerNode(Node):
         if forward is not None:
             forward(progress)
 
-    def _publish(self, scenario: Any, plans: Any, stamp: Any,
-                 started: float) -> tuple[tuple, tuple, float]:
-        """Publish a good plan; returns the Path and JointTrajectory messages sent and the
-        time from ``started`` [s, monotonic] until the steering streams were out [s].
+    def _at_goal(self, ticket: Ticket, scenario: Any, sources: dict[str, str]) -> PlanOutcome:
+        """Every vehicle is inside the goal: the answer holds each where it is, and nothing
+        is published (a plan would last hundredths of a second, its stream points closer
+        than a follower accepts)."""
+        stamp = self.get_clock().now().to_msg()
+        paths = tuple(samples_to_path([0.0], [pose.x], [pose.y], [pose.yaw], scenario.frame_id,
+                                      stamp) for pose in scenario.starts)
+        self.get_logger().info("plan: every vehicle is inside the goal already; nothing to "
+                               "plan, nothing published")
+        now = time.monotonic()
+        return PlanOutcome.at_goal(scenario, sources, self._inputs.report(now), paths,
+                                   now - ticket.started)
+
+    def _publish(self, scenario: Any, plans: Any, steering: tuple, stamp: Any,
+                 started: float) -> tuple[tuple, float]:
+        """Publish a good plan and its checked ``steering`` streams; returns the Path
+        messages sent and the time from ``started`` [s, monotonic] until the steering
+        streams were out [s].
 
         The streams go first, since the vehicles wait for them; the dense paths (a
         simulator compares a replay with them when it ends) and the markers follow.
         """
         frame = scenario.frame_id
-        steering = tuple(plan_to_steering(plan, frame, stamp) for plan in plans)
         for plan, stream in zip(plans, steering):
             self._steering_publishers[plan.name].publish(stream)
         streams_s = time.monotonic() - started
@@ -267,7 +289,7 @@ class PlannerNode(Node):
         for plan, path in zip(plans, paths):
             self._path_publishers[plan.name].publish(path)
         self._markers_publisher.publish(plan_markers(scenario, plans, frame, stamp))
-        return paths, steering, streams_s
+        return paths, streams_s
 
     def close(self) -> None:
         """Stop a running solve and let its call answer (the context is still valid), then
