@@ -143,11 +143,12 @@ class SolverProcess:
                     scenario, "error", "internal error: the solver process could not take the "
                     f"plan: {type(error).__name__}: {error}", started,
                 )
+            waiting = _Wait(self, child, request, box, scenario, warm_start, progress, cancel,
+                            started)
             try:
-                return _Wait(self, child, request, box, scenario, warm_start, progress,
-                             cancel, started).answer()
+                return waiting.answer()
             finally:
-                child.forget(request)
+                waiting.child.forget(waiting.request)  # it may have been sent again
 
     def close(self) -> None:
         """Stop the child (a running plan is cancelled first; a build is not waited for)."""

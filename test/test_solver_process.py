@@ -95,7 +95,7 @@ def test_a_cancel_during_an_nlp_build_answers_at_once_and_keeps_the_build(
     child = solver.pid
     cancel = threading.Event()
     # A plan builds its own NLP first (no iteration hook there); the cancel comes meanwhile.
-    threading.Timer(0.5, cancel.set).start()
+    threading.Timer(0.2, cancel.set).start()
     asked = time.monotonic()
     result = solver.plan(_big(seed), cancel=cancel)
     answered = time.monotonic() - asked
