@@ -16,6 +16,7 @@ from pathlib import Path
 
 import pytest
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
+from geometry_msgs.msg import PoseStamped
 from lifecycle_msgs.msg import State, Transition
 from lifecycle_msgs.srv import ChangeState, GetState
 from std_msgs.msg import String
@@ -45,6 +46,8 @@ class Lifecycle(harness.NodeGroup):
         self.test.collect(SimulatorReport, "/vehicle_simulator/replay_report", latched=True)
         self.test.collect(String, f"{NODE}/progress")
         self.test.collect(PlanProgress, f"{NODE}/plan_progress")
+        for name in self.names:
+            self.test.collect(PoseStamped, f"/{name}/pose")
         super().connect()
 
     def state(self, node: str = NODE) -> tuple[int, str]:
@@ -56,6 +59,10 @@ class Lifecycle(harness.NodeGroup):
         return self.test.call(ChangeState, f"{node}/change_state", request, 30.0).success
 
     def goal(self, goal: PlanPaths.Goal | None = None, node: str = NODE) -> harness.GoalCall:
+        """A goal to ``node``; to the simulated fleet's planner from the starts (a fleet
+        inside the goal already is answered without a solve)."""
+        if node == NODE and self.simulator is not None and self.simulator.alive():
+            harness.reset_simulator(self.test, self.names, self.scenario.starts)
         return self.test.send_goal(PlanPaths, f"{node}/plan_paths", goal or PlanPaths.Goal(),
                                    30.0)
 

@@ -136,8 +136,9 @@ def _planner_state(health: PlannerHealth) -> Status:
     values["state"] = "idle"
     if record.plans == 0:
         return Status(OK, name, "idle, no plan yet", values)
+    iterations = "no" if record.last_iterations is None else record.last_iterations
     return Status(OK, name, f"idle; the last plan took {record.last_planning_time_s:.2f} s, "
-                  f"{record.last_iterations} iterations", values)
+                  f"{iterations} iterations", values)
 
 
 def _solver_status(health: PlannerHealth) -> Status:

@@ -28,17 +28,19 @@ from collocation_planner.problem.scenario import OBSTACLE_AXES, Scenario
 from collocation_planner.runtime.inputs import PlannerInputs, obstacle_store
 from collocation_planner_msgs.msg import PlanProgress
 
-from .answers import progress_document, progress_message
-from .conversions import plan_markers, plan_to_path, plan_to_steering
+from .answers import PlanOutcome, progress_document, progress_message
+from .conversions import plan_markers, plan_to_path, samples_to_path
 from .params import scenario_of
 from .planner_inputs import PlannerSubscriptions
 from .qos import LATCHED
 from .replanner import Replanner
 
-__all__ = ["GRAPH_SCAN_PERIOD", "PlannerInterfaces"]
+__all__ = ["GRAPH_SCAN_PERIOD", "PROGRESS_PERIOD", "PlannerInterfaces"]
 
 #: How often the graph is scanned for pose topics of vehicles not in the scenario [s].
 GRAPH_SCAN_PERIOD = 2.0
+#: Progress messages at most this often [s] (Ipopt iterates every few ms).
+PROGRESS_PERIOD = 0.05
 _OBSTACLE_PARAMETERS = {f"obstacles.{axis}" for axis in OBSTACLE_AXES}
 
 
@@ -55,6 +57,7 @@ class PlannerInterfaces:
                  solver: Any) -> None:
         self._node = node
         self._solver = solver
+        self._last_progress = 0.0
         names = scenario.vehicle_names
         self.inputs = PlannerInputs(names, scenario.obstacles)
         self.subscriptions = PlannerSubscriptions(
@@ -96,23 +99,44 @@ class PlannerInterfaces:
         if "replan_period" in changed and active:
             self.replanner.restart()
 
-    def publish_progress(self, progress: Any, stamp: Any) -> None:
+    def publish_progress(self, progress: Any, stamp: Any) -> bool:
         """One Ipopt iteration (a :class:`~collocation_planner.simulation.result.Progress`) on
-        ``~/progress`` (JSON) and ``~/plan_progress`` (typed)."""
+        ``~/progress`` (JSON) and ``~/plan_progress`` (typed), at most every
+        :data:`PROGRESS_PERIOD` (every stage start); whether it was published."""
+        now = time.monotonic()
+        if now - self._last_progress < PROGRESS_PERIOD and progress.iteration != 0:
+            return False
+        self._last_progress = now
         counts = self.inputs.pose_counts()
         self.progress.publish(String(data=json.dumps(progress_document(progress, counts))))
         self.typed_progress.publish(progress_message(progress, counts, stamp))
+        return True
 
-    def publish(self, scenario: Scenario, plans: Any, stamp: Any,
-                started: float) -> tuple[tuple, tuple, float]:
-        """Publish a good plan; returns the Path and JointTrajectory messages sent and the
-        time from ``started`` [s, monotonic] until the steering streams were out [s].
+    def at_goal(self, scenario: Scenario, sources: dict[str, str],
+                started: float) -> PlanOutcome:
+        """Every vehicle is inside the goal: the answer holds each where it is, and nothing
+        is published (a plan would last hundredths of a second, its stream points closer
+        than a follower accepts). ``started``: the call's start [s, monotonic]."""
+        node = self._node
+        stamp = node.get_clock().now().to_msg()
+        paths = tuple(samples_to_path([0.0], [pose.x], [pose.y], [pose.yaw], scenario.frame_id,
+                                      stamp) for pose in scenario.starts)
+        node.get_logger().info("plan: every vehicle is inside the goal already; nothing to "
+                               "plan, nothing published")
+        now = time.monotonic()
+        return PlanOutcome.at_goal(scenario, sources, self.inputs.report(now), paths,
+                                   now - started)
+
+    def publish(self, scenario: Scenario, plans: Any, steering: tuple, stamp: Any,
+                started: float) -> tuple[tuple, float]:
+        """Publish a good plan and its checked ``steering`` streams; returns the Path
+        messages sent and the time from ``started`` [s, monotonic] until the steering
+        streams were out [s].
 
         The streams go first, since the vehicles wait for them; the dense paths (a
         simulator compares a replay with them when it ends) and the markers follow.
         """
         frame = scenario.frame_id
-        steering = tuple(plan_to_steering(plan, frame, stamp) for plan in plans)
         for plan, stream in zip(plans, steering):
             self._steering[plan.name].publish(stream)
         streams_s = time.monotonic() - started
@@ -121,7 +145,7 @@ class PlannerInterfaces:
         for plan, path in zip(plans, paths):
             self._paths[plan.name].publish(path)
         self._markers.publish(plan_markers(scenario, plans, frame, stamp))
-        return paths, steering, streams_s
+        return paths, streams_s
 
     def destroy(self) -> None:
         """Destroy every interface."""

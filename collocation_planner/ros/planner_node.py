@@ -30,13 +30,13 @@ from rclpy.executors import MultiThreadedExecutor
 from rclpy.lifecycle import LifecycleNode, LifecycleState, TransitionCallbackReturn
 
 from collocation_planner.problem.scenario import Circle, Pose, ScenarioError
-from collocation_planner.runtime.inputs import warm_start_allowed
+from collocation_planner.runtime.inputs import vehicles_in_goal, warm_start_allowed
 from collocation_planner.runtime.plan_gate import PlanGate, Ticket
 from collocation_planner.runtime.receding import ReplanRequest
 from collocation_planner.solve.solver_process import SolverProcess
 
-from .answers import PlanOutcome
-from .conversions import stamp_to_seconds
+from .answers import PlanOutcome, refused_stream
+from .conversions import ConversionError, stamp_to_seconds, steering_streams
 from .main import run_node
 from .params import (
     checked_scenario,
@@ -54,8 +54,6 @@ __all__ = ["NODE_NAME", "PlannerNode", "main"]
 
 NODE_NAME = "collocation_planner"
 
-#: Progress messages at most this often [s] (Ipopt iterates every few ms).
-PROGRESS_PERIOD = 0.05
 #: How long deactivate waits for a running plan to answer [s] (a cancel takes < 1 s).
 DEACTIVATE_WAIT = 5.0
 _DONE, _FAILED = TransitionCallbackReturn.SUCCESS, TransitionCallbackReturn.FAILURE
@@ -85,7 +83,6 @@ class PlannerNode(LifecycleNode):
         self.state = "unconfigured"
         #: The plan being followed: its scenario, result and publication time [s, monotonic].
         self._last_good: tuple[Any, Any, float] | None = None
-        self._last_progress = 0.0
         self._planner = solver if solver is not None else SolverProcess()
         self._interfaces: PlannerInterfaces | None = None
         self._plans = ReentrantCallbackGroup()  # plan calls block while they solve
@@ -231,6 +228,8 @@ class PlannerNode(LifecycleNode):
             self.get_logger().warning(f"cannot plan the current world: {error}")
             return PlanOutcome.invalid("invalid_world", error,
                                        "the current world cannot be planned", self.inputs, now)
+        if replan is None and vehicles_in_goal(scenario):
+            return self._interfaces.at_goal(scenario, sources, ticket.started)
         if warm is None and self._last_good is not None and warm_start_allowed(
                 self._last_good[0], scenario,
                 lambda a, b: self._planner.shape_for(a) == self._planner.shape_for(b)):
@@ -241,12 +240,17 @@ class PlannerNode(LifecycleNode):
             f"{'warm' if warm is not None else 'cold'} start")
         result = self._planner.plan(scenario, warm_start=warm, cancel=ticket.event,
                                     progress=partial(self._on_progress, progress))
-        status = ticket.status(result.status)
         stamp = self.get_clock().now().to_msg()
         paths, steering, streams_s = (), (), None
         if result.success:
-            paths, steering, streams_s = self._interfaces.publish(
-                scenario, result.vehicles, stamp, ticket.started)
+            try:
+                steering = steering_streams(scenario, result.vehicles, stamp)
+            except ConversionError as error:
+                result = refused_stream(result, error)
+        status = ticket.status(result.status)
+        if result.success:
+            paths, streams_s = self._interfaces.publish(
+                scenario, result.vehicles, steering, stamp, ticket.started)
             self._last_good = (scenario, result, time.monotonic())
             self.get_logger().info(f"plan: tf = {result.final_time:.2f} s, {result.iterations} "
                                    f"iterations; {result.checks}")
@@ -265,12 +269,8 @@ class PlannerNode(LifecycleNode):
 
     def _on_progress(self, forward: Any, progress: Any) -> None:
         """At every Ipopt iteration, on the plan call's thread."""
-        now = time.monotonic()
-        if now - self._last_progress < PROGRESS_PERIOD and progress.iteration != 0:
-            return
-        self._last_progress = now
-        self._interfaces.publish_progress(progress, self.get_clock().now().to_msg())
-        if forward is not None:
+        if self._interfaces.publish_progress(progress, self.get_clock().now().to_msg()) and (
+                forward is not None):
             forward(progress)
 
     def close(self) -> None:
