@@ -498,9 +498,7 @@ class Planner:
             # whose plan may pass. Never reached when one verifies (the far-goal benchmark's
             # plans are unchanged), nor after an infeasible one (there the fine mesh, not the
             # guess, failed; docs/performance.md, "Far goals").
-            if (stopped and not session.stop_reason
-                    and not any(s.verified for s in solutions)
-                    and any(s.status == "verification_failed" for s in solutions)):
+            if resumes_stopped(stopped, solutions, session.stop_reason):
                 more = resumed(session, scenario, transcription, self._screening, stopped)
                 solutions += self._solve_candidates(session, scenario, transcription, more)
             # Still none verified on a graded mesh: screen the guesses again on a coarse mesh
@@ -595,6 +593,19 @@ class Planner:
             return True
         # The limit applies to each solve; Ipopt's own max_iter is fixed at build time.
         return iteration >= session.max_iterations
+
+
+def resumes_stopped(
+    stopped: list[Stopped], solutions: list[Solution], stop_reason: str = ""
+) -> bool:
+    """Whether a cold plan resumes the guesses the screening cap ``stopped``
+    (:func:`.screening.resumed`): some candidate's plan converged but failed the simulation
+    and none verified, so the guess may be what failed; not after a timeout or cancel
+    (``stop_reason``), nor when every candidate was infeasible (there the fine mesh, not
+    the guess, failed)."""
+    return (bool(stopped) and not stop_reason
+            and not any(s.verified for s in solutions)
+            and any(s.status == "verification_failed" for s in solutions))
 
 
 def _candidate_verified(

@@ -13,7 +13,12 @@ from collocation_planner.planner import Planner
 from collocation_planner.result import STAGES, PlanResult
 from collocation_planner.scenario import Circle, Pose, Scenario, SolverSettings
 from collocation_planner.simulate import check_paths, simulate_plan
-from collocation_planner.transcription import ProblemShape, Transcription, WorldParameters
+from collocation_planner.transcription import (
+    ProblemShape,
+    Transcription,
+    WorldParameters,
+    problem_shape,
+)
 
 
 def _far_plan(
@@ -502,36 +507,78 @@ def test_a_far_goals_second_guess_is_screened_for_the_minimum_cap_only(
     assert all(p.infeasibility <= NEAR_FEASIBLE for p in late)
 
 
-def test_a_far_goal_whose_candidate_fails_verification_resumes_the_capped_guess(
-    seed_scenario: Scenario, monkeypatch: pytest.MonkeyPatch
+def _solution(status: str, verified: bool = False):
+    """A stand-in Solution with only what the planner's fallback rules read."""
+    from collocation_planner.session import Solution
+
+    return Solution(status=status, decision=np.zeros(1), objective=0.0, vehicles=(),
+                    checks=None, world=None, parameters=np.zeros(0), label="route",
+                    verified=verified)
+
+
+def test_capped_guesses_are_resumed_only_when_a_converged_candidate_failed_verification(
 ) -> None:
-    # To (400, -200) the route's fine plan swaps the rovers' lanes inside a 17 m interval,
-    # between the separation's check points: 4 verification rounds still simulate 2.15 m. The
-    # straight guess, stopped at the screening cap, converges when resumed and verifies.
-    # With the long intervals' turn bound the route's own plan verifies (251 iterations), so
-    # the bound is lifted here to keep the fallback tested on the case it was made for; so
-    # are the stop after a feasible point and the far NLP's row scaling (with either the
-    # route's plan verifies there too), and the chord floor of the first screen (without the
-    # scaling it ends with no plan there).
-    from collocation_planner import mesh, planner
-    from collocation_planner.screening import SCREEN_MIN_CAP
+    # The fallback exists for a plan whose candidates converged but failed the replay (the
+    # seed field to (400, -200): the route's fine plan swaps the rovers' lanes inside a
+    # long interval). It must not run when a plan verified, when every candidate was
+    # infeasible (the mesh failed, not the guess), or after a timeout or cancel.
+    from collocation_planner.planner import resumes_stopped
 
-    monkeypatch.setattr(mesh, "LONG_INTERVAL", math.inf)
-    monkeypatch.setattr(planner, "AFTER_FEASIBLE", None)
-    monkeypatch.setattr(planner, "GRADED_OPTIONS", {})
-    monkeypatch.setattr(planner, "SCREEN_CHORD_REACH", None)
+    stopped = [("straight", _solution("Maximum_Iterations_Exceeded"))]
+    failed = _solution("verification_failed")
+    assert resumes_stopped(stopped, [failed])
+    assert resumes_stopped(stopped, [_solution("Infeasible_Problem_Detected"), failed])
+    assert not resumes_stopped([], [failed])  # nothing was capped
+    assert not resumes_stopped(stopped, [failed, _solution("Solve_Succeeded", True)])
+    assert not resumes_stopped(stopped, [_solution("Infeasible_Problem_Detected")])
+    assert not resumes_stopped(stopped, [failed], "timeout")
+    assert not resumes_stopped(stopped, [failed], "cancelled")
 
-    scenario = seed_scenario.replace(goal=Circle(400.0, -200.0, seed_scenario.goal.radius))
-    seen: list = []
-    result = Planner().plan(scenario, progress=seen.append)
-    assert result.success, result.message
-    assert result.initial_guess == "straight"
-    coarse = [p.iteration for p in seen
-              if p.candidate == "straight (coarse)" and p.is_iteration]
-    restart = next(i for i in range(1, len(coarse)) if coarse[i] < coarse[i - 1])
-    assert max(coarse[:restart]) <= SCREEN_MIN_CAP  # first stopped at the cap, then resumed
-    assert any(p.stage == "fine_solve" and p.candidate == "straight" for p in seen)
-    _assert_replay_holds(scenario, result)
+
+def test_a_guess_stopped_at_the_screening_cap_resumes_from_its_last_iterate(
+    seed_scenario: Scenario,
+) -> None:
+    # A guess the screening cap stopped is resumed from where it stopped (its iterate and
+    # multipliers), not restarted, runs to convergence without the cap and becomes a fine
+    # candidate with its multipliers.
+    from collocation_planner.active_set import initial_world
+    from collocation_planner.guess import straight_guess
+    from collocation_planner.planner import DEFAULT_SOLVER_OPTIONS
+    from collocation_planner.refinement import guess_point
+    from collocation_planner.screening import COARSE_NODES, resumed
+    from collocation_planner.session import CONVERGED, Session, solve_once
+
+    cap = 5
+    first_reports: list[tuple[int, float]] = []  # (cap in force, objective) at iteration 0
+
+    def hook(iteration: int, objective: float, infeasibility: float) -> bool:
+        if iteration == 0:
+            first_reports.append((cap, objective))
+        return cap is not None and iteration >= cap
+
+    options = {**DEFAULT_SOLVER_OPTIONS, "ipopt.tol": seed_scenario.solver.tolerance}
+    coarse_scenario = seed_scenario.replace(nodes=COARSE_NODES)
+    coarse = Transcription(problem_shape(coarse_scenario), options, on_iteration=hook)
+    fine = Transcription(problem_shape(seed_scenario), options)
+    session = Session(started=time.perf_counter(), deadline=math.inf, max_iterations=3000,
+                      cancel=None, progress=None)
+    guess = straight_guess(coarse_scenario, COARSE_NODES)
+    z0 = guess_point(coarse_scenario, coarse, guess)
+    capped = solve_once(session, coarse_scenario, coarse, "straight (coarse)", z0,
+                        initial_world(coarse_scenario, coarse, z0), stage="coarse_screening")
+    assert capped.status not in CONVERGED  # the cap stopped it
+
+    cap = None
+    more = resumed(session, seed_scenario, fine, lambda _: coarse, [("straight", capped)])
+    assert [label for label, _, _ in more] == ["straight"]  # it converged when resumed
+    label, z, multipliers = more[0]
+    assert z.size == fine.layout.size and multipliers is not None
+    assert multipliers[1].size == fine.constraint_count
+    # The resumed solve started at the capped iterate (its cost there, up to Ipopt's push
+    # of the start into the bounds' interior), not at the raw guess.
+    resumed_start = first_reports[-1][1]
+    assert resumed_start == pytest.approx(capped.objective, rel=1e-3)
+    assert first_reports[0][1] != pytest.approx(capped.objective, rel=1e-3)
 
 
 def test_only_the_long_intervals_of_a_far_goals_coarse_mesh_bound_the_turn(
@@ -697,15 +744,26 @@ def test_a_far_goal_on_an_even_fine_mesh_is_scaled_as_its_coarse_screen(
 ) -> None:
     # At N = 129 the seed field to (0, 300) has even fine intervals (2.4 m) but a graded
     # coarse screen. With the coarse rows scaled and the fine ones not, the first
-    # verification round from the fine plan wandered to tf 83124 s: no plan after 3093
-    # iterations. Scaled as its coarse screen, the fine NLP plans it in 136.
+    # verification round from the fine plan wandered off (docs/performance.md, "Far goals"):
+    # the fine NLP is scaled as its coarse screen, whatever its own mesh.
     from collocation_planner.mesh import mesh_fractions
     from collocation_planner.planner import row_scaled
+    from collocation_planner.screening import COARSE_NODES
 
-    scenario, _ = _far_plan(seed_scenario.replace(nodes=129), (0.0, 300.0), 3 * 60 + 1)
+    scenario = seed_scenario.replace(nodes=129,
+                                     goal=Circle(0.0, 300.0, seed_scenario.goal.radius))
     assert mesh_fractions(scenario, scenario.nodes) == ()  # the fine mesh is even
+    assert mesh_fractions(scenario, COARSE_NODES) != ()  # its coarse screen is graded
     assert row_scaled(scenario)
     assert not row_scaled(seed_scenario) and not row_scaled(seed_scenario.replace(nodes=129))
+    # The NLP the planner builds for the scenario is the row-scaled one, and the plan holds.
+    planner = Planner()
+    planner.prepare(scenario)
+    shape = planner.shape_for(scenario)
+    assert planner.transcription(shape, scenario.solver.tolerance, scaled=True)[1] == 0.0
+    result = planner.plan(scenario)
+    assert result.success, result.message
+    _assert_replay_holds(scenario, result)
 
 
 def test_a_far_goal_that_fails_says_how_long_its_intervals_are(
