@@ -45,6 +45,7 @@ _EXPORTS = {
     "min_obstacle_clearance": "simulate",
     "min_pair_separation": "simulate",
     "SolverProcess": "solver_process",
+    "Tuning": "tuning",
     "VehiclePlan": "trajectory",
     "plot_plan": "plotting",
 }
@@ -62,6 +63,7 @@ __all__ = [
     "SimulatedPath",
     "SolverProcess",
     "SolverSettings",
+    "Tuning",
     "VehicleParams",
     "VehiclePlan",
     "Weights",
@@ -109,6 +111,7 @@ if TYPE_CHECKING:
     )
     from .solver_process import SolverProcess
     from .trajectory import VehiclePlan
+    from .tuning import Tuning
 
 
 def __getattr__(name: str) -> Any:

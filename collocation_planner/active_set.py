@@ -1,11 +1,11 @@
 """Which constraints a solve enforces: the separations that apply and the obstacles each
 clearance point watches, taken from a trajectory, and the NLP parameters that follow.
 
-The NLP has a fixed number of obstacle slots per clearance point (:data:`.layout.OBSTACLE_SLOTS`),
-so which obstacle a slot watches is a parameter: each point watches the obstacles nearest to
-it. A solution that passes close to an obstacle its point does not watch gets the slots
-reassigned and is solved again, as is one whose separation releases near the goal changed.
-"""
+The NLP has a fixed number of obstacle slots per clearance point
+(:attr:`.tuning.Tuning.obstacle_slots`), so which obstacle a slot watches is a parameter:
+each point watches the obstacles nearest to it. A solution that passes close to an obstacle
+its point does not watch gets the slots reassigned and is solved again, as is one whose
+separation releases near the goal changed. """
 
 from __future__ import annotations
 
@@ -16,12 +16,10 @@ import numpy as np
 from .scenario import Scenario
 from .session import vehicle_plans
 from .transcription import Transcription, WorldParameters
+from .tuning import DEFAULT_TUNING
 
-__all__ = ["SLOT_WATCH_DISTANCE", "ActiveSet", "assign", "initial_world", "world_parameters"]
+__all__ = ["ActiveSet", "assign", "initial_world", "world_parameters"]
 
-#: An obstacle outside a point's slots that the solution passes closer than this [m] gets the
-#: slots reassigned and the problem solved again.
-SLOT_WATCH_DISTANCE = 0.5
 
 
 @dataclass(frozen=True)
@@ -42,6 +40,7 @@ def assign(
     transcription: Transcription,
     z: np.ndarray,
     previous: ActiveSet | None,
+    watch_distance: float = DEFAULT_TUNING.slot_watch_distance,
 ) -> tuple[ActiveSet, bool]:
     """Which separations apply and which obstacles each clearance point watches, from
     ``z``'s trajectory; and whether that differs from ``previous`` enough to solve again.
@@ -49,7 +48,8 @@ def assign(
     Separation is released at points where either vehicle of a pair is within
     ``separation_release_radius`` of the goal centre. Each point watches the obstacles
     nearest to it; a previous assignment is kept unless the trajectory comes within
-    :data:`SLOT_WATCH_DISTANCE` of an obstacle it does not watch.
+    ``watch_distance`` [m] of an obstacle it does not watch (then the problem is solved
+    again).
     """
     shape = transcription.shape
     vehicles = vehicle_plans(scenario, transcription, z)
@@ -85,7 +85,7 @@ def assign(
     if surface is not None:
         watched = np.zeros_like(surface, dtype=bool)
         np.put_along_axis(watched, previous.obstacle_slots, True, axis=2)
-        if np.any(~watched & (surface < SLOT_WATCH_DISTANCE)):
+        if np.any(~watched & (surface < watch_distance)):
             return proposal, True
     if not np.array_equal(mask, previous.separation_mask):
         return ActiveSet(mask, previous.obstacle_slots), True

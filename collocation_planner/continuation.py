@@ -17,107 +17,55 @@ from __future__ import annotations
 import dataclasses
 
 from .scenario import Scenario
+from .tuning import DEFAULT_TUNING, Tuning
 
 __all__ = [
-    "CONTINUATION_VEHICLES", "FLEET_CONTROL_WEIGHT", "FLEET_FINE_OPTIONS", "FLEET_FINE_PROXIMAL",
-    "FLEET_MARGINS", "FLEET_ORDERING_OPTIONS", "FLEET_SCREEN_PROXIMAL", "PROXIMAL_MARGINS",
     "continued_size", "continues", "fleet_margins", "screen_proximal_weight", "tie_broken",
 ]
 
-#: Fleets of this many vehicles or more get this module's transfer (before the proximal
-#: tie-break 16 vehicles did not plan without it; 8 vehicles plan from the coarse
-#: solution's multipliers in tens of fine iterations).
-CONTINUATION_VEHICLES = 12
-
-#: Ipopt options of those fleets' fine meshes: with 120 pairs' separation rows at every node
-#: the Jacobian of the active rows was rank-deficient, MUMPS misjudged the inertia and Ipopt
-#: raised the Hessian regularisation instead; a constant constraint regularisation kept the
-#: steps (measured before the proximal tie-break, in docs/performance.md; since the re-timed
-#: guess the 16-vehicle fine solve takes 55 iterations with or without it).
-FLEET_FINE_OPTIONS = {"ipopt.perturb_always_cd": "yes"}
-
-#: Ipopt options of every NLP of those fleets, coarse and fine: MUMPS's METIS ordering
-#: (nested dissection) instead of QAMD (:data:`.planner.DEFAULT_SOLVER_OPTIONS`). Their KKT
-#: systems couple every vehicle with every other at each node's separation rows, and there
-#: an iteration costs ~16 % less: 16 vehicles 14.3 -> 12.1 s a cold plan (208 iterations
-#: against 206, the same tf), while for 2-8 vehicles it is no faster (the four-vehicle plan
-#: 25 % slower; docs/performance.md, "Fleets: the KKT ordering").
-FLEET_ORDERING_OPTIONS = {"ipopt.mumps_pivot_order": 5}
+# The transfer's thresholds, margins, weights and Ipopt options are fields of
+# :class:`.tuning.Tuning`: ``continuation_vehicles`` (the fleets that get it),
+# ``fleet_fine_options`` and ``fleet_ordering_options``, ``fleet_control_weight``,
+# ``fleet_margins``, ``fleet_screen_proximal``, ``fleet_fine_proximal`` and, for the smaller
+# proximal fleets, ``proximal_margins``.
 
 
-#: Steering-change weight [1/rad^2] of those fleets' fine solves, at least: only the last
-#: vehicle fixes tf, the others' minimum-time paths are not unique, and on the fine mesh Ipopt
-#: wandered among them at a constant tf for 1700 iterations; this tie-break costs ~1e-3 s of
-#: tf (measured in docs/performance.md).
-FLEET_CONTROL_WEIGHT = 1e-3
-
-
-#: Verification margins (obstacle extra, separation extra, goal shrink [m]) those fleets
-#: solve with from the start: their converged fine plan replayed 0.036 m closer than the
-#: separation between the node rows, and the re-solve with that margin, starting with its
-#: node rows violated, stalled at 4-6 s an iteration (docs/performance.md).
-FLEET_MARGINS = (0.005, 0.05, 0.005)
-
-
-#: Weight [1/rad^2] of the proximal tie-break (:data:`.layout.PROXIMAL_WEIGHT` elsewhere) in
-#: those fleets' coarse screen: held nearer the prioritised guess, the screen settles in a
-#: faster local optimum than at 0.1 (the 16-vehicle file: tf 203.02 s against 208.70 s) and
-#: in fewer iterations (docs/performance.md, "Fleets: 16 vehicles with the proximal
-#: tie-break").
-FLEET_SCREEN_PROXIMAL = 1.0
-
-#: Weight [1/rad^2] of the proximal tie-break on those fleets' fine mesh (its NLP's default,
-#: so the fine solve, the verification rounds and the warm replans): the fine solve from
-#: the refined coarse optimum stays nearer its start, in fewer iterations, each of which
-#: costs several of the coarse mesh's (docs/performance.md, as above).
-FLEET_FINE_PROXIMAL = 0.3
-
-
-def screen_proximal_weight(scenario: Scenario, coarse_nodes: int) -> float | None:
-    """The proximal weight of ``scenario``'s coarse screen: :data:`FLEET_SCREEN_PROXIMAL` if
-    it :func:`continues`, else None (the coarse NLP's own)."""
-    return FLEET_SCREEN_PROXIMAL if continues(scenario, coarse_nodes) else None
-
-
-#: Verification margins (obstacle extra, separation extra, goal shrink [m]) the fine solve of
-#: a fleet with the proximal tie-break (:data:`.layout.PROXIMAL_VEHICLES` to
-#: :data:`CONTINUATION_VEHICLES` - 1 vehicles) starts with: the tie-break keeps the paths
-#: side by side at the separation on the node rows, their replay dipped 0.0002-0.0021 m below
-#: it between the rows and ended 0.0005 m short of the goal tolerance, and the re-solve
-#: that margin asked for cost 18-80 iterations a round (docs/performance.md, "Fleets:
-#: 8 vehicles with the proximal tie-break, per stage").
-PROXIMAL_MARGINS = (0.0, 0.003, 0.0005)
+def screen_proximal_weight(scenario: Scenario, tuning: Tuning = DEFAULT_TUNING) -> float | None:
+    """The proximal weight of ``scenario``'s coarse screen: ``tuning.fleet_screen_proximal``
+    if it :func:`continues`, else None (the coarse NLP's own)."""
+    return tuning.fleet_screen_proximal if continues(scenario, tuning) else None
 
 
 def fleet_margins(
-    scenario: Scenario, coarse_nodes: int, proximal: bool = False
+    scenario: Scenario, proximal: bool = False, tuning: Tuning = DEFAULT_TUNING
 ) -> tuple[float, float, float]:
-    """The margins ``scenario``'s fine solve starts with: :data:`FLEET_MARGINS` if it
-    :func:`continues`, :data:`PROXIMAL_MARGINS` for a smaller fleet whose NLP has the
+    """The margins ``scenario``'s fine solve starts with: ``tuning.fleet_margins`` if it
+    :func:`continues`, ``tuning.proximal_margins`` for a smaller fleet whose NLP has the
     ``proximal`` tie-break, else none."""
-    if continues(scenario, coarse_nodes):
-        return FLEET_MARGINS
-    if proximal and scenario.vehicle_count < CONTINUATION_VEHICLES:
-        return PROXIMAL_MARGINS
+    if continues(scenario, tuning):
+        return tuning.fleet_margins
+    if proximal and scenario.vehicle_count < tuning.continuation_vehicles:
+        return tuning.proximal_margins
     return (0.0, 0.0, 0.0)
 
 
-def tie_broken(scenario: Scenario, coarse_nodes: int) -> Scenario:
-    """``scenario`` with :data:`FLEET_CONTROL_WEIGHT` if it :func:`continues`."""
-    if not continues(scenario, coarse_nodes) or scenario.weights.control >= FLEET_CONTROL_WEIGHT:
+def tie_broken(scenario: Scenario, tuning: Tuning = DEFAULT_TUNING) -> Scenario:
+    """``scenario`` with ``tuning.fleet_control_weight`` if it :func:`continues`."""
+    weight = tuning.fleet_control_weight
+    if not continues(scenario, tuning) or scenario.weights.control >= weight:
         return scenario
-    return scenario.replace(
-        weights=dataclasses.replace(scenario.weights, control=FLEET_CONTROL_WEIGHT))
+    return scenario.replace(weights=dataclasses.replace(scenario.weights, control=weight))
 
 
-def continues(scenario: Scenario, coarse_nodes: int) -> bool:
+def continues(scenario: Scenario, tuning: Tuning = DEFAULT_TUNING) -> bool:
     """Whether ``scenario``'s coarse solution is carried to its fine mesh this module's
     way (zero multipliers, the margins and weights above)."""
-    return continued_size(scenario.vehicle_count, scenario.nodes, coarse_nodes)
+    return continued_size(scenario.vehicle_count, scenario.nodes, tuning)
 
 
-def continued_size(vehicles: int, nodes: int, coarse_nodes: int) -> bool:
+def continued_size(vehicles: int, nodes: int, tuning: Tuning = DEFAULT_TUNING) -> bool:
     """Whether a fleet of ``vehicles`` planned at ``nodes`` nodes is one that
-    :func:`continues` (the NLP of such a mesh also gets :data:`FLEET_FINE_OPTIONS` and
-    :data:`FLEET_FINE_PROXIMAL`)."""
-    return vehicles >= CONTINUATION_VEHICLES and nodes > 2 * coarse_nodes - 1
+    :func:`continues` (the NLP of such a mesh also gets ``tuning.fleet_fine_options`` and
+    ``tuning.fleet_fine_proximal``)."""
+    return (vehicles >= tuning.continuation_vehicles
+            and nodes > 2 * tuning.coarse_nodes - 1)

@@ -10,12 +10,12 @@ other and Ipopt spends most of a cold plan pulling them apart. Here, instead:
    the furthest one sets the final time, so it must not be sent deep into the goal;
 3. each vehicle's shortest route around the obstacles leads to its slot;
 4. in priority order (longest route first) each vehicle drives its route at full speed after
-   a start delay, the earliest that keeps ``SLOT_SPACING[0] x min_separation`` from the
+   a start delay, the earliest that keeps the first ``slot_spacing`` x ``min_separation`` from the
    vehicles already timed (moving obstacles to it), and turns on the spot while it waits.
 
-A fleet of :data:`RETIMED_VEHICLES` or more, whose routes run side by side in two columns,
-gets two more steps, each worth little alone (docs/performance.md, "Fleets: the 16-vehicle
-coarse screen with the tie-break"):
+A fleet of ``retimed_vehicles`` (:class:`.tuning.Tuning`) or more, whose routes run side by
+side in two columns, gets two more steps, each worth little alone (docs/performance.md,
+"Fleets: the 16-vehicle coarse screen with the tie-break"):
 
 5. every vehicle still closer than that to another is timed again against all the others,
    not only those before it, until no delay changes (:func:`_retimed`);
@@ -36,7 +36,6 @@ from collections.abc import Callable
 
 import numpy as np
 
-from .continuation import CONTINUATION_VEHICLES
 from .guess import (
     DEFAULT_CLEARANCE,
     InitialGuess,
@@ -48,14 +47,16 @@ from .guess import (
     route_length,
 )
 from .scenario import Circle, Pose, Scenario, VehicleParams
+from .tuning import DEFAULT_TUNING, Tuning
 
-__all__ = ["RETIMED_VEHICLES", "SLOT_SPACING", "goal_slots", "prioritised_guess"]
+__all__ = ["goal_slots", "prioritised_guess"]
 
-#: Slot spacing as a multiple of ``min_separation``, tried in turn until the slots fit: room
-#: for the collocation error and the vehicles' final approach.
-SLOT_SPACING = (1.25, 1.15, 1.05)
-#: Share of the goal radius the slots stay within, tried in turn.
-SLOT_REACH = (0.8, 0.9)
+# The slots' spacings and reach, and the fleet size from which the guess is re-timed, are
+# :class:`.tuning.Tuning`'s ``slot_spacing``, ``slot_reach`` and ``retimed_vehicles``.
+# Measured on the first k vehicles of the 16-vehicle file and four start sets, the re-timing
+# pays from 13 vehicles on and costs iterations at 12 (one more than the first fleet of
+# :mod:`.continuation`) and on the 8-vehicle file (docs/performance.md, "Fleets: the
+# 16-vehicle coarse screen with the tie-break").
 #: Route end radius around a slot [m]: the route is cut where it enters 0.8 x this.
 _SLOT_RADIUS = 0.25
 #: Start delays tried per vehicle, evenly over its slack (tf - L / V).
@@ -63,12 +64,6 @@ _DELAY_STEPS = 12
 #: Samples of the time grid the separations of the guess are measured at, per interval.
 _SAMPLES_PER_INTERVAL = 4
 
-#: Fleets of this many vehicles or more get steps 5 and 6 of the module docstring; smaller
-#: ones keep the guess as it was. Measured on the first k vehicles of the 16-vehicle file
-#: and four start sets, the steps pay from 13 vehicles on and cost iterations at 12 (one more
-#: than the first fleet of :mod:`.continuation`) and on the 8-vehicle file
-#: (docs/performance.md, "Fleets: the 16-vehicle coarse screen with the tie-break").
-RETIMED_VEHICLES = CONTINUATION_VEHICLES + 1
 #: Rounds of :func:`_retimed` at most, and the start delays it tries per vehicle.
 _RETIME_ROUNDS = 3
 _RETIME_DELAY_STEPS = 24
@@ -85,7 +80,7 @@ def _lattice(radius: float, spacing: float, offset: np.ndarray) -> np.ndarray:
     return points[np.hypot(*points.T) <= radius]
 
 
-def goal_slots(scenario: Scenario) -> np.ndarray | None:
+def goal_slots(scenario: Scenario, tuning: Tuning = DEFAULT_TUNING) -> np.ndarray | None:
     """(vehicles, 2) points [m] in the goal circle, pairwise further apart than
     ``min_separation`` and clear of the obstacles, nearest to the side the fleet comes from;
     None if they do not fit."""
@@ -96,8 +91,8 @@ def goal_slots(scenario: Scenario) -> np.ndarray | None:
     towards = towards / max(float(np.hypot(*towards)), 1e-9)
     obstacles = np.array([[o.x, o.y, o.radius + scenario.obstacle_margin]
                           for o in scenario.obstacles]).reshape(-1, 3)
-    for reach in SLOT_REACH:
-        for factor in SLOT_SPACING:
+    for reach in tuning.slot_reach:
+        for factor in tuning.slot_spacing:
             spacing = factor * scenario.min_separation
             for offset in (np.zeros(2), np.array([0.5, 0.5 / math.sqrt(3.0)]) * spacing):
                 points = centre + _lattice(reach * goal.radius, spacing, offset)
@@ -270,7 +265,9 @@ def _turning_start(
                                travel, times, ramp=False)
 
 
-def prioritised_guess(scenario: Scenario, nodes: int | None = None) -> InitialGuess | None:
+def prioritised_guess(
+    scenario: Scenario, nodes: int | None = None, tuning: Tuning = DEFAULT_TUNING
+) -> InitialGuess | None:
     """The prioritised guess (see the module docstring) at ``nodes`` nodes (default
     ``scenario.nodes``); None if the goal slots do not fit.
 
@@ -278,7 +275,7 @@ def prioritised_guess(scenario: Scenario, nodes: int | None = None) -> InitialGu
         NoRouteError: a vehicle cannot reach its slot or the goal.
     """
     count = scenario.nodes if nodes is None else nodes
-    slots = goal_slots(scenario)
+    slots = goal_slots(scenario, tuning)
     if slots is None:
         return None
     starts = np.array([[p.x, p.y] for p in scenario.starts])
@@ -292,7 +289,7 @@ def prioritised_guess(scenario: Scenario, nodes: int | None = None) -> InitialGu
     speeds = scenario.per_vehicle("speed")
     final_time = _route_final_time(scenario, lengths)
     samples = np.linspace(0.0, final_time, _SAMPLES_PER_INTERVAL * (count - 1) + 1)
-    clearance = scenario.min_separation * SLOT_SPACING[0]
+    clearance = scenario.min_separation * tuning.slot_spacing[0]
     travels = {v: min(lengths[v] / speeds[v], final_time) for v in range(len(routes))}
 
     def path_of(v: int, delay: float) -> np.ndarray:
@@ -307,7 +304,7 @@ def prioritised_guess(scenario: Scenario, nodes: int | None = None) -> InitialGu
         timed.append(path_of(v, delays[v]))
 
     node_times = np.linspace(0.0, final_time, count)
-    large = scenario.vehicle_count >= RETIMED_VEHICLES
+    large = scenario.vehicle_count >= tuning.retimed_vehicles
     if large:
         delays = _retimed(delays, path_of, {v: final_time - travels[v] for v in order}, order,
                           clearance)

@@ -7,30 +7,32 @@ from collections.abc import Callable
 import casadi as ca
 import numpy as np
 
-__all__ = ["FEASIBLE", "IterationMonitor"]
-
-#: An iterate violating no constraint by more than this (m, rad, m^2) is kept as the solve's
-#: fallback: a far goal's fine solve can pass a feasible, near-optimal point and then wander
-#: off for a thousand iterations (docs/performance.md, "Far goals").
-FEASIBLE = 1e-6
+__all__ = ["IterationMonitor"]
 
 
 class IterationMonitor(ca.Callback):
     """Ipopt iteration callback: reports (iteration, objective, infeasibility) and lets the
-    caller stop the solve (cancel, time limit) by returning True."""
+    caller stop the solve (cancel, time limit) by returning True.
+
+    It also keeps the cheapest iterate violating no constraint by more than ``feasible``
+    (m, rad, m^2; :attr:`.tuning.Tuning.feasible`) as the solve's fallback: a far goal's
+    fine solve can pass a feasible, near-optimal point and then wander off for a thousand
+    iterations (docs/performance.md, "Far goals").
+    """
 
     def __init__(
         self, nx: int, ng: int, np_: int, lbg: np.ndarray, ubg: np.ndarray,
-        on_iteration: Callable[[int, float, float], bool],
+        on_iteration: Callable[[int, float, float], bool], feasible: float,
     ) -> None:
         ca.Callback.__init__(self)
         self._sizes = {"x": nx, "lam_x": nx, "g": ng, "lam_g": ng, "lam_p": np_, "f": 1}
         self._lbg, self._ubg = lbg, ubg
         self.on_iteration = on_iteration
+        self._feasible = feasible
         self._index = {name: i for i, name in enumerate(ca.nlpsol_out())}
         self.iteration = 0
         #: (objective, x, lam_x, lam_g) of the cheapest iterate of the current solve whose
-        #: largest violation was at most :data:`FEASIBLE`; reset with ``iteration``.
+        #: largest violation was at most ``feasible``; reset with ``iteration``.
         self.feasible: tuple[float, np.ndarray, np.ndarray, np.ndarray] | None = None
         self.construct("iteration_monitor", {})
 
@@ -65,7 +67,8 @@ class IterationMonitor(ca.Callback):
             np.max(np.maximum(self._lbg - g, 0.0) + np.maximum(g - self._ubg, 0.0), initial=0.0)
         )
         objective = float(values("f")[0])
-        if infeasibility <= FEASIBLE and (self.feasible is None or objective < self.feasible[0]):
+        if infeasibility <= self._feasible and (
+                self.feasible is None or objective < self.feasible[0]):
             # The buffers are Ipopt's own, reused after this call: keep copies.
             self.feasible = (objective, *(values(n).copy() for n in ("x", "lam_x", "lam_g")))
         stop = self.on_iteration(self.iteration, objective, infeasibility)

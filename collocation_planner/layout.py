@@ -10,12 +10,9 @@ from dataclasses import dataclass
 import numpy as np
 
 from .scenario import Scenario
+from .tuning import DEFAULT_TUNING, Tuning
 
 __all__ = [
-    "OBSTACLE_SLOTS",
-    "PROXIMAL_VEHICLES",
-    "PROXIMAL_WEIGHT",
-    "SEPARATION_NODE_VEHICLES",
     "SLOT_VALUES",
     "DecisionLayout",
     "ProblemShape",
@@ -26,26 +23,13 @@ __all__ = [
     "problem_shape",
 ]
 
-#: Obstacles each clearance point is kept clear of: the nearest ones to the trajectory.
-OBSTACLE_SLOTS = 3
-
-#: From this many vehicles on, separation rows sit at the nodes only
-#: (:attr:`ProblemShape.separation_at_nodes`): there they are most of the NLP's rows and the
-#: MUMPS factorisation is most of a plan; below it they are a small share and stay at every
-#: clearance point (measurements in docs/performance.md, "Fleets").
-SEPARATION_NODE_VEHICLES = 5
-
-#: Fleets of this many vehicles or more get a proximal term in their NLP's cost
-#: (:attr:`ProblemShape.proximal`): only the vehicle that arrives last sets tf, so the
-#: others' minimum-time paths are not unique (at the 8-vehicle optimum the only active
-#: inequality is that vehicle's goal row), and Ipopt wandered along them for about a hundred
-#: coarse iterations, then a fine solve started from wherever it stopped (8 vehicles 329 ->
-#: 115 iterations, 16 vehicles 1284 -> 351; docs/performance.md, "Fleets: a tie-break on
-#: every stage").
-PROXIMAL_VEHICLES = 5
-#: Weight [1/rad^2] of the proximal term: PROXIMAL_WEIGHT sum (steering - reference)^2 over
-#: every vehicle and node, the reference being each solve's own start.
-PROXIMAL_WEIGHT = 0.1
+# How many obstacle slots a clearance point has, the fleet sizes from which separation rows
+# sit at the nodes only and the cost gets the proximal tie-break, and its weight, are
+# :class:`.tuning.Tuning`'s ``obstacle_slots``, ``separation_node_vehicles``,
+# ``proximal_vehicles`` and ``proximal_weight``. The tie-break: only the vehicle that arrives
+# last sets tf, so the others' minimum-time paths are not unique (at the 8-vehicle optimum
+# the only active inequality is that vehicle's goal row) and Ipopt wandered along them
+# (docs/performance.md, "Fleets: a tie-break on every stage").
 
 #: NLP parameters per clearance point and obstacle slot: x, y [m] at plan time 0, vx, vy
 #: [m/s], constraint radius [m], penalty radius [m], speed |v| [m/s] (given, not computed in
@@ -153,7 +137,7 @@ class ProblemShape:
             evenly spaced nodes; a far goal gets a graded mesh (:mod:`.mesh`).
         separation_at_nodes: separation rows at nodes 1..N-1 only instead of at every
             clearance point: half the separation rows, for fleets, where they are most of
-            the NLP (:data:`SEPARATION_NODE_VEHICLES`). Between the rows, as between the
+            the NLP (``separation_node_vehicles``). Between the rows, as between the
             points of the full rows, the separation is held by the verification replay,
             which checks it densely and re-solves with a margin (:mod:`.verification`);
             obstacle rows stay at every point with their chord margins.
@@ -162,11 +146,11 @@ class ProblemShape:
             none (every even mesh): a graded mesh's long intervals (:func:`.mesh.turn_bounds`).
         proximal: the cost has a weight (the parameter ``proximal_weight``, which every solve
             sets to :attr:`.transcription.Transcription.proximal_weight`, by default
-            :data:`PROXIMAL_WEIGHT`) times the squared distance of the
+            the tuning's ``proximal_weight``) times the squared distance of the
             steering from the parameter ``steering_reference``, which every solve sets to its
             start (:meth:`.transcription.Transcription.solve`): a strictly convex tie-break
             with its minimum where the solve starts, so among equally fast paths a solve keeps
-            the nearest instead of wandering (fleets, :data:`PROXIMAL_VEHICLES`).
+            the nearest instead of wandering (fleets, ``proximal_vehicles``).
         watched_pairs: flat indices into the pair-major (pairs, points) grid of the only
             separation rows the NLP has, () for every row (:mod:`.pair_watch`: a large fleet
             on an even mesh keeps the pairs that come near each other).
@@ -231,7 +215,7 @@ class ProblemShape:
 
 def problem_shape(
     scenario: Scenario, checks_per_interval: int = 1, stretch: float | None = None,
-    chord_reach: float | None = None,
+    chord_reach: float | None = None, tuning: Tuning = DEFAULT_TUNING,
 ) -> ProblemShape:
     """The NLP shape a planner builds for ``scenario`` (the shape decides whether a built NLP,
     and so a warm start, can be reused); ``stretch`` overrides the graded mesh's bound on an
@@ -242,19 +226,19 @@ def problem_shape(
     from .mesh import mesh_fractions, turn_bounds
     from .pair_watch import watched_pairs
 
-    mesh = mesh_fractions(scenario, scenario.nodes, stretch, chord_reach)
-    at_nodes = scenario.vehicle_count >= SEPARATION_NODE_VEHICLES
+    mesh = mesh_fractions(scenario, scenario.nodes, stretch, chord_reach, tuning)
+    at_nodes = scenario.vehicle_count >= tuning.separation_node_vehicles
     return ProblemShape(
         scenario.vehicle_count,
-        min(len(scenario.obstacles), OBSTACLE_SLOTS),
+        min(len(scenario.obstacles), tuning.obstacle_slots),
         scenario.nodes,
         checks_per_interval,
         penalty=scenario.weights.penalty > 0.0,
         mesh=mesh,
         separation_at_nodes=at_nodes,
-        turn_bounds=turn_bounds(scenario, mesh),
-        proximal=scenario.vehicle_count >= PROXIMAL_VEHICLES,
-        watched_pairs=(watched_pairs(scenario, checks_per_interval)
+        turn_bounds=turn_bounds(scenario, mesh, tuning),
+        proximal=scenario.vehicle_count >= tuning.proximal_vehicles,
+        watched_pairs=(watched_pairs(scenario, checks_per_interval, tuning)
                        if at_nodes and not mesh else ()),
     )
 

@@ -13,12 +13,12 @@ mesh. So the nodes are spread by need: :func:`mesh_fractions` puts them densely 
 route guess turns (at the start, at its corners) or passes obstacles, and lets the intervals
 grow geometrically away from there. Node times are fractions of tf on the shared time grid;
 each vehicle follows its route at a constant pace, so a fraction of tf is the same fraction
-of its route. Near scenarios (evenly spaced intervals of at most :data:`GRADE_ABOVE`) keep
-the even mesh, and with it exactly the results they had.
+of its route. Near scenarios (evenly spaced intervals of at most the tuning's ``grade_above``)
+keep the even mesh, and with it exactly the results they had.
 
 A long interval still leaves the vehicle free to turn a lot inside it, and the coarse
 screening optimum used that freedom to weave; :func:`turn_bounds` caps the heading change
-over the intervals longer than :data:`LONG_INTERVAL` turning radii.
+over the intervals longer than ``long_interval`` turning radii.
 """
 
 from __future__ import annotations
@@ -30,62 +30,24 @@ import numpy as np
 
 from .guess import DEFAULT_CLEARANCE, NoRouteError, _resample, _route_for, route_length
 from .scenario import Scenario
+from .tuning import DEFAULT_TUNING, Tuning
 
-__all__ = ["CHORD_REACH", "GRADE_ABOVE", "LONG_INTERVAL", "MAX_LONG_INTERVAL_TURN",
-           "RESCREEN_STRETCH", "interval_lengths", "mesh_fractions", "route_time",
-           "turn_bounds", "turning_radius"]
+__all__ = ["interval_lengths", "mesh_fractions", "route_time", "turn_bounds",
+           "turning_radius"]
 
-#: Evenly spaced intervals longer than this many turning radii (of travel along the longest
-#: route) get a graded mesh instead. At 1.5 (3 m in the seed) the seed scenario keeps its even
-#: mesh down to N = 12, its coarse screening mesh (N = 17, 1.9 m) too.
-GRADE_ABOVE = 1.5
-
-#: Desired node spacing at a feature (a turn, an obstacle), in turning radii; only its ratio
-#: to :data:`GROWTH` matters, the node count sets the actual spacing.
-_FINE = 0.25
-
-#: Growth of the desired spacing with the distance from the nearest feature [m per m]: the
-#: intervals grow by about this share from one to the next away from a feature.
-_GROWTH = 0.25
-
-#: No interval is longer than this many times the evenly spaced one: a long interval is
-#: exact on a straight line, but a small steering held over it turns the vehicle a lot, and
-#: the cubic cannot follow that (the verification fails). On the coarse screening mesh such
-#: intervals also made Ipopt wander: one interval held 32-57 % of tf before the bound was
-#: enforced (docs/performance.md, "Far goals").
-_MAX_STRETCH = 2.5
-
-#: The tighter bound of the planner's last fallback for a far goal: when no candidate gave a
-#: verified plan, the guesses are screened again on a coarse mesh whose intervals are at most
-#: this many even ones. On the 2.5 coarse mesh (180 m intervals to (700, 700)) the coarse
-#: optimum weaved and every fine plan from it failed; at 1.5 it did not, and 4 of 6 failing
-#: goals planned. As the first screen it broke two benchmark goals (docs/performance.md,
-#: "Far goals").
-RESCREEN_STRETCH = 1.5
-
-#: Intervals longer than this many turning radii of travel (60 m in the seed) turn every
-#: vehicle by at most :data:`MAX_LONG_INTERVAL_TURN`. Such an interval holds a straight leg
-#: of a far goal's path; without the bound the coarse screening optimum *weaved* there, its
-#: yaw swinging 50-100 degrees from node to node (and via the midpoint) while the positions
-#: ran straight, which the cubic does not represent: the fine plans from it failed the
-#: simulation or did not converge (docs/performance.md, "Far goals"). Shorter intervals,
-#: where the start turn, the corners and the goal are resolved, stay free; at N = 65 that is
-#: every interval of the fine mesh up to 1 km.
-LONG_INTERVAL = 30.0
-
-#: The heading change [rad] allowed over a long interval (:data:`LONG_INTERVAL`): 30 degrees
-#: (measured against 20, 25, 35 and 45, each of which lost a far goal).
-MAX_LONG_INTERVAL_TURN = math.radians(30.0)
-
-#: On a far goal's first coarse screen (:data:`.planner.SCREEN_CHORD_REACH`; before the far
-#: NLP's rows were scaled, only on the detour rescreen's) an interval near an obstacle covers
-#: at most this many times the distance [m] from its start to the obstacle's edge plus a
-#: turning radius. An
-#: interval's obstacle rows keep the chord margin c = V h / 4 (a quarter of its travel) off
-#: every obstacle, so the first long interval past the seed field to (800, 200) (55 m, from
-#: 10 m past the last obstacle) inflated the obstacles by 14 m and pushed the coarse optimum
-#: onto a detour 13 % slower than the route (docs/performance.md, "Far goals").
-CHORD_REACH = 2.0
+# The mesh's thresholds are :class:`.tuning.Tuning`'s: ``grade_above`` (when a mesh is
+# graded), ``mesh_fine`` / ``mesh_growth`` (its density), ``max_stretch`` and
+# ``rescreen_stretch`` (the longest interval, in even ones), ``screen_chord_reach`` (intervals
+# near obstacles), ``long_interval`` and ``max_long_interval_turn`` (the turn bound).
+#
+# Why the bounds: a long interval is exact on a straight line, but a small steering held
+# over it turns the vehicle a lot, which the cubic cannot follow; on the coarse screen one
+# interval held 32-57 % of tf before the stretch bound, and across 150 m intervals the coarse
+# optimum weaved (its yaw swinging 50-100 degrees between nodes while the positions ran
+# straight) until the long intervals' turns were bounded. An interval's obstacle rows keep
+# its chord margin (a quarter of its travel) off every obstacle, so a long interval just
+# past an obstacle field inflated it by metres: hence the chord floor (docs/performance.md,
+# "Far goals").
 
 #: Fixed-point steps of :func:`_floored` (each shrinks the error by 1 / stretch at
 #: least, 1 / 1.5 at the tightest bound used).
@@ -109,17 +71,18 @@ def turning_radius(scenario: Scenario) -> float:
 
 def mesh_fractions(
     scenario: Scenario, nodes: int, stretch: float | None = None,
-    chord_reach: float | None = None,
+    chord_reach: float | None = None, tuning: Tuning = DEFAULT_TUNING,
 ) -> tuple[float, ...]:
     """Node times as fractions of tf for ``scenario`` at ``nodes`` nodes: () (evenly spaced)
-    unless even intervals would be longer than :data:`GRADE_ABOVE` turning radii, else a
+    unless even intervals would be longer than ``tuning.grade_above`` turning radii, else a
     graded mesh (see the module docstring) with no interval longer than ``stretch`` even
-    ones (default :data:`_MAX_STRETCH`) and, with ``chord_reach`` (the first coarse
-    screen's :data:`CHORD_REACH`), none near an obstacle longer than ``chord_reach`` times its
-    distance to the obstacle's edge plus a turning radius. Deterministic; cached per
-    arguments."""
-    return _mesh_fractions(scenario, nodes, _MAX_STRETCH if stretch is None else stretch,
-                           chord_reach)
+    ones (default ``tuning.max_stretch``) and, with ``chord_reach`` (the first coarse
+    screen's ``tuning.screen_chord_reach``), none near an obstacle longer than
+    ``chord_reach`` times its distance to the obstacle's edge plus a turning radius.
+    Deterministic; cached per arguments."""
+    return _mesh_fractions(scenario, nodes,
+                           tuning.max_stretch if stretch is None else stretch, chord_reach,
+                           (tuning.grade_above, tuning.mesh_fine, tuning.mesh_growth))
 
 
 @functools.lru_cache(maxsize=64)
@@ -152,14 +115,16 @@ def _longest_route(scenario: Scenario) -> float | None:
 
 @functools.lru_cache(maxsize=64)
 def _mesh_fractions(
-    scenario: Scenario, nodes: int, stretch: float, chord_reach: float | None
+    scenario: Scenario, nodes: int, stretch: float, chord_reach: float | None,
+    grading: tuple[float, float, float],
 ) -> tuple[float, ...]:
+    grade_above, fine, growth = grading
     radius = turning_radius(scenario)
     routes = _routes(scenario)
     if routes is None:
         return ()
     longest = max(route_length(route) for route, _ in routes)
-    if longest / (nodes - 1) <= GRADE_ABOVE * radius:
+    if longest / (nodes - 1) <= grade_above * radius:
         return ()
     sigma = np.linspace(0.0, 1.0, _SAMPLES)
     density = np.zeros(_SAMPLES)
@@ -169,7 +134,7 @@ def _mesh_fractions(
             continue
         distance = _feature_distance(scenario, route, yaw, radius)
         # Nodes per unit of normalised time: the route's length over the desired spacing.
-        density = np.maximum(density, length / (_FINE * radius + _GROWTH * distance))
+        density = np.maximum(density, length / (fine * radius + growth * distance))
     if not density.max() > 0.0:
         return ()
     chord_density = (None if chord_reach is None
@@ -272,15 +237,17 @@ def _feature_distance(
     return np.minimum(distance, np.maximum(_obstacle_distance(scenario, x, y) - radius, 0.0))
 
 
-def turn_bounds(scenario: Scenario, fractions: tuple[float, ...]) -> tuple[float, ...]:
+def turn_bounds(
+    scenario: Scenario, fractions: tuple[float, ...], tuning: Tuning = DEFAULT_TUNING
+) -> tuple[float, ...]:
     """The largest heading change [rad] every vehicle may make over each interval of the
-    graded mesh ``fractions`` (inf where unbounded): :data:`MAX_LONG_INTERVAL_TURN` over an
-    interval longer than :data:`LONG_INTERVAL` turning radii of travel along the longest
+    graded mesh ``fractions`` (inf where unbounded): ``tuning.max_long_interval_turn`` over
+    an interval longer than ``tuning.long_interval`` turning radii of travel along the longest
     route (the guess's pace), except the first, which holds the start turn. () for an even
     mesh, or when no interval is that long."""
     lengths = interval_lengths(scenario, fractions)
-    reach = LONG_INTERVAL * turning_radius(scenario)
-    bounds = [MAX_LONG_INTERVAL_TURN if k > 0 and length > reach else math.inf
+    reach = tuning.long_interval * turning_radius(scenario)
+    bounds = [tuning.max_long_interval_turn if k > 0 and length > reach else math.inf
               for k, length in enumerate(lengths)]
     return tuple(bounds) if any(math.isfinite(b) for b in bounds) else ()
 

@@ -1,16 +1,16 @@
 """Which separation rows a large fleet's NLP keeps: the pairs that come near each other.
 
-Every pair of vehicles meets at every node's separation rows, so a fleet's KKT system couples
-each vehicle with every other and an iteration grows with the square of the fleet (16
-vehicles: 80 ms on the fine mesh against 20 ms for 8). Along the re-timed prioritised guess
-(:mod:`.fleet_guess`) most pairs stay metres apart at most nodes: a fleet of
-:data:`WATCHED_PAIR_VEHICLES` or more keeps a node's row for a pair only where the guess has
-them closer than ``min_separation + PAIR_WATCH_MARGIN`` (16 vehicles: a third of the rows).
-No guarantee is given up: the verification replay checks every pair at every sample, and a
-plan of the watched rows that it does not verify is planned again with every row
-(:meth:`.planner.Planner.plan`). A warm replan keeps the rows its warm start was solved with,
-and its cold fallback takes its own scenario's. Which local optimum a fleet settles in can
-change (docs/performance.md, "Fleets: watched pairs").
+Every pair of vehicles meets at every node's separation rows, so a fleet's KKT system
+couples each vehicle with every other and an iteration grows with the square of the fleet
+(16 vehicles: 80 ms on the fine mesh against 20 ms for 8). Along the re-timed prioritised
+guess (:mod:`.fleet_guess`) most pairs stay metres apart at most nodes: a fleet of
+:attr:`~.tuning.Tuning.watched_pair_vehicles` or more keeps a node's row for a pair only
+where the guess has them closer than ``min_separation + pair_watch_margin`` (16 vehicles: a
+third of the rows). No guarantee is given up: the verification replay checks every pair at
+every sample, and a plan of the watched rows that it does not verify is planned again with
+every row (:meth:`.planner.Planner.plan`). A warm replan keeps the rows its warm start was
+solved with, and its cold fallback takes its own scenario's. Which local optimum a fleet
+settles in can change (docs/performance.md, "Fleets: watched pairs").
 """
 
 from __future__ import annotations
@@ -20,42 +20,43 @@ import itertools
 
 import numpy as np
 
-from .fleet_guess import RETIMED_VEHICLES, prioritised_guess
+from .fleet_guess import prioritised_guess
 from .guess import NoRouteError
 from .scenario import Scenario
+from .tuning import DEFAULT_TUNING, Tuning
 
-__all__ = ["PAIR_WATCH_MARGIN", "WATCHED_PAIR_VEHICLES", "watched_pairs"]
+__all__ = ["watched_pairs"]
 
-#: Fleets of this many vehicles or more watch only the pairs that come near: the pairs are
-#: read off the re-timed guess, which those fleets get.
-WATCHED_PAIR_VEHICLES = RETIMED_VEHICLES
-#: A pair's row at a node is kept where the guess has the two closer than ``min_separation``
-#: plus this [m]. At 3.75 m (6 m for the 16-vehicle file) the rows left out are at least
-#: 4.29 m apart in that fleet's plan (docs/performance.md, "Fleets: watched pairs").
-PAIR_WATCH_MARGIN = 3.75
+# The fleet size that watches pairs and the margin are :class:`.tuning.Tuning`'s
+# ``watched_pair_vehicles`` (the pairs are read off the re-timed guess, which those fleets
+# get: the same size as ``retimed_vehicles``) and ``pair_watch_margin``: at 3.75 m (6 m for
+# the 16-vehicle file) the rows left out are at least 4.29 m apart in that fleet's plan
+# (docs/performance.md, "Fleets: watched pairs").
 
 
-def watched_pairs(scenario: Scenario, checks_per_interval: int) -> tuple[int, ...]:
+def watched_pairs(
+    scenario: Scenario, checks_per_interval: int, tuning: Tuning = DEFAULT_TUNING
+) -> tuple[int, ...]:
     """Flat indices into the pair-major (pairs, clearance points) grid of the node rows a
     fleet's NLP keeps (:attr:`~.layout.ProblemShape.watched_pairs`), on an even mesh of
     ``scenario.nodes`` nodes with ``checks_per_interval`` points inside each interval; ()
     (every row) for a smaller fleet, when the fleet's goal slots do not fit or a vehicle
     has no route."""
-    if scenario.vehicle_count < WATCHED_PAIR_VEHICLES:
+    if scenario.vehicle_count < tuning.watched_pair_vehicles:
         return ()
-    return _watched(scenario, checks_per_interval)
+    return _watched(scenario, checks_per_interval, tuning)
 
 
 @functools.lru_cache(maxsize=8)
-def _watched(scenario: Scenario, checks_per_interval: int) -> tuple[int, ...]:
+def _watched(scenario: Scenario, checks_per_interval: int, tuning: Tuning) -> tuple[int, ...]:
     # Cached: a plan asks for its shapes several times, and the guess takes ~0.1 s.
     try:
-        guess = prioritised_guess(scenario)
+        guess = prioritised_guess(scenario, None, tuning)
     except NoRouteError:  # the plan's own guesses report it, as the failure's reason
         return ()
     if guess is None:
         return ()
-    reach = scenario.min_separation + PAIR_WATCH_MARGIN
+    reach = scenario.min_separation + tuning.pair_watch_margin
     stride = checks_per_interval + 1
     points = (scenario.nodes - 1) * stride
     kept = []

@@ -30,195 +30,49 @@ from collections.abc import Callable
 import numpy as np
 
 from .collocation_method import CollocationMethod
-from .continuation import (
-    CONTINUATION_VEHICLES,
-    FLEET_FINE_OPTIONS,
-    FLEET_FINE_PROXIMAL,
-    FLEET_ORDERING_OPTIONS,
-    continued_size,
-    continues,
-    fleet_margins,
-    tie_broken,
-)
+from .continuation import continued_size, continues, fleet_margins, tie_broken
 from .guess import NoRouteError
-from .ipopt_monitor import FEASIBLE
-from .layout import PROXIMAL_WEIGHT, ProblemShape, problem_shape
-from .mesh import (
-    CHORD_REACH,
-    GRADE_ABOVE,
-    RESCREEN_STRETCH,
-    interval_lengths,
-    mesh_fractions,
-    turning_radius,
-)
+from .layout import ProblemShape, problem_shape
+from .mesh import interval_lengths, mesh_fractions, turning_radius
 from .nlp_cache import NlpCache
 from .radau_start import on_radau_points, radau_candidates
 from .refinement import refine, retimed_multipliers
 from .result import PlanResult, Progress
 from .scenario import Scenario, SolverSettings
-from .screening import COARSE_NODES, Candidate, Stopped, candidates, resumed
-from .session import CONVERGED, NEAR_FEASIBLE, Session, Solution
+from .screening import Candidate, Stopped, candidates, resumed
+from .session import CONVERGED, Session, Solution
 from .transcription import Transcription
 from .transcription_radau import RadauShape, RadauTranscription, radau_shape
+from .tuning import DEFAULT_TUNING, Tuning
 from .verification import solve_verified
 
-__all__ = ["DEFAULT_SOLVER_OPTIONS", "WARM_CAP", "Planner", "plan", "scenario_shape"]
+__all__ = ["Planner", "plan", "resumes_stopped", "row_scaled", "scenario_shape"]
 
 _LOG = logging.getLogger(__name__)
 
 #: Built NLPs a Planner keeps (a plan uses two: the coarse screening mesh and the full one).
 CACHED_SHAPES = 6
 
-#: A warm replan still far from feasible (:data:`.session.NEAR_FEASIBLE`) after this many
-#: iterations is abandoned for a cold plan: from a non-unique minimum-time path a warm solve
-#: can take far longer than planning afresh (see docs/performance.md).
-WARM_CAP = 30
-
-#: On a graded mesh (a far goal) a fine solve or verification round still far from feasible
-#: (:data:`.session.NEAR_FEASIBLE`) after this many iterations is stopped, so that the next
-#: candidate or fallback starts: a solve that long had wandered off (tf 100-40000 s, hundreds
-#: of restoration phases) and none that reached the scenario's 3000 converged, while the
-#: longest that converged took 1242 (docs/performance.md, "Far goals").
-FINE_CAP = 1500
-
-#: On a graded mesh a fine solve that is infeasible again this many iterations after its
-#: first feasible iterate is stopped and answers with its cheapest feasible iterate: from a
-#: good coarse optimum the fine solves reached a feasible point within 26-37 iterations and
-#: then wandered off ((350, 350): 1242 iterations to a 0.4 % better tf; docs/performance.md,
-#: "Far goals").
-AFTER_FEASIBLE = 200
-
-#: Ipopt options, each measured on this NLP (docs/performance.md, "MUMPS options").
-DEFAULT_SOLVER_OPTIONS = {
-    "ipopt.linear_solver": "mumps",
-    # Iteration limits come from the scenario, enforced per solve by the iteration hook.
-    "ipopt.max_iter": 100000,
-    # MC64 permuting scaling made single iterations on this KKT system 50x slower.
-    "ipopt.mumps_permuting_scaling": 0,
-    # QAMD ordering: tf enters every defect, a quasi-dense row it detects; faster at large N.
-    "ipopt.mumps_pivot_order": 6,
-    # Iterative refinement only when the residual asks for it: same iterations, less time.
-    "ipopt.min_refinement_steps": 0,
-    # The NLP is scaled by its units (m, rad, s ~ 1-150); MUMPS's scaling only costs time.
-    "ipopt.mumps_scaling": 0,
-    # Start from the given multipliers (zeros on a cold start) with a small barrier, which
-    # halves cold iterations and makes warm replans a few iterations long.
-    "ipopt.warm_start_init_point": "yes",
-    "ipopt.mu_init": 1e-3,
-}
-
-
 def scenario_shape(
-    scenario: Scenario, checks_per_interval: int = 1
+    scenario: Scenario, checks_per_interval: int = 1, tuning: Tuning = DEFAULT_TUNING
 ) -> ProblemShape | RadauShape:
     """The NLP shape of ``scenario`` with its own collocation method
     (:func:`.layout.problem_shape` or :func:`.transcription_radau.radau_shape`)."""
     method = scenario.collocation
     if method.is_radau:
-        return radau_shape(scenario, method.segments, method.degree, checks_per_interval)
-    return problem_shape(scenario, checks_per_interval)
+        return radau_shape(scenario, method.segments, method.degree, checks_per_interval,
+                           tuning=tuning)
+    return problem_shape(scenario, checks_per_interval, tuning=tuning)
 
 
-#: Ipopt options of the cold solves (no multipliers given) on a graded mesh (a far goal,
-#: :mod:`.mesh`), over the defaults. A cold start from zero multipliers leaves the
-#: Lagrangian's Hessian without constraint curvature: with nothing else on the positions (no
-#: obstacle rows near) the first Newton step is 1e7 long and Ipopt never recovers (measured:
-#: open ground, goal at (-300, 0), N = 33: 3000 iterations, no plan). Ipopt's own
-#: least-squares multiplier estimate gives the first step its curvature (51 iterations).
-#: Solves with multipliers (warm starts, the coarse-to-fine transfer) keep the defaults:
-#: an estimate at a refined coarse solution cost 40 iterations of growing regularisation.
-#: The larger first barrier keeps the cold (screening) solve of a far goal from wandering:
-#: with mu_init = 1e-3 the coarse route solve of the seed field to (1000, 15) took 160
-#: iterations to a local optimum 10 % slower, whose fine solve failed after 2940
-#: (docs/performance.md, "Far goals").
-GRADED_COLD_OPTIONS = {"ipopt.warm_start_init_point": "no", "ipopt.mu_init": 0.1}
-
-#: Ipopt options of every Hermite-Simpson solve of a far goal (one whose coarse screening
-#: mesh is graded, :func:`row_scaled`), over the defaults: each row of
-#: g is scaled at the starting point so that its largest derivative is at most 1 (Ipopt's
-#: gradient-based scaling; its default bound, 100, scales almost nothing of a near NLP). A far
-#: NLP's rows span three orders there, from the yaw rows (1) through the defects of its long
-#: intervals (hV, up to 60 m/rad) to the obstacle rows in m^2 hundreds of metres from their
-#: obstacle (2d, up to 1200 m): the route's coarse solves took 126-315 iterations in a third
-#: of the far goals measured, with the Hessian regularised by up to 1e11 and restoration
-#: phases; with the rows scaled a median of 39 (docs/performance.md, "Far goals"). The fine
-#: NLP needs it as much as the coarse one it starts from, even on an even mesh: with the
-#: coarse solves scaled alone fine solves wandered for thousands of iterations.
-GRADED_OPTIONS = {"ipopt.nlp_scaling_max_gradient": 1.0}
-
-
-#: Near obstacles a far goal's first coarse screen (N = 17) has intervals of at most this
-#: many times their distance to the obstacle's edge plus a turning radius
-#: (:data:`.mesh.CHORD_REACH`; None: the stretch bound alone; a detour on the first screen is
-#: screened again on the other mesh). Without the floor the first long interval past the
-#: seed field inflated its last obstacles by its chord margin (up to 14 m): the coarse optima
-#: to (800, 200), (900, 300) and (1000, 400) were detours (174-622 iterations), and fine
-#: solves from optima near the field found worse local optima ((700, -700): 631 iterations in
-#: all). With the far NLP's rows scaled the floor screens the 53 far goals measured in 6047
-#: iterations instead of 10005, every tf within 0.1 % (docs/performance.md, "Far goals").
-#: Before the row scaling the same floor had lost two far goals' plans, so it is measured
-#: with the scaling only.
-SCREEN_CHORD_REACH: float | None = CHORD_REACH
-
-
-def row_scaled(scenario: Scenario) -> bool:
-    """Whether ``scenario``'s NLPs get :data:`GRADED_OPTIONS`: a far goal (its coarse
+def row_scaled(scenario: Scenario, tuning: Tuning = DEFAULT_TUNING) -> bool:
+    """Whether ``scenario``'s NLPs get ``tuning.graded_options``: a far goal (its coarse
     screening mesh is graded) planned with Hermite-Simpson (Radau far plans are unmeasured
-    with it and keep the defaults)."""
+    with it and keep the defaults). The fine NLP needs it as much as the coarse one it
+    starts from, even on an even mesh: with the coarse solves scaled alone fine solves
+    wandered for thousands of iterations (docs/performance.md, "Far goals")."""
     return (not scenario.collocation.is_radau
-            and bool(mesh_fractions(scenario, COARSE_NODES)))
-
-
-#: Ipopt options of warm replans (a previous plan's solution and multipliers), over the
-#: defaults: a start that is nearly optimal should stay near its bounds and active
-#: constraints rather than be pushed 1e-3 into the interior, and needs a smaller barrier.
-#: Measured (docs/performance.md, "Warm replans"): with every start moved 0.5 m along its
-#: heading, the defaults fell back to cold plans on near-goal, four vehicles, the disturbed
-#: seed and 8 vehicles (189-309 iterations); these converged warm in 10, 31, 18 and 9.
-WARM_OPTIONS = {
-    "ipopt.mu_init": 1e-4,
-    "ipopt.warm_start_bound_push": 1e-6,
-    "ipopt.warm_start_mult_bound_push": 1e-6,
-    "ipopt.warm_start_slack_bound_push": 1e-6,
-}
-
-#: Proximal weight [1/rad^2] of a warm replan of a fleet of :data:`.layout.PROXIMAL_VEHICLES`
-#: to :data:`.continuation.CONTINUATION_VEHICLES` - 1 vehicles, over the cold stages'
-#: :data:`.layout.PROXIMAL_WEIGHT`: its reference is the previous plan, whose paths the moved
-#: starts barely change, so a stiffer pull there saves iterations (docs/performance.md,
-#: "Fleets: 8 vehicles with the proximal tie-break, per stage").
-WARM_PROXIMAL_WEIGHT = 1.0
-
-#: Ipopt options of every proximal fleet's warm replans (:data:`.layout.PROXIMAL_VEHICLES`
-#: or more vehicles), over :data:`WARM_OPTIONS`: a moved start moves every separation row
-#: the previous plan held at its bound, and from slacks and multipliers pushed only 1e-6 off
-#: their bounds the first ten steps were cut by the fraction to the boundary to 0.3-20 %
-#: (docs/performance.md, "Fleets: 8 vehicles with the proximal tie-break, per stage").
-#:
-#: The start is near the new optimum, so each barrier problem is solved loosely
-#: (``barrier_tol_factor`` 300 against 10) and the barrier falls faster
-#: (``mu_superlinear_decrease_power`` 1.9 against 1.5): the replan spends its iterations on
-#: the moved starts, not on re-centring at every barrier value. A start moved back makes the
-#: filter cut the first steps to 1-3 % for ten iterations; the watchdog, tried after 5 such
-#: steps instead of 10, takes the full ones. Together: the 8-vehicle benchmark replan 20 -> 17
-#: iterations, starts moved -0.3 m warm in 17 (a cold plan of 159 before), 7 vehicles moved
-#: +1.5 m warm in 38 (cold, 371), 5-10 vehicles over five moves 833 -> 616 iterations; a
-#: ``barrier_tol_factor`` of 500 or more sent a start moved back to a cold plan. Its steps
-#: are taken without the residual check (and refinement) of each linear solve
-#: (``fast_step_computation``): the same iterations and tf on the 50 replans measured (5-10
-#: vehicles), 7-13 % less time (docs/performance.md, "Fleets: the 8-vehicle warm replan, per
-#: part"). On 12, 13, 14 and 16 vehicles, over 33 moved starts, 9 cold fallbacks -> 3
-#: (docs/performance.md, "Fleets: warm replans of 12-16 vehicles").
-FLEET_WARM_OPTIONS = {
-    "ipopt.mu_init": 1e-3,
-    "ipopt.warm_start_bound_push": 1e-3,
-    "ipopt.warm_start_slack_bound_push": 1e-3,
-    "ipopt.warm_start_mult_bound_push": 1e-3,
-    "ipopt.barrier_tol_factor": 300.0,
-    "ipopt.mu_superlinear_decrease_power": 1.9,
-    "ipopt.watchdog_shortened_iter_trigger": 5,
-    "ipopt.fast_step_computation": "yes",
-}
+            and bool(mesh_fractions(scenario, tuning.coarse_nodes, tuning=tuning)))
 
 
 class Planner:
@@ -233,6 +87,8 @@ class Planner:
         cache: where built NLPs are kept across processes (:mod:`.nlp_cache`); None: what
             ``$COLLOCATION_PLANNER_CACHE`` names (by default no cache). What this Planner
             builds is written there after each :meth:`plan` or :meth:`prepare`.
+        tuning: how plans are searched for (:class:`~.tuning.Tuning`: Ipopt option sets,
+            caps, margins, thresholds); None: ``Tuning()``.
 
     A Planner runs one plan at a time; use one per thread.
     """
@@ -240,7 +96,9 @@ class Planner:
     def __init__(
         self, solver_options: dict | None = None, checks_per_interval: int = 1,
         method: CollocationMethod | None = None, cache: NlpCache | None = None,
+        tuning: Tuning | None = None,
     ) -> None:
+        self.tuning = DEFAULT_TUNING if tuning is None else tuning
         self.cache = cache if cache is not None else NlpCache.from_environment()
         self._solver_options = dict(solver_options or {})
         self._checks_per_interval = checks_per_interval
@@ -264,7 +122,8 @@ class Planner:
     def shape_for(self, scenario: Scenario) -> ProblemShape | RadauShape:
         """The NLP shape this Planner builds for ``scenario`` (:func:`scenario_shape` of it
         with this Planner's method, if it has one)."""
-        return scenario_shape(self._effective(scenario), self._checks_per_interval)
+        return scenario_shape(self._effective(scenario), self._checks_per_interval,
+                              self.tuning)
 
     def prepare(self, scenario: Scenario) -> float:
         """Build the NLP ``scenario`` needs ahead of its first plan; the seconds it took
@@ -272,7 +131,7 @@ class Planner:
         try:
             started = time.perf_counter()
             built, _ = self.transcription(self.shape_for(scenario), scenario.solver.tolerance,
-                                          row_scaled(self._effective(scenario)))
+                                          row_scaled(self._effective(scenario), self.tuning))
             built.prepare_variants()  # a node's first replan should not build one
             return time.perf_counter() - started
         finally:
@@ -287,8 +146,8 @@ class Planner:
         scaled: bool = False,
     ) -> tuple[Transcription, float]:
         """The built NLP for ``shape`` and the time spent building it now [s] (0 if cached);
-        ``scaled``: with :data:`GRADED_OPTIONS` (:func:`row_scaled` says which scenarios
-        want it).
+        ``scaled``: with the tuning's ``graded_options`` (:func:`row_scaled` says which
+        scenarios want it).
 
         Ipopt fixes its options when the solver is built, so they are part of the cache key.
         """
@@ -297,26 +156,31 @@ class Planner:
             self._transcriptions.move_to_end(key)
             return self._transcriptions[key], 0.0
         started = time.perf_counter()
+        tuning = self.tuning
         continued = (isinstance(shape, ProblemShape)
-                     and continued_size(shape.vehicles, shape.nodes, COARSE_NODES))
+                     and continued_size(shape.vehicles, shape.nodes, tuning))
         # The defaults, then what the shape asks for, then this Planner's own options.
-        options = dict(DEFAULT_SOLVER_OPTIONS)
-        if isinstance(shape, ProblemShape) and shape.vehicles >= CONTINUATION_VEHICLES:
-            options.update(FLEET_ORDERING_OPTIONS)
+        sets = ["solver_options"]
+        if isinstance(shape, ProblemShape) and shape.vehicles >= tuning.continuation_vehicles:
+            sets.append("fleet_ordering_options")
         if continued:
-            options.update(FLEET_FINE_OPTIONS)
+            sets.append("fleet_fine_options")
         if scaled:
-            options.update(GRADED_OPTIONS)
+            sets.append("graded_options")
+        options = tuning.ipopt(*sets)
         options.update(self._solver_options)
         options["ipopt.tol"] = tolerance
-        warm_options = WARM_OPTIONS
+        warm_sets = ["warm_options"]
         if getattr(shape, "proximal", False):
-            warm_options = {**WARM_OPTIONS, **FLEET_WARM_OPTIONS}
+            warm_sets.append("fleet_warm_options")
         kind = RadauTranscription if isinstance(shape, RadauShape) else Transcription
         built = kind(shape, options, on_iteration=self._on_iteration, cache=self.cache,
-                     cold_options=GRADED_COLD_OPTIONS if getattr(shape, "mesh", ()) else None,
-                     warm_options=warm_options,
-                     proximal_weight=FLEET_FINE_PROXIMAL if continued else PROXIMAL_WEIGHT)
+                     cold_options=(tuning.ipopt("graded_cold_options")
+                                   if getattr(shape, "mesh", ()) else None),
+                     warm_options=tuning.ipopt(*warm_sets),
+                     proximal_weight=(tuning.fleet_fine_proximal if continued
+                                      else tuning.proximal_weight),
+                     feasible=tuning.feasible)
         self._transcriptions[key] = built
         while len(self._transcriptions) > CACHED_SHAPES:
             self._transcriptions.popitem(last=False)
@@ -336,20 +200,23 @@ class Planner:
     ) -> Transcription:
         """The Hermite-Simpson NLP of ``scenario``, whatever this Planner's method (a Radau
         plan screens its guesses on the coarse Hermite-Simpson mesh); ``stretch`` bounds a
-        graded mesh's intervals (the last fallback's :data:`.mesh.RESCREEN_STRETCH`),
-        ``chord_reach`` those near obstacles (the first screen's
-        :data:`SCREEN_CHORD_REACH`)."""
-        shape = problem_shape(scenario, self._checks_per_interval, stretch, chord_reach)
-        return self.transcription(shape, scenario.solver.tolerance, row_scaled(scenario))[0]
+        graded mesh's intervals (the last fallback's ``rescreen_stretch``), ``chord_reach``
+        those near obstacles (the first screen's ``screen_chord_reach``)."""
+        shape = problem_shape(scenario, self._checks_per_interval, stretch, chord_reach,
+                              self.tuning)
+        return self.transcription(shape, scenario.solver.tolerance,
+                                  row_scaled(scenario, self.tuning))[0]
 
     def _rescreen_differs(self, scenario: Scenario) -> bool:
         """Whether the fallback's coarse mesh differs from the first screen's (else it would
         repeat it); a fine mesh too small for screening has none."""
-        if scenario.nodes < 1.5 * COARSE_NODES:
+        tuning = self.tuning
+        if scenario.nodes < 1.5 * tuning.coarse_nodes:
             return False
-        coarse = scenario.replace(nodes=COARSE_NODES)
-        return (problem_shape(coarse, self._checks_per_interval, RESCREEN_STRETCH)
-                != problem_shape(coarse, self._checks_per_interval))
+        coarse = scenario.replace(nodes=tuning.coarse_nodes)
+        checks = self._checks_per_interval
+        return (problem_shape(coarse, checks, tuning.rescreen_stretch, tuning=tuning)
+                != problem_shape(coarse, checks, tuning=tuning))
 
     @staticmethod
     def _rows_of(shape: ProblemShape | RadauShape, warm_start: PlanResult | None
@@ -367,14 +234,15 @@ class Planner:
         """The NLP of ``shape`` (default: that of ``scenario``, which carries the method it
         is planned with)."""
         if shape is None:
-            shape = scenario_shape(scenario, self._checks_per_interval)
-        return self.transcription(shape, scenario.solver.tolerance, row_scaled(scenario))[0]
+            shape = scenario_shape(scenario, self._checks_per_interval, self.tuning)
+        return self.transcription(shape, scenario.solver.tolerance,
+                                  row_scaled(scenario, self.tuning))[0]
 
     def _screening(self, scenario: Scenario) -> Transcription:
         """The coarse NLP a cold Hermite-Simpson plan screens its guesses on: a graded
-        mesh gets the chord floor near obstacles (:data:`SCREEN_CHORD_REACH`; an even mesh,
-        every near scenario, is unchanged)."""
-        return self._coarse(scenario, chord_reach=SCREEN_CHORD_REACH)
+        mesh gets the chord floor near obstacles (the tuning's ``screen_chord_reach``; an
+        even mesh, every near scenario, is unchanged)."""
+        return self._coarse(scenario, chord_reach=self.tuning.screen_chord_reach)
 
     # -----------------------------------------------------------------------------------------
 
@@ -407,9 +275,10 @@ class Planner:
             max_iterations=scenario.solver.max_iterations,
             cancel=cancel,
             progress=progress,
+            tuning=self.tuning,
         )
         try:
-            shape = scenario_shape(scenario, self._checks_per_interval)
+            shape = scenario_shape(scenario, self._checks_per_interval, self.tuning)
             warm_shape = self._rows_of(shape, warm_start)
             if warm_shape != shape:
                 # A warm start solved on other watched pairs replans on its own NLP; if that
@@ -509,13 +378,15 @@ class Planner:
                     and not scenario.collocation.is_radau
                     and self._rescreen_differs(scenario)):
                 more = candidates(session, scenario, transcription,
-                                  functools.partial(self._coarse, stretch=RESCREEN_STRETCH))
+                                  functools.partial(self._coarse,
+                                                    stretch=self.tuning.rescreen_stretch))
                 solutions += self._solve_candidates(session, scenario, transcription, more)
         if not cold and not session.stop_reason and not any(s.verified for s in solutions):
             return None
         if not solutions:
             reason = session.stop_reason
-            note = _mesh_note(scenario, transcription) if reason == "timeout" else ""
+            note = (_mesh_note(scenario, transcription, self.tuning)
+                    if reason == "timeout" else "")
             return _failure(session, scenario, reason, _stop_message(reason, scenario) + note)
         return _result(session, scenario, transcription, solutions)
 
@@ -528,11 +399,12 @@ class Planner:
         a timeout or cancel; on a graded mesh until the first verified one."""
         solutions: list[Solution] = []
         graded = bool(getattr(transcription.shape, "mesh", ()))
+        tuning = session.tuning
         for label, z0, multipliers in starts:
             if session.stop_reason:
                 break
             # On a graded mesh (a far goal) the first verified plan is the answer: a later
-            # candidate (its coarse optimum within SCREEN_TOLERANCE of the first's) never
+            # candidate (its coarse optimum within screen_tolerance of the first's) never
             # gave a better tf over the 53 far goals measured, yet cost 10-70 iterations
             # more, and before it was capped its verification rounds ran to 925 iterations
             # after a 15-iteration verified plan (the seed field to (250, 15);
@@ -540,8 +412,8 @@ class Planner:
             if graded and any(s.verified for s in solutions):
                 break
             if graded:
-                session.solve_cap = FINE_CAP
-                session.after_feasible = AFTER_FEASIBLE
+                session.solve_cap = tuning.fine_cap
+                session.after_feasible = tuning.after_feasible
             try:
                 solution = _candidate_verified(session, scenario, transcription, label, z0,
                                                multipliers)
@@ -578,18 +450,19 @@ class Planner:
         if time.perf_counter() > session.deadline:
             session.stop_reason = "timeout"
             return True
+        near_feasible = session.tuning.near_feasible
         if (
             session.solve_cap is not None
             and iteration >= session.solve_cap
-            and infeasibility > NEAR_FEASIBLE
+            and infeasibility > near_feasible
         ):
             session.capped = True
             return True
-        if infeasibility <= FEASIBLE and session.feasible_at is None:
+        if infeasibility <= session.tuning.feasible and session.feasible_at is None:
             session.feasible_at = iteration
         if (session.after_feasible is not None and session.feasible_at is not None
                 and iteration >= session.feasible_at + session.after_feasible
-                and infeasibility > NEAR_FEASIBLE):
+                and infeasibility > near_feasible):
             return True
         # The limit applies to each solve; Ipopt's own max_iter is fixed at build time.
         return iteration >= session.max_iterations
@@ -615,23 +488,28 @@ def _candidate_verified(
     """A cold candidate's verified solve, with the margins and steering-change weight a
     fleet starts with (:func:`.continuation.fleet_margins`, :func:`.continuation.tie_broken`;
     the proximal tie-break's margins only while its weight is on)."""
+    tuning = session.tuning
     return solve_verified(
-        session, tie_broken(scenario, COARSE_NODES), transcription, label, z0, multipliers,
-        margins=fleet_margins(scenario, COARSE_NODES, bool(transcription.proximal_weight)),
-        resolve_multipliers=not continues(scenario, COARSE_NODES),
+        session, tie_broken(scenario, tuning), transcription, label, z0, multipliers,
+        margins=fleet_margins(scenario, bool(transcription.proximal_weight), tuning),
+        resolve_multipliers=not continues(scenario, tuning),
     )
 
 
 def _warm_solve(
     session: Session, scenario: Scenario, transcription: Transcription, warm_start: PlanResult
 ) -> Solution | None:
-    """The verified solve from ``warm_start``; None if it was stuck at :data:`WARM_CAP`.
+    """The verified solve from ``warm_start``; None if it was stuck at the tuning's
+    ``warm_cap`` (from a non-unique minimum-time path a warm solve can take far longer than
+    planning afresh; docs/performance.md, "Warm replans").
 
     A replan of a nearby world has nearly the same collocation error, so it starts from the
     margins its predecessor needed instead of measuring them again.
     """
-    session.solve_cap, session.warm = WARM_CAP, True
-    weight = WARM_PROXIMAL_WEIGHT if scenario.vehicle_count < CONTINUATION_VEHICLES else None
+    tuning = session.tuning
+    session.solve_cap, session.warm = tuning.warm_cap, True
+    weight = (tuning.warm_proximal_weight
+              if scenario.vehicle_count < tuning.continuation_vehicles else None)
     try:
         with transcription.weighted(weight):
             warm = solve_verified(
@@ -659,7 +537,7 @@ def _result(
     return PlanResult(
         success=best.verified,
         status=best.status,
-        message=best.note or _describe(best, scenario, transcription),
+        message=best.note or _describe(best, scenario, transcription, session.tuning),
         final_time=float(best.vehicles[0].final_time) if best.vehicles else math.nan,
         nodes=transcription.shape.nodes,
         **_sizes(transcription),
@@ -707,20 +585,23 @@ def _stop_message(reason: str, scenario: Scenario) -> str:
     return "cancelled: the solve was stopped on request"
 
 
-def _describe(solution: Solution, scenario: Scenario, transcription: Transcription) -> str:
+def _describe(
+    solution: Solution, scenario: Scenario, transcription: Transcription, tuning: Tuning
+) -> str:
     if solution.verified:
         tf = solution.vehicles[0].final_time
         return f"planned {scenario.vehicle_count} vehicles to the goal in {tf:.2f} s"
     if solution.status == "timeout":
-        return _stop_message(solution.status, scenario) + _mesh_note(scenario, transcription)
+        return (_stop_message(solution.status, scenario)
+                + _mesh_note(scenario, transcription, tuning))
     if solution.status == "cancelled":
         return _stop_message(solution.status, scenario)
     return f"solver failed ({solution.status}): " + _describe_violations(
         solution, scenario, transcription
-    ) + _mesh_note(scenario, transcription)
+    ) + _mesh_note(scenario, transcription, tuning)
 
 
-def _mesh_note(scenario: Scenario, transcription: Transcription) -> str:
+def _mesh_note(scenario: Scenario, transcription: Transcription, tuning: Tuning) -> str:
     """For a failure on a graded mesh (a far goal): that the mesh, not the world, may be
     what has no solution, with the mesh's longest interval (in travel along the longest
     route and in turning radii) and the node count from which even intervals would resolve
@@ -733,7 +614,7 @@ def _mesh_note(scenario: Scenario, transcription: Transcription) -> str:
     lengths = interval_lengths(scenario, shape.mesh)
     radius = turning_radius(scenario)
     route = float(lengths.sum())
-    even = math.ceil(route / (GRADE_ABOVE * radius)) + 1
+    even = math.ceil(route / (tuning.grade_above * radius)) + 1
     return (f"; the goal is far for N = {shape.nodes}: its graded mesh has intervals up to "
             f"{lengths.max():.0f} m ({lengths.max() / radius:.0f} turning radii of "
             f"{radius:.1f} m, {100.0 * share:.1f} % of tf) along a {route:.0f} m route, so the "

@@ -18,17 +18,13 @@ import numpy as np
 from .active_set import initial_world
 from .refinement import guess_point
 from .scenario import Scenario
-from .screening import COARSE_NODES, Candidate, guesses
+from .screening import Candidate, guesses
 from .session import CONVERGED, Session, solve_once
 from .trajectory import VehiclePlan
 from .transcription import Transcription
 from .transcription_radau import RadauTranscription
 
-__all__ = ["GUESS_OVERSAMPLING", "radau_candidates"]
-
-#: Points of the even guess grid per Radau state point, for a guess used raw: the
-#: interpolated guess then follows the route's corners as closely as the state points can.
-GUESS_OVERSAMPLING = 4
+__all__ = ["on_radau_points", "radau_candidates"]
 
 
 def on_radau_points(
@@ -46,10 +42,15 @@ def on_radau_points(
     )
 
 
-def _raw(scenario: Scenario, transcription: RadauTranscription) -> list[Candidate]:
-    count = GUESS_OVERSAMPLING * (transcription.shape.nodes - 1) + 1
+def _raw(
+    session: Session, scenario: Scenario, transcription: RadauTranscription
+) -> list[Candidate]:
+    """The raw guesses on the Radau points, each made on an even grid
+    ``guess_oversampling`` (:class:`.tuning.Tuning`) times finer than the points: the
+    interpolated guess then follows the route's corners as closely as the points can."""
+    count = session.tuning.guess_oversampling * (transcription.shape.nodes - 1) + 1
     out: list[Candidate] = []
-    for guess in guesses(scenario, count):
+    for guess in guesses(scenario, count, tuning=session.tuning):
         t = np.linspace(0.0, guess.final_time, count)
         plans = tuple(
             VehiclePlan(name, t, guess.x[v], guess.y[v], guess.yaw[v], guess.steering[v])
@@ -72,10 +73,11 @@ def radau_candidates(
     """
     mode = scenario.solver.initial_guess
     session.begin("route_search", "straight" if mode == "straight" else "route")
-    coarse_scenario = scenario.replace(nodes=COARSE_NODES)
+    nodes = session.tuning.coarse_nodes
+    coarse_scenario = scenario.replace(nodes=nodes)
     coarse = coarse_built(coarse_scenario)
     screened = []
-    for guess in guesses(coarse_scenario, COARSE_NODES):
+    for guess in guesses(coarse_scenario, nodes, tuning=session.tuning):
         if session.stop_reason:
             break
         z0 = guess_point(coarse_scenario, coarse, guess)
@@ -86,7 +88,7 @@ def radau_candidates(
         if solution.status in CONVERGED:
             screened.append((solution.objective, guess.label, solution))
     if not screened:
-        return _raw(scenario, transcription)
+        return _raw(session, scenario, transcription)
     return [
         (label, on_radau_points(scenario, transcription, s.vehicles[0].final_time,
                                  s.vehicles), None)

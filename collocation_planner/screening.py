@@ -2,11 +2,12 @@
 
 Each guess is first solved on a coarse mesh: that settles which side of each obstacle it
 takes at a fraction of the cost, the coarse optimum (with its multipliers) is a far better
-start for the fine mesh than the raw guess, and candidates whose coarse cost is clearly worse
-than the best are dropped. Once one guess has converged, a later one that is still far from
-feasible after as many iterations (on a far goal's graded mesh: after SCREEN_MIN_CAP) is
-stopped: it has a converged candidate to fall back on. On a graded mesh the planner resumes
-such a stopped guess (:func:`resumed`) if every candidate's plan fails the simulation.
+start for the fine mesh than the raw guess, and candidates whose coarse cost is clearly
+worse than the best are dropped. Once one guess has converged, a later one that is still
+far from feasible after as many iterations (on a far goal's graded mesh: after the tuning's
+``screen_min_cap``) is stopped: it has a converged candidate to fall back on. On a graded
+mesh the planner resumes such a stopped guess (:func:`resumed`) if every candidate's plan
+fails the simulation.
 """
 
 from __future__ import annotations
@@ -24,33 +25,16 @@ from .refinement import guess_point, refine, refine_multipliers
 from .scenario import Scenario
 from .session import CONVERGED, Session, Solution, solve_once
 from .transcription import Transcription
+from .tuning import DEFAULT_TUNING, Tuning
 
-__all__ = ["COARSE_NODES", "FLEET_VEHICLES", "Candidate", "Stopped", "candidates", "guesses",
-           "resumed"]
+__all__ = ["Candidate", "Stopped", "candidates", "guesses", "resumed"]
 
-#: Nodes of the coarse mesh on which every initial guess is screened first.
-COARSE_NODES = 17
-#: From this many vehicles on, ``initial_guess: best`` screens the prioritised guess alone
-#: (:mod:`.fleet_guess`): route and straight guesses end on top of each other in the goal and
-#: cost a fleet several times the iterations (docs/performance.md, "Fleets").
-FLEET_VEHICLES = 5
-#: Candidates whose coarse cost is within this fraction of the best get a fine solve.
-SCREEN_TOLERANCE = 0.01
-#: Once a guess has converged on the coarse mesh in K iterations, a later one is stopped
-#: after max(SCREEN_MIN_CAP, SCREEN_CAP_FACTOR * K) iterations while it is still far from
-#: feasible (:data:`.session.NEAR_FEASIBLE`): a guess that starts inside obstacles rarely
-#: reaches a better optimum (measurements in docs/performance.md).
-SCREEN_MIN_CAP = 40
-SCREEN_CAP_FACTOR = 1.0
-# On a graded mesh (a far goal) a later guess gets SCREEN_MIN_CAP iterations only, however
-# long the first took: there the count reflects the long intervals, not how near a guess
-# is, and a straight guess capped at the route's 50-100 never converged in the far-goal
-# benchmark (docs/performance.md, "Far goals").
-
-#: A coarse optimum slower than this many times the route guess's time is a detour
-#: (:func:`candidates` screens again): verified far-goal plans take 0.998-1.017 times it,
-#: the seed field to (800, 200)'s coarse optimum 1.13 (docs/performance.md, "Far goals").
-DETOUR = 1.05
+# The coarse mesh's nodes, the screening caps, the candidates' tolerance, the detour test and
+# the fleet size that screens the prioritised guess alone are :class:`.tuning.Tuning`'s
+# ``coarse_nodes``, ``screen_min_cap`` / ``screen_cap_factor``, ``screen_tolerance``,
+# ``detour`` and ``fleet_vehicles``. On a graded mesh (a far goal) a later guess gets
+# ``screen_min_cap`` iterations only, however long the first took: there the count reflects
+# the long intervals, not how near a guess is (docs/performance.md, "Far goals").
 
 #: A fine-mesh starting point: (label, decision vector, multipliers or None).
 Candidate = tuple[str, np.ndarray, tuple[np.ndarray, np.ndarray] | None]
@@ -59,10 +43,11 @@ Stopped = tuple[str, Solution]
 
 
 def guesses(
-    scenario: Scenario, nodes: int | None = None, fractions: tuple[float, ...] = ()
+    scenario: Scenario, nodes: int | None = None, fractions: tuple[float, ...] = (),
+    tuning: Tuning = DEFAULT_TUNING,
 ) -> list[InitialGuess]:
     """The initial guesses ``scenario.solver.initial_guess`` asks for, route first; for a
-    fleet of :data:`FLEET_VEHICLES` or more in ``best`` mode, the prioritised guess alone
+    fleet of ``tuning.fleet_vehicles`` or more in ``best`` mode, the prioritised guess alone
     (route and straight if its goal slots do not fit). Route and straight guesses are made
     at the node times ``fractions`` (of tf) of a graded mesh if given; the prioritised one
     is interpolated onto them.
@@ -72,8 +57,8 @@ def guesses(
     """
     mode = scenario.solver.initial_guess
     found: list[InitialGuess] = []
-    if mode == "best" and scenario.vehicle_count >= FLEET_VEHICLES:
-        prioritised = prioritised_guess(scenario, nodes)
+    if mode == "best" and scenario.vehicle_count >= tuning.fleet_vehicles:
+        prioritised = prioritised_guess(scenario, nodes, tuning)
         if prioritised is not None:
             return [prioritised.on(np.array(fractions)) if fractions else prioritised]
     if mode in ("best", "route"):
@@ -101,15 +86,17 @@ def candidates(
         NoRouteError: the route guess finds no way to the goal.
     """
     mode = scenario.solver.initial_guess
+    tuning = session.tuning
     session.begin("route_search", "straight" if mode == "straight" else "route")
-    if scenario.nodes < 1.5 * COARSE_NODES:
-        return _fine_points(scenario, transcription)
-    coarse_scenario = scenario.replace(nodes=COARSE_NODES)
+    if scenario.nodes < 1.5 * tuning.coarse_nodes:
+        return _fine_points(session, scenario, transcription)
+    coarse_scenario = scenario.replace(nodes=tuning.coarse_nodes)
     coarse = built(coarse_scenario)
     screened = _screened(session, coarse_scenario, coarse, stopped,
-                         screen_proximal_weight(scenario, COARSE_NODES))
+                         screen_proximal_weight(scenario, tuning))
     if (detour is not None and screened and coarse.shape.mesh and not session.stop_reason
-            and _is_detour(coarse_scenario, min(screened, key=lambda c: c[0])[2])):
+            and _is_detour(coarse_scenario, min(screened, key=lambda c: c[0])[2],
+                           tuning.detour)):
         # The coarse optimum is a detour: screen again on the other coarse mesh (the
         # planner's first screen is floored near obstacles, this one is not) and keep
         # whichever screen reached the cheaper optimum.
@@ -119,8 +106,8 @@ def candidates(
             if again and (min(c[0] for c in again) < min(c[0] for c in screened)):
                 coarse, screened = other, again
     if not screened:
-        return _fine_points(scenario, transcription)
-    return _refined(scenario, transcription, coarse, screened)
+        return _fine_points(session, scenario, transcription)
+    return _refined(session, scenario, transcription, coarse, screened)
 
 
 def _screened(
@@ -136,14 +123,16 @@ def _screened(
     these solves [1/rad^2] if the NLP has one (default: the NLP's own)."""
     screened: list[tuple[float, str, Solution]] = []
     fastest: int | None = None
-    for guess in guesses(coarse_scenario, COARSE_NODES, coarse.shape.mesh):
+    tuning = session.tuning
+    for guess in guesses(coarse_scenario, tuning.coarse_nodes, coarse.shape.mesh, tuning):
         if session.stop_reason:
             break
         z0 = guess_point(coarse_scenario, coarse, guess)
         world = initial_world(coarse_scenario, coarse, z0)
         if fastest is not None:
-            session.solve_cap = (SCREEN_MIN_CAP if coarse.shape.mesh
-                                 else max(SCREEN_MIN_CAP, int(SCREEN_CAP_FACTOR * fastest)))
+            session.solve_cap = (
+                tuning.screen_min_cap if coarse.shape.mesh
+                else max(tuning.screen_min_cap, int(tuning.screen_cap_factor * fastest)))
         before = session.iterations
         try:
             with coarse.weighted(proximal_weight):
@@ -164,12 +153,13 @@ def _screened(
     return screened
 
 
-def _is_detour(scenario: Scenario, solution: Solution) -> bool:
-    """Whether the coarse ``solution`` takes more than :data:`DETOUR` times the time of the
-    longest route guess at its vehicle's speed (the plans that verify take 0.998-1.017
-    times it)."""
+def _is_detour(scenario: Scenario, solution: Solution, detour: float) -> bool:
+    """Whether the coarse ``solution`` takes more than ``detour`` times the time of the
+    longest route guess at its vehicle's speed (:attr:`.tuning.Tuning.detour`: the plans
+    that verify take 0.998-1.017 times it, the seed field to (800, 200)'s coarse detour
+    1.13; docs/performance.md, "Far goals")."""
     bound = route_time(scenario)
-    return bound is not None and solution.vehicles[0].final_time > DETOUR * bound
+    return bound is not None and solution.vehicles[0].final_time > detour * bound
 
 
 def resumed(
@@ -184,7 +174,7 @@ def resumed(
     (measured: the seed field to (400, -200), where the route's fine plan swaps the rovers'
     lanes inside a long interval, between the separation's check points; docs/performance.md,
     "Far goals"; resuming cost a third of the iterations of a restart from the guess)."""
-    coarse_scenario = scenario.replace(nodes=COARSE_NODES)
+    coarse_scenario = scenario.replace(nodes=session.tuning.coarse_nodes)
     coarse = built(coarse_scenario)
     screened: list[tuple[float, str, Solution]] = []
     for label, capped in stopped:
@@ -195,25 +185,27 @@ def resumed(
                               stage="coarse_screening")
         if solution.status in CONVERGED:
             screened.append((solution.objective, label, solution))
-    return _refined(scenario, transcription, coarse, screened) if screened else []
+    return _refined(session, scenario, transcription, coarse, screened) if screened else []
 
 
 def _refined(
+    session: Session,
     scenario: Scenario,
     transcription: Transcription,
     coarse: Transcription,
     screened: list[tuple[float, str, Solution]],
 ) -> list[Candidate]:
-    """The converged coarse solutions within :data:`SCREEN_TOLERANCE` of the best, cheapest
+    """The converged coarse solutions within ``screen_tolerance`` of the best, cheapest
     first, carried to ``transcription`` with their multipliers (a large fleet without them,
     :mod:`.continuation`)."""
+    tuning = session.tuning
     best = min(cost for cost, _, _ in screened)
     refined: list[Candidate] = []
     for cost, label, solution in sorted(screened, key=lambda c: c[0]):
-        if cost > best + SCREEN_TOLERANCE * abs(best):
+        if cost > best + tuning.screen_tolerance * abs(best):
             continue
         z = refine(scenario, transcription, solution.vehicles)
-        if continues(scenario, COARSE_NODES):
+        if continues(scenario, tuning):
             # Without multipliers and, since the proximal tie-break, without an intermediate
             # mesh: 16 vehicles 268 -> 206 iterations and one NLP fewer to build
             # (docs/performance.md, "Fleets: 16 vehicles with the proximal tie-break").
@@ -225,9 +217,11 @@ def _refined(
     return refined
 
 
-def _fine_points(scenario: Scenario, transcription: Transcription) -> list[Candidate]:
+def _fine_points(
+    session: Session, scenario: Scenario, transcription: Transcription
+) -> list[Candidate]:
     """The raw guesses on the full mesh (no screening)."""
     return [
         (g.label, guess_point(scenario, transcription, g), None)
-        for g in guesses(scenario, None, transcription.shape.mesh)
+        for g in guesses(scenario, None, transcription.shape.mesh, session.tuning)
     ]

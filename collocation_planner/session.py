@@ -21,9 +21,10 @@ from .scenario import Scenario
 from .simulate import PlanChecks
 from .trajectory import VehiclePlan
 from .transcription import Transcription, WorldParameters
+from .tuning import DEFAULT_TUNING, Tuning
 
 __all__ = [
-    "CONVERGED", "FEASIBLE_POINT_KEPT", "NEAR_FEASIBLE", "Session", "Solution", "solve_once",
+    "CONVERGED", "FEASIBLE_POINT_KEPT", "Session", "Solution", "solve_once",
     "vehicle_plans",
 ]
 
@@ -37,9 +38,6 @@ FEASIBLE_POINT_KEPT = "Feasible_Point_Kept"
 #: Statuses that mean a usable solution: Ipopt's two for an optimum, and a kept feasible point.
 CONVERGED = ("Solve_Succeeded", "Solved_To_Acceptable_Level", FEASIBLE_POINT_KEPT)
 
-#: An iteration cap (:attr:`Session.solve_cap`) stops a solve only while its largest
-#: constraint violation (m / rad / m^2) exceeds this: a nearly feasible solve runs on.
-NEAR_FEASIBLE = 1e-2
 
 
 @dataclass
@@ -60,8 +58,10 @@ class Session:
         solve_cap: iteration cap of the current screening or warm solve (None: only
             ``max_iterations``); ``capped`` says whether the hook stopped a solve there.
         after_feasible: a solve infeasible again this many iterations after its first
-            feasible iterate (:data:`.ipopt_monitor.FEASIBLE`, at ``feasible_at``) is
+            feasible iterate (within the tuning's ``feasible``, at ``feasible_at``) is
             stopped and ends at its cheapest feasible iterate (None: never).
+        tuning: the plan's :class:`~.tuning.Tuning`, which every stage reads its caps,
+            margins and thresholds from.
     """
 
     started: float
@@ -79,6 +79,7 @@ class Session:
     after_feasible: int | None = None
     feasible_at: int | None = None
     warm: bool = False
+    tuning: Tuning = DEFAULT_TUNING
 
     def report(self, iteration: int, objective: float, infeasibility: float) -> None:
         """Hand one :class:`Progress` to the callback; a failing callback is logged, since a

@@ -41,6 +41,7 @@ from .planner import Planner, scenario_shape
 from .result import PlanResult, Progress
 from .scenario import Scenario
 from .transcription_radau import RadauShape
+from .tuning import DEFAULT_TUNING, Tuning
 
 __all__ = ["CANCEL_GRACE_S", "SolverProcess", "TIMEOUT_GRACE_S"]
 
@@ -61,11 +62,16 @@ class SolverProcess:
     Args:
         solver_options: extra CasADi/Ipopt options for the child's Planner.
         checks_per_interval: clearance points per collocation interval (the Planner's).
+        tuning: the child's Planner's :class:`~.tuning.Tuning` (None: ``Tuning()``).
     """
 
-    def __init__(self, solver_options: dict | None = None, checks_per_interval: int = 1) -> None:
+    def __init__(
+        self, solver_options: dict | None = None, checks_per_interval: int = 1,
+        tuning: Tuning | None = None,
+    ) -> None:
         self._planner_args = (solver_options, checks_per_interval)
         self._checks_per_interval = checks_per_interval
+        self.tuning = DEFAULT_TUNING if tuning is None else tuning
         self._lock = threading.Lock()  # one request at a time
         self._send_lock = threading.Lock()  # a cancel may come from another thread
         self._process: subprocess.Popen | None = None
@@ -80,7 +86,7 @@ class SolverProcess:
     def shape_for(self, scenario: Scenario) -> ProblemShape | RadauShape:
         """The NLP shape the child builds for ``scenario``
         (:func:`.planner.scenario_shape`: its own collocation method)."""
-        return scenario_shape(scenario, self._checks_per_interval)
+        return scenario_shape(scenario, self._checks_per_interval, self.tuning)
 
     def prepare(self, scenario: Scenario) -> float:
         """Start the child and build the NLP ``scenario`` needs (ahead of the first plan).
@@ -171,6 +177,8 @@ class SolverProcess:
             theirs.close()
         self.starts += 1
         self._connection = Connection(ours.detach())
+        # The tuning goes first, pickled (it is no literal for the command line).
+        self._send(self._connection, ("tuning", self.tuning))
         return self._connection
 
     def _alive(self) -> bool:
@@ -318,6 +326,8 @@ def _serve(connection: Connection, solver_options: dict | None,
         try:
             if request[0] == "stop":
                 return
+            if request[0] == "tuning":  # the parent's first message: nothing is built yet
+                solver = Planner(solver_options, checks_per_interval, tuning=request[1])
             if request[0] == "build":
                 try:
                     connection.send(("built", solver.prepare(request[1])))

@@ -38,7 +38,6 @@ from .constraints import Clearances, clearance_constraints, objective, squared_d
 from .dynamics import ros_rates
 from .ipopt_monitor import IterationMonitor
 from .layout import (
-    PROXIMAL_WEIGHT,
     SLOT_VALUES,
     DecisionLayout,
     ProblemShape,
@@ -51,6 +50,7 @@ from .layout import (
 from .nlp_cache import DERIVATIVES, NlpCache, NlpSizes, cache_key
 from .separation_derivatives import incidence, nlp_derivatives
 from .trajectory import hermite_basis
+from .tuning import DEFAULT_TUNING
 
 __all__ = [
     "DecisionLayout",
@@ -105,9 +105,11 @@ class Transcription:
         cache: NlpCache | None = None,
         cold_options: dict | None = None,
         warm_options: dict | None = None,
-        proximal_weight: float = PROXIMAL_WEIGHT,
+        proximal_weight: float = DEFAULT_TUNING.proximal_weight,
+        feasible: float = DEFAULT_TUNING.feasible,
     ) -> None:
         self.shape = shape
+        self._feasible = feasible
         self.layout = shape.layout
         decision = {name: ca.SX.sym(name, *size) for name, size in self.layout.shapes.items()}
         z = ca.vertcat(*(ca.vec(block) for block in decision.values()))
@@ -354,7 +356,7 @@ class Transcription:
         if on_iteration is not None:
             monitor = IterationMonitor(
                 self.variable_count, self.constraint_count, parameter_count,
-                self.lbg, self.ubg, on_iteration,
+                self.lbg, self.ubg, on_iteration, self._feasible,
             )
             options["iteration_callback"] = monitor
         # The solver is built from a Function rather than the expressions, so that the same
@@ -438,8 +440,8 @@ class Transcription:
     @property
     def feasible_iterate(self) -> tuple[float, np.ndarray, np.ndarray, np.ndarray] | None:
         """(objective, x, lam_x, lam_g) of the last solve's cheapest feasible iterate
-        (:data:`.ipopt_monitor.FEASIBLE`; the objective without the tie-break, as
-        :meth:`solve`'s), None if it had none or no monitor."""
+        (at most ``feasible`` off, :class:`.ipopt_monitor.IterationMonitor`; the objective
+        without the tie-break, as :meth:`solve`'s), None if it had none or no monitor."""
         if self._monitor is None or self._monitor.feasible is None:
             return None
         objective, x, lam_x, lam_g = self._monitor.feasible

@@ -25,7 +25,7 @@ import casadi as ca
 import numpy as np
 
 from .dynamics import ros_rates
-from .layout import OBSTACLE_SLOTS, DecisionLayout
+from .layout import DecisionLayout
 from .radau import (
     differentiation_matrix,
     interpolation_matrix,
@@ -36,6 +36,7 @@ from .radau import (
 from .radau_plan import RadauVehiclePlan
 from .scenario import Scenario
 from .transcription import Transcription
+from .tuning import DEFAULT_TUNING, Tuning
 
 __all__ = ["RadauLayout", "RadauShape", "RadauTranscription", "radau_shape"]
 
@@ -168,13 +169,13 @@ class RadauShape:
 
 def radau_shape(
     scenario: Scenario, segments: int, degree: int, checks_per_interval: int = 1,
-    breaks: tuple[float, ...] = (),
+    breaks: tuple[float, ...] = (), tuning: Tuning = DEFAULT_TUNING,
 ) -> RadauShape:
     """The Radau NLP shape for ``scenario`` with K = ``segments``, d = ``degree`` and the
     segment ``breaks`` (fractions of tf; even when empty)."""
     return RadauShape(
         scenario.vehicle_count,
-        min(len(scenario.obstacles), OBSTACLE_SLOTS),
+        min(len(scenario.obstacles), tuning.obstacle_slots),
         segments,
         degree,
         checks_per_interval,

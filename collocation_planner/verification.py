@@ -21,13 +21,11 @@ from .simulate import GOAL_TOLERANCE, PlanChecks, SimulatedPath, check_paths, si
 from .trajectory import VehiclePlan
 from .transcription import Transcription
 
-__all__ = ["VERIFY_ROUNDS", "VerifiedChecks", "describe_checks", "solve_verified"]
+__all__ = ["VerifiedChecks", "describe_checks", "solve_verified"]
 
-#: Verification targets [m]: stricter than the 1e-3 m users check against, so a plan that
-#: passes here passes there.
-CLEARANCE_TARGET = -2e-4
-VERIFY_ROUNDS = 4
-MARGIN_BUFFER = 5e-4
+# The clearance target (stricter than the 1e-3 m users check against, so that a plan that
+# passes here passes there), the rounds and the buffer added to each shortfall are
+# :class:`.tuning.Tuning`'s ``clearance_target``, ``verify_rounds`` and ``margin_buffer``.
 
 
 @dataclass(frozen=True)
@@ -90,10 +88,12 @@ def solve_verified(
     re-solve starts from the previous solution's multipliers unless ``resolve_multipliers``
     is False (a large fleet, :mod:`.continuation`, whose re-solves stall on them)."""
     obstacle_extra, separation_extra, goal_shrink = margins
+    tuning = session.tuning
+    target, buffer = tuning.clearance_target, tuning.margin_buffer
     z = z0
     active, _ = assign(scenario, transcription, z, None)
     solution: Solution | None = None
-    for round_ in range(VERIFY_ROUNDS):
+    for round_ in range(tuning.verify_rounds):
         used = (obstacle_extra, separation_extra, goal_shrink)
         world = world_parameters(scenario, active, used)
         solution = solve_once(
@@ -106,7 +106,8 @@ def solve_verified(
             return solution
         z = solution.decision
         multipliers = solution.multipliers if resolve_multipliers else None
-        active, active_changed = assign(scenario, transcription, z, active)
+        active, active_changed = assign(scenario, transcription, z, active,
+                                        tuning.slot_watch_distance)
         if not scenario.solver.verify:
             solution.verified = not active_changed
             if active_changed:
@@ -114,23 +115,23 @@ def solve_verified(
             return solution
         checks = solution.checks
         assert checks is not None
-        clearance_gap = CLEARANCE_TARGET - checks.min_obstacle_clearance_inflated
-        separation_gap = (scenario.min_separation + CLEARANCE_TARGET) - checks.min_separation
+        clearance_gap = target - checks.min_obstacle_clearance_inflated
+        separation_gap = (scenario.min_separation + target) - checks.min_separation
         goal_gap = checks.final_goal_distance - scenario.goal.radius - GOAL_TOLERANCE
         if clearance_gap <= 0 and separation_gap <= 0 and goal_gap <= 0 and not active_changed:
             solution.verified = True
             return solution
         if clearance_gap > 0:
-            obstacle_extra += clearance_gap + MARGIN_BUFFER
+            obstacle_extra += clearance_gap + buffer
         if separation_gap > 0:
-            separation_extra += separation_gap + MARGIN_BUFFER
+            separation_extra += separation_gap + buffer
         if goal_gap > 0:
-            goal_shrink += goal_gap + MARGIN_BUFFER
+            goal_shrink += goal_gap + buffer
     assert solution is not None
     solution.status = "verification_failed"
     solution.note = (
         "the simulated paths still violate the constraints after "
-        f"{VERIFY_ROUNDS} tightened solves: " + describe_checks(scenario, solution)
+        f"{tuning.verify_rounds} tightened solves: " + describe_checks(scenario, solution)
     )
     return solution
 

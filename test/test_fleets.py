@@ -1,33 +1,33 @@
 """Fleets (issue #11): the prioritised guess and the 8-vehicle plan, verified densely."""
 
+import dataclasses
 import itertools
 from pathlib import Path
 
 import numpy as np
 import pytest
 
-from collocation_planner import continuation
 from collocation_planner.active_set import initial_world
 from collocation_planner.bench import moved_starts
 from collocation_planner.continuation import (
-    FLEET_FINE_PROXIMAL,
-    FLEET_ORDERING_OPTIONS,
-    FLEET_SCREEN_PROXIMAL,
-    PROXIMAL_MARGINS,
     continues,
     fleet_margins,
     screen_proximal_weight,
     tie_broken,
 )
 from collocation_planner.fleet_bench import fleet_family
-from collocation_planner.fleet_guess import RETIMED_VEHICLES, goal_slots, prioritised_guess
-from collocation_planner.layout import PROXIMAL_WEIGHT, parameter_sizes, problem_shape
+from collocation_planner.fleet_guess import goal_slots, prioritised_guess
+from collocation_planner.layout import parameter_sizes, problem_shape
 from collocation_planner.nlp_cache import NlpCache
-from collocation_planner.planner import DEFAULT_SOLVER_OPTIONS, Planner
+from collocation_planner.planner import Planner
 from collocation_planner.refinement import guess_point
 from collocation_planner.scenario import load_scenario
-from collocation_planner.screening import COARSE_NODES, guesses
+from collocation_planner.screening import guesses
 from collocation_planner.simulate import simulate_plan
+from collocation_planner.tuning import Tuning
+
+TUNING = Tuning()
+COARSE_NODES = TUNING.coarse_nodes
 
 CONFIG = Path(__file__).resolve().parent.parent / "config"
 
@@ -92,38 +92,39 @@ def test_the_continuation_gate_takes_sixteen_vehicles_and_leaves_eight_alone(eig
     # The 16-vehicle plan itself takes minutes (docs/performance.md): here only the gate
     # that keeps fleets of 8 and fewer on their measured path (84 iterations).
     sixteen = load_scenario(CONFIG / "fleet16_scenario.yaml")
-    assert continues(sixteen, COARSE_NODES)
-    assert fleet_margins(sixteen, COARSE_NODES)[1] > 0  # separation extra from the start
-    assert not continues(eight, COARSE_NODES)
-    assert fleet_margins(eight, COARSE_NODES) == (0.0, 0.0, 0.0)
+    assert continues(sixteen)
+    assert fleet_margins(sixteen)[1] > 0  # separation extra from the start
+    assert not continues(eight)
+    assert fleet_margins(eight) == (0.0, 0.0, 0.0)
     # With its proximal tie-break on, eight start with their own small margins; four (no
     # tie-break) and sixteen (continued) keep theirs.
-    assert fleet_margins(eight, COARSE_NODES, proximal=True) == PROXIMAL_MARGINS
-    assert fleet_margins(sixteen, COARSE_NODES, proximal=True) == fleet_margins(
-        sixteen, COARSE_NODES)
-    assert tie_broken(eight, COARSE_NODES) is eight
+    assert fleet_margins(eight, proximal=True) == TUNING.proximal_margins
+    assert fleet_margins(sixteen, proximal=True) == fleet_margins(sixteen)
+    assert tie_broken(eight) is eight
     # The screen's tie-break: 1.0 for the large fleet, the coarse NLP's own for eight.
-    assert screen_proximal_weight(sixteen, COARSE_NODES) == FLEET_SCREEN_PROXIMAL
-    assert screen_proximal_weight(eight, COARSE_NODES) is None
+    assert screen_proximal_weight(sixteen) == TUNING.fleet_screen_proximal
+    assert screen_proximal_weight(eight) is None
+    # The gate moves with the tuning.
+    assert continues(eight, dataclasses.replace(TUNING, continuation_vehicles=8))
 
 
 def test_a_continued_fleets_fine_nlp_gets_its_own_proximal_weight(eight):
     # 12 vehicles (the gate's smallest fleet) at N = 35 stand in for 16 at N = 65, whose NLP
-    # takes seconds to build: the fine mesh's tie-break is FLEET_FINE_PROXIMAL (16 vehicles:
+    # takes seconds to build: the fine mesh's tie-break is fleet_fine_proximal (16 vehicles:
     # 351 -> 206 iterations, tf 208.70 -> 203.24 s with the screen's weight; see
-    # docs/performance.md), 8 vehicles keep PROXIMAL_WEIGHT (115 iterations).
+    # docs/performance.md), 8 vehicles keep proximal_weight (115 iterations).
     sixteen = load_scenario(CONFIG / "fleet16_scenario.yaml")
     twelve = sixteen.replace(vehicle_names=sixteen.vehicle_names[:12],
                              starts=sixteen.starts[:12], nodes=35)
-    assert continues(twelve, COARSE_NODES)
+    assert continues(twelve)
     planner = Planner()
     fine, _ = planner.transcription(planner.shape_for(twelve))
-    assert fine.proximal_weight == FLEET_FINE_PROXIMAL != PROXIMAL_WEIGHT
-    # Its coarse NLP keeps the default: the screen sets FLEET_SCREEN_PROXIMAL per solve.
+    assert fine.proximal_weight == TUNING.fleet_fine_proximal != TUNING.proximal_weight
+    # Its coarse NLP keeps the default: the screen sets fleet_screen_proximal per solve.
     coarse, _ = planner.transcription(planner.shape_for(twelve.replace(nodes=COARSE_NODES)))
-    assert coarse.proximal_weight == PROXIMAL_WEIGHT
+    assert coarse.proximal_weight == TUNING.proximal_weight
     built, _ = planner.transcription(planner.shape_for(eight.replace(nodes=35)))
-    assert built.proximal_weight == PROXIMAL_WEIGHT
+    assert built.proximal_weight == TUNING.proximal_weight
 
 
 def test_a_large_fleets_nlps_are_ordered_by_metis_unless_the_planner_says_otherwise(eight):
@@ -135,10 +136,10 @@ def test_a_large_fleets_nlps_are_ordered_by_metis_unless_the_planner_says_otherw
     order = "ipopt.mumps_pivot_order"
     planner = Planner()
     fleet, _ = planner.transcription(planner.shape_for(twelve))
-    assert fleet.solver_options[order] == FLEET_ORDERING_OPTIONS[order]
+    assert fleet.solver_options[order] == TUNING.fleet_ordering_options[order]
     small, _ = planner.transcription(planner.shape_for(eight.replace(nodes=COARSE_NODES)))
-    assert (small.solver_options[order] == DEFAULT_SOLVER_OPTIONS[order]
-            != FLEET_ORDERING_OPTIONS[order])
+    assert (small.solver_options[order] == TUNING.solver_options[order]
+            != TUNING.fleet_ordering_options[order])
     mine = Planner(solver_options={order: 6})
     built, _ = mine.transcription(mine.shape_for(twelve))
     assert built.solver_options[order] == 6
@@ -150,7 +151,7 @@ def test_eight_vehicles_replan_warm_after_their_starts_moved(eight):
     cold, warm = _cold_then_warm(eight)
     assert warm.iterations <= cold.iterations / 2
     # Issue #11 asks for a fifth of the cold plan's time; the fleet's warm options: 17
-    # iterations (20 before their loose barrier problems, 25 with WARM_OPTIONS alone).
+    # iterations (20 before their loose barrier problems, 25 with warm_options alone).
     assert warm.iterations <= 18
 
 
@@ -163,7 +164,7 @@ def test_eight_vehicles_replan_warm_after_their_starts_moved_back(eight):
 
 
 def test_sixteen_vehicles_replan_warm_after_their_starts_moved_back():
-    # Every start 0.5 m back: with WARM_OPTIONS alone the first 35 steps barely moved the
+    # Every start 0.5 m back: with warm_options alone the first 35 steps barely moved the
     # start's defect, the warm cap sent the replan to a cold plan (139 iterations in all);
     # the fleet's warm options keep it warm, in 27.
     sixteen = load_scenario(CONFIG / "fleet16_scenario.yaml")
@@ -183,18 +184,16 @@ def test_only_fleets_of_five_or_more_get_the_proximal_term(eight):
         assert "steering_reference" not in parameter_sizes(problem_shape(other))
 
 
-def test_a_fleet_plan_the_tie_break_cannot_verify_is_solved_again_without_it(
-    eight, monkeypatch
-):
+def test_a_fleet_plan_the_tie_break_cannot_verify_is_solved_again_without_it(eight):
     # Six of the column, started without the tie-break's margins: the tie-broken plan keeps
     # a crossing between the separation's node rows where it is through every verification
     # round (replay 2.247 m of 2.25); solved again from the same start with the scenario's
     # own cost, it verifies at the tf the planner reached before the tie-break existed
     # (174.764 s). With the margins it verifies the first time (67 iterations, 174.789 s).
-    monkeypatch.setattr(continuation, "PROXIMAL_MARGINS", (0.0, 0.0, 0.0))
+    no_margins = dataclasses.replace(TUNING, proximal_margins=(0.0, 0.0, 0.0))
     six = eight.replace(vehicle_names=eight.vehicle_names[:6], starts=eight.starts[:6])
     seen: list = []
-    result = Planner().plan(six, progress=seen.append)
+    result = Planner(tuning=no_margins).plan(six, progress=seen.append)
     assert result.success, result.message
     assert result.final_time <= 174.77
     fine_solves = [p for p in seen if p.is_iteration and p.stage == "fine_solve"
@@ -205,7 +204,7 @@ def test_a_fleet_plan_the_tie_break_cannot_verify_is_solved_again_without_it(
 def test_six_vehicles_replan_warm_with_the_stiffer_warm_tie_break(eight):
     # Six of the column, starts moved 0.5 m: with the cold stages' proximal weight the warm
     # replan failed verification three rounds running and fell back to a cold plan (149-191
-    # iterations); with WARM_PROXIMAL_WEIGHT it stays near the previous plan and verifies.
+    # iterations); with warm_proximal_weight it stays near the previous plan and verifies.
     six = eight.replace(vehicle_names=eight.vehicle_names[:6], starts=eight.starts[:6])
     _, warm = _cold_then_warm(six)
     assert warm.iterations <= 60  # 30 measured
@@ -244,7 +243,7 @@ def test_sixteen_vehicles_coarse_start_is_nearer_feasible_than_the_first_pass_ti
     # of position defects); re-timed and turning from its heading: 126.8 m^2 and 68.5 m.
     sixteen = load_scenario(CONFIG / "fleet16_scenario.yaml").replace(nodes=COARSE_NODES)
     guess = prioritised_guess(sixteen, COARSE_NODES)
-    assert guess is not None and len(guess.x) >= RETIMED_VEHICLES
+    assert guess is not None and len(guess.x) >= TUNING.retimed_vehicles
     planner = Planner(cache=NlpCache(None))
     coarse, _ = planner.transcription(planner.shape_for(sixteen))
     z0 = guess_point(sixteen, coarse, guess)
@@ -264,10 +263,8 @@ def test_sixteen_vehicles_coarse_start_is_nearer_feasible_than_the_first_pass_ti
 
 def test_a_large_fleet_watches_only_the_pairs_that_come_near(eight):
     # Issue #11's active set of separation pairs: 16 vehicles keep a node's row for a pair
-    # only where the re-timed guess has them within min_separation + PAIR_WATCH_MARGIN (a
+    # only where the re-timed guess has them within min_separation + pair_watch_margin (a
     # third of the rows; the plan 121 -> 97 iterations, 8.0 -> ~5 s); 8 vehicles keep all.
-    from collocation_planner.pair_watch import PAIR_WATCH_MARGIN
-
     sixteen = load_scenario(CONFIG / "fleet16_scenario.yaml")
     shape = Planner().shape_for(sixteen)
     watched = np.array(shape.watched_pairs)
@@ -276,7 +273,7 @@ def test_a_large_fleet_watches_only_the_pairs_that_come_near(eight):
     assert 0 < watched.size < 0.5 * grid / stride
     assert np.all(watched % shape.points % stride == stride - 1)  # node rows only
     guess = prioritised_guess(sixteen)
-    reach = sixteen.min_separation + PAIR_WATCH_MARGIN
+    reach = sixteen.min_separation + TUNING.pair_watch_margin
     kept = set(watched.tolist())
     for index, (a, b) in enumerate(shape.pairs):
         gaps = np.hypot(guess.x[a, 1:] - guess.x[b, 1:], guess.y[a, 1:] - guess.y[b, 1:])
@@ -293,7 +290,7 @@ def test_a_plan_the_watched_pairs_cannot_verify_is_planned_again_with_every_pair
     # (13 vehicles at N = 33: verified, on an NLP with every pair).
     from collocation_planner import pair_watch
 
-    monkeypatch.setattr(pair_watch, "_watched", lambda scenario, checks: (1,))
+    monkeypatch.setattr(pair_watch, "_watched", lambda scenario, checks, tuning: (1,))
     sixteen = load_scenario(CONFIG / "fleet16_scenario.yaml")
     thirteen = sixteen.replace(vehicle_names=sixteen.vehicle_names[:13],
                                starts=sixteen.starts[:13], nodes=33)
@@ -344,8 +341,8 @@ def test_a_warm_replan_solves_on_the_rows_its_warm_start_was_planned_with(monkey
     other = cold.watched_pairs[1:]  # the moved scenario's guess watches one row fewer
     real = pair_watch._watched
     monkeypatch.setattr(pair_watch, "_watched",
-                        lambda scenario, checks: other if scenario == moved else real(
-                            scenario, checks))
+                        lambda scenario, checks, tuning: other if scenario == moved else real(
+                            scenario, checks, tuning))
     assert planner.shape_for(moved).watched_pairs == other
     warm = planner.plan(moved, warm_start=cold)
     assert warm.success, warm.message

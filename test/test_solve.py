@@ -1,10 +1,12 @@
 """Planning against known optima and against re-simulation."""
 
+import dataclasses
 import math
 import pickle
 import threading
 import time
 from pathlib import Path
+from types import MappingProxyType
 
 import numpy as np
 import pytest
@@ -19,21 +21,21 @@ from collocation_planner.transcription import (
     WorldParameters,
     problem_shape,
 )
+from collocation_planner.tuning import Tuning
 
 
 def _far_plan(
     seed_scenario: Scenario, goal: tuple[float, float], max_iterations: int,
-    progress: list | None = None, **solver,
+    progress: list | None = None, tuning: Tuning | None = None, **solver,
 ) -> tuple[Scenario, PlanResult]:
-    """The seed field planned to ``goal`` [m] (``solver`` settings changed; every progress
-    report appended to ``progress``), asserted to succeed within ``max_iterations`` with a
-    replay that holds."""
-    import dataclasses
-
+    """The seed field planned to ``goal`` [m] (``solver`` settings changed, with ``tuning``;
+    every progress report appended to ``progress``), asserted to succeed within
+    ``max_iterations`` with a replay that holds."""
     scenario = seed_scenario.replace(goal=Circle(*goal, seed_scenario.goal.radius))
     if solver:
         scenario = scenario.replace(solver=dataclasses.replace(scenario.solver, **solver))
-    result = Planner().plan(scenario, progress=None if progress is None else progress.append)
+    result = Planner(tuning=tuning).plan(
+        scenario, progress=None if progress is None else progress.append)
     assert result.success, result.message
     assert result.iterations < max_iterations
     _assert_replay_holds(scenario, result)
@@ -380,12 +382,10 @@ def test_coarse_multipliers_carried_to_the_same_mesh_are_unchanged(seed_scenario
 
 def test_a_warm_start_that_stays_infeasible_falls_back_to_a_cold_plan():
     # A "previous plan" on the straight lines through six obstacles: the warm solve is still
-    # far from feasible after WARM_CAP iterations, so the planner plans from scratch.
-    import dataclasses
+    # far from feasible after warm_cap iterations, so the planner plans from scratch.
     from pathlib import Path
 
     from collocation_planner.guess import straight_guess
-    from collocation_planner.planner import WARM_CAP
     from collocation_planner.refinement import guess_point
     from collocation_planner.scenario import load_scenario
 
@@ -405,7 +405,7 @@ def test_a_warm_start_that_stays_infeasible_falls_back_to_a_cold_plan():
     assert result.success, result.message
     assert result.initial_guess != "warm"
     warm_iterations = [p.iteration for p in seen if p.candidate == "warm"]
-    assert max(warm_iterations) == WARM_CAP
+    assert max(warm_iterations) == Tuning().warm_cap
     assert result.final_time == pytest.approx(cold.final_time, abs=1e-3)
 
 
@@ -459,13 +459,13 @@ def test_no_interval_of_a_far_goals_mesh_is_longer_than_its_stretch_bound(
 ) -> None:
     # Before the bound was enforced one interval of the coarse mesh to (0, 300) held 32 % of
     # tf (about 100 m): Ipopt wandered there for hundreds of iterations.
-    from collocation_planner.mesh import _MAX_STRETCH, mesh_fractions
+    from collocation_planner.mesh import mesh_fractions
 
     for goal in ((0.0, 300.0), (1000.0, 15.0)):
         scenario = seed_scenario.replace(goal=Circle(*goal, seed_scenario.goal.radius))
         mesh = np.array(mesh_fractions(scenario, nodes))
         assert len(mesh) == nodes and mesh[0] == 0.0 and mesh[-1] == 1.0
-        assert np.diff(mesh).max() <= _MAX_STRETCH / (nodes - 1) + 1e-6
+        assert np.diff(mesh).max() <= Tuning().max_stretch / (nodes - 1) + 1e-6
         assert np.diff(mesh)[0] < 0.5 / (nodes - 1)  # still dense at the start turn
 
 
@@ -473,14 +473,15 @@ def test_the_rescreen_mesh_of_a_far_goal_keeps_its_tighter_bound(
     seed_scenario: Scenario,
 ) -> None:
     # The planner's last fallback for a far goal screens again on a coarse mesh whose
-    # intervals are at most RESCREEN_STRETCH even ones: there the coarse optimum to (700, 700)
+    # intervals are at most rescreen_stretch even ones: there the coarse optimum to (700, 700)
     # stopped weaving across 180 m intervals and the plan verified.
-    from collocation_planner.mesh import RESCREEN_STRETCH, mesh_fractions
+    from collocation_planner.mesh import mesh_fractions
 
+    rescreen = Tuning().rescreen_stretch
     scenario = seed_scenario.replace(goal=Circle(700.0, 700.0, seed_scenario.goal.radius))
-    mesh = np.array(mesh_fractions(scenario, 17, RESCREEN_STRETCH))
+    mesh = np.array(mesh_fractions(scenario, 17, rescreen))
     assert len(mesh) == 17 and mesh[0] == 0.0 and mesh[-1] == 1.0
-    assert np.diff(mesh).max() <= RESCREEN_STRETCH / 16 + 1e-6
+    assert np.diff(mesh).max() <= rescreen / 16 + 1e-6
     assert np.diff(mesh)[0] < 0.5 / 16  # still dense at the start turn
     assert tuple(mesh) != mesh_fractions(scenario, 17)  # a different shape, a new screen
 
@@ -490,10 +491,9 @@ def test_a_far_goals_second_guess_is_screened_for_the_minimum_cap_only(
 ) -> None:
     # On a graded mesh the route's coarse solve is long (to (0, 300) 99 iterations before
     # its rows were scaled; to (900, -400) 55 with the chord floor); the straight guess used
-    # to get as many and never converged in them. It now runs past SCREEN_MIN_CAP only while
+    # to get as many and never converged in them. It now runs past screen_min_cap only while
     # nearly feasible, and the plan is verified.
-    from collocation_planner.screening import SCREEN_MIN_CAP
-    from collocation_planner.session import NEAR_FEASIBLE
+    tuning = Tuning()
 
     scenario = seed_scenario.replace(goal=Circle(900.0, -400.0, seed_scenario.goal.radius))
     seen: list = []
@@ -501,10 +501,10 @@ def test_a_far_goals_second_guess_is_screened_for_the_minimum_cap_only(
     assert result.success, result.message
     route = [p for p in seen if p.candidate == "route (coarse)" and p.is_iteration]
     straight = [p for p in seen if p.candidate == "straight (coarse)" and p.is_iteration]
-    assert max(p.iteration for p in route) > SCREEN_MIN_CAP  # the cap had room to act
+    assert max(p.iteration for p in route) > tuning.screen_min_cap  # room for the cap
     assert straight and max(p.iteration for p in straight) < max(p.iteration for p in route)
-    late = [p for p in straight[:-1] if p.iteration >= SCREEN_MIN_CAP]
-    assert all(p.infeasibility <= NEAR_FEASIBLE for p in late)
+    late = [p for p in straight[:-1] if p.iteration >= tuning.screen_min_cap]
+    assert all(p.infeasibility <= tuning.near_feasible for p in late)
 
 
 def _solution(status: str, verified: bool = False):
@@ -543,9 +543,8 @@ def test_a_guess_stopped_at_the_screening_cap_resumes_from_its_last_iterate(
     # candidate with its multipliers.
     from collocation_planner.active_set import initial_world
     from collocation_planner.guess import straight_guess
-    from collocation_planner.planner import DEFAULT_SOLVER_OPTIONS
     from collocation_planner.refinement import guess_point
-    from collocation_planner.screening import COARSE_NODES, resumed
+    from collocation_planner.screening import resumed
     from collocation_planner.session import CONVERGED, Session, solve_once
 
     cap = 5
@@ -556,13 +555,14 @@ def test_a_guess_stopped_at_the_screening_cap_resumes_from_its_last_iterate(
             first_reports.append((cap, objective))
         return cap is not None and iteration >= cap
 
-    options = {**DEFAULT_SOLVER_OPTIONS, "ipopt.tol": seed_scenario.solver.tolerance}
-    coarse_scenario = seed_scenario.replace(nodes=COARSE_NODES)
+    tuning = Tuning()
+    options = {**tuning.solver_options, "ipopt.tol": seed_scenario.solver.tolerance}
+    coarse_scenario = seed_scenario.replace(nodes=tuning.coarse_nodes)
     coarse = Transcription(problem_shape(coarse_scenario), options, on_iteration=hook)
     fine = Transcription(problem_shape(seed_scenario), options)
     session = Session(started=time.perf_counter(), deadline=math.inf, max_iterations=3000,
                       cancel=None, progress=None)
-    guess = straight_guess(coarse_scenario, COARSE_NODES)
+    guess = straight_guess(coarse_scenario, tuning.coarse_nodes)
     z0 = guess_point(coarse_scenario, coarse, guess)
     capped = solve_once(session, coarse_scenario, coarse, "straight (coarse)", z0,
                         initial_world(coarse_scenario, coarse, z0), stage="coarse_screening")
@@ -589,29 +589,28 @@ def test_only_the_long_intervals_of_a_far_goals_coarse_mesh_bound_the_turn(
     # from it verified. The turn rows bound the long intervals only: the start turn, the
     # corners and the goal, and the N = 65 fine mesh, keep their NLP.
     from collocation_planner.layout import problem_shape
-    from collocation_planner.mesh import (
-        LONG_INTERVAL,
-        MAX_LONG_INTERVAL_TURN,
-        _longest_route,
-        turning_radius,
-    )
+    from collocation_planner.mesh import _longest_route, turning_radius
+
+    tuning = Tuning()
+    turn = tuning.max_long_interval_turn
 
     scenario = seed_scenario.replace(goal=Circle(700.0, 700.0, seed_scenario.goal.radius))
     coarse = problem_shape(scenario.replace(nodes=17))
     bounds = np.array(coarse.turn_bounds)
     assert len(bounds) == 16 and not np.isfinite(bounds[0])  # the start turn is free
     route = _longest_route(scenario)  # 992 m
-    long = np.diff(coarse.mesh) * route > LONG_INTERVAL * turning_radius(scenario) + 1.0
+    long = (np.diff(coarse.mesh) * route
+            > tuning.long_interval * turning_radius(scenario) + 1.0)
     assert long.sum() >= 5
-    assert np.all(bounds[long] == MAX_LONG_INTERVAL_TURN)
+    assert np.all(bounds[long] == turn)
     assert not np.isfinite(bounds[np.diff(coarse.mesh) * route < 20.0]).any()
     assert problem_shape(scenario).turn_bounds == ()  # N = 65: no interval is that long
     assert problem_shape(seed_scenario).turn_bounds == ()  # the seed keeps its NLP
     built = Transcription(coarse)
     rows = built.rows["turns"]
     assert rows.stop - rows.start == 3 * 2 * int(np.isfinite(bounds).sum())
-    assert np.all(built.ubg[rows] == MAX_LONG_INTERVAL_TURN)
-    assert np.all(built.lbg[rows] == -MAX_LONG_INTERVAL_TURN)
+    assert np.all(built.ubg[rows] == turn)
+    assert np.all(built.lbg[rows] == -turn)
 
 
 @pytest.mark.parametrize("goal", [(700.0, -700.0), (-500.0, -300.0)])
@@ -625,19 +624,18 @@ def test_a_far_goal_that_had_no_plan_plans_in_its_first_screen(
 
 
 def test_a_far_goal_whose_coarse_optimum_is_a_detour_plans_near_its_route_time(
-    seed_scenario: Scenario, monkeypatch: pytest.MonkeyPatch
+    seed_scenario: Scenario,
 ) -> None:
     # To (800, 200) the unfloored coarse optimum detoured (4645 s against the route's 4120 s:
     # the first long interval's chord margin inflated the field's last obstacles by 14 m).
     # The first screen is chord-floored now and no longer detours there, so the detour test
-    # is made to fire (DETOUR below 1): the guesses are screened again on the other coarse
-    # mesh, the cheaper screen is kept, and the plan is at the route's time.
-    from collocation_planner import screening
+    # is made to fire (a detour bound below 1): the guesses are screened again on the other
+    # coarse mesh, the cheaper screen is kept, and the plan is at the route's time.
     from collocation_planner.mesh import route_time
 
-    monkeypatch.setattr(screening, "DETOUR", 0.5)
     seen: list = []
     scenario, result = _far_plan(seed_scenario, (800.0, 200.0), 1000, seen,
+                                 dataclasses.replace(Tuning(), detour=0.5),
                                  max_solve_time=10.0)
     assert result.final_time < 1.01 * route_time(scenario)
     first_fine = next(i for i, p in enumerate(seen) if p.stage == "fine_solve")
@@ -647,50 +645,43 @@ def test_a_far_goal_whose_coarse_optimum_is_a_detour_plans_near_its_route_time(
 
 
 def test_a_far_goal_stops_a_wandering_fine_solve_for_its_next_fallback(
-    seed_scenario: Scenario, monkeypatch: pytest.MonkeyPatch
+    seed_scenario: Scenario,
 ) -> None:
     # To (900, -400), before the far NLP's rows were scaled and its first screen floored,
     # the route's plan failed verification; the resumed straight guess's fine solve then
     # wandered for the whole 3000-iteration limit before the rescreen's plan verified (3549
-    # iterations). Stopped at FINE_CAP the same plan came in 2051. The later fixes (and the
-    # stop after a feasible point, which would answer first) are lifted to keep the cap
+    # iterations). Stopped at fine_cap the same plan came in 2051. The later fixes (and the
+    # stop after a feasible point, which would answer first) are turned off to keep the cap
     # tested on the case it was made for; with them the goal plans in 118.
-    from collocation_planner import planner
-    from collocation_planner.planner import FINE_CAP
-
-    monkeypatch.setattr(planner, "GRADED_OPTIONS", {})
-    monkeypatch.setattr(planner, "SCREEN_CHORD_REACH", None)
-    monkeypatch.setattr(planner, "AFTER_FEASIBLE", None)
+    tuning = dataclasses.replace(Tuning(), graded_options=MappingProxyType({}),
+                                 screen_chord_reach=None, after_feasible=None)
     seen: list = []
-    _far_plan(seed_scenario, (900.0, -400.0), 2500, seen)
+    _far_plan(seed_scenario, (900.0, -400.0), 2500, seen, tuning)
     fine = [p.iteration for p in seen if p.is_iteration and p.stage == "fine_solve"]
-    assert max(fine) == FINE_CAP  # a fine solve stopped at the cap, and the plan came after
+    assert max(fine) == tuning.fine_cap  # a fine solve stopped at the cap, then the plan
 
 
 def test_a_far_goal_whose_fine_solve_wanders_off_a_feasible_point_answers_with_it(
-    seed_scenario: Scenario, monkeypatch: pytest.MonkeyPatch
+    seed_scenario: Scenario,
 ) -> None:
     # To (350, 350) the fine solve from a good coarse optimum is feasible at iteration 26
     # (tf 2491.4 s), then wanders for 1200 iterations to a 0.3 % better tf (1347 in all).
     # Stopped 200 iterations after its first feasible point, it answers with that point and
     # the verification re-solve from it ends at tf 2483.0 s. With the far NLP's rows scaled
-    # that fine solve converges in 73, so the scaling is lifted here to keep the rule tested,
-    # and so is the chord floor of the first screen (with it the route's coarse optimum is
-    # another one).
-    from collocation_planner import planner
+    # that fine solve converges in 73, so the scaling is turned off here to keep the rule
+    # tested, and so is the chord floor of the first screen (with it the route's coarse
+    # optimum is another one).
     from collocation_planner.mesh import route_time
-    from collocation_planner.planner import AFTER_FEASIBLE
 
-    monkeypatch.setattr(planner, "GRADED_OPTIONS", {})
-    monkeypatch.setattr(planner, "SCREEN_CHORD_REACH", None)
-
+    tuning = dataclasses.replace(Tuning(), graded_options=MappingProxyType({}),
+                                 screen_chord_reach=None)
     seen: list = []
-    scenario, result = _far_plan(seed_scenario, (350.0, 350.0), 700, seen)
+    scenario, result = _far_plan(seed_scenario, (350.0, 350.0), 700, seen, tuning)
     assert result.final_time < 1.005 * route_time(scenario)
-    # The route's fine solve was stopped by the rule (ran past AFTER_FEASIBLE, not to 1242).
+    # The route's fine solve was stopped by the rule (ran past after_feasible, not to 1242).
     fine = [p.iteration for p in seen
             if p.is_iteration and p.stage == "fine_solve" and p.candidate == "route"]
-    assert AFTER_FEASIBLE <= max(fine) < AFTER_FEASIBLE + 100
+    assert tuning.after_feasible <= max(fine) < tuning.after_feasible + 100
 
 
 @pytest.mark.parametrize("goal", [(-300.0, -600.0), (-900.0, -100.0)])
@@ -748,12 +739,10 @@ def test_a_far_goal_on_an_even_fine_mesh_is_scaled_as_its_coarse_screen(
     # the fine NLP is scaled as its coarse screen, whatever its own mesh.
     from collocation_planner.mesh import mesh_fractions
     from collocation_planner.planner import row_scaled
-    from collocation_planner.screening import COARSE_NODES
-
     scenario = seed_scenario.replace(nodes=129,
                                      goal=Circle(0.0, 300.0, seed_scenario.goal.radius))
     assert mesh_fractions(scenario, scenario.nodes) == ()  # the fine mesh is even
-    assert mesh_fractions(scenario, COARSE_NODES) != ()  # its coarse screen is graded
+    assert mesh_fractions(scenario, Tuning().coarse_nodes) != ()  # a graded coarse screen
     assert row_scaled(scenario)
     assert not row_scaled(seed_scenario) and not row_scaled(seed_scenario.replace(nodes=129))
     # The NLP the planner builds for the scenario is the row-scaled one, and the plan holds.
