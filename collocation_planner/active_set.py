@@ -13,9 +13,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .layout import WorldParameters
 from .scenario import Scenario
 from .session import vehicle_plans
-from .transcription import Transcription, WorldParameters
+from .transcription_base import CollocationTranscription
 from .tuning import DEFAULT_TUNING
 
 __all__ = ["ActiveSet", "assign", "initial_world", "world_parameters"]
@@ -37,7 +38,7 @@ class ActiveSet:
 
 def assign(
     scenario: Scenario,
-    transcription: Transcription,
+    transcription: CollocationTranscription,
     z: np.ndarray,
     previous: ActiveSet | None,
     watch_distance: float = DEFAULT_TUNING.slot_watch_distance,
@@ -122,7 +123,7 @@ def world_parameters(
 
 
 def initial_world(
-    scenario: Scenario, transcription: Transcription, z: np.ndarray
+    scenario: Scenario, transcription: CollocationTranscription, z: np.ndarray
 ) -> WorldParameters:
     """The NLP parameters for ``scenario``, with separation releases and obstacle slots
     taken from ``z``'s trajectory and no verification margin."""

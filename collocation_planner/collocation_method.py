@@ -20,14 +20,22 @@ from .scenario import Scenario, ScenarioError, load_scenario
 __all__ = [
     "DEFAULT_DEGREE",
     "DEFAULT_SEGMENTS",
+    "IMPLEMENTATIONS",
     "MAX_DEGREE",
     "METHODS",
     "CollocationMethod",
     "load_scenario_and_method",
 ]
 
+#: The method table: each transcription a plan can use, and the module whose ``METHOD`` is
+#: its :class:`~.transcription_base.MethodImplementation` (its shape, NLP, cold starting
+#: points and warm point). A new method is its own module(s) and a row here.
+IMPLEMENTATIONS = {
+    "hermite_simpson": "collocation_planner.hermite_simpson_start",
+    "radau": "collocation_planner.radau_start",
+}
 #: Transcriptions a plan can use.
-METHODS = ("hermite_simpson", "radau")
+METHODS = tuple(IMPLEMENTATIONS)
 #: Radau sizes: on the seed the Hermite-Simpson N = 65 final time within 0.01 % at 43 % of
 #: its variables, but a larger deviation (docs/performance.md, "Radau vs Hermite-Simpson").
 DEFAULT_SEGMENTS = 16

@@ -6,9 +6,11 @@ from __future__ import annotations
 
 import itertools
 from dataclasses import dataclass
+from typing import Any, ClassVar
 
 import numpy as np
 
+from .continuation import continued_size
 from .scenario import Scenario
 from .tuning import DEFAULT_TUNING, Tuning
 
@@ -16,6 +18,7 @@ __all__ = [
     "SLOT_VALUES",
     "DecisionLayout",
     "ProblemShape",
+    "TranscriptionShape",
     "WorldParameters",
     "pack_parameters",
     "parameter_sizes",
@@ -35,6 +38,48 @@ __all__ = [
 #: [m/s], constraint radius [m], penalty radius [m], speed |v| [m/s] (given, not computed in
 #: the NLP: the derivative of a norm at 0 is NaN).
 SLOT_VALUES = 7
+
+
+class TranscriptionShape:
+    """Base of every method's NLP shape (each a frozen dataclass; only those fields decide
+    whether a built NLP, and so a warm start, can be reused).
+
+    The features below default to off; a method whose NLP has one makes it a field.
+
+    Attributes:
+        method: the method's name (a key of :data:`.collocation_method.IMPLEMENTATIONS`).
+        mesh: node times as fractions of tf on a graded mesh; () for evenly spaced nodes.
+        proximal: the cost has the proximal tie-break on the steering.
+        watched_pairs: the only separation rows kept, as flat (pairs, points) indices; ()
+            for every row.
+        separation_at_nodes: separation rows at the nodes only.
+        turn_bounds: per interval the largest heading change [rad]; () for none.
+    """
+
+    method: ClassVar[str] = ""
+    mesh: tuple[float, ...] = ()
+    proximal: bool = False
+    watched_pairs: tuple[int, ...] = ()
+    separation_at_nodes: bool = False
+    turn_bounds: tuple[float, ...] = ()
+
+    def sizes(self) -> dict[str, Any]:
+        """The result's ``method``, ``segments`` and ``degree`` (:class:`~.result.PlanResult`)."""
+        raise NotImplementedError
+
+    def plans_alike(self, plan: Any) -> bool:
+        """Whether ``plan`` (a :class:`~.result.PlanResult`) was planned by this method with
+        these sizes, so that its decision vector fits (two sizes can share a length)."""
+        return (plan.method, plan.segments, plan.degree) == tuple(self.sizes().values())
+
+    def continued(self, tuning: Tuning) -> bool:
+        """Whether this NLP is a continued fleet's fine mesh (:mod:`.continuation`: its own
+        Ipopt options and tie-break weight); never, unless the method has fleet features."""
+        return False
+
+    def fleet_ordered(self, tuning: Tuning) -> bool:
+        """Whether this NLP gets the fleets' KKT ordering (``fleet_ordering_options``)."""
+        return False
 
 
 @dataclass(frozen=True)
@@ -119,8 +164,8 @@ class DecisionLayout:
 
 
 @dataclass(frozen=True)
-class ProblemShape:
-    """What fixes the NLP's structure; anything else is a parameter.
+class ProblemShape(TranscriptionShape):
+    """What fixes the Hermite-Simpson NLP's structure; anything else is a parameter.
 
     Attributes:
         vehicles: number of vehicles.
@@ -212,6 +257,22 @@ class ProblemShape:
     def layout(self) -> DecisionLayout:
         return DecisionLayout(self.vehicles, self.nodes)
 
+    method: ClassVar[str] = "hermite_simpson"
+
+    def sizes(self) -> dict[str, Any]:
+        """N - 1 cubic intervals."""
+        return {"method": self.method, "segments": self.nodes - 1, "degree": 3}
+
+    def plans_alike(self, plan: Any) -> bool:
+        """A Hermite-Simpson plan: its node count is what decides (the caller compares it)."""
+        return plan.method == self.method
+
+    def continued(self, tuning: Tuning) -> bool:
+        return continued_size(self.vehicles, self.nodes, tuning)
+
+    def fleet_ordered(self, tuning: Tuning) -> bool:
+        return self.vehicles >= tuning.continuation_vehicles
+
 
 def problem_shape(
     scenario: Scenario, checks_per_interval: int = 1, stretch: float | None = None,
@@ -296,7 +357,7 @@ def parameter_sizes(shape: ProblemShape) -> dict[str, int]:
         "wheelbase": nv,
         "weights": 4,
     }
-    if getattr(shape, "proximal", False):
+    if shape.proximal:
         # (vehicles, nodes) column-major, like the steering block of z; then the term's
         # weight, so that a solve can drop the term without a rebuild.
         sizes["steering_reference"] = nv * shape.nodes

@@ -30,19 +30,16 @@ from collections.abc import Callable
 import numpy as np
 
 from .collocation_method import CollocationMethod
-from .continuation import continued_size, continues, fleet_margins, tie_broken
+from .continuation import continues, fleet_margins, tie_broken
 from .guess import NoRouteError
-from .layout import ProblemShape, problem_shape
+from .layout import TranscriptionShape, problem_shape
 from .mesh import interval_lengths, mesh_fractions, turning_radius
 from .nlp_cache import NlpCache
-from .radau_start import on_radau_points, radau_candidates
-from .refinement import refine, retimed_multipliers
 from .result import PlanResult, Progress
 from .scenario import Scenario, SolverSettings
 from .screening import Candidate, Stopped, candidates, resumed
 from .session import CONVERGED, Session, Solution
-from .transcription import Transcription
-from .transcription_radau import RadauShape, RadauTranscription, radau_shape
+from .transcription_base import CollocationTranscription, MethodImplementation, implementation
 from .tuning import DEFAULT_TUNING, Tuning
 from .verification import solve_verified
 
@@ -55,14 +52,11 @@ CACHED_SHAPES = 6
 
 def scenario_shape(
     scenario: Scenario, checks_per_interval: int = 1, tuning: Tuning = DEFAULT_TUNING
-) -> ProblemShape | RadauShape:
-    """The NLP shape of ``scenario`` with its own collocation method
-    (:func:`.layout.problem_shape` or :func:`.transcription_radau.radau_shape`)."""
-    method = scenario.collocation
-    if method.is_radau:
-        return radau_shape(scenario, method.segments, method.degree, checks_per_interval,
-                           tuning=tuning)
-    return problem_shape(scenario, checks_per_interval, tuning=tuning)
+) -> TranscriptionShape:
+    """The NLP shape of ``scenario`` with its own collocation method (the method's
+    :attr:`~.transcription_base.MethodImplementation.shape`)."""
+    return implementation(scenario.collocation.name).shape(scenario, checks_per_interval,
+                                                           tuning)
 
 
 def row_scaled(scenario: Scenario, tuning: Tuning = DEFAULT_TUNING) -> bool:
@@ -71,7 +65,7 @@ def row_scaled(scenario: Scenario, tuning: Tuning = DEFAULT_TUNING) -> bool:
     with it and keep the defaults). The fine NLP needs it as much as the coarse one it
     starts from, even on an even mesh: with the coarse solves scaled alone fine solves
     wandered for thousands of iterations (docs/performance.md, "Far goals")."""
-    return (not scenario.collocation.is_radau
+    return (implementation(scenario.collocation.name).far_goal_scaling
             and bool(mesh_fractions(scenario, tuning.coarse_nodes, tuning=tuning)))
 
 
@@ -106,7 +100,7 @@ class Planner:
         # Most recently used last; bounded, since a node whose N changes at runtime would
         # otherwise keep every NLP it ever built.
         self._transcriptions: OrderedDict[
-            tuple[ProblemShape | RadauShape, float, bool], Transcription
+            tuple[TranscriptionShape, float, bool], CollocationTranscription
         ] = OrderedDict()
         self._session: Session | None = None
 
@@ -119,7 +113,7 @@ class Planner:
         """``scenario`` with this Planner's method, if it has one."""
         return scenario if self.method is None else self.method.apply(scenario)
 
-    def shape_for(self, scenario: Scenario) -> ProblemShape | RadauShape:
+    def shape_for(self, scenario: Scenario) -> TranscriptionShape:
         """The NLP shape this Planner builds for ``scenario`` (:func:`scenario_shape` of it
         with this Planner's method, if it has one)."""
         return scenario_shape(self._effective(scenario), self._checks_per_interval,
@@ -142,9 +136,9 @@ class Planner:
         self._transcriptions.clear()
 
     def transcription(
-        self, shape: ProblemShape | RadauShape, tolerance: float = SolverSettings.tolerance,
+        self, shape: TranscriptionShape, tolerance: float = SolverSettings.tolerance,
         scaled: bool = False,
-    ) -> tuple[Transcription, float]:
+    ) -> tuple[CollocationTranscription, float]:
         """The built NLP for ``shape`` and the time spent building it now [s] (0 if cached);
         ``scaled``: with the tuning's ``graded_options`` (:func:`row_scaled` says which
         scenarios want it).
@@ -157,11 +151,10 @@ class Planner:
             return self._transcriptions[key], 0.0
         started = time.perf_counter()
         tuning = self.tuning
-        continued = (isinstance(shape, ProblemShape)
-                     and continued_size(shape.vehicles, shape.nodes, tuning))
+        continued = shape.continued(tuning)
         # The defaults, then what the shape asks for, then this Planner's own options.
         sets = ["solver_options"]
-        if isinstance(shape, ProblemShape) and shape.vehicles >= tuning.continuation_vehicles:
+        if shape.fleet_ordered(tuning):
             sets.append("fleet_ordering_options")
         if continued:
             sets.append("fleet_fine_options")
@@ -171,12 +164,11 @@ class Planner:
         options.update(self._solver_options)
         options["ipopt.tol"] = tolerance
         warm_sets = ["warm_options"]
-        if getattr(shape, "proximal", False):
+        if shape.proximal:
             warm_sets.append("fleet_warm_options")
-        kind = RadauTranscription if isinstance(shape, RadauShape) else Transcription
+        kind = implementation(shape.method).transcription
         built = kind(shape, options, on_iteration=self._on_iteration, cache=self.cache,
-                     cold_options=(tuning.ipopt("graded_cold_options")
-                                   if getattr(shape, "mesh", ()) else None),
+                     cold_options=tuning.ipopt("graded_cold_options") if shape.mesh else None,
                      warm_options=tuning.ipopt(*warm_sets),
                      proximal_weight=(tuning.fleet_fine_proximal if continued
                                       else tuning.proximal_weight),
@@ -195,9 +187,9 @@ class Planner:
         for built in self._transcriptions.values():
             built.save_derivatives()
 
-    def _coarse(
+    def coarse_nlp(
         self, scenario: Scenario, stretch: float | None = None, chord_reach: float | None = None
-    ) -> Transcription:
+    ) -> CollocationTranscription:
         """The Hermite-Simpson NLP of ``scenario``, whatever this Planner's method (a Radau
         plan screens its guesses on the coarse Hermite-Simpson mesh); ``stretch`` bounds a
         graded mesh's intervals (the last fallback's ``rescreen_stretch``), ``chord_reach``
@@ -219,18 +211,18 @@ class Planner:
                 != problem_shape(coarse, checks, tuning=tuning))
 
     @staticmethod
-    def _rows_of(shape: ProblemShape | RadauShape, warm_start: PlanResult | None
-                 ) -> ProblemShape | RadauShape:
+    def _rows_of(shape: TranscriptionShape, warm_start: PlanResult | None
+                 ) -> TranscriptionShape:
         """``shape`` with the separation rows ``warm_start`` was solved with, if it watches
-        pairs (:mod:`.pair_watch`) and ``warm_start`` is a Hermite-Simpson plan of its size."""
-        if (isinstance(shape, ProblemShape) and shape.watched_pairs and warm_start is not None
-                and warm_start.method == "hermite_simpson" and warm_start.nodes == shape.nodes
+        pairs (:mod:`.pair_watch`) and ``warm_start`` is a plan of its method and size."""
+        if (shape.watched_pairs and warm_start is not None and shape.plans_alike(warm_start)
+                and warm_start.nodes == shape.nodes
                 and len(warm_start.vehicles) == shape.vehicles):
             return dataclasses.replace(shape, watched_pairs=warm_start.watched_pairs)
         return shape
 
-    def _built(self, scenario: Scenario, shape: ProblemShape | RadauShape | None = None
-               ) -> Transcription:
+    def _built(self, scenario: Scenario, shape: TranscriptionShape | None = None
+               ) -> CollocationTranscription:
         """The NLP of ``shape`` (default: that of ``scenario``, which carries the method it
         is planned with)."""
         if shape is None:
@@ -238,11 +230,11 @@ class Planner:
         return self.transcription(shape, scenario.solver.tolerance,
                                   row_scaled(scenario, self.tuning))[0]
 
-    def _screening(self, scenario: Scenario) -> Transcription:
+    def screening_nlp(self, scenario: Scenario) -> CollocationTranscription:
         """The coarse NLP a cold Hermite-Simpson plan screens its guesses on: a graded
         mesh gets the chord floor near obstacles (the tuning's ``screen_chord_reach``; an
         even mesh, every near scenario, is unchanged)."""
-        return self._coarse(scenario, chord_reach=self.tuning.screen_chord_reach)
+        return self.coarse_nlp(scenario, chord_reach=self.tuning.screen_chord_reach)
 
     # -----------------------------------------------------------------------------------------
 
@@ -291,7 +283,7 @@ class Planner:
             transcription = self._built(scenario, shape)
             result = self._plan(session, scenario, transcription, warm_start)
             if (not result.success and not session.stop_reason
-                    and getattr(transcription.shape, "watched_pairs", ())):
+                    and transcription.shape.watched_pairs):
                 # The replay checks every pair, the NLP only the watched ones: a plan it
                 # rejected (an unwatched pair came near) is planned again with every row.
                 every = dataclasses.replace(transcription.shape, watched_pairs=())
@@ -310,32 +302,26 @@ class Planner:
         self,
         session: Session,
         scenario: Scenario,
-        transcription: Transcription,
+        transcription: CollocationTranscription,
         warm_start: PlanResult | None,
         cold: bool = True,
     ) -> PlanResult | None:
         """The plan from ``warm_start`` if it verifies, else (if ``cold``, else None) the
         cold plan in the time left."""
         solutions: list[Solution] = []
+        method = _method(transcription)
         if (warm_start is not None and warm_start.decision is None
                 and len(warm_start.vehicles) == scenario.vehicle_count):
             # A trajectory without its decision vector (a plan re-timed by receding-horizon
-            # replanning): its cubic on this mesh, with its multipliers re-timed too; on
-            # Radau's state points without multipliers (their rows follow the polynomials).
-            if isinstance(transcription, RadauTranscription):
-                z = on_radau_points(scenario, transcription, warm_start.final_time,
-                                    warm_start.vehicles)
-                multipliers = None
-            else:
-                z = refine(scenario, transcription, warm_start.vehicles)
-                multipliers = retimed_multipliers(scenario, transcription, z, warm_start)
+            # replanning): the method's warm point of it.
+            z, multipliers = method.warm_point(scenario, transcription, warm_start)
             warm_start = dataclasses.replace(warm_start, nodes=transcription.shape.nodes,
                                              decision=z, multipliers=multipliers)
         if (
             warm_start is not None
             and warm_start.decision is not None
             and warm_start.nodes == transcription.shape.nodes
-            and _same_method(warm_start, transcription)
+            and transcription.shape.plans_alike(warm_start)
             and len(warm_start.vehicles) == scenario.vehicle_count
             and warm_start.decision.size == transcription.layout.size
         ):
@@ -352,13 +338,7 @@ class Planner:
         if not any(s.verified for s in solutions) and not session.stop_reason and cold:
             stopped: list[Stopped] = []
             try:
-                if scenario.collocation.is_radau:
-                    starts = radau_candidates(session, scenario, transcription, self._coarse)
-                else:
-                    # The first screen is on the chord-floored coarse mesh; a detour there
-                    # is screened again on the unfloored one.
-                    starts = candidates(session, scenario, transcription, self._screening,
-                                        stopped, self._coarse)
+                starts = method.cold_candidates(session, scenario, transcription, self, stopped)
             except NoRouteError as error:
                 return _failure(session, scenario, "no_route", str(error))
             solutions += self._solve_candidates(session, scenario, transcription, starts)
@@ -368,17 +348,16 @@ class Planner:
             # plans are unchanged), nor after an infeasible one (there the fine mesh, not the
             # guess, failed; docs/performance.md, "Far goals").
             if resumes_stopped(stopped, solutions, session.stop_reason):
-                more = resumed(session, scenario, transcription, self._screening, stopped)
+                more = resumed(session, scenario, transcription, self.screening_nlp, stopped)
                 solutions += self._solve_candidates(session, scenario, transcription, more)
             # Still none verified on a graded mesh: screen the guesses again on a coarse mesh
             # with shorter intervals, where the coarse optimum cannot weave (the seed field to
             # (700, 700): 180 m coarse intervals, every fine plan from there failed).
-            if (getattr(transcription.shape, "mesh", ()) and not session.stop_reason
+            if (transcription.shape.mesh and not session.stop_reason
                     and not any(s.verified for s in solutions)
-                    and not scenario.collocation.is_radau
                     and self._rescreen_differs(scenario)):
                 more = candidates(session, scenario, transcription,
-                                  functools.partial(self._coarse,
+                                  functools.partial(self.coarse_nlp,
                                                     stretch=self.tuning.rescreen_stretch))
                 solutions += self._solve_candidates(session, scenario, transcription, more)
         if not cold and not session.stop_reason and not any(s.verified for s in solutions):
@@ -392,13 +371,13 @@ class Planner:
 
     @staticmethod
     def _solve_candidates(
-        session: Session, scenario: Scenario, transcription: Transcription,
+        session: Session, scenario: Scenario, transcription: CollocationTranscription,
         starts: list[Candidate],
     ) -> list[Solution]:
         """Each candidate's verified solve, in order (cheapest coarse optimum first), until
         a timeout or cancel; on a graded mesh until the first verified one."""
         solutions: list[Solution] = []
-        graded = bool(getattr(transcription.shape, "mesh", ()))
+        graded = bool(transcription.shape.mesh)
         tuning = session.tuning
         for label, z0, multipliers in starts:
             if session.stop_reason:
@@ -482,7 +461,7 @@ def resumes_stopped(
 
 
 def _candidate_verified(
-    session: Session, scenario: Scenario, transcription: Transcription, label: str,
+    session: Session, scenario: Scenario, transcription: CollocationTranscription, label: str,
     z0: np.ndarray, multipliers: tuple[np.ndarray, np.ndarray] | None,
 ) -> Solution:
     """A cold candidate's verified solve, with the margins and steering-change weight a
@@ -497,7 +476,8 @@ def _candidate_verified(
 
 
 def _warm_solve(
-    session: Session, scenario: Scenario, transcription: Transcription, warm_start: PlanResult
+    session: Session, scenario: Scenario, transcription: CollocationTranscription,
+    warm_start: PlanResult,
 ) -> Solution | None:
     """The verified solve from ``warm_start``; None if it was stuck at the tuning's
     ``warm_cap`` (from a non-unique minimum-time path a warm solve can take far longer than
@@ -523,7 +503,7 @@ def _warm_solve(
 
 
 def _result(
-    session: Session, scenario: Scenario, transcription: Transcription,
+    session: Session, scenario: Scenario, transcription: CollocationTranscription,
     solutions: list[Solution],
 ) -> PlanResult:
     """The plan: the best verified solution, else the one that came closest."""
@@ -540,7 +520,7 @@ def _result(
         message=best.note or _describe(best, scenario, transcription, session.tuning),
         final_time=float(best.vehicles[0].final_time) if best.vehicles else math.nan,
         nodes=transcription.shape.nodes,
-        **_sizes(transcription),
+        **transcription.shape.sizes(),
         iterations=session.iterations,
         build_time_s=session.build_time,
         solve_time_s=elapsed - session.build_time,
@@ -552,25 +532,13 @@ def _result(
         multipliers=best.multipliers,
         margins=best.margins,
         obstacle_slots=best.world.obstacle_slots if best.world is not None else None,
-        watched_pairs=getattr(transcription.shape, "watched_pairs", ()),
+        watched_pairs=transcription.shape.watched_pairs,
     )
 
 
-def _sizes(transcription: Transcription) -> dict:
-    """The result's method, segments and degree (Hermite-Simpson: N - 1 cubic intervals)."""
-    shape = transcription.shape
-    if isinstance(shape, RadauShape):
-        return {"method": "radau", "segments": shape.segments, "degree": shape.degree}
-    return {"method": "hermite_simpson", "segments": shape.nodes - 1, "degree": 3}
-
-
-def _same_method(warm_start: PlanResult, transcription: Transcription) -> bool:
-    """Whether ``warm_start`` was planned by ``transcription``'s method and sizes (two Radau
-    sizes can share a decision vector length)."""
-    sizes = _sizes(transcription)
-    if sizes["method"] != "radau":
-        return warm_start.method == "hermite_simpson"
-    return (warm_start.method, warm_start.segments, warm_start.degree) == tuple(sizes.values())
+def _method(transcription: CollocationTranscription) -> MethodImplementation:
+    """The implementation of the method ``transcription`` belongs to."""
+    return implementation(transcription.shape.method)
 
 
 def _failure(session: Session, scenario: Scenario, status: str, message: str) -> PlanResult:
@@ -586,7 +554,7 @@ def _stop_message(reason: str, scenario: Scenario) -> str:
 
 
 def _describe(
-    solution: Solution, scenario: Scenario, transcription: Transcription, tuning: Tuning
+    solution: Solution, scenario: Scenario, transcription: CollocationTranscription, tuning: Tuning
 ) -> str:
     if solution.verified:
         tf = solution.vehicles[0].final_time
@@ -601,13 +569,13 @@ def _describe(
     ) + _mesh_note(scenario, transcription, tuning)
 
 
-def _mesh_note(scenario: Scenario, transcription: Transcription, tuning: Tuning) -> str:
+def _mesh_note(scenario: Scenario, transcription: CollocationTranscription, tuning: Tuning) -> str:
     """For a failure on a graded mesh (a far goal): that the mesh, not the world, may be
     what has no solution, with the mesh's longest interval (in travel along the longest
     route and in turning radii) and the node count from which even intervals would resolve
     a turn."""
     shape = transcription.shape
-    if not getattr(shape, "mesh", ()):
+    if not shape.mesh:
         return ""
     share = float(max(shape.interval_fractions))
     # A graded mesh exists only where every vehicle has a route, so the lengths do too.
@@ -624,7 +592,7 @@ def _mesh_note(scenario: Scenario, transcription: Transcription, tuning: Tuning)
 
 
 def _describe_violations(
-    solution: Solution, scenario: Scenario, transcription: Transcription
+    solution: Solution, scenario: Scenario, transcription: CollocationTranscription
 ) -> str:
     tf = solution.vehicles[0].final_time if solution.vehicles else 0.0
     worst = transcription.violations(solution.decision, solution.parameters, tf)

@@ -17,14 +17,17 @@ import numpy as np
 
 from .active_set import initial_world
 from .refinement import guess_point
+from .result import PlanResult
 from .scenario import Scenario
-from .screening import Candidate, guesses
+from .screening import Candidate, Stopped, guesses
 from .session import CONVERGED, Session, solve_once
 from .trajectory import VehiclePlan
 from .transcription import Transcription
-from .transcription_radau import RadauTranscription
+from .transcription_base import MethodImplementation
+from .transcription_radau import RadauShape, RadauTranscription, radau_shape
+from .tuning import Tuning
 
-__all__ = ["on_radau_points", "radau_candidates"]
+__all__ = ["METHOD", "on_radau_points", "radau_candidates"]
 
 
 def on_radau_points(
@@ -94,3 +97,35 @@ def radau_candidates(
                                  s.vehicles), None)
         for _, label, s in sorted(screened, key=lambda c: c[0])
     ]
+
+
+def _shape(scenario: Scenario, checks_per_interval: int, tuning: Tuning) -> RadauShape:
+    method = scenario.collocation
+    return radau_shape(scenario, method.segments, method.degree, checks_per_interval,
+                       tuning=tuning)
+
+
+def _cold_candidates(
+    session: Session, scenario: Scenario, transcription: RadauTranscription, screens: object,
+    stopped: list[Stopped],
+) -> list[Candidate]:
+    # Screened on the coarse Hermite-Simpson mesh; no guess is left stopped at a cap.
+    return radau_candidates(session, scenario, transcription, screens.coarse_nlp)
+
+
+def _warm_point(
+    scenario: Scenario, transcription: RadauTranscription, plan: PlanResult
+) -> tuple[np.ndarray, None]:
+    # On the state points, without multipliers: the rows follow the polynomials.
+    return on_radau_points(scenario, transcription, plan.final_time, plan.vehicles), None
+
+
+#: Radau IIA for :data:`.collocation_method.IMPLEMENTATIONS` (far goals keep Ipopt's
+#: default scaling: unmeasured with the row scaling).
+METHOD = MethodImplementation(
+    name="radau",
+    transcription=RadauTranscription,
+    shape=_shape,
+    cold_candidates=_cold_candidates,
+    warm_point=_warm_point,
+)

@@ -20,8 +20,8 @@ def guess_point(
 ) -> np.ndarray:
     """The decision vector of ``guess`` for ``transcription`` (interpolated in time onto its
     mesh if the guess was made for another one)."""
-    mesh = getattr(transcription.shape, "node_fractions", None)
-    if mesh is not None and (len(guess.times) != len(mesh) or np.any(guess.times != mesh)):
+    mesh = transcription.shape.node_fractions
+    if len(guess.times) != len(mesh) or np.any(guess.times != mesh):
         guess = guess.on(mesh)
     return transcription.initial_point(
         guess.final_time, guess.x, guess.y, guess.yaw, guess.steering,
@@ -124,7 +124,7 @@ def refine_multipliers(
         block("midpoints", nv, 3, nc - 1), intervals_c, intervals_f
     )).ravel()
     lam_g[fine.rows["goal"]] = lam_g_c[coarse.rows["goal"]]
-    if cs.pairs and not (getattr(cs, "watched_pairs", ()) or getattr(fs, "watched_pairs", ())):
+    if cs.pairs and not (cs.watched_pairs or fs.watched_pairs):
         # Each pair's rows sit at the same points of a mesh (every point, or the nodes), and
         # a row's multiplier scales with the spacing of the rows, not of the points.
         rows_c, rows_f = coarse.separation_points, fine.separation_points

@@ -16,11 +16,12 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .layout import WorldParameters
 from .result import Progress
 from .scenario import Scenario
 from .simulate import PlanChecks
 from .trajectory import VehiclePlan
-from .transcription import Transcription, WorldParameters
+from .transcription_base import CollocationTranscription
 from .tuning import DEFAULT_TUNING, Tuning
 
 __all__ = [
@@ -137,24 +138,17 @@ class Solution:
 
 
 def vehicle_plans(
-    scenario: Scenario, transcription: Transcription, z: np.ndarray
+    scenario: Scenario, transcription: CollocationTranscription, z: np.ndarray
 ) -> tuple[VehiclePlan, ...]:
-    """The node trajectories of decision vector ``z``, named after the scenario's vehicles."""
-    if hasattr(transcription, "vehicle_plans"):  # a transcription with its own interpolant
-        return transcription.vehicle_plans(scenario, z)
-    starts = np.array([[p.x, p.y, p.yaw] for p in scenario.starts])
-    tf, x, y, yaw, steering = transcription.layout.node_values(z, starts)
-    t = tf * transcription.shape.node_fractions
-    return tuple(
-        VehiclePlan(name, t, x[v], y[v], np.unwrap(yaw[v]), steering[v])
-        for v, name in enumerate(scenario.vehicle_names)
-    )
+    """The node trajectories of decision vector ``z``, named after the scenario's vehicles
+    (the method's own interpolant: ``transcription.vehicle_plans``)."""
+    return transcription.vehicle_plans(scenario, z)
 
 
 def solve_once(
     session: Session,
     scenario: Scenario,
-    transcription: Transcription,
+    transcription: CollocationTranscription,
     label: str,
     z0: np.ndarray,
     world: WorldParameters,

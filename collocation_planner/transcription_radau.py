@@ -7,7 +7,7 @@ continuous. The kinematics hold at the d Radau points: ``D @ q = h f(q(c_i), u(c
 steering is a variable at each Radau point only, interpolated by degree d - 1 in a segment
 (:class:`~.radau_plan.RadauSteering`), which is what the simulation replays.
 
-Everything else is the Hermite-Simpson NLP's (:class:`~.transcription.Transcription`, whose
+Everything else is every method's (:class:`~.transcription_base.CollocationTranscription`, whose
 assembly this class reuses): tf shared and free, the same cost, start pose, steering limit,
 goal circle, obstacle slots and separations. Clearance holds at every state point and at
 ``checks_per_interval`` points of the state polynomial between consecutive state points; as
@@ -20,12 +20,13 @@ from __future__ import annotations
 
 import itertools
 from dataclasses import dataclass
+from typing import Any, ClassVar
 
 import casadi as ca
 import numpy as np
 
 from .dynamics import ros_rates
-from .layout import DecisionLayout
+from .layout import DecisionLayout, TranscriptionShape
 from .radau import (
     differentiation_matrix,
     interpolation_matrix,
@@ -35,7 +36,7 @@ from .radau import (
 )
 from .radau_plan import RadauVehiclePlan
 from .scenario import Scenario
-from .transcription import Transcription
+from .transcription_base import CollocationTranscription
 from .tuning import DEFAULT_TUNING, Tuning
 
 __all__ = ["RadauLayout", "RadauShape", "RadauTranscription", "radau_shape"]
@@ -85,7 +86,7 @@ def _steering_checks(degree: int) -> np.ndarray:
 
 
 @dataclass(frozen=True)
-class RadauShape:
+class RadauShape(TranscriptionShape):
     """What fixes the Radau NLP's structure (the counterpart of
     :class:`~.layout.ProblemShape`): vehicles, obstacle slots, K segments of degree d,
     clearance checks between consecutive state points, whether the penalty is built, and
@@ -99,6 +100,12 @@ class RadauShape:
     checks_per_interval: int = 1
     penalty: bool = False
     breaks: tuple[float, ...] = ()
+
+    method: ClassVar[str] = "radau"
+
+    def sizes(self) -> dict[str, Any]:
+        """K segments of degree d."""
+        return {"method": self.method, "segments": self.segments, "degree": self.degree}
 
     @property
     def boundaries(self) -> np.ndarray:
@@ -184,12 +191,12 @@ def radau_shape(
     )
 
 
-class RadauTranscription(Transcription):
+class RadauTranscription(CollocationTranscription):
     """The symbolic Radau NLP of one :class:`RadauShape` and its Ipopt solver.
 
-    The interface of :class:`~.transcription.Transcription` (rows "defects", "goal",
-    "obstacles", "separation"; an empty "midpoints"), so the planner's warm starts,
-    active sets and verification work on either.
+    The interface of :class:`~.transcription_base.CollocationTranscription` (rows "defects",
+    "goal", "obstacles", "separation", "steering"; an empty "midpoints"), so the planner's
+    warm starts, active sets and verification work on either.
     """
 
     method = "radau"

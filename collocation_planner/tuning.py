@@ -107,7 +107,7 @@ class Tuning:
     # --- Iteration caps and stops ----------------------------------------------------------
     warm_cap: int = _why(
         30, "A warm replan still far from feasible after this many iterations gives way to a "
-            "cold plan (docs/performance.md, 'Warm replans').")
+            "cold plan (docs/performance.md, 'Warm cap').")
     fine_cap: int | None = _why(
         1500, "On a graded mesh a fine solve still far from feasible after this many "
               "iterations had wandered off: stop it for the next fallback (None: never; "
@@ -136,7 +136,7 @@ class Tuning:
     screen_min_cap: int = _why(
         40, "A later guess is stopped after at least this many coarse iterations while far "
             "from feasible once one has converged; on a graded mesh after exactly this many "
-            "(docs/performance.md, 'Far goals').")
+            "(docs/performance.md, 'Screening caps' and 'Far goals').")
     screen_cap_factor: float = _why(
         1.0, "On an even mesh a later guess gets this many times the converged guess's "
              "coarse iterations (at least screen_min_cap).")
@@ -175,7 +175,8 @@ class Tuning:
     # --- Fleets ------------------------------------------------------------------------------
     obstacle_slots: int = _why(
         3, "Obstacles each clearance point is kept clear of in the NLP: the nearest ones; "
-           "the active set reassigns them as the path moves.")
+           "the active set reassigns them as the path moves (docs/performance.md, "
+           "'Obstacle slots').")
     separation_node_vehicles: int = _why(
         5, "From this many vehicles on, separation rows sit at the nodes only: there they "
            "dominate the factorisation (docs/performance.md, 'Fleets').")
@@ -214,7 +215,9 @@ class Tuning:
              "stays near the refined coarse optimum.")
     retimed_vehicles: int = _why(
         13, "From this many vehicles on, the prioritised guess is re-timed so that no pair "
-            "meets (docs/performance.md, 'Fleets').")
+            "meets: it pays from 13 vehicles on and costs iterations at 12 "
+            "(docs/performance.md, 'Fleets: the 16-vehicle coarse screen with the "
+            "tie-break').")
     watched_pair_vehicles: int = _why(
         13, "From this many vehicles on, the NLP keeps a pair's separation rows only where "
             "the re-timed guess brings them near (docs/performance.md, 'Fleets: watched "

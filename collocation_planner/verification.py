@@ -19,7 +19,7 @@ from .scenario import Scenario
 from .session import CONVERGED, Session, Solution, solve_once
 from .simulate import GOAL_TOLERANCE, PlanChecks, SimulatedPath, check_paths, simulate_plan
 from .trajectory import VehiclePlan
-from .transcription import Transcription
+from .transcription_base import CollocationTranscription
 
 __all__ = ["VerifiedChecks", "describe_checks", "solve_verified"]
 
@@ -76,7 +76,7 @@ def _simulation_checks(
 def solve_verified(
     session: Session,
     scenario: Scenario,
-    transcription: Transcription,
+    transcription: CollocationTranscription,
     label: str,
     z0: np.ndarray,
     multipliers: tuple[np.ndarray, np.ndarray] | None = None,

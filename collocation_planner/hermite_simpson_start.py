@@ -1,0 +1,52 @@
+"""The Hermite-Simpson method as the planner sees it (:mod:`.transcription_base`): its shape
+(:func:`.layout.problem_shape`), its NLP (:class:`.transcription.Transcription`), the cold
+starting points (the guesses screened on the coarse mesh, :func:`.screening.candidates`) and
+the warm point of a re-timed plan (its cubic on this mesh, with its multipliers re-timed)."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from .layout import ProblemShape, problem_shape
+from .refinement import refine, retimed_multipliers
+from .result import PlanResult
+from .scenario import Scenario
+from .screening import Candidate, Stopped, candidates
+from .session import Session
+from .transcription import Transcription
+from .transcription_base import MethodImplementation
+from .tuning import Tuning
+
+__all__ = ["METHOD"]
+
+
+def _shape(scenario: Scenario, checks_per_interval: int, tuning: Tuning) -> ProblemShape:
+    return problem_shape(scenario, checks_per_interval, tuning=tuning)
+
+
+def _cold_candidates(
+    session: Session, scenario: Scenario, transcription: Transcription, screens: object,
+    stopped: list[Stopped],
+) -> list[Candidate]:
+    # The first screen is on the chord-floored coarse mesh; a detour there is screened again
+    # on the unfloored one.
+    return candidates(session, scenario, transcription, screens.screening_nlp, stopped,
+                      screens.coarse_nlp)
+
+
+def _warm_point(
+    scenario: Scenario, transcription: Transcription, plan: PlanResult
+) -> tuple[np.ndarray, tuple[np.ndarray, np.ndarray] | None]:
+    z = refine(scenario, transcription, plan.vehicles)
+    return z, retimed_multipliers(scenario, transcription, z, plan)
+
+
+#: Hermite-Simpson for :data:`.collocation_method.IMPLEMENTATIONS`.
+METHOD = MethodImplementation(
+    name="hermite_simpson",
+    transcription=Transcription,
+    shape=_shape,
+    cold_candidates=_cold_candidates,
+    warm_point=_warm_point,
+    far_goal_scaling=True,
+)
