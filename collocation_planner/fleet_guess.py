@@ -37,7 +37,6 @@ from collections.abc import Callable
 import numpy as np
 
 from .guess import (
-    DEFAULT_CLEARANCE,
     InitialGuess,
     _route_final_time,
     _route_for,
@@ -98,7 +97,7 @@ def goal_slots(scenario: Scenario, tuning: Tuning = DEFAULT_TUNING) -> np.ndarra
                 points = centre + _lattice(reach * goal.radius, spacing, offset)
                 gap = np.hypot(points[:, None, 0] - obstacles[:, 0],
                                points[:, None, 1] - obstacles[:, 1]) - obstacles[:, 2]
-                points = points[(gap > DEFAULT_CLEARANCE).all(axis=1)]
+                points = points[(gap > tuning.route_clearance).all(axis=1)]
                 if len(points) >= count:
                     entry = centre + towards * reach * goal.radius
                     order = np.argsort(np.hypot(*(points - entry).T), kind="stable")
@@ -244,7 +243,7 @@ def _retimed(
 
 def _turning_start(
     scenario: Scenario, v: int, slot: Circle, plain_route: np.ndarray, delay: float,
-    final_time: float, times: np.ndarray,
+    final_time: float, times: np.ndarray, clearance: float,
 ) -> tuple[np.ndarray, np.ndarray]:
     """Positions (len(times), 2) [m] and headings [rad] at ``times`` of vehicle ``v`` that
     spins at full lock for ``delay`` [s] (towards the first leg of its ``plain_route``),
@@ -257,7 +256,7 @@ def _turning_start(
                                  2.0 * math.pi) >= 0.0 else -1.0
     spun = pose.yaw + side * spin * delay
     route = _turning_route(scenario, scenario.vehicle_names[v], Pose(pose.x, pose.y, spun),
-                           DEFAULT_CLEARANCE, slot)
+                           clearance, slot)
     length = route_length(route)
     travel = min(length / vehicle.speed, final_time - delay)
     points = _along(route, _pace(length, delay, travel, times))
@@ -282,12 +281,12 @@ def prioritised_guess(
     slot_of = _assign_slots(starts, slots, np.array([scenario.goal.x, scenario.goal.y]))
     targets = [Circle(*slots[slot_of[v]], _SLOT_RADIUS) for v in range(len(starts))]
     routes = [
-        _route_for(scenario, name, pose, DEFAULT_CLEARANCE, targets[v])
+        _route_for(scenario, name, pose, tuning.route_clearance, targets[v])
         for v, (name, pose) in enumerate(zip(scenario.vehicle_names, scenario.starts))
     ]
     lengths = np.array([route_length(r) for r in routes])
     speeds = scenario.per_vehicle("speed")
-    final_time = _route_final_time(scenario, lengths)
+    final_time = _route_final_time(scenario, lengths, tuning.guess_time_factor)
     samples = np.linspace(0.0, final_time, _SAMPLES_PER_INTERVAL * (count - 1) + 1)
     clearance = scenario.min_separation * tuning.slot_spacing[0]
     travels = {v: min(lengths[v] / speeds[v], final_time) for v in range(len(routes))}
@@ -312,7 +311,7 @@ def prioritised_guess(
     for v, (route, pose) in enumerate(zip(routes, scenario.starts)):
         if large:
             points, yaw = _turning_start(scenario, v, targets[v], route, delays[v],
-                                         final_time, node_times)
+                                         final_time, node_times, tuning.route_clearance)
         else:
             points = _along(route, _pace(lengths[v], delays[v], travels[v], node_times))
             yaw = _timed_yaw(scenario.limits(v), route, pose.yaw, delays[v], travels[v],

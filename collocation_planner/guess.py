@@ -25,20 +25,15 @@ from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import dijkstra
 
 from collocation_planner.scenario import Circle, Pose, Scenario
+from collocation_planner.tuning import DEFAULT_TUNING, Tuning
 
 __all__ = [
-    "DEFAULT_CLEARANCE",
     "InitialGuess",
     "NoRouteError",
     "route_guess",
     "shortest_route",
     "straight_guess",
 ]
-
-#: Clearance [m] the route keeps beyond every obstacle radius + margin. The optimiser moves the
-#: path anyway; this only keeps guess nodes well away from the constraint boundaries, where
-#: the inverse-square penalty and the constraint Jacobians are steep.
-DEFAULT_CLEARANCE = 0.6
 
 #: Sides of the regular polygon circumscribed around each inflated obstacle. 16 keeps a detour
 #: within ~2 % of the true tangent-arc-tangent length at a modest graph size.
@@ -59,13 +54,8 @@ _GRID_ABOVE = 24
 _GRID_CELLS = 250_000
 _GRID_MIN_STEP = 0.1
 
-#: Final time margin over "route length / V": turning slows a car-like vehicle down.
-_TIME_FACTOR = 1.05
-
-#: The same on a graded mesh (a far goal): its route already holds the start turn
-#: (:func:`_turning_route`), and 5 % of a long straight interval is metres of defect the
-#: solver must first remove (6 m at (0, 300); docs/performance.md, "Far goals").
-_GRADED_TIME_FACTOR = 1.0
+# The route's clearance and the guess's final-time margins are :class:`.tuning.Tuning`'s
+# ``route_clearance``, ``guess_time_factor`` and ``graded_guess_time_factor``.
 
 #: Share of the route over which the turn from the start yaw to the route heading is spread.
 _RAMP_SHARE = 0.25
@@ -601,23 +591,26 @@ def _turning_route(
 
 
 def route_guess(
-    scenario: Scenario, nodes: int | None = None, *, clearance: float = DEFAULT_CLEARANCE,
-    fractions: Sequence[float] = (),
+    scenario: Scenario, nodes: int | None = None, *, clearance: float | None = None,
+    fractions: Sequence[float] = (), tuning: Tuning = DEFAULT_TUNING,
 ) -> InitialGuess:
     """Every vehicle on its shortest collision-free route to the goal, at a constant pace.
 
     The route keeps ``obstacle_margin + clearance`` from every obstacle (less if that closes
     the only way through). Nodes are equally spaced in arc length and share the time grid
-    [0, tf], with tf = 1.05 x the longest route / V; a vehicle with a shorter route simply moves
-    slower. A vehicle that starts in the goal stays at its start. On a graded mesh
-    (``fractions``, a far goal) the route first turns from the start yaw on a circle, the yaw
-    is the route's heading and tf the longest route / V.
+    [0, tf], with tf = ``tuning.guess_time_factor`` (1.05) x the longest route / V; a vehicle
+    with a shorter route simply moves slower. A vehicle that starts in the goal stays at its
+    start. On a graded mesh (``fractions``, a far goal) the route first turns from the start
+    yaw on a circle, the yaw is the route's heading and tf ``graded_guess_time_factor`` (1)
+    x the longest route / V.
 
     Args:
         scenario: the problem.
         nodes: number of nodes N (>= 2); default ``scenario.nodes``.
-        clearance: preferred extra distance [m] beyond each obstacle radius + margin.
+        clearance: preferred extra distance [m] beyond each obstacle radius + margin
+            (default ``tuning.route_clearance``).
         fractions: node times as fractions of tf (a graded mesh); default evenly spaced.
+        tuning: the planner's :class:`~.tuning.Tuning`.
 
     Raises:
         NoRouteError: a vehicle cannot reach the goal; the message and ``vehicle`` name it.
@@ -630,12 +623,15 @@ def route_guess(
     # off its straight over the first 75 m of a 300 m route) and its pace the full speed.
     graded = len(fractions) > 0
     plan_route = _turning_route if graded else _route_for
+    if clearance is None:
+        clearance = tuning.route_clearance
     routes = [
         plan_route(scenario, name, pose, clearance)
         for name, pose in zip(scenario.vehicle_names, scenario.starts, strict=True)
     ]
     final_time = _route_final_time(scenario, [route_length(r) for r in routes],
-                                   _GRADED_TIME_FACTOR if graded else _TIME_FACTOR)
+                                   tuning.graded_guess_time_factor if graded
+                                   else tuning.guess_time_factor)
     xs, ys, yaws = [], [], []
     for v, (route, pose) in enumerate(zip(routes, scenario.starts, strict=True)):
         x, y, s = _resample(route, count, fractions)
@@ -651,9 +647,7 @@ def route_length(route: np.ndarray) -> float:
     return float(np.hypot(*np.diff(route, axis=0).T).sum())
 
 
-def _route_final_time(
-    scenario: Scenario, lengths: Sequence[float], factor: float = _TIME_FACTOR
-) -> float:
+def _route_final_time(scenario: Scenario, lengths: Sequence[float], factor: float) -> float:
     """The guess's shared final time [s]: the slowest arrival (each vehicle's route, one
     per vehicle, at its full speed), times ``factor`` for the margin turning costs."""
     return max(factor * _longest_drive(scenario, lengths), _minimum_final_time(scenario))

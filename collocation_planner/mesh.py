@@ -28,7 +28,7 @@ import math
 
 import numpy as np
 
-from .guess import DEFAULT_CLEARANCE, NoRouteError, _resample, _route_for, route_length
+from .guess import NoRouteError, _resample, _route_for, route_length
 from .scenario import Scenario
 from .tuning import DEFAULT_TUNING, Tuning
 
@@ -82,45 +82,48 @@ def mesh_fractions(
     Deterministic; cached per arguments."""
     return _mesh_fractions(scenario, nodes,
                            tuning.max_stretch if stretch is None else stretch, chord_reach,
-                           (tuning.grade_above, tuning.mesh_fine, tuning.mesh_growth))
+                           (tuning.grade_above, tuning.mesh_fine, tuning.mesh_growth),
+                           tuning.route_clearance)
 
 
 @functools.lru_cache(maxsize=64)
-def _routes(scenario: Scenario) -> tuple[tuple[np.ndarray, float], ...] | None:
+def _routes(
+    scenario: Scenario, clearance: float
+) -> tuple[tuple[np.ndarray, float], ...] | None:
     """Every vehicle's shortest route and start yaw [rad]; None if one has no route (the
     planner reports it, with the vehicle's name)."""
     try:
-        return tuple((_route_for(scenario, name, pose, DEFAULT_CLEARANCE), pose.yaw)
+        return tuple((_route_for(scenario, name, pose, clearance), pose.yaw)
                      for name, pose in zip(scenario.vehicle_names, scenario.starts, strict=True))
     except NoRouteError:
         return None
 
 
-def route_time(scenario: Scenario) -> float | None:
+def route_time(scenario: Scenario, tuning: Tuning = DEFAULT_TUNING) -> float | None:
     """The longest time [s] a vehicle takes along its shortest route at its speed (None: a
     vehicle has no route); a minimum-time plan takes about this long (the start turn and
-    the goal's radius aside)."""
-    routes = _routes(scenario)
+    the goal's radius aside; the routes keep ``tuning.route_clearance``)."""
+    routes = _routes(scenario, tuning.route_clearance)
     if routes is None:
         return None
     return max(route_length(route) / scenario.limits(v).speed
                for v, (route, _) in enumerate(routes))
 
 
-def _longest_route(scenario: Scenario) -> float | None:
+def _longest_route(scenario: Scenario, tuning: Tuning = DEFAULT_TUNING) -> float | None:
     """Length [m] of the longest vehicle's route (None: a vehicle has none)."""
-    routes = _routes(scenario)
+    routes = _routes(scenario, tuning.route_clearance)
     return None if routes is None else max(route_length(route) for route, _ in routes)
 
 
 @functools.lru_cache(maxsize=64)
 def _mesh_fractions(
     scenario: Scenario, nodes: int, stretch: float, chord_reach: float | None,
-    grading: tuple[float, float, float],
+    grading: tuple[float, float, float], clearance: float,
 ) -> tuple[float, ...]:
     grade_above, fine, growth = grading
     radius = turning_radius(scenario)
-    routes = _routes(scenario)
+    routes = _routes(scenario, clearance)
     if routes is None:
         return ()
     longest = max(route_length(route) for route, _ in routes)
@@ -245,15 +248,17 @@ def turn_bounds(
     an interval longer than ``tuning.long_interval`` turning radii of travel along the longest
     route (the guess's pace), except the first, which holds the start turn. () for an even
     mesh, or when no interval is that long."""
-    lengths = interval_lengths(scenario, fractions)
+    lengths = interval_lengths(scenario, fractions, tuning)
     reach = tuning.long_interval * turning_radius(scenario)
     bounds = [tuning.max_long_interval_turn if k > 0 and length > reach else math.inf
               for k, length in enumerate(lengths)]
     return tuple(bounds) if any(math.isfinite(b) for b in bounds) else ()
 
 
-def interval_lengths(scenario: Scenario, fractions: tuple[float, ...]) -> np.ndarray:
+def interval_lengths(
+    scenario: Scenario, fractions: tuple[float, ...], tuning: Tuning = DEFAULT_TUNING
+) -> np.ndarray:
     """Travel [m] along the longest vehicle's route in each interval of the graded mesh
     ``fractions`` (the guess's constant pace); empty for an even mesh or without a route."""
-    longest = _longest_route(scenario) if fractions else None
+    longest = _longest_route(scenario, tuning) if fractions else None
     return np.zeros(0) if longest is None else np.diff(fractions) * longest

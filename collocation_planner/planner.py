@@ -579,7 +579,7 @@ def _mesh_note(scenario: Scenario, transcription: CollocationTranscription, tuni
         return ""
     share = float(max(shape.interval_fractions))
     # A graded mesh exists only where every vehicle has a route, so the lengths do too.
-    lengths = interval_lengths(scenario, shape.mesh)
+    lengths = interval_lengths(scenario, shape.mesh, tuning)
     radius = turning_radius(scenario)
     route = float(lengths.sum())
     even = math.ceil(route / (tuning.grade_above * radius)) + 1

@@ -62,7 +62,7 @@ def guesses(
         if prioritised is not None:
             return [prioritised.on(np.array(fractions)) if fractions else prioritised]
     if mode in ("best", "route"):
-        found.append(route_guess(scenario, nodes, fractions=fractions))
+        found.append(route_guess(scenario, nodes, fractions=fractions, tuning=tuning))
     if mode in ("best", "straight"):
         found.append(straight_guess(scenario, nodes, fractions))
     return found
@@ -95,8 +95,7 @@ def candidates(
     screened = _screened(session, coarse_scenario, coarse, stopped,
                          screen_proximal_weight(scenario, tuning))
     if (detour is not None and screened and coarse.shape.mesh and not session.stop_reason
-            and _is_detour(coarse_scenario, min(screened, key=lambda c: c[0])[2],
-                           tuning.detour)):
+            and _is_detour(coarse_scenario, min(screened, key=lambda c: c[0])[2], tuning)):
         # The coarse optimum is a detour: screen again on the other coarse mesh (the
         # planner's first screen is floored near obstacles, this one is not) and keep
         # whichever screen reached the cheaper optimum.
@@ -153,13 +152,13 @@ def _screened(
     return screened
 
 
-def _is_detour(scenario: Scenario, solution: Solution, detour: float) -> bool:
-    """Whether the coarse ``solution`` takes more than ``detour`` times the time of the
+def _is_detour(scenario: Scenario, solution: Solution, tuning: Tuning) -> bool:
+    """Whether the coarse ``solution`` takes more than ``tuning.detour`` times the time of the
     longest route guess at its vehicle's speed (:attr:`.tuning.Tuning.detour`: the plans
     that verify take 0.998-1.017 times it, the seed field to (800, 200)'s coarse detour
     1.13; docs/performance.md, "Far goals")."""
-    bound = route_time(scenario)
-    return bound is not None and solution.vehicles[0].final_time > detour * bound
+    bound = route_time(scenario, tuning)
+    return bound is not None and solution.vehicles[0].final_time > tuning.detour * bound
 
 
 def resumed(
@@ -207,8 +206,8 @@ def _refined(
         z = refine(scenario, transcription, solution.vehicles)
         if continues(scenario, tuning):
             # Without multipliers and, since the proximal tie-break, without an intermediate
-            # mesh: 16 vehicles 268 -> 206 iterations and one NLP fewer to build
-            # (docs/performance.md, "Fleets: 16 vehicles with the proximal tie-break").
+            # mesh: fewer iterations and one NLP fewer to build (docs/performance.md,
+            # "Fleets: 16 vehicles with the proximal tie-break").
             refined.append((label, z, None))
             continue
         multipliers = refine_multipliers(scenario, transcription, z, coarse,

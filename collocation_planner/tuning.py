@@ -232,6 +232,18 @@ class Tuning:
         (0.8, 0.9), "Shares of the goal radius the prioritised guess's slots stay "
                     "within, tried in turn.")
 
+    # --- Initial guesses -------------------------------------------------------------------
+    route_clearance: float = _why(
+        0.6, "Clearance [m] the route guess keeps beyond every obstacle radius + margin: it "
+             "keeps guess nodes off the constraint boundaries, where the penalty and the "
+             "Jacobians are steep (eased where it closes a gap).")
+    guess_time_factor: float = _why(
+        1.05, "The route guess's final time over route length / V: turning slows a "
+              "car-like vehicle down.")
+    graded_guess_time_factor: float = _why(
+        1.0, "The same on a graded mesh: its route already holds the start turn, and 5 % of a "
+             "long straight interval is metres of defect (docs/performance.md, 'Far goals').")
+
     # --- Verification and the active set -----------------------------------------------------
     clearance_target: float = _why(
         -2e-4, "Replay clearance [m] a verified plan must reach: stricter than the 1e-3 m "

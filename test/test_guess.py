@@ -11,7 +11,6 @@ import numpy as np
 import pytest
 
 from collocation_planner.guess import (
-    DEFAULT_CLEARANCE,
     InitialGuess,
     NoRouteError,
     route_guess,
@@ -19,6 +18,7 @@ from collocation_planner.guess import (
     straight_guess,
 )
 from collocation_planner.scenario import Circle, Pose, Scenario, VehicleParams, load_scenario
+from collocation_planner.tuning import Tuning
 
 SEED = Path(__file__).resolve().parents[1] / "config" / "seed_scenario.yaml"
 
@@ -83,7 +83,7 @@ def _one_vehicle(start: Pose, goal: Circle, obstacles: tuple = (), **kw) -> Scen
 @pytest.mark.parametrize("vehicle", [0, 1])
 def test_seed_route_clears_inflated_obstacles_and_reaches_goal(seed: Scenario, vehicle: int):
     start = seed.starts[vehicle]
-    clearance = seed.obstacle_margin + DEFAULT_CLEARANCE
+    clearance = seed.obstacle_margin + Tuning().route_clearance
     route = shortest_route((start.x, start.y), seed.goal, seed.obstacles, clearance)
     assert route.ndim == 2 and route.shape[1] == 2
     np.testing.assert_allclose(route[0], [start.x, start.y])

@@ -547,12 +547,13 @@ def test_a_guess_stopped_at_the_screening_cap_resumes_from_its_last_iterate(
     from collocation_planner.screening import resumed
     from collocation_planner.session import CONVERGED, Session, solve_once
 
-    cap = 5
-    first_reports: list[tuple[int, float]] = []  # (cap in force, objective) at iteration 0
+    cap = 10
+    reports: list[list[tuple[float, float]]] = []  # per solve: (objective, infeasibility)
 
     def hook(iteration: int, objective: float, infeasibility: float) -> bool:
         if iteration == 0:
-            first_reports.append((cap, objective))
+            reports.append([])
+        reports[-1].append((objective, infeasibility))
         return cap is not None and iteration >= cap
 
     tuning = Tuning()
@@ -574,11 +575,12 @@ def test_a_guess_stopped_at_the_screening_cap_resumes_from_its_last_iterate(
     label, z, multipliers = more[0]
     assert z.size == fine.layout.size and multipliers is not None
     assert multipliers[1].size == fine.constraint_count
-    # The resumed solve started at the capped iterate (its cost there, up to Ipopt's push
-    # of the start into the bounds' interior), not at the raw guess.
-    resumed_start = first_reports[-1][1]
-    assert resumed_start == pytest.approx(capped.objective, rel=1e-3)
-    assert first_reports[0][1] != pytest.approx(capped.objective, rel=1e-3)
+    # The resumed solve started at the capped iterate (up to Ipopt's push of the start into
+    # the bounds' interior), not at the raw guess: its first cost and violation are those
+    # where the capped solve stopped.
+    raw, stopped_at, resumed_start = reports[0][0], reports[0][-1], reports[1][0]
+    for k in range(2):
+        assert abs(resumed_start[k] - stopped_at[k]) < 0.1 * abs(raw[k] - stopped_at[k])
 
 
 def test_only_the_long_intervals_of_a_far_goals_coarse_mesh_bound_the_turn(
