@@ -10,15 +10,21 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from collocation_planner.guess import (
+from collocation_planner.guesses.initial import (
     InitialGuess,
     NoRouteError,
     route_guess,
     shortest_route,
     straight_guess,
 )
-from collocation_planner.scenario import Circle, Pose, Scenario, VehicleParams, load_scenario
-from collocation_planner.tuning import Tuning
+from collocation_planner.problem.scenario import (
+    Circle,
+    Pose,
+    Scenario,
+    VehicleParams,
+    load_scenario,
+)
+from collocation_planner.problem.tuning import Tuning
 
 SEED = Path(__file__).resolve().parents[1] / "config" / "seed_scenario.yaml"
 

@@ -11,17 +11,17 @@ from types import MappingProxyType
 import numpy as np
 import pytest
 
-from collocation_planner.planner import Planner
-from collocation_planner.result import STAGES, PlanResult
-from collocation_planner.scenario import Circle, Pose, Scenario, SolverSettings
-from collocation_planner.simulate import check_paths, simulate_plan
-from collocation_planner.transcription import (
+from collocation_planner.problem.scenario import Circle, Pose, Scenario, SolverSettings
+from collocation_planner.problem.tuning import Tuning
+from collocation_planner.simulation.replay import check_paths, simulate_plan
+from collocation_planner.simulation.result import STAGES, PlanResult
+from collocation_planner.solve.planner import Planner
+from collocation_planner.transcriptions.hermite_simpson.transcription import (
     ProblemShape,
     Transcription,
     WorldParameters,
     problem_shape,
 )
-from collocation_planner.tuning import Tuning
 
 
 def _far_plan(
@@ -281,8 +281,8 @@ def test_best_mode_is_no_worse_than_either_guess_alone(planner, seed_scenario):
 def test_stacked_simulation_matches_the_node_to_node_integration(seed_scenario):
     # simulate_plan integrates all intervals as one system; integrate_fleet goes node to
     # node. Random steering, constant on one interval (the closed-form heading's 0/0 case).
-    from collocation_planner.simulate import integrate_fleet
-    from collocation_planner.trajectory import VehiclePlan
+    from collocation_planner.simulation.replay import integrate_fleet
+    from collocation_planner.transcriptions.trajectory import VehiclePlan
 
     rng = np.random.default_rng(3)
     t = np.linspace(0.0, 60.0, 13)
@@ -335,7 +335,7 @@ def test_best_mode_with_a_capped_screen_is_no_worse_than_either_guess_alone():
     # result must still be no worse than either guess solved alone.
     from pathlib import Path
 
-    from collocation_planner.scenario import load_scenario
+    from collocation_planner.problem.scenario import load_scenario
 
     config = Path(__file__).resolve().parents[1] / "config" / "four_vehicle_scenario.yaml"
     scenario = load_scenario(config).replace(nodes=33)
@@ -358,8 +358,8 @@ def test_best_mode_with_a_capped_screen_is_no_worse_than_either_guess_alone():
 def test_coarse_multipliers_carried_to_the_same_mesh_are_unchanged(seed_scenario):
     # The coarse-to-fine multiplier transfer is an interpolation in time; onto the same mesh
     # (and the same obstacle slots) it must give back the multipliers it was given.
-    from collocation_planner.active_set import initial_world
-    from collocation_planner.refinement import refine_multipliers, retimed_multipliers
+    from collocation_planner.solve.active_set import initial_world
+    from collocation_planner.solve.refinement import refine_multipliers, retimed_multipliers
 
     scenario = seed_scenario.replace(nodes=17)
     planner = Planner()
@@ -385,9 +385,9 @@ def test_a_warm_start_that_stays_infeasible_falls_back_to_a_cold_plan():
     # far from feasible after warm_cap iterations, so the planner plans from scratch.
     from pathlib import Path
 
-    from collocation_planner.guess import straight_guess
-    from collocation_planner.refinement import guess_point
-    from collocation_planner.scenario import load_scenario
+    from collocation_planner.guesses.initial import straight_guess
+    from collocation_planner.problem.scenario import load_scenario
+    from collocation_planner.solve.refinement import guess_point
 
     config = Path(__file__).resolve().parents[1] / "config" / "four_vehicle_scenario.yaml"
     scenario = load_scenario(config).replace(nodes=33)
@@ -424,8 +424,8 @@ def test_a_warm_start_that_stays_infeasible_falls_back_to_a_cold_plan():
 def test_a_goal_250_m_to_1_km_away_plans_and_verifies(
     goal: tuple[float, float], obstacles: str, seed_scenario: Scenario
 ) -> None:
-    from collocation_planner.far_bench import FAR_OBSTACLE
-    from collocation_planner.mesh import mesh_fractions
+    from collocation_planner.bench.far import FAR_OBSTACLE
+    from collocation_planner.transcriptions.mesh import mesh_fractions
 
     seed = seed_scenario
     scenario = seed.replace(
@@ -446,7 +446,7 @@ def test_a_goal_250_m_to_1_km_away_plans_and_verifies(
 
 
 def test_near_scenarios_keep_the_even_mesh(seed_scenario: Scenario) -> None:
-    from collocation_planner.mesh import mesh_fractions
+    from collocation_planner.transcriptions.mesh import mesh_fractions
 
     seed = seed_scenario
     for nodes in (17, 21, 65, 129):
@@ -459,7 +459,7 @@ def test_no_interval_of_a_far_goals_mesh_is_longer_than_its_stretch_bound(
 ) -> None:
     # Before the bound was enforced one interval of the coarse mesh to (0, 300) held 32 % of
     # tf (about 100 m): Ipopt wandered there for hundreds of iterations.
-    from collocation_planner.mesh import mesh_fractions
+    from collocation_planner.transcriptions.mesh import mesh_fractions
 
     for goal in ((0.0, 300.0), (1000.0, 15.0)):
         scenario = seed_scenario.replace(goal=Circle(*goal, seed_scenario.goal.radius))
@@ -475,7 +475,7 @@ def test_the_rescreen_mesh_of_a_far_goal_keeps_its_tighter_bound(
     # The planner's last fallback for a far goal screens again on a coarse mesh whose
     # intervals are at most rescreen_stretch even ones: there the coarse optimum to (700, 700)
     # stopped weaving across 180 m intervals and the plan verified.
-    from collocation_planner.mesh import mesh_fractions
+    from collocation_planner.transcriptions.mesh import mesh_fractions
 
     rescreen = Tuning().rescreen_stretch
     scenario = seed_scenario.replace(goal=Circle(700.0, 700.0, seed_scenario.goal.radius))
@@ -509,7 +509,7 @@ def test_a_far_goals_second_guess_is_screened_for_the_minimum_cap_only(
 
 def _solution(status: str, verified: bool = False):
     """A stand-in Solution with only what the planner's fallback rules read."""
-    from collocation_planner.session import Solution
+    from collocation_planner.solve.session import Solution
 
     return Solution(status=status, decision=np.zeros(1), objective=0.0, vehicles=(),
                     checks=None, world=None, parameters=np.zeros(0), label="route",
@@ -522,7 +522,7 @@ def test_capped_guesses_are_resumed_only_when_a_converged_candidate_failed_verif
     # seed field to (400, -200): the route's fine plan swaps the rovers' lanes inside a
     # long interval). It must not run when a plan verified, when every candidate was
     # infeasible (the mesh failed, not the guess), or after a timeout or cancel.
-    from collocation_planner.planner import resumes_stopped
+    from collocation_planner.solve.planner import resumes_stopped
 
     stopped = [("straight", _solution("Maximum_Iterations_Exceeded"))]
     failed = _solution("verification_failed")
@@ -541,11 +541,11 @@ def test_a_guess_stopped_at_the_screening_cap_resumes_from_its_last_iterate(
     # A guess the screening cap stopped is resumed from where it stopped (its iterate and
     # multipliers), not restarted, runs to convergence without the cap and becomes a fine
     # candidate with its multipliers.
-    from collocation_planner.active_set import initial_world
-    from collocation_planner.guess import straight_guess
-    from collocation_planner.refinement import guess_point
-    from collocation_planner.screening import resumed
-    from collocation_planner.session import CONVERGED, Session, solve_once
+    from collocation_planner.guesses.initial import straight_guess
+    from collocation_planner.solve.active_set import initial_world
+    from collocation_planner.solve.refinement import guess_point
+    from collocation_planner.solve.screening import resumed
+    from collocation_planner.solve.session import CONVERGED, Session, solve_once
 
     cap = 10
     reports: list[list[tuple[float, float]]] = []  # per solve: (objective, infeasibility)
@@ -590,8 +590,8 @@ def test_only_the_long_intervals_of_a_far_goals_coarse_mesh_bound_the_turn(
     # swung 95 degrees between two nodes while its positions ran straight), and no fine plan
     # from it verified. The turn rows bound the long intervals only: the start turn, the
     # corners and the goal, and the N = 65 fine mesh, keep their NLP.
-    from collocation_planner.layout import problem_shape
-    from collocation_planner.mesh import _longest_route, turning_radius
+    from collocation_planner.transcriptions.layout import problem_shape
+    from collocation_planner.transcriptions.mesh import _longest_route, turning_radius
 
     tuning = Tuning()
     turn = tuning.max_long_interval_turn
@@ -633,7 +633,7 @@ def test_a_far_goal_whose_coarse_optimum_is_a_detour_plans_near_its_route_time(
     # The first screen is chord-floored now and no longer detours there, so the detour test
     # is made to fire (a detour bound below 1): the guesses are screened again on the other
     # coarse mesh, the cheaper screen is kept, and the plan is at the route's time.
-    from collocation_planner.mesh import route_time
+    from collocation_planner.transcriptions.mesh import route_time
 
     seen: list = []
     scenario, result = _far_plan(seed_scenario, (800.0, 200.0), 1000, seen,
@@ -673,7 +673,7 @@ def test_a_far_goal_whose_fine_solve_wanders_off_a_feasible_point_answers_with_i
     # that fine solve converges in 73, so the scaling is turned off here to keep the rule
     # tested, and so is the chord floor of the first screen (with it the route's coarse
     # optimum is another one).
-    from collocation_planner.mesh import route_time
+    from collocation_planner.transcriptions.mesh import route_time
 
     tuning = dataclasses.replace(Tuning(), graded_options=MappingProxyType({}),
                                  screen_chord_reach=None)
@@ -710,7 +710,7 @@ def test_a_far_goal_past_the_obstacle_field_plans_within_three_times_the_seeds_i
     # iterations, then the detour rescreen: 307 in all), and to (700, -700) the fine solve
     # from it found a local optimum 4.5 % slower that failed verification (631 in all). With
     # the chord floor on the first screen both plan from it in about 100, near the route time.
-    from collocation_planner.mesh import route_time
+    from collocation_planner.transcriptions.mesh import route_time
 
     seen: list = []
     scenario, result = _far_plan(seed_scenario, goal, 3 * 59 + 1, seen)
@@ -739,8 +739,8 @@ def test_a_far_goal_on_an_even_fine_mesh_is_scaled_as_its_coarse_screen(
     # coarse screen. With the coarse rows scaled and the fine ones not, the first
     # verification round from the fine plan wandered off (docs/performance.md, "Far goals"):
     # the fine NLP is scaled as its coarse screen, whatever its own mesh.
-    from collocation_planner.mesh import mesh_fractions
-    from collocation_planner.planner import row_scaled
+    from collocation_planner.solve.planner import row_scaled
+    from collocation_planner.transcriptions.mesh import mesh_fractions
     scenario = seed_scenario.replace(nodes=129,
                                      goal=Circle(0.0, 300.0, seed_scenario.goal.radius))
     assert mesh_fractions(scenario, scenario.nodes) == ()  # the fine mesh is even
@@ -779,8 +779,8 @@ def test_a_far_goal_that_fails_says_how_long_its_intervals_are(
 def test_a_warm_replan_after_every_start_moved_half_a_metre_stays_warm(name: str) -> None:
     # With Ipopt's default warm-start pushes these replans drifted off their start for ~200
     # iterations and fell back to cold plans; the warm solver keeps them near it.
-    from collocation_planner.bench import moved_starts
-    from collocation_planner.scenario import load_scenario
+    from collocation_planner.bench.speed import moved_starts
+    from collocation_planner.problem.scenario import load_scenario
 
     scenario = load_scenario(Path(__file__).resolve().parent.parent / "config"
                              / f"{name}_scenario.yaml")
