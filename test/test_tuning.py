@@ -1,0 +1,64 @@
+"""The tuning table: one frozen Tuning a Planner takes, each field with its reason."""
+
+import dataclasses
+import math
+import pickle
+from pathlib import Path
+
+import pytest
+
+from collocation_planner import Planner, Tuning
+from collocation_planner.problem.scenario import Circle, load_scenario
+from collocation_planner.transcriptions.layout import problem_shape
+
+CONFIG = Path(__file__).resolve().parent.parent / "config"
+
+
+def test_every_field_says_why_and_the_table_is_frozen() -> None:
+    tuning = Tuning()
+    for field in dataclasses.fields(Tuning):
+        assert len(Tuning.why(field.name)) > 20, field.name
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        tuning.warm_cap = 5  # type: ignore[misc]
+    with pytest.raises(TypeError):
+        tuning.warm_options["ipopt.mu_init"] = 1.0  # type: ignore[index]
+
+
+def test_a_changed_table_is_frozen_hashable_and_survives_pickling() -> None:
+    # A solver process receives its Planner's table pickled; cached meshes are keyed by it.
+    changed = dataclasses.replace(Tuning(), long_interval=math.inf,
+                                  warm_options={"ipopt.mu_init": 1e-5})
+    with pytest.raises(TypeError):
+        changed.warm_options["ipopt.mu_init"] = 1.0  # type: ignore[index]
+    again = pickle.loads(pickle.dumps(changed))
+    assert again == changed and hash(again) == hash(changed)
+    assert again != Tuning() and hash(Tuning()) == hash(Tuning())
+
+
+def test_a_tuning_turns_a_rule_off_for_the_planner_that_holds_it() -> None:
+    # The long intervals' turn bound of a far goal's coarse mesh, on by default.
+    seed = load_scenario(CONFIG / "seed_scenario.yaml")
+    coarse = seed.replace(goal=Circle(700.0, 700.0, seed.goal.radius), nodes=17)
+    assert problem_shape(coarse).turn_bounds
+    off = dataclasses.replace(Tuning(), long_interval=math.inf)
+    assert problem_shape(coarse, tuning=off).turn_bounds == ()
+    assert Planner(tuning=off).shape_for(coarse).turn_bounds == ()
+    assert Planner().shape_for(coarse).turn_bounds
+
+
+def test_a_solver_process_plans_with_its_tuning() -> None:
+    # The child's Planner gets the parent's table: here two obstacle slots per clearance
+    # point instead of three, which the plan's obstacle assignment shows.
+    from collocation_planner.solve.solver_process import SolverProcess
+
+    seed = load_scenario(CONFIG / "seed_scenario.yaml").replace(nodes=33)
+    two = dataclasses.replace(Tuning(), obstacle_slots=2)
+    process = SolverProcess(tuning=two)
+    try:
+        assert process.shape_for(seed).obstacles == 2
+        result = process.plan(seed)
+    finally:
+        process.close()
+    assert result.success, result.message
+    assert result.obstacle_slots.shape[2] == 2
+    assert Planner().plan(seed).obstacle_slots.shape[2] == 3
