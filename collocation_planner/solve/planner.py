@@ -91,6 +91,9 @@ class Planner:
             builds is written there after each :meth:`plan` or :meth:`prepare`.
         tuning: how plans are searched for (:class:`~.tuning.Tuning`: Ipopt option sets,
             caps, margins, thresholds); None: ``Tuning()``.
+        on_build: called with True when an NLP build starts and with False when it ends
+            (a build has no iteration hook, so whoever waits for a plan learns this way that
+            it cannot be stopped for a while; :mod:`.solver_process`).
 
     A Planner runs one plan at a time; use one per thread.
     """
@@ -98,9 +101,10 @@ class Planner:
     def __init__(
         self, solver_options: dict | None = None, checks_per_interval: int = 1,
         method: CollocationMethod | None = None, cache: NlpCache | None = None,
-        tuning: Tuning | None = None,
+        tuning: Tuning | None = None, on_build: Callable[[bool], None] | None = None,
     ) -> None:
         self.tuning = DEFAULT_TUNING if tuning is None else tuning
+        self._on_build = on_build
         self.cache = cache if cache is not None else NlpCache.from_environment()
         self._solver_options = dict(solver_options or {})
         self._checks_per_interval = checks_per_interval
@@ -132,10 +136,11 @@ class Planner:
         (0 if it was built)."""
         try:
             started = time.perf_counter()
-            built, _ = self.transcription(self.shape_for(scenario), scenario.solver.tolerance,
-                                          row_scaled(self._effective(scenario), self.tuning))
+            built, elapsed = self.transcription(self.shape_for(scenario),
+                                                scenario.solver.tolerance,
+                                                row_scaled(self._effective(scenario), self.tuning))
             built.prepare_variants()  # a node's first replan should not build one
-            return time.perf_counter() - started
+            return time.perf_counter() - started if elapsed > 0.0 else 0.0
         finally:
             self._save_built()
 
@@ -157,6 +162,23 @@ class Planner:
         if key in self._transcriptions:
             self._transcriptions.move_to_end(key)
             return self._transcriptions[key], 0.0
+        if self._on_build is not None:
+            self._on_build(True)
+        try:
+            built, elapsed = self._new_transcription(shape, tolerance, scaled)
+        finally:
+            if self._on_build is not None:
+                self._on_build(False)
+        self._transcriptions[key] = built
+        while len(self._transcriptions) > CACHED_SHAPES:
+            self._transcriptions.popitem(last=False)
+        if self._session is not None:
+            self._session.build_time += elapsed
+        return built, elapsed
+
+    def _new_transcription(self, shape: TranscriptionShape, tolerance: float,
+                           scaled: bool) -> tuple[CollocationTranscription, float]:
+        """A new NLP for ``shape`` and its build time [s]."""
         started = time.perf_counter()
         tuning = self.tuning
         continued = shape.continued(tuning)
@@ -181,13 +203,7 @@ class Planner:
                      proximal_weight=(tuning.fleet_fine_proximal if continued
                                       else tuning.proximal_weight),
                      feasible=tuning.feasible)
-        self._transcriptions[key] = built
-        while len(self._transcriptions) > CACHED_SHAPES:
-            self._transcriptions.popitem(last=False)
-        elapsed = time.perf_counter() - started
-        if self._session is not None:
-            self._session.build_time += elapsed
-        return built, elapsed
+        return built, time.perf_counter() - started
 
     def _save_built(self) -> None:
         """Hand the NLPs built since the last call to the cache (written in the background,
