@@ -45,6 +45,7 @@ _EXPORTS = {
     "min_obstacle_clearance": "simulation.replay",
     "min_pair_separation": "simulation.replay",
     "SolverProcess": "solve.solver_process",
+    "Tuning": "problem.tuning",
     "VehiclePlan": "transcriptions.trajectory",
     "plot_plan": "analysis.plotting",
 }
@@ -62,6 +63,7 @@ __all__ = [
     "SimulatedPath",
     "SolverProcess",
     "SolverSettings",
+    "Tuning",
     "VehicleParams",
     "VehiclePlan",
     "Weights",
@@ -94,6 +96,7 @@ if TYPE_CHECKING:
         scenario_from_parameters,
         scenario_to_parameters,
     )
+    from collocation_planner.problem.tuning import Tuning
     from collocation_planner.simulation.replay import (
         PlanChecks,
         SimulatedPath,

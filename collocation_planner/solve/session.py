@@ -17,16 +17,15 @@ from dataclasses import dataclass
 import numpy as np
 
 from collocation_planner.problem.scenario import Scenario
+from collocation_planner.problem.tuning import DEFAULT_TUNING, Tuning
 from collocation_planner.simulation.replay import PlanChecks
 from collocation_planner.simulation.result import Progress
-from collocation_planner.transcriptions.hermite_simpson.transcription import (
-    Transcription,
-    WorldParameters,
-)
+from collocation_planner.transcriptions.base import CollocationTranscription
+from collocation_planner.transcriptions.layout import WorldParameters
 from collocation_planner.transcriptions.trajectory import VehiclePlan
 
 __all__ = [
-    "CONVERGED", "FEASIBLE_POINT_KEPT", "NEAR_FEASIBLE", "Session", "Solution", "solve_once",
+    "CONVERGED", "FEASIBLE_POINT_KEPT", "Session", "Solution", "solve_once",
     "vehicle_plans",
 ]
 
@@ -40,9 +39,6 @@ FEASIBLE_POINT_KEPT = "Feasible_Point_Kept"
 #: Statuses that mean a usable solution: Ipopt's two for an optimum, and a kept feasible point.
 CONVERGED = ("Solve_Succeeded", "Solved_To_Acceptable_Level", FEASIBLE_POINT_KEPT)
 
-#: An iteration cap (:attr:`Session.solve_cap`) stops a solve only while its largest
-#: constraint violation (m / rad / m^2) exceeds this: a nearly feasible solve runs on.
-NEAR_FEASIBLE = 1e-2
 
 
 @dataclass
@@ -63,8 +59,10 @@ class Session:
         solve_cap: iteration cap of the current screening or warm solve (None: only
             ``max_iterations``); ``capped`` says whether the hook stopped a solve there.
         after_feasible: a solve infeasible again this many iterations after its first
-            feasible iterate (:data:`.ipopt_monitor.FEASIBLE`, at ``feasible_at``) is
+            feasible iterate (within the tuning's ``feasible``, at ``feasible_at``) is
             stopped and ends at its cheapest feasible iterate (None: never).
+        tuning: the plan's :class:`~.tuning.Tuning`, which every stage reads its caps,
+            margins and thresholds from.
     """
 
     started: float
@@ -82,6 +80,7 @@ class Session:
     after_feasible: int | None = None
     feasible_at: int | None = None
     warm: bool = False
+    tuning: Tuning = DEFAULT_TUNING
 
     def report(self, iteration: int, objective: float, infeasibility: float) -> None:
         """Hand one :class:`Progress` to the callback; a failing callback is logged, since a
@@ -139,24 +138,17 @@ class Solution:
 
 
 def vehicle_plans(
-    scenario: Scenario, transcription: Transcription, z: np.ndarray
+    scenario: Scenario, transcription: CollocationTranscription, z: np.ndarray
 ) -> tuple[VehiclePlan, ...]:
-    """The node trajectories of decision vector ``z``, named after the scenario's vehicles."""
-    if hasattr(transcription, "vehicle_plans"):  # a transcription with its own interpolant
-        return transcription.vehicle_plans(scenario, z)
-    starts = np.array([[p.x, p.y, p.yaw] for p in scenario.starts])
-    tf, x, y, yaw, steering = transcription.layout.node_values(z, starts)
-    t = tf * transcription.shape.node_fractions
-    return tuple(
-        VehiclePlan(name, t, x[v], y[v], np.unwrap(yaw[v]), steering[v])
-        for v, name in enumerate(scenario.vehicle_names)
-    )
+    """The node trajectories of decision vector ``z``, named after the scenario's vehicles
+    (the method's own interpolant: ``transcription.vehicle_plans``)."""
+    return transcription.vehicle_plans(scenario, z)
 
 
 def solve_once(
     session: Session,
     scenario: Scenario,
-    transcription: Transcription,
+    transcription: CollocationTranscription,
     label: str,
     z0: np.ndarray,
     world: WorldParameters,

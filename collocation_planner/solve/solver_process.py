@@ -44,10 +44,10 @@ from multiprocessing.connection import Connection
 from typing import Any
 
 from collocation_planner.problem.scenario import Scenario
+from collocation_planner.problem.tuning import DEFAULT_TUNING, Tuning
 from collocation_planner.simulation.result import PlanResult, Progress
 from collocation_planner.solve.planner import Planner, scenario_shape
-from collocation_planner.transcriptions.layout import ProblemShape
-from collocation_planner.transcriptions.radau.transcription import RadauShape
+from collocation_planner.transcriptions.layout import TranscriptionShape
 
 __all__ = ["CANCEL_GRACE_S", "SolverProcess", "TIMEOUT_GRACE_S"]
 
@@ -72,10 +72,15 @@ class SolverProcess:
     Args:
         solver_options: extra CasADi/Ipopt options for the child's Planner.
         checks_per_interval: clearance points per collocation interval (the Planner's).
+        tuning: the child's Planner's :class:`~.tuning.Tuning` (None: ``Tuning()``).
     """
 
-    def __init__(self, solver_options: dict | None = None, checks_per_interval: int = 1) -> None:
+    def __init__(
+        self, solver_options: dict | None = None, checks_per_interval: int = 1,
+        tuning: Tuning | None = None,
+    ) -> None:
         self._planner_args = (solver_options, checks_per_interval)
+        self.tuning = DEFAULT_TUNING if tuning is None else tuning
         self._checks_per_interval = checks_per_interval
         self._lock = threading.Lock()  # one plan at a time; a build only while it is sent
         self._child: _Child | None = None
@@ -93,10 +98,10 @@ class SolverProcess:
         child = self._child
         return child is not None and child.alive()
 
-    def shape_for(self, scenario: Scenario) -> ProblemShape | RadauShape:
+    def shape_for(self, scenario: Scenario) -> TranscriptionShape:
         """The NLP shape the child builds for ``scenario``
         (:func:`.planner.scenario_shape`: its own collocation method)."""
-        return scenario_shape(scenario, self._checks_per_interval)
+        return scenario_shape(scenario, self._checks_per_interval, self.tuning)
 
     def prepare(self, scenario: Scenario) -> float:
         """Start the child and build the NLP ``scenario`` needs (ahead of the first plan).
@@ -181,7 +186,7 @@ class SolverProcess:
         if child is not None and child.alive():
             return child
         self._discard()
-        self._child = _Child(self._planner_args)
+        self._child = _Child(self._planner_args, self.tuning)
         self.starts += 1
         return self._child
 
@@ -304,7 +309,7 @@ class _Child:
     the order they were sent and says which one it works on with ``("phase", id, phase)``.
     """
 
-    def __init__(self, planner_args: tuple) -> None:
+    def __init__(self, planner_args: tuple, tuning: Tuning) -> None:
         # A fresh interpreter running this module (not fork: a ROS node's DDS and executor
         # threads must not be copied; not multiprocessing's spawn: it re-runs the caller's
         # main script). One socket carries pickled requests one way and answers the other.
@@ -319,6 +324,8 @@ class _Child:
         finally:
             theirs.close()
         self._connection = Connection(ours.detach())
+        # The tuning goes first, pickled (it is no literal for the command line).
+        self._connection.send(("tuning", tuning))
         self._send_lock = threading.Lock()  # a cancel may come from another thread
         self._guard = threading.Lock()  # the fields below
         self._next_id = 0
@@ -449,6 +456,10 @@ def _serve(connection: Connection, solver_options: dict | None,
     """
     # A terminal's Ctrl-C reaches the whole process group; the parent decides what stops.
     signal.signal(signal.SIGINT, signal.SIG_IGN)
+    try:
+        _, tuning = connection.recv()  # the parent's first message: the Planner's tuning
+    except (EOFError, OSError):
+        return
     requests: queue.Queue = queue.Queue()
     guard = threading.Lock()
     cancelled: set[int] = set()
@@ -479,7 +490,7 @@ def _serve(connection: Connection, solver_options: dict | None,
     def on_build(building: bool) -> None:
         connection.send(("phase", phase[0], _BUILDING if building else phase[1]))
 
-    solver = Planner(solver_options, checks_per_interval, on_build=on_build)
+    solver = Planner(solver_options, checks_per_interval, tuning=tuning, on_build=on_build)
     while True:
         kind, request, *payload = requests.get()
         if kind == "stop":
