@@ -13,7 +13,7 @@ export ROS_AUTOMATIC_DISCOVERY_RANGE := LOCALHOST
 export ROS_DOMAIN_ID ?= $(shell echo $$(( $$$$ % 200 + 1 )))
 unexport ROS_LOCALHOST_ONLY
 
-SOURCES := $(wildcard collocation_planner/*.py collocation_planner/ros/*.py config/*.yaml rviz/*.rviz) \
+SOURCES := $(wildcard collocation_planner/*.py collocation_planner/*/*.py config/*.yaml rviz/*.rviz) \
 	setup.py setup.cfg package.xml
 MSGS_SOURCES := $(wildcard collocation_planner_msgs/msg/*.msg collocation_planner_msgs/action/*.action) \
 	collocation_planner_msgs/CMakeLists.txt collocation_planner_msgs/package.xml

@@ -50,7 +50,8 @@ def probe(
     """The first plan of this process: ``scenario_path`` at ``nodes``, with the cache in
     ``folder`` (None: none; ``before``: no cache, :data:`BEFORE_OPTIONS`); its record, after
     waiting for the cache's compiles."""
-    from .bench import _with_time_limit
+    from collocation_planner.bench.bench import _with_time_limit
+
     from .nlp_cache import NlpCache
     from .planner import Planner
     from .scenario import load_scenario

@@ -1,4 +1,4 @@
-"""Command line: ``python -m collocation_planner solve|study|bench|parameters ...``.
+"""Command line: ``python -m collocation_planner solve|study|bench|parameters|worlds ...``.
 
 Exit codes of ``solve``: 0 a plan was made and passed its simulation checks, 1 the solver
 failed (RESULT.json is still written, with the reason), 2 invalid input (the message names the
@@ -51,6 +51,14 @@ def _parser() -> argparse.ArgumentParser:
     )
 
     commands.add_parser("parameters", help="print the parameter table as Markdown")
+
+    from .problem.worlds import FAMILIES
+
+    worlds = commands.add_parser("worlds", help="write seeded generated worlds as scenario files")
+    worlds.add_argument("family", choices=FAMILIES)
+    worlds.add_argument("--seed", type=int, default=1, help="first seed (default 1)")
+    worlds.add_argument("--count", type=int, default=1, help="how many worlds (default 1)")
+    worlds.add_argument("--output", type=Path, required=True, help="directory to write")
 
     bench = commands.add_parser("bench", help="speed benchmark against textbook baselines")
     bench.add_argument("args", nargs=argparse.REMAINDER, help="see 'bench --help'")
@@ -157,12 +165,22 @@ def _study(args: argparse.Namespace) -> int:
     return EXIT_OK if all(row.get("success") for row in rows) else EXIT_PLAN_FAILED
 
 
+def _worlds(args: argparse.Namespace) -> int:
+    from .problem.worlds import write_worlds
+
+    if args.count < 1:
+        raise ScenarioError("--count", args.count, "must be at least 1")
+    for path in write_worlds(args.family, args.seed, args.count, args.output):
+        print(path)
+    return EXIT_OK
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Run the CLI; returns the exit code."""
     argv = list(sys.argv[1:] if argv is None else argv)
     if argv[:1] == ["bench"]:
         # argparse's REMAINDER refuses a first argument that starts with "--".
-        from .bench import main as bench_main
+        from collocation_planner.bench.bench import main as bench_main
 
         return bench_main(argv[1:])
     args = _parser().parse_args(argv)
@@ -174,6 +192,8 @@ def main(argv: Sequence[str] | None = None) -> int:
 
             print(markdown_table(), end="")
             return EXIT_OK
+        if args.command == "worlds":
+            return _worlds(args)
         return _study(args)
     except ScenarioError as error:
         print(f"error: {error}", file=sys.stderr)

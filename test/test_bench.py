@@ -13,7 +13,7 @@ import yaml
 
 from collocation_planner import Circle, Planner, Pose, Scenario, SolverSettings
 from collocation_planner.baselines import slsqp_plan, textbook_opti_plan
-from collocation_planner.bench import SCHEMA, fleet_scenario_path, main, moved_starts
+from collocation_planner.bench.bench import SCHEMA, fleet_scenario_path, main, moved_starts
 from collocation_planner.scenario import load_scenario, scenario_to_parameters
 
 #: The planner from the same straight-line guess as the baselines, without verification
@@ -180,7 +180,7 @@ def test_bench_main_rejects_bad_node_lists() -> None:
 def test_the_cache_section_times_fresh_processes_side_by_side(tmp_path: Path) -> None:
     """Cold and warm-cache first plans, each in a process of its own: the warm ones load
     every NLP (the coarse mesh and the full one) and plan the same as the cold one."""
-    from collocation_planner.bench import _target
+    from collocation_planner.bench.bench import _target
     from collocation_planner.cache_bench import cache_targets, format_cache, run_cache_bench
 
     seed = write_scenario(tmp_path / "seed.yaml", one_rover(11).replace(solver=SolverSettings()))

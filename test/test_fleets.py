@@ -8,7 +8,7 @@ import pytest
 
 from collocation_planner import continuation
 from collocation_planner.active_set import initial_world
-from collocation_planner.bench import moved_starts
+from collocation_planner.bench.bench import moved_starts
 from collocation_planner.continuation import (
     FLEET_FINE_PROXIMAL,
     FLEET_ORDERING_OPTIONS,

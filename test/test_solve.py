@@ -730,7 +730,7 @@ def test_a_far_goal_that_fails_says_how_long_its_intervals_are(
 def test_a_warm_replan_after_every_start_moved_half_a_metre_stays_warm(name: str) -> None:
     # With Ipopt's default warm-start pushes these replans drifted off their start for ~200
     # iterations and fell back to cold plans; the warm solver keeps them near it.
-    from collocation_planner.bench import moved_starts
+    from collocation_planner.bench.bench import moved_starts
     from collocation_planner.scenario import load_scenario
 
     scenario = load_scenario(Path(__file__).resolve().parent.parent / "config"

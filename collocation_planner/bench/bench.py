@@ -50,14 +50,14 @@ import casadi as ca
 import numpy as np
 import scipy
 
-from .baselines import DEFAULT_CAP_S, slsqp_plan, textbook_opti_plan
-from .cache_bench import cache_targets, format_cache, run_cache_bench
-from .far_bench import far_targets, format_far, run_far
-from .fleet_bench import fleet_targets, format_fleet, run_fleet
-from .nlp_cache import NlpCache
-from .planner import Planner
-from .result import PlanResult, Progress, json_safe
-from .scenario import Pose, Scenario, load_scenario
+from collocation_planner.baselines import DEFAULT_CAP_S, slsqp_plan, textbook_opti_plan
+from collocation_planner.cache_bench import cache_targets, format_cache, run_cache_bench
+from collocation_planner.far_bench import far_targets, format_far, run_far
+from collocation_planner.fleet_bench import fleet_targets, format_fleet, run_fleet
+from collocation_planner.nlp_cache import NlpCache
+from collocation_planner.planner import Planner
+from collocation_planner.result import PlanResult, Progress, json_safe
+from collocation_planner.scenario import Pose, Scenario, load_scenario
 
 __all__ = [
     "DEFAULT_NODES",
@@ -88,7 +88,7 @@ FLEET_RATIO_MAX = 4.0
 
 SCHEMA = "collocation_planner.bench/1"
 
-_CONFIG = Path(__file__).resolve().parents[1] / "config"
+_CONFIG = Path(__file__).resolve().parents[2] / "config"
 
 
 def _config_file(name: str) -> Path:
@@ -712,6 +712,19 @@ def build_parser() -> argparse.ArgumentParser:
         help="also plan the far goals of issue #8 (250 m - 1 km), iterations vs the seed",
     )
     parser.add_argument(
+        "--corpus", metavar="FAMILY[,FAMILY]",
+        help="instead: plan generated worlds of these families (cluttered, fleet, far, moving, "
+        "mixed) against the seed, with restarts and a 1e-6 m perturbation probe",
+    )
+    parser.add_argument("--seed", type=int, default=1000,
+                        help="--corpus: first world seed (default 1000, held out)")
+    parser.add_argument("--count", type=int, default=8,
+                        help="--corpus: worlds per family (default 8)")
+    parser.add_argument("--jobs", type=int, default=1, choices=(1, 2),
+                        help="--corpus: worker processes (default 1)")
+    parser.add_argument("--no-restarts", action="store_true",
+                        help="--corpus: skip the restarts from the route and straight guesses")
+    parser.add_argument(
         "--seed-scenario", type=Path, default=None, metavar="YAML",
         help="scenario timed at every N (default config/seed_scenario.yaml)",
     )
@@ -722,10 +735,33 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+def _corpus_main(args: argparse.Namespace) -> int:
+    """``bench --corpus``: the generated-world benchmark alone (:mod:`.corpus`)."""
+    from collocation_planner.bench.corpus import format_corpus, run_corpus
+    from collocation_planner.problem.worlds import FAMILIES
+
+    families = [f.strip() for f in args.corpus.split(",") if f.strip()]
+    unknown = [f for f in families if f not in FAMILIES]
+    if not families or unknown or args.count < 1:
+        print(f"bench: --corpus takes families from {', '.join(FAMILIES)} (got "
+              f"{args.corpus!r}) and --count >= 1 (got {args.count})", file=sys.stderr)
+        return 2
+    report = run_corpus(families, args.seed, args.count, args.jobs, not args.no_restarts)
+    report["command"] = "python -m collocation_planner bench " + " ".join(sys.argv[2:])
+    print(format_corpus(report))
+    if args.output is not None:
+        args.output.parent.mkdir(parents=True, exist_ok=True)
+        args.output.write_text(json.dumps(report, indent=2) + "\n", encoding="utf-8")
+        print(f"wrote {args.output}")
+    return 0
+
+
 def main(argv: list[str] | None = None) -> int:
     """``python -m collocation_planner bench [options]``; returns the exit status (0 when the
     benchmark ran, whatever the targets say: they are printed)."""
     args = build_parser().parse_args(argv)
+    if args.corpus is not None:
+        return _corpus_main(args)
     cap = args.baseline_cap
     if cap is None:
         cap = QUICK_CAP_S if args.quick else DEFAULT_CAP_S

@@ -1,0 +1,1 @@
+"""The problem a plan solves: scenarios, their parameters and generated worlds."""
