@@ -112,3 +112,41 @@ def test_the_worlds_command_writes_scenario_files(tmp_path: Path) -> None:
         [sys.executable, "-m", "collocation_planner", "worlds", "forest", "--output",
          str(tmp_path)], cwd=ROOT, capture_output=True, text=True, timeout=120)
     assert bad.returncode == 2 and "forest" in bad.stderr
+
+
+def test_the_corpus_benchmark_records_a_world_against_the_seed() -> None:
+    from collocation_planner.bench.corpus import (
+        NUDGE_M,
+        corpus_targets,
+        format_corpus,
+        nudged,
+        summarise,
+        world_record,
+    )
+
+    scenario = world("cluttered", 1004)  # two vehicles, three obstacles: a quick world
+    moved = nudged(scenario, 1004)
+    for a, b in zip(scenario.starts, moved.starts):
+        assert math.hypot(a.x - b.x, a.y - b.y) == pytest.approx(NUDGE_M, rel=1e-3)
+    record = world_record("cluttered", 1004, restarts=False)
+    assert record["vehicles"] == scenario.vehicle_count
+    assert record["seed_plan"]["verified"] and record["cold"]["verified"]
+    assert record["nudged"]["verified"]
+    assert record["wall_over_seed"] > 0.0
+    # The nudge keeps the optimum: the perturbation probe's own verdict.
+    assert record["nudged_same_answer"]
+    summary = summarise([record])
+    assert (summary["worlds"], summary["planned"], summary["verified"]) == (1, 1, 1)
+    targets = corpus_targets("cluttered", [record], summary)
+    assert targets[0]["pass"] is True  # planned and verified
+    report = {"seeds": [1004, 1004], "processes": 1,
+              "families": {"cluttered": {"summary": summary, "worlds": [record],
+                                         "targets": targets}}}
+    assert "cluttered (1 worlds" in format_corpus(report)
+
+
+def test_the_corpus_benchmark_refuses_an_unknown_family() -> None:
+    done = subprocess.run(
+        [sys.executable, "-m", "collocation_planner", "bench", "--corpus", "cluttered,forest"],
+        cwd=ROOT, capture_output=True, text=True, timeout=120)
+    assert done.returncode == 2 and "forest" in done.stderr
