@@ -722,6 +722,8 @@ def build_parser() -> argparse.ArgumentParser:
                         help="--corpus: worlds per family (default 8)")
     parser.add_argument("--jobs", type=int, default=1, choices=(1, 2),
                         help="--corpus: worker processes (default 1)")
+    parser.add_argument("--time-limit", type=float, default=None, metavar="SECONDS",
+                        help="--corpus: max_solve_time of every plan (default: the world's)")
     parser.add_argument("--no-restarts", action="store_true",
                         help="--corpus: skip the restarts from the route and straight guesses")
     parser.add_argument(
@@ -746,7 +748,8 @@ def _corpus_main(args: argparse.Namespace) -> int:
         print(f"bench: --corpus takes families from {', '.join(FAMILIES)} (got "
               f"{args.corpus!r}) and --count >= 1 (got {args.count})", file=sys.stderr)
         return 2
-    report = run_corpus(families, args.seed, args.count, args.jobs, not args.no_restarts)
+    report = run_corpus(families, args.seed, args.count, args.jobs, not args.no_restarts,
+                        args.time_limit)
     report["command"] = "python -m collocation_planner bench " + " ".join(sys.argv[2:])
     print(format_corpus(report))
     if args.output is not None:

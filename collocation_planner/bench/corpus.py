@@ -118,9 +118,14 @@ def _seed() -> Scenario:
     return _seed_scenario
 
 
-def world_record(family: str, seed: int, restarts: bool = True) -> dict:
-    """Everything measured on world ``seed`` of ``family`` (the module docstring says what)."""
+def world_record(family: str, seed: int, restarts: bool = True,
+                 time_limit_s: float | None = None) -> dict:
+    """Everything measured on world ``seed`` of ``family`` (the module docstring says what);
+    ``time_limit_s`` [s] replaces the world's own ``max_solve_time`` if given."""
     scenario = world(family, seed)
+    if time_limit_s is not None:
+        scenario = scenario.replace(
+            solver=dataclasses.replace(scenario.solver, max_solve_time=time_limit_s))
     seed_scenario = _seed()
     _, seed_result, seed_wall = _cold(seed_scenario)
     planner, result, wall = _cold(scenario)
@@ -254,7 +259,7 @@ def _fleet_targets(records: list[dict]) -> list[dict]:
 
 
 def _run_worlds(jobs: list[tuple[str, int]], processes: int, restarts: bool,
-                say: Callable[[str], None]) -> list[dict]:
+                time_limit_s: float | None, say: Callable[[str], None]) -> list[dict]:
     def told(record: dict) -> dict:
         cold = record["cold"]
         say(f"corpus: {record['family']} {record['seed']}: {record['vehicles']} vehicles, "
@@ -264,17 +269,21 @@ def _run_worlds(jobs: list[tuple[str, int]], processes: int, restarts: bool,
         return record
 
     if processes <= 1:
-        return [told(world_record(family, seed, restarts)) for family, seed in jobs]
+        return [told(world_record(family, seed, restarts, time_limit_s))
+                for family, seed in jobs]
     context = multiprocessing.get_context("spawn")
     with ProcessPoolExecutor(max_workers=processes, mp_context=context) as pool:
-        futures = [pool.submit(world_record, family, seed, restarts) for family, seed in jobs]
+        futures = [pool.submit(world_record, family, seed, restarts, time_limit_s)
+                   for family, seed in jobs]
         return [told(f.result()) for f in futures]
 
 
 def run_corpus(families: Sequence[str], seed: int, count: int, processes: int = 1,
-               restarts: bool = True, say: Callable[[str], None] | None = None) -> dict:
+               restarts: bool = True, time_limit_s: float | None = None,
+               say: Callable[[str], None] | None = None) -> dict:
     """The corpus report (JSON-ready): worlds ``seed`` .. ``seed + count - 1`` of each of
-    ``families``, in ``processes`` worker processes."""
+    ``families``, in ``processes`` worker processes, each plan limited to ``time_limit_s``
+    [s] (None: the worlds' own 120 s)."""
     from collocation_planner.bench.bench import _machine
 
     say = say or (lambda message: print(message, file=sys.stderr, flush=True))
@@ -282,9 +291,10 @@ def run_corpus(families: Sequence[str], seed: int, count: int, processes: int = 
     if unknown:
         raise ValueError(f"unknown world families {unknown}: choose from {', '.join(FAMILIES)}")
     jobs = [(family, seed + k) for family in families for k in range(count)]
-    records = _run_worlds(jobs, processes, restarts, say)
+    records = _run_worlds(jobs, processes, restarts, time_limit_s, say)
     report: dict = {"schema": SCHEMA, "machine": _machine(), "processes": processes,
-                    "seeds": [seed, seed + count - 1], "restarts": restarts, "families": {}}
+                    "seeds": [seed, seed + count - 1], "restarts": restarts,
+                    "time_limit_s": time_limit_s, "families": {}}
     for family in families:
         mine = [r for r in records if r["family"] == family]
         summary = summarise(mine)
@@ -302,9 +312,13 @@ def _triple(spread: dict, digits: int = 0, suffix: str = "") -> str:
 def format_corpus(report: dict) -> str:
     """The per-family tables of a corpus report."""
     first, last = report["seeds"]
+    limit = report.get("time_limit_s")
+    restarts = "restarts: route, straight" if report.get("restarts", True) else "no restarts"
     lines = [f"Generated-world corpus, seeds {first}-{last}, worlds planned in "
              f"{report['processes']} process{'es' if report['processes'] > 1 else ''}; "
-             "each world's wall time over the seed's cold plan timed just before it"]
+             "each world's wall time over the seed's cold plan timed just before it; "
+             f"{restarts}; plans limited to "
+             f"{'the worlds own 120 s' if limit is None else f'{limit:g} s'}"]
     for family, section in report["families"].items():
         s = section["summary"]
         n = s["worlds"]
