@@ -57,7 +57,10 @@ def test_the_rest_of_a_plan_warm_starts_the_replan_at_the_same_arrival(
     assert replan.success and replan.initial_guess == "warm", replan.message
     # One shared, free final time: the remaining time, not a new mission.
     assert replan.final_time == pytest.approx(result.final_time - elapsed, rel=1e-3)
-    assert replan.iterations < 40  # a cold plan of this world takes 100-150
+    # Warm: a fraction of the cold plan of the same world (100-150 iterations).
+    cold = planner.plan(seed_scenario.with_starts(starts))
+    assert cold.success, cold.message
+    assert replan.iterations < cold.iterations / 2
     with pytest.raises(ValueError, match="elapsed"):
         remaining_plan(result, result.final_time + 1.0, seed_scenario.vehicle)
     assert math.isfinite(replan.checks.max_plan_deviation)

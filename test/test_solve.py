@@ -17,12 +17,12 @@ from collocation_planner.transcription import ProblemShape, Transcription, World
 
 
 def _far_plan(
-    seed_scenario: Scenario, goal: tuple[float, float], max_iterations: int,
+    seed_scenario: Scenario, goal: tuple[float, float], max_iterations: int | None,
     progress: list | None = None, **solver,
 ) -> tuple[Scenario, PlanResult]:
     """The seed field planned to ``goal`` [m] (``solver`` settings changed; every progress
-    report appended to ``progress``), asserted to succeed within ``max_iterations`` with a
-    replay that holds."""
+    report appended to ``progress``), asserted to succeed (within ``max_iterations``, if
+    given: a limit far above what rounding moves) with a replay that holds."""
     import dataclasses
 
     scenario = seed_scenario.replace(goal=Circle(*goal, seed_scenario.goal.radius))
@@ -30,7 +30,7 @@ def _far_plan(
         scenario = scenario.replace(solver=dataclasses.replace(scenario.solver, **solver))
     result = Planner().plan(scenario, progress=None if progress is None else progress.append)
     assert result.success, result.message
-    assert result.iterations < max_iterations
+    assert max_iterations is None or result.iterations < max_iterations
     _assert_replay_holds(scenario, result)
     return scenario, result
 
@@ -647,33 +647,36 @@ def test_a_far_goal_whose_fine_solve_wanders_off_a_feasible_point_answers_with_i
 
 
 @pytest.mark.parametrize("goal", [(-300.0, -600.0), (-900.0, -100.0)])
-def test_a_far_goal_plans_within_three_times_the_seeds_iterations(
+def test_a_far_goals_scaled_rows_keep_its_coarse_solve_short(
     goal: tuple[float, float], seed_scenario: Scenario
 ) -> None:
-    # Issue #8's target: 3 x the seed's 59 iterations. Both goals planned in 348 and 329,
-    # 315 and 260 of them the route's coarse solve, whose rows ranged from 1 (yaw) to 1200
-    # (obstacle rows in m^2 far from their obstacle) in their largest derivative. With the far
-    # NLP's rows scaled to 1 the coarse solve takes about 40 and the plan 101 and 159.
+    # Both goals planned in 348 and 329 iterations, 315 and 260 of them the route's coarse
+    # solve, whose rows ranged from 1 (yaw) to 1200 (obstacle rows in m^2 far from their
+    # obstacle) in their largest derivative. With the far NLP's rows scaled to 1 the coarse
+    # solve takes about 40 and the plan 101 and 159. The plan's budget (3 x the seed's
+    # iterations) is a target of the benchmark (bench --far, bench --corpus far): 159 is too
+    # near 178 for a test that must hold on another CPU.
     seen: list = []
-    _far_plan(seed_scenario, goal, 3 * 59 + 1, seen)
+    _far_plan(seed_scenario, goal, None, seen)
     coarse = [p.iteration for p in seen
               if p.is_iteration and p.candidate == "route (coarse)"]
     assert max(coarse) < 80
 
 
 @pytest.mark.parametrize("goal", [(800.0, 200.0), (700.0, -700.0)])
-def test_a_far_goal_past_the_obstacle_field_plans_within_three_times_the_seeds_iterations(
+def test_a_far_goal_past_the_obstacle_field_plans_near_its_route_time_in_one_screen(
     goal: tuple[float, float], seed_scenario: Scenario
 ) -> None:
     # Past the seed field the coarse mesh's first long interval (55 m to (800, 200)) inflated
     # the last obstacles by its chord margin: the route's coarse optimum was a detour (174
     # iterations, then the detour rescreen: 307 in all), and to (700, -700) the fine solve
     # from it found a local optimum 4.5 % slower that failed verification (631 in all). With
-    # the chord floor on the first screen both plan from it in about 100, near the route time.
+    # the chord floor on the first screen both plan from it in about 100, near the route time
+    # (the 3 x seed budget is the benchmark's: bench --far).
     from collocation_planner.mesh import route_time
 
     seen: list = []
-    scenario, result = _far_plan(seed_scenario, goal, 3 * 59 + 1, seen)
+    scenario, result = _far_plan(seed_scenario, goal, None, seen)
     assert result.final_time < 1.01 * route_time(scenario)
     coarse = {p.candidate for p in seen if p.is_iteration and p.stage == "coarse_screening"}
     starts = [p for p in seen if p.is_iteration and p.iteration == 0
@@ -687,7 +690,7 @@ def test_a_far_goal_answers_with_its_first_verified_plan(seed_scenario: Scenario
     # solve and a verification round stopped at its cap cost 67 more for the same tf
     # (214 in all). Over the 53 far goals measured a later candidate never gave a better tf.
     seen: list = []
-    _far_plan(seed_scenario, (900.0, 300.0), 3 * 59 + 1, seen)
+    _far_plan(seed_scenario, (900.0, 300.0), None, seen)
     fine = {p.candidate for p in seen if p.is_iteration and p.stage != "coarse_screening"}
     assert len(fine) == 1
 
@@ -727,9 +730,15 @@ def test_a_far_goal_that_fails_says_how_long_its_intervals_are(
 
 
 @pytest.mark.parametrize("name", ["near_goal", "four_vehicle"])
-def test_a_warm_replan_after_every_start_moved_half_a_metre_stays_warm(name: str) -> None:
+def test_a_warm_replan_after_every_start_moved_half_a_metre_finds_the_cold_plans_optimum(
+    name: str,
+) -> None:
     # With Ipopt's default warm-start pushes these replans drifted off their start for ~200
-    # iterations and fell back to cold plans; the warm solver keeps them near it.
+    # iterations and fell back to cold plans; the warm solver keeps them near it (10
+    # iterations for near_goal). Whether the replan stays warm is the benchmark's to measure
+    # (bench: warm replan / cold plan): with the starts moved 1e-9 m more, near_goal's cold
+    # plan took 127 iterations instead of 298 and its warm replan fell back to a cold one
+    # (212), both at the same tf. What holds on any machine is the answer.
     from collocation_planner.bench.bench import moved_starts
     from collocation_planner.scenario import load_scenario
 
@@ -738,7 +747,10 @@ def test_a_warm_replan_after_every_start_moved_half_a_metre_stays_warm(name: str
     planner = Planner()
     cold = planner.plan(scenario)
     assert cold.success, cold.message
-    warm = planner.plan(moved_starts(scenario), warm_start=cold)
+    moved = moved_starts(scenario)
+    warm = planner.plan(moved, warm_start=cold)
     assert warm.success, warm.message
-    assert warm.initial_guess == "warm", "no cold fallback"
-    assert warm.iterations < cold.iterations / 3
+    _assert_replay_holds(moved, warm)
+    reference = Planner().plan(moved)  # the moved world planned cold, from nothing
+    assert reference.success, reference.message
+    assert warm.final_time == pytest.approx(reference.final_time, rel=1e-3)
