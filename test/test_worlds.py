@@ -10,8 +10,9 @@ from pathlib import Path
 
 import pytest
 
-from collocation_planner.guess import shortest_route
-from collocation_planner.packing import required_goal_radius
+from collocation_planner.guesses.initial import shortest_route
+from collocation_planner.problem.packing import required_goal_radius
+from collocation_planner.problem.scenario import load_scenario
 from collocation_planner.problem.worlds import (
     FAMILIES,
     FLEET_LAYOUTS,
@@ -20,7 +21,6 @@ from collocation_planner.problem.worlds import (
     world,
     write_worlds,
 )
-from collocation_planner.scenario import load_scenario
 
 ROOT = Path(__file__).resolve().parent.parent
 

@@ -1,2 +1,1 @@
-"""Benchmarks: the speed benchmark (:mod:`.bench`) and the generated-world corpus
-(:mod:`.corpus`), both run as ``python -m collocation_planner bench``."""
+"""Benchmarks: speed, NLP cache, fleets, far goals, corpora of generated worlds, and baselines."""

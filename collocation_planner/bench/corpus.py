@@ -1,13 +1,14 @@
 """The generated-world benchmark: ``python -m collocation_planner bench --corpus FAMILY,...``.
 
-Worlds ``seed`` .. ``seed + count - 1`` of each family (:mod:`collocation_planner.problem.worlds`)
-are planned, one world at a time, each by a fresh :class:`~collocation_planner.planner.Planner`
-(no on-disk NLP cache, so every cold plan builds). Each world's cold plan is timed right after
+Worlds ``seed`` .. ``seed + count - 1`` of each family
+(:mod:`collocation_planner.problem.worlds`) are planned, one world at a time, each by a fresh
+:class:`~collocation_planner.solve.planner.Planner` (no on-disk NLP cache, so every cold plan
+builds). Each world's cold plan is timed right after
 a cold plan of the seed scenario in the same process, so that its wall time is a ratio to the
 seed's under the same load. Per world it then records:
 
 * an independent replay: the plan's steering integrated again
-  (:func:`~collocation_planner.simulate.simulate_plan`) and checked against the goal, the
+  (:func:`~collocation_planner.simulation.replay.simulate_plan`) and checked against the goal, the
   obstacles and the separation to :data:`REPLAY_TOLERANCE`;
 * restarts: the same world planned from the route guess alone and from the straight guess
   alone (``solver.initial_guess``), so that a cold plan stuck in a poorer local optimum shows
@@ -33,12 +34,12 @@ from concurrent.futures import ProcessPoolExecutor
 
 import numpy as np
 
-from collocation_planner.nlp_cache import NlpCache
-from collocation_planner.planner import Planner
+from collocation_planner.problem.scenario import Pose, Scenario, load_scenario
 from collocation_planner.problem.worlds import FAMILIES, layout_of, world
-from collocation_planner.result import PlanResult, json_safe
-from collocation_planner.scenario import Pose, Scenario, load_scenario
-from collocation_planner.simulate import check_paths, simulate_plan
+from collocation_planner.simulation.replay import check_paths, simulate_plan
+from collocation_planner.simulation.result import PlanResult, json_safe
+from collocation_planner.solve.planner import Planner
+from collocation_planner.transcriptions.nlp_cache import NlpCache
 
 __all__ = ["NUDGE_M", "corpus_targets", "format_corpus", "nudged", "run_corpus",
            "summarise", "world_record"]
@@ -111,7 +112,7 @@ def _seed() -> Scenario:
     """The seed scenario, loaded once per process (the Ipopt plugin warmed up with it)."""
     global _seed_scenario
     if _seed_scenario is None:
-        from collocation_planner.bench.bench import _warm_up, seed_scenario_path
+        from collocation_planner.bench.speed import _warm_up, seed_scenario_path
 
         _warm_up()
         _seed_scenario = load_scenario(seed_scenario_path())
@@ -284,7 +285,7 @@ def run_corpus(families: Sequence[str], seed: int, count: int, processes: int = 
     """The corpus report (JSON-ready): worlds ``seed`` .. ``seed + count - 1`` of each of
     ``families``, in ``processes`` worker processes, each plan limited to ``time_limit_s``
     [s] (None: the worlds' own 120 s)."""
-    from collocation_planner.bench.bench import _machine
+    from collocation_planner.bench.speed import _machine
 
     say = say or (lambda message: print(message, file=sys.stderr, flush=True))
     unknown = [f for f in families if f not in FAMILIES]

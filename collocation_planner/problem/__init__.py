@@ -1,1 +1,3 @@
-"""The problem a plan solves: scenarios, their parameters and generated worlds."""
+"""The planning problem as data: the scenario, its parameters, the kinematics, the packing bound,
+the method choice.
+"""

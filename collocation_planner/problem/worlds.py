@@ -2,11 +2,11 @@
 
 Every world is valid by construction: the starts keep clear of the obstacles and of each
 other, the goal circle is clear of every obstacle and big enough for the fleet
-(:mod:`collocation_planner.packing`), the scenario's own validation accepts it, and the route
-search of the guesses (:func:`collocation_planner.guess.shortest_route`) finds a way from
-every start to the goal around the standing obstacles. A draw that fails any of these is
-thrown away and the next one taken from the same random stream, so a world is still a
-function of its family and seed alone.
+(:mod:`collocation_planner.problem.packing`), the scenario's own validation accepts it, and
+the route search of the guesses (:func:`collocation_planner.guesses.initial.shortest_route`)
+finds a way from every start to the goal around the standing obstacles. A draw that fails
+any of these is thrown away and the next one taken from the same random stream, so a world
+is still a function of its family and seed alone.
 
 World ``seed`` of a family is drawn from ``numpy.random.default_rng([family code, seed])``
 (PCG64, the same stream on every machine) and every generated number is rounded (positions
@@ -36,9 +36,9 @@ from pathlib import Path
 import numpy as np
 import yaml
 
-from collocation_planner.guess import NoRouteError, shortest_route
-from collocation_planner.packing import required_goal_radius
-from collocation_planner.scenario import (
+from collocation_planner.guesses.initial import NoRouteError, shortest_route
+from collocation_planner.problem.packing import required_goal_radius
+from collocation_planner.problem.scenario import (
     Circle,
     Pose,
     Scenario,
@@ -411,7 +411,7 @@ def _nested(parameters: dict) -> dict:
 
 def write_world(scenario: Scenario, path: Path, title: str) -> Path:
     """Write ``scenario`` as a ROS 2 parameters file (``/**:`` -> ``ros__parameters``) that
-    :func:`collocation_planner.scenario.load_scenario` reads back equal; ``title`` becomes
+    :func:`collocation_planner.problem.scenario.load_scenario` reads back equal; ``title`` becomes
     its first comment line."""
     document = {"/**": {"ros__parameters": _nested(scenario_to_parameters(scenario))}}
     text = yaml.safe_dump(document, sort_keys=False, default_flow_style=None, width=100)
