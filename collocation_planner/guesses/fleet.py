@@ -10,12 +10,12 @@ other and Ipopt spends most of a cold plan pulling them apart. Here, instead:
    the furthest one sets the final time, so it must not be sent deep into the goal;
 3. each vehicle's shortest route around the obstacles leads to its slot;
 4. in priority order (longest route first) each vehicle drives its route at full speed after
-   a start delay, the earliest that keeps ``SLOT_SPACING[0] x min_separation`` from the
+   a start delay, the earliest that keeps the first ``slot_spacing`` x ``min_separation`` from the
    vehicles already timed (moving obstacles to it), and turns on the spot while it waits.
 
-A fleet of :data:`RETIMED_VEHICLES` or more, whose routes run side by side in two columns,
-gets two more steps, each worth little alone (docs/performance.md, "Fleets: the 16-vehicle
-coarse screen with the tie-break"):
+A fleet of ``retimed_vehicles`` (:class:`.tuning.Tuning`) or more, whose routes run side by
+side in two columns, gets two more steps, each worth little alone (docs/performance.md,
+"Fleets: the 16-vehicle coarse screen with the tie-break"):
 
 5. every vehicle still closer than that to another is timed again against all the others,
    not only those before it, until no delay changes (:func:`_retimed`);
@@ -37,7 +37,6 @@ from collections.abc import Callable
 import numpy as np
 
 from collocation_planner.guesses.initial import (
-    DEFAULT_CLEARANCE,
     InitialGuess,
     _route_final_time,
     _route_for,
@@ -47,15 +46,16 @@ from collocation_planner.guesses.initial import (
     route_length,
 )
 from collocation_planner.problem.scenario import Circle, Pose, Scenario, VehicleParams
-from collocation_planner.solve.continuation import CONTINUATION_VEHICLES
+from collocation_planner.problem.tuning import DEFAULT_TUNING, Tuning
 
-__all__ = ["RETIMED_VEHICLES", "SLOT_SPACING", "goal_slots", "prioritised_guess"]
+__all__ = ["goal_slots", "prioritised_guess"]
 
-#: Slot spacing as a multiple of ``min_separation``, tried in turn until the slots fit: room
-#: for the collocation error and the vehicles' final approach.
-SLOT_SPACING = (1.25, 1.15, 1.05)
-#: Share of the goal radius the slots stay within, tried in turn.
-SLOT_REACH = (0.8, 0.9)
+# The slots' spacings and reach, and the fleet size from which the guess is re-timed, are
+# :class:`.tuning.Tuning`'s ``slot_spacing``, ``slot_reach`` and ``retimed_vehicles``.
+# Measured on the first k vehicles of the 16-vehicle file and four start sets, the re-timing
+# pays from 13 vehicles on and costs iterations at 12 (one more than the first fleet of
+# :mod:`.continuation`) and on the 8-vehicle file (docs/performance.md, "Fleets: the
+# 16-vehicle coarse screen with the tie-break").
 #: Route end radius around a slot [m]: the route is cut where it enters 0.8 x this.
 _SLOT_RADIUS = 0.25
 #: Start delays tried per vehicle, evenly over its slack (tf - L / V).
@@ -63,12 +63,6 @@ _DELAY_STEPS = 12
 #: Samples of the time grid the separations of the guess are measured at, per interval.
 _SAMPLES_PER_INTERVAL = 4
 
-#: Fleets of this many vehicles or more get steps 5 and 6 of the module docstring; smaller
-#: ones keep the guess as it was. Measured on the first k vehicles of the 16-vehicle file
-#: and four start sets, the steps pay from 13 vehicles on and cost iterations at 12 (one more
-#: than the first fleet of :mod:`.continuation`) and on the 8-vehicle file
-#: (docs/performance.md, "Fleets: the 16-vehicle coarse screen with the tie-break").
-RETIMED_VEHICLES = CONTINUATION_VEHICLES + 1
 #: Rounds of :func:`_retimed` at most, and the start delays it tries per vehicle.
 _RETIME_ROUNDS = 3
 _RETIME_DELAY_STEPS = 24
@@ -85,7 +79,7 @@ def _lattice(radius: float, spacing: float, offset: np.ndarray) -> np.ndarray:
     return points[np.hypot(*points.T) <= radius]
 
 
-def goal_slots(scenario: Scenario) -> np.ndarray | None:
+def goal_slots(scenario: Scenario, tuning: Tuning = DEFAULT_TUNING) -> np.ndarray | None:
     """(vehicles, 2) points [m] in the goal circle, pairwise further apart than
     ``min_separation`` and clear of the obstacles, nearest to the side the fleet comes from;
     None if they do not fit."""
@@ -96,14 +90,14 @@ def goal_slots(scenario: Scenario) -> np.ndarray | None:
     towards = towards / max(float(np.hypot(*towards)), 1e-9)
     obstacles = np.array([[o.x, o.y, o.radius + scenario.obstacle_margin]
                           for o in scenario.obstacles]).reshape(-1, 3)
-    for reach in SLOT_REACH:
-        for factor in SLOT_SPACING:
+    for reach in tuning.slot_reach:
+        for factor in tuning.slot_spacing:
             spacing = factor * scenario.min_separation
             for offset in (np.zeros(2), np.array([0.5, 0.5 / math.sqrt(3.0)]) * spacing):
                 points = centre + _lattice(reach * goal.radius, spacing, offset)
                 gap = np.hypot(points[:, None, 0] - obstacles[:, 0],
                                points[:, None, 1] - obstacles[:, 1]) - obstacles[:, 2]
-                points = points[(gap > DEFAULT_CLEARANCE).all(axis=1)]
+                points = points[(gap > tuning.route_clearance).all(axis=1)]
                 if len(points) >= count:
                     entry = centre + towards * reach * goal.radius
                     order = np.argsort(np.hypot(*(points - entry).T), kind="stable")
@@ -249,7 +243,7 @@ def _retimed(
 
 def _turning_start(
     scenario: Scenario, v: int, slot: Circle, plain_route: np.ndarray, delay: float,
-    final_time: float, times: np.ndarray,
+    final_time: float, times: np.ndarray, clearance: float,
 ) -> tuple[np.ndarray, np.ndarray]:
     """Positions (len(times), 2) [m] and headings [rad] at ``times`` of vehicle ``v`` that
     spins at full lock for ``delay`` [s] (towards the first leg of its ``plain_route``),
@@ -262,7 +256,7 @@ def _turning_start(
                                  2.0 * math.pi) >= 0.0 else -1.0
     spun = pose.yaw + side * spin * delay
     route = _turning_route(scenario, scenario.vehicle_names[v], Pose(pose.x, pose.y, spun),
-                           DEFAULT_CLEARANCE, slot)
+                           clearance, slot)
     length = route_length(route)
     travel = min(length / vehicle.speed, final_time - delay)
     points = _along(route, _pace(length, delay, travel, times))
@@ -270,7 +264,9 @@ def _turning_start(
                                travel, times, ramp=False)
 
 
-def prioritised_guess(scenario: Scenario, nodes: int | None = None) -> InitialGuess | None:
+def prioritised_guess(
+    scenario: Scenario, nodes: int | None = None, tuning: Tuning = DEFAULT_TUNING
+) -> InitialGuess | None:
     """The prioritised guess (see the module docstring) at ``nodes`` nodes (default
     ``scenario.nodes``); None if the goal slots do not fit.
 
@@ -278,21 +274,21 @@ def prioritised_guess(scenario: Scenario, nodes: int | None = None) -> InitialGu
         NoRouteError: a vehicle cannot reach its slot or the goal.
     """
     count = scenario.nodes if nodes is None else nodes
-    slots = goal_slots(scenario)
+    slots = goal_slots(scenario, tuning)
     if slots is None:
         return None
     starts = np.array([[p.x, p.y] for p in scenario.starts])
     slot_of = _assign_slots(starts, slots, np.array([scenario.goal.x, scenario.goal.y]))
     targets = [Circle(*slots[slot_of[v]], _SLOT_RADIUS) for v in range(len(starts))]
     routes = [
-        _route_for(scenario, name, pose, DEFAULT_CLEARANCE, targets[v])
+        _route_for(scenario, name, pose, tuning.route_clearance, targets[v])
         for v, (name, pose) in enumerate(zip(scenario.vehicle_names, scenario.starts))
     ]
     lengths = np.array([route_length(r) for r in routes])
     speeds = scenario.per_vehicle("speed")
-    final_time = _route_final_time(scenario, lengths)
+    final_time = _route_final_time(scenario, lengths, tuning.guess_time_factor)
     samples = np.linspace(0.0, final_time, _SAMPLES_PER_INTERVAL * (count - 1) + 1)
-    clearance = scenario.min_separation * SLOT_SPACING[0]
+    clearance = scenario.min_separation * tuning.slot_spacing[0]
     travels = {v: min(lengths[v] / speeds[v], final_time) for v in range(len(routes))}
 
     def path_of(v: int, delay: float) -> np.ndarray:
@@ -307,7 +303,7 @@ def prioritised_guess(scenario: Scenario, nodes: int | None = None) -> InitialGu
         timed.append(path_of(v, delays[v]))
 
     node_times = np.linspace(0.0, final_time, count)
-    large = scenario.vehicle_count >= RETIMED_VEHICLES
+    large = scenario.vehicle_count >= tuning.retimed_vehicles
     if large:
         delays = _retimed(delays, path_of, {v: final_time - travels[v] for v in order}, order,
                           clearance)
@@ -315,7 +311,7 @@ def prioritised_guess(scenario: Scenario, nodes: int | None = None) -> InitialGu
     for v, (route, pose) in enumerate(zip(routes, scenario.starts)):
         if large:
             points, yaw = _turning_start(scenario, v, targets[v], route, delays[v],
-                                         final_time, node_times)
+                                         final_time, node_times, tuning.route_clearance)
         else:
             points = _along(route, _pace(lengths[v], delays[v], travels[v], node_times))
             yaw = _timed_yaw(scenario.limits(v), route, pose.yaw, delays[v], travels[v],
