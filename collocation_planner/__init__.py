@@ -29,7 +29,7 @@ _EXPORTS = {
     "load_scenario": "problem.scenario",
     "scenario_from_parameters": "problem.scenario",
     "scenario_to_parameters": "problem.scenario",
-    "PlanChecks": "simulation.replay",
+    "PlanChecks": "simulation.result",
     "SimulatedPath": "simulation.replay",
     "check_paths": "simulation.replay",
     "integrate_steering": "simulation.replay",
@@ -95,7 +95,6 @@ if TYPE_CHECKING:
         scenario_to_parameters,
     )
     from collocation_planner.simulation.replay import (
-        PlanChecks,
         SimulatedPath,
         check_paths,
         integrate_steering,
@@ -104,7 +103,13 @@ if TYPE_CHECKING:
         min_pair_separation,
         simulate_plan,
     )
-    from collocation_planner.simulation.result import STAGES, PlanResult, Progress, json_safe
+    from collocation_planner.simulation.result import (
+        STAGES,
+        PlanChecks,
+        PlanResult,
+        Progress,
+        json_safe,
+    )
     from collocation_planner.solve.planner import Planner, plan
     from collocation_planner.solve.solver_process import SolverProcess
     from collocation_planner.transcriptions.layout import problem_shape

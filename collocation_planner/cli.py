@@ -70,10 +70,8 @@ def _load(path: Path, nodes: int | None = None) -> Scenario:
 def _method(args: argparse.Namespace):
     """The scenario file and its collocation method with the command line's flags over it
     (the method is applied to the scenario by the caller)."""
-    from collocation_planner.problem.collocation_method import (
-        CollocationMethod,
-        load_scenario_and_method,
-    )
+    from collocation_planner.problem.collocation_method import CollocationMethod
+    from collocation_planner.problem.scenario import load_scenario_and_method
 
     scenario, method = load_scenario_and_method(args.scenario)
     flags = {"--method": args.method, "--segments": args.segments, "--degree": args.degree}
@@ -109,7 +107,7 @@ def _solve(args: argparse.Namespace) -> int:
     scenario, method = _method(args)
     if args.nodes is not None:
         scenario = scenario.replace(nodes=args.nodes)
-    scenario = method.apply(scenario)
+    scenario = scenario.with_method(method)
     result = Planner(cache=_cache(args)).plan(scenario)
     document = result.to_dict()
     args.output.parent.mkdir(parents=True, exist_ok=True)

@@ -1,4 +1,4 @@
-"""Far goals beyond the benchmark (issue #8 item 1): status, iterations, time per goal.
+"""Far goals beyond the benchmark: status, iterations, time per goal.
 
 The nine ``bench --far`` cases and twelve more far goals (the seed scenario with only the
 goal moved, in its obstacle field or on open ground), each planned cold by a new Planner,

@@ -1,4 +1,4 @@
-"""How well a steering stream carries a Radau plan's steering (issue #13): the seed scenario
+"""How well a steering stream carries a Radau plan's steering: the seed scenario
 planned with Radau at d = 2..9 (about 49 state points), each plan's steering sent through
 candidate encodings and replayed, against the replay of the exact Lagrange polynomials.
 

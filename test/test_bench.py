@@ -163,7 +163,7 @@ def test_bench_main_writes_the_documented_report(tmp_path: Path, capsys) -> None
 
     # One printed line per target, in order: its verdict, then its description and limit.
     printed = capsys.readouterr().out.splitlines()
-    start = printed.index("Targets (issue #4)") + 1
+    start = printed.index("Targets") + 1
     lines = printed[start : start + len(targets)]
     assert printed[start + len(targets)] == f"wrote {output}"
     for line, target in zip(lines, targets):

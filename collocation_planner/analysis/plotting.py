@@ -341,16 +341,7 @@ def plot_plan(
     final_time = _finite_or_nan(getattr(result, "final_time", math.nan))
     plot_world(ax_map, scenario, until=final_time if math.isfinite(final_time) else 0.0)
 
-    names = list(scenario.vehicle_names)
-    shown: list[_Shown] = []
-    for vehicle in tuple(getattr(result, "vehicles", None) or ()):
-        plan = _as_plan(vehicle)
-        if plan is None:
-            continue
-        index = names.index(plan.name) if plan.name in names else len(names) + len(shown)
-        t, x, y, yaw = _dense(plan, scenario, samples_per_interval)
-        shown.append(_Shown(index, plan, t, x, y, yaw))
-
+    shown = _shown_plans(scenario, result, samples_per_interval)
     if simulated is None:
         simulated = []
         if simulate:
@@ -361,40 +352,79 @@ def plot_plan(
     simulated = list(simulated)
 
     for item in shown:
-        color = vehicle_color(item.index)
-        name = item.plan.name
-        ax_map.plot(item.dense_x, item.dense_y, color=color, label=name, gid=f"planned:{name}",
-                    zorder=3, **PLANNED_STYLE)
-        ax_map.plot(item.plan.x, item.plan.y, color=color, gid=f"nodes:{name}", zorder=3,
-                    **NODE_STYLE)
-        ax_yaw.plot(item.dense_t, np.degrees(item.dense_yaw), color=color, label=name,
-                    gid=f"planned:{name}", **PLANNED_STYLE)
-        ax_yaw.plot(item.plan.t, np.degrees(item.plan.yaw), color=color, gid=f"nodes:{name}",
-                    **NODE_STYLE)
-        ax_steer.plot(item.plan.t, np.degrees(item.plan.steering), color=color, label=name,
-                      gid=f"planned:{name}", marker="o", markersize=3.0, linestyle="-",
-                      linewidth=1.4)
-        # The final planned position, so a path that stops short of the goal is obvious.
-        ax_map.plot(item.plan.x[-1:], item.plan.y[-1:], color=color, marker="s", markersize=5,
-                    linestyle="none", zorder=4, gid=f"end:{name}")
-
+        _draw_planned(ax_map, ax_yaw, ax_steer, item)
+    names = list(scenario.vehicle_names)
     for path in simulated:
-        name = str(path.name)
-        style = dict(SIMULATED_STYLE)
-        match = next((s for s in shown if s.plan.name == name), None)
-        if match is None:
-            index = names.index(name) if name in names else len(names)
-            style["color"] = vehicle_color(index)
-        yaw = np.asarray(path.yaw, dtype=float)
-        if yaw.size and np.all(np.isfinite(yaw)):
-            yaw = np.unwrap(yaw)
-            if match is not None and match.plan.yaw.size and np.isfinite(match.plan.yaw[0]):
-                # Put the simulated heading on the same 2 pi branch as the plan.
-                turns = np.round((match.plan.yaw[0] - yaw[0]) / (2 * math.pi))
-                yaw = yaw + 2 * math.pi * turns
-        ax_map.plot(path.x, path.y, gid=f"simulated:{name}", zorder=3.5, **style)
-        ax_yaw.plot(path.t, np.degrees(yaw), gid=f"simulated:{name}", **style)
+        _draw_simulated(ax_map, ax_yaw, path, shown, names)
+    _draw_steering_limits(ax_steer, scenario)
+    _label_panels(ax_map, ax_yaw, ax_steer)
+    _legends(ax_map, ax_yaw, ax_steer, scenario, shown, bool(simulated))
 
+    fig.suptitle(_title(scenario, result, shown, simulated, title), fontsize=11,
+                 color="black" if bool(getattr(result, "success", False)) else "tab:red")
+    return fig
+
+
+def _shown_plans(scenario: Scenario, result: Any, samples_per_interval: int) -> list[_Shown]:
+    """The result's vehicle plans that can be drawn, densely sampled; a vehicle the scenario
+    does not name gets a colour index after the scenario's."""
+    names = list(scenario.vehicle_names)
+    shown: list[_Shown] = []
+    for vehicle in tuple(getattr(result, "vehicles", None) or ()):
+        plan = _as_plan(vehicle)
+        if plan is None:
+            continue
+        index = names.index(plan.name) if plan.name in names else len(names) + len(shown)
+        t, x, y, yaw = _dense(plan, scenario, samples_per_interval)
+        shown.append(_Shown(index, plan, t, x, y, yaw))
+    return shown
+
+
+def _draw_planned(ax_map: Axes, ax_yaw: Axes, ax_steer: Axes, item: _Shown) -> None:
+    """One vehicle's plan in every panel: the dense cubic, its nodes and its end point."""
+    color = vehicle_color(item.index)
+    name = item.plan.name
+    ax_map.plot(item.dense_x, item.dense_y, color=color, label=name, gid=f"planned:{name}",
+                zorder=3, **PLANNED_STYLE)
+    ax_map.plot(item.plan.x, item.plan.y, color=color, gid=f"nodes:{name}", zorder=3,
+                **NODE_STYLE)
+    ax_yaw.plot(item.dense_t, np.degrees(item.dense_yaw), color=color, label=name,
+                gid=f"planned:{name}", **PLANNED_STYLE)
+    ax_yaw.plot(item.plan.t, np.degrees(item.plan.yaw), color=color, gid=f"nodes:{name}",
+                **NODE_STYLE)
+    ax_steer.plot(item.plan.t, np.degrees(item.plan.steering), color=color, label=name,
+                  gid=f"planned:{name}", marker="o", markersize=3.0, linestyle="-",
+                  linewidth=1.4)
+    # The final planned position, so a path that stops short of the goal is obvious.
+    ax_map.plot(item.plan.x[-1:], item.plan.y[-1:], color=color, marker="s", markersize=5,
+                linestyle="none", zorder=4, gid=f"end:{name}")
+
+
+def _draw_simulated(
+    ax_map: Axes, ax_yaw: Axes, path: SimulatedPath, shown: Sequence[_Shown],
+    names: Sequence[str],
+) -> None:
+    """One simulated path on the map and the heading panel, its heading on its plan's
+    2 pi branch."""
+    name = str(path.name)
+    style = dict(SIMULATED_STYLE)
+    match = next((s for s in shown if s.plan.name == name), None)
+    if match is None:
+        index = names.index(name) if name in names else len(names)
+        style["color"] = vehicle_color(index)
+    yaw = np.asarray(path.yaw, dtype=float)
+    if yaw.size and np.all(np.isfinite(yaw)):
+        yaw = np.unwrap(yaw)
+        if match is not None and match.plan.yaw.size and np.isfinite(match.plan.yaw[0]):
+            # Put the simulated heading on the same 2 pi branch as the plan.
+            turns = np.round((match.plan.yaw[0] - yaw[0]) / (2 * math.pi))
+            yaw = yaw + 2 * math.pi * turns
+    ax_map.plot(path.x, path.y, gid=f"simulated:{name}", zorder=3.5, **style)
+    ax_yaw.plot(path.t, np.degrees(yaw), gid=f"simulated:{name}", **style)
+
+
+def _draw_steering_limits(ax_steer: Axes, scenario: Scenario) -> None:
+    """Dotted lines at +- every vehicle's steering limit."""
     limits = sorted(set(scenario.per_vehicle("max_steering")))
     for i, limit in enumerate(np.degrees(limits)):
         for sign in (1, -1):
@@ -402,6 +432,8 @@ def plot_plan(
                              label="±max steering" if sign > 0 and i == 0 else None,
                              gid="steering_limit")
 
+
+def _label_panels(ax_map: Axes, ax_yaw: Axes, ax_steer: Axes) -> None:
     ax_map.set_title("paths")
     ax_yaw.set_title("heading (yaw, CCW from +x)")
     ax_yaw.set_ylabel("yaw [deg]")
@@ -413,8 +445,14 @@ def plot_plan(
     ax_yaw.tick_params(labelbottom=True)
     ax_yaw.set_xlabel("time [s]")
 
+
+def _legends(
+    ax_map: Axes, ax_yaw: Axes, ax_steer: Axes, scenario: Scenario, shown: Sequence[_Shown],
+    simulated: bool,
+) -> None:
+    """The panels' legends, or "no trajectory" in the time panels when nothing is shown."""
     if shown:
-        _style_legend(ax_map, world=True, simulated=bool(simulated), scenario=scenario)
+        _style_legend(ax_map, world=True, simulated=simulated, scenario=scenario)
         vehicle_handles = [
             Line2D([], [], color=vehicle_color(s.index), linewidth=2, label=s.plan.name)
             for s in shown
@@ -427,10 +465,6 @@ def plot_plan(
         for ax in (ax_yaw, ax_steer):
             ax.text(0.5, 0.5, "no trajectory", transform=ax.transAxes, ha="center",
                     va="center", fontsize=12, color="0.4")
-
-    fig.suptitle(_title(scenario, result, shown, simulated, title), fontsize=11,
-                 color="black" if bool(getattr(result, "success", False)) else "tab:red")
-    return fig
 
 
 def _title(

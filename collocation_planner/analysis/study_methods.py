@@ -85,9 +85,9 @@ def run_method_study(
     rows = []
     for name, size, degree in sizes:
         if name == "radau":
-            case = CollocationMethod("radau", size, degree).apply(scenario)
+            case = scenario.with_method(CollocationMethod("radau", size, degree))
         else:
-            case = CollocationMethod().apply(scenario.replace(nodes=size))
+            case = scenario.replace(nodes=size).with_method(CollocationMethod())
         planner.prepare(case)
         cold = planner.plan(case)
         warm = planner.plan(_moved(case), warm_start=cold)

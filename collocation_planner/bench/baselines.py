@@ -1,5 +1,5 @@
-"""Baselines for the speed benchmark (issue #4): the same Hermite-Simpson NLP, solved the way a
-newcomer would solve it.
+"""Baselines for the speed benchmark: the same Hermite-Simpson NLP, solved the way a newcomer
+would solve it.
 
 * :func:`textbook_opti_plan` is what a new user writes from CasADi's ``Opti`` examples: an MX
   ``Opti`` stack, the states of every node (node 0 included, pinned by an equality
@@ -65,28 +65,16 @@ def _obstacle_radii(scenario: Scenario) -> list[float]:
 # ---------------------------------------------------------------------------------------------
 
 
-def textbook_opti_plan(scenario: Scenario, max_time_s: float = DEFAULT_CAP_S) -> dict:
-    """Solve ``scenario`` as CasADi's ``Opti`` examples teach, and time it.
-
-    Args:
-        scenario: the problem (N = ``scenario.nodes``).
-        max_time_s: Ipopt's ``max_wall_time`` [s], the only option besides printing. It caps
-            Ipopt's iterations; ``opti.solve`` first builds the solver (derivatives through
-            MX), which comes on top and takes minutes at N = 257.
-
-    Returns:
-        ``final_time`` [s] (of the last iterate if the solve failed), ``success`` (Ipopt
-        converged), ``iterations``, ``build_s`` (everything before ``opti.solve``: variables,
-        constraints, cost, guess), ``solve_s`` (``opti.solve``, which also creates the Ipopt
-        instance), ``total_s``, ``status`` (Ipopt's return status), ``capped``, ``cap_s``.
-    """
-    _require_supported(scenario)
-    started = time.perf_counter()
+def _opti_collocation(
+    opti: ca.Opti, scenario: Scenario, T: ca.MX, X: list[ca.MX], U: list[ca.MX]
+) -> list[list[tuple[ca.MX, ca.MX]]]:
+    """Hermite-Simpson defects, start, steering bounds and goal circle of every vehicle;
+    returns the positions where clearances hold (nodes 1..N-1 and every interval's
+    midpoint), per vehicle."""
     n = scenario.nodes
     speed, wheelbase = scenario.vehicle.speed, scenario.vehicle.wheelbase
     goal = scenario.goal
-    radii = _obstacle_radii(scenario)
-    w = scenario.weights
+    h = T / (n - 1)
 
     def f(x: ca.MX, u: ca.MX) -> ca.MX:
         return ca.vertcat(
@@ -95,13 +83,6 @@ def textbook_opti_plan(scenario: Scenario, max_time_s: float = DEFAULT_CAP_S) ->
             speed / wheelbase * ca.sin(u),
         )
 
-    opti = ca.Opti()
-    T = opti.variable()
-    X = [opti.variable(3, n) for _ in scenario.starts]
-    U = [opti.variable(1, n) for _ in scenario.starts]
-    h = T / (n - 1)
-
-    # Positions where clearances hold: nodes 1..N-1 and the midpoint of every interval.
     points: list[list[tuple[ca.MX, ca.MX]]] = []
     for v, start in enumerate(scenario.starts):
         opti.subject_to(X[v][:, 0] == ca.DM([start.x, start.y, start.yaw]))
@@ -120,8 +101,16 @@ def textbook_opti_plan(scenario: Scenario, max_time_s: float = DEFAULT_CAP_S) ->
         opti.subject_to(opti.bounded(-max_steering, U[v], max_steering))
         final_gap2 = (X[v][0, -1] - goal.x) ** 2 + (X[v][1, -1] - goal.y) ** 2
         opti.subject_to(final_gap2 <= goal.radius**2)
-    opti.subject_to(T >= 1e-2)
+    return points
 
+
+def _opti_clearances(
+    opti: ca.Opti, scenario: Scenario, points: list[list[tuple[ca.MX, ca.MX]]]
+) -> ca.MX | int:
+    """Obstacle and pair clearances at ``points``; returns the proximity penalty (0 when
+    its weight is 0)."""
+    w = scenario.weights
+    radii = _obstacle_radii(scenario)
     penalty = 0
     for vehicle_points in points:
         for (px, py) in vehicle_points:
@@ -140,6 +129,37 @@ def textbook_opti_plan(scenario: Scenario, max_time_s: float = DEFAULT_CAP_S) ->
                     penalty += ca.fmax(
                         0, 1 / (d2 + _PENALTY_EPSILON) - 1 / (d_min2 + _PENALTY_EPSILON)
                     )
+    return penalty
+
+
+def textbook_opti_plan(scenario: Scenario, max_time_s: float = DEFAULT_CAP_S) -> dict:
+    """Solve ``scenario`` as CasADi's ``Opti`` examples teach, and time it.
+
+    Args:
+        scenario: the problem (N = ``scenario.nodes``).
+        max_time_s: Ipopt's ``max_wall_time`` [s], the only option besides printing. It caps
+            Ipopt's iterations; ``opti.solve`` first builds the solver (derivatives through
+            MX), which comes on top and takes minutes at N = 257.
+
+    Returns:
+        ``final_time`` [s] (of the last iterate if the solve failed), ``success`` (Ipopt
+        converged), ``iterations``, ``build_s`` (everything before ``opti.solve``: variables,
+        constraints, cost, guess), ``solve_s`` (``opti.solve``, which also creates the Ipopt
+        instance), ``total_s``, ``status`` (Ipopt's return status), ``capped``, ``cap_s``.
+    """
+    _require_supported(scenario)
+    started = time.perf_counter()
+    n = scenario.nodes
+    goal = scenario.goal
+    w = scenario.weights
+
+    opti = ca.Opti()
+    T = opti.variable()
+    X = [opti.variable(3, n) for _ in scenario.starts]
+    U = [opti.variable(1, n) for _ in scenario.starts]
+    points = _opti_collocation(opti, scenario, T, X, U)
+    opti.subject_to(T >= 1e-2)
+    penalty = _opti_clearances(opti, scenario, points)
 
     cost = w.time * T
     for v in range(len(X)):
@@ -189,6 +209,59 @@ class _Capped(Exception):
     """The wall-clock cap passed during an SLSQP evaluation."""
 
 
+class _Evaluations:
+    """The NLP's functions as SLSQP calls them: SLSQP asks for f and grad f (g and jac g) at
+    the same points, so each pair is evaluated once per point; every call checks the
+    wall-clock ``deadline`` (``time.perf_counter`` [s])."""
+
+    def __init__(self, transcription: Transcription, p: np.ndarray, deadline: float) -> None:
+        self.transcription = transcription
+        self.p = p
+        self.deadline = deadline
+        self._cache: dict[str, tuple[bytes, tuple]] = {}
+
+    def check_time(self) -> None:
+        if time.perf_counter() > self.deadline:
+            raise _Capped
+
+    def pair(self, kind: str, z: np.ndarray) -> tuple:
+        """``"f"``: (objective, gradient); ``"g"``: (constraints, Jacobian), at ``z``."""
+        self.check_time()
+        key = z.tobytes()
+        if kind not in self._cache or self._cache[kind][0] != key:
+            if kind == "f":
+                pair = self.transcription.objective_and_gradient(z, self.p)
+            else:
+                pair = self.transcription.constraints_and_jacobian(z, self.p)
+            self._cache[kind] = (key, pair)
+        return self._cache[kind][1]
+
+    def constraints(self) -> list[dict]:
+        """SLSQP's constraints: rows with ``lbg == ubg`` as equalities, the others as
+        ``g - lbg >= 0`` and ``ubg - g >= 0`` where those bounds are finite."""
+        lbg, ubg = self.transcription.lbg, self.transcription.ubg
+        equal = lbg == ubg
+        lower = ~equal & np.isfinite(lbg)
+        upper = ~equal & np.isfinite(ubg)
+        return [
+            {
+                "type": "eq",
+                "fun": lambda z: self.pair("g", z)[0][equal] - lbg[equal],
+                "jac": lambda z: self.pair("g", z)[1][equal],
+            },
+            {
+                "type": "ineq",
+                "fun": lambda z: np.concatenate(
+                    [self.pair("g", z)[0][lower] - lbg[lower],
+                     ubg[upper] - self.pair("g", z)[0][upper]]
+                ),
+                "jac": lambda z: np.vstack(
+                    [self.pair("g", z)[1][lower], -self.pair("g", z)[1][upper]]
+                ),
+            },
+        ]
+
+
 def slsqp_plan(
     scenario: Scenario, max_time_s: float = DEFAULT_CAP_S, max_iterations: int = 3000,
     tolerance: float = 1e-8,
@@ -224,9 +297,6 @@ def slsqp_plan(
     z0 = guess_point(scenario, transcription, straight_guess(scenario))
     p = transcription.pack(initial_world(scenario, transcription, z0))
     lbg, ubg = transcription.lbg, transcription.ubg
-    equal = lbg == ubg
-    lower = ~equal & np.isfinite(lbg)
-    upper = ~equal & np.isfinite(ubg)
     lbx, ubx = transcription.bounds(scenario.per_vehicle("max_steering"))
     bounds = [
         (lo if math.isfinite(lo) else None, hi if math.isfinite(hi) else None)
@@ -234,58 +304,23 @@ def slsqp_plan(
     ]
     z0 = np.clip(z0, lbx, ubx)
     built = time.perf_counter()
-    deadline = built + max_time_s
-
-    def check_time() -> None:
-        if time.perf_counter() > deadline:
-            raise _Capped
-
-    # SLSQP asks for f and grad f (g and jac g) at the same points: evaluate each pair once.
-    cache: dict[str, tuple[bytes, tuple]] = {}
-
-    def evaluate(kind: str, z: np.ndarray) -> tuple:
-        check_time()
-        key = z.tobytes()
-        if kind not in cache or cache[kind][0] != key:
-            if kind == "f":
-                pair = transcription.objective_and_gradient(z, p)
-            else:
-                pair = transcription.constraints_and_jacobian(z, p)
-            cache[kind] = (key, pair)
-        return cache[kind][1]
-
-    constraints = [
-        {
-            "type": "eq",
-            "fun": lambda z: evaluate("g", z)[0][equal] - lbg[equal],
-            "jac": lambda z: evaluate("g", z)[1][equal],
-        },
-        {
-            "type": "ineq",
-            "fun": lambda z: np.concatenate(
-                [evaluate("g", z)[0][lower] - lbg[lower], ubg[upper] - evaluate("g", z)[0][upper]]
-            ),
-            "jac": lambda z: np.vstack(
-                [evaluate("g", z)[1][lower], -evaluate("g", z)[1][upper]]
-            ),
-        },
-    ]
+    evaluations = _Evaluations(transcription, p, deadline=built + max_time_s)
     accepted = {"z": z0, "iterations": 0}
 
     def on_iteration(z: np.ndarray) -> None:
         accepted["z"] = np.array(z, copy=True)
         accepted["iterations"] += 1
-        check_time()
+        evaluations.check_time()
 
     capped = False
     try:
         result = minimize(
-            lambda z: evaluate("f", z)[0],
+            lambda z: evaluations.pair("f", z)[0],
             z0,
-            jac=lambda z: evaluate("f", z)[1],
+            jac=lambda z: evaluations.pair("f", z)[1],
             method="SLSQP",
             bounds=bounds,
-            constraints=constraints,
+            constraints=evaluations.constraints(),
             callback=on_iteration,
             options={"maxiter": max_iterations, "ftol": tolerance},
         )

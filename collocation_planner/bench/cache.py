@@ -1,12 +1,12 @@
-"""NLP-cache section of the benchmark (issue #11, "the first plan of a process"):
+"""NLP-cache section of the benchmark ("the first plan of a process"):
 ``python -m collocation_planner bench --cache-bench``.
 
 For every N it times the first plan of a fresh process (a subprocess each, so that nothing
 built or imported before counts) two ways, side by side:
 
-* **before**: no cache and the solver built as before issue #11's change (CasADi's
-  ``nlp_grad`` function generated too): what every new process paid, the issue's "today's
-  cold time", which its targets are relative to;
+* **before**: no cache and the solver built with the options of :data:`BEFORE_OPTIONS`
+  (CasADi's ``nlp_grad`` function generated too): what every new process paid before the
+  cache, which the targets are relative to;
 * **cold**: no cache, the solver built as now;
 * **warm cache**: the cache folder filled (compiled) by an earlier process, so the
   derivatives load.
@@ -32,14 +32,17 @@ import time
 from collections.abc import Callable, Sequence
 from pathlib import Path
 
+from collocation_planner.bench.scenarios import with_time_limit
+
 __all__ = ["CACHE_TARGETS", "cache_targets", "format_cache", "probe", "run_cache_bench"]
 
-#: Issue #11's targets: warm-cache first plan / the first plan before the issue, per N.
+#: Targets: warm-cache first plan / the "before" first plan, per N.
 CACHE_TARGETS = {65: 0.5, 257: 0.4}
 
 DEFAULT_NODES = (65, 257)
 
-#: The solver options that build the solver as before issue #11 (the "before" column).
+#: The solver options of the "before" column: CasADi's defaults, which also generate the
+#: parameter multipliers and ``nlp_grad`` that the planner never reads.
 BEFORE_OPTIONS = {"calc_lam_p": True, "no_nlp_grad": False}
 
 
@@ -50,12 +53,11 @@ def probe(
     """The first plan of this process: ``scenario_path`` at ``nodes``, with the cache in
     ``folder`` (None: none; ``before``: no cache, :data:`BEFORE_OPTIONS`); its record, after
     waiting for the cache's compiles."""
-    from collocation_planner.bench.speed import _with_time_limit
     from collocation_planner.problem.scenario import load_scenario
     from collocation_planner.solve.planner import Planner
     from collocation_planner.transcriptions.nlp_cache import NlpCache
 
-    scenario = _with_time_limit(load_scenario(scenario_path), limit_s).replace(nodes=nodes)
+    scenario = with_time_limit(load_scenario(scenario_path), limit_s).replace(nodes=nodes)
     cache = NlpCache(None if before else folder)
     planner = Planner(solver_options=BEFORE_OPTIONS if before else None, cache=cache)
     started = time.perf_counter()
@@ -147,7 +149,7 @@ def cache_targets(report: dict, target: Callable[..., dict]) -> list[dict]:
         lines.append(
             target(
                 f"cache_warm_over_before_{row['nodes']}",
-                f"first plan of a process at N = {row['nodes']}, warm cache / before #11",
+                f"first plan of a process at N = {row['nodes']}, warm cache / before",
                 row["ratio"], limit, at_least=False, ok=ok, note=note,
             )
         )
@@ -158,9 +160,9 @@ def format_cache(report: dict) -> list[str]:
     """The section's table (times [s], medians of fresh processes)."""
     out = [
         "",
-        f"First plan of a fresh process (NLP cache, issue #11), medians of "
-        f"{report['repeats']}: before = as before #11, cold = no cache, warm = cache filled by "
-        "an earlier process",
+        f"First plan of a fresh process (NLP cache), medians of "
+        f"{report['repeats']}: before = CasADi's default solver options, cold = no cache, "
+        "warm = cache filled by an earlier process",
         "    N  before  build   cold  build   warm  build  warm/before  warm/cold   it  "
         "tf cold  same plan",
     ]

@@ -1,4 +1,4 @@
-"""Far-goal section of the benchmark (issue #8 item 1): ``bench --far``.
+"""Far-goal section of the benchmark: ``bench --far``.
 
 The seed scenario with its goal moved a few hundred metres to 1 km away, in the seed's
 obstacle field and on open ground (no obstacles, or one far off at (100, 100), r = 1 m),
@@ -16,7 +16,8 @@ from collocation_planner.problem.scenario import Circle, Scenario
 __all__ = ["FAR_CASES", "FAR_ITERATIONS_OVER_SEED_MAX", "far_scenario", "far_targets",
            "format_far", "run_far"]
 
-#: Target of issue #8 item 1.
+#: A far goal may cost this many times the seed's iterations: the route guess, not the
+#: distance, should set the work.
 FAR_ITERATIONS_OVER_SEED_MAX = 3.0
 
 #: The far obstacle of the open-ground cases (x, y, radius) [m].
@@ -49,7 +50,7 @@ def run_far(
     repeats: int,
     say: Callable[[str], None],
 ) -> dict:
-    """The far-goal report (the JSON section); the timing helper comes from :mod:`.bench`."""
+    """The far-goal report (the JSON section); the timing helper comes from :mod:`.speed`."""
     names = list(FAR_CASES)
     records = time_cold_interleaved([seed, *(far_scenario(seed, n) for n in names)], repeats)
     seed_record, cases = records[0], dict(zip(names, records[1:]))
@@ -68,7 +69,7 @@ def run_far(
 
 
 def far_targets(far: dict, target: Callable[..., dict]) -> list[dict]:
-    """The issue-#8 far-goal target; ``target`` is :func:`.bench._target`."""
+    """The far-goal target; ``target`` is :func:`.speed._target`."""
     failed = [name for name, record in far["cases"].items() if not record["success"]]
     return [
         target("far_iterations_over_seed",

@@ -1,4 +1,4 @@
-"""Fleet section of the benchmark (issue #11): ``python -m collocation_planner bench --fleet``.
+"""Fleet section of the benchmark: ``python -m collocation_planner bench --fleet``.
 
 On the fleet family (the column of ``config/fleet16_scenario.yaml``: its first V vehicles,
 the seed's obstacles, the goal radius growing with V) it measures, in one run:
@@ -10,7 +10,7 @@ the seed's obstacles, the goal radius growing with V) it measures, in one run:
 * the peak resident memory of a :class:`~.solver_process.SolverProcess` child that plans the
   16-vehicle fleet.
 
-Each issue-#11 target is a PASS/FAIL line like the others (:func:`fleet_targets`).
+Each target is a PASS/FAIL line like the others (:func:`fleet_targets`).
 """
 
 from __future__ import annotations
@@ -25,13 +25,13 @@ from collocation_planner.solve.solver_process import SolverProcess
 
 __all__ = ["FAMILY", "fleet_family", "fleet_targets", "format_fleet", "run_fleet"]
 
-#: Vehicles of the family and their goal radius [m] (issue #11's table; 8 and 16 as shipped).
+#: Vehicles of the family and their goal radius [m] (8 and 16 as shipped).
 FAMILY = {2: 2.5, 4: 3.5, 8: 5.0, 16: 7.0}
 
-#: Targets of issue #11.
+#: Targets of the fleet section.
 EIGHT_OVER_SEED_MAX = 10.0
 EIGHT_ITERATIONS_MAX = 250
-#: The baseline's tf (198.6026 s at ba6e847), which the issue rounds to 198.6.
+#: The 8-vehicle plan may not get slower than the first verified one (tf 198.6026 s).
 EIGHT_TF_MAX = 198.61
 SIXTEEN_OVER_SEED_MAX = 40.0
 SIXTEEN_OVER_EIGHT_MAX = 4.0
@@ -80,7 +80,7 @@ def run_fleet(
     repeats: int,
     say: Callable[[str], None],
 ) -> dict:
-    """The fleet report (the JSON section); the timing helpers come from :mod:`.bench`."""
+    """The fleet report (the JSON section); the timing helpers come from :mod:`.speed`."""
     sixteen = with_time_limit(load_scenario(sixteen_path))
     eight = with_time_limit(load_scenario(eight_path))
     seed_cold, eight_cold, sixteen_cold = time_cold_interleaved([seed, eight, sixteen], repeats)
@@ -117,7 +117,7 @@ def _over(a: dict, b: dict) -> float | None:
 
 
 def fleet_targets(fleet: dict, target: Callable[..., dict]) -> list[dict]:
-    """The issue-#11 targets of a fleet report; ``target`` is :func:`.bench._target`."""
+    """The targets of a fleet report; ``target`` is :func:`.speed._target`."""
     seed, eight, sixteen = fleet["seed"], fleet["eight"], fleet["sixteen"]
     ok8 = bool(eight["success"] and seed["success"])
     tf8 = eight["final_time"] if eight["final_time"] is not None else math.inf

@@ -1,4 +1,4 @@
-"""Speed benchmark (issue #4): ``python -m collocation_planner bench``.
+"""Speed benchmark: ``python -m collocation_planner bench``.
 
 Everything is measured in one run and compared as ratios, because the machine is shared and
 absolute times are noisy. For every N the benchmark times, on the seed scenario:
@@ -19,7 +19,7 @@ take longer than the cap.
 
 The cold plans run without the on-disk NLP cache (:mod:`.nlp_cache`), so that they build;
 ``--cache-bench`` adds the first plans of fresh processes with and without it
-(:mod:`.cache_bench`).
+(:mod:`.cache`).
 
 It also plans the four-vehicle, twelve-obstacle scenario at N = 65 and compares its cold time
 with the seed's, the two timed in turn at the end of the run (:func:`time_cold_interleaved`).
@@ -34,7 +34,6 @@ Output: a table on stdout (progress on stderr), each target marked PASS or FAIL,
 from __future__ import annotations
 
 import argparse
-import dataclasses
 import datetime
 import json
 import math
@@ -54,6 +53,7 @@ from collocation_planner.bench.baselines import DEFAULT_CAP_S, slsqp_plan, textb
 from collocation_planner.bench.cache import cache_targets, format_cache, run_cache_bench
 from collocation_planner.bench.far import far_targets, format_far, run_far
 from collocation_planner.bench.fleet import fleet_targets, format_fleet, run_fleet
+from collocation_planner.bench.scenarios import with_time_limit
 from collocation_planner.problem.scenario import Pose, Scenario, load_scenario
 from collocation_planner.simulation.result import PlanResult, Progress, json_safe
 from collocation_planner.solve.planner import Planner
@@ -80,7 +80,8 @@ REFERENCE_NODES = 65
 #: Baseline cap in ``--quick`` mode [s].
 QUICK_CAP_S = 20.0
 
-#: The targets of issue #4.
+#: The speed targets: the planner against the textbook Opti baseline, its growth from N = 65
+#: to 257, a warm replan against a cold plan, four vehicles against one seed plan.
 OPTI_SPEEDUP_MIN = 20.0
 SCALING_MAX = 5.0
 WARM_RATIO_MAX = 0.2
@@ -113,7 +114,7 @@ def fleet_scenario_path() -> Path:
 
 
 def fleet_family_paths() -> tuple[Path, Path]:
-    """The 8- and 16-vehicle fleet files of issue #11."""
+    """The 8- and 16-vehicle fleet files."""
     return _config_file("fleet8_scenario.yaml"), _config_file("fleet16_scenario.yaml")
 
 
@@ -203,13 +204,6 @@ def _median_run(records: list[dict]) -> dict:
     chosen = dict(ordered[(len(ordered) - 1) // 2])
     chosen["total_s_samples"] = [r["total_s"] for r in records]
     return chosen
-
-
-def _with_time_limit(scenario: Scenario, limit_s: float) -> Scenario:
-    solver = dataclasses.replace(
-        scenario.solver, max_solve_time=max(scenario.solver.max_solve_time, limit_s)
-    )
-    return scenario.replace(solver=solver)
 
 
 def _warm_up() -> None:
@@ -375,6 +369,100 @@ def _stderr(message: str) -> None:
     print(message, file=sys.stderr, flush=True)
 
 
+def _seed_rows(
+    seed: Scenario, nodes: Sequence[int], repeats: int, baselines: bool,
+    baseline_cap_s: float, say: Callable[[str], None],
+) -> list[dict]:
+    """One row per N of the seed scenario: the planner cold and warm, and the baselines
+    (each skipped at every N above the first at which it hit ``baseline_cap_s``)."""
+    rows: list[dict] = []
+    capped_at: dict[str, int] = {}
+    for n in sorted(set(int(n) for n in nodes)):
+        scenario = seed.replace(nodes=n)
+        cold, warm = time_cold_and_warm(scenario, repeats=repeats)
+        say(
+            f"N={n:4d} cold {cold['total_s']:8.2f} s ({cold['iterations']} it, "
+            f"{cold['status']}), warm {warm['total_s']:.2f} s ({warm['iterations']} it)"
+        )
+        row: dict = {"nodes": n, "cold": cold, "warm": warm, "opti": None, "slsqp": None}
+        if baselines:
+            row.update(_baseline_records(scenario, baseline_cap_s, capped_at, say))
+        row["ratios"] = {
+            "opti_over_cold": _ratio(row["opti"], cold),
+            "slsqp_over_cold": _ratio(row["slsqp"], cold),
+            "warm_over_cold": _ratio(warm, cold),
+        }
+        rows.append(row)
+    return rows
+
+
+def _baseline_records(
+    scenario: Scenario, baseline_cap_s: float, capped_at: dict[str, int],
+    say: Callable[[str], None],
+) -> dict[str, dict]:
+    """The Opti and SLSQP records of one N; ``capped_at`` (updated) holds the N at which
+    each baseline first hit its cap."""
+    n = scenario.nodes
+    records: dict[str, dict] = {}
+    for name, method in (("opti", textbook_opti_plan), ("slsqp", slsqp_plan)):
+        if name in capped_at:
+            records[name] = {"skipped": f"capped at N = {capped_at[name]}"}
+            say(f"N={n:4d} {name} skipped (capped at N = {capped_at[name]})")
+            continue
+        record = method(scenario, baseline_cap_s)
+        records[name] = record
+        if record["capped"]:
+            capped_at[name] = n
+        say(
+            f"N={n:4d} {name} {record['total_s']:8.2f} s ({record['iterations']} it, "
+            f"{record['status']})"
+        )
+    return records
+
+
+def _fleet_comparison(
+    seed: Scenario, fleet_file: Path, fleet_nodes: int, repeats: int, baseline_cap_s: float,
+    say: Callable[[str], None],
+) -> dict:
+    """The four-vehicle scenario against the seed at ``fleet_nodes``, interleaved."""
+    four = with_time_limit(load_scenario(fleet_file), baseline_cap_s)
+    seed_cold, four_cold = time_cold_interleaved(
+        [seed.replace(nodes=fleet_nodes), four.replace(nodes=fleet_nodes)], repeats
+    )
+    say(
+        f"N={fleet_nodes:4d} four vehicles {four_cold['total_s']:8.2f} s "
+        f"({four_cold['iterations']} it, {four_cold['status']})"
+    )
+    return {
+        "nodes": fleet_nodes,
+        "scenario": str(fleet_file),
+        "vehicles": four.vehicle_count,
+        "obstacles": len(four.obstacles),
+        "seed": seed_cold,
+        "four": four_cold,
+        "ratio": _ratio(four_cold, seed_cold),
+    }
+
+
+def _scaling(rows: list[dict]) -> float | None:
+    """Cold time at N = 257 over N = 65, where both ran."""
+    small, large = _row(rows, REFERENCE_NODES), _row(rows, 257)
+    return _ratio(large["cold"], small["cold"]) if small and large else None
+
+
+def _all_targets(
+    rows: list[dict], fleet_report: dict | None, fleet_family: dict | None,
+    cache_report: dict | None, far_report: dict | None,
+) -> list[dict]:
+    """Every section's targets, the seed's and the four-vehicle comparison's first."""
+    return (
+        _targets(rows, fleet_report)
+        + (fleet_targets(fleet_family, _target) if fleet_family else [])
+        + (cache_targets(cache_report, _target) if cache_report else [])
+        + (far_targets(far_report, _target) if far_report else [])
+    )
+
+
 def run_benchmark(
     nodes: Sequence[int] = DEFAULT_NODES,
     output: Path | None = None,
@@ -404,70 +492,27 @@ def run_benchmark(
         seed_path, fleet_path: scenario files; default the ones in ``config/``.
         repeats: planner measurements per N (median reported, see
             :func:`time_cold_and_warm`); the baselines run once.
-        fleets: also run the fleet section of issue #11 (:mod:`.fleet_bench`).
+        fleets: also run the fleet section (:mod:`.fleet`).
         cache_bench: also time fresh processes' first plans, cold and with a warm NLP
-            cache, at N = 65 and 257 (:mod:`.cache_bench`).
-        far: also plan the far goals of issue #8 (:mod:`.far_bench`).
+            cache, at N = 65 and 257 (:mod:`.cache`).
+        far: also plan the far goals (:mod:`.far`).
         log: progress sink (one line per run); None for silence.
     """
     say = log or (lambda _message: None)
     seed_file = Path(seed_path) if seed_path else seed_scenario_path()
     fleet_file = Path(fleet_path) if fleet_path else fleet_scenario_path()
-    seed = _with_time_limit(load_scenario(seed_file), baseline_cap_s)
+    seed = with_time_limit(load_scenario(seed_file), baseline_cap_s)
     machine = _machine()
     _warm_up()
     started = time.perf_counter()
 
-    rows: list[dict] = []
-    capped_at: dict[str, int] = {}
-    for n in sorted(set(int(n) for n in nodes)):
-        scenario = seed.replace(nodes=n)
-        cold, warm = time_cold_and_warm(scenario, repeats=repeats)
-        say(
-            f"N={n:4d} cold {cold['total_s']:8.2f} s ({cold['iterations']} it, "
-            f"{cold['status']}), warm {warm['total_s']:.2f} s ({warm['iterations']} it)"
-        )
-        row: dict = {"nodes": n, "cold": cold, "warm": warm, "opti": None, "slsqp": None}
-        if baselines:
-            for name, method in (("opti", textbook_opti_plan), ("slsqp", slsqp_plan)):
-                if name in capped_at:
-                    row[name] = {"skipped": f"capped at N = {capped_at[name]}"}
-                    say(f"N={n:4d} {name} skipped (capped at N = {capped_at[name]})")
-                    continue
-                record = method(scenario, baseline_cap_s)
-                row[name] = record
-                if record["capped"]:
-                    capped_at[name] = n
-                say(
-                    f"N={n:4d} {name} {record['total_s']:8.2f} s ({record['iterations']} it, "
-                    f"{record['status']})"
-                )
-        row["ratios"] = {
-            "opti_over_cold": _ratio(row["opti"], cold),
-            "slsqp_over_cold": _ratio(row["slsqp"], cold),
-            "warm_over_cold": _ratio(warm, cold),
-        }
-        rows.append(row)
+    rows = _seed_rows(seed, nodes, repeats, baselines, baseline_cap_s, say)
 
     fleet_report = None
     if fleet:
-        four = _with_time_limit(load_scenario(fleet_file), baseline_cap_s)
-        seed_cold, four_cold = time_cold_interleaved(
-            [seed.replace(nodes=fleet_nodes), four.replace(nodes=fleet_nodes)], repeats
+        fleet_report = _fleet_comparison(
+            seed, fleet_file, fleet_nodes, repeats, baseline_cap_s, say
         )
-        say(
-            f"N={fleet_nodes:4d} four vehicles {four_cold['total_s']:8.2f} s "
-            f"({four_cold['iterations']} it, {four_cold['status']})"
-        )
-        fleet_report = {
-            "nodes": fleet_nodes,
-            "scenario": str(fleet_file),
-            "vehicles": four.vehicle_count,
-            "obstacles": len(four.obstacles),
-            "seed": seed_cold,
-            "four": four_cold,
-            "ratio": _ratio(four_cold, seed_cold),
-        }
 
     fleet_family = None
     if fleets:
@@ -475,7 +520,7 @@ def run_benchmark(
         fleet_family = run_fleet(
             seed.replace(nodes=REFERENCE_NODES), sixteen_path, eight_path,
             time_cold_interleaved, time_cold_and_warm,
-            lambda s: _with_time_limit(s, baseline_cap_s), repeats, say,
+            lambda s: with_time_limit(s, baseline_cap_s), repeats, say,
         )
 
     cache_report = None
@@ -485,11 +530,10 @@ def run_benchmark(
         )
     far_report = None
     if far:
-        far_report = run_far(_with_time_limit(seed.replace(nodes=REFERENCE_NODES),
+        far_report = run_far(with_time_limit(seed.replace(nodes=REFERENCE_NODES),
                                               baseline_cap_s),
                              time_cold_interleaved, repeats, say)
 
-    small, large = _row(rows, REFERENCE_NODES), _row(rows, 257)
     machine["load_average_end"] = list(os.getloadavg())
     report = {
         "schema": SCHEMA,
@@ -509,13 +553,8 @@ def run_benchmark(
         "fleets": fleet_family,
         "cache": cache_report,
         "far": far_report,
-        "scaling": {
-            "cold_257_over_65": _ratio(large["cold"], small["cold"]) if small and large else None
-        },
-        "targets": _targets(rows, fleet_report)
-        + (fleet_targets(fleet_family, _target) if fleet_family else [])
-        + (cache_targets(cache_report, _target) if cache_report else [])
-        + (far_targets(far_report, _target) if far_report else []),
+        "scaling": {"cold_257_over_65": _scaling(rows)},
+        "targets": _all_targets(rows, fleet_report, fleet_family, cache_report, far_report),
         "elapsed_s": time.perf_counter() - started,
     }
     if output is not None:
@@ -634,9 +673,7 @@ def format_report(report: dict) -> str:
         out += format_cache(report["cache"])
     if report.get("far"):
         out += format_far(report["far"])
-    issues = ["#4"] + (["#11"] if report.get("fleets") or report.get("cache") else []) + (
-        ["#8"] if report.get("far") else [])
-    out += ["", f"Targets (issue{'s' if len(issues) > 1 else ''} {', '.join(issues)})"]
+    out += ["", "Targets"]
     for t in report["targets"]:
         verdict = {True: "PASS", False: "FAIL", None: "n/a "}[t["pass"]]
         value = "-" if t["value"] is None else f"{t['value']:.3g}"
@@ -700,7 +737,7 @@ def build_parser() -> argparse.ArgumentParser:
     )
     parser.add_argument(
         "--fleet", action="store_true",
-        help="also time the fleet family of issue #11 (2-16 vehicles, warm replan, memory)",
+        help="also time the fleet family (2-16 vehicles, warm replan, memory)",
     )
     parser.add_argument(
         "--cache-bench", action="store_true",
@@ -709,7 +746,7 @@ def build_parser() -> argparse.ArgumentParser:
     )
     parser.add_argument(
         "--far", action="store_true",
-        help="also plan the far goals of issue #8 (250 m - 1 km), iterations vs the seed",
+        help="also plan the far goals (250 m - 1 km), iterations vs the seed",
     )
     parser.add_argument(
         "--seed-scenario", type=Path, default=None, metavar="YAML",

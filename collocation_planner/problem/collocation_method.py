@@ -5,17 +5,16 @@ The choice is part of the scenario (its fields ``method``, ``segments``, ``degre
 the keys ``collocation.method``, ``collocation.segments`` and ``collocation.degree`` of a
 scenario file or of the nodes' parameters); :attr:`.scenario.Scenario.collocation` is the
 :class:`CollocationMethod` that validates them. The CLI flags and the Python API may override
-it per plan (:meth:`CollocationMethod.apply`).
+it per plan (:meth:`.scenario.Scenario.with_method`).
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
-from pathlib import Path
 from typing import Any
 
 from collocation_planner.problem.parameters import MAX_NODES
-from collocation_planner.problem.scenario import Scenario, ScenarioError, load_scenario
+from collocation_planner.problem.parameters import ParameterError as ScenarioError
 
 __all__ = [
     "DEFAULT_DEGREE",
@@ -23,7 +22,6 @@ __all__ = [
     "MAX_DEGREE",
     "METHODS",
     "CollocationMethod",
-    "load_scenario_and_method",
 ]
 
 #: Transcriptions a plan can use.
@@ -92,22 +90,8 @@ class CollocationMethod:
             return f"radau, K = {self.segments}, d = {self.degree}"
         return f"hermite_simpson, N = {nodes}"
 
-    def apply(self, scenario: Scenario) -> Scenario:
-        """``scenario`` planned with this method (the method's fields replaced)."""
-        if scenario.collocation == self:
-            return scenario
-        return scenario.replace(method=self.name, segments=self.segments, degree=self.degree)
+    def nodes(self, scenario_nodes: int) -> int:
+        """State points per vehicle: N (``scenario_nodes``) for Hermite-Simpson, K d + 1
+        for Radau."""
+        return self.segments * self.degree + 1 if self.is_radau else scenario_nodes
 
-    def nodes(self, scenario: Scenario) -> int:
-        """State points per vehicle: N for Hermite-Simpson, K d + 1 for Radau."""
-        return self.segments * self.degree + 1 if self.is_radau else scenario.nodes
-
-
-def load_scenario_and_method(path: str | Path) -> tuple[Scenario, CollocationMethod]:
-    """:func:`.scenario.load_scenario` and the scenario's collocation method.
-
-    Raises:
-        ScenarioError: as ``load_scenario`` (a bad method name or size included).
-    """
-    scenario = load_scenario(path)
-    return scenario, scenario.collocation

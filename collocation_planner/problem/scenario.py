@@ -21,6 +21,7 @@ from typing import Any
 import numpy as np
 import yaml
 
+from collocation_planner.problem.collocation_method import CollocationMethod
 from collocation_planner.problem.packing import goal_packing_error
 from collocation_planner.problem.parameters import (
     MAX_NODES,
@@ -47,6 +48,7 @@ __all__ = [
     "VehicleParams",
     "Weights",
     "load_scenario",
+    "load_scenario_and_method",
     "scenario_from_parameters",
     "scenario_to_parameters",
 ]
@@ -251,13 +253,16 @@ class Scenario:
         return self.replace(starts=tuple(starts))
 
     @property
-    def collocation(self) -> Any:
+    def collocation(self) -> CollocationMethod:
         """The :class:`~.collocation_method.CollocationMethod` of ``method``, ``segments``
         and ``degree`` (the one place that validates them)."""
-        # Imported here: collocation_method builds on this module.
-        from collocation_planner.problem.collocation_method import CollocationMethod
-
         return CollocationMethod(self.method, self.segments, self.degree)
+
+    def with_method(self, method: CollocationMethod) -> Scenario:
+        """This scenario planned with ``method`` (its method fields replaced)."""
+        if self.collocation == method:
+            return self
+        return self.replace(method=method.name, segments=method.segments, degree=method.degree)
 
 
 # ---------------------------------------------------------------------------------------------
@@ -617,3 +622,13 @@ def load_scenario(path: str | Path) -> Scenario:
         hint = f"; did you mean '{closest}'?" if closest else ""
         raise ScenarioError(name, parameters[name], f"is not a known parameter{hint}")
     return scenario_from_parameters(parameters)
+
+
+def load_scenario_and_method(path: str | Path) -> tuple[Scenario, CollocationMethod]:
+    """:func:`load_scenario` and the scenario's collocation method.
+
+    Raises:
+        ScenarioError: as ``load_scenario`` (a bad method name or size included).
+    """
+    scenario = load_scenario(path)
+    return scenario, scenario.collocation

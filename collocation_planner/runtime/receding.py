@@ -2,8 +2,8 @@
 where it will be when the next plan is out, and the rest of the plan as a warm start.
 
 A replan starts from poses that move on while it solves; planning from the poses as heard
-would start every vehicle behind where it is when the new steering arrives (measured by
-issue #12: at 1 Hz and 5x time scale the final separation came out 2.18 m for 2.25). So each
+would start every vehicle behind where it is when the new steering arrives (at 1 Hz and 5x
+time scale the final separation came out short of the minimum). So each
 start is predicted forward along the followed plan by the expected latency, and the new plan
 is warm-started from the old one re-timed to begin there: with the same free final time the
 remaining time is the new final time, so the vehicles still arrive together.

@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
-from dataclasses import asdict, dataclass
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
@@ -19,7 +19,7 @@ from scipy.integrate import solve_ivp
 
 from collocation_planner.problem.dynamics import ros_rates
 from collocation_planner.problem.scenario import Circle, Pose, Scenario, VehicleParams
-from collocation_planner.simulation.result import json_safe
+from collocation_planner.simulation.result import PlanChecks
 from collocation_planner.transcriptions.steering_stream import Piece
 from collocation_planner.transcriptions.trajectory import VehiclePlan
 
@@ -55,31 +55,6 @@ class SimulatedPath:
     x: np.ndarray
     y: np.ndarray
     yaw: np.ndarray
-
-
-@dataclass(frozen=True)
-class PlanChecks:
-    """What the simulation shows about a plan.
-
-    Attributes:
-        goal_reached: every simulated vehicle ends inside the goal circle (within
-            ``GOAL_TOLERANCE``).
-        min_obstacle_clearance: smallest distance from a simulated position to an obstacle's
-            surface (its ``radius``; the margin is not subtracted) [m]; +inf without obstacles.
-        min_separation: smallest centre distance between two simulated vehicles where the
-            separation applies (outside ``separation_release_radius``) [m]; +inf for one
-            vehicle.
-        max_plan_deviation: largest distance between simulated and planned positions [m].
-    """
-
-    goal_reached: bool
-    min_obstacle_clearance: float
-    min_separation: float
-    max_plan_deviation: float
-
-    def to_dict(self) -> dict:
-        """JSON-ready dict (infinite values become None)."""
-        return json_safe(asdict(self))
 
 
 def integrate_fleet(

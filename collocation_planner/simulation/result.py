@@ -1,22 +1,22 @@
-"""What a plan reports: :class:`PlanResult` at the end, :class:`Progress` on the way, and
-:func:`json_safe`, the one conversion of them (and of every other report) to strict JSON."""
+"""What a plan reports: :class:`PlanResult` at the end (with the simulation's
+:class:`PlanChecks`), :class:`Progress` on the way, and :func:`json_safe`, the one conversion
+of them (and of every other report) to strict JSON."""
 
 from __future__ import annotations
 
 import math
 import time
 from collections.abc import Mapping
-from dataclasses import dataclass, field
+from dataclasses import asdict, dataclass, field
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 if TYPE_CHECKING:
     from collocation_planner.problem.scenario import Scenario
-    from collocation_planner.simulation.replay import PlanChecks
     from collocation_planner.transcriptions.trajectory import VehiclePlan
 
-__all__ = ["STAGES", "PlanResult", "Progress", "json_safe"]
+__all__ = ["STAGES", "PlanChecks", "PlanResult", "Progress", "json_safe"]
 
 #: The stages of a plan, in the order a cold plan runs them (:attr:`Progress.stage`):
 #: building the initial guesses, solving them on the coarse mesh, the full-mesh solves, and
@@ -41,6 +41,31 @@ def json_safe(value: Any) -> Any:
     if isinstance(value, (float, np.floating)):
         return float(value) if math.isfinite(value) else None
     return value
+
+
+@dataclass(frozen=True)
+class PlanChecks:
+    """What the simulation shows about a plan.
+
+    Attributes:
+        goal_reached: every simulated vehicle ends inside the goal circle (within
+            ``simulation.replay.GOAL_TOLERANCE``).
+        min_obstacle_clearance: smallest distance from a simulated position to an obstacle's
+            surface (its ``radius``; the margin is not subtracted) [m]; +inf without obstacles.
+        min_separation: smallest centre distance between two simulated vehicles where the
+            separation applies (outside ``separation_release_radius``) [m]; +inf for one
+            vehicle.
+        max_plan_deviation: largest distance between simulated and planned positions [m].
+    """
+
+    goal_reached: bool
+    min_obstacle_clearance: float
+    min_separation: float
+    max_plan_deviation: float
+
+    def to_dict(self) -> dict:
+        """JSON-ready dict (infinite values become None)."""
+        return json_safe(asdict(self))
 
 
 @dataclass(frozen=True)
@@ -156,7 +181,7 @@ class PlanResult:
                 self.degree if self.degree is not None else 3)
 
     def to_dict(self) -> dict:
-        """The RESULT.json document (issue #2); NaN and inf become None."""
+        """The RESULT.json document (the CLI's ``--output``); NaN and inf become None."""
         return json_safe(
             {
                 "success": self.success,

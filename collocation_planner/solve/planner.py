@@ -43,6 +43,7 @@ from collocation_planner.solve.continuation import (
     fleet_margins,
     tie_broken,
 )
+from collocation_planner.solve.radau_start import on_radau_points, radau_candidates
 from collocation_planner.solve.refinement import refine, retimed_multipliers
 from collocation_planner.solve.screening import (
     COARSE_NODES,
@@ -65,7 +66,6 @@ from collocation_planner.transcriptions.mesh import (
     turning_radius,
 )
 from collocation_planner.transcriptions.nlp_cache import NlpCache
-from collocation_planner.transcriptions.radau.start import on_radau_points, radau_candidates
 from collocation_planner.transcriptions.radau.transcription import (
     RadauShape,
     RadauTranscription,
@@ -269,7 +269,7 @@ class Planner:
 
     def _effective(self, scenario: Scenario) -> Scenario:
         """``scenario`` with this Planner's method, if it has one."""
-        return scenario if self.method is None else self.method.apply(scenario)
+        return scenario if self.method is None else scenario.with_method(self.method)
 
     def shape_for(self, scenario: Scenario) -> ProblemShape | RadauShape:
         """The NLP shape this Planner builds for ``scenario`` (:func:`scenario_shape` of it
@@ -409,7 +409,9 @@ class Planner:
                 method and sizes.
         """
         # From here on the scenario carries the method it is planned with.
-        scenario = self._effective(scenario) if method is None else method.apply(scenario)
+        scenario = (
+            self._effective(scenario) if method is None else scenario.with_method(method)
+        )
         started = time.perf_counter()
         self._session = session = Session(
             started=started,
