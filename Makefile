@@ -76,11 +76,11 @@ solve: setup
 		--output $(OUT)/seed_result.json --plot $(OUT)/seed.png
 
 test: build
-	$(BIN)/ruff check collocation_planner test scripts
+	$(BIN)/ruff check collocation_planner test scripts tools
 	$(ROS_ENV) $(BIN)/python -m pytest test -q -p no:cacheprovider $(PYTEST_ARGS)
 
 lint: setup
-	$(BIN)/ruff check collocation_planner test scripts
+	$(BIN)/ruff check collocation_planner test scripts tools
 
 # Every figure and table under docs/ that the README shows, made again by the code it
 # describes (so that none outlives it).

@@ -34,9 +34,12 @@ from typing import Any
 import numpy as np
 
 REPO = Path(__file__).resolve().parent.parent
-# The package from this checkout (the client side); its process helpers are the end-to-end
-# tests' own, so both start nodes the same way.
+# The package from this checkout (the client side), and the process helpers of the
+# end-to-end tests (tools/ros_harness.py), so that both start nodes the same way.
 sys.path.insert(0, str(REPO))
+sys.path.insert(0, str(REPO / "tools"))
+
+import ros_harness as harness  # noqa: E402
 
 from collocation_planner.problem.scenario import (  # noqa: E402
     Circle,
@@ -46,7 +49,6 @@ from collocation_planner.problem.scenario import (  # noqa: E402
     load_scenario,
     read_parameters_file,
 )
-from collocation_planner.ros import testing as harness  # noqa: E402
 
 ACTION = "/collocation_planner/plan_paths"
 STAGE_NAMES = ("route search", "coarse screening", "fine solve", "verification")

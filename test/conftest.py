@@ -1,23 +1,54 @@
 """Shared fixtures: the shipped scenarios and one Planner per test session (build once).
 
-Tests that need ROS 2 (rclpy, message types, node processes) carry the ``ros`` marker, so
-``pytest -m "not ros"`` runs the ROS-free core alone.
+Tests by tier (markers registered in ``pytest.ini``):
+
+* ``ros``: needs ROS 2 (rclpy, message types, node processes). A module marked ``ros`` as a
+  whole (``pytestmark = pytest.mark.ros``) imports messages at its top, so where rclpy is not
+  installed it is skipped before it is imported, with the reason; a single ``ros`` test
+  elsewhere is skipped when it would run. ``pytest -m "not ros"`` runs the ROS-free core.
+* ``slow``: more than about 20 s here; ``pytest -m "not slow"`` is the quick pass.
 """
 
 from __future__ import annotations
 
+import importlib.util
+import sys
 from pathlib import Path
+from typing import Any
 
 import pytest
 
 from collocation_planner.problem.scenario import Scenario, load_scenario
 from collocation_planner.solve.planner import Planner
 
-CONFIG = Path(__file__).resolve().parent.parent / "config"
+ROOT = Path(__file__).resolve().parent.parent
+CONFIG = ROOT / "config"
+# The node-process harness the tests share with scripts/closed_loop.py (``import ros_harness``).
+sys.path.insert(0, str(ROOT / "tools"))
+
+#: ROS 2 is installed (its Python client library can be found).
+ROS_INSTALLED = importlib.util.find_spec("rclpy") is not None
+NO_ROS = "needs ROS 2: rclpy is not installed"
+#: How a test module marks itself ``ros`` as a whole.
+_ROS_MODULE_MARK = "pytestmark = pytest.mark.ros"
 
 
-def pytest_configure(config: pytest.Config) -> None:
-    config.addinivalue_line("markers", "ros: needs ROS 2 (rclpy, messages, node processes)")
+class _SkippedModule(pytest.Module):
+    """A ROS test module where ROS is missing: reported skipped, never imported."""
+
+    def collect(self) -> list[pytest.Item]:
+        raise pytest.skip.Exception(f"{self.path.name} {NO_ROS}")
+
+
+def pytest_pycollect_makemodule(module_path: Path, parent: pytest.Collector) -> Any:
+    if ROS_INSTALLED or _ROS_MODULE_MARK not in module_path.read_text(encoding="utf-8"):
+        return None
+    return _SkippedModule.from_parent(parent, path=module_path)
+
+
+def pytest_runtest_setup(item: pytest.Item) -> None:
+    if not ROS_INSTALLED and item.get_closest_marker("ros") is not None:
+        pytest.skip(NO_ROS)
 
 
 @pytest.fixture(scope="session")

@@ -9,9 +9,9 @@ import sys
 from pathlib import Path
 
 import pytest
+import ros_harness as harness
 
 from collocation_planner.problem.scenario import load_scenario
-from collocation_planner.ros import testing as harness
 
 #: Needs ROS 2 (rclpy, messages): deselect with -m "not ros".
 pytestmark = pytest.mark.ros

@@ -10,13 +10,13 @@ from pathlib import Path
 from typing import Any
 
 import pytest
+import ros_harness as harness
 from action_msgs.msg import GoalStatus
 from geometry_msgs.msg import PoseStamped
 from nav_msgs.msg import Path as PathMsg
 from trajectory_msgs.msg import JointTrajectory
 
 from collocation_planner.problem.scenario import Pose
-from collocation_planner.ros import testing as harness
 from collocation_planner.ros.conversions import (
     duration_to_seconds,
     path_to_arrays,

@@ -12,12 +12,12 @@ from typing import Any
 
 import numpy as np
 import pytest
+import ros_harness as harness
 from builtin_interfaces.msg import Time
 from geometry_msgs.msg import PoseStamped
 from std_msgs.msg import String
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 
-from collocation_planner.ros import testing as harness
 from collocation_planner.ros.conversions import (
     ConversionError,
     duration_to_seconds,
@@ -88,7 +88,6 @@ class Graph(harness.NodeGroup):
     """Simulator and planner (collocation.method radau) processes and the test node."""
 
     def __init__(self, tmp: Path) -> None:
-        self.answers: dict[str, dict[str, Any]] = {}
         super().__init__(tmp, 113, "radau_test", planner=RADAU,
                          simulator={"time_scale": TIME_SCALE, "rate": 100.0})
 
@@ -156,11 +155,23 @@ def test_the_node_plans_with_radau_and_the_simulator_drives_its_interpolant(
         assert all(len(p.accelerations) == 1 for p in stream.points)
         times = [duration_to_seconds(p.time_from_start) for p in stream.points]
         assert times[0] == 0.0 and times[-1] == pytest.approx(answer["final_time"], abs=1e-6)
-    graph.answers["radau"] = {"deviation": _deviations(graph, answer, report), **answer}
-    assert graph.answers["radau"]["deviation"] < 0.02
+    assert _deviations(graph, answer, report) < 0.02
 
 
-def test_set_parameters_switch_the_method_and_the_next_plan_uses_it(graph: Graph) -> None:
+@pytest.fixture
+def method_restored(graph: Graph) -> Iterator[Graph]:
+    """The planner's collocation parameters put back as RADAU has them after the test."""
+    try:
+        yield graph
+    finally:
+        for name in ("collocation.method", "collocation.segments", "collocation.degree"):
+            assert graph.set(name, RADAU[name]).successful
+
+
+def test_set_parameters_switch_the_method_and_the_next_plan_uses_it(
+    method_restored: Graph,
+) -> None:
+    graph = method_restored
     assert graph.set("collocation.method", "hermite_simpson").successful
     answer, report = graph.plan_and_replay()
     assert (answer["method"], answer["nodes"]) == ("hermite_simpson", 65)
@@ -178,8 +189,7 @@ def test_set_parameters_switch_the_method_and_the_next_plan_uses_it(graph: Graph
     radau = _deviations(graph, answer, report)
     # The seed: Hermite-Simpson's N = 65 cubics ~2e-4 m, Radau's 49 points ~6e-3 m (its
     # polynomials are a coarser model of the motion there: docs/performance.md).
-    print(f"simulator deviation: hermite_simpson {hermite:.2e} m, radau 16x3 "
-          f"{graph.answers['radau']['deviation']:.2e} m, radau 12x4 {radau:.2e} m")
+    print(f"simulator deviation: hermite_simpson {hermite:.2e} m, radau 12x4 {radau:.2e} m")
     assert max(hermite, radau) < 0.02
     graph.alive()
 

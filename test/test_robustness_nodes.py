@@ -31,6 +31,7 @@ from typing import Any
 
 import numpy as np
 import pytest
+import ros_harness as harness
 import yaml
 from builtin_interfaces.msg import Duration
 from geometry_msgs.msg import PoseStamped
@@ -42,7 +43,6 @@ from visualization_msgs.msg import Marker, MarkerArray
 
 from collocation_planner.problem.scenario import MAX_OBSTACLES, Pose
 from collocation_planner.ros import planner_inputs
-from collocation_planner.ros import testing as harness
 from collocation_planner.ros.conversions import (
     path_to_arrays,
     pose_to_msg,
@@ -150,7 +150,6 @@ class Group(harness.NodeGroup):
     def __init__(self, tmp: Path, salt: int, params_file: Path, planner: Mapping[str, Any],
                  simulator: Mapping[str, Any] | None) -> None:
         self._publishers: dict[str, Any] = {}
-        self.answers: dict[str, Any] = {}  # what one test leaves for a later one of its class
         super().__init__(tmp, salt, f"robustness_{salt}", params_file, planner, simulator,
                          with_simulator=simulator is not None)
 
@@ -261,6 +260,33 @@ def world(tmp_path_factory: pytest.TempPathFactory) -> Iterator[World]:
         group.close()
 
 
+def set_planner_parameters(world: World, values: Mapping[str, Any]) -> None:
+    """Set the planner's parameters in ``values``' order (each step a valid world)."""
+    for name, value in values.items():
+        assert harness.set_parameter(world.test, "collocation_planner", name, value).successful
+
+
+@pytest.fixture
+def good_plan(world: World) -> dict[str, Any]:
+    """A successful plan of the world as it is (vehicles at their starts), made for the test
+    that asks: the latest plan the planner latched."""
+    world.reset()
+    answer = world.plan()
+    assert answer["success"], answer
+    return answer
+
+
+@pytest.fixture
+def infeasible(world: World, good_plan: dict[str, Any]) -> Iterator[dict[str, Any]]:
+    """The planner's world made INFEASIBLE (at N = 65 Ipopt needs ~990 iterations, several
+    seconds, to say so) after ``good_plan``, which it yields; FEASIBLE again afterwards."""
+    set_planner_parameters(world, INFEASIBLE)
+    try:
+        yield good_plan
+    finally:
+        set_planner_parameters(world, FEASIBLE)
+
+
 class TestWorld:
     def test_bad_poses_are_refused_naming_field_and_value_and_the_plan_uses_good_ones(
         self, world: World
@@ -307,7 +333,6 @@ class TestWorld:
                         if abs(stamp_to_seconds(m.header.stamp) - answer["plan_stamp"]) < 1e-6)
             _, x, y, _ = path_to_arrays(path)
             assert (x[0], y[0]) == pytest.approx((start.x, start.y), abs=1e-9)
-        world.answers["good"] = answer
         # The next answer reports only what was refused since this one.
         assert "rejected_inputs" in answer
         world.alive()
@@ -402,10 +427,10 @@ class TestWorld:
         world.alive()
 
     def test_overlapping_obstacles_are_planned_around_and_replayed_clear(
-        self, world: World
+        self, world: World, good_plan: dict[str, Any]
     ) -> None:
+        good = good_plan
         world.reset()
-        good = world.answers["good"]
         path = next(m for m in world.test.received("/rover1/plan")
                     if abs(stamp_to_seconds(m.header.stamp) - good["plan_stamp"]) < 1e-6)
         _, x, y, _ = path_to_arrays(path)
@@ -424,7 +449,6 @@ class TestWorld:
         for name in world.names:
             assert report["vehicles"][name]["min_obstacle_clearance"] >= -1e-3, report
             assert report["vehicles"][name]["inside_goal"], report
-        world.answers["good"] = answer
         world.markers(delete_all("pair"))
 
     def test_a_pose_of_an_unknown_vehicle_is_ignored_and_logged_once(self, world: World) -> None:
@@ -496,16 +520,12 @@ class TestWorld:
         world.alive()
 
     def test_an_infeasible_problem_names_the_violated_constraints_and_keeps_the_last_plan(
-        self, world: World
+        self, world: World, infeasible: dict[str, Any]
     ) -> None:
+        good = infeasible
         world.reset()
-        good = world.answers["good"]
         # Two vehicles 2.25 m apart cannot both end in the free cap of the goal circle
-        # (INFEASIBLE), which no up-front check can prove. At N = 65 Ipopt takes about 990
-        # iterations (several seconds) to say so: long enough for the time limit, cancel and
-        # kill tests below, which keep this world.
-        for name, value in INFEASIBLE.items():
-            assert harness.set_parameter(world.test, "collocation_planner", name, value).successful
+        # (INFEASIBLE), which no up-front check can prove.
         answer = world.plan()
         assert not answer["success"], answer
         assert answer["status"] not in ("timeout", "cancelled", "error"), answer
@@ -517,8 +537,10 @@ class TestWorld:
             assert world.latched_plan_stamp(name) == pytest.approx(good["plan_stamp"])
         world.alive()
 
-    def test_max_solve_time_ends_a_long_solve_with_timeout(self, world: World) -> None:
-        # Still infeasible (INFEASIBLE): unlimited, Ipopt takes ~990 iterations.
+    def test_max_solve_time_ends_a_long_solve_with_timeout(
+        self, world: World, infeasible: dict[str, Any]
+    ) -> None:
+        # Unlimited, Ipopt takes ~990 iterations to call INFEASIBLE infeasible.
         assert harness.set_parameter(world.test, "collocation_planner", "max_solve_time",
                              0.3).successful
         try:
@@ -530,7 +552,9 @@ class TestWorld:
         assert "max_solve_time = 0.3 s" in answer["error"], answer
         assert answer["wall_time_s"] >= 0.3
 
-    def test_cancel_aborts_a_running_solve_within_a_second(self, world: World) -> None:
+    def test_cancel_aborts_a_running_solve_within_a_second(
+        self, world: World, infeasible: dict[str, Any]
+    ) -> None:
         world.test.clear(PROGRESS)
         call = world.test.call_trigger_async(PLAN, 10.0)
         # Well into the (infeasible, long) solve.
@@ -546,17 +570,16 @@ class TestWorld:
         assert ok and ack["status"] == "cancel_requested", ack
         assert not ok_plan and answer["status"] == "cancelled", answer
         assert latency < 1.0, latency
-        world.answers["cancel_latency"] = latency
         print(f"cancel latency {latency:.3f} s")
         world.alive()
 
     def test_a_solver_process_killed_mid_solve_is_answered_and_the_next_call_plans(
-        self, world: World
+        self, world: World, infeasible: dict[str, Any]
     ) -> None:
-        good = world.answers["good"]
+        good = infeasible
         victim = solver_pid(world.planner)
         world.test.clear(PROGRESS)
-        call = world.test.call_trigger_async(PLAN, 30.0)  # still infeasible: a long solve
+        call = world.test.call_trigger_async(PLAN, 30.0)  # infeasible: a long solve
         harness.wait_until(
             lambda: any(json.loads(m.data)["iteration"] >= 5
                         for m in world.test.received(PROGRESS)),
@@ -568,9 +591,7 @@ class TestWorld:
         assert "solver process was killed by signal 9" in answer["error"], answer
         for name in world.names:
             assert world.latched_plan_stamp(name) == pytest.approx(good["plan_stamp"])
-        for name in INFEASIBLE:
-            assert harness.set_parameter(world.test, "collocation_planner", name,
-                                 FEASIBLE[name]).successful
+        set_planner_parameters(world, FEASIBLE)
         world.reset()
         answer = world.plan()
         assert answer["success"], answer
@@ -897,7 +918,6 @@ class TestCrowd:
         assert len(planned) + len(busy) == 5, answers
         assert planned, answers
         assert all("busy" in a["error"] and "cancel" in a["error"] for a in busy)
-        crowd.answers["quiet"] = planned[0]  # a cold solve with no poses flowing
         # The node still serves.
         answer = crowd.plan()
         assert answer["success"], answer
@@ -943,11 +963,9 @@ class TestCrowd:
             assert latency[name] < 0.5, latency
         final = crowd.plan()
         assert final["success"], final
-        # No pose of this group came before the pump's.
-        quiet, loud = crowd.answers["quiet"]["solve_time_s"], answer["solve_time_s"]
         print(f"poses in all: sent {sum(pump.sent.values())}, received "
-              f"{sum(final['poses_received'].values())}; cold solve {loud:.2f} s under the "
-              f"flood, {quiet:.2f} s without ({loud / quiet:.1f}x)")
+              f"{sum(final['poses_received'].values())}; cold solve "
+              f"{answer['solve_time_s']:.2f} s under the flood")
         assert after - before < 20.0, (before, after)
         crowd.alive()
 

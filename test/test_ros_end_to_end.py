@@ -21,6 +21,7 @@ from typing import Any
 
 import numpy as np
 import pytest
+import ros_harness as harness
 import yaml
 from builtin_interfaces.msg import Time
 from geometry_msgs.msg import PoseStamped
@@ -30,7 +31,6 @@ from trajectory_msgs.msg import JointTrajectory
 from visualization_msgs.msg import Marker, MarkerArray
 
 from collocation_planner.problem.scenario import Pose
-from collocation_planner.ros import testing as harness
 from collocation_planner.ros.conversions import (
     duration_to_seconds,
     path_to_arrays,

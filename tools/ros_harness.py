@@ -1,5 +1,9 @@
 """Helpers for tests and scripts that run the nodes as real processes and talk to them.
 
+It lives in the source checkout, not in the installed package: it falls back on this
+checkout's ``install/``. ``test/conftest.py`` and ``scripts/closed_loop.py`` put this folder
+on ``sys.path`` (``import ros_harness``).
+
 * :func:`ros_environment` pins DDS discovery to this machine: ``ROS_AUTOMATIC_DISCOVERY_RANGE
   =LOCALHOST``, an explicit ``ROS_DOMAIN_ID``, no ``ROS_LOCALHOST_ONLY``. The test process
   itself must run with the same values before it calls ``rclpy.init`` (:func:`pin_discovery`).
@@ -31,7 +35,7 @@ from typing import Any
 
 PACKAGE = "collocation_planner"
 #: The source checkout this module lives in (its install/ is the fallback prefix).
-REPO = Path(__file__).resolve().parents[2]
+REPO = Path(__file__).resolve().parents[1]
 DEFAULT_PREFIX = REPO / "install" / PACKAGE
 _MARKER = Path("share") / "ament_index" / "resource_index" / "packages" / PACKAGE
 
