@@ -1,12 +1,16 @@
 from glob import glob
+from pathlib import Path
+from xml.etree import ElementTree
 
 from setuptools import find_packages, setup
 
 package_name = "collocation_planner"
+# package.xml is the one place the version is written (ROS tools read it there).
+version = ElementTree.parse(Path(__file__).resolve().parent / "package.xml").findtext("version")
 
 setup(
     name=package_name,
-    version="0.1.0",
+    version=version,
     packages=find_packages(exclude=["test"]),
     data_files=[
         ("share/ament_index/resource_index/packages", ["resource/" + package_name]),
@@ -20,7 +24,6 @@ setup(
     maintainer_email="maintainers@collocation-planner.invalid",
     description="Multi-vehicle minimum-time collocation planner with a closed-loop simulator",
     license="Apache-2.0",
-    tests_require=["pytest"],
     entry_points={
         "console_scripts": [
             "planner_node = collocation_planner.ros.main:planner_node",

@@ -108,7 +108,6 @@ def test_bench_subcommand_takes_its_own_options(tmp_path):
     assert [row["nodes"] for row in report["rows"]] == [21]
 
 
-
 def test_solve_cache_flags(tmp_path):
     """--cache DIR keeps the built NLPs for the next call, which plans the same; --no-cache
     writes nothing even when the environment names a folder."""

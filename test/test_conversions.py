@@ -49,8 +49,6 @@ pytestmark = pytest.mark.ros
 STAMP = Time(sec=1000, nanosec=900_000_000)
 
 
-
-
 def _cylinder(ns: str, marker_id: int, x: float, y: float, diameter: float) -> Marker:
     marker = Marker(ns=ns, id=marker_id, type=Marker.CYLINDER, action=Marker.ADD)
     marker.pose.position.x = x

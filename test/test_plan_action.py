@@ -66,7 +66,6 @@ class Action(harness.NodeGroup):
         return stamp_to_seconds(paths[-1].header.stamp) if paths else None
 
 
-
 @pytest.fixture(scope="module")
 def action(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Action]:
     yield from harness.module_group(Action(tmp_path_factory.mktemp("plan_action")))

@@ -122,7 +122,6 @@ class Graph(harness.NodeGroup):
         assert not harness.traceback_in(self.planner.log())
 
 
-
 @pytest.fixture(scope="module")
 def graph(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Graph]:
     yield from harness.module_group(Graph(tmp_path_factory.mktemp("radau_node")))

@@ -67,8 +67,6 @@ NODES = 21
 # ---------------------------------------------------------------------------------------------
 
 
-
-
 def python_pid(process: harness.NodeProcess) -> int:
     """The pid of the node's Python interpreter (the wheels re-exec in place; a child that
     runs the executable would be it otherwise)."""
@@ -198,7 +196,6 @@ class Group(harness.NodeGroup):
             lambda: process.log() if process.log().count(needle) >= times else None,
             timeout, what=f"'{needle}' {times} x in the {process.executable} log",
         )
-
 
 
 # ---------------------------------------------------------------------------------------------

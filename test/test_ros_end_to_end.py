@@ -97,7 +97,6 @@ class Graph(harness.NodeGroup):
         harness.publish_until_logged(publisher, msg, [self.planner, self.simulator], needle)
 
 
-
 @pytest.fixture(scope="module")
 def graph(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Graph]:
     yield from harness.module_group(Graph(tmp_path_factory.mktemp("ros_e2e")))

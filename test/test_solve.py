@@ -304,6 +304,7 @@ def test_warm_replan_starts_from_the_margins_its_predecessor_needed(seed_scenari
     scenario = seed_scenario.replace(nodes=37)
     planner = Planner()
     cold_solves, warm_solves = [], []
+
     def solves(into):
         return lambda p: into.append(p) if p.is_iteration and p.iteration == 0 else None
 

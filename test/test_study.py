@@ -21,7 +21,12 @@ from collocation_planner.analysis.study import (  # noqa: E402
     run_weight_study,
     write_study,
 )
-from collocation_planner.problem.scenario import Circle, Pose, Scenario, ScenarioError  # noqa: E402
+from collocation_planner.problem.scenario import (  # noqa: E402
+    Circle,
+    Pose,
+    Scenario,
+    ScenarioError,
+)
 from collocation_planner.solve.planner import Planner  # noqa: E402
 
 #: One vehicle that must steer around one obstacle to reach the goal: ~0.2 s per plan.

@@ -24,8 +24,6 @@ from collocation_planner.transcriptions.trajectory import VehiclePlan
 STAMP_NS = 1000_900_000_000
 
 
-
-
 def _command(plan: VehiclePlan) -> SteeringCommand:
     return SteeringCommand(STAMP_NS, plan.t, plan.steering)
 

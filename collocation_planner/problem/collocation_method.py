@@ -94,4 +94,3 @@ class CollocationMethod:
         """State points per vehicle: N (``scenario_nodes``) for Hermite-Simpson, K d + 1
         for Radau."""
         return self.segments * self.degree + 1 if self.is_radau else scenario_nodes
-

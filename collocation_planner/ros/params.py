@@ -236,4 +236,3 @@ def warn_unknown_keys(node: Node, args: Sequence[str]) -> None:
         for name, closest in unknown_keys(names):
             hint = f"; did you mean '{closest}'?" if closest else ""
             node.get_logger().warning(f"{path}: unknown parameter '{name}' ignored{hint}")
-

@@ -81,6 +81,7 @@ def simpson_defect(q0: Any, q1: Any, dq0: Any, dq_mid: Any, dq1: Any, h: Any) ->
     ``dq_mid``, the dynamics evaluated at the cubic's midpoint state."""
     return q1 - q0 - h / 6 * (dq0 + 4 * dq_mid + dq1)
 
+
 def _per_row(value: float | np.ndarray, rows: int) -> np.ndarray:
     """One value per vehicle as a (vehicles, 1) column, to broadcast over nodes."""
     return np.broadcast_to(np.asarray(value, dtype=float).reshape(-1), (rows,))[:, None]
