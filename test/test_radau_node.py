@@ -218,9 +218,9 @@ def test_too_many_radau_points_are_refused_and_the_node_still_plans(graph: Graph
         assert "'collocation.segments' = 128" in result.reason, result.reason
         assert "1153 state points" in result.reason, result.reason
     finally:
-        assert graph.set("collocation.degree", 4).successful
+        assert graph.set("collocation.degree", RADAU["collocation.degree"]).successful
     answer, report = graph.plan_and_replay()
-    assert (answer["method"], answer["segments"], answer["degree"]) == ("radau", 12, 4)
+    assert (answer["method"], answer["segments"], answer["degree"]) == ("radau", 16, 3)
     _deviations(graph, answer, report)
     graph.alive()
 
@@ -235,7 +235,7 @@ def test_the_action_result_says_which_method_planned(graph: Graph) -> None:
     _, result = call.result(120.0)
     assert result.error_code == PlanPaths.Result.NONE, result.error_msg
     assert (result.method, result.nodes, result.segments, result.degree) == (
-        "radau", 49, 12, 4)
+        "radau", 49, 16, 3)
     assert all(len(p.accelerations) == 1 for p in result.steering[0].points)
 
 

@@ -522,8 +522,9 @@ class TestWorld:
         good = infeasible
         world.reset()
         # Two vehicles 2.25 m apart cannot both end in the free cap of the goal circle
-        # (INFEASIBLE), which no up-front check can prove.
-        answer = world.plan()
+        # (INFEASIBLE), which no up-front check can prove. Ipopt needs ~990 iterations to say
+        # so: several seconds alone, near a minute on a loaded machine.
+        answer = world.plan(timeout=4 * SOLVE_TIMEOUT)
         assert not answer["success"], answer
         assert answer["status"] not in ("timeout", "cancelled", "error"), answer
         assert answer["status"] in answer["error"], "Ipopt's status is named"
