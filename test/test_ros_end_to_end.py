@@ -56,7 +56,6 @@ class Graph(harness.NodeGroup):
     """The two node processes, the test node and what it has collected."""
 
     def __init__(self, tmp: Path) -> None:
-        self.answers: dict[str, dict[str, Any]] = {}
         super().__init__(tmp, 31, "e2e_test",
                          simulator={"time_scale": TIME_SCALE, "rate": POSE_RATE})
 
@@ -155,7 +154,6 @@ def test_seed_plan_replays_inside_the_goal_clear_and_on_the_plan(graph: Graph) -
     assert all(len(v["x"]) == answer["nodes"] for v in answer["vehicles"])
     assert answer["start_sources"] == {name: "pose" for name in graph.names}
     assert answer["checks"]["goal_reached"]
-    graph.answers["seed"] = answer
 
     # Poses kept arriving while the solver thread worked: more had come by the answer than
     # when Ipopt's first iteration was reported.
@@ -215,8 +213,16 @@ def test_the_installed_rviz_view_shows_topics_the_nodes_publish_with_compatible_
     assert "collocation_planner" in {info.node_name for info in listeners}
 
 
+def good_plan(graph: Graph) -> dict[str, Any]:
+    """A plan of the world as it stands, from the starts, made by the test that needs one."""
+    graph.reset_simulator()
+    answer = graph.plan()
+    assert answer["success"], answer
+    return answer
+
+
 def test_replan_respects_a_moved_obstacle_and_a_moved_goal(graph: Graph) -> None:
-    seed = graph.answers["seed"]
+    seed = good_plan(graph)
     old = {name: graph.latest(f"/{name}/plan", seed["plan_stamp"]) for name in graph.names}
     graph.reset_simulator()
     # Put obstacle 4 on rover1's planned path, halfway, and move the goal 3 m.
@@ -250,13 +256,12 @@ def test_replan_respects_a_moved_obstacle_and_a_moved_goal(graph: Graph) -> None
                                      planned=True)
     assert report["goal"] == {"x": goal[0], "y": goal[1], "radius": goal[2]}
     _check_report(graph, report)
-    graph.answers["moved"] = graph.answers["last_good"] = answer
 
 
 def test_a_typed_moving_obstacle_is_planned_around_in_time(graph: Graph) -> None:
     from collocation_planner_msgs.msg import Obstacle, ObstacleArray
 
-    moved = graph.answers["moved"]
+    moved = good_plan(graph)
     graph.reset_simulator()
     # A disc that comes down at 0.1 m/s onto rover1's last plan and is on it at its middle:
     # only a plan that knows when it will be there can keep clear of it.
@@ -284,11 +289,10 @@ def test_a_typed_moving_obstacle_is_planned_around_in_time(graph: Graph) -> None
     for name in graph.names:
         pt, px, py, _ = path_to_arrays(graph.latest(f"/{name}/plan", answer["plan_stamp"]))
         assert clearance(px, py, pt) >= -1e-3, name
-    graph.answers["last_good"] = answer
 
 
 def test_cancel_stops_a_solve_and_the_last_good_plan_stays_latched(graph: Graph) -> None:
-    good = graph.answers["last_good"]
+    good = good_plan(graph)
     graph.reset_simulator()
     # A cold seed plan is over in a fraction of a second, before a cancel could reach it. The
     # goal circle (18.5, 15.5), radius 1.15 m, passes the packing bound (1.125 m for two
