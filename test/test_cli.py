@@ -7,6 +7,7 @@ import sys
 import time
 from pathlib import Path
 
+import pytest
 import yaml
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -108,6 +109,7 @@ def test_bench_subcommand_takes_its_own_options(tmp_path):
     assert [row["nodes"] for row in report["rows"]] == [21]
 
 
+@pytest.mark.slow
 def test_solve_cache_flags(tmp_path):
     """--cache DIR keeps the built NLPs for the next call, which plans the same; --no-cache
     writes nothing even when the environment names a folder."""

@@ -30,6 +30,7 @@ def _closed_loop(tmp: Path, salt: int, *options: str) -> tuple[int, dict]:
     return done.returncode, report
 
 
+@pytest.mark.slow
 def test_the_disturbed_fleet_misses_open_loop_and_arrives_when_replanned(
     tmp_path: Path,
 ) -> None:

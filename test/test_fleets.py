@@ -166,6 +166,7 @@ def test_eight_vehicles_replan_warm_after_their_starts_moved_back(eight):
     assert warm.iterations <= cold.iterations / 2
 
 
+@pytest.mark.slow
 def test_sixteen_vehicles_replan_warm_after_their_starts_moved_back():
     # Every start 0.5 m back: with WARM_OPTIONS alone the first 35 steps barely moved the
     # start's defect, the warm cap sent the replan to a cold plan (139 iterations in all);
@@ -289,6 +290,7 @@ def test_a_large_fleet_watches_only_the_pairs_that_come_near(eight):
     assert Planner().shape_for(eight).watched_pairs == ()
 
 
+@pytest.mark.slow
 def test_a_plan_the_watched_pairs_cannot_verify_is_planned_again_with_every_pair(
     monkeypatch,
 ):
@@ -332,6 +334,7 @@ def test_a_large_fleet_with_no_route_fails_as_no_route():
     assert result.status == "no_route", result.message
 
 
+@pytest.mark.slow
 def test_a_warm_replan_solves_on_the_rows_its_warm_start_was_planned_with(monkeypatch):
     # The moved starts' own guess watches other rows than the cold plan's NLP: the warm
     # replan still solves on the cold plan's NLP (its multipliers fit no other), warm.

@@ -94,6 +94,7 @@ def test_a_fresh_process_plans_from_the_cache_an_earlier_one_filled(filled, smal
     assert (record["iterations"], record["final_time"]) == (cold.iterations, cold.final_time)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("damage", ["truncate", "flip", "header", "no library"])
 def test_a_damaged_entry_is_ignored_and_rebuilt(filled, small, damage):
     shape = problem_shape(small)
@@ -119,6 +120,7 @@ def test_a_damaged_entry_is_ignored_and_rebuilt(filled, small, damage):
         assert Transcription(shape, cache=NlpCache(filled)).from_cache
 
 
+@pytest.mark.slow
 def test_an_entry_of_another_nlp_is_not_used(tmp_path, small):
     """An entry whose header names this NLP but holds another one: wrong sizes (a larger N)
     or the right sizes with another cost (the penalty term), as a stale entry would."""
@@ -158,6 +160,7 @@ def test_the_key_changes_with_sources_casadi_kind_and_shape_not_tolerance(small)
         dataclasses.replace(radau, breaks=(0.0, 0.2, 0.5, 0.7, 1.0)), RadauTranscription)
 
 
+@pytest.mark.slow
 def test_an_unwritable_or_missing_folder_or_no_compiler_plans_fine(tmp_path, small):
     blocker = tmp_path / "a-file"
     blocker.write_text("not a folder")

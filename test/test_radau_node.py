@@ -142,6 +142,7 @@ def _deviations(graph: Graph, answer: dict[str, Any], report: dict[str, Any]) ->
     return deviation
 
 
+@pytest.mark.slow
 def test_the_node_plans_with_radau_and_the_simulator_drives_its_interpolant(
     graph: Graph,
 ) -> None:

@@ -516,6 +516,7 @@ class TestWorld:
             FEASIBLE["goal.radius"]
         world.alive()
 
+    @pytest.mark.slow
     def test_an_infeasible_problem_names_the_violated_constraints_and_keeps_the_last_plan(
         self, world: World, infeasible: dict[str, Any]
     ) -> None:
@@ -831,6 +832,7 @@ class TestPoses:
                            what=f"rover1's plan from the future-stamped pose ({seen[-1:]})")
         lone.alive()
 
+    @pytest.mark.slow
     def test_a_hundred_plan_calls_are_all_answered_and_memory_stays_flat(
         self, lone: Group
     ) -> None:

@@ -605,6 +605,7 @@ def test_a_far_goal_whose_coarse_optimum_is_a_detour_plans_near_its_route_time(
     assert len(route_screens) == 2  # the first screen and the detour's
 
 
+@pytest.mark.slow
 def test_a_far_goal_stops_a_wandering_fine_solve_for_its_next_fallback(
     seed_scenario: Scenario, monkeypatch: pytest.MonkeyPatch
 ) -> None:
