@@ -6,19 +6,19 @@ from __future__ import annotations
 
 import itertools
 from dataclasses import dataclass
+from typing import Any, ClassVar
 
 import numpy as np
 
 from collocation_planner.problem.scenario import Scenario
+from collocation_planner.problem.tuning import DEFAULT_TUNING, Tuning
+from collocation_planner.solve.continuation import continued_size
 
 __all__ = [
-    "OBSTACLE_SLOTS",
-    "PROXIMAL_VEHICLES",
-    "PROXIMAL_WEIGHT",
-    "SEPARATION_NODE_VEHICLES",
     "SLOT_VALUES",
     "DecisionLayout",
     "ProblemShape",
+    "TranscriptionShape",
     "WorldParameters",
     "pack_parameters",
     "parameter_sizes",
@@ -26,31 +26,60 @@ __all__ = [
     "problem_shape",
 ]
 
-#: Obstacles each clearance point is kept clear of: the nearest ones to the trajectory.
-OBSTACLE_SLOTS = 3
-
-#: From this many vehicles on, separation rows sit at the nodes only
-#: (:attr:`ProblemShape.separation_at_nodes`): there they are most of the NLP's rows and the
-#: MUMPS factorisation is most of a plan; below it they are a small share and stay at every
-#: clearance point (measurements in docs/performance.md, "Fleets").
-SEPARATION_NODE_VEHICLES = 5
-
-#: Fleets of this many vehicles or more get a proximal term in their NLP's cost
-#: (:attr:`ProblemShape.proximal`): only the vehicle that arrives last sets tf, so the
-#: others' minimum-time paths are not unique (at the 8-vehicle optimum the only active
-#: inequality is that vehicle's goal row), and Ipopt wandered along them for about a hundred
-#: coarse iterations, then a fine solve started from wherever it stopped (8 vehicles 329 ->
-#: 115 iterations, 16 vehicles 1284 -> 351; docs/performance.md, "Fleets: a tie-break on
-#: every stage").
-PROXIMAL_VEHICLES = 5
-#: Weight [1/rad^2] of the proximal term: PROXIMAL_WEIGHT sum (steering - reference)^2 over
-#: every vehicle and node, the reference being each solve's own start.
-PROXIMAL_WEIGHT = 0.1
+# How many obstacle slots a clearance point has, the fleet sizes from which separation rows
+# sit at the nodes only and the cost gets the proximal tie-break, and its weight, are
+# :class:`.tuning.Tuning`'s ``obstacle_slots``, ``separation_node_vehicles``,
+# ``proximal_vehicles`` and ``proximal_weight``. The tie-break: only the vehicle that arrives
+# last sets tf, so the others' minimum-time paths are not unique (at the 8-vehicle optimum
+# the only active inequality is that vehicle's goal row) and Ipopt wandered along them
+# (docs/performance.md, "Fleets: a tie-break on every stage").
 
 #: NLP parameters per clearance point and obstacle slot: x, y [m] at plan time 0, vx, vy
 #: [m/s], constraint radius [m], penalty radius [m], speed |v| [m/s] (given, not computed in
 #: the NLP: the derivative of a norm at 0 is NaN).
 SLOT_VALUES = 7
+
+
+class TranscriptionShape:
+    """Base of every method's NLP shape (each a frozen dataclass; only those fields decide
+    whether a built NLP, and so a warm start, can be reused).
+
+    The features below default to off; a method whose NLP has one makes it a field.
+
+    Attributes:
+        method: the method's name (a key of :data:`.collocation_method.IMPLEMENTATIONS`).
+        mesh: node times as fractions of tf on a graded mesh; () for evenly spaced nodes.
+        proximal: the cost has the proximal tie-break on the steering.
+        watched_pairs: the only separation rows kept, as flat (pairs, points) indices; ()
+            for every row.
+        separation_at_nodes: separation rows at the nodes only.
+        turn_bounds: per interval the largest heading change [rad]; () for none.
+    """
+
+    method: ClassVar[str] = ""
+    mesh: tuple[float, ...] = ()
+    proximal: bool = False
+    watched_pairs: tuple[int, ...] = ()
+    separation_at_nodes: bool = False
+    turn_bounds: tuple[float, ...] = ()
+
+    def sizes(self) -> dict[str, Any]:
+        """The result's ``method``, ``segments`` and ``degree`` (:class:`~.result.PlanResult`)."""
+        raise NotImplementedError
+
+    def plans_alike(self, plan: Any) -> bool:
+        """Whether ``plan`` (a :class:`~.result.PlanResult`) was planned by this method with
+        these sizes, so that its decision vector fits (two sizes can share a length)."""
+        return (plan.method, plan.segments, plan.degree) == tuple(self.sizes().values())
+
+    def continued(self, tuning: Tuning) -> bool:
+        """Whether this NLP is a continued fleet's fine mesh (:mod:`.continuation`: its own
+        Ipopt options and tie-break weight); never, unless the method has fleet features."""
+        return False
+
+    def fleet_ordered(self, tuning: Tuning) -> bool:
+        """Whether this NLP gets the fleets' KKT ordering (``fleet_ordering_options``)."""
+        return False
 
 
 @dataclass(frozen=True)
@@ -135,8 +164,8 @@ class DecisionLayout:
 
 
 @dataclass(frozen=True)
-class ProblemShape:
-    """What fixes the NLP's structure; anything else is a parameter.
+class ProblemShape(TranscriptionShape):
+    """What fixes the Hermite-Simpson NLP's structure; anything else is a parameter.
 
     Attributes:
         vehicles: number of vehicles.
@@ -153,7 +182,7 @@ class ProblemShape:
             evenly spaced nodes; a far goal gets a graded mesh (:mod:`.mesh`).
         separation_at_nodes: separation rows at nodes 1..N-1 only instead of at every
             clearance point: half the separation rows, for fleets, where they are most of
-            the NLP (:data:`SEPARATION_NODE_VEHICLES`). Between the rows, as between the
+            the NLP (``separation_node_vehicles``). Between the rows, as between the
             points of the full rows, the separation is held by the verification replay,
             which checks it densely and re-solves with a margin (:mod:`.verification`);
             obstacle rows stay at every point with their chord margins.
@@ -162,11 +191,11 @@ class ProblemShape:
             none (every even mesh): a graded mesh's long intervals (:func:`.mesh.turn_bounds`).
         proximal: the cost has a weight (the parameter ``proximal_weight``, which every solve
             sets to :attr:`.transcription.Transcription.proximal_weight`, by default
-            :data:`PROXIMAL_WEIGHT`) times the squared distance of the
+            the tuning's ``proximal_weight``) times the squared distance of the
             steering from the parameter ``steering_reference``, which every solve sets to its
             start (:meth:`.transcription.Transcription.solve`): a strictly convex tie-break
             with its minimum where the solve starts, so among equally fast paths a solve keeps
-            the nearest instead of wandering (fleets, :data:`PROXIMAL_VEHICLES`).
+            the nearest instead of wandering (fleets, ``proximal_vehicles``).
         watched_pairs: flat indices into the pair-major (pairs, points) grid of the only
             separation rows the NLP has, () for every row (:mod:`.pair_watch`: a large fleet
             on an even mesh keeps the pairs that come near each other).
@@ -228,10 +257,26 @@ class ProblemShape:
     def layout(self) -> DecisionLayout:
         return DecisionLayout(self.vehicles, self.nodes)
 
+    method: ClassVar[str] = "hermite_simpson"
+
+    def sizes(self) -> dict[str, Any]:
+        """N - 1 cubic intervals."""
+        return {"method": self.method, "segments": self.nodes - 1, "degree": 3}
+
+    def plans_alike(self, plan: Any) -> bool:
+        """A Hermite-Simpson plan: its node count is what decides (the caller compares it)."""
+        return plan.method == self.method
+
+    def continued(self, tuning: Tuning) -> bool:
+        return continued_size(self.vehicles, self.nodes, tuning)
+
+    def fleet_ordered(self, tuning: Tuning) -> bool:
+        return self.vehicles >= tuning.continuation_vehicles
+
 
 def problem_shape(
     scenario: Scenario, checks_per_interval: int = 1, stretch: float | None = None,
-    chord_reach: float | None = None,
+    chord_reach: float | None = None, tuning: Tuning = DEFAULT_TUNING,
 ) -> ProblemShape:
     """The NLP shape a planner builds for ``scenario`` (the shape decides whether a built NLP,
     and so a warm start, can be reused); ``stretch`` overrides the graded mesh's bound on an
@@ -242,19 +287,19 @@ def problem_shape(
     from collocation_planner.guesses.pair_watch import watched_pairs
     from collocation_planner.transcriptions.mesh import mesh_fractions, turn_bounds
 
-    mesh = mesh_fractions(scenario, scenario.nodes, stretch, chord_reach)
-    at_nodes = scenario.vehicle_count >= SEPARATION_NODE_VEHICLES
+    mesh = mesh_fractions(scenario, scenario.nodes, stretch, chord_reach, tuning)
+    at_nodes = scenario.vehicle_count >= tuning.separation_node_vehicles
     return ProblemShape(
         scenario.vehicle_count,
-        min(len(scenario.obstacles), OBSTACLE_SLOTS),
+        min(len(scenario.obstacles), tuning.obstacle_slots),
         scenario.nodes,
         checks_per_interval,
         penalty=scenario.weights.penalty > 0.0,
         mesh=mesh,
         separation_at_nodes=at_nodes,
-        turn_bounds=turn_bounds(scenario, mesh),
-        proximal=scenario.vehicle_count >= PROXIMAL_VEHICLES,
-        watched_pairs=(watched_pairs(scenario, checks_per_interval)
+        turn_bounds=turn_bounds(scenario, mesh, tuning),
+        proximal=scenario.vehicle_count >= tuning.proximal_vehicles,
+        watched_pairs=(watched_pairs(scenario, checks_per_interval, tuning)
                        if at_nodes and not mesh else ()),
     )
 
@@ -312,7 +357,7 @@ def parameter_sizes(shape: ProblemShape) -> dict[str, int]:
         "wheelbase": nv,
         "weights": 4,
     }
-    if getattr(shape, "proximal", False):
+    if shape.proximal:
         # (vehicles, nodes) column-major, like the steering block of z; then the term's
         # weight, so that a solve can drop the term without a rebuild.
         sizes["steering_reference"] = nv * shape.nodes

@@ -7,7 +7,7 @@ continuous. The kinematics hold at the d Radau points: ``D @ q = h f(q(c_i), u(c
 steering is a variable at each Radau point only, interpolated by degree d - 1 in a segment
 (:class:`~.radau_plan.RadauSteering`), which is what the simulation replays.
 
-Everything else is the Hermite-Simpson NLP's (:class:`~.transcription.Transcription`, whose
+Everything else is every method's (:class:`~.transcription_base.CollocationTranscription`, whose
 assembly this class reuses): tf shared and free, the same cost, start pose, steering limit,
 goal circle, obstacle slots and separations. Clearance holds at every state point and at
 ``checks_per_interval`` points of the state polynomial between consecutive state points; as
@@ -20,14 +20,16 @@ from __future__ import annotations
 
 import itertools
 from dataclasses import dataclass
+from typing import Any, ClassVar
 
 import casadi as ca
 import numpy as np
 
 from collocation_planner.problem.dynamics import ros_rates
 from collocation_planner.problem.scenario import Scenario
-from collocation_planner.transcriptions.hermite_simpson.transcription import Transcription
-from collocation_planner.transcriptions.layout import OBSTACLE_SLOTS, DecisionLayout
+from collocation_planner.problem.tuning import DEFAULT_TUNING, Tuning
+from collocation_planner.transcriptions.base import CollocationTranscription
+from collocation_planner.transcriptions.layout import DecisionLayout, TranscriptionShape
 from collocation_planner.transcriptions.radau.plan import RadauVehiclePlan
 from collocation_planner.transcriptions.radau.points import (
     differentiation_matrix,
@@ -84,7 +86,7 @@ def _steering_checks(degree: int) -> np.ndarray:
 
 
 @dataclass(frozen=True)
-class RadauShape:
+class RadauShape(TranscriptionShape):
     """What fixes the Radau NLP's structure (the counterpart of
     :class:`~.layout.ProblemShape`): vehicles, obstacle slots, K segments of degree d,
     clearance checks between consecutive state points, whether the penalty is built, and
@@ -98,6 +100,12 @@ class RadauShape:
     checks_per_interval: int = 1
     penalty: bool = False
     breaks: tuple[float, ...] = ()
+
+    method: ClassVar[str] = "radau"
+
+    def sizes(self) -> dict[str, Any]:
+        """K segments of degree d."""
+        return {"method": self.method, "segments": self.segments, "degree": self.degree}
 
     @property
     def boundaries(self) -> np.ndarray:
@@ -168,13 +176,13 @@ class RadauShape:
 
 def radau_shape(
     scenario: Scenario, segments: int, degree: int, checks_per_interval: int = 1,
-    breaks: tuple[float, ...] = (),
+    breaks: tuple[float, ...] = (), tuning: Tuning = DEFAULT_TUNING,
 ) -> RadauShape:
     """The Radau NLP shape for ``scenario`` with K = ``segments``, d = ``degree`` and the
     segment ``breaks`` (fractions of tf; even when empty)."""
     return RadauShape(
         scenario.vehicle_count,
-        min(len(scenario.obstacles), OBSTACLE_SLOTS),
+        min(len(scenario.obstacles), tuning.obstacle_slots),
         segments,
         degree,
         checks_per_interval,
@@ -183,12 +191,12 @@ def radau_shape(
     )
 
 
-class RadauTranscription(Transcription):
+class RadauTranscription(CollocationTranscription):
     """The symbolic Radau NLP of one :class:`RadauShape` and its Ipopt solver.
 
-    The interface of :class:`~.transcription.Transcription` (rows "defects", "goal",
-    "obstacles", "separation"; an empty "midpoints"), so the planner's warm starts,
-    active sets and verification work on either.
+    The interface of :class:`~.transcription_base.CollocationTranscription` (rows "defects",
+    "goal", "obstacles", "separation", "steering"; an empty "midpoints"), so the planner's
+    warm starts, active sets and verification work on either.
     """
 
     method = "radau"

@@ -16,19 +16,22 @@ from collections.abc import Callable
 import numpy as np
 
 from collocation_planner.problem.scenario import Scenario
+from collocation_planner.problem.tuning import Tuning
+from collocation_planner.simulation.result import PlanResult
 from collocation_planner.solve.active_set import initial_world
 from collocation_planner.solve.refinement import guess_point
-from collocation_planner.solve.screening import COARSE_NODES, Candidate, guesses
+from collocation_planner.solve.screening import Candidate, Stopped, guesses
 from collocation_planner.solve.session import CONVERGED, Session, solve_once
+from collocation_planner.transcriptions.base import MethodImplementation
 from collocation_planner.transcriptions.hermite_simpson.transcription import Transcription
-from collocation_planner.transcriptions.radau.transcription import RadauTranscription
+from collocation_planner.transcriptions.radau.transcription import (
+    RadauShape,
+    RadauTranscription,
+    radau_shape,
+)
 from collocation_planner.transcriptions.trajectory import VehiclePlan
 
-__all__ = ["GUESS_OVERSAMPLING", "radau_candidates"]
-
-#: Points of the even guess grid per Radau state point, for a guess used raw: the
-#: interpolated guess then follows the route's corners as closely as the state points can.
-GUESS_OVERSAMPLING = 4
+__all__ = ["METHOD", "on_radau_points", "radau_candidates"]
 
 
 def on_radau_points(
@@ -46,10 +49,15 @@ def on_radau_points(
     )
 
 
-def _raw(scenario: Scenario, transcription: RadauTranscription) -> list[Candidate]:
-    count = GUESS_OVERSAMPLING * (transcription.shape.nodes - 1) + 1
+def _raw(
+    session: Session, scenario: Scenario, transcription: RadauTranscription
+) -> list[Candidate]:
+    """The raw guesses on the Radau points, each made on an even grid
+    ``guess_oversampling`` (:class:`.tuning.Tuning`) times finer than the points: the
+    interpolated guess then follows the route's corners as closely as the points can."""
+    count = session.tuning.guess_oversampling * (transcription.shape.nodes - 1) + 1
     out: list[Candidate] = []
-    for guess in guesses(scenario, count):
+    for guess in guesses(scenario, count, tuning=session.tuning):
         t = np.linspace(0.0, guess.final_time, count)
         plans = tuple(
             VehiclePlan(name, t, guess.x[v], guess.y[v], guess.yaw[v], guess.steering[v])
@@ -72,10 +80,11 @@ def radau_candidates(
     """
     mode = scenario.solver.initial_guess
     session.begin("route_search", "straight" if mode == "straight" else "route")
-    coarse_scenario = scenario.replace(nodes=COARSE_NODES)
+    nodes = session.tuning.coarse_nodes
+    coarse_scenario = scenario.replace(nodes=nodes)
     coarse = coarse_built(coarse_scenario)
     screened = []
-    for guess in guesses(coarse_scenario, COARSE_NODES):
+    for guess in guesses(coarse_scenario, nodes, tuning=session.tuning):
         if session.stop_reason:
             break
         z0 = guess_point(coarse_scenario, coarse, guess)
@@ -86,9 +95,41 @@ def radau_candidates(
         if solution.status in CONVERGED:
             screened.append((solution.objective, guess.label, solution))
     if not screened:
-        return _raw(scenario, transcription)
+        return _raw(session, scenario, transcription)
     return [
         (label, on_radau_points(scenario, transcription, s.vehicles[0].final_time,
                                  s.vehicles), None)
         for _, label, s in sorted(screened, key=lambda c: c[0])
     ]
+
+
+def _shape(scenario: Scenario, checks_per_interval: int, tuning: Tuning) -> RadauShape:
+    method = scenario.collocation
+    return radau_shape(scenario, method.segments, method.degree, checks_per_interval,
+                       tuning=tuning)
+
+
+def _cold_candidates(
+    session: Session, scenario: Scenario, transcription: RadauTranscription, screens: object,
+    stopped: list[Stopped],
+) -> list[Candidate]:
+    # Screened on the coarse Hermite-Simpson mesh; no guess is left stopped at a cap.
+    return radau_candidates(session, scenario, transcription, screens.coarse_nlp)
+
+
+def _warm_point(
+    scenario: Scenario, transcription: RadauTranscription, plan: PlanResult
+) -> tuple[np.ndarray, None]:
+    # On the state points, without multipliers: the rows follow the polynomials.
+    return on_radau_points(scenario, transcription, plan.final_time, plan.vehicles), None
+
+
+#: Radau IIA for :data:`.collocation_method.IMPLEMENTATIONS` (far goals keep Ipopt's
+#: default scaling: unmeasured with the row scaling).
+METHOD = MethodImplementation(
+    name="radau",
+    transcription=RadauTranscription,
+    shape=_shape,
+    cold_candidates=_cold_candidates,
+    warm_point=_warm_point,
+)
