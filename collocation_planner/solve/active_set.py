@@ -22,7 +22,6 @@ from collocation_planner.transcriptions.layout import WorldParameters
 __all__ = ["ActiveSet", "assign", "initial_world", "world_parameters"]
 
 
-
 @dataclass(frozen=True)
 class ActiveSet:
     """Which constraints a solve enforces at each clearance point.

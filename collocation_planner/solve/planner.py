@@ -58,6 +58,7 @@ _LOG = logging.getLogger(__name__)
 #: Built NLPs a Planner keeps (a plan uses two: the coarse screening mesh and the full one).
 CACHED_SHAPES = 6
 
+
 def scenario_shape(
     scenario: Scenario, checks_per_interval: int = 1, tuning: Tuning = DEFAULT_TUNING
 ) -> TranscriptionShape:

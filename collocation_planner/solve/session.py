@@ -40,7 +40,6 @@ FEASIBLE_POINT_KEPT = "Feasible_Point_Kept"
 CONVERGED = ("Solve_Succeeded", "Solved_To_Acceptable_Level", FEASIBLE_POINT_KEPT)
 
 
-
 @dataclass
 class Session:
     """State of the plan in progress, read by the iteration hook.

@@ -402,7 +402,6 @@ class CollocationTranscription:
         value, jacobian = self._solver.get_function("nlp_jac_g")(z, p)
         return np.asarray(value).ravel(), np.asarray(ca.densify(jacobian))
 
-
     def pack(self, world: WorldParameters) -> np.ndarray:
         """The NLP parameter vector for ``world``."""
         return pack_parameters(self.shape, world)
