@@ -9,9 +9,9 @@ import sys
 from pathlib import Path
 
 import pytest
+import ros_harness as harness
 
 from collocation_planner.problem.scenario import load_scenario
-from collocation_planner.ros import testing as harness
 
 #: Needs ROS 2 (rclpy, messages): deselect with -m "not ros".
 pytestmark = pytest.mark.ros
@@ -30,6 +30,7 @@ def _closed_loop(tmp: Path, salt: int, *options: str) -> tuple[int, dict]:
     return done.returncode, report
 
 
+@pytest.mark.slow
 def test_the_disturbed_fleet_misses_open_loop_and_arrives_when_replanned(
     tmp_path: Path,
 ) -> None:

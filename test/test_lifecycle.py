@@ -15,13 +15,13 @@ from collections.abc import Iterator
 from pathlib import Path
 
 import pytest
+import ros_harness as harness
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from geometry_msgs.msg import PoseStamped
 from lifecycle_msgs.msg import State, Transition
 from lifecycle_msgs.srv import ChangeState, GetState
 from std_msgs.msg import String
 
-from collocation_planner.ros import testing as harness
 from collocation_planner.ros.conversions import stamp_to_seconds
 from collocation_planner_msgs.action import PlanPaths
 from collocation_planner_msgs.msg import PlanProgress, SimulatorReport

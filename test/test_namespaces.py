@@ -16,10 +16,10 @@ from collections.abc import Iterator
 from pathlib import Path
 
 import pytest
+import ros_harness as harness
 from std_msgs.msg import String
 
 from collocation_planner.problem.scenario import load_scenario
-from collocation_planner.ros import testing as harness
 from collocation_planner.ros.conversions import path_to_arrays, stamp_to_seconds
 from collocation_planner_msgs.action import PlanPaths
 

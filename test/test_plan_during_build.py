@@ -10,9 +10,9 @@ from collections.abc import Iterator
 from pathlib import Path
 
 import pytest
+import ros_harness as harness
 from action_msgs.msg import GoalStatus
 
-from collocation_planner.ros import testing as harness
 from collocation_planner_msgs.action import PlanPaths
 
 #: Needs ROS 2 (rclpy, messages): deselect with -m "not ros".

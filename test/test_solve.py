@@ -308,6 +308,7 @@ def test_warm_replan_starts_from_the_margins_its_predecessor_needed(seed_scenari
     scenario = seed_scenario.replace(nodes=37)
     planner = Planner()
     cold_solves, warm_solves = [], []
+
     def solves(into):
         return lambda p: into.append(p) if p.is_iteration and p.iteration == 0 else None
 
@@ -647,6 +648,7 @@ def test_a_far_goal_whose_coarse_optimum_is_a_detour_plans_near_its_route_time(
     assert len(route_screens) == 2  # the first screen and the detour's
 
 
+@pytest.mark.slow
 def test_a_far_goal_stops_a_wandering_fine_solve_for_its_next_fallback(
     seed_scenario: Scenario,
 ) -> None:

@@ -21,8 +21,7 @@ from pathlib import Path
 from typing import Any
 
 import pytest
-
-from collocation_planner.ros import testing as harness
+import ros_harness as harness
 
 pytestmark = pytest.mark.ros
 
@@ -34,7 +33,7 @@ REPO = Path(__file__).resolve().parent.parent
 #: The client, run in the planner's namespace: one command per call, one JSON line out.
 DRIVER = r'''
 import json, subprocess, sys, time
-from collocation_planner.ros import testing as h
+import ros_harness as h
 from collocation_planner.ros.conversions import stamp_to_seconds
 from collocation_planner.problem.scenario import load_scenario
 from collocation_planner_msgs.action import PlanPaths
@@ -122,7 +121,7 @@ class Hosts:
         env = harness.ros_environment(self.domain)
         env["ROS_STATIC_PEERS"] = peer
         env["FASTDDS_BUILTIN_TRANSPORTS"] = "UDPv4"
-        env["PYTHONPATH"] = f"{REPO}{os.pathsep}{env['PYTHONPATH']}"
+        env["PYTHONPATH"] = os.pathsep.join([str(REPO), str(REPO / "tools"), env["PYTHONPATH"]])
         return env
 
     def start_planner(self) -> None:

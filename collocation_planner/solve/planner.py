@@ -58,6 +58,7 @@ _LOG = logging.getLogger(__name__)
 #: Built NLPs a Planner keeps (a plan uses two: the coarse screening mesh and the full one).
 CACHED_SHAPES = 6
 
+
 def scenario_shape(
     scenario: Scenario, checks_per_interval: int = 1, tuning: Tuning = DEFAULT_TUNING
 ) -> TranscriptionShape:
@@ -123,7 +124,7 @@ class Planner:
 
     def _effective(self, scenario: Scenario) -> Scenario:
         """``scenario`` with this Planner's method, if it has one."""
-        return scenario if self.method is None else self.method.apply(scenario)
+        return scenario if self.method is None else scenario.with_method(self.method)
 
     def shape_for(self, scenario: Scenario) -> TranscriptionShape:
         """The NLP shape this Planner builds for ``scenario`` (:func:`scenario_shape` of it
@@ -283,7 +284,9 @@ class Planner:
                 method and sizes.
         """
         # From here on the scenario carries the method it is planned with.
-        scenario = self._effective(scenario) if method is None else method.apply(scenario)
+        scenario = (
+            self._effective(scenario) if method is None else scenario.with_method(method)
+        )
         started = time.perf_counter()
         self._session = session = Session(
             started=started,
