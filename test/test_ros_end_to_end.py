@@ -445,3 +445,62 @@ def test_sigint_while_the_node_is_still_starting_exits_cleanly(
         log = process.log()
         assert code == 0, log
         assert not harness.traceback_in(log), log
+
+
+SIGNAL_IN_TASK_NODE = """
+import os
+import signal
+import sys
+
+from rclpy.executors import SingleThreadedExecutor
+from rclpy.node import Node
+
+from collocation_planner.ros import main as node_main
+
+signal.signal(signal.SIGINT, signal.default_int_handler)  # as the entry points do
+
+
+class Ticking(Node):
+    def __init__(self):
+        super().__init__("ticking_node")
+        self.create_timer(0.001, lambda: None)
+
+
+calls = 0
+
+
+def deliver_sigint_inside_task_init(frame, event, arg):
+    # The moment a Ctrl-C can hit at random (1 run of 4 of `make run`), made certain: the
+    # signal is handled at the next bytecode boundary, inside rclpy's Task.__init__.
+    global calls
+    code = frame.f_code
+    if event == "call" and code.co_name == "__init__" and code.co_filename.endswith("task.py"):
+        calls += 1
+        if calls == 50:
+            sys.setprofile(None)
+            os.kill(os.getpid(), signal.SIGINT)
+
+
+def make_node():
+    node = Ticking()
+    sys.setprofile(deliver_sigint_inside_task_init)
+    return node
+
+
+sys.exit(node_main.run_node(None, "ticking_node", make_node, SingleThreadedExecutor))
+"""
+
+
+def test_sigint_inside_the_executor_leaves_no_half_built_task(tmp_path: Path) -> None:
+    # A SIGINT that arrives while the executor is making a Task (a timer at 1 kHz makes
+    # one every millisecond) must end the node as cleanly as any other: exit 0 and no
+    # "Exception ignored in: <function Future.__del__>" at exit.
+    script = tmp_path / "ticking_node.py"
+    script.write_text(SIGNAL_IN_TASK_NODE)
+    result = subprocess.run(
+        [sys.executable, str(script)], capture_output=True, text=True, timeout=60.0,
+        env=harness.ros_environment(harness.domain_id(salt=83)), start_new_session=True)
+    text = result.stdout + result.stderr
+    assert result.returncode == 0, text
+    assert "Exception ignored" not in text, text
+    assert not harness.traceback_in(text), text

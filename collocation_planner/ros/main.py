@@ -2,9 +2,12 @@
 planner_node`` / ``simulator_node``).
 
 :func:`run_node` inits rclpy, spins until SIGINT or SIGTERM and shuts down cleanly, using its
-own SIGINT handling (KeyboardInterrupt between short spin slices) instead of rclpy's, which
-shuts the context down at once: a node's ``close()`` still runs with the context alive, so a
-solve in progress is cancelled and its caller answered. A SIGINT that arrives while rclpy,
+own SIGINT handling instead of rclpy's, which shuts the context down at once: a node's
+``close()`` still runs with the context alive, so a solve in progress is cancelled and its
+caller answered. The signal only sets a flag that the main loop reads between short spin
+slices: an exception raised from a signal handler lands at whatever bytecode runs, and inside
+rclpy's executor that can be the middle of ``Task.__init__``, whose half-built Task then fails
+in ``Future.__del__`` ("no attribute '_exception'") when it is collected at exit. A SIGINT that arrives while rclpy,
 CasADi and SciPy are still being imported ends the process quietly with exit code 0.
 """
 
@@ -39,8 +42,14 @@ def _exit_quietly(signum: int, frame: Any) -> None:
     os._exit(0)
 
 
-def _interrupt(signum: int, frame: Any) -> None:
-    raise KeyboardInterrupt
+class _StopRequest:
+    """Set by SIGINT/SIGTERM (the handler raises nothing); read by the main loop."""
+
+    def __init__(self) -> None:
+        self.requested = False
+
+    def __call__(self, signum: int, frame: Any) -> None:
+        self.requested = True
 
 
 def _ignore_interrupts() -> None:
@@ -68,15 +77,17 @@ def run_node(args: list[str] | None, node_name: str, make_node: Callable[[], Any
 
     node = executor = None
     code = 0
+    stop = _StopRequest()
     try:  # from the first line: a Ctrl-C may come while rclpy is still initialising
+        signal.signal(signal.SIGINT, stop)
+        signal.signal(signal.SIGTERM, stop)  # ros2 launch's second step ends us too
         rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
-        signal.signal(signal.SIGTERM, _interrupt)  # ros2 launch's second step ends us too
         executor = make_executor()
         node = make_node()
         executor.add_node(node)
-        while executor.context.ok():
+        while executor.context.ok() and not stop.requested:
             executor.spin_once(timeout_sec=SPIN_PERIOD)
-    except (KeyboardInterrupt, ExternalShutdownException):
+    except (KeyboardInterrupt, ExternalShutdownException):  # a Ctrl-C before our handler
         pass
     except (ScenarioError, InvalidParameterTypeException, InvalidParameterValueException) as error:
         rclpy.logging.get_logger(node_name).fatal(f"cannot start: {error}")
