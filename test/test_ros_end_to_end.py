@@ -497,9 +497,11 @@ def test_sigint_inside_the_executor_leaves_no_half_built_task(tmp_path: Path) ->
     # "Exception ignored in: <function Future.__del__>" at exit.
     script = tmp_path / "ticking_node.py"
     script.write_text(SIGNAL_IN_TASK_NODE)
+    env = harness.ros_environment(harness.domain_id(salt=83))
+    env["PYTHONPATH"] = f"{harness.REPO}:{env['PYTHONPATH']}"  # this checkout's run_node
     result = subprocess.run(
         [sys.executable, str(script)], capture_output=True, text=True, timeout=60.0,
-        env=harness.ros_environment(harness.domain_id(salt=83)), start_new_session=True)
+        env=env, start_new_session=True)
     text = result.stdout + result.stderr
     assert result.returncode == 0, text
     assert "Exception ignored" not in text, text

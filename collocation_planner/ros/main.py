@@ -7,8 +7,9 @@ own SIGINT handling instead of rclpy's, which shuts the context down at once: a 
 caller answered. The signal only sets a flag that the main loop reads between short spin
 slices: an exception raised from a signal handler lands at whatever bytecode runs, and inside
 rclpy's executor that can be the middle of ``Task.__init__``, whose half-built Task then fails
-in ``Future.__del__`` ("no attribute '_exception'") when it is collected at exit. A SIGINT that arrives while rclpy,
-CasADi and SciPy are still being imported ends the process quietly with exit code 0.
+in ``Future.__del__`` ("no attribute '_exception'") when it is collected at exit.
+A SIGINT that arrives while rclpy, CasADi and SciPy are still being imported ends the
+process quietly with exit code 0.
 """
 
 from __future__ import annotations
