@@ -83,6 +83,7 @@ class Parameter:
         description: one sentence for ``ros2 param describe``.
         low, high: inclusive range, or None for no bound (numbers are always finite).
         low_open: the low bound itself is refused (``> low``).
+        zero_off: 0 is accepted too, below ``low`` (it means "off").
         choices: the allowed strings, for a string parameter with a closed vocabulary.
         node: None for a scenario parameter, else the node that alone declares it
             (``"planner"`` or ``"simulator"``).
@@ -98,6 +99,7 @@ class Parameter:
     low: float | None = None
     high: float | None = None
     low_open: bool = False
+    zero_off: bool = False
     choices: tuple[str, ...] = ()
     node: str | None = None
     read_only: bool = False
@@ -117,7 +119,7 @@ class Parameter:
             parts.append(f"{'>' if self.low_open else '>='} {self.low:g}")
         if self.high is not None:
             parts.append(f"<= {self.high:g}")
-        text = " and ".join(parts)
+        text = ("0 or " if self.zero_off else "") + " and ".join(parts)
         return f"{text} [{self.unit}]" if text and self.unit else text
 
 
@@ -216,7 +218,14 @@ NODE_PARAMETERS = (
               low=0.0, high=1000.0, low_open=True, node="simulator"),
     Parameter("replan_period", "double", 0.0, "s",
               "receding horizon: replan from the live poses this often (wall clock), warm, "
-              "while a plan is being followed; 0 = off", low=0.0, high=3600.0, node="planner"),
+              "while a plan is being followed; 0 = off. At least 0.05 s: a replan takes "
+              "about 0.1 s, and faster ticks would only be skipped while loading the "
+              "executor that serves cancels and poses", low=0.05, high=3600.0, zero_off=True,
+              node="planner"),
+    Parameter("result_timeout", "double", 60.0, "s",
+              "how long the answer of a PlanPaths goal stays available to get_result after "
+              "the goal ended (rclpy's default, 900 s, keeps about 0.85 MB per goal)",
+              low=1.0, high=86400.0, node="planner", read_only=True),
     Parameter("disturbance.seed", "integer", 0, "",
               "seed of the simulator's one random generator (a run is reproducible)",
               low=0, high=_INT_MAX, node="simulator"),
@@ -276,6 +285,8 @@ def check_number(name: str, value: Any, label: str | None = None) -> float:
     if not math.isfinite(value):
         raise ParameterError(label, value, "must be finite")
     number = float(value)
+    if row.zero_off and number == 0.0:
+        return number
     low, high = row.low, row.high
     below = low is not None and (number < low or (row.low_open and number <= low))
     if below or (high is not None and number > high):

@@ -28,7 +28,8 @@ PREEMPT_WAIT = 10.0
 
 class PlanPathsServer:
     """Serves ``PlanPaths`` goals for ``node`` (a PlannerNode: ``plan()``, ``gate``,
-    ``vehicle_names``), with its callbacks in ``callback_group``."""
+    ``vehicle_names``, ``values``), with its callbacks in ``callback_group``; a goal's result
+    is kept ``result_timeout`` [s] after it ended (the node parameter)."""
 
     def __init__(self, node: Any, callback_group: Any) -> None:
         self._node = node
@@ -36,7 +37,8 @@ class PlanPathsServer:
         self._server = ActionServer(
             node, PlanPaths, "~/plan_paths", execute_callback=self._execute,
             goal_callback=lambda _goal: GoalResponse.ACCEPT,
-            cancel_callback=self._cancel, callback_group=callback_group)
+            cancel_callback=self._cancel, callback_group=callback_group,
+            result_timeout=node.values["result_timeout"])
 
     def _cancel(self, goal_handle: Any) -> CancelResponse:
         ticket = self._tickets.get(bytes(goal_handle.goal_id.uuid))

@@ -391,6 +391,18 @@ class GoalCall:
         answer = self._result.result()
         return answer.status, answer.result
 
+    def status_again(self, timeout: float = 10.0) -> int:
+        """Ask the server for this goal's result once more; the GoalStatus code it answers
+        (STATUS_UNKNOWN once the server has let the result expire)."""
+        handle = wait_until(self._accepted, timeout, what=f"{self.name}: goal accepted")
+        answers: list[Any] = []
+        # On the executor's thread, as send_goal (rclpy registers a request after sending it).
+        self._executor.create_task(
+            lambda: handle.get_result_async().add_done_callback(answers.append))
+        future = wait_until(lambda: answers[0] if answers else None, timeout,
+                            what=f"{self.name}: the result asked again")
+        return future.result().status
+
     def cancel(self, timeout: float = 10.0) -> None:
         """Ask the server to cancel this goal (after it was accepted)."""
         handle = wait_until(self._accepted, timeout, what=f"{self.name}: goal accepted")
