@@ -28,6 +28,7 @@ __all__ = [
     "SimulatedPath",
     "check_paths",
     "integrate_fleet",
+    "integrate_intervals",
     "integrate_pieces",
     "integrate_rule",
     "integrate_steering",
@@ -219,7 +220,7 @@ def integrate_steering(
     return x[0], y[0], yaw[0]
 
 
-def _integrate_intervals(
+def integrate_intervals(
     starts: Sequence[Pose],
     node_times: np.ndarray,
     node_steering: np.ndarray,
@@ -306,7 +307,7 @@ def simulate_plan(
 
     The kinematics and tolerances of :func:`integrate_fleet`, with the heading in closed form
     and all intervals' positions in one stacked DOP853 system (see
-    :func:`_integrate_intervals`).
+    :func:`integrate_intervals`).
     """
     if not plans:
         return ()
@@ -320,7 +321,7 @@ def simulate_plan(
         return tuple(
             SimulatedPath(plan.name, times, x[v], y[v], yaw[v]) for v, plan in enumerate(plans)
         )
-    x, y, yaw = _integrate_intervals(
+    x, y, yaw = integrate_intervals(
         scenario.starts[: len(plans)],
         plans[0].t,
         np.array([plan.steering for plan in plans]),

@@ -19,6 +19,7 @@ that stream's start and catches up.
 
 from __future__ import annotations
 
+import copy as _copy
 import dataclasses
 import math
 import traceback
@@ -33,22 +34,25 @@ from .result import json_safe
 from .scenario import Circle, Pose, Scenario, VehicleParams
 from .simulate import (
     GOAL_TOLERANCE,
+    integrate_intervals,
     integrate_pieces,
-    integrate_steering,
     max_deviation,
     min_obstacle_clearance,
     min_pair_separation,
 )
 from .steering_stream import SteeringStream
 
-__all__ = ["GROUP_WINDOW", "Disturbance", "Replay", "ReplayError", "SteeringCommand", "Track",
-           "World"]
+__all__ = ["GROUP_WINDOW", "Disturbance", "Replay", "ReplayError", "ReplayStart",
+           "SteeringCommand", "Track", "World"]
 
 #: Streams with equal stamps arriving within this wall time [s] start together.
 GROUP_WINDOW = 1.0
 
-#: Report samples per steering interval (as the planner's own simulation check).
+#: Report samples per steering interval (as the planner's own simulation check) ...
 SAMPLES_PER_INTERVAL = 20
+#: ... but none closer than this [s of stream time]: a stream of 4100 points 1 ms apart
+#: would otherwise hand 10 000 samples per vehicle to every tick of the pose timer.
+MIN_SAMPLE_SPACING = 0.01
 
 #: Planned paths kept per vehicle to match against streams by stamp.
 PLANS_KEPT = 8
@@ -149,8 +153,32 @@ class ReplayError(RuntimeError):
         super().__init__("; ".join(failures))
 
 
+@dataclass(frozen=True)
+class ReplayStart:
+    """A replay about to start (:meth:`World.prepare`): the driven command, the pose at
+    its time 0, that time [s of simulated time], the vehicle that drives, the wall time it
+    arrived [s], and the world's reset count then."""
+
+    command: SteeringCommand
+    start: Pose
+    t0: float
+    vehicle: VehicleParams
+    created: float
+    resets: int
+
+    def replay(self) -> Replay:
+        """Integrate it (the expensive part: the whole stream)."""
+        return Replay(self.command, self.start, self.t0, self.vehicle, self.created,
+                      self.resets)
+
+
 class Replay:
-    """One vehicle following one steering stream, integrated as simulated time advances.
+    """One vehicle following one steering stream.
+
+    The whole stream is integrated when the replay is made (linear streams in one stacked
+    DOP853 system, :func:`~collocation_planner.simulate.integrate_intervals`, as the
+    planner's checks; quintic ones piece by piece), so that advancing it on the pose timer
+    only hands out samples: however dense a stream is, a tick costs a slice.
 
     Args:
         command: the validated stream (times from 0 [s], steering [rad]).
@@ -158,13 +186,15 @@ class Replay:
         t0: simulated time of the stream's time 0 [s].
         vehicle: speed and wheelbase.
         created: wall time the stream arrived [s] (for grouping).
+        resets: the world's reset count when it was prepared.
     """
 
     def __init__(
         self, command: SteeringCommand, start: Pose, t0: float, vehicle: VehicleParams,
-        created: float,
+        created: float, resets: int = 0,
     ) -> None:
         self.command = command
+        self.resets = resets
         self.stamp_key = command.stamp_ns
         self.start = start
         self.t0 = t0
@@ -172,10 +202,25 @@ class Replay:
         self.created = created
         times = command.times
         fractions = np.arange(SAMPLES_PER_INTERVAL) / SAMPLES_PER_INTERVAL
-        inner = times[:-1, None] + np.diff(times)[:, None] * fractions[None, :]
-        self._grid = np.append(inner.ravel(), times[-1])
+        steps = np.diff(times)
+        inner = times[:-1, None] + steps[:, None] * fractions[None, :]
+        grid = np.append(inner.ravel(), times[-1])
+        if command.stream.quintic:
+            # The stream's own pieces: the interpolant the planner replayed.
+            path = integrate_pieces([start], command.stream.pieces(), vehicle, grid)
+        else:
+            path = integrate_intervals([start], times, command.steering, vehicle, fractions)
+        # Every node, and between nodes every stride-th sample (stride 1 but in short steps).
+        stride = np.clip(np.ceil(MIN_SAMPLE_SPACING * SAMPLES_PER_INTERVAL / steps), 1,
+                         SAMPLES_PER_INTERVAL)
+        keep = np.append((np.arange(SAMPLES_PER_INTERVAL)[None, :] % stride[:, None] == 0)
+                         .ravel(), True)
+        self._grid = grid[keep]
+        self._x, self._y, self._yaw = (q[0][keep] for q in path)
+        self._next = 1  # the first grid sample not handed out yet (sample 0 is the start)
+        #: The last sample is the pose at the last ``until``, between two grid samples.
+        self.provisional = False
         self.elapsed = 0.0
-        self._state = Pose(start.x, start.y, start.yaw)
         self.t = [0.0]
         self.x = [start.x]
         self.y = [start.y]
@@ -190,35 +235,28 @@ class Replay:
         return self.elapsed >= self.duration
 
     def advance(self, until: float) -> None:
-        """Integrate on to ``until`` [s of stream time] (at most the stream's end)."""
+        """Move on to ``until`` [s of stream time] (at most the stream's end): the grid
+        samples up to it, and the pose at ``until`` itself (linear between the two grid
+        samples around it, 1/SAMPLES_PER_INTERVAL of an interval apart: on the chord)."""
         a, b = self.elapsed, min(until, self.duration)
         if b <= a:
             return
-        if self.command.stream.quintic:
-            # The stream's own pieces cut to [a, b]: the interpolant the planner replayed.
-            samples = np.append(self._grid[(self._grid > a) & (self._grid < b)], b)
-            x, y, yaw = (q[0] for q in integrate_pieces(
-                [self._state], self.command.stream.pieces(a, b), self.vehicle, samples))
-            self._append(samples, x, y, yaw, b)
-            return
-        times, steering = self.command.times, self.command.steering
-        # Integrate [a, b] under the same linear steering: the stream's nodes inside it plus
-        # both ends (linear interpolation of a linear function is exact).
-        nodes = np.concatenate(([a], times[(times > a) & (times < b)], [b]))
-        samples = np.append(self._grid[(self._grid > a) & (self._grid < b)], b)
-        x, y, yaw = integrate_steering(
-            self._state, nodes, np.interp(nodes, times, steering), self.vehicle, samples
-        )
-        self._append(samples, x, y, yaw, b)
-
-    def _append(self, samples: np.ndarray, x: np.ndarray, y: np.ndarray, yaw: np.ndarray,
-                until: float) -> None:
-        self.t += samples.tolist()
-        self.x += x.tolist()
-        self.y += y.tolist()
-        self.yaw += yaw.tolist()
-        self._state = Pose(float(x[-1]), float(y[-1]), float(yaw[-1]))
-        self.elapsed = until
+        if self.provisional:
+            for kept in (self.t, self.x, self.y, self.yaw):
+                kept.pop()
+        stop = int(np.searchsorted(self._grid, b, side="right"))
+        chosen = slice(self._next, stop)
+        self.t += self._grid[chosen].tolist()
+        self.x += self._x[chosen].tolist()
+        self.y += self._y[chosen].tolist()
+        self.yaw += self._yaw[chosen].tolist()
+        self._next = max(self._next, stop)
+        self.provisional = self.t[-1] < b
+        if self.provisional:  # replaced by the grid samples at the next advance
+            self.t.append(b)
+            for kept, values in ((self.x, self._x), (self.y, self._y), (self.yaw, self._yaw)):
+                kept.append(float(np.interp(b, self._grid, values)))
+        self.elapsed = b
 
     def arrays(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """Samples so far: stream time [s], x [m], y [m], yaw [rad]."""
@@ -260,6 +298,8 @@ class Track:
         """The pose at simulated time ``t`` (held before the first and after the last)."""
         if not self.t:
             return self.start
+        if t >= self.t[-1]:  # now, at every tick: no interpolation over the whole history
+            return Pose(self.x[-1], self.y[-1], self.yaw[-1])
         return Pose(
             float(np.interp(t, self.t, self.x)),
             float(np.interp(t, self.t, self.y)),
@@ -280,9 +320,14 @@ class Track:
         self.yaw.append(pose.yaw)
         return pose
 
+    def forget_last(self) -> None:
+        """Drop the last sample (a replay's provisional one, about to be replaced)."""
+        for kept in (self.t, self.x, self.y, self.yaw):
+            kept.pop()
+
     def record(self, replay: Replay, first: int) -> None:
         """Append the replay's samples from index ``first`` on to the history."""
-        self.t += [replay.t0 + s for s in replay.t[first:]]
+        self.t += (replay.t0 + np.asarray(replay.t[first:])).tolist()
         self.x += replay.x[first:]
         self.y += replay.y[first:]
         self.yaw += replay.yaw[first:]
@@ -300,6 +345,7 @@ class World:
         self.scenario = scenario
         self.disturbance = disturbance or Disturbance()
         self._rng = np.random.default_rng([self.disturbance.seed, 1])
+        self._resets = 0  # how many resets so far: a replay prepared before one is stale
         self.time = 0.0
         self.obstacles: dict[MarkerKey, Circle] = obstacle_store(scenario.obstacles)
         self.goal = scenario.goal
@@ -331,6 +377,7 @@ class World:
     def reset(self) -> None:
         """Every vehicle back at its start; the random generators restart from the seed."""
         self._rng = np.random.default_rng([self.disturbance.seed, 1])
+        self._resets += 1
         for track in self.tracks.values():
             track.reset(self.time)
 
@@ -353,7 +400,17 @@ class World:
         return late
 
     def start(self, name: str, command: SteeringCommand, wall: float) -> Replay:
-        """Begin replaying ``command`` for vehicle ``name``; returns the new replay."""
+        """Begin replaying ``command`` for vehicle ``name``; returns the new replay
+        (:meth:`prepare`, :meth:`ReplayStart.replay` and :meth:`install` in one)."""
+        replay = self.prepare(name, command, wall).replay()
+        self.install(name, replay)
+        return replay
+
+    def prepare(self, name: str, command: SteeringCommand, wall: float) -> ReplayStart:
+        """Where and when vehicle ``name``'s replay of ``command`` (arrived at ``wall`` [s])
+        starts, with the steering the wheels will really follow; cheap. Integrating it
+        (:meth:`ReplayStart.replay`) needs no world, so a node may do it outside its lock,
+        then :meth:`install` it."""
         key = command.stamp_ns
         t0 = self.time
         for other in self.tracks.values():
@@ -363,18 +420,27 @@ class World:
                 t0 = min(candidate.t0, self.time)
                 break
         track = self.tracks[name]
-        start = track.restart_at(t0)
         # The steering error of a stream depends on the seed, the vehicle and how many
         # streams it followed, not on how many poses were published before: the same seed
         # drives the same paths at any rate and time scale.
         index = list(self.tracks).index(name)
         rng = np.random.default_rng([self.disturbance.seed, 0, index, track.streams])
         driven, vehicle = self.disturbance.driven(command, self.scenario.limits(name), rng)
-        track.replay = Replay(driven, start, t0, vehicle, wall)
         track.streams += 1
+        return ReplayStart(driven, track.pose_at(t0), t0, vehicle, wall, self._resets)
+
+    def install(self, name: str, replay: Replay) -> bool:
+        """Make ``replay`` vehicle ``name``'s running one, replacing any other (its history
+        after the replay's start is forgotten); False (and nothing changes) if the world was
+        reset since it was prepared."""
+        if replay.resets != self._resets:
+            return False
+        track = self.tracks[name]
+        track.restart_at(replay.t0)
+        track.replay = replay
         if track.mission_start is None:
-            track.mission_start = t0
-        return track.replay
+            track.mission_start = replay.t0
+        return True
 
     def advance(self, dt: float) -> list[str]:
         """Move simulated time on by ``dt`` [s]; returns the vehicles whose replay ended.
@@ -390,7 +456,8 @@ class World:
             replay = track.replay
             if replay is None:
                 continue
-            first = len(replay.t)
+            provisional = replay.provisional
+            first = len(replay.t) - provisional
             try:
                 replay.advance(self.time - replay.t0)
             except Exception as error:  # the world goes on for the other vehicles
@@ -398,6 +465,8 @@ class World:
                 failed.append(f"{track.name}: {type(error).__name__}: {error}\n"
                               + traceback.format_exc())
                 continue
+            if provisional:
+                track.forget_last()
             track.record(replay, first)
             if replay.done:
                 track.finished = replay
@@ -406,6 +475,17 @@ class World:
         if failed:
             raise ReplayError(ended, failed)
         return ended
+
+    def snapshot(self) -> World:
+        """A copy to read while this world goes on (a report made outside a lock): the
+        histories are copied, replays shared (a finished one no longer changes)."""
+        copy = _copy.copy(self)
+        copy.tracks = {name: dataclasses.replace(
+            track, t=list(track.t), x=list(track.x), y=list(track.y), yaw=list(track.yaw))
+            for name, track in self.tracks.items()}
+        copy.plans = {name: OrderedDict(plans) for name, plans in self.plans.items()}
+        copy.obstacles = dict(self.obstacles)
+        return copy
 
     def pose(self, name: str) -> Pose:
         """Where vehicle ``name`` is now."""

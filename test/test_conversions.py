@@ -295,6 +295,18 @@ def test_bad_steering_streams_are_rejected_naming_the_field(
         steering_from_msg(msg, max_steering=math.pi / 2)
 
 
+def test_a_stream_exactly_1_ms_apart_is_accepted_and_a_closer_one_named() -> None:
+    # The spacing rule holds in integer nanoseconds, as the times travel: in float seconds
+    # 0.011 - 0.010 is 0.000999..., and a stream 1 ms apart was refused at points[10].
+    times = [k * 1e-3 for k in range(4100)]
+    command = steering_from_msg(_stream(times, [0.0] * 4100), max_steering=math.pi / 2)
+    assert command.times.size == 4100
+    assert np.diff(command.times).min() == pytest.approx(1e-3, abs=1e-12)
+    closer = _stream([*times[:7], times[6] + 0.999e-3], [0.0] * 8)
+    with pytest.raises(ConversionError, match=r"points\[7\]\.time_from_start = 0\.006999"):
+        steering_from_msg(closer, max_steering=math.pi / 2)
+
+
 def test_negative_time_and_missing_position_are_rejected() -> None:
     negative = _stream([0.0, 1.0], [0.0, 0.1])
     negative.points[0].time_from_start = Duration(sec=-1, nanosec=0)

@@ -17,9 +17,9 @@ from collocation_planner.inputs import (
     world_scenario,
 )
 from collocation_planner.scenario import Circle, Pose, Scenario, ScenarioError
-from collocation_planner.simulate import integrate_steering
+from collocation_planner.simulate import integrate_intervals, integrate_steering
 from collocation_planner.trajectory import VehiclePlan
-from collocation_planner.world import Disturbance, ReplayError, SteeringCommand, World
+from collocation_planner.world import Disturbance, SteeringCommand, World
 
 STAMP_NS = 1000_900_000_000
 
@@ -111,19 +111,18 @@ def test_a_plan_that_comes_after_its_replay_ended_is_compared_with_it_then() -> 
 def test_a_replay_that_cannot_be_integrated_is_dropped_and_the_others_go_on(
     monkeypatch: pytest.MonkeyPatch,
 ) -> None:
-    def failing_for_a(start: Pose, *args: object, **kwargs: object) -> object:
-        if start.y == 0.0:
+    def failing_for_a(starts: list[Pose], *args: object, **kwargs: object) -> object:
+        if starts[0].y == 0.0:
             raise FloatingPointError("integration blew up")
-        return integrate_steering(start, *args, **kwargs)
+        return integrate_intervals(starts, *args, **kwargs)
 
-    monkeypatch.setattr(world_module, "integrate_steering", failing_for_a)
+    monkeypatch.setattr(world_module, "integrate_intervals", failing_for_a)
     scenario = _two()
     world = World(scenario)
-    for name, start in zip(scenario.vehicle_names, scenario.starts):
-        world.start(name, _command(small_plan(name, start)), wall=0.0)
-    with pytest.raises(ReplayError, match="a: FloatingPointError") as caught:
-        world.advance(100.0)
-    assert caught.value.ended == ["b"]
+    with pytest.raises(FloatingPointError):
+        world.start("a", _command(small_plan("a", scenario.starts[0])), wall=0.0)
+    world.start("b", _command(small_plan("b", scenario.starts[1])), wall=0.0)
+    assert world.advance(100.0) == ["b"]
     assert world.tracks["a"].replay is None and world.pose("a") == Pose(0.0, 0.0, 0.0)
 
 

@@ -453,8 +453,10 @@ def plan_to_steering(plan: VehiclePlan, frame_id: str, stamp: Time) -> JointTraj
 #: Most points a steering stream may have (four per node of the largest plan) ...
 MAX_STEERING_POINTS = 4 * MAX_NODES
 #: ... and the shortest time between two of them [s]: the simulator integrates every interval,
-#: so a stream of thousands of microsecond intervals would stall its pose timer.
+#: so a stream of thousands of microsecond intervals would stall its pose timer. Compared in
+#: integer nanoseconds, as the times travel: 1 ms apart is accepted at any time from start.
 MIN_STEERING_INTERVAL = 1e-3
+_MIN_STEERING_INTERVAL_NS = 1_000_000
 
 
 def steering_from_msg(
@@ -482,7 +484,8 @@ def steering_from_msg(
     if len(msg.points) > MAX_STEERING_POINTS:
         raise ConversionError(f"{source} points", len(msg.points),
                               f"more than the {MAX_STEERING_POINTS} points a stream may have")
-    times = []
+    times: list[float] = []  # [s]
+    times_ns: list[int] = []  # the same, exact, for the spacing rule
     angles = []
     quintic = any(len(point.accelerations) for point in msg.points)
     rates: list[float] = []
@@ -512,18 +515,20 @@ def steering_from_msg(
                 if not math.isfinite(values[0]):
                     raise ConversionError(f"{name}.{label}", list(values), "must be finite")
                 kept.append(float(values[0]))
-        t = duration_to_seconds(point.time_from_start)
-        if t < 0.0:
+        t_ns = RosDuration.from_msg(point.time_from_start).nanoseconds
+        t = t_ns * 1e-9
+        if t_ns < 0:
             raise ConversionError(f"{name}.time_from_start", t, "must be >= 0")
-        if times and t <= times[-1]:
+        if times_ns and t_ns <= times_ns[-1]:
             raise ConversionError(
                 f"{name}.time_from_start", t,
                 f"times must increase strictly (previous point at {times[-1]})",
             )
-        if times and t - times[-1] < MIN_STEERING_INTERVAL:
+        if times_ns and t_ns - times_ns[-1] < _MIN_STEERING_INTERVAL_NS:
             raise ConversionError(
                 f"{name}.time_from_start", t,
                 f"less than {MIN_STEERING_INTERVAL} s after the previous point ({times[-1]})")
+        times_ns.append(t_ns)
         times.append(t)
         angles.append(angle)
     if times[0] > 0.0:

@@ -25,7 +25,7 @@ from rclpy.qos import (
     qos_profile_sensor_data,
 )
 
-__all__ = ["LATCHED", "LIVE", "POSES", "subscribe_latched_and_live"]
+__all__ = ["LATCHED", "LATEST", "LIVE", "POSES", "subscribe_latched_and_live"]
 
 #: Latched: a late subscriber still gets the last message.
 LATCHED = QoSProfile(
@@ -43,6 +43,15 @@ LIVE = QoSProfile(
     durability=DurabilityPolicy.VOLATILE,
 )
 
+#: Volatile, reliable, and only the newest message waits: for commands where a newer one
+#: replaces an older one (steering streams), so a burst never queues behind itself.
+LATEST = QoSProfile(
+    depth=1,
+    history=HistoryPolicy.KEEP_LAST,
+    reliability=ReliabilityPolicy.RELIABLE,
+    durability=DurabilityPolicy.VOLATILE,
+)
+
 #: Pose subscriptions: best effort hears reliable and best-effort publishers alike.
 POSES = qos_profile_sensor_data
 
@@ -54,10 +63,12 @@ def subscribe_latched_and_live(
     callback: Callable[[Any], None],
     callback_group: CallbackGroup | None = None,
     accept_latched: Callable[[Any], bool] | None = None,
+    live: QoSProfile = LIVE,
 ) -> list[Any]:
     """Subscribe so both latched and volatile publishers are heard, each message once.
 
     Args:
+        live: the volatile reader's profile (:data:`LATEST` keeps only the newest message).
         accept_latched: a filter for what the latched reader delivers (which may be history
             from before we started); a refused message still gets through if the volatile
             reader hears it live.
@@ -88,5 +99,5 @@ def subscribe_latched_and_live(
     return [
         node.create_subscription(msg_type, topic, latched, LATCHED,
                                  callback_group=callback_group, event_callbacks=quiet),
-        node.create_subscription(msg_type, topic, once, LIVE, callback_group=callback_group),
+        node.create_subscription(msg_type, topic, once, live, callback_group=callback_group),
     ]

@@ -12,18 +12,28 @@ old) at ``time_scale`` x real time, and when a replay ends publishes
 ``/<vehicle>/plan`` comes after the replay ended (``plan_matched`` turns true). It follows
 ``/obstacles`` and ``/goal_pose`` too, so the report checks against the world as it is now.
 ``~/reset`` (std_srvs/Trigger) puts every vehicle back at its start pose.
+
+Poses keep their rate whatever the streams: the pose timer has an executor thread of its
+own, a stream is checked and integrated whole on another (:meth:`World.prepare
+<collocation_planner.world.World.prepare>`) and only then replaces the vehicle's replay, so
+a tick only hands out samples; the steering readers keep just the newest stream per vehicle
+(:data:`~.qos.LATEST`), so a burst of streams never queues.
 """
 
 from __future__ import annotations
 
 import json
+import queue
+import threading
 import time
+import traceback
 from functools import partial
 from typing import Any
 
 from geometry_msgs.msg import PoseStamped
 from nav_msgs.msg import Path
-from rclpy.executors import SingleThreadedExecutor
+from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
+from rclpy.executors import MultiThreadedExecutor
 from rclpy.node import Node
 from std_msgs.msg import String
 from std_srvs.srv import Trigger
@@ -56,7 +66,7 @@ from .params import (
     parameter_values,
     scenario_of,
 )
-from .qos import LATCHED, subscribe_latched_and_live
+from .qos import LATCHED, LATEST, subscribe_latched_and_live
 
 __all__ = ["NODE_NAME", "SimulatorNode", "main"]
 
@@ -83,6 +93,14 @@ class SimulatorNode(Node):
         self._rows, self._values, scenario = declare_node_parameters(self, "simulator")
         self._obstacle_log = Throttle(OBSTACLE_LOG_PERIOD)
         self._world = World(scenario, Disturbance.from_parameters(self._values))
+        #: Held by every callback while it reads or changes the world, briefly: integrating
+        #: a stream happens outside it.
+        self._lock = threading.Lock()
+        self._clock_group = MutuallyExclusiveCallbackGroup()  # the pose timer, alone
+        #: Reports to publish: (vehicle names, with their simulated paths?), None to stop.
+        self._due: queue.Queue[tuple[list[str], bool] | None] = queue.Queue()
+        self._reporter = threading.Thread(target=self._publish_reports, name="reports",
+                                          daemon=True)
         self._names = scenario.vehicle_names
 
         self._pose_publishers = {
@@ -106,24 +124,44 @@ class SimulatorNode(Node):
             # before we matched the planner (never an old plan replayed after a restart).
             self._kept += subscribe_latched_and_live(
                 self, JointTrajectory, f"/{name}/steering", partial(self._on_steering, name),
-                accept_latched=self._fresh,
+                # A group per vehicle: one vehicle's streams never wait for another's.
+                callback_group=MutuallyExclusiveCallbackGroup(), accept_latched=self._fresh,
+                live=LATEST,
             )
             self._kept += subscribe_latched_and_live(
-                self, Path, f"/{name}/plan", partial(self._on_plan, name)
+                self, Path, f"/{name}/plan", self._locked(partial(self._on_plan, name))
             )
         self._kept += subscribe_latched_and_live(self, MarkerArray, "/obstacles",
-                                                 self._on_obstacles)
-        self._kept += subscribe_latched_and_live(self, PoseStamped, "/goal_pose", self._on_goal)
-        self._reset_service = self.create_service(Trigger, "~/reset", self._on_reset)
-        guard_parameters(self, lambda: self._values, self._apply_parameters)
+                                                 self._locked(self._on_obstacles))
+        self._kept += subscribe_latched_and_live(self, PoseStamped, "/goal_pose",
+                                                 self._locked(self._on_goal))
+        self._reset_service = self.create_service(Trigger, "~/reset", self._locked(self._on_reset))
+        guard_parameters(self, lambda: self._values, self._locked(self._apply_parameters))
 
         self._last_wall = time.monotonic()
-        self._timer = self.create_timer(1.0 / self._values["rate"], self._tick)
+        self._timer = self._pose_timer()
+        self._reporter.start()
         self._publish_obstacles()
         self.get_logger().info(
             f"world: vehicles {list(self._names)}, {len(scenario.obstacles)} obstacles; poses "
             f"at {self._values['rate']} Hz, replays at {self._values['time_scale']} x real time"
         )
+
+    def close(self) -> None:
+        """Publish the reports still due, then stop their thread."""
+        self._due.put(None)
+        self._reporter.join(5.0)
+
+    def _pose_timer(self) -> Any:
+        return self.create_timer(1.0 / self._values["rate"], self._locked(self._tick),
+                                 callback_group=self._clock_group)
+
+    def _locked(self, callback: Any) -> Any:
+        """``callback`` holding the world's lock."""
+        def locked(*args: Any) -> Any:
+            with self._lock:
+                return callback(*args)
+        return locked
 
     def _now(self) -> Any:
         return self.get_clock().now().to_msg()
@@ -142,8 +180,20 @@ class SimulatorNode(Node):
         except ConversionError as error:
             self.get_logger().error(f"rejected steering stream for '{name}': {error}")
             return
-        replacing = self._world.tracks[name].replay is not None
-        replay = self._world.start(name, command, time.monotonic())
+        with self._lock:
+            start = self._world.prepare(name, command, time.monotonic())
+        try:
+            replay = start.replay()
+        except Exception as error:  # the world goes on; this vehicle keeps its replay
+            self.get_logger().error(f"{name}: steering stream dropped, its replay could not "
+                                    f"be integrated: {type(error).__name__}: {error}")
+            return
+        with self._lock:
+            replacing = self._world.tracks[name].replay is not None
+            if not self._world.install(name, replay):
+                self.get_logger().info(f"{name}: a reset came while the stream was being "
+                                       "integrated; it is dropped")
+                return
         self.get_logger().info(
             f"{name}: {'replacing the running replay with ' if replacing else ''}"
             f"{len(command.times)} steering points over {command.duration:.2f} s from "
@@ -163,7 +213,7 @@ class SimulatorNode(Node):
             # tenths of a second is a whole replay): report it again, now against the plan.
             self.get_logger().info(f"{name}: the plan came after its replay ended; "
                                    "the report compares them now")
-            self._publish_report([name])
+            self._report_due([name], with_paths=False)
 
     def _on_obstacles(self, msg: MarkerArray) -> None:
         update = apply_markers(self._world.obstacles, msg)
@@ -209,7 +259,7 @@ class SimulatorNode(Node):
         if "rate" in changed:
             self._timer.cancel()
             self.destroy_timer(self._timer)
-            self._timer = self.create_timer(1.0 / self._values["rate"], self._tick)
+            self._timer = self._pose_timer()
         self.get_logger().info(f"parameters changed: {sorted(changed)}")
 
     def _publish_obstacles(self) -> None:
@@ -242,20 +292,48 @@ class SimulatorNode(Node):
             publisher.publish(pose_to_msg(self._world.measured_pose(name), frame, stamp))
         if any(circle.moving for circle in self._world.obstacles.values()):
             self._publish_states(frame, stamp)
-        for name in ended:
-            replay = self._world.tracks[name].finished
-            assert replay is not None
-            t, x, y, yaw = replay.arrays()
-            self._path_publishers[name].publish(
-                samples_to_path(t, x, y, yaw, frame,
-                                stamp_from_nanoseconds(replay.command.stamp_ns))
-            )
         if ended:
-            self._publish_report(ended)
+            self._report_due(ended, with_paths=True)
 
-    def _publish_report(self, names: list[str]) -> None:
+    def _report_due(self, names: list[str], with_paths: bool) -> None:
+        """Have the report (and, ``with_paths``, the finished replays' simulated paths) of
+        ``names`` published on the reports thread: over a long, dense replay they take a
+        good part of a second, which the pose timer must not wait for. Holds the lock."""
+        self._due.put((list(names), with_paths))
+
+    def _publish_reports(self) -> None:
+        """The reports thread: what :meth:`_report_due` asked for, from a snapshot of the
+        world taken under the lock and read without it, until :meth:`close`."""
+        while True:
+            due = [self._due.get()]
+            while not self._due.empty():
+                due.append(self._due.get())
+            stop = None in due
+            jobs = [job for job in due if job is not None]
+            if jobs:
+                with self._lock:
+                    world = self._world.snapshot()
+                try:
+                    self._publish_snapshot(world, jobs)
+                except Exception:  # a report that fails must not end the reports
+                    self.get_logger().error("report failed:\n" + traceback.format_exc())
+            if stop:
+                return
+
+    def _publish_snapshot(self, world: World, due: list[tuple[list[str], bool]]) -> None:
+        frame = world.scenario.frame_id
+        for names, with_paths in due:
+            for name in names if with_paths else ():
+                replay = world.tracks[name].finished
+                assert replay is not None
+                t, x, y, yaw = replay.arrays()
+                self._path_publishers[name].publish(samples_to_path(
+                    t, x, y, yaw, frame, stamp_from_nanoseconds(replay.command.stamp_ns)))
+        self._publish_report(world, [name for names, _ in due for name in names])
+
+    def _publish_report(self, world: World, names: list[str]) -> None:
         """The report of every vehicle's last finished replay, logging those of ``names``."""
-        report = self._world.report()
+        report = world.report()
         self._report_publisher.publish(String(data=json.dumps(report)))
         for name in names:
             entry = report["vehicles"][name]
@@ -274,7 +352,9 @@ def main(args: list[str] | None = None) -> int:
         0 after a normal shutdown (SIGINT or SIGTERM included), 2 when the parameters are
         invalid.
     """
-    return run_node(args, NODE_NAME, SimulatorNode, SingleThreadedExecutor)
+    # Threads for the pose timer, streams being integrated, everything else (a node of many
+    # vehicles takes more streams at once: the pose timer still gets the GIL every 5 ms).
+    return run_node(args, NODE_NAME, SimulatorNode, lambda: MultiThreadedExecutor(num_threads=6))
 
 
 if __name__ == "__main__":
