@@ -16,8 +16,7 @@ from small_plans import START, VEHICLE, small_plan
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 from visualization_msgs.msg import Marker, MarkerArray
 
-from collocation_planner.inputs import obstacle_store, obstacles_from_store
-from collocation_planner.result import PlanResult
+from collocation_planner.problem.scenario import Circle, Pose, Scenario
 from collocation_planner.ros.answers import PlanOutcome, to_json
 from collocation_planner.ros.conversions import (
     ConversionError,
@@ -40,8 +39,9 @@ from collocation_planner.ros.conversions import (
     steering_from_msg,
     yaw_from_quaternion,
 )
-from collocation_planner.scenario import Circle, Pose, Scenario
-from collocation_planner.simulate import PlanChecks
+from collocation_planner.runtime.inputs import obstacle_store, obstacles_from_store
+from collocation_planner.simulation.replay import PlanChecks
+from collocation_planner.simulation.result import PlanResult
 
 #: Needs ROS 2 (rclpy, messages): deselect with -m "not ros".
 pytestmark = pytest.mark.ros
@@ -377,6 +377,28 @@ def test_a_failed_plan_answers_its_reason_and_no_numbers_that_are_not_numbers() 
     assert refused == {"success": False, "status": "busy", "error": "busy: solving"}
 
 
+def test_vehicles_inside_the_goal_are_answered_as_a_success_without_a_solve() -> None:
+    from collocation_planner.ros.answers import error_code, to_result
+    from collocation_planner.runtime.inputs import vehicles_in_goal
+    from collocation_planner_msgs.action import PlanPaths
+
+    inside = Scenario(vehicle_names=("rover1",), starts=(Pose(3.5, 4.0, 0.2),),
+                      goal=Circle(3.0, 4.0, 1.0), vehicle=VEHICLE)
+    assert vehicles_in_goal(inside)
+    assert not vehicles_in_goal(inside.with_starts([Pose(4.0 + 1e-3, 4.0, 0.2)]))
+    from collocation_planner.ros.conversions import samples_to_path
+
+    path = samples_to_path([0.0], [3.5], [4.0], [0.2], "map", STAMP)
+    outcome = PlanOutcome.at_goal(inside, {"rover1": "request"}, {}, (path,), 0.01)
+    answer = json.loads(json.dumps(to_json(outcome)))
+    assert answer["success"] is True and answer["status"] == "at_goal"
+    assert answer["final_time"] == 0.0 and answer["vehicles"][0]["x"] == 3.5
+    result = to_result(outcome)
+    assert error_code(outcome) == PlanPaths.Result.NONE == result.error_code
+    assert list(result.vehicle_names) == ["rover1"] and len(result.paths) == 1
+    assert list(result.steering) == [] and duration_to_seconds(result.final_time) == 0.0
+
+
 # -- the PlanPaths action ---------------------------------------------------------------------
 
 
@@ -395,6 +417,38 @@ def test_a_plan_paths_goal_becomes_a_validated_request() -> None:
     caught_radius = PlanPaths.Goal(use_goal=True, goal_x=1.0, goal_y=1.0, goal_radius=math.inf)
     with pytest.raises(ConversionError, match="goal_radius = inf: must be finite"):
         plan_request_from_goal(caught_radius, ("a",))
+
+
+@pytest.mark.parametrize(
+    ("fields", "named"),
+    [
+        ({"max_solve_time": 1e300}, "max_solve_time = 1e+300: must be > 0 and <= 86400 [s]"),
+        ({"use_goal": True, "goal_x": 1e300, "goal_y": 0.0, "goal_radius": 1.0},
+         "goal_x = 1e+300: must be >= -1e+06 and <= 1e+06 [m]"),
+        ({"use_goal": True, "goal_x": 0.0, "goal_y": 0.0, "goal_radius": 2e6},
+         "goal_radius = 2000000.0: must be > 0 and <= 1e+06 [m]"),
+        ({"start_vehicles": ["a"], "start_poses": [pose_to_msg(Pose(5e6, 0.0, 0.0), "map",
+                                                               STAMP)]},
+         "start_poses[0].pose.position.x = 5000000.0: must be >= -1e+06 and <= 1e+06 [m]"),
+        ({"start_vehicles": ["b"], "start_poses": [pose_to_msg(START, "odom", STAMP)]},
+         "start_poses[0].header.frame_id = 'odom': the planner works in 'map'"),
+    ],
+)
+def test_an_out_of_range_goal_field_is_named_as_the_goals(fields: dict, named: str) -> None:
+    from collocation_planner.ros.conversions import plan_request_from_goal
+    from collocation_planner_msgs.action import PlanPaths
+
+    with pytest.raises(ConversionError) as raised:
+        plan_request_from_goal(PlanPaths.Goal(**fields), ("a", "b"), "map")
+    assert named in str(raised.value)
+
+
+def test_a_start_pose_without_a_frame_is_taken_in_the_planners() -> None:
+    from collocation_planner.ros.conversions import plan_request_from_goal
+    from collocation_planner_msgs.action import PlanPaths
+
+    goal = PlanPaths.Goal(start_vehicles=["a"], start_poses=[pose_to_msg(START, "", STAMP)])
+    assert plan_request_from_goal(goal, ("a",), "map").starts["a"].x == START.x
 
 
 def test_the_action_result_carries_the_outcome_and_its_code() -> None:
@@ -433,7 +487,7 @@ def test_the_readme_lists_exactly_the_fields_of_the_plan_answer() -> None:
     import re
     from pathlib import Path
 
-    from collocation_planner.inputs import PlannerInputs
+    from collocation_planner.runtime.inputs import PlannerInputs
 
     text = (Path(__file__).resolve().parent.parent / "README.md").read_text()
     paragraph = text[text.index("**The plan answer**"):]

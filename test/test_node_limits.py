@@ -10,7 +10,7 @@ from pathlib import Path
 import pytest
 from action_msgs.msg import GoalStatus
 
-from collocation_planner.parameters import ParameterError, check_number
+from collocation_planner.problem.parameters import ParameterError, check_number
 from collocation_planner.ros import testing as harness
 from collocation_planner_msgs.action import PlanPaths
 
