@@ -597,8 +597,10 @@ class TestWorld:
             (stream([0.0, 1.0], [0.0, math.nan]), "points[1].positions[0] = nan"),
             (stream([0.0, 1.0], [0.0, 0.1], ("wheel",)), "joint_names = ['wheel']"),
         ]
-        world.publish(JointTrajectory, "/rover2/steering", *(msg for msg, _ in bad))
-        for _, text in bad:
+        # One at a time: the simulator keeps only the newest stream a vehicle was sent (a
+        # burst of them is not a queue), so each waits for its answer in the log.
+        for msg, text in bad:
+            world.publish(JointTrajectory, "/rover2/steering", msg)
             log = world.wait_for_log(world.simulator, f"/rover2/steering {text}")
         assert count_in(log, "rejected steering stream for 'rover2'") == len(bad)
         # rover2 has not moved.
