@@ -15,6 +15,7 @@ import math
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Any
 
+from collocation_planner.problem.parameters import quoted
 from collocation_planner.problem.scenario import Scenario, ScenarioError
 from collocation_planner.runtime.inputs import PlannerInputs
 from collocation_planner.simulation.result import STAGES, json_safe
@@ -115,9 +116,9 @@ class PlanOutcome:
                 inputs: PlannerInputs | None = None, now: float = math.nan) -> PlanOutcome:
         """Refused input: ``error`` (a ScenarioError or ConversionError) names the field and
         the value."""
-        text = f"{prefix}: {error.field} = {error.value!r}: {error.reason}"
+        text = f"{prefix}: {error.field} = {quoted(error.value)}: {error.reason}"
         outcome = cls.refused(status, text, inputs, now, field=error.field,
-                              value=repr(error.value))
+                              value=quoted(error.value))
         return dataclasses.replace(outcome, obstacle=getattr(error, "obstacle", None))
 
 
