@@ -184,3 +184,13 @@ def test_a_script_without_a_main_guard_can_use_it(tmp_path: Path) -> None:
                           timeout=120, env=env)
     assert done.returncode == 0, done.stderr
     assert "PLANNED True" in done.stdout, done.stdout + done.stderr
+
+
+
+def test_alive_follows_the_child(solver: SolverProcess, seed: Scenario) -> None:
+    """What the planner node's diagnostics report as "solver process alive"."""
+    assert not solver.alive
+    solver.prepare(seed)
+    assert solver.alive and solver.pid is not None
+    solver.close()
+    assert not solver.alive

@@ -1,4 +1,6 @@
 """``simulator_node``: the world the planner plans in (node name ``vehicle_simulator``).
+Its topic names are relative, as the planner's are: the names below are those of the default
+namespace; under ``--ros-args -r __ns:=/fleet_a`` every one of them is under ``/fleet_a``.
 
 Glue around the ROS-free :class:`~collocation_planner.runtime.world.World`: it publishes each
 vehicle's ``/<vehicle>/pose`` at ``rate`` Hz, ``/obstacles`` (latched markers, where the
@@ -8,10 +10,12 @@ every tick while one moves, markers of those on ``~/moving_obstacles``), replays
 ``/<vehicle>/steering`` stream (heard live, or latched if at most :data:`FRESH_STREAM_AGE` s
 old) at ``time_scale`` x real time, and when a replay ends publishes
 ``/<vehicle>/simulated_path`` and ``~/report`` (String JSON, latched; see
-:meth:`World.report <collocation_planner.runtime.world.World.report>`), again when a replay's
+:meth:`World.report <collocation_planner.runtime.world.World.report>`; the same typed on
+``~/replay_report``, ``collocation_planner_msgs/SimulatorReport``), again when a replay's
 ``/<vehicle>/plan`` comes after the replay ended (``plan_matched`` turns true). It follows
 ``/obstacles`` and ``/goal_pose`` too, so the report checks against the world as it is now.
-``~/reset`` (std_srvs/Trigger) puts every vehicle back at its start pose.
+``~/reset`` (std_srvs/Trigger) puts every vehicle back at its start pose. About once a second
+it publishes ``/diagnostics`` (the replays running, the streams it did not replay).
 
 Poses keep their rate whatever the streams: the pose timer has an executor thread of its
 own, a stream is checked and integrated whole on another (:meth:`World.prepare
@@ -27,9 +31,11 @@ import queue
 import threading
 import time
 import traceback
+from collections import deque
 from functools import partial
 from typing import Any
 
+from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import PoseStamped
 from nav_msgs.msg import Path
 from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
@@ -43,7 +49,7 @@ from visualization_msgs.msg import MarkerArray
 from collocation_planner.problem.scenario import OBSTACLE_AXES, Circle
 from collocation_planner.runtime.inputs import Throttle, brief, obstacle_store
 from collocation_planner.runtime.world import Disturbance, ReplayError, World
-from collocation_planner_msgs.msg import ObstacleArray
+from collocation_planner_msgs.msg import ObstacleArray, SimulatorReport
 
 from .conversions import (
     ConversionError,
@@ -59,6 +65,13 @@ from .conversions import (
     stamp_to_seconds,
     steering_from_msg,
 )
+from .diagnostics import (
+    DIAGNOSTICS_PERIOD,
+    DIAGNOSTICS_TOPIC,
+    SimulatorHealth,
+    diagnostic_array,
+    simulator_statuses,
+)
 from .main import run_node
 from .params import (
     declare_node_parameters,
@@ -67,6 +80,7 @@ from .params import (
     scenario_of,
 )
 from .qos import LATCHED, LATEST, subscribe_latched_and_live
+from .report_messages import report_message
 
 __all__ = ["NODE_NAME", "SimulatorNode", "main"]
 
@@ -104,36 +118,41 @@ class SimulatorNode(Node):
         self._names = scenario.vehicle_names
 
         self._pose_publishers = {
-            name: self.create_publisher(PoseStamped, f"/{name}/pose", 10) for name in self._names
+            name: self.create_publisher(PoseStamped, f"{name}/pose", 10) for name in self._names
         }
         self._path_publishers = {
-            name: self.create_publisher(Path, f"/{name}/simulated_path", LATCHED)
+            name: self.create_publisher(Path, f"{name}/simulated_path", LATCHED)
             for name in self._names
         }
-        self._obstacle_publisher = self.create_publisher(MarkerArray, "/obstacles", LATCHED)
+        self._obstacle_publisher = self.create_publisher(MarkerArray, "obstacles", LATCHED)
         # Where the obstacles are now, with their velocities, for planners (at every tick
         # while any moves); RViz gets the same as markers in namespace "moving".
-        self._states_publisher = self.create_publisher(ObstacleArray, "/obstacle_states",
+        self._states_publisher = self.create_publisher(ObstacleArray, "obstacle_states",
                                                        LATCHED)
         self._moving_publisher = self.create_publisher(MarkerArray, "~/moving_obstacles",
                                                        LATCHED)
         self._report_publisher = self.create_publisher(String, "~/report", LATCHED)
+        self._typed_report_publisher = self.create_publisher(SimulatorReport,
+                                                             "~/replay_report", LATCHED)
+        #: (time [s, monotonic], topic, why) of the steering streams not replayed.
+        self._refused: deque[tuple[float, str, str]] = deque(maxlen=32)
+        self._diagnostics = self.create_publisher(DiagnosticArray, DIAGNOSTICS_TOPIC, 10)
         self._kept = []
         for name in self._names:
             # Live streams always; a latched one only if it is fresh, i.e. published just
             # before we matched the planner (never an old plan replayed after a restart).
             self._kept += subscribe_latched_and_live(
-                self, JointTrajectory, f"/{name}/steering", partial(self._on_steering, name),
+                self, JointTrajectory, f"{name}/steering", partial(self._on_steering, name),
                 # A group per vehicle: one vehicle's streams never wait for another's.
-                callback_group=MutuallyExclusiveCallbackGroup(), accept_latched=self._fresh,
-                live=LATEST,
+                callback_group=MutuallyExclusiveCallbackGroup(),
+                accept_latched=partial(self._fresh, name), live=LATEST,
             )
             self._kept += subscribe_latched_and_live(
-                self, Path, f"/{name}/plan", self._locked(partial(self._on_plan, name))
+                self, Path, f"{name}/plan", self._locked(partial(self._on_plan, name))
             )
-        self._kept += subscribe_latched_and_live(self, MarkerArray, "/obstacles",
+        self._kept += subscribe_latched_and_live(self, MarkerArray, "obstacles",
                                                  self._locked(self._on_obstacles))
-        self._kept += subscribe_latched_and_live(self, PoseStamped, "/goal_pose",
+        self._kept += subscribe_latched_and_live(self, PoseStamped, "goal_pose",
                                                  self._locked(self._on_goal))
         self._reset_service = self.create_service(Trigger, "~/reset", self._locked(self._on_reset))
         guard_parameters(self, lambda: self._values, self._locked(self._apply_parameters))
@@ -141,6 +160,8 @@ class SimulatorNode(Node):
         self._last_wall = time.monotonic()
         self._timer = self._pose_timer()
         self._reporter.start()
+        self._diagnostics_timer = self.create_timer(DIAGNOSTICS_PERIOD,
+                                                    self._locked(self._publish_health))
         self._publish_obstacles()
         self.get_logger().info(
             f"world: vehicles {list(self._names)}, {len(scenario.obstacles)} obstacles; poses "
@@ -166,19 +187,35 @@ class SimulatorNode(Node):
     def _now(self) -> Any:
         return self.get_clock().now().to_msg()
 
-    def _fresh(self, msg: JointTrajectory) -> bool:
+    def _fresh(self, name: str, msg: JointTrajectory) -> bool:
         age = stamp_to_seconds(self._now()) - stamp_to_seconds(msg.header.stamp)
-        return 0.0 <= age <= FRESH_STREAM_AGE
+        if 0.0 <= age <= FRESH_STREAM_AGE:
+            return True
+        self._refused.append((time.monotonic(), self.resolve_topic_name(f"{name}/steering"),
+                              f"a latched stream {age:.1f} s old (history, not a command: "
+                              f"older than {FRESH_STREAM_AGE:g} s); plan again to drive"))
+        return False
+
+    def _publish_health(self) -> None:
+        name = self.get_fully_qualified_name()
+        health = SimulatorHealth(
+            node=name, refused_streams=list(self._refused), now=time.monotonic(),
+            replaying=[n for n, track in self._world.tracks.items() if track.replay])
+        self._diagnostics.publish(diagnostic_array(simulator_statuses(health), self._now(),
+                                                   name))
 
     # -- inputs --------------------------------------------------------------------------------
 
     def _on_steering(self, name: str, msg: JointTrajectory) -> None:
         try:
             command = steering_from_msg(
-                msg, f"/{name}/steering", self._world.scenario.limits(name).max_steering
+                msg, self.resolve_topic_name(f"{name}/steering"),
+                self._world.scenario.limits(name).max_steering
             )
         except ConversionError as error:
             self.get_logger().error(f"rejected steering stream for '{name}': {error}")
+            self._refused.append((time.monotonic(),
+                                  self.resolve_topic_name(f"{name}/steering"), str(error)))
             return
         with self._lock:
             start = self._world.prepare(name, command, time.monotonic())
@@ -206,7 +243,8 @@ class SimulatorNode(Node):
         try:
             t, x, y, _ = path_to_arrays(msg)
         except ConversionError as error:
-            self.get_logger().warning(f"/{name}/plan ignored: {error}")
+            self.get_logger().warning(f"{self.resolve_topic_name(f'{name}/plan')} ignored: "
+                                      f"{error}")
             return
         if self._world.add_plan(name, stamp_nanoseconds(msg.header.stamp), t, x, y):
             # The replay ended before its plan came (at a high time_scale a stall of a few
@@ -219,18 +257,21 @@ class SimulatorNode(Node):
         update = apply_markers(self._world.obstacles, msg)
         self._world.obstacles = update.obstacles
         for text in brief(update.rejected + update.ignored):
-            self.get_logger().warning(f"/obstacles: {text}")
+            self.get_logger().warning(f"{self.resolve_topic_name('obstacles')}: {text}")
         if self._obstacle_log.due(f"obstacles:{len(update.obstacles)}", time.monotonic()):
-            self.get_logger().info(f"/obstacles: {len(update.obstacles)} obstacles now")
+            self.get_logger().info(f"{self.resolve_topic_name('obstacles')}: "
+                                   f"{len(update.obstacles)} obstacles now")
 
     def _on_goal(self, msg: PoseStamped) -> None:
         try:
-            goal = goal_from_msg(msg, self._world.goal.radius)
+            goal = goal_from_msg(msg, self._world.goal.radius,
+                                 self.resolve_topic_name("goal_pose"))
         except ConversionError as error:
             self.get_logger().warning(f"rejected goal: {error}")
             return
         self._world.goal = goal
-        self.get_logger().info(f"/goal_pose: goal centre now ({goal.x:.3f}, {goal.y:.3f})")
+        self.get_logger().info(f"{self.resolve_topic_name('goal_pose')}: goal centre now "
+                               f"({goal.x:.3f}, {goal.y:.3f})")
 
     def _on_reset(self, request: Trigger.Request, response: Trigger.Response) -> Any:
         self._world.reset()
@@ -335,6 +376,7 @@ class SimulatorNode(Node):
         """The report of every vehicle's last finished replay, logging those of ``names``."""
         report = world.report()
         self._report_publisher.publish(String(data=json.dumps(report)))
+        self._typed_report_publisher.publish(report_message(report, self._now()))
         for name in names:
             entry = report["vehicles"][name]
             self.get_logger().info(
