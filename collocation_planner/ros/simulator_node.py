@@ -366,7 +366,8 @@ class SimulatorNode(Node):
         for names, with_paths in due:
             for name in names if with_paths else ():
                 replay = world.tracks[name].finished
-                assert replay is not None
+                if replay is None:  # a reset came before this report's turn
+                    continue
                 t, x, y, yaw = replay.arrays()
                 self._path_publishers[name].publish(samples_to_path(
                     t, x, y, yaw, frame, stamp_from_nanoseconds(replay.command.stamp_ns)))
@@ -377,7 +378,8 @@ class SimulatorNode(Node):
         report = world.report()
         self._report_publisher.publish(String(data=json.dumps(report)))
         self._typed_report_publisher.publish(report_message(report, self._now()))
-        for name in names:
+        # A vehicle reset since its replay ended has nothing to report any more.
+        for name in dict.fromkeys(n for n in names if n in report["vehicles"]):
             entry = report["vehicles"][name]
             self.get_logger().info(
                 f"{name}: replay ended at {entry['final_pose']}, inside goal "
