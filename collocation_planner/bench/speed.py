@@ -88,7 +88,7 @@ FLEET_RATIO_MAX = 4.0
 
 SCHEMA = "collocation_planner.bench.speed/1"
 
-_CONFIG = Path(__file__).resolve().parents[1] / "config"
+_CONFIG = Path(__file__).resolve().parents[2] / "config"
 
 
 def _config_file(name: str) -> Path:
@@ -712,6 +712,21 @@ def build_parser() -> argparse.ArgumentParser:
         help="also plan the far goals of issue #8 (250 m - 1 km), iterations vs the seed",
     )
     parser.add_argument(
+        "--corpus", metavar="FAMILY[,FAMILY]",
+        help="instead: plan generated worlds of these families (cluttered, fleet, far, moving, "
+        "mixed) against the seed, with restarts and a 1e-6 m perturbation probe",
+    )
+    parser.add_argument("--seed", type=int, default=1000,
+                        help="--corpus: first world seed (default 1000, held out)")
+    parser.add_argument("--count", type=int, default=8,
+                        help="--corpus: worlds per family (default 8)")
+    parser.add_argument("--jobs", type=int, default=1, choices=(1, 2),
+                        help="--corpus: worker processes (default 1)")
+    parser.add_argument("--time-limit", type=float, default=None, metavar="SECONDS",
+                        help="--corpus: max_solve_time of every plan (default: the world's)")
+    parser.add_argument("--no-restarts", action="store_true",
+                        help="--corpus: skip the restarts from the route and straight guesses")
+    parser.add_argument(
         "--seed-scenario", type=Path, default=None, metavar="YAML",
         help="scenario timed at every N (default config/seed_scenario.yaml)",
     )
@@ -722,10 +737,34 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+def _corpus_main(args: argparse.Namespace) -> int:
+    """``bench --corpus``: the generated-world benchmark alone (:mod:`.corpus`)."""
+    from collocation_planner.bench.corpus import format_corpus, run_corpus
+    from collocation_planner.problem.worlds import FAMILIES
+
+    families = [f.strip() for f in args.corpus.split(",") if f.strip()]
+    unknown = [f for f in families if f not in FAMILIES]
+    if not families or unknown or args.count < 1:
+        print(f"bench: --corpus takes families from {', '.join(FAMILIES)} (got "
+              f"{args.corpus!r}) and --count >= 1 (got {args.count})", file=sys.stderr)
+        return 2
+    report = run_corpus(families, args.seed, args.count, args.jobs, not args.no_restarts,
+                        args.time_limit)
+    report["command"] = "python -m collocation_planner bench " + " ".join(sys.argv[2:])
+    print(format_corpus(report))
+    if args.output is not None:
+        args.output.parent.mkdir(parents=True, exist_ok=True)
+        args.output.write_text(json.dumps(report, indent=2) + "\n", encoding="utf-8")
+        print(f"wrote {args.output}")
+    return 0
+
+
 def main(argv: list[str] | None = None) -> int:
     """``python -m collocation_planner bench [options]``; returns the exit status (0 when the
     benchmark ran, whatever the targets say: they are printed)."""
     args = build_parser().parse_args(argv)
+    if args.corpus is not None:
+        return _corpus_main(args)
     cap = args.baseline_cap
     if cap is None:
         cap = QUICK_CAP_S if args.quick else DEFAULT_CAP_S
