@@ -54,7 +54,7 @@ def _parser() -> argparse.ArgumentParser:
 
     commands.add_parser("parameters", help="print the parameter table as Markdown")
 
-    from collocation_planner.problem.worlds import FAMILIES
+    from collocation_planner.bench.worlds import FAMILIES
 
     worlds = commands.add_parser("worlds", help="write seeded generated worlds as scenario files")
     worlds.add_argument("family", choices=FAMILIES)
@@ -203,7 +203,7 @@ def _study(args: argparse.Namespace) -> int:
 
 
 def _worlds(args: argparse.Namespace) -> int:
-    from collocation_planner.problem.worlds import write_worlds
+    from collocation_planner.bench.worlds import write_worlds
 
     if args.count < 1:
         raise ScenarioError("--count", args.count, "must be at least 1")

@@ -186,7 +186,6 @@ def test_a_script_without_a_main_guard_can_use_it(tmp_path: Path) -> None:
     assert "PLANNED True" in done.stdout, done.stdout + done.stderr
 
 
-
 def test_alive_follows_the_child(solver: SolverProcess, seed: Scenario) -> None:
     """What the planner node's diagnostics report as "solver process alive"."""
     assert not solver.alive

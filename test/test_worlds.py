@@ -10,10 +10,7 @@ from pathlib import Path
 
 import pytest
 
-from collocation_planner.guesses.initial import shortest_route
-from collocation_planner.problem.packing import required_goal_radius
-from collocation_planner.problem.scenario import load_scenario
-from collocation_planner.problem.worlds import (
+from collocation_planner.bench.worlds import (
     FAMILIES,
     FLEET_LAYOUTS,
     generate,
@@ -21,6 +18,9 @@ from collocation_planner.problem.worlds import (
     world,
     write_worlds,
 )
+from collocation_planner.guesses.initial import shortest_route
+from collocation_planner.problem.packing import required_goal_radius
+from collocation_planner.problem.scenario import load_scenario
 
 ROOT = Path(__file__).resolve().parent.parent
 

@@ -1,7 +1,7 @@
 """The generated-world benchmark: ``python -m collocation_planner bench --corpus FAMILY,...``.
 
 Worlds ``seed`` .. ``seed + count - 1`` of each family
-(:mod:`collocation_planner.problem.worlds`) are planned, one world at a time, each by a fresh
+(:mod:`collocation_planner.bench.worlds`) are planned, one world at a time, each by a fresh
 :class:`~collocation_planner.solve.planner.Planner` (no on-disk NLP cache, so every cold plan
 builds). Each world's cold plan is timed right after
 a cold plan of the seed scenario in the same process, so that its wall time is a ratio to the
@@ -34,8 +34,10 @@ from concurrent.futures import ProcessPoolExecutor
 
 import numpy as np
 
+from collocation_planner.bench.machine import machine_facts, warm_up_solver
+from collocation_planner.bench.scenarios import seed_scenario_path
+from collocation_planner.bench.worlds import FAMILIES, layout_of, world
 from collocation_planner.problem.scenario import Pose, Scenario, load_scenario
-from collocation_planner.problem.worlds import FAMILIES, layout_of, world
 from collocation_planner.simulation.replay import check_paths, simulate_plan
 from collocation_planner.simulation.result import PlanResult, json_safe
 from collocation_planner.solve.planner import Planner
@@ -112,9 +114,8 @@ def _seed() -> Scenario:
     """The seed scenario, loaded once per process (the Ipopt plugin warmed up with it)."""
     global _seed_scenario
     if _seed_scenario is None:
-        from collocation_planner.bench.speed import _warm_up, seed_scenario_path
 
-        _warm_up()
+        warm_up_solver()
         _seed_scenario = load_scenario(seed_scenario_path())
     return _seed_scenario
 
@@ -285,15 +286,13 @@ def run_corpus(families: Sequence[str], seed: int, count: int, processes: int = 
     """The corpus report (JSON-ready): worlds ``seed`` .. ``seed + count - 1`` of each of
     ``families``, in ``processes`` worker processes, each plan limited to ``time_limit_s``
     [s] (None: the worlds' own 120 s)."""
-    from collocation_planner.bench.speed import _machine
-
     say = say or (lambda message: print(message, file=sys.stderr, flush=True))
     unknown = [f for f in families if f not in FAMILIES]
     if unknown:
         raise ValueError(f"unknown world families {unknown}: choose from {', '.join(FAMILIES)}")
     jobs = [(family, seed + k) for family in families for k in range(count)]
     records = _run_worlds(jobs, processes, restarts, time_limit_s, say)
-    report: dict = {"schema": SCHEMA, "machine": _machine(), "processes": processes,
+    report: dict = {"schema": SCHEMA, "machine": machine_facts(), "processes": processes,
                     "seeds": [seed, seed + count - 1], "restarts": restarts,
                     "time_limit_s": time_limit_s, "families": {}}
     for family in families:

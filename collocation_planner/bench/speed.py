@@ -34,26 +34,25 @@ Output: a table on stdout (progress on stderr), each target marked PASS or FAIL,
 from __future__ import annotations
 
 import argparse
-import datetime
 import json
 import math
 import os
-import platform
-import subprocess
 import sys
 import time
 from collections.abc import Callable, Sequence
 from pathlib import Path
 
-import casadi as ca
-import numpy as np
-import scipy
-
 from collocation_planner.bench.baselines import DEFAULT_CAP_S, slsqp_plan, textbook_opti_plan
 from collocation_planner.bench.cache import cache_targets, format_cache, run_cache_bench
 from collocation_planner.bench.far import far_targets, format_far, run_far
 from collocation_planner.bench.fleet import fleet_targets, format_fleet, run_fleet
-from collocation_planner.bench.scenarios import with_time_limit
+from collocation_planner.bench.machine import machine_facts, warm_up_solver
+from collocation_planner.bench.scenarios import (
+    fleet_family_paths,
+    fleet_scenario_path,
+    seed_scenario_path,
+    with_time_limit,
+)
 from collocation_planner.problem.scenario import Pose, Scenario, load_scenario
 from collocation_planner.simulation.result import PlanResult, Progress, json_safe
 from collocation_planner.solve.planner import Planner
@@ -88,35 +87,6 @@ WARM_RATIO_MAX = 0.2
 FLEET_RATIO_MAX = 4.0
 
 SCHEMA = "collocation_planner.bench.speed/1"
-
-_CONFIG = Path(__file__).resolve().parents[2] / "config"
-
-
-def _config_file(name: str) -> Path:
-    """A scenario shipped in ``config/``: the source tree, else the installed share dir."""
-    source = _CONFIG / name
-    if source.exists():
-        return source
-    try:
-        from ament_index_python.packages import get_package_share_directory
-
-        return Path(get_package_share_directory("collocation_planner")) / "config" / name
-    except Exception:  # no ROS environment: report the source-tree path that is missing
-        return source
-
-
-def seed_scenario_path() -> Path:
-    return _config_file("seed_scenario.yaml")
-
-
-def fleet_scenario_path() -> Path:
-    return _config_file("four_vehicle_scenario.yaml")
-
-
-def fleet_family_paths() -> tuple[Path, Path]:
-    """The 8- and 16-vehicle fleet files."""
-    return _config_file("fleet8_scenario.yaml"), _config_file("fleet16_scenario.yaml")
-
 
 # ---------------------------------------------------------------------------------------------
 # Measurements
@@ -204,56 +174,6 @@ def _median_run(records: list[dict]) -> dict:
     chosen = dict(ordered[(len(ordered) - 1) // 2])
     chosen["total_s_samples"] = [r["total_s"] for r in records]
     return chosen
-
-
-def _warm_up() -> None:
-    """Load the Ipopt plugin once, so the first timed run does not pay for it."""
-    x = ca.SX.sym("x")
-    solver = ca.nlpsol(
-        "warm_up", "ipopt", {"x": x, "f": (x - 1) ** 2},
-        {"print_time": False, "ipopt.print_level": 0, "ipopt.sb": "yes"},
-    )
-    solver(x0=0.0)
-
-
-def _machine() -> dict:
-    def git(*args: str) -> str | None:
-        try:
-            out = subprocess.run(
-                ["git", *args], cwd=Path(__file__).resolve().parent, capture_output=True,
-                text=True, timeout=10, check=True,
-            )
-            return out.stdout.strip()
-        except (OSError, subprocess.SubprocessError):
-            return None
-
-    model = None
-    try:
-        for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.startswith("model name"):
-                model = line.split(":", 1)[1].strip()
-                break
-    except OSError:
-        pass
-    try:
-        usable = len(os.sched_getaffinity(0))
-    except AttributeError:
-        usable = os.cpu_count()
-    status = git("status", "--porcelain", "--untracked-files=no")
-    return {
-        "date": datetime.datetime.now(datetime.UTC).isoformat(timespec="seconds"),
-        "cpu_count": os.cpu_count(),
-        "cpus_usable": usable,
-        "cpu_model": model,
-        "platform": platform.platform(),
-        "python": platform.python_version(),
-        "casadi": ca.__version__,
-        "numpy": np.__version__,
-        "scipy": scipy.__version__,
-        "git_commit": git("rev-parse", "HEAD"),
-        "git_dirty": None if status is None else bool(status),
-        "load_average_start": list(os.getloadavg()),
-    }
 
 
 # ---------------------------------------------------------------------------------------------
@@ -502,8 +422,8 @@ def run_benchmark(
     seed_file = Path(seed_path) if seed_path else seed_scenario_path()
     fleet_file = Path(fleet_path) if fleet_path else fleet_scenario_path()
     seed = with_time_limit(load_scenario(seed_file), baseline_cap_s)
-    machine = _machine()
-    _warm_up()
+    machine = machine_facts()
+    warm_up_solver()
     started = time.perf_counter()
 
     rows = _seed_rows(seed, nodes, repeats, baselines, baseline_cap_s, say)
@@ -777,7 +697,7 @@ def build_parser() -> argparse.ArgumentParser:
 def _corpus_main(args: argparse.Namespace) -> int:
     """``bench --corpus``: the generated-world benchmark alone (:mod:`.corpus`)."""
     from collocation_planner.bench.corpus import format_corpus, run_corpus
-    from collocation_planner.problem.worlds import FAMILIES
+    from collocation_planner.bench.worlds import FAMILIES
 
     families = [f.strip() for f in args.corpus.split(",") if f.strip()]
     unknown = [f for f in families if f not in FAMILIES]

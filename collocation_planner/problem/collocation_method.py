@@ -29,8 +29,8 @@ __all__ = [
 #: its :class:`~.transcription_base.MethodImplementation` (its shape, NLP, cold starting
 #: points and warm point). A new method is its own module(s) and a row here.
 IMPLEMENTATIONS = {
-    "hermite_simpson": "collocation_planner.transcriptions.hermite_simpson.start",
-    "radau": "collocation_planner.transcriptions.radau.start",
+    "hermite_simpson": "collocation_planner.solve.hermite_simpson_start",
+    "radau": "collocation_planner.solve.radau_start",
 }
 #: Transcriptions a plan can use.
 METHODS = tuple(IMPLEMENTATIONS)

@@ -18,6 +18,7 @@ import dataclasses
 
 from collocation_planner.problem.scenario import Scenario
 from collocation_planner.problem.tuning import DEFAULT_TUNING, Tuning
+from collocation_planner.transcriptions.layout import continued_size
 
 __all__ = [
     "continued_size", "continues", "fleet_margins", "screen_proximal_weight", "tie_broken",
@@ -61,11 +62,3 @@ def continues(scenario: Scenario, tuning: Tuning = DEFAULT_TUNING) -> bool:
     """Whether ``scenario``'s coarse solution is carried to its fine mesh this module's
     way (zero multipliers, the margins and weights above)."""
     return continued_size(scenario.vehicle_count, scenario.nodes, tuning)
-
-
-def continued_size(vehicles: int, nodes: int, tuning: Tuning = DEFAULT_TUNING) -> bool:
-    """Whether a fleet of ``vehicles`` planned at ``nodes`` nodes is one that
-    :func:`continues` (the NLP of such a mesh also gets ``tuning.fleet_fine_options`` and
-    ``tuning.fleet_fine_proximal``)."""
-    return (vehicles >= tuning.continuation_vehicles
-            and nodes > 2 * tuning.coarse_nodes - 1)

@@ -12,9 +12,9 @@ import numpy as np
 
 from collocation_planner.problem.scenario import Scenario
 from collocation_planner.problem.tuning import DEFAULT_TUNING, Tuning
-from collocation_planner.solve.continuation import continued_size
 
 __all__ = [
+    "continued_size",
     "SLOT_VALUES",
     "DecisionLayout",
     "ProblemShape",
@@ -410,3 +410,11 @@ def pack_parameters(shape: ProblemShape, world: WorldParameters) -> np.ndarray:
         if np.size(values[name]) != size:
             raise ValueError(f"{name} has {np.size(values[name])} values, the shape needs {size}")
     return np.concatenate([values[name] for name in sizes]).astype(float)
+
+
+def continued_size(vehicles: int, nodes: int, tuning: Tuning = DEFAULT_TUNING) -> bool:
+    """Whether a fleet of ``vehicles`` planned at ``nodes`` nodes is one that
+    :func:`~collocation_planner.solve.continuation.continues` (the NLP of such a mesh also
+    gets ``tuning.fleet_fine_options`` and ``tuning.fleet_fine_proximal``)."""
+    return (vehicles >= tuning.continuation_vehicles
+            and nodes > 2 * tuning.coarse_nodes - 1)
