@@ -20,8 +20,9 @@ from pathlib import Path
 
 REPO = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(REPO))
+sys.path.insert(0, str(REPO / "tools"))
 
-from collocation_planner.ros import testing as harness  # noqa: E402
+import ros_harness as harness  # noqa: E402
 
 
 def rss_mb(pid: int) -> float:

@@ -8,11 +8,13 @@ from collections.abc import Iterator
 from pathlib import Path
 
 import pytest
+import ros_harness as harness
 from action_msgs.msg import GoalStatus
 
 from collocation_planner.problem.parameters import ParameterError, check_number
-from collocation_planner.ros import testing as harness
 from collocation_planner_msgs.action import PlanPaths
+
+pytestmark = pytest.mark.ros
 
 RESULT_TIMEOUT = 1.0  # [s]
 

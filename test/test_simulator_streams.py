@@ -11,14 +11,16 @@ import time
 from collections.abc import Iterator
 
 import pytest
+import ros_harness as harness
 import yaml
 from geometry_msgs.msg import PoseStamped
 from std_msgs.msg import String
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 
-from collocation_planner.ros import testing as harness
 from collocation_planner.ros.conversions import seconds_to_duration, stamp_to_seconds
 from collocation_planner.ros.qos import POSES
+
+pytestmark = pytest.mark.ros
 
 VEHICLES = [f"v{k}" for k in range(1, 6)]
 #: Longest silence of a vehicle's pose the test accepts [s]: half the planner's pose_timeout.
