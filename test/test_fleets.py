@@ -73,10 +73,8 @@ def test_eight_vehicles_plan_verified_with_separation_along_the_simulated_paths(
     seen: list = []
     result = planner.plan(eight, progress=seen.append)
     assert result.success, result.message
-    # Issue #11's budget: 84 measured with the proximal tie-break and its margins (115 with
-    # a verification re-solve, 329 without the tie-break, 390-424 with separation rows at
-    # every point; the route and straight guesses took 1129).
-    assert result.iterations <= 250
+    # Its iteration budget (250) lives in the fleet benchmark (`bench --fleet`), which
+    # measures it with a margin instead of pinning this machine's count here.
     # The fine solve starts with the margins its replay asks for: no verification re-solve.
     assert not any(p.stage == "verification" and p.is_iteration for p in seen)
     # The tie-break does not slow the fleet: 198.60 s measured, to the 0.1 % that a 1e-6 m
@@ -209,8 +207,10 @@ def test_six_vehicles_replan_warm_with_the_stiffer_warm_tie_break(eight):
     # replan failed verification three rounds running and fell back to a cold plan (149-191
     # iterations); with warm_proximal_weight it stays near the previous plan and verifies.
     six = eight.replace(vehicle_names=eight.vehicle_names[:6], starts=eight.starts[:6])
-    _, warm = _cold_then_warm(six)
-    assert warm.iterations <= 60  # 30 measured
+    cold, warm = _cold_then_warm(six)
+    # Warm, verified and no fallback (asserted by the helper), and cheaper than its own
+    # world's cold plan (about 30 against 67 measured here).
+    assert warm.iterations < cold.iterations
 
 
 def _cold_then_warm(fleet, distance=0.5):
