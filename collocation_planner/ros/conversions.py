@@ -654,7 +654,7 @@ class PlanRequest:
 def plan_request_from_goal(goal: Any, vehicle_names: Sequence[str],
                            frame_id: str | None = None) -> PlanRequest:
     """Validate a ``PlanPaths.Goal``: every number against the range of its scenario
-    parameter (:data:`~collocation_planner.parameters.PARAMETERS`: ``start.x``, ``goal.x``,
+    parameter (:data:`~collocation_planner.problem.parameters.PARAMETERS`: ``start.x``, ``goal.x``,
     ``goal.radius``, ``max_solve_time`` ...), so that a bad field is named as the goal's.
 
     Args:

@@ -19,9 +19,9 @@ it publishes ``/diagnostics`` (the replays running, the streams it did not repla
 
 Poses keep their rate whatever the streams: the pose timer has an executor thread of its
 own, a stream is checked and integrated whole on another (:meth:`World.prepare
-<collocation_planner.world.World.prepare>`) and only then replaces the vehicle's replay, so
-a tick only hands out samples; the steering readers keep just the newest stream per vehicle
-(:data:`~.qos.LATEST`), so a burst of streams never queues.
+<collocation_planner.runtime.world.World.prepare>`) and only then replaces the vehicle's
+replay, so a tick only hands out samples; the steering readers keep just the newest stream
+per vehicle (:data:`~.qos.LATEST`), so a burst of streams never queues.
 """
 
 from __future__ import annotations
