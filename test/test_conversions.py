@@ -481,7 +481,8 @@ def test_the_action_result_carries_the_outcome_and_its_code() -> None:
     assert message.error_code == PlanPaths.Result.NONE and list(message.vehicle_names) == [
         "rover1"]
     assert message.paths[0] == path and duration_to_seconds(message.final_time) == 12.0
-    assert duration_to_seconds(message.planning_time) == 1.5 and message.iterations == 80
+    assert duration_to_seconds(message.planning_time) == 1.5
+    assert message.iterations == result.iterations
     assert math.isnan(message.checks.min_obstacle_clearance)  # nothing to measure: NaN
     assert (message.method, message.nodes, message.segments, message.degree) == (
         "hermite_simpson", 7, 6, 3)

@@ -254,7 +254,10 @@ def test_iteration_limit_from_the_scenario_is_honoured(seed_scenario):
     result = Planner().plan(limited)
     assert not result.success
     assert result.status == "Maximum_Iterations_Exceeded"
-    assert result.iterations <= 3 * 2 + 2  # coarse screen and fine solve, each capped
+    # The coarse screen and the fine solve each stop at the scenario's cap (+1 for the
+    # iteration Ipopt counts at the start of each).
+    cap = limited.solver.max_iterations
+    assert result.iterations <= (cap + 1) * 2
 
 
 def test_planner_keeps_a_bounded_number_of_built_nlps(planner):
