@@ -32,7 +32,7 @@ SOLVE_TIMEOUT = 90.0
 GLOBAL_TOPICS = {"/rosout", "/parameter_events", "/diagnostics"}
 
 
-class Fleets:
+class Fleets(harness.ProcessGroup):
     """A planner and a simulator per namespace of :data:`FLEETS`, and the test node."""
 
     def __init__(self, tmp: Path) -> None:
@@ -77,16 +77,6 @@ class Fleets:
     def reports(self, fleet: str) -> list[dict]:
         return [json.loads(m.data) for m in self.test.received(
             f"{fleet}/vehicle_simulator/report")]
-
-    def alive(self) -> None:
-        for process in self.processes:
-            assert process.alive(), process.log()
-
-    def close(self) -> None:
-        if self.test is not None:
-            self.test.close()
-        for process in self.processes:
-            process.stop()
 
 
 @pytest.fixture(scope="module")

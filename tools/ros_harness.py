@@ -450,7 +450,26 @@ class GoalCall:
         self._executor.create_task(handle.cancel_goal_async)
 
 
-class NodeGroup:
+class ProcessGroup:
+    """Node processes and the test node that talks to them: what every group of nodes a test
+    starts has (``processes``, ``test``), checked and stopped together."""
+
+    processes: list[NodeProcess]
+    test: TestNode | None
+
+    def alive(self) -> None:
+        """Every process still runs."""
+        for process in self.processes:
+            assert process.alive(), process.log()
+
+    def close(self) -> None:
+        if self.test is not None:
+            self.test.close()
+        for process in self.processes:
+            process.stop()
+
+
+class NodeGroup(ProcessGroup):
     """A planner process, a simulator process (unless ``with_simulator`` is false) and a test
     node, on the private domain of ``salt``, all from one scenario file (default the seed's).
 
@@ -500,16 +519,6 @@ class NodeGroup:
         if self.simulator is not None:
             wait_until_connected(self.test, self.names)
 
-    def alive(self) -> None:
-        """Every process still runs."""
-        for process in self.processes:
-            assert process.alive(), process.log()
-
-    def close(self) -> None:
-        if self.test is not None:
-            self.test.close()
-        for process in self.processes:
-            process.stop()
 
 
 def module_group(group: NodeGroup) -> Iterator[NodeGroup]:
