@@ -520,7 +520,6 @@ class NodeGroup(ProcessGroup):
             wait_until_connected(self.test, self.names)
 
 
-
 def module_group(group: NodeGroup) -> Iterator[NodeGroup]:
     """Body of a module-scoped fixture: yields ``group``, closes it afterwards."""
     try:

@@ -57,6 +57,7 @@ class PlannerInterfaces:
                  solver: Any) -> None:
         self._node = node
         self._solver = solver
+        self._destroyed = False
         self._last_progress = 0.0
         names = scenario.vehicle_names
         self.inputs = PlannerInputs(names, scenario.obstacles)
@@ -82,6 +83,11 @@ class PlannerInterfaces:
         try:
             self._node.get_logger().info(f"NLP built in {self._solver.prepare(scenario):.2f} s")
         except Exception:  # the plan call will try again and answer with the reason
+            if self._destroyed:
+                # Cleanup or shutdown stopped the solver process under the build: the build
+                # did not fail, it was called off.
+                self._node.get_logger().info("NLP build stopped: the node is unconfiguring")
+                return
             self._node.get_logger().error("building the NLP failed:\n" + traceback.format_exc())
 
     def apply(self, changed: set[str], values: dict[str, Any], active: bool) -> None:
@@ -149,6 +155,7 @@ class PlannerInterfaces:
 
     def destroy(self) -> None:
         """Destroy every interface."""
+        self._destroyed = True
         node = self._node
         self.replanner.stop()
         node.destroy_timer(self._build_timer)
