@@ -114,12 +114,26 @@ def run_node(args: list[str] | None, node_name: str, make_node: Callable[[], Any
             close()
         if executor is not None:
             executor.shutdown(timeout_sec=2.0)
+            _drain_callbacks(executor)
         if node is not None:
             node.destroy_node()
         rclpy.try_shutdown()
         watchdog.cancel()
         faulthandler.cancel_dump_traceback_later()
     return code
+
+
+def _drain_callbacks(executor: Any) -> None:
+    """Wait for the callbacks still running on a multi-threaded executor's worker threads.
+
+    rclpy 7.1's ``Executor.shutdown`` does not wait for them (its wait sits behind a check of
+    the flag it has just set), so a callback still in flight could touch the node while it
+    was destroyed: "cannot use Destroyable because destruction was requested", printed at
+    exit as an exception never retrieved. The shutdown watchdog bounds this wait.
+    """
+    pool = getattr(executor, "_executor", None)  # MultiThreadedExecutor's ThreadPoolExecutor
+    if pool is not None:
+        pool.shutdown(wait=True)
 
 
 def _shutdown_watchdog(node_name: str, code: int) -> threading.Timer:
