@@ -60,9 +60,21 @@ def test_the_prioritised_guess_ends_every_vehicle_in_its_own_slot(eight):
 
 
 def test_best_mode_screens_the_prioritised_guess_alone_for_a_fleet(eight):
-    assert [g.label for g in guesses(eight, 17)] == ["prioritised"]
     four = fleet_family(load_scenario(CONFIG / "fleet16_scenario.yaml"), 4)
-    assert [g.label for g in guesses(four, 17)] == ["route", "straight"]
+    seed = load_scenario(CONFIG / "seed_scenario.yaml")
+    one = seed.replace(vehicle_names=seed.vehicle_names[:1], starts=seed.starts[:1])
+    for fleet in (eight, four, seed):
+        assert [g.label for g in guesses(fleet, 17)] == ["prioritised"]
+        # The guesses it stands in for, if its plan fails.
+        assert [g.label for g in guesses(fleet, 17, fallback=True)] == ["route", "straight"]
+    # A far goal's plan on a graded mesh keeps route and straight below graded_fleet_vehicles,
+    # and a lone vehicle has no slots to share.
+    assert [g.label for g in guesses(four, 17, far_goal=True)] == ["route", "straight"]
+    assert [g.label for g in guesses(eight, 17, far_goal=True)] == ["prioritised"]
+    for alone in ((four, True), (one, False)):
+        assert [g.label for g in guesses(alone[0], 17, far_goal=alone[1])] == [
+            "route", "straight"]
+        assert guesses(alone[0], 17, fallback=True, far_goal=alone[1]) == []
 
 
 def test_eight_vehicles_plan_verified_with_separation_along_the_simulated_paths(eight):
@@ -173,16 +185,19 @@ def test_sixteen_vehicles_replan_warm_after_their_starts_moved_back():
     assert warm.iterations <= cold.iterations / 2
 
 
-def test_only_fleets_of_five_or_more_get_the_proximal_term(eight):
+def test_every_fleet_gets_the_proximal_term_and_far_goals_from_five_vehicles(eight):
     sixteen = load_scenario(CONFIG / "fleet16_scenario.yaml")
     four = fleet_family(sixteen, 4)
-    for fleet in (eight, sixteen):
+    seed = load_scenario(CONFIG / "seed_scenario.yaml")
+    for fleet in (eight, sixteen, four, seed):
         assert problem_shape(fleet).proximal
         assert "steering_reference" in parameter_sizes(problem_shape(fleet))
-    # Smaller fleets and the seed keep their NLP as measured.
-    for other in (four, load_scenario(CONFIG / "seed_scenario.yaml")):
-        assert not problem_shape(other).proximal
-        assert "steering_reference" not in parameter_sizes(problem_shape(other))
+    assert problem_shape(eight, far_goal=True).proximal
+    # A lone vehicle and the small fleets of far goals keep their NLP as measured.
+    one = seed.replace(vehicle_names=seed.vehicle_names[:1], starts=seed.starts[:1])
+    for other, far in ((one, False), (four, True), (seed, True)):
+        assert not problem_shape(other, far_goal=far).proximal
+        assert "steering_reference" not in parameter_sizes(problem_shape(other, far_goal=far))
 
 
 def test_a_fleet_plan_the_tie_break_cannot_verify_is_solved_again_without_it(eight):

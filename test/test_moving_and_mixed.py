@@ -21,9 +21,15 @@ from collocation_planner.runtime.world import SteeringCommand, World
 from collocation_planner.simulation.replay import min_obstacle_clearance, simulate_plan
 from collocation_planner.solve.planner import Planner
 
-#: Comes down across rover1's seed route: it is at y = 12 around t = 100 s, when rover1
-#: passes x = 12 on the plan that ignores it.
+#: A disc coming down at 0.1 m/s (the world test below).
 CROSSING = Circle(12.0, 22.0, 1.0, vx=0.0, vy=-0.1)
+
+
+def _crossing(plan, vehicle: VehicleParams) -> Circle:
+    """A disc of radius 1 m coming down at 0.1 m/s that is where ``plan``'s vehicle is at
+    t = 100 s: across its route whichever of the equally fast routes the planner took."""
+    x, y, _ = plan.states_at(np.array([100.0]), vehicle)
+    return Circle(round(float(x[0]), 3), round(float(y[0]), 3) + 10.0, 1.0, vx=0.0, vy=-0.1)
 
 
 def _dense_clearance(scenario: Scenario, result, obstacles) -> float:
@@ -55,17 +61,18 @@ def test_a_crossing_obstacle_is_planned_around_in_time(
 ) -> None:
     ignored = planner.plan(seed_scenario)
     assert ignored.success
+    crossing = _crossing(ignored.vehicles[0], seed_scenario.limits(0))
     # The plan that knows nothing of it drives through it: the scenario matters.
-    assert _dense_clearance(seed_scenario, ignored, [CROSSING]) < -0.3
+    assert _dense_clearance(seed_scenario, ignored, [crossing]) < -0.3
 
-    scenario = seed_scenario.replace(obstacles=seed_scenario.obstacles + (CROSSING,))
+    scenario = seed_scenario.replace(obstacles=seed_scenario.obstacles + (crossing,))
     result = planner.plan(scenario)
     assert result.success, result.message
     assert result.checks.goal_reached
     planned = _dense_clearance(scenario, result, scenario.obstacles)
     assert planned >= -1e-3
     simulated = simulate_plan(scenario, result.vehicles)
-    driven = min(min_obstacle_clearance(p.x, p.y, [CROSSING], p.t) for p in simulated)
+    driven = min(min_obstacle_clearance(p.x, p.y, [crossing], p.t) for p in simulated)
     assert driven >= -1e-3
     assert result.checks.min_obstacle_clearance >= -1e-3  # the verification saw it move
 

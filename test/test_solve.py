@@ -317,13 +317,13 @@ def test_warm_replan_starts_from_the_margins_its_predecessor_needed(seed_scenari
 
     first = planner.plan(scenario, progress=solves(cold_solves))
     assert first.success, first.message
+    assert any(first.margins) and len(cold_solves) >= 2  # a screen and a fine solve
     moved = scenario.with_starts(
         Pose(p.x + 0.5 * math.cos(p.yaw), p.y + 0.5 * math.sin(p.yaw), p.yaw)
         for p in scenario.starts
     )
     again = planner.plan(moved, warm_start=first, progress=solves(warm_solves))
     assert again.success, again.message
-    assert len(cold_solves) >= 4  # two coarse screens, two fine rounds
     assert len(warm_solves) == 1
     # The same through a copy, as a PlanResult that crossed a process boundary arrives.
     copied_solves = []
@@ -337,14 +337,16 @@ def test_warm_replan_starts_from_the_margins_its_predecessor_needed(seed_scenari
 def test_best_mode_with_a_capped_screen_is_no_worse_than_either_guess_alone():
     # On the four-vehicle scenario the straight line starts inside obstacles and is still far
     # from feasible when the route guess has converged; the screen stops it there. The
-    # result must still be no worse than either guess solved alone.
+    # result must still be no worse than either guess solved alone. 'best' screens route and
+    # straight where no prioritised guess stands in for them: a far goal's, or with the
+    # prioritised guess moved out of reach as here.
     from pathlib import Path
 
     from collocation_planner.problem.scenario import load_scenario
 
     config = Path(__file__).resolve().parents[1] / "config" / "four_vehicle_scenario.yaml"
     scenario = load_scenario(config).replace(nodes=33)
-    planner = Planner()
+    planner = Planner(tuning=dataclasses.replace(Tuning(), fleet_vehicles=5))
     results = {}
     straight_iterations = {}
     for mode in ("best", "route", "straight"):
@@ -575,7 +577,8 @@ def test_a_guess_stopped_at_the_screening_cap_resumes_from_its_last_iterate(
     assert capped.status not in CONVERGED  # the cap stopped it
 
     cap = None
-    more = resumed(session, seed_scenario, fine, lambda _: coarse, [("straight", capped)])
+    more = resumed(session, seed_scenario, fine, lambda _, **__: coarse,
+                   [("straight", capped)])
     assert [label for label, _, _ in more] == ["straight"]  # it converged when resumed
     label, z, multipliers = more[0]
     assert z.size == fine.layout.size and multipliers is not None

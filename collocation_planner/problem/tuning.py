@@ -84,6 +84,9 @@ class Tuning:
        "at its bound, so push further off the bounds, solve each barrier problem loosely and "
        "let the watchdog take full steps (docs/performance.md, 'Fleets: the 8-vehicle warm "
        "replan, per part').")
+    cold_options: IpoptOptions = _why(
+        {}, "Over solver_options for every solve started without multipliers (a guess "
+            "screened on the coarse mesh, a continued fleet's fine solve).")
     graded_options: IpoptOptions = _why(
         {"ipopt.nlp_scaling_max_gradient": 1.0},
         "Every NLP of a far goal (row_scaled): its rows span three orders of magnitude in "
@@ -128,8 +131,13 @@ class Tuning:
         17, "Nodes of the coarse mesh every guess is screened on: it settles each obstacle's "
             "side at a fraction of the fine cost.")
     fleet_vehicles: int = _why(
-        5, "From this many vehicles on, 'best' screens the prioritised guess alone: route "
-           "and straight guesses pile up in the goal (docs/performance.md, 'Fleets').")
+        2, "From this many vehicles on, 'best' screens the prioritised guess alone on an even "
+           "mesh, route and straight only if its plan fails: theirs end with the fleet piled "
+           "up on the goal centre (docs/tuning.md, 'Every fleet its goal slots').")
+    graded_fleet_vehicles: int = _why(
+        5, "The same on a graded mesh (far goals), where the prioritised guess lost 2- and "
+           "3-vehicle far goals of the training corpus (docs/tuning.md, 'Every fleet its goal "
+           "slots').")
     screen_tolerance: float = _why(
         0.01, "Screened candidates within this fraction of the best coarse cost get a fine "
               "solve.")
@@ -181,9 +189,13 @@ class Tuning:
         5, "From this many vehicles on, separation rows sit at the nodes only: there they "
            "dominate the factorisation (docs/performance.md, 'Fleets').")
     proximal_vehicles: int = _why(
-        5, "From this many vehicles on the NLP's cost has the proximal tie-break: only the "
-           "last vehicle fixes tf and Ipopt wandered along the others' non-unique paths "
-           "(docs/performance.md, 'Fleets: a tie-break on every stage').")
+        2, "From this many vehicles on an even mesh the NLP's cost has the proximal tie-break: "
+           "only the last vehicle fixes tf, and Ipopt wandered along the others' non-unique "
+           "paths (docs/tuning.md, 'Every fleet its goal slots').")
+    graded_proximal_vehicles: int = _why(
+        5, "The same on a graded mesh (far goals): the tie-break cost 2- and 3-vehicle far "
+           "goals of the training corpus iterations (docs/tuning.md, 'Every fleet its goal "
+           "slots').")
     proximal_weight: float = _why(
         0.1, "Weight [1/rad^2] of the proximal tie-break, pulling each solve's steering to "
              "its start.")

@@ -26,12 +26,12 @@ def _shape(scenario: Scenario, checks_per_interval: int, tuning: Tuning) -> Prob
 
 def _cold_candidates(
     session: Session, scenario: Scenario, transcription: Transcription, screens: object,
-    stopped: list[Stopped],
+    stopped: list[Stopped], fallback: bool = False,
 ) -> list[Candidate]:
     # The first screen is on the chord-floored coarse mesh; a detour there is screened again
     # on the unfloored one.
     return candidates(session, scenario, transcription, screens.screening_nlp, stopped,
-                      screens.coarse_nlp)
+                      screens.coarse_nlp, fallback)
 
 
 def _warm_point(

@@ -199,7 +199,8 @@ class Planner:
             warm_sets.append("fleet_warm_options")
         kind = implementation(shape.method).transcription
         built = kind(shape, options, on_iteration=self._on_iteration, cache=self.cache,
-                     cold_options=tuning.ipopt("graded_cold_options") if shape.mesh else None,
+                     cold_options=tuning.ipopt(
+                         "cold_options", *(("graded_cold_options",) if shape.mesh else ())),
                      warm_options=tuning.ipopt(*warm_sets),
                      proximal_weight=(tuning.fleet_fine_proximal if continued
                                       else tuning.proximal_weight),
@@ -213,14 +214,16 @@ class Planner:
             built.save_derivatives()
 
     def coarse_nlp(
-        self, scenario: Scenario, stretch: float | None = None, chord_reach: float | None = None
+        self, scenario: Scenario, stretch: float | None = None, chord_reach: float | None = None,
+        far_goal: bool | None = None,
     ) -> CollocationTranscription:
         """The Hermite-Simpson NLP of ``scenario``, whatever this Planner's method (a Radau
         plan screens its guesses on the coarse Hermite-Simpson mesh); ``stretch`` bounds a
         graded mesh's intervals (the last fallback's ``rescreen_stretch``), ``chord_reach``
-        those near obstacles (the first screen's ``screen_chord_reach``)."""
+        those near obstacles (the first screen's ``screen_chord_reach``); ``far_goal``:
+        whether the plan it screens for has a graded mesh (:func:`.layout.problem_shape`)."""
         shape = problem_shape(scenario, self._checks_per_interval, stretch, chord_reach,
-                              self.tuning)
+                              self.tuning, far_goal)
         return self.transcription(shape, scenario.solver.tolerance,
                                   row_scaled(scenario, self.tuning))[0]
 
@@ -255,11 +258,13 @@ class Planner:
         return self.transcription(shape, scenario.solver.tolerance,
                                   row_scaled(scenario, self.tuning))[0]
 
-    def screening_nlp(self, scenario: Scenario) -> CollocationTranscription:
+    def screening_nlp(self, scenario: Scenario, far_goal: bool | None = None
+                      ) -> CollocationTranscription:
         """The coarse NLP a cold Hermite-Simpson plan screens its guesses on: a graded
         mesh gets the chord floor near obstacles (the tuning's ``screen_chord_reach``; an
         even mesh, every near scenario, is unchanged)."""
-        return self.coarse_nlp(scenario, chord_reach=self.tuning.screen_chord_reach)
+        return self.coarse_nlp(scenario, chord_reach=self.tuning.screen_chord_reach,
+                               far_goal=far_goal)
 
     # -----------------------------------------------------------------------------------------
 
@@ -369,6 +374,15 @@ class Planner:
             except NoRouteError as error:
                 return _failure(session, scenario, "no_route", str(error))
             solutions += self._solve_candidates(session, scenario, transcription, starts)
+            if (not any(s.verified for s in solutions) and not session.stop_reason
+                    and not transcription.shape.watched_pairs):
+                # The prioritised guess stood in for the route and straight guesses; its
+                # plan failed, so they get their turn (a 2-vehicle world of the moving
+                # training corpus, docs/tuning.md). An NLP that watches pairs is planned
+                # again with every pair first (plan()).
+                more = method.cold_candidates(session, scenario, transcription, self, stopped,
+                                              fallback=True)
+                solutions += self._solve_candidates(session, scenario, transcription, more)
             # A far goal whose candidates converged but all failed the simulation: the
             # guesses the screening cap stopped get their full coarse solve and a fine one,
             # whose plan may pass. Never reached when one verifies (the far-goal benchmark's

@@ -50,14 +50,15 @@ def on_radau_points(
 
 
 def _raw(
-    session: Session, scenario: Scenario, transcription: RadauTranscription
+    session: Session, scenario: Scenario, transcription: RadauTranscription,
+    fallback: bool = False,
 ) -> list[Candidate]:
     """The raw guesses on the Radau points, each made on an even grid
     ``guess_oversampling`` (:class:`.tuning.Tuning`) times finer than the points: the
     interpolated guess then follows the route's corners as closely as the points can."""
     count = session.tuning.guess_oversampling * (transcription.shape.nodes - 1) + 1
     out: list[Candidate] = []
-    for guess in guesses(scenario, count, tuning=session.tuning):
+    for guess in guesses(scenario, count, tuning=session.tuning, fallback=fallback):
         t = np.linspace(0.0, guess.final_time, count)
         plans = tuple(
             VehiclePlan(name, t, guess.x[v], guess.y[v], guess.yaw[v], guess.steering[v])
@@ -70,10 +71,11 @@ def _raw(
 
 def radau_candidates(
     session: Session, scenario: Scenario, transcription: RadauTranscription,
-    coarse_built: Callable[[Scenario], Transcription],
+    coarse_built: Callable[..., Transcription], fallback: bool = False,
 ) -> list[Candidate]:
-    """(label, Radau decision vector, no multipliers) per initial guess, best coarse cost
-    first; ``coarse_built`` gives the (cached) coarse Hermite-Simpson NLP.
+    """(label, Radau decision vector, no multipliers) per initial guess (per ``fallback``
+    guess if asked, :func:`.screening.guesses`), best coarse cost first; ``coarse_built``
+    gives the (cached) coarse Hermite-Simpson NLP.
 
     Raises:
         NoRouteError: the route guess finds no way to the goal.
@@ -82,9 +84,9 @@ def radau_candidates(
     session.begin("route_search", "straight" if mode == "straight" else "route")
     nodes = session.tuning.coarse_nodes
     coarse_scenario = scenario.replace(nodes=nodes)
-    coarse = coarse_built(coarse_scenario)
+    coarse = coarse_built(coarse_scenario, far_goal=False)  # a Radau mesh is never graded
     screened = []
-    for guess in guesses(coarse_scenario, nodes, tuning=session.tuning):
+    for guess in guesses(coarse_scenario, nodes, tuning=session.tuning, fallback=fallback):
         if session.stop_reason:
             break
         z0 = guess_point(coarse_scenario, coarse, guess)
@@ -95,7 +97,7 @@ def radau_candidates(
         if solution.status in CONVERGED:
             screened.append((solution.objective, guess.label, solution))
     if not screened:
-        return _raw(session, scenario, transcription)
+        return _raw(session, scenario, transcription, fallback)
     return [
         (label, on_radau_points(scenario, transcription, s.vehicles[0].final_time,
                                  s.vehicles), None)
@@ -111,10 +113,10 @@ def _shape(scenario: Scenario, checks_per_interval: int, tuning: Tuning) -> Rada
 
 def _cold_candidates(
     session: Session, scenario: Scenario, transcription: RadauTranscription, screens: object,
-    stopped: list[Stopped],
+    stopped: list[Stopped], fallback: bool = False,
 ) -> list[Candidate]:
     # Screened on the coarse Hermite-Simpson mesh; no guess is left stopped at a cap.
-    return radau_candidates(session, scenario, transcription, screens.coarse_nlp)
+    return radau_candidates(session, scenario, transcription, screens.coarse_nlp, fallback)
 
 
 def _warm_point(

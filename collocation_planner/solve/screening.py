@@ -44,23 +44,29 @@ Stopped = tuple[str, Solution]
 
 def guesses(
     scenario: Scenario, nodes: int | None = None, fractions: tuple[float, ...] = (),
-    tuning: Tuning = DEFAULT_TUNING,
+    tuning: Tuning = DEFAULT_TUNING, fallback: bool = False, far_goal: bool = False,
 ) -> list[InitialGuess]:
-    """The initial guesses ``scenario.solver.initial_guess`` asks for, route first; for a
-    fleet of ``tuning.fleet_vehicles`` or more in ``best`` mode, the prioritised guess alone
-    (route and straight if its goal slots do not fit). Route and straight guesses are made
-    at the node times ``fractions`` (of tf) of a graded mesh if given; the prioritised one
-    is interpolated onto them.
+    """The initial guesses ``scenario.solver.initial_guess`` asks for, route first; in
+    ``best`` mode, for a fleet of ``tuning.fleet_vehicles`` or more (``graded_fleet_vehicles``
+    for a ``far_goal``, a plan on a graded mesh), the prioritised guess alone if its goal
+    slots fit. Route and
+    straight guesses are made at the node times ``fractions`` (of tf) of a graded mesh if
+    given; the prioritised one is interpolated onto them. ``fallback``: the guesses the
+    prioritised one stood in for (route and straight), for a plan whose prioritised
+    candidate did not verify; none if it stood in for none.
 
     Raises:
         NoRouteError: the route guess finds no way to the goal.
     """
     mode = scenario.solver.initial_guess
     found: list[InitialGuess] = []
-    if mode == "best" and scenario.vehicle_count >= tuning.fleet_vehicles:
-        prioritised = prioritised_guess(scenario, nodes, tuning)
-        if prioritised is not None:
-            return [prioritised.on(np.array(fractions)) if fractions else prioritised]
+    fleet = tuning.graded_fleet_vehicles if far_goal else tuning.fleet_vehicles
+    prioritised = (prioritised_guess(scenario, nodes, tuning)
+                   if mode == "best" and scenario.vehicle_count >= fleet else None)
+    if prioritised is not None and not fallback:
+        return [prioritised.on(np.array(fractions)) if len(fractions) else prioritised]
+    if fallback and prioritised is None:
+        return []
     if mode in ("best", "route"):
         found.append(route_guess(scenario, nodes, fractions=fractions, tuning=tuning))
     if mode in ("best", "straight"):
@@ -72,12 +78,15 @@ def candidates(
     session: Session,
     scenario: Scenario,
     transcription: Transcription,
-    built: Callable[[Scenario], Transcription],
+    built: Callable[..., Transcription],
     stopped: list[Stopped] | None = None,
-    detour: Callable[[Scenario], Transcription] | None = None,
+    detour: Callable[..., Transcription] | None = None,
+    fallback: bool = False,
 ) -> list[Candidate]:
-    """Fine-mesh starting points of the candidates worth a full solve on ``transcription``;
-    ``built`` gives the (cached) NLP of the coarse scenario. On a graded mesh the guesses
+    """Fine-mesh starting points of the candidates worth a full solve on ``transcription``
+    (of :func:`guesses`' ``fallback`` guesses if asked); ``built(coarse_scenario,
+    far_goal=...)`` gives the (cached) NLP of the coarse scenario for a plan whose mesh is
+    graded or not. On a graded mesh the guesses
     stopped at the screening cap are appended to ``stopped``, for :func:`resumed`, and
     when the best coarse optimum is a detour (:func:`_is_detour`) the guesses are screened
     again on ``detour``'s coarse NLP (if given and different).
@@ -89,23 +98,24 @@ def candidates(
     tuning = session.tuning
     session.begin("route_search", "straight" if mode == "straight" else "route")
     if scenario.nodes < 1.5 * tuning.coarse_nodes:
-        return _fine_points(session, scenario, transcription)
+        return _fine_points(session, scenario, transcription, fallback)
     coarse_scenario = scenario.replace(nodes=tuning.coarse_nodes)
-    coarse = built(coarse_scenario)
+    far = bool(transcription.shape.mesh)
+    coarse = built(coarse_scenario, far_goal=far)
     screened = _screened(session, coarse_scenario, coarse, stopped,
-                         screen_proximal_weight(scenario, tuning))
+                         screen_proximal_weight(scenario, tuning), fallback, far)
     if (detour is not None and screened and coarse.shape.mesh and not session.stop_reason
             and _is_detour(coarse_scenario, min(screened, key=lambda c: c[0])[2], tuning)):
         # The coarse optimum is a detour: screen again on the other coarse mesh (the
         # planner's first screen is floored near obstacles, this one is not) and keep
         # whichever screen reached the cheaper optimum.
-        other = detour(coarse_scenario)
+        other = detour(coarse_scenario, far_goal=far)
         if other.shape != coarse.shape:
-            again = _screened(session, coarse_scenario, other, None)
+            again = _screened(session, coarse_scenario, other, None, None, fallback, far)
             if again and (min(c[0] for c in again) < min(c[0] for c in screened)):
                 coarse, screened = other, again
     if not screened:
-        return _fine_points(session, scenario, transcription)
+        return _fine_points(session, scenario, transcription, fallback)
     return _refined(session, scenario, transcription, coarse, screened)
 
 
@@ -115,6 +125,8 @@ def _screened(
     coarse: Transcription,
     stopped: list[Stopped] | None,
     proximal_weight: float | None = None,
+    fallback: bool = False,
+    far_goal: bool = False,
 ) -> list[tuple[float, str, Solution]]:
     """Every guess solved on the ``coarse`` NLP, a later one capped once one converged:
     (cost, label, solution) of those that converged. On a graded mesh the guesses stopped
@@ -123,7 +135,8 @@ def _screened(
     screened: list[tuple[float, str, Solution]] = []
     fastest: int | None = None
     tuning = session.tuning
-    for guess in guesses(coarse_scenario, tuning.coarse_nodes, coarse.shape.mesh, tuning):
+    for guess in guesses(coarse_scenario, tuning.coarse_nodes, coarse.shape.mesh, tuning,
+                         fallback, far_goal):
         if session.stop_reason:
             break
         z0 = guess_point(coarse_scenario, coarse, guess)
@@ -165,7 +178,7 @@ def resumed(
     session: Session,
     scenario: Scenario,
     transcription: Transcription,
-    built: Callable[[Scenario], Transcription],
+    built: Callable[..., Transcription],
     stopped: list[Stopped],
 ) -> list[Candidate]:
     """The ``stopped`` guesses of a far goal screened on without the cap, each from its last
@@ -174,7 +187,7 @@ def resumed(
     lanes inside a long interval, between the separation's check points; docs/performance.md,
     "Far goals"; resuming cost a third of the iterations of a restart from the guess)."""
     coarse_scenario = scenario.replace(nodes=session.tuning.coarse_nodes)
-    coarse = built(coarse_scenario)
+    coarse = built(coarse_scenario, far_goal=bool(transcription.shape.mesh))
     screened: list[tuple[float, str, Solution]] = []
     for label, capped in stopped:
         if session.stop_reason:
@@ -217,10 +230,11 @@ def _refined(
 
 
 def _fine_points(
-    session: Session, scenario: Scenario, transcription: Transcription
+    session: Session, scenario: Scenario, transcription: Transcription, fallback: bool = False
 ) -> list[Candidate]:
-    """The raw guesses on the full mesh (no screening)."""
+    """The raw guesses (or the ``fallback`` ones) on the full mesh (no screening)."""
     return [
         (g.label, guess_point(scenario, transcription, g), None)
-        for g in guesses(scenario, None, transcription.shape.mesh, session.tuning)
+        for g in guesses(scenario, None, transcription.shape.mesh, session.tuning, fallback,
+                         bool(transcription.shape.mesh))
     ]

@@ -489,8 +489,10 @@ class MethodImplementation:
         name: the method's name (``scenario.collocation.name``).
         transcription: its :class:`CollocationTranscription` subclass.
         shape: ``(scenario, checks_per_interval, tuning)`` -> its shape for the scenario.
-        cold_candidates: ``(session, scenario, transcription, screens, stopped)`` -> the
-            cold plan's starting points, (label, z, multipliers or None), cheapest first;
+        cold_candidates: ``(session, scenario, transcription, screens, stopped,
+            fallback=False)`` -> the cold plan's starting points, (label, z, multipliers or
+            None), cheapest first (with ``fallback``: those of the guesses a prioritised
+            guess stood in for, :func:`.screening.guesses`);
             ``screens`` gives the coarse screening NLPs (``screening_nlp(scenario)`` with
             the first screen's chord floor, ``coarse_nlp(scenario)`` without), and guesses
             stopped at the screening cap are appended to ``stopped`` (for the planner's
