@@ -3,7 +3,6 @@ documented report. No timing is asserted here: the speed targets live in the ben
 
 from __future__ import annotations
 
-import dataclasses
 import json
 import math
 import re
@@ -16,7 +15,6 @@ from collocation_planner import Circle, Planner, Pose, Scenario, SolverSettings
 from collocation_planner.bench.baselines import slsqp_plan, textbook_opti_plan
 from collocation_planner.bench.speed import SCHEMA, fleet_scenario_path, main, moved_starts
 from collocation_planner.problem.scenario import load_scenario, scenario_to_parameters
-from collocation_planner.problem.tuning import DEFAULT_TUNING, Tuning
 
 #: The planner from the same straight-line guess as the baselines, without verification
 #: margins, so all three solve the same NLP from the same point.
@@ -48,15 +46,10 @@ def one_rover(nodes: int) -> Scenario:
     )
 
 
-def planner_final_time(scenario: Scenario, tuning: Tuning = DEFAULT_TUNING) -> float:
-    result = Planner(tuning=tuning).plan(scenario)
+def planner_final_time(scenario: Scenario) -> float:
+    result = Planner().plan(scenario)
     assert result.success, result.message
     return result.final_time
-
-
-#: The planner with the fleets' proximal tie-break (and the margins it starts with) off: it
-#: then solves the textbook's very NLP.
-UNBROKEN = dataclasses.replace(DEFAULT_TUNING, proximal_vehicles=3)
 
 
 @pytest.mark.parametrize(
@@ -76,12 +69,7 @@ def test_textbook_opti_reaches_the_planners_optimum(scenario: Scenario, rtol: fl
     assert not record["capped"]
     assert record["iterations"] > 0
     assert record["total_s"] == pytest.approx(record["build_s"] + record["solve_s"])
-    assert record["final_time"] == pytest.approx(planner_final_time(scenario, UNBROKEN),
-                                                 rel=rtol)
-    # With the tie-break the planner starts from margins a little inside the constraints:
-    # never faster than the optimum, and within 0.1 % of it.
-    planned = planner_final_time(scenario)
-    assert record["final_time"] * (1 - rtol) <= planned <= record["final_time"] * (1 + 1e-3)
+    assert record["final_time"] == pytest.approx(planner_final_time(scenario), rel=rtol)
 
 
 def test_slsqp_solves_the_planners_nlp() -> None:

@@ -185,19 +185,16 @@ def test_sixteen_vehicles_replan_warm_after_their_starts_moved_back():
     assert warm.iterations <= cold.iterations / 2
 
 
-def test_every_fleet_gets_the_proximal_term_and_far_goals_from_five_vehicles(eight):
+def test_only_fleets_of_five_or_more_get_the_proximal_term(eight):
     sixteen = load_scenario(CONFIG / "fleet16_scenario.yaml")
     four = fleet_family(sixteen, 4)
-    seed = load_scenario(CONFIG / "seed_scenario.yaml")
-    for fleet in (eight, sixteen, four, seed):
+    for fleet in (eight, sixteen):
         assert problem_shape(fleet).proximal
         assert "steering_reference" in parameter_sizes(problem_shape(fleet))
-    assert problem_shape(eight, far_goal=True).proximal
-    # A lone vehicle and the small fleets of far goals keep their NLP as measured.
-    one = seed.replace(vehicle_names=seed.vehicle_names[:1], starts=seed.starts[:1])
-    for other, far in ((one, False), (four, True), (seed, True)):
-        assert not problem_shape(other, far_goal=far).proximal
-        assert "steering_reference" not in parameter_sizes(problem_shape(other, far_goal=far))
+    # Smaller fleets and the seed keep their NLP as measured.
+    for other in (four, load_scenario(CONFIG / "seed_scenario.yaml")):
+        assert not problem_shape(other).proximal
+        assert "steering_reference" not in parameter_sizes(problem_shape(other))
 
 
 def test_a_fleet_plan_the_tie_break_cannot_verify_is_solved_again_without_it(eight):

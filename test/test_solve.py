@@ -577,8 +577,7 @@ def test_a_guess_stopped_at_the_screening_cap_resumes_from_its_last_iterate(
     assert capped.status not in CONVERGED  # the cap stopped it
 
     cap = None
-    more = resumed(session, seed_scenario, fine, lambda _, **__: coarse,
-                   [("straight", capped)])
+    more = resumed(session, seed_scenario, fine, lambda _: coarse, [("straight", capped)])
     assert [label for label, _, _ in more] == ["straight"]  # it converged when resumed
     label, z, multipliers = more[0]
     assert z.size == fine.layout.size and multipliers is not None

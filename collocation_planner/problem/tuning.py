@@ -86,7 +86,8 @@ class Tuning:
        "replan, per part').")
     cold_options: IpoptOptions = _why(
         {}, "Over solver_options for every solve started without multipliers (a guess "
-            "screened on the coarse mesh, a continued fleet's fine solve).")
+            "screened on the coarse mesh, a continued fleet's fine solve); none of the sets "
+            "tried helped the training corpus (docs/tuning.md, 'Tried on the corpus').")
     graded_options: IpoptOptions = _why(
         {"ipopt.nlp_scaling_max_gradient": 1.0},
         "Every NLP of a far goal (row_scaled): its rows span three orders of magnitude in "
@@ -189,13 +190,10 @@ class Tuning:
         5, "From this many vehicles on, separation rows sit at the nodes only: there they "
            "dominate the factorisation (docs/performance.md, 'Fleets').")
     proximal_vehicles: int = _why(
-        2, "From this many vehicles on an even mesh the NLP's cost has the proximal tie-break: "
-           "only the last vehicle fixes tf, and Ipopt wandered along the others' non-unique "
-           "paths (docs/tuning.md, 'Every fleet its goal slots').")
-    graded_proximal_vehicles: int = _why(
-        5, "The same on a graded mesh (far goals): the tie-break cost 2- and 3-vehicle far "
-           "goals of the training corpus iterations (docs/tuning.md, 'Every fleet its goal "
-           "slots').")
+        5, "From this many vehicles on the NLP's cost has the proximal tie-break: only the last "
+           "vehicle fixes tf and Ipopt wandered along the others' non-unique paths "
+           "(docs/performance.md, 'Fleets: a tie-break on every stage'). Smaller fleets "
+           "arrive together without it (docs/tuning.md, 'Every fleet its goal slots').")
     proximal_weight: float = _why(
         0.1, "Weight [1/rad^2] of the proximal tie-break, pulling each solve's steering to "
              "its start.")

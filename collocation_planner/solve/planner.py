@@ -214,16 +214,14 @@ class Planner:
             built.save_derivatives()
 
     def coarse_nlp(
-        self, scenario: Scenario, stretch: float | None = None, chord_reach: float | None = None,
-        far_goal: bool | None = None,
+        self, scenario: Scenario, stretch: float | None = None, chord_reach: float | None = None
     ) -> CollocationTranscription:
         """The Hermite-Simpson NLP of ``scenario``, whatever this Planner's method (a Radau
         plan screens its guesses on the coarse Hermite-Simpson mesh); ``stretch`` bounds a
         graded mesh's intervals (the last fallback's ``rescreen_stretch``), ``chord_reach``
-        those near obstacles (the first screen's ``screen_chord_reach``); ``far_goal``:
-        whether the plan it screens for has a graded mesh (:func:`.layout.problem_shape`)."""
+        those near obstacles (the first screen's ``screen_chord_reach``)."""
         shape = problem_shape(scenario, self._checks_per_interval, stretch, chord_reach,
-                              self.tuning, far_goal)
+                              self.tuning)
         return self.transcription(shape, scenario.solver.tolerance,
                                   row_scaled(scenario, self.tuning))[0]
 
@@ -258,13 +256,11 @@ class Planner:
         return self.transcription(shape, scenario.solver.tolerance,
                                   row_scaled(scenario, self.tuning))[0]
 
-    def screening_nlp(self, scenario: Scenario, far_goal: bool | None = None
-                      ) -> CollocationTranscription:
+    def screening_nlp(self, scenario: Scenario) -> CollocationTranscription:
         """The coarse NLP a cold Hermite-Simpson plan screens its guesses on: a graded
         mesh gets the chord floor near obstacles (the tuning's ``screen_chord_reach``; an
         even mesh, every near scenario, is unchanged)."""
-        return self.coarse_nlp(scenario, chord_reach=self.tuning.screen_chord_reach,
-                               far_goal=far_goal)
+        return self.coarse_nlp(scenario, chord_reach=self.tuning.screen_chord_reach)
 
     # -----------------------------------------------------------------------------------------
 

@@ -71,7 +71,7 @@ def _raw(
 
 def radau_candidates(
     session: Session, scenario: Scenario, transcription: RadauTranscription,
-    coarse_built: Callable[..., Transcription], fallback: bool = False,
+    coarse_built: Callable[[Scenario], Transcription], fallback: bool = False,
 ) -> list[Candidate]:
     """(label, Radau decision vector, no multipliers) per initial guess (per ``fallback``
     guess if asked, :func:`.screening.guesses`), best coarse cost first; ``coarse_built``
@@ -84,7 +84,7 @@ def radau_candidates(
     session.begin("route_search", "straight" if mode == "straight" else "route")
     nodes = session.tuning.coarse_nodes
     coarse_scenario = scenario.replace(nodes=nodes)
-    coarse = coarse_built(coarse_scenario, far_goal=False)  # a Radau mesh is never graded
+    coarse = coarse_built(coarse_scenario)
     screened = []
     for guess in guesses(coarse_scenario, nodes, tuning=session.tuning, fallback=fallback):
         if session.stop_reason:

@@ -78,15 +78,14 @@ def candidates(
     session: Session,
     scenario: Scenario,
     transcription: Transcription,
-    built: Callable[..., Transcription],
+    built: Callable[[Scenario], Transcription],
     stopped: list[Stopped] | None = None,
-    detour: Callable[..., Transcription] | None = None,
+    detour: Callable[[Scenario], Transcription] | None = None,
     fallback: bool = False,
 ) -> list[Candidate]:
     """Fine-mesh starting points of the candidates worth a full solve on ``transcription``
-    (of :func:`guesses`' ``fallback`` guesses if asked); ``built(coarse_scenario,
-    far_goal=...)`` gives the (cached) NLP of the coarse scenario for a plan whose mesh is
-    graded or not. On a graded mesh the guesses
+    (of :func:`guesses`' ``fallback`` guesses if asked); ``built`` gives the (cached) NLP of
+    the coarse scenario. On a graded mesh the guesses
     stopped at the screening cap are appended to ``stopped``, for :func:`resumed`, and
     when the best coarse optimum is a detour (:func:`_is_detour`) the guesses are screened
     again on ``detour``'s coarse NLP (if given and different).
@@ -101,7 +100,7 @@ def candidates(
         return _fine_points(session, scenario, transcription, fallback)
     coarse_scenario = scenario.replace(nodes=tuning.coarse_nodes)
     far = bool(transcription.shape.mesh)
-    coarse = built(coarse_scenario, far_goal=far)
+    coarse = built(coarse_scenario)
     screened = _screened(session, coarse_scenario, coarse, stopped,
                          screen_proximal_weight(scenario, tuning), fallback, far)
     if (detour is not None and screened and coarse.shape.mesh and not session.stop_reason
@@ -109,7 +108,7 @@ def candidates(
         # The coarse optimum is a detour: screen again on the other coarse mesh (the
         # planner's first screen is floored near obstacles, this one is not) and keep
         # whichever screen reached the cheaper optimum.
-        other = detour(coarse_scenario, far_goal=far)
+        other = detour(coarse_scenario)
         if other.shape != coarse.shape:
             again = _screened(session, coarse_scenario, other, None, None, fallback, far)
             if again and (min(c[0] for c in again) < min(c[0] for c in screened)):
@@ -178,7 +177,7 @@ def resumed(
     session: Session,
     scenario: Scenario,
     transcription: Transcription,
-    built: Callable[..., Transcription],
+    built: Callable[[Scenario], Transcription],
     stopped: list[Stopped],
 ) -> list[Candidate]:
     """The ``stopped`` guesses of a far goal screened on without the cap, each from its last
@@ -187,7 +186,7 @@ def resumed(
     lanes inside a long interval, between the separation's check points; docs/performance.md,
     "Far goals"; resuming cost a third of the iterations of a restart from the guess)."""
     coarse_scenario = scenario.replace(nodes=session.tuning.coarse_nodes)
-    coarse = built(coarse_scenario, far_goal=bool(transcription.shape.mesh))
+    coarse = built(coarse_scenario)
     screened: list[tuple[float, str, Solution]] = []
     for label, capped in stopped:
         if session.stop_reason:

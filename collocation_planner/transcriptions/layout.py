@@ -277,23 +277,18 @@ class ProblemShape(TranscriptionShape):
 def problem_shape(
     scenario: Scenario, checks_per_interval: int = 1, stretch: float | None = None,
     chord_reach: float | None = None, tuning: Tuning = DEFAULT_TUNING,
-    far_goal: bool | None = None,
 ) -> ProblemShape:
     """The NLP shape a planner builds for ``scenario`` (the shape decides whether a built NLP,
     and so a warm start, can be reused); ``stretch`` overrides the graded mesh's bound on an
     interval, in even intervals, ``chord_reach`` bounds the intervals near obstacles
     (:func:`.mesh.mesh_fractions`); its long intervals get turn bounds
-    (:func:`.mesh.turn_bounds`). ``far_goal``: whether the plan this NLP serves has a graded
-    mesh (a coarse screen's own mesh may be graded where the plan's is even; default: this
-    NLP's mesh is the plan's), which moves the fleet size of the proximal tie-break to the
-    tuning's ``graded_proximal_vehicles``."""
+    (:func:`.mesh.turn_bounds`)."""
     # The mesh needs the route guess, which needs scenario; the watched pairs the fleet guess.
     from collocation_planner.guesses.pair_watch import watched_pairs
     from collocation_planner.transcriptions.mesh import mesh_fractions, turn_bounds
 
     mesh = mesh_fractions(scenario, scenario.nodes, stretch, chord_reach, tuning)
     at_nodes = scenario.vehicle_count >= tuning.separation_node_vehicles
-    far = bool(mesh) if far_goal is None else far_goal
     return ProblemShape(
         scenario.vehicle_count,
         min(len(scenario.obstacles), tuning.obstacle_slots),
@@ -303,8 +298,7 @@ def problem_shape(
         mesh=mesh,
         separation_at_nodes=at_nodes,
         turn_bounds=turn_bounds(scenario, mesh, tuning),
-        proximal=scenario.vehicle_count >= (
-            tuning.graded_proximal_vehicles if far else tuning.proximal_vehicles),
+        proximal=scenario.vehicle_count >= tuning.proximal_vehicles,
         watched_pairs=(watched_pairs(scenario, checks_per_interval, tuning)
                        if at_nodes and not mesh else ()),
     )
