@@ -59,9 +59,14 @@ class Tuning:
         # cold iterations, and warm replans a few iterations long.
         "ipopt.warm_start_init_point": "yes",
         "ipopt.mu_init": 1e-3,
+        # Where a non-unique optimum keeps the dual residual above tol, stop after 3
+        # iterations at the acceptable level instead of wandering along it.
+        "ipopt.acceptable_iter": 3,
+        "ipopt.acceptable_tol": 1e-5,
     }, "Every NLP's Ipopt options: MUMPS without MC64 scaling (50x slower steps), QAMD "
        "ordering for the quasi-dense tf row, refinement on demand, start from the given "
-       "multipliers with a small barrier (docs/performance.md, 'MUMPS options'); the "
+       "multipliers with a small barrier (docs/performance.md, 'MUMPS options'), stop 3 "
+       "iterations into the acceptable level (docs/tuning.md, 'Tuned on the corpus'); the "
        "iteration limit is the scenario's, enforced by the iteration hook.")
     warm_options: IpoptOptions = _why({
         "ipopt.mu_init": 1e-4,
