@@ -48,7 +48,10 @@ from collocation_planner.guesses.initial import (
 from collocation_planner.problem.scenario import Circle, Pose, Scenario, VehicleParams
 from collocation_planner.problem.tuning import DEFAULT_TUNING, Tuning
 
-__all__ = ["goal_slots", "prioritised_guess"]
+__all__ = ["PRIORITISED", "goal_slots", "prioritised_guess"]
+
+#: The label of the prioritised guess (and of the candidates made from it).
+PRIORITISED = "prioritised"
 
 # The slots' spacings and reach, and the fleet size from which the guess is re-timed, are
 # :class:`.tuning.Tuning`'s ``slot_spacing``, ``slot_reach`` and ``retimed_vehicles``.
@@ -319,4 +322,4 @@ def prioritised_guess(
         xs.append(points[:, 0])
         ys.append(points[:, 1])
         yaws.append(yaw)
-    return node_guess(scenario, final_time, xs, ys, yaws, "prioritised")
+    return node_guess(scenario, final_time, xs, ys, yaws, PRIORITISED)

@@ -29,6 +29,7 @@ from collections.abc import Callable
 
 import numpy as np
 
+from collocation_planner.guesses.fleet import PRIORITISED
 from collocation_planner.guesses.initial import NoRouteError
 from collocation_planner.problem.collocation_method import CollocationMethod
 from collocation_planner.problem.scenario import Scenario, SolverSettings
@@ -371,7 +372,8 @@ class Planner:
                 return _failure(session, scenario, "no_route", str(error))
             solutions += self._solve_candidates(session, scenario, transcription, starts)
             if (not any(s.verified for s in solutions) and not session.stop_reason
-                    and not transcription.shape.watched_pairs):
+                    and not transcription.shape.watched_pairs
+                    and any(label == PRIORITISED for label, _, _ in starts)):
                 # The prioritised guess stood in for the route and straight guesses; its
                 # plan failed, so they get their turn (a 2-vehicle world of the moving
                 # training corpus, docs/tuning.md). An NLP that watches pairs is planned
