@@ -2,7 +2,9 @@
 
 from __future__ import annotations
 
+import dataclasses
 import math
+import threading
 
 import numpy as np
 import pytest
@@ -17,6 +19,7 @@ from collocation_planner.runtime.inputs import (
     warm_start_allowed,
     world_scenario,
 )
+from collocation_planner.runtime.report_worker import ReportWorker
 from collocation_planner.runtime.world import Disturbance, SteeringCommand, World
 from collocation_planner.simulation.replay import integrate_intervals, integrate_steering
 from collocation_planner.transcriptions.trajectory import VehiclePlan
@@ -268,3 +271,47 @@ def test_a_preempted_plan_says_so_and_other_stops_say_cancelled() -> None:
         ticket.stop(reason)
         assert ticket.status("cancelled") == expected
         assert ticket.status("Solve_Succeeded") == "Solve_Succeeded"
+
+
+def test_new_parameters_move_starts_and_replace_only_the_world_parts_that_changed() -> None:
+    world = World(_two(obstacles=(Circle(5.0, 5.0, 1.0),)))
+    heard = {("topic", 0): Circle(9.0, 9.0, 2.0)}
+    world.obstacles = dict(heard)
+    world.goal = Circle(3.0, 4.0, 1.0)  # as /goal_pose said
+    moved = dataclasses.replace(_two(obstacles=(Circle(6.0, 6.0, 1.0),)),
+                                goal=Circle(0.0, 0.0, 2.5),
+                                starts=(Pose(1.0, 0.0, 0.0), Pose(0.0, -4.0, 0.0)))
+
+    assert not world.apply_scenario(moved, {"starts.x", "goal.radius"})
+    assert world.tracks["a"].start == Pose(1.0, 0.0, 0.0)
+    assert world.obstacles == heard  # the obstacles heard stay
+    assert world.goal == Circle(3.0, 4.0, 2.5)  # the radius alone: the centre heard stays
+    assert world.apply_scenario(moved, {"obstacles.x", "goal.x"})
+    assert world.obstacles == obstacle_store(moved.obstacles)
+    assert world.goal == moved.goal
+
+
+def test_the_report_worker_batches_what_came_while_it_was_busy_and_outlives_a_failure(
+) -> None:
+    started, busy, batches, errors = threading.Event(), threading.Event(), [], []
+
+    def handle(batch: list[int]) -> None:
+        batches.append(batch)
+        if batch == [0]:
+            started.set()
+            busy.wait(5.0)
+        if 3 in batch:
+            raise ValueError("a report that fails")
+
+    worker: ReportWorker[int] = ReportWorker(handle, errors.append)
+    worker.start()
+    worker.put(0)
+    assert started.wait(5.0)
+    for job in (1, 2, 3):  # while the first batch is busy
+        worker.put(job)
+    busy.set()
+    worker.put(4)
+    worker.close()  # handles what is still due first
+    assert batches[0] == [0] and batches[1][:3] == [1, 2, 3]
+    assert [job for batch in batches for job in batch] == [0, 1, 2, 3, 4]
+    assert len(errors) == 1 and "ValueError: a report that fails" in errors[0]

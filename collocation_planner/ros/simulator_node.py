@@ -1,36 +1,28 @@
 """``simulator_node``: the world the planner plans in (node name ``vehicle_simulator``).
-Its topic names are relative, as the planner's are: the names below are those of the default
-namespace; under ``--ros-args -r __ns:=/fleet_a`` every one of them is under ``/fleet_a``.
+Its topic names are relative, as the planner's are: under ``--ros-args -r __ns:=/fleet_a``
+every one of them is under ``/fleet_a``.
 
-Glue around the ROS-free :class:`~collocation_planner.runtime.world.World`: it publishes each
-vehicle's ``/<vehicle>/pose`` at ``rate`` Hz, ``/obstacles`` (latched markers, where the
-obstacles stand at mission time 0) and ``/obstacle_states``
-(``collocation_planner_msgs/ObstacleArray``: where they are now, with their velocities; at
-every tick while one moves, markers of those on ``~/moving_obstacles``), replays every
-``/<vehicle>/steering`` stream (heard live, or latched if at most :data:`FRESH_STREAM_AGE` s
-old) at ``time_scale`` x real time, and when a replay ends publishes
-``/<vehicle>/simulated_path`` and ``~/report`` (String JSON, latched; see
-:meth:`World.report <collocation_planner.runtime.world.World.report>`; the same typed on
-``~/replay_report``, ``collocation_planner_msgs/SimulatorReport``), again when a replay's
-``/<vehicle>/plan`` comes after the replay ended (``plan_matched`` turns true). It follows
-``/obstacles`` and ``/goal_pose`` too, so the report checks against the world as it is now.
-``~/reset`` (std_srvs/Trigger) puts every vehicle back at its start pose. About once a second
-it publishes ``/diagnostics`` (the replays running, the streams it did not replay).
+Glue around the ROS-free :class:`~collocation_planner.runtime.world.World`. It replays every
+``<vehicle>/steering`` stream (heard live, or latched if at most :data:`FRESH_STREAM_AGE` s
+old) at ``time_scale`` x real time, follows ``obstacles``, ``goal_pose`` and each
+``<vehicle>/plan`` (so the report checks against the world as it is now and against the plan),
+serves ``~/reset`` (std_srvs/Trigger: every vehicle back at its start pose) and publishes
+``/diagnostics`` about once a second. What it publishes (poses at ``rate`` Hz, obstacles, the
+simulated paths and the replay report, again when a replay's plan comes after it ended) is
+listed in :mod:`.simulator_outputs`.
 
 Poses keep their rate whatever the streams: the pose timer has an executor thread of its
 own, a stream is checked and integrated whole on another (:meth:`World.prepare
 <collocation_planner.runtime.world.World.prepare>`) and only then replaces the vehicle's
-replay, so a tick only hands out samples; the steering readers keep just the newest stream
-per vehicle (:data:`~.qos.LATEST`), so a burst of streams never queues.
+replay, reports are made on a thread of their own
+(:class:`~collocation_planner.runtime.report_worker.ReportWorker`), and the steering readers
+keep just the newest stream per vehicle (:data:`~.qos.LATEST`), so a burst never queues.
 """
 
 from __future__ import annotations
 
-import json
-import queue
 import threading
 import time
-import traceback
 from collections import deque
 from functools import partial
 from typing import Any
@@ -41,26 +33,19 @@ from nav_msgs.msg import Path
 from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
 from rclpy.executors import MultiThreadedExecutor
 from rclpy.node import Node
-from std_msgs.msg import String
 from std_srvs.srv import Trigger
 from trajectory_msgs.msg import JointTrajectory
 from visualization_msgs.msg import MarkerArray
 
-from collocation_planner.problem.scenario import OBSTACLE_AXES, Circle
-from collocation_planner.runtime.inputs import Throttle, brief, obstacle_store
+from collocation_planner.runtime.inputs import Throttle, brief
+from collocation_planner.runtime.report_worker import ReportWorker
 from collocation_planner.runtime.world import Disturbance, ReplayError, World
-from collocation_planner_msgs.msg import ObstacleArray, SimulatorReport
 
 from .conversions import (
     ConversionError,
     apply_markers,
     goal_from_msg,
-    obstacle_array,
-    obstacle_markers,
     path_to_arrays,
-    pose_to_msg,
-    samples_to_path,
-    stamp_from_nanoseconds,
     stamp_nanoseconds,
     stamp_to_seconds,
     steering_from_msg,
@@ -79,8 +64,8 @@ from .params import (
     parameter_values,
     scenario_of,
 )
-from .qos import LATCHED, LATEST, subscribe_latched_and_live
-from .report_messages import report_message
+from .qos import LATEST, subscribe_latched_and_live
+from .simulator_outputs import SimulatorOutputs
 
 __all__ = ["NODE_NAME", "SimulatorNode", "main"]
 
@@ -111,29 +96,13 @@ class SimulatorNode(Node):
         #: a stream happens outside it.
         self._lock = threading.Lock()
         self._clock_group = MutuallyExclusiveCallbackGroup()  # the pose timer, alone
-        #: Reports to publish: (vehicle names, with their simulated paths?), None to stop.
-        self._due: queue.Queue[tuple[list[str], bool] | None] = queue.Queue()
-        self._reporter = threading.Thread(target=self._publish_reports, name="reports",
-                                          daemon=True)
+        #: Reports to publish, each (vehicle names, with their simulated paths?).
+        self._reports: ReportWorker[tuple[list[str], bool]] = ReportWorker(
+            self._publish_reports,
+            lambda text: self.get_logger().error(f"report failed:\n{text}"))
         self._names = scenario.vehicle_names
 
-        self._pose_publishers = {
-            name: self.create_publisher(PoseStamped, f"{name}/pose", 10) for name in self._names
-        }
-        self._path_publishers = {
-            name: self.create_publisher(Path, f"{name}/simulated_path", LATCHED)
-            for name in self._names
-        }
-        self._obstacle_publisher = self.create_publisher(MarkerArray, "obstacles", LATCHED)
-        # Where the obstacles are now, with their velocities, for planners (at every tick
-        # while any moves); RViz gets the same as markers in namespace "moving".
-        self._states_publisher = self.create_publisher(ObstacleArray, "obstacle_states",
-                                                       LATCHED)
-        self._moving_publisher = self.create_publisher(MarkerArray, "~/moving_obstacles",
-                                                       LATCHED)
-        self._report_publisher = self.create_publisher(String, "~/report", LATCHED)
-        self._typed_report_publisher = self.create_publisher(SimulatorReport,
-                                                             "~/replay_report", LATCHED)
+        self._out = SimulatorOutputs(self, self._names)
         #: (time [s, monotonic], topic, why) of the steering streams not replayed.
         self._refused: deque[tuple[float, str, str]] = deque(maxlen=32)
         self._diagnostics = self.create_publisher(DiagnosticArray, DIAGNOSTICS_TOPIC, 10)
@@ -159,7 +128,7 @@ class SimulatorNode(Node):
 
         self._last_wall = time.monotonic()
         self._timer = self._pose_timer()
-        self._reporter.start()
+        self._reports.start()
         self._diagnostics_timer = self.create_timer(DIAGNOSTICS_PERIOD,
                                                     self._locked(self._publish_health))
         self._publish_obstacles()
@@ -170,8 +139,7 @@ class SimulatorNode(Node):
 
     def close(self) -> None:
         """Publish the reports still due, then stop their thread."""
-        self._due.put(None)
-        self._reporter.join(5.0)
+        self._reports.close()
 
     def _pose_timer(self) -> Any:
         return self.create_timer(1.0 / self._values["rate"], self._locked(self._tick),
@@ -286,17 +254,8 @@ class SimulatorNode(Node):
         changed = {p.name for p in parameters}
         self._values = parameter_values(self, self._rows)
         self._world.disturbance = Disturbance.from_parameters(self._values)
-        scenario = scenario_of(self._values)
-        world = self._world
-        world.scenario = scenario
-        for name, start in zip(scenario.vehicle_names, scenario.starts):
-            world.tracks[name].start = start
-        if changed & {f"obstacles.{axis}" for axis in OBSTACLE_AXES}:
-            world.obstacles = obstacle_store(scenario.obstacles)
+        if self._world.apply_scenario(scenario_of(self._values), changed):
             self._publish_obstacles()
-        if changed & {"goal.x", "goal.y", "goal.radius"}:
-            world.goal = scenario.goal if changed & {"goal.x", "goal.y"} else Circle(
-                world.goal.x, world.goal.y, scenario.goal.radius)
         if "rate" in changed:
             self._timer.cancel()
             self.destroy_timer(self._timer)
@@ -304,18 +263,7 @@ class SimulatorNode(Node):
         self.get_logger().info(f"parameters changed: {sorted(changed)}")
 
     def _publish_obstacles(self) -> None:
-        """The obstacle world as markers (where they stand at mission time 0) and as typed
-        obstacle states (where they are now)."""
-        frame, stamp = self._world.scenario.frame_id, self._now()
-        self._obstacle_publisher.publish(obstacle_markers(self._world.obstacles, frame, stamp))
-        self._publish_states(frame, stamp)
-
-    def _publish_states(self, frame: str, stamp: Any) -> None:
-        now = self._world.obstacles_at(self._world.time)
-        self._states_publisher.publish(obstacle_array(now, frame, stamp))
-        moving = {("moving", i): circle for i, ((_, _), circle)
-                  in enumerate(sorted(now.items())) if circle.moving}
-        self._moving_publisher.publish(obstacle_markers(moving, frame, stamp))
+        self._out.obstacles(self._world, self._now())
 
     # -- the clock -----------------------------------------------------------------------------
 
@@ -327,12 +275,7 @@ class SimulatorNode(Node):
             self.get_logger().error(f"replay dropped: {error}")
             ended = error.ended
         self._last_wall = wall
-        stamp = self._now()
-        frame = self._world.scenario.frame_id
-        for name, publisher in self._pose_publishers.items():
-            publisher.publish(pose_to_msg(self._world.measured_pose(name), frame, stamp))
-        if any(circle.moving for circle in self._world.obstacles.values()):
-            self._publish_states(frame, stamp)
+        self._out.poses(self._world, self._now())
         if ended:
             self._report_due(ended, with_paths=True)
 
@@ -340,53 +283,14 @@ class SimulatorNode(Node):
         """Have the report (and, ``with_paths``, the finished replays' simulated paths) of
         ``names`` published on the reports thread: over a long, dense replay they take a
         good part of a second, which the pose timer must not wait for. Holds the lock."""
-        self._due.put((list(names), with_paths))
+        self._reports.put((list(names), with_paths))
 
-    def _publish_reports(self) -> None:
-        """The reports thread: what :meth:`_report_due` asked for, from a snapshot of the
-        world taken under the lock and read without it, until :meth:`close`."""
-        while True:
-            due = [self._due.get()]
-            while not self._due.empty():
-                due.append(self._due.get())
-            stop = None in due
-            jobs = [job for job in due if job is not None]
-            if jobs:
-                with self._lock:
-                    world = self._world.snapshot()
-                try:
-                    self._publish_snapshot(world, jobs)
-                except Exception:  # a report that fails must not end the reports
-                    self.get_logger().error("report failed:\n" + traceback.format_exc())
-            if stop:
-                return
-
-    def _publish_snapshot(self, world: World, due: list[tuple[list[str], bool]]) -> None:
-        frame = world.scenario.frame_id
-        for names, with_paths in due:
-            for name in names if with_paths else ():
-                replay = world.tracks[name].finished
-                if replay is None:  # a reset came before this report's turn
-                    continue
-                t, x, y, yaw = replay.arrays()
-                self._path_publishers[name].publish(samples_to_path(
-                    t, x, y, yaw, frame, stamp_from_nanoseconds(replay.command.stamp_ns)))
-        self._publish_report(world, [name for names, _ in due for name in names])
-
-    def _publish_report(self, world: World, names: list[str]) -> None:
-        """The report of every vehicle's last finished replay, logging those of ``names``."""
-        report = world.report()
-        self._report_publisher.publish(String(data=json.dumps(report)))
-        self._typed_report_publisher.publish(report_message(report, self._now()))
-        # A vehicle reset since its replay ended has nothing to report any more.
-        for name in dict.fromkeys(n for n in names if n in report["vehicles"]):
-            entry = report["vehicles"][name]
-            self.get_logger().info(
-                f"{name}: replay ended at {entry['final_pose']}, inside goal "
-                f"{entry['inside_goal']}, clearance {entry['min_obstacle_clearance']}, "
-                f"separation {entry['min_separation']}, deviation "
-                f"{entry['max_plan_deviation']}"
-            )
+    def _publish_reports(self, due: list[tuple[list[str], bool]]) -> None:
+        """On the reports thread: what :meth:`_report_due` asked for, from a snapshot of the
+        world taken under the lock and read without it."""
+        with self._lock:
+            world = self._world.snapshot()
+        self._out.replays_ended(world, due, self._now())
 
 
 def main(args: list[str] | None = None) -> int:

@@ -29,7 +29,13 @@ from typing import Any
 
 import numpy as np
 
-from collocation_planner.problem.scenario import Circle, Pose, Scenario, VehicleParams
+from collocation_planner.problem.scenario import (
+    OBSTACLE_AXES,
+    Circle,
+    Pose,
+    Scenario,
+    VehicleParams,
+)
 from collocation_planner.runtime.inputs import MarkerKey, obstacle_store, obstacles_from_store
 from collocation_planner.simulation.replay import (
     GOAL_TOLERANCE,
@@ -380,6 +386,28 @@ class World:
         self._resets += 1
         for track in self.tracks.values():
             track.reset(self.time)
+
+    def apply_scenario(self, scenario: Scenario, changed: set[str]) -> bool:
+        """Take a scenario made from new parameters, ``changed`` naming those that changed.
+
+        Start poses and vehicle limits always follow it. The obstacles and the goal follow only
+        when their own parameters changed, so what ``/obstacles`` and ``/goal_pose`` said
+        stays otherwise; a new ``goal.radius`` alone keeps the goal's centre.
+
+        Returns:
+            whether the obstacles were replaced (they need publishing again).
+        """
+        self.scenario = scenario
+        for name, start in zip(scenario.vehicle_names, scenario.starts):
+            self.tracks[name].start = start
+        if changed & {"goal.x", "goal.y"}:
+            self.goal = scenario.goal
+        elif "goal.radius" in changed:
+            self.goal = Circle(self.goal.x, self.goal.y, scenario.goal.radius)
+        if not changed & {f"obstacles.{axis}" for axis in OBSTACLE_AXES}:
+            return False
+        self.obstacles = obstacle_store(scenario.obstacles)
+        return True
 
     def add_plan(self, name: str, stamp_key: int, t: np.ndarray, x: np.ndarray,
                  y: np.ndarray) -> bool:
