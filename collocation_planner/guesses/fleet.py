@@ -6,8 +6,8 @@ other and Ipopt spends most of a cold plan pulling them apart. Here, instead:
 
 1. the goal circle gets one *slot* per vehicle, points of a hexagonal lattice at least
    ``min_separation`` apart, on the side the fleet arrives from;
-2. the vehicle furthest from the goal takes the slot nearest to it, then the next furthest:
-   the furthest one sets the final time, so it must not be sent deep into the goal;
+2. the vehicles take the slots of least total squared travel time (:func:`assign_slots`),
+   so no two of them head for each other's side;
 3. each vehicle's shortest route around the obstacles leads to its slot;
 4. in priority order (longest route first) each vehicle drives its route at full speed after
    a start delay, the earliest that keeps the first ``slot_spacing`` x ``min_separation`` from the
@@ -35,6 +35,7 @@ import math
 from collections.abc import Callable
 
 import numpy as np
+from scipy.optimize import linear_sum_assignment
 
 from collocation_planner.guesses.initial import (
     InitialGuess,
@@ -48,7 +49,7 @@ from collocation_planner.guesses.initial import (
 from collocation_planner.problem.scenario import Circle, Pose, Scenario, VehicleParams
 from collocation_planner.problem.tuning import DEFAULT_TUNING, Tuning
 
-__all__ = ["PRIORITISED", "goal_slots", "prioritised_guess"]
+__all__ = ["PRIORITISED", "assign_slots", "goal_slots", "prioritised_guess"]
 
 #: The label of the prioritised guess (and of the candidates made from it).
 PRIORITISED = "prioritised"
@@ -61,6 +62,11 @@ PRIORITISED = "prioritised"
 # 16-vehicle coarse screen with the tie-break").
 #: Route end radius around a slot [m]: the route is cut where it enters 0.8 x this.
 _SLOT_RADIUS = 0.25
+#: Weight of the chirality term of :func:`assign_slots` [1]: a column 10 m long to slots 3 m
+#: either side differs by 0.03 m^2 between its mirror-image assignments, 300 times what a
+#: 1e-6 m nudge changes in a sum of squared distances 50 m long (1e-4 m^2), and far below
+#: the differences that decide a real choice (m^2).
+_MIRROR_BREAK = 1e-3
 #: Start delays tried per vehicle, evenly over its slack (tf - L / V).
 _DELAY_STEPS = 12
 #: Samples of the time grid the separations of the guess are measured at, per interval.
@@ -108,20 +114,37 @@ def goal_slots(scenario: Scenario, tuning: Tuning = DEFAULT_TUNING) -> np.ndarra
     return None
 
 
-def _assign_slots(starts: np.ndarray, slots: np.ndarray, centre: np.ndarray) -> np.ndarray:
-    """Slot index per vehicle: the vehicle furthest from the goal ``centre`` takes the free
-    slot nearest to it, then the next furthest, and so on.
+def assign_slots(starts: np.ndarray, slots: np.ndarray, speeds: np.ndarray) -> np.ndarray:
+    """Slot index per vehicle: the assignment of least total squared travel time, distance
+    from start to slot over the vehicle's speed (``starts``, ``slots`` [m]; ``speeds``
+    [m/s], one per vehicle).
 
-    The furthest vehicle sets the final time, so it must not be sent deep into the goal; a
-    minimum-cost assignment that also minimises the longest distance crosses fewer lines
-    but made the 8-vehicle plan's verification diverge (docs/performance.md, "Fleets").
+    For vehicles of one speed no two could swap slots for a smaller sum, so for every pair
+    the start offset and the slot offset point the same way ((a_i - a_j) . (b_i - b_j) >= 0):
+    two vehicles driving straight to their slots over the same time stay at least
+    min(start gap, slot gap) / sqrt(2) apart (Turpin et al., "CAPT", 2014). Routes around
+    obstacles and start delays void the bound; on the training corpus the plans still took
+    fewer iterations, at an equal or shorter tf, than with the furthest vehicle sent first
+    to its nearest slot, and the time (not the distance) keeps a slow vehicle off a far
+    slot (docs/tuning.md, "Goal slots by least squared travel time").
+
+    A fleet symmetric about its way to the goal (a column on the axis of a symmetric set of
+    slots) has two mirror-image optima of exactly the same sum, which a 1e-6 m nudge would
+    decide. A chirality term, :data:`_MIRROR_BREAK` x (how far ahead the vehicle is) x (how far
+    right of the axis the slot is), sends the front vehicles right and the rear ones left
+    whenever the sums differ by less than it does.
     """
-    free = list(range(len(slots)))
+    axis = slots.mean(axis=0) - starts.mean(axis=0)
+    axis = axis / max(float(np.hypot(*axis)), 1e-9)
+    ahead = (starts - starts.mean(axis=0)) @ axis
+    left = axis[0] * (slots[:, 1] - slots[:, 1].mean()) - axis[1] * (slots[:, 0]
+                                                                      - slots[:, 0].mean())
+    squared = ((starts[:, None, :] - slots[None, :, :]) ** 2).sum(axis=-1)
+    cost = (squared + _MIRROR_BREAK * ahead[:, None] * left[None, :]) / (
+        np.asarray(speeds, dtype=float)[:, None] ** 2)
+    vehicles, chosen = linear_sum_assignment(cost)
     slot_of = np.zeros(len(starts), dtype=int)
-    for v in np.argsort(-np.hypot(*(starts - centre).T), kind="stable"):
-        nearest = min(free, key=lambda k: float(np.hypot(*(slots[k] - starts[v]))))
-        slot_of[v] = nearest
-        free.remove(nearest)
+    slot_of[vehicles] = chosen
     return slot_of
 
 
@@ -281,7 +304,7 @@ def prioritised_guess(
     if slots is None:
         return None
     starts = np.array([[p.x, p.y] for p in scenario.starts])
-    slot_of = _assign_slots(starts, slots, np.array([scenario.goal.x, scenario.goal.y]))
+    slot_of = assign_slots(starts, slots, scenario.per_vehicle("speed"))
     targets = [Circle(*slots[slot_of[v]], _SLOT_RADIUS) for v in range(len(starts))]
     routes = [
         _route_for(scenario, name, pose, tuning.route_clearance, targets[v])

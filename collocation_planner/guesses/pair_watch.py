@@ -7,9 +7,11 @@ guess (:mod:`.fleet_guess`) most pairs stay metres apart at most nodes: a fleet 
 :attr:`~.tuning.Tuning.watched_pair_vehicles` or more keeps a node's row for a pair only
 where the guess has them closer than ``min_separation + pair_watch_margin`` (16 vehicles: a
 third of the rows). No guarantee is given up: the verification replay checks every pair at
-every sample, and a plan of the watched rows that it does not verify is planned again with
-every row (:meth:`.planner.Planner.plan`). A warm replan keeps the rows its warm start was
-solved with, and its cold fallback takes its own scenario's. Which local optimum a fleet
+every sample; a plan of the watched rows that it does not verify is solved again from where
+it ended, also watching the node rows its own paths come near (:func:`node_rows_near`), and
+if that fails too planned again with every row (:meth:`.planner.Planner.plan`). A warm
+replan keeps the rows its warm start was solved with, and its cold fallback takes its own
+scenario's. Which local optimum a fleet
 settles in can change (docs/performance.md, "Fleets: watched pairs").
 """
 
@@ -25,7 +27,7 @@ from collocation_planner.guesses.initial import NoRouteError
 from collocation_planner.problem.scenario import Scenario
 from collocation_planner.problem.tuning import DEFAULT_TUNING, Tuning
 
-__all__ = ["watched_pairs"]
+__all__ = ["node_rows_near", "watched_pairs"]
 
 # The fleet size that watches pairs and the margin are :class:`.tuning.Tuning`'s
 # ``watched_pair_vehicles`` (the pairs are read off the re-timed guess, which those fleets
@@ -56,12 +58,22 @@ def _watched(scenario: Scenario, checks_per_interval: int, tuning: Tuning) -> tu
         return ()
     if guess is None:
         return ()
+    return node_rows_near(scenario, guess.x, guess.y, checks_per_interval, tuning)
+
+
+def node_rows_near(
+    scenario: Scenario, x: np.ndarray, y: np.ndarray, checks_per_interval: int,
+    tuning: Tuning = DEFAULT_TUNING,
+) -> tuple[int, ...]:
+    """Flat (pairs, clearance points) indices of the node rows where two vehicles of paths
+    ``x``, ``y`` [m] ((vehicles, N) at the nodes of an even mesh) are closer than
+    ``min_separation`` plus the tuning's ``pair_watch_margin``."""
     reach = scenario.min_separation + tuning.pair_watch_margin
     stride = checks_per_interval + 1
     points = (scenario.nodes - 1) * stride
     kept = []
     for index, (a, b) in enumerate(itertools.combinations(range(scenario.vehicle_count), 2)):
-        gaps = np.hypot(guess.x[a, 1:] - guess.x[b, 1:], guess.y[a, 1:] - guess.y[b, 1:])
+        gaps = np.hypot(x[a, 1:] - x[b, 1:], y[a, 1:] - y[b, 1:])
         nodes = np.flatnonzero(gaps < reach)  # node k + 1 ends interval k
         kept.append(index * points + nodes * stride + stride - 1)
     return tuple(int(i) for i in np.concatenate(kept))

@@ -31,6 +31,7 @@ import numpy as np
 
 from collocation_planner.guesses.fleet import PRIORITISED
 from collocation_planner.guesses.initial import NoRouteError
+from collocation_planner.guesses.pair_watch import node_rows_near
 from collocation_planner.problem.collocation_method import CollocationMethod
 from collocation_planner.problem.scenario import Scenario, SolverSettings
 from collocation_planner.problem.tuning import DEFAULT_TUNING, Tuning
@@ -248,6 +249,16 @@ class Planner:
             return dataclasses.replace(shape, watched_pairs=warm_start.watched_pairs)
         return shape
 
+    def _rewatched(self, scenario: Scenario, shape: TranscriptionShape,
+                   failed: PlanResult) -> TranscriptionShape:
+        """``shape`` watching also the node rows where the paths of ``failed`` (a plan on
+        ``shape``) bring two vehicles near (:func:`.pair_watch.node_rows_near`)."""
+        x = np.array([plan.x for plan in failed.vehicles])
+        y = np.array([plan.y for plan in failed.vehicles])
+        near = node_rows_near(scenario, x, y, shape.checks_per_interval, self.tuning)
+        return dataclasses.replace(
+            shape, watched_pairs=tuple(sorted(set(shape.watched_pairs) | set(near))))
+
     def _built(self, scenario: Scenario, shape: TranscriptionShape | None = None
                ) -> CollocationTranscription:
         """The NLP of ``shape`` (default: that of ``scenario``, which carries the method it
@@ -312,9 +323,17 @@ class Planner:
             transcription = self._built(scenario, shape)
             result = self._plan(session, scenario, transcription, warm_start)
             if (not result.success and not session.stop_reason
-                    and transcription.shape.watched_pairs):
+                    and transcription.shape.watched_pairs and result.decision is not None):
                 # The replay checks every pair, the NLP only the watched ones: a plan it
-                # rejected (an unwatched pair came near) is planned again with every row.
+                # rejected (an unwatched pair came near) is solved again from where it
+                # ended, watching also the rows its own paths come near.
+                rewatched = self._rewatched(scenario, transcription.shape, result)
+                if rewatched != transcription.shape:
+                    result = self._plan(session, scenario, self._built(scenario, rewatched),
+                                        result, warm_label=result.initial_guess)
+            if (not result.success and not session.stop_reason
+                    and transcription.shape.watched_pairs):
+                # Still not: planned again with every row.
                 every = dataclasses.replace(transcription.shape, watched_pairs=())
                 result = self._plan(session, scenario, self._built(scenario, every), None)
             return result
@@ -334,9 +353,11 @@ class Planner:
         transcription: CollocationTranscription,
         warm_start: PlanResult | None,
         cold: bool = True,
+        warm_label: str = "warm",
     ) -> PlanResult | None:
         """The plan from ``warm_start`` if it verifies, else (if ``cold``, else None) the
-        cold plan in the time left."""
+        cold plan in the time left; its solve from ``warm_start`` is labelled
+        ``warm_label``."""
         solutions: list[Solution] = []
         method = _method(transcription)
         if (warm_start is not None and warm_start.decision is None
@@ -359,7 +380,7 @@ class Planner:
                 # Multipliers of other rows (another NLP of the same variables) fit none of
                 # these: the solution alone is the start.
                 warm_start = dataclasses.replace(warm_start, multipliers=None)
-            warm = _warm_solve(session, scenario, transcription, warm_start)
+            warm = _warm_solve(session, scenario, transcription, warm_start, warm_label)
             if warm is not None:
                 solutions.append(warm)
         # A warm start that gave no verified plan (stuck at its cap, or converged to one the
@@ -440,7 +461,7 @@ class Planner:
                 # vehicles: 2.247 m over every round); the scenario's own cost, solved from
                 # the same start, moves it (docs/performance.md, "Fleets: a tie-break").
                 if (solution.status == "verification_failed" and not session.stop_reason
-                        and transcription.proximal_weight):
+                        and transcription.proximal_weight and solution.unwatched is None):
                     solutions.append(solution)
                     with transcription.weighted(0.0):
                         solution = _candidate_verified(session, scenario, transcription,
@@ -516,11 +537,11 @@ def _candidate_verified(
 
 def _warm_solve(
     session: Session, scenario: Scenario, transcription: CollocationTranscription,
-    warm_start: PlanResult,
+    warm_start: PlanResult, label: str = "warm",
 ) -> Solution | None:
-    """The verified solve from ``warm_start``; None if it was stuck at the tuning's
-    ``warm_cap`` (from a non-unique minimum-time path a warm solve can take far longer than
-    planning afresh; docs/performance.md, "Warm replans").
+    """The verified solve from ``warm_start`` (labelled ``label``); None if it was stuck at
+    the tuning's ``warm_cap`` (from a non-unique minimum-time path a warm solve can take far
+    longer than planning afresh; docs/performance.md, "Warm replans").
 
     A replan of a nearby world has nearly the same collocation error, so it starts from the
     margins its predecessor needed instead of measuring them again.
@@ -532,7 +553,7 @@ def _warm_solve(
     try:
         with transcription.weighted(weight):
             warm = solve_verified(
-                session, scenario, transcription, "warm", warm_start.decision,
+                session, scenario, transcription, label, warm_start.decision,
                 warm_start.multipliers, warm_start.margins,
             )
     finally:

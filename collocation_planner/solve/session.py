@@ -120,6 +120,9 @@ class Solution:
         note: why verification failed, for the result's message.
         margins: verification margins the solve used: obstacle extra, separation extra,
             goal shrink [m].
+        unwatched: (vehicle, vehicle, distance [m]) of a pair the plan brought closer than
+            the separation where its NLP has no row (:func:`.verification.unwatched_pair_gap`),
+            else None.
     """
 
     status: str
@@ -134,6 +137,7 @@ class Solution:
     verified: bool = False
     note: str = ""
     margins: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    unwatched: tuple[int, int, float] | None = None
 
 
 def vehicle_plans(

@@ -27,7 +27,7 @@ from collocation_planner.solve.session import CONVERGED, Session, Solution, solv
 from collocation_planner.transcriptions.base import CollocationTranscription
 from collocation_planner.transcriptions.trajectory import VehiclePlan
 
-__all__ = ["VerifiedChecks", "describe_checks", "solve_verified"]
+__all__ = ["VerifiedChecks", "describe_checks", "solve_verified", "unwatched_pair_gap"]
 
 # The clearance target (stricter than the 1e-3 m users check against, so that a plan that
 # passes here passes there), the rounds and the buffer added to each shortfall are
@@ -121,6 +121,16 @@ def solve_verified(
             return solution
         checks = solution.checks
         assert checks is not None
+        unwatched = unwatched_pair_gap(scenario, transcription, solution,
+                                       active.separation_mask,
+                                       scenario.min_separation + separation_extra)
+        if unwatched is not None:
+            # A margin cannot help: the NLP has no row there. The planner plans again with
+            # every row (:meth:`.planner.Planner.plan`).
+            solution.status, solution.unwatched = "verification_failed", unwatched
+            solution.note = (f"vehicles {unwatched[0]} and {unwatched[1]} come "
+                             f"{unwatched[2]:.3f} m apart where the NLP does not watch them")
+            return solution
         clearance_gap = target - checks.min_obstacle_clearance_inflated
         separation_gap = (scenario.min_separation + target) - checks.min_separation
         goal_gap = checks.final_goal_distance - scenario.goal.radius - GOAL_TOLERANCE
@@ -140,6 +150,43 @@ def solve_verified(
         f"{tuning.verify_rounds} tightened solves: " + describe_checks(scenario, solution)
     )
     return solution
+
+
+def unwatched_pair_gap(
+    scenario: Scenario, transcription: CollocationTranscription, solution: Solution,
+    separation_mask: np.ndarray, separation: float,
+) -> tuple[int, int, float] | None:
+    """The closest pair of the planned paths, (vehicle, vehicle, distance [m]), where the NLP
+    of a fleet that watches pairs (:mod:`.pair_watch`) has no separation row, if closer than
+    ``separation`` [m] there; else None.
+
+    Only intervals of that pair with no watched row at either end count: between watched
+    rows the plan may dip a little below the separation, which the margins handle.
+    """
+    shape = transcription.shape
+    if not shape.watched_pairs or not solution.vehicles:
+        return None
+    stride = shape.checks_per_interval + 1
+    intervals = shape.nodes - 1
+    watched = np.zeros((len(shape.pairs), intervals), dtype=bool)
+    rows = np.asarray(shape.watched_pairs)
+    watched[rows // shape.points, (rows % shape.points) // stride] = True
+    covered = watched.copy()
+    covered[:, 1:] |= watched[:, :-1]  # interval k starts at the node that ends k - 1
+    applies = separation_mask.reshape(len(shape.pairs), shape.points) > 0
+    times = transcription.point_times(solution.vehicles[0].final_time)
+    positions = [plan.states_at(times, scenario.limits(v))[:2]
+                 for v, plan in enumerate(solution.vehicles)]
+    worst: tuple[int, int, float] | None = None
+    for index, (a, b) in enumerate(shape.pairs):
+        open_rows = applies[index] & ~np.repeat(covered[index], stride)
+        if not open_rows.any():
+            continue
+        gap = float(np.hypot(positions[a][0] - positions[b][0],
+                             positions[a][1] - positions[b][1])[open_rows].min())
+        if gap < separation and (worst is None or gap < worst[2]):
+            worst = (a, b, gap)
+    return worst
 
 
 def describe_checks(scenario: Scenario, solution: Solution) -> str:
