@@ -111,7 +111,11 @@ def solve_verified(
         if solution.status not in CONVERGED:
             return solution
         z = solution.decision
-        multipliers = solution.multipliers if resolve_multipliers else None
+        # A solve stopped at Ipopt's acceptable level has not settled its multipliers: a
+        # re-solve started from them can leave the optimum for good (docs/tuning.md,
+        # "Multipliers only from a solve that converged").
+        multipliers = (solution.multipliers
+                       if resolve_multipliers and solution.status == "Solve_Succeeded" else None)
         active, active_changed = assign(scenario, transcription, z, active,
                                         tuning.slot_watch_distance)
         if not scenario.solver.verify:
