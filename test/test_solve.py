@@ -662,9 +662,11 @@ def test_a_far_goal_stops_a_wandering_fine_solve_for_its_next_fallback(
     # wandered for the whole 3000-iteration limit before the rescreen's plan verified (3549
     # iterations). Stopped at fine_cap the same plan came in 2051. The later fixes (and the
     # stop after a feasible point, which would answer first) are turned off to keep the cap
-    # tested on the case it was made for; with them the goal plans in 118.
+    # tested on the case it was made for (so are the multipliers of an acceptable stop,
+    # which its verification rounds were measured with); with them the goal plans in 118.
     tuning = dataclasses.replace(Tuning(), graded_options=MappingProxyType({}),
-                                 screen_chord_reach=None, after_feasible=None)
+                                 screen_chord_reach=None, after_feasible=None,
+                                 acceptable_multipliers=True)
     seen: list = []
     _far_plan(seed_scenario, (900.0, -400.0), 2500, seen, tuning)
     fine = [p.iteration for p in seen if p.is_iteration and p.stage == "fine_solve"]
@@ -680,11 +682,11 @@ def test_a_far_goal_whose_fine_solve_wanders_off_a_feasible_point_answers_with_i
     # the verification re-solve from it ends at tf 2483.0 s. With the far NLP's rows scaled
     # that fine solve converges in 73, so the scaling is turned off here to keep the rule
     # tested, and so is the chord floor of the first screen (with it the route's coarse
-    # optimum is another one).
+    # optimum is another one); an acceptable stop's multipliers are kept, as when measured.
     from collocation_planner.transcriptions.mesh import route_time
 
     tuning = dataclasses.replace(Tuning(), graded_options=MappingProxyType({}),
-                                 screen_chord_reach=None)
+                                 screen_chord_reach=None, acceptable_multipliers=True)
     seen: list = []
     scenario, result = _far_plan(seed_scenario, (350.0, 350.0), 700, seen, tuning)
     assert result.final_time < 1.005 * route_time(scenario)

@@ -268,6 +268,11 @@ class Tuning:
     margin_buffer: float = _why(
         5e-4, "Added to each measured shortfall [m] when a verification round tightens a "
               "margin.")
+    acceptable_multipliers: bool = _why(
+        False, "Whether a verification round re-solves from the multipliers of a solve that "
+               "stopped at Ipopt's acceptable level: unsettled, they led training world "
+               "cluttered 72 off its optimum (docs/tuning.md, 'Multipliers only from a solve "
+               "that converged').")
     slot_watch_distance: float = _why(
         0.5, "A clearance point nearer than this [m] to an obstacle it does not watch gets "
              "its slots reassigned.")

@@ -112,10 +112,9 @@ def solve_verified(
             return solution
         z = solution.decision
         # A solve stopped at Ipopt's acceptable level has not settled its multipliers: a
-        # re-solve started from them can leave the optimum for good (docs/tuning.md,
-        # "Multipliers only from a solve that converged").
-        multipliers = (solution.multipliers
-                       if resolve_multipliers and solution.status == "Solve_Succeeded" else None)
+        # re-solve started from them can leave the optimum for good (``acceptable_multipliers``).
+        settled = solution.status == "Solve_Succeeded" or tuning.acceptable_multipliers
+        multipliers = solution.multipliers if resolve_multipliers and settled else None
         active, active_changed = assign(scenario, transcription, z, active,
                                         tuning.slot_watch_distance)
         if not scenario.solver.verify:
