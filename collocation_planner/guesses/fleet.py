@@ -62,11 +62,6 @@ PRIORITISED = "prioritised"
 # 16-vehicle coarse screen with the tie-break").
 #: Route end radius around a slot [m]: the route is cut where it enters 0.8 x this.
 _SLOT_RADIUS = 0.25
-#: Weight of the chirality term of :func:`assign_slots` [1]: a column 10 m long to slots 3 m
-#: either side differs by 0.03 m^2 between its mirror-image assignments, 300 times what a
-#: 1e-6 m nudge changes in a sum of squared distances 50 m long (1e-4 m^2), and far below
-#: the differences that decide a real choice (m^2).
-_MIRROR_BREAK = 1e-3
 #: Start delays tried per vehicle, evenly over its slack (tf - L / V).
 _DELAY_STEPS = 12
 #: Samples of the time grid the separations of the guess are measured at, per interval.
@@ -114,7 +109,8 @@ def goal_slots(scenario: Scenario, tuning: Tuning = DEFAULT_TUNING) -> np.ndarra
     return None
 
 
-def assign_slots(starts: np.ndarray, slots: np.ndarray, speeds: np.ndarray) -> np.ndarray:
+def assign_slots(starts: np.ndarray, slots: np.ndarray, speeds: np.ndarray,
+                 mirror_break: float = DEFAULT_TUNING.mirror_break) -> np.ndarray:
     """Slot index per vehicle: the assignment of least total squared travel time, distance
     from start to slot over the vehicle's speed (``starts``, ``slots`` [m]; ``speeds``
     [m/s], one per vehicle).
@@ -130,9 +126,10 @@ def assign_slots(starts: np.ndarray, slots: np.ndarray, speeds: np.ndarray) -> n
 
     A fleet symmetric about its way to the goal (a column on the axis of a symmetric set of
     slots) has two mirror-image optima of exactly the same sum, which a 1e-6 m nudge would
-    decide. A chirality term, :data:`_MIRROR_BREAK` x (how far ahead the vehicle is) x (how far
-    right of the axis the slot is), sends the front vehicles right and the rear ones left
-    whenever the sums differ by less than it does.
+    decide. A chirality term, ``mirror_break`` x (how far ahead the vehicle is) x (how far
+    left of the axis the slot is), sends the front vehicles right and the rear ones left
+    whenever the sums differ by less than it does (the tuning's ``mirror_break``: a 1e-6 m
+    nudge moves a sum of squares 50 m long by 1e-4 m^2, the term 0.03 m^2).
     """
     axis = slots.mean(axis=0) - starts.mean(axis=0)
     axis = axis / max(float(np.hypot(*axis)), 1e-9)
@@ -140,7 +137,7 @@ def assign_slots(starts: np.ndarray, slots: np.ndarray, speeds: np.ndarray) -> n
     left = axis[0] * (slots[:, 1] - slots[:, 1].mean()) - axis[1] * (slots[:, 0]
                                                                       - slots[:, 0].mean())
     squared = ((starts[:, None, :] - slots[None, :, :]) ** 2).sum(axis=-1)
-    cost = (squared + _MIRROR_BREAK * ahead[:, None] * left[None, :]) / (
+    cost = (squared + mirror_break * ahead[:, None] * left[None, :]) / (
         np.asarray(speeds, dtype=float)[:, None] ** 2)
     vehicles, chosen = linear_sum_assignment(cost)
     slot_of = np.zeros(len(starts), dtype=int)
@@ -304,7 +301,7 @@ def prioritised_guess(
     if slots is None:
         return None
     starts = np.array([[p.x, p.y] for p in scenario.starts])
-    slot_of = assign_slots(starts, slots, scenario.per_vehicle("speed"))
+    slot_of = assign_slots(starts, slots, scenario.per_vehicle("speed"), tuning.mirror_break)
     targets = [Circle(*slots[slot_of[v]], _SLOT_RADIUS) for v in range(len(starts))]
     routes = [
         _route_for(scenario, name, pose, tuning.route_clearance, targets[v])

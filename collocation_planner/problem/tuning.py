@@ -246,6 +246,11 @@ class Tuning:
     slot_reach: tuple[float, ...] = _why(
         (0.8, 0.9), "Shares of the goal radius the prioritised guess's slots stay "
                     "within, tried in turn.")
+    mirror_break: float = _why(
+        1e-3, "Weight of the chirality term that decides mirror-image slot assignments of "
+              "equal cost [1]: 0.03 m^2 for a 10 m column to slots 3 m apart, 300 times what "
+              "a 1e-6 m nudge moves (docs/tuning.md, 'Goal slots by least squared travel "
+              "time').")
 
     # --- Initial guesses -------------------------------------------------------------------
     route_clearance: float = _why(
