@@ -59,9 +59,17 @@ try:
     # From the starts: a fleet already inside the goal gets a plan of a few milliseconds.
     h.reset_simulator(t, list(scenario.vehicle_names), scenario.starts)
     def goal():
-        call = t.send_goal(PlanPaths, "/collocation_planner/plan_paths", PlanPaths.Goal(), 30.0)
-        _, result = call.result(90.0)
-        return result
+        # The graph can show a restarted simulator here before the planner's own reader has
+        # matched it across the link: a stale-pose answer is asked again, for at most 30 s.
+        deadline = time.monotonic() + 30.0
+        while True:
+            call = t.send_goal(PlanPaths, "/collocation_planner/plan_paths", PlanPaths.Goal(),
+                               30.0)
+            _, result = call.result(90.0)
+            if (result.error_code != PlanPaths.Result.STALE_POSE
+                    or time.monotonic() > deadline):
+                return result
+            time.sleep(1.0)
     def report(stamp):
         return h.wait_for_report(t, ["rover1", "rover2"], stamp, 60.0)
     result = goal()
