@@ -24,6 +24,7 @@ from collocation_planner.ros.conversions import (
     stamp_to_seconds,
     steering_from_msg,
 )
+from collocation_planner.solve.session import CONVERGED
 from collocation_planner_msgs.action import PlanPaths
 
 #: Needs ROS 2 (rclpy, messages): deselect with -m "not ros".
@@ -113,7 +114,7 @@ def test_a_goal_gets_feedback_then_the_published_paths_and_passing_checks(
 
 def test_the_trigger_service_still_answers_its_json(action: Action) -> None:
     ok, answer = action.test.call_trigger(PLAN, TIMEOUT)
-    assert ok and answer["success"] and answer["status"] == "Solve_Succeeded", answer
+    assert ok and answer["success"] and answer["status"] in CONVERGED, answer
     assert [v["name"] for v in answer["vehicles"]] == action.names
     assert answer["checks"]["goal_reached"] and answer["plan_stamp"] is not None
 
