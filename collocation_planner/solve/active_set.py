@@ -9,6 +9,7 @@ separation releases near the goal changed. """
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -18,8 +19,9 @@ from collocation_planner.problem.tuning import DEFAULT_TUNING
 from collocation_planner.solve.session import vehicle_plans
 from collocation_planner.transcriptions.base import CollocationTranscription
 from collocation_planner.transcriptions.layout import WorldParameters
+from collocation_planner.transcriptions.trajectory import VehiclePlan
 
-__all__ = ["ActiveSet", "assign", "initial_world", "world_parameters"]
+__all__ = ["ActiveSet", "assign", "initial_world", "point_positions", "world_parameters"]
 
 
 @dataclass(frozen=True)
@@ -52,10 +54,8 @@ def assign(
     again).
     """
     shape = transcription.shape
-    vehicles = vehicle_plans(scenario, transcription, z)
-    times = transcription.point_times(vehicles[0].final_time)
-    positions = [plan.states_at(times, scenario.vehicle.of(v))[:2]
-                 for v, plan in enumerate(vehicles)]
+    times, positions = point_positions(scenario, transcription,
+                                       vehicle_plans(scenario, transcription, z))
 
     mask = np.ones((len(shape.pairs), shape.points))
     release = scenario.separation_release_radius
@@ -90,6 +90,17 @@ def assign(
     if not np.array_equal(mask, previous.separation_mask):
         return ActiveSet(mask, previous.obstacle_slots), True
     return previous, False
+
+
+def point_positions(
+    scenario: Scenario, transcription: CollocationTranscription,
+    vehicles: Sequence[VehiclePlan],
+) -> tuple[np.ndarray, list[tuple[np.ndarray, np.ndarray]]]:
+    """The times [s] of ``transcription``'s clearance points on the plans ``vehicles``, and
+    each vehicle's (x, y) [m] there, on its collocation cubic."""
+    times = transcription.point_times(vehicles[0].final_time)
+    return times, [plan.states_at(times, scenario.limits(v))[:2]
+                   for v, plan in enumerate(vehicles)]
 
 
 def world_parameters(

@@ -22,7 +22,7 @@ from collocation_planner.simulation.replay import (
     check_paths,
     simulate_plan,
 )
-from collocation_planner.solve.active_set import assign, world_parameters
+from collocation_planner.solve.active_set import assign, point_positions, world_parameters
 from collocation_planner.solve.session import CONVERGED, Session, Solution, solve_once
 from collocation_planner.transcriptions.base import CollocationTranscription
 from collocation_planner.transcriptions.trajectory import VehiclePlan
@@ -177,9 +177,7 @@ def unwatched_pair_gap(
     covered = watched.copy()
     covered[:, 1:] |= watched[:, :-1]  # interval k starts at the node that ends k - 1
     applies = separation_mask.reshape(len(shape.pairs), shape.points) > 0
-    times = transcription.point_times(solution.vehicles[0].final_time)
-    positions = [plan.states_at(times, scenario.limits(v))[:2]
-                 for v, plan in enumerate(solution.vehicles)]
+    _, positions = point_positions(scenario, transcription, solution.vehicles)
     worst: tuple[int, int, float] | None = None
     for index, (a, b) in enumerate(shape.pairs):
         open_rows = applies[index] & ~np.repeat(covered[index], stride)
