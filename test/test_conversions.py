@@ -17,7 +17,6 @@ from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 from visualization_msgs.msg import Marker, MarkerArray
 
 from collocation_planner.problem.scenario import Circle, Pose, Scenario
-from collocation_planner.ros.answers import PlanOutcome, to_json
 from collocation_planner.ros.conversions import (
     ConversionError,
     add_seconds,
@@ -41,6 +40,7 @@ from collocation_planner.ros.conversions import (
     steering_from_msg,
     yaw_from_quaternion,
 )
+from collocation_planner.ros.planner.answers import PlanOutcome, to_json
 from collocation_planner.runtime.inputs import obstacle_store, obstacles_from_store
 from collocation_planner.simulation.replay import PlanChecks
 from collocation_planner.simulation.result import PlanResult
@@ -392,7 +392,7 @@ def test_a_failed_plan_answers_its_reason_and_no_numbers_that_are_not_numbers() 
 
 
 def test_vehicles_inside_the_goal_are_answered_as_a_success_without_a_solve() -> None:
-    from collocation_planner.ros.answers import error_code, to_result
+    from collocation_planner.ros.planner.answers import error_code, to_result
     from collocation_planner.runtime.inputs import vehicles_in_goal
     from collocation_planner_msgs.action import PlanPaths
 
@@ -466,7 +466,7 @@ def test_a_start_pose_without_a_frame_is_taken_in_the_planners() -> None:
 
 
 def test_the_action_result_carries_the_outcome_and_its_code() -> None:
-    from collocation_planner.ros.answers import to_result
+    from collocation_planner.ros.planner.answers import to_result
     from collocation_planner_msgs.action import PlanPaths
 
     plan = small_plan()

@@ -140,7 +140,7 @@ def test_messages(msgs: ModuleType) -> None:
 def test_the_typed_twins_carry_every_field_of_their_json_topics(msgs: ModuleType) -> None:
     """PlanProgress, ReplanEvent and SimulatorReport/VehicleReport name each JSON key of
     ~/progress, ~/replan and ~/report (the report's goal as goal_x, goal_y, goal_radius)."""
-    from collocation_planner.ros.report_messages import report_message
+    from collocation_planner.ros.simulator.report_messages import report_message
 
     progress = {"stage", "candidate", "iteration", "objective", "infeasibility", "elapsed_s",
                 "poses_received"}

@@ -356,4 +356,4 @@ def test_an_edit_anywhere_in_the_core_changes_the_key(tmp_path):
     unchanged = hash_of(None)
     assert hash_of("problem/dynamics.py") != unchanged
     assert hash_of("transcriptions/hermite_simpson/transcription.py") != unchanged
-    assert hash_of("ros/planner_node.py") == unchanged
+    assert hash_of("ros/planner/node.py") == unchanged

@@ -42,13 +42,13 @@ from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 from visualization_msgs.msg import Marker, MarkerArray
 
 from collocation_planner.problem.scenario import MAX_OBSTACLES, Pose
-from collocation_planner.ros import planner_inputs
 from collocation_planner.ros.conversions import (
     path_to_arrays,
     pose_to_msg,
     seconds_to_duration,
     stamp_to_seconds,
 )
+from collocation_planner.ros.planner import inputs as planner_inputs
 
 #: Needs ROS 2 (rclpy, messages): deselect with -m "not ros".
 pytestmark = pytest.mark.ros
@@ -791,7 +791,7 @@ class TestPoses:
     def test_a_pose_stamped_far_in_the_future_is_warned_about_and_used_as_if_stamped_now(
         self, lone: Group
     ) -> None:
-        # rover1's clock runs 1000 s ahead; rover2's is right. planner_inputs documents: the
+        # rover1's clock runs 1000 s ahead; rover2's is right. ros.planner.inputs documents: the
         # pose is used (as the start), its latency is not reported, and a warning names it.
         ahead = 1000.0
         assert ahead > planner_inputs.FUTURE_STAMP_TOLERANCE
@@ -1058,7 +1058,7 @@ def test_a_params_file_rcl_cannot_parse_stops_both_nodes_with_exit_2(
 
 def test_a_second_planner_of_the_same_name_warns_at_start_up(tmp_path: Path) -> None:
     """Two planner nodes named /collocation_planner on one domain: ROS lets both run and
-    answer; the node that finds its twin in the graph says so (planner_inputs.scan_graph)."""
+    answer; the node that finds its twin in the graph says so (ros.planner.inputs.scan_graph)."""
     domain = harness.domain_id(salt=71)
     first_dir, second_dir = tmp_path / "first", tmp_path / "second"
     first_dir.mkdir()
@@ -1105,7 +1105,7 @@ def test_an_exception_inside_the_solve_is_answered_and_logged_with_its_traceback
     from rclpy.executors import MultiThreadedExecutor
     from rclpy.signals import SignalHandlerOptions
 
-    from collocation_planner.ros import planner_node
+    from collocation_planner.ros.planner import node as planner_node
     from collocation_planner.solve import planner, verification
 
     harness.pin_discovery(harness.domain_id(salt=53))
@@ -1168,7 +1168,7 @@ def test_a_plan_that_gets_its_ticket_during_shutdown_is_refused_without_a_solve(
     import rclpy
     from rclpy.signals import SignalHandlerOptions
 
-    from collocation_planner.ros import planner_node
+    from collocation_planner.ros.planner import node as planner_node
     from collocation_planner.solve import planner
 
     harness.pin_discovery(harness.domain_id(salt=54))

@@ -20,6 +20,7 @@ from collocation_planner.runtime.inputs import (
     world_scenario,
 )
 from collocation_planner.runtime.report_worker import ReportWorker
+from collocation_planner.runtime.simulator import Simulator
 from collocation_planner.runtime.world import Disturbance, SteeringCommand, World
 from collocation_planner.simulation.replay import integrate_intervals, integrate_steering
 from collocation_planner.transcriptions.trajectory import VehiclePlan
@@ -315,3 +316,66 @@ def test_the_report_worker_batches_what_came_while_it_was_busy_and_outlives_a_fa
     assert batches[0] == [0] and batches[1][:3] == [1, 2, 3]
     assert [job for batch in batches for job in batch] == [0, 1, 2, 3, 4]
     assert len(errors) == 1 and "ValueError: a report that fails" in errors[0]
+
+
+class _Clock:
+    """A monotonic clock [s] the test moves by hand."""
+
+    def __init__(self) -> None:
+        self.now = 0.0
+
+    def __call__(self) -> float:
+        return self.now
+
+
+def _simulator(scenario: Scenario) -> tuple[Simulator, _Clock, list, list]:
+    """A simulator of ``scenario``, its clock, the (report, due) it published and the
+    report failures."""
+    clock, published, failures = _Clock(), [], []
+    simulator = Simulator(World(scenario), lambda world, due: published.append(
+        (world.report(), due)), failures.append, clock)
+    return simulator, clock, published, failures
+
+
+def test_the_simulator_replays_a_stream_reports_its_end_and_again_for_a_late_plan() -> None:
+    plan = small_plan()
+    scenario = Scenario(vehicle_names=("rover1",), starts=(START,), goal=Circle(0.0, 0.0, 1.0),
+                        vehicle=VEHICLE)
+    simulator, clock, published, failures = _simulator(scenario)
+    driven = simulator.drive("rover1", _command(plan))
+    assert driven.replay is not None and not driven.replacing and not driven.dropped
+    assert simulator.replaying() == ["rover1"]
+    clock.now = plan.final_time / 10.0  # at 20 x real time the replay is done
+    assert simulator.locked(simulator.tick)(20.0) is None  # as the pose timer calls it
+    t = np.linspace(0.0, plan.final_time, 401)
+    x, y, _ = integrate_steering(START, plan.t, plan.steering, VEHICLE, t)
+    assert simulator.add_plan("rover1", STAMP_NS, t, x, y)  # its replay already ended
+    simulator.close()  # publishes what is still due
+    assert [due for _, due in published] in ([[(["rover1"], True)], [(["rover1"], False)]],
+                                             [[(["rover1"], True), (["rover1"], False)]])
+    assert published[-1][0]["vehicles"]["rover1"]["plan_matched"]
+    assert not failures
+
+
+def test_the_simulator_refuses_stale_history_and_drops_a_stream_a_reset_overtook() -> None:
+    scenario = _two()
+    simulator = _simulator(scenario)[0]
+    assert simulator.latched_is_fresh("/a/steering", 1.0)
+    assert not simulator.latched_is_fresh("/a/steering", 60.0)
+    assert not simulator.latched_is_fresh("/a/steering", -1.0)  # stamped in the future
+    assert [topic for _, topic, _ in simulator.refused] == ["/a/steering", "/a/steering"]
+    assert "60.0 s old" in simulator.refused[0][2]
+
+    plan = small_plan("a", scenario.starts[0])
+    real_prepare = simulator.world.prepare
+
+    def prepare_then_reset(*args):  # a reset lands while the stream is being integrated
+        start = real_prepare(*args)
+        simulator.world.reset()
+        return start
+
+    simulator.world.prepare = prepare_then_reset
+    driven = simulator.drive("a", _command(plan))
+    assert driven.replay is None and driven.dropped == "reset"
+    assert simulator.replaying() == []
+    simulator.close()

@@ -164,10 +164,10 @@ def _run(module: str) -> int:
 
 
 def planner_node() -> int:
-    """``planner_node``: see :mod:`collocation_planner.ros.planner_node`."""
-    return _run("planner_node")
+    """``planner_node``: see :mod:`collocation_planner.ros.planner.node`."""
+    return _run("planner.node")
 
 
 def simulator_node() -> int:
-    """``simulator_node``: see :mod:`collocation_planner.ros.simulator_node`."""
-    return _run("simulator_node")
+    """``simulator_node``: see :mod:`collocation_planner.ros.simulator.node`."""
+    return _run("simulator.node")

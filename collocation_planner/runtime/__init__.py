@@ -1,3 +1,3 @@
 """What the nodes hold at run time, as plain Python: planner inputs, the plan gate, receding
-horizon, the simulated world.
+horizon, the simulated world and the simulator's rules (streams, clock, reports).
 """

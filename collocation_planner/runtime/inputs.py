@@ -20,6 +20,7 @@ from collocation_planner.runtime.receding import ReplanRequest, replan_world
 from collocation_planner.simulation.replay import GOAL_TOLERANCE
 
 __all__ = [
+    "OBSTACLE_LOG_PERIOD",
     "OBSTACLE_NAMESPACE",
     "WARM_START_DISTANCE",
     "WARM_START_YAW",
@@ -46,6 +47,10 @@ WARM_START_YAW = 0.35
 
 #: Rejected inputs a report lists per source (its count covers all of them).
 REJECTIONS_KEPT = 3
+
+#: "N obstacles now" at most this often [s] for the same N (both nodes log it): a storm of
+#: DELETEALL arrays logs a few lines, a new count is always logged.
+OBSTACLE_LOG_PERIOD = 1.0
 
 MarkerKey = tuple[str, int]
 

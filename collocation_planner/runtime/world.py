@@ -1,7 +1,7 @@
 """The simulated world, as plain Python: vehicles following steering streams, obstacles,
 the goal, and the report of what happened.
 
-The simulator node (:mod:`.ros.simulator_node`) converts messages into
+The simulator node (:mod:`.ros.simulator.node`) converts messages into
 :class:`SteeringCommand` and planned paths, calls :meth:`World.advance` on its timer and
 publishes :meth:`World.pose` and :meth:`World.report`. Replays integrate the kinematics with
 :func:`~collocation_planner.simulation.replay.integrate_steering`, the same integrator and linear

@@ -3,7 +3,7 @@ planner node, in Nav2's idiom: goal, feedback at most every ``PROGRESS_PERIOD`` 
 iteration, throttled), cancel, preemption by a newer goal, and a typed result with
 ``error_code`` and ``error_msg``.
 
-It converts the goal (:func:`~.conversions.plan_request_from_goal`), runs the node's one plan
+It converts the goal (:func:`~..conversions.plan_request_from_goal`), runs the node's one plan
 path (:meth:`PlannerNode.plan <.planner_node.PlannerNode.plan>`, the Trigger service's too),
 and converts the outcome (:func:`~.answers.to_result`).
 """
@@ -16,8 +16,8 @@ from rclpy.action import ActionServer, CancelResponse, GoalResponse
 
 from collocation_planner_msgs.action import PlanPaths
 
+from ..conversions import ConversionError, plan_request_from_goal
 from .answers import PlanOutcome, to_feedback, to_result
-from .conversions import ConversionError, plan_request_from_goal
 
 __all__ = ["PREEMPT_WAIT", "PlanPathsServer"]
 

@@ -22,7 +22,7 @@ from collocation_planner.simulation.result import STAGES, json_safe
 from collocation_planner_msgs.action import PlanPaths
 from collocation_planner_msgs.msg import PlanChecks, PlanProgress
 
-from .conversions import seconds_to_duration
+from ..conversions import seconds_to_duration
 
 if TYPE_CHECKING:
     from collocation_planner.simulation.result import PlanResult

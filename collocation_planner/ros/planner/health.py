@@ -1,8 +1,8 @@
 """The planner node's ``/diagnostics`` (about 1 Hz, in every lifecycle state) and the logging
 of its lifecycle transitions.
 
-Thin glue: it gathers plain values from the node (:class:`~.diagnostics.PlannerHealth`) and
-publishes what :func:`~.diagnostics.planner_statuses` makes of them.
+Thin glue: it gathers plain values from the node (:class:`~..diagnostics.PlannerHealth`) and
+publishes what :func:`~..diagnostics.planner_statuses` makes of them.
 """
 
 from __future__ import annotations
@@ -18,7 +18,7 @@ from diagnostic_msgs.msg import DiagnosticArray
 from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
 from rclpy.lifecycle import TransitionCallbackReturn
 
-from .diagnostics import (
+from ..diagnostics import (
     DIAGNOSTICS_PERIOD,
     DIAGNOSTICS_TOPIC,
     PlannerHealth,

@@ -23,10 +23,15 @@ from geometry_msgs.msg import PoseStamped
 from visualization_msgs.msg import MarkerArray
 
 from collocation_planner.problem.parameters import MAX_OBSTACLES
-from collocation_planner.runtime.inputs import PlannerInputs, Throttle, brief
+from collocation_planner.runtime.inputs import (
+    OBSTACLE_LOG_PERIOD,
+    PlannerInputs,
+    Throttle,
+    brief,
+)
 from collocation_planner_msgs.msg import ObstacleArray
 
-from .conversions import (
+from ..conversions import (
     ConversionError,
     MarkerUpdate,
     apply_markers,
@@ -35,15 +40,12 @@ from .conversions import (
     pose_from_msg,
     stamp_to_seconds,
 )
-from .qos import POSES, subscribe_latched_and_live
+from ..qos import POSES, subscribe_latched_and_live
 
 __all__ = ["FUTURE_STAMP_TOLERANCE", "PlannerSubscriptions"]
 
 #: Repeated bad input of one kind is logged at most this often [s].
 WARNING_PERIOD = 5.0
-#: "N obstacles now" at most this often [s] for the same N: a storm of DELETEALL arrays logs
-#: a few lines, a new count is always logged.
-OBSTACLE_LOG_PERIOD = 1.0
 #: A pose stamped further than this in the future [s] has a bogus stamp.
 FUTURE_STAMP_TOLERANCE = 1.0
 

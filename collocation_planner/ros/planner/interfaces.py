@@ -28,11 +28,11 @@ from collocation_planner.problem.scenario import OBSTACLE_AXES, Scenario
 from collocation_planner.runtime.inputs import PlannerInputs, obstacle_store
 from collocation_planner_msgs.msg import PlanProgress
 
+from ..conversions import plan_markers, plan_to_path, samples_to_path
+from ..params import scenario_of
+from ..qos import LATCHED
 from .answers import PlanOutcome, progress_document, progress_message
-from .conversions import plan_markers, plan_to_path, samples_to_path
-from .params import scenario_of
-from .planner_inputs import PlannerSubscriptions
-from .qos import LATCHED
+from .inputs import PlannerSubscriptions
 from .replanner import Replanner
 
 __all__ = ["GRAPH_SCAN_PERIOD", "PROGRESS_PERIOD", "PlannerInterfaces"]

@@ -6,7 +6,7 @@ hands it to the solver, and publishes the result.
 
 A lifecycle node, as Nav2's planner server is (standard ``~/get_state``, ``~/change_state``
 ...): ``configure`` validates the parameters, makes the interfaces
-(:class:`~.planner_interfaces.PlannerInterfaces`) and builds the NLP ahead; ``activate`` lets
+(:class:`~.interfaces.PlannerInterfaces`) and builds the NLP ahead; ``activate`` lets
 plans run; ``deactivate`` stops a running plan and answers new ones ``inactive``; ``cleanup``
 and ``shutdown`` destroy the interfaces and stop the solver process. ``autostart`` (default)
 configures and activates it at start-up. ``/diagnostics`` comes in every state.
@@ -35,20 +35,20 @@ from collocation_planner.runtime.plan_gate import PlanGate, Ticket
 from collocation_planner.runtime.receding import ReplanRequest
 from collocation_planner.solve.solver_process import SolverProcess
 
-from .answers import PlanOutcome, refused_stream
-from .conversions import ConversionError, stamp_to_seconds, steering_streams
-from .main import run_node
-from .params import (
+from ..conversions import ConversionError, stamp_to_seconds, steering_streams
+from ..main import run_node
+from ..params import (
     checked_scenario,
     declare_node_parameters,
     guard_parameters,
     parameter_values,
     scenario_of,
 )
-from .plan_action import PlanPathsServer
-from .plan_service import PlanServices
-from .planner_health import PlannerHealthPublisher, logged_transition
-from .planner_interfaces import PlannerInterfaces
+from .action import PlanPathsServer
+from .answers import PlanOutcome, refused_stream
+from .health import PlannerHealthPublisher, logged_transition
+from .interfaces import PlannerInterfaces
+from .service import PlanServices
 
 __all__ = ["NODE_NAME", "PlannerNode", "main"]
 

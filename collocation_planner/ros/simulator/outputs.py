@@ -21,14 +21,14 @@ from visualization_msgs.msg import MarkerArray
 from collocation_planner.runtime.world import World
 from collocation_planner_msgs.msg import ObstacleArray, SimulatorReport
 
-from .conversions import (
+from ..conversions import (
     obstacle_array,
     obstacle_markers,
     pose_to_msg,
     samples_to_path,
     stamp_from_nanoseconds,
 )
-from .qos import LATCHED
+from ..qos import LATCHED
 from .report_messages import report_message
 
 __all__ = ["SimulatorOutputs"]
