@@ -5,6 +5,7 @@ process with a slow (seconds) build, this test as the action client, over DDS.""
 from __future__ import annotations
 
 import os
+import re
 import time
 from collections.abc import Iterator
 from pathlib import Path
@@ -19,9 +20,14 @@ from collocation_planner_msgs.action import PlanPaths
 pytestmark = pytest.mark.ros
 
 ACTION = "/collocation_planner/plan_paths"
-#: The seed at this size takes about 8 s to build here, far longer than a goal's 1 s limit.
+#: The seed at this size takes 4-8 s to build here, far longer than SHORT_LIMIT.
 BIG_NODES = 1025
 BUILT = "NLP built in"
+#: The limit [s] of a goal sent during the build: an answer within it cannot have waited.
+SHORT_LIMIT = 0.3
+#: The planner's log line for the build's end, with its stamp [s since the epoch] (rcutils'
+#: default format: "[INFO] [<stamp>] [<logger>]: <message>").
+BUILT_LINE = re.compile(r"\[(\d+\.\d+)\] \[[^\]]*\]: " + BUILT)
 Result = PlanPaths.Result
 
 
@@ -54,6 +60,23 @@ class Building(harness.NodeGroup):
     def built(self) -> bool:
         return BUILT in self.planner.log()
 
+    def built_at(self) -> float | None:
+        """When [s since the epoch] the planner logged the end of its build; None before."""
+        match = BUILT_LINE.search(self.planner.log())
+        return float(match.group(1)) if match else None
+
+    def answered_during_the_build(self, call: harness.GoalCall, asked_at: float,
+                                  what: str) -> None:
+        """Fail if ``call``'s answer came after the build ended; skip if the build had ended
+        before the goal was asked (``asked_at`` [s since the epoch]): then nothing tells an
+        answer that waited from one that did not."""
+        built_at = self.built_at()
+        if built_at is not None and built_at < asked_at:
+            pytest.skip(f"the start-up build (N = {BIG_NODES}) ended before {what}")
+        assert call.ended_at is not None
+        assert built_at is None or call.ended_at < built_at, (
+            f"{what}: the answer waited for the start-up build")
+
 
 @pytest.fixture(scope="module")
 def building(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Building]:
@@ -61,11 +84,11 @@ def building(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Building]:
 
 
 def test_goals_during_the_start_up_build_answer_at_once_and_keep_it(building: Building) -> None:
-    if building.built():
-        pytest.skip(f"the start-up build (N = {BIG_NODES}) ended before a goal could be sent")
-    # A goal with a 1 s limit: answered "timeout" while the build still runs.
-    status, result = building.send(max_solve_time=1.0).result(60.0)
-    assert not building.built(), "the answer waited for the start-up build"
+    # A goal with a short limit: answered "timeout" while the build still runs.
+    asked_at = time.time()
+    call = building.send(max_solve_time=SHORT_LIMIT)
+    status, result = call.result(60.0)
+    building.answered_during_the_build(call, asked_at, "the goal with a short limit")
     assert status == GoalStatus.STATUS_ABORTED
     assert result.error_code == Result.TIMEOUT, result.error_msg
     solver = _children(building.planner.pid)
@@ -73,15 +96,17 @@ def test_goals_during_the_start_up_build_answer_at_once_and_keep_it(building: Bu
 
     # A goal cancelled while the build runs: answered "cancelled", and the build goes on.
     call = building.send()
-    time.sleep(0.5)
+    time.sleep(0.2)
+    asked_at = time.time()
     call.cancel()
     status, result = call.result(60.0)
-    assert not building.built(), "the cancel waited for the start-up build"
+    building.answered_during_the_build(call, asked_at, "the cancelled goal")
     assert status == GoalStatus.STATUS_CANCELED
     assert result.error_code == Result.CANCELED, result.error_msg
 
     # The same solver process finishes the build, and the next plan solves on it.
     harness.wait_until(building.built, 120.0, what="the start-up build")
+    assert building.built_at() is not None, "the build's log line has no stamp"
     status, result = building.send(max_solve_time=2.0).result(60.0)
     assert result.error_code in (Result.NONE, Result.TIMEOUT), result.error_msg
     assert _children(building.planner.pid) == solver, "the solver process was replaced"

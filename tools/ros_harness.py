@@ -399,6 +399,9 @@ class GoalCall:
         self._handle: Any = None
         self._result: Any = None
         self._accepted_event = threading.Event()
+        #: Wall time [s since the epoch] the result arrived (None before): the clock the
+        #: nodes' log lines are stamped with.
+        self.ended_at: float | None = None
 
     def on_feedback(self, message: Any) -> None:
         self.feedback.append((time.monotonic(), message.feedback))
@@ -411,8 +414,12 @@ class GoalCall:
         handle = future.result()
         if handle.accepted:
             self._result = handle.get_result_async()
+            self._result.add_done_callback(self._ended)
         self._handle = handle
         self._accepted_event.set()
+
+    def _ended(self, future: Any) -> None:
+        self.ended_at = time.time()
 
     def _accepted(self) -> Any:
         """The goal handle once the server answered the goal, else None."""
