@@ -14,6 +14,7 @@ import pytest
 import ros_harness as harness
 import yaml
 from geometry_msgs.msg import PoseStamped
+from rclpy.qos import QoSProfile
 from std_msgs.msg import String
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 
@@ -29,25 +30,32 @@ REPORT = "/vehicle_simulator/report"
 
 
 class PoseClock:
-    """When each vehicle's poses arrived [s, monotonic]."""
+    """When the simulator published each vehicle's poses: their stamps [s since the epoch].
+
+    The stamps, not this process's arrival times: a planner judges a pose by its stamp, and
+    this test process, busy publishing the storm, may itself be late to take the poses. The
+    reader keeps every pose of a minute until it takes them."""
 
     def __init__(self, test: harness.TestNode) -> None:
         self._lock = threading.Lock()
-        self.arrivals: dict[str, list[float]] = {name: [] for name in VEHICLES}
+        self.stamps: dict[str, list[float]] = {name: [] for name in VEHICLES}
+        every_pose = QoSProfile(depth=1000, history=POSES.history,
+                                reliability=POSES.reliability, durability=POSES.durability)
         self._kept = [test.node.create_subscription(
-            PoseStamped, f"/{name}/pose", lambda _msg, name=name: self._heard(name), POSES)
-            for name in VEHICLES]
+            PoseStamped, f"/{name}/pose", lambda msg, name=name: self._heard(name, msg),
+            every_pose) for name in VEHICLES]
 
-    def _heard(self, name: str) -> None:
+    def _heard(self, name: str, msg: PoseStamped) -> None:
         with self._lock:
-            self.arrivals[name].append(time.monotonic())
+            self.stamps[name].append(stamp_to_seconds(msg.header.stamp))
 
     def worst_gap(self, since: float, until: float) -> tuple[float, str]:
-        """The longest time without a pose within [since, until], and whose."""
+        """The longest time without a pose within [since, until] [s since the epoch], and
+        whose."""
         with self._lock:
             gaps = []
-            for name, times in self.arrivals.items():
-                inside = [since] + [t for t in times if since <= t <= until] + [until]
+            for name, times in self.stamps.items():
+                inside = [since] + sorted(t for t in times if since <= t <= until) + [until]
                 gaps.append((max(b - a for a, b in zip(inside, inside[1:])), name))
         return max(gaps)
 
@@ -81,7 +89,7 @@ def world(tmp_path_factory: pytest.TempPathFactory) -> Iterator[tuple]:
         test.collect(String, REPORT, latched=True)
         publishers = {name: test.publisher(JointTrajectory, f"/{name}/steering")
                       for name in VEHICLES}
-        harness.wait_until(lambda: all(clock.arrivals.values()) and all(
+        harness.wait_until(lambda: all(clock.stamps.values()) and all(
             p.get_subscription_count() for p in publishers.values()), 60.0,
             what="the simulator's poses and steering readers")
         yield test, clock, publishers, simulator
@@ -105,14 +113,16 @@ def test_a_dense_stream_per_vehicle_does_not_silence_the_poses(world: tuple) -> 
     # 4100 points 1.001 ms apart for each of five vehicles once: silenced /v1/pose for
     # 2.5-4.9 s when the pose timer integrated them.
     test, clock, publishers, simulator = world
-    began = time.monotonic()
+    began = time.time()
     stamp = test.node.get_clock().now().to_msg()
     for publisher in publishers.values():
         publisher.publish(_stream(4100, 1.001e-3, 0.2, stamp))
     harness.wait_until(lambda: _final_stream_followed(test, stamp_to_seconds(stamp)), 60.0,
                        spin=lambda dt: time.sleep(0.2), what="the dense streams replayed")
     time.sleep(1.0)
-    gap, name = clock.worst_gap(began, time.monotonic())
+    ended = time.time()
+    time.sleep(0.5)  # the poses published until then reach the reader
+    gap, name = clock.worst_gap(began, ended)
     assert gap <= MAX_POSE_GAP, f"/{name}/pose silent for {gap:.2f} s\n{simulator.log()[-3000:]}"
     assert simulator.alive()
 
@@ -122,9 +132,9 @@ def test_a_storm_of_streams_keeps_the_pose_rate_and_the_newest_stream_wins(
     # Every 30 ms a 2000-point stream for each of five vehicles, for 4 s: left the poses at
     # 0.4 Hz while the streams queued behind each other.
     test, clock, publishers, simulator = world
-    began = time.monotonic()
+    began = time.time()
     storm = _stream(2000, 0.01, 0.1, test.node.get_clock().now().to_msg())
-    while time.monotonic() - began < 4.0:
+    while time.time() - began < 4.0:
         storm.header.stamp = test.node.get_clock().now().to_msg()
         for publisher in publishers.values():
             publisher.publish(storm)
@@ -135,6 +145,8 @@ def test_a_storm_of_streams_keeps_the_pose_rate_and_the_newest_stream_wins(
         publisher.publish(_stream(100, 0.01, 0.0, stamp))
     harness.wait_until(lambda: _final_stream_followed(test, stamp_to_seconds(stamp)), 20.0,
                        spin=lambda dt: time.sleep(0.2), what="the newest stream replayed")
-    gap, name = clock.worst_gap(began, time.monotonic())
+    ended = time.time()
+    time.sleep(0.5)  # the poses published until then reach the reader
+    gap, name = clock.worst_gap(began, ended)
     assert gap <= MAX_POSE_GAP, f"/{name}/pose silent for {gap:.2f} s\n{simulator.log()[-3000:]}"
     assert simulator.alive()
