@@ -496,15 +496,15 @@ def test_the_action_result_carries_the_outcome_and_its_code() -> None:
     assert to_result(_outcome(infeasible)).error_code == PlanPaths.Result.SOLVER_FAILED
 
 
-def test_the_readme_lists_exactly_the_fields_of_the_plan_answer() -> None:
-    """README "The plan answer" is the schema: every field it names is in the answer and
-    every field of the answer is named there."""
+def test_the_method_docs_list_exactly_the_fields_of_the_plan_answer() -> None:
+    """docs/method.md's "The plan answer" is the schema (the README links to it): every field
+    it names is in the answer and every field of the answer is named there."""
     import re
     from pathlib import Path
 
     from collocation_planner.runtime.inputs import PlannerInputs
 
-    text = (Path(__file__).resolve().parent.parent / "README.md").read_text()
+    text = (Path(__file__).resolve().parent.parent / "docs" / "method.md").read_text()
     paragraph = text[text.index("**The plan answer**"):]
     paragraph = paragraph[:paragraph.index("Without a solve")]
     named = set(re.findall(r"`([a-z_]+)`", paragraph))
