@@ -20,7 +20,7 @@ from collocation_planner.runtime.inputs import (
     world_scenario,
 )
 from collocation_planner.runtime.report_worker import ReportWorker
-from collocation_planner.runtime.simulator import Simulator
+from collocation_planner.runtime.simulator import DROPPED_BY_RESET, Simulator
 from collocation_planner.runtime.world import Disturbance, SteeringCommand, World
 from collocation_planner.simulation.replay import integrate_intervals, integrate_steering
 from collocation_planner.transcriptions.trajectory import VehiclePlan
@@ -376,6 +376,6 @@ def test_the_simulator_refuses_stale_history_and_drops_a_stream_a_reset_overtook
 
     simulator.world.prepare = prepare_then_reset
     driven = simulator.drive("a", _command(plan))
-    assert driven.replay is None and driven.dropped == "reset"
+    assert driven.replay is None and driven.dropped == DROPPED_BY_RESET
     assert simulator.replaying() == []
     simulator.close()

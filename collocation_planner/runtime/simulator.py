@@ -19,10 +19,15 @@ from typing import Any
 from collocation_planner.runtime.report_worker import ReportWorker
 from collocation_planner.runtime.world import Replay, ReplayError, SteeringCommand, World
 
-__all__ = ["FRESH_STREAM_AGE", "Driven", "ReportsDue", "Simulator"]
+__all__ = ["DROPPED_BY_INTEGRATION", "DROPPED_BY_RESET", "FRESH_STREAM_AGE", "Driven",
+           "ReportsDue", "Simulator"]
 
 #: A latched steering stream older than this [s] is history, not a command.
 FRESH_STREAM_AGE = 5.0
+#: Why :meth:`Simulator.drive` dropped a stream (:attr:`Driven.dropped`): its replay could not
+#: be integrated (the vehicle keeps its old one), or a reset came while it was integrated.
+DROPPED_BY_INTEGRATION = "integration"
+DROPPED_BY_RESET = "reset"
 #: Refused streams kept for diagnostics.
 REFUSED_KEPT = 32
 
@@ -37,10 +42,9 @@ class Driven:
     Attributes:
         replay: the replay now running, or None if the stream was dropped.
         replacing: it replaced a replay that was still running.
-        dropped: why it was dropped ('' if it runs): ``"integration"`` (its replay could not
-            be integrated; the vehicle keeps its old one) or ``"reset"`` (a reset came while
-            it was being integrated).
-        error: the integration's error, for ``"integration"``.
+        dropped: why it was dropped ('' if it runs): :data:`DROPPED_BY_INTEGRATION` or
+            :data:`DROPPED_BY_RESET`.
+        error: the integration's error, for :data:`DROPPED_BY_INTEGRATION`.
     """
 
     replay: Replay | None
@@ -107,11 +111,11 @@ class Simulator:
         try:
             replay = start.replay()
         except Exception as error:  # the world goes on; this vehicle keeps its replay
-            return Driven(None, dropped="integration", error=error)
+            return Driven(None, dropped=DROPPED_BY_INTEGRATION, error=error)
         with self._lock:
             replacing = self.world.tracks[name].replay is not None
             if not self.world.install(name, replay):
-                return Driven(None, dropped="reset")
+                return Driven(None, dropped=DROPPED_BY_RESET)
         return Driven(replay, replacing)
 
     def replaying(self) -> list[str]:

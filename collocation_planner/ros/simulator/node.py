@@ -33,7 +33,11 @@ from trajectory_msgs.msg import JointTrajectory
 from visualization_msgs.msg import MarkerArray
 
 from collocation_planner.runtime.inputs import OBSTACLE_LOG_PERIOD, Throttle, brief
-from collocation_planner.runtime.simulator import Simulator
+from collocation_planner.runtime.simulator import (
+    DROPPED_BY_INTEGRATION,
+    DROPPED_BY_RESET,
+    Simulator,
+)
 from collocation_planner.runtime.world import Disturbance, World
 
 from ..conversions import (
@@ -153,11 +157,11 @@ class SimulatorNode(Node):
             self._sim.refuse(topic, str(error))
             return
         driven = self._sim.drive(name, command)
-        if driven.dropped == "integration":
+        if driven.dropped == DROPPED_BY_INTEGRATION:
             self.get_logger().error(
                 f"{name}: steering stream dropped, its replay could not be integrated: "
                 f"{type(driven.error).__name__}: {driven.error}")
-        elif driven.dropped == "reset":
+        elif driven.dropped == DROPPED_BY_RESET:
             self.get_logger().info(f"{name}: a reset came while the stream was being "
                                    "integrated; it is dropped")
         else:
