@@ -212,7 +212,7 @@ def test_only_fleets_of_five_or_more_get_the_proximal_term(eight):
         assert "steering_reference" not in parameter_sizes(problem_shape(other))
 
 
-def test_a_fleet_plan_the_tie_break_cannot_verify_is_solved_again_without_it(eight):
+def test_a_tie_broken_fleet_candidate_that_fails_to_verify_is_solved_again_from_its_start(eight):
     # A fleet's tie-break keeps each verification round near the previous one, so a crossing
     # between the separation's node rows can stay where it is (six of the column once kept
     # 2.247 m of 2.25 through every round). The rule: a tie-broken candidate that fails
