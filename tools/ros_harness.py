@@ -265,6 +265,7 @@ class TestNode:
         self.executor.add_node(self.node)
         self._lock = threading.Lock()
         self.messages: dict[str, list[Any]] = {}
+        self._collected: set[str] = set()
         self._clients: dict[str, Any] = {}
         self._spinner = threading.Thread(target=self._spin, daemon=True)
         self._spinner.start()
@@ -279,7 +280,8 @@ class TestNode:
                 raise
 
     def collect(self, msg_type: Any, topic: str, latched: bool = False) -> list[Any]:
-        """Keep every message of ``topic``; returns the (growing) list."""
+        """Keep every message of ``topic``; returns the (growing) list. A topic collected
+        already keeps its one subscription (no message is kept twice)."""
         from rclpy.qos import DurabilityPolicy, QoSProfile
 
         qos = QoSProfile(depth=50)
@@ -287,6 +289,9 @@ class TestNode:
             qos = QoSProfile(depth=1, durability=DurabilityPolicy.TRANSIENT_LOCAL)
         key = topic
         with self._lock:
+            if key in self._collected:
+                return self.messages[key]
+            self._collected.add(key)
             self.messages.setdefault(key, [])
 
         def keep(msg: Any) -> None:
@@ -544,8 +549,14 @@ def wait_until_connected(
 
     The test node's discovery view stands in for theirs (all on one machine, they discover
     each other at about the same time); ``settle`` [s] gives their own matching a moment.
+    Then the planner's own word is waited for: its ``/diagnostics`` poses status names an
+    age for every vehicle, so a plan asked next starts from the heard poses, not the
+    scenario file's starts (a loaded machine can take longer than ``settle`` to deliver one).
     """
+    from diagnostic_msgs.msg import DiagnosticArray
+
     node = test_node.node
+    test_node.collect(DiagnosticArray, "/diagnostics")
 
     def endpoints(kind: str, topic: str) -> set[str]:
         infos = (node.get_publishers_info_by_topic(topic) if kind == "pub"
@@ -563,6 +574,17 @@ def wait_until_connected(
 
     wait_until(connected, timeout, what="planner and simulator on each other's topics")
     time.sleep(settle)
+    status_name = f"{namespace}/collocation_planner: poses"
+
+    def poses_heard() -> bool:
+        for array in reversed(test_node.received("/diagnostics")):
+            for status in array.status:
+                if status.name == status_name:
+                    ages = {kv.key: kv.value for kv in status.values}
+                    return all(ages.get(f"{v}_age_s", "none") != "none" for v in vehicles)
+        return False
+
+    wait_until(poses_heard, timeout, what=f"{status_name} with a pose of every vehicle")
 
 
 def wait_for_report(
