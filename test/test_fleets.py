@@ -24,7 +24,7 @@ from collocation_planner.solve.continuation import (
 )
 from collocation_planner.solve.planner import Planner
 from collocation_planner.solve.refinement import guess_point
-from collocation_planner.solve.screening import guesses
+from collocation_planner.solve.screening import guesses, has_fallback
 from collocation_planner.transcriptions.layout import parameter_sizes, problem_shape
 from collocation_planner.transcriptions.nlp_cache import NlpCache
 
@@ -61,6 +61,29 @@ def test_the_prioritised_guess_ends_every_vehicle_in_its_own_slot(eight):
     assert np.allclose(guess.yaw[:, 0], [p.yaw for p in eight.starts])
 
 
+@pytest.mark.parametrize("far_seed", [37, 2, 16])
+def test_a_far_fleets_route_and_straight_guesses_end_each_vehicle_in_its_own_slot(far_seed):
+    """On a graded mesh (a far goal of 2-4 vehicles) the route and straight guesses are
+    screened, not the prioritised one: they end apart inside the goal, not on its centre."""
+    s = world("far", far_seed)
+    assert s.vehicle_count == 3
+    found = guesses(s, COARSE_NODES, tuning=TUNING, far_goal=True)
+    assert [g.label for g in found] == ["route", "straight"]
+    for guess in found:
+        np.testing.assert_allclose(guess.x[:, 0], [p.x for p in s.starts])
+        ends = np.column_stack([guess.x[:, -1], guess.y[:, -1]])
+        assert np.all(np.hypot(ends[:, 0] - s.goal.x, ends[:, 1] - s.goal.y) < s.goal.radius)
+        gap = min(np.hypot(*(a - b)) for a, b in itertools.combinations(ends, 2))
+        assert gap > s.min_separation, (guess.label, gap)
+    # Their fallback, and a fleet below slot_guess_vehicles, drive to the goal centre.
+    fallback = guesses(s, COARSE_NODES, tuning=TUNING, fallback=True, far_goal=True)[1]
+    piled = guesses(s, COARSE_NODES, tuning=dataclasses.replace(TUNING, slot_guess_vehicles=4),
+                    far_goal=True)[1]
+    for guess in (fallback, piled):
+        np.testing.assert_allclose(guess.x[:, -1], s.goal.x)
+        np.testing.assert_allclose(guess.y[:, -1], s.goal.y)
+
+
 @pytest.mark.parametrize("seed", range(1, 7))  # columns, blocks and scattered starts
 def test_no_two_vehicles_of_the_guess_would_do_better_with_each_others_slots(seed):
     # The least-squares assignment: for every pair, start offset and slot offset point the
@@ -82,14 +105,17 @@ def test_best_mode_screens_the_prioritised_guess_alone_for_a_fleet(eight):
         assert [g.label for g in guesses(fleet, 17)] == ["prioritised"]
         # The guesses it stands in for, if its plan fails.
         assert [g.label for g in guesses(fleet, 17, fallback=True)] == ["route", "straight"]
-    # A far goal's plan on a graded mesh keeps route and straight below graded_fleet_vehicles,
-    # and a lone vehicle has no slots to share.
+    # A far goal's plan on a graded mesh keeps route and straight below graded_fleet_vehicles
+    # (to the goal slots, with those to the goal centre as the fallback), and a lone vehicle
+    # has no slots to share.
     assert [g.label for g in guesses(four, 17, far_goal=True)] == ["route", "straight"]
+    assert [g.label for g in guesses(four, 17, fallback=True, far_goal=True)] == [
+        "route", "straight"]
     assert [g.label for g in guesses(eight, 17, far_goal=True)] == ["prioritised"]
-    for alone in ((four, True), (one, False)):
-        assert [g.label for g in guesses(alone[0], 17, far_goal=alone[1])] == [
-            "route", "straight"]
-        assert guesses(alone[0], 17, fallback=True, far_goal=alone[1]) == []
+    assert [g.label for g in guesses(one, 17)] == ["route", "straight"]
+    assert guesses(one, 17, fallback=True) == []
+    assert has_fallback(four, far_goal=True) and has_fallback(eight)
+    assert not has_fallback(one)
 
 
 def test_eight_vehicles_plan_verified_with_separation_along_the_simulated_paths(eight):

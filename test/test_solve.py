@@ -499,12 +499,13 @@ def test_a_far_goals_second_guess_is_screened_for_the_minimum_cap_only(
     # On a graded mesh the route's coarse solve is long (to (0, 300) 99 iterations before
     # its rows were scaled; to (900, -400) 55 with the chord floor); the straight guess used
     # to get as many and never converged in them. It now runs past screen_min_cap only while
-    # nearly feasible, and the plan is verified.
-    tuning = Tuning()
+    # nearly feasible, and the plan is verified. The guesses end on the goal centre, as when
+    # the cap was made: to the rovers' goal slots the route's coarse solve is shorter than it.
+    tuning = dataclasses.replace(Tuning(), slot_guess_vehicles=99)
 
     scenario = seed_scenario.replace(goal=Circle(900.0, -400.0, seed_scenario.goal.radius))
     seen: list = []
-    result = Planner().plan(scenario, progress=seen.append)
+    result = Planner(tuning=tuning).plan(scenario, progress=seen.append)
     assert result.success, result.message
     route = [p for p in seen if p.candidate == "route (coarse)" and p.is_iteration]
     straight = [p for p in seen if p.candidate == "straight (coarse)" and p.is_iteration]
@@ -663,10 +664,11 @@ def test_a_far_goal_stops_a_wandering_fine_solve_for_its_next_fallback(
     # iterations). Stopped at fine_cap the same plan came in 2051. The later fixes (and the
     # stop after a feasible point, which would answer first) are turned off to keep the cap
     # tested on the case it was made for (so are the multipliers of an acceptable stop,
-    # which its verification rounds were measured with); with them the goal plans in 118.
+    # which its verification rounds were measured with, and the guesses to the goal slots);
+    # with them the goal plans in 118.
     tuning = dataclasses.replace(Tuning(), graded_options=MappingProxyType({}),
                                  screen_chord_reach=None, after_feasible=None,
-                                 acceptable_multipliers=True)
+                                 acceptable_multipliers=True, slot_guess_vehicles=99)
     seen: list = []
     _far_plan(seed_scenario, (900.0, -400.0), 2500, seen, tuning)
     fine = [p.iteration for p in seen if p.is_iteration and p.stage == "fine_solve"]

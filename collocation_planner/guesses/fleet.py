@@ -49,7 +49,7 @@ from collocation_planner.guesses.initial import (
 from collocation_planner.problem.scenario import Circle, Pose, Scenario, VehicleParams
 from collocation_planner.problem.tuning import DEFAULT_TUNING, Tuning
 
-__all__ = ["PRIORITISED", "assign_slots", "goal_slots", "prioritised_guess"]
+__all__ = ["PRIORITISED", "assign_slots", "goal_slots", "prioritised_guess", "slot_targets"]
 
 #: The label of the prioritised guess (and of the candidates made from it).
 PRIORITISED = "prioritised"
@@ -287,6 +287,17 @@ def _turning_start(
                                travel, times, ramp=False)
 
 
+def slot_targets(scenario: Scenario, tuning: Tuning = DEFAULT_TUNING) -> list[Circle] | None:
+    """Per vehicle, a circle of :data:`_SLOT_RADIUS` around its goal slot (:func:`goal_slots`
+    taken by :func:`assign_slots`): where its guess ends. None if the slots do not fit."""
+    slots = goal_slots(scenario, tuning)
+    if slots is None:
+        return None
+    starts = np.array([[p.x, p.y] for p in scenario.starts])
+    slot_of = assign_slots(starts, slots, scenario.per_vehicle("speed"), tuning.mirror_break)
+    return [Circle(*slots[slot_of[v]], _SLOT_RADIUS) for v in range(len(starts))]
+
+
 def prioritised_guess(
     scenario: Scenario, nodes: int | None = None, tuning: Tuning = DEFAULT_TUNING
 ) -> InitialGuess | None:
@@ -297,12 +308,9 @@ def prioritised_guess(
         NoRouteError: a vehicle cannot reach its slot or the goal.
     """
     count = scenario.nodes if nodes is None else nodes
-    slots = goal_slots(scenario, tuning)
-    if slots is None:
+    targets = slot_targets(scenario, tuning)
+    if targets is None:
         return None
-    starts = np.array([[p.x, p.y] for p in scenario.starts])
-    slot_of = assign_slots(starts, slots, scenario.per_vehicle("speed"), tuning.mirror_break)
-    targets = [Circle(*slots[slot_of[v]], _SLOT_RADIUS) for v in range(len(starts))]
     routes = [
         _route_for(scenario, name, pose, tuning.route_clearance, targets[v])
         for v, (name, pose) in enumerate(zip(scenario.vehicle_names, scenario.starts))

@@ -593,6 +593,7 @@ def _turning_route(
 def route_guess(
     scenario: Scenario, nodes: int | None = None, *, clearance: float | None = None,
     fractions: Sequence[float] = (), tuning: Tuning = DEFAULT_TUNING,
+    targets: Sequence[Circle] | None = None,
 ) -> InitialGuess:
     """Every vehicle on its shortest collision-free route to the goal, at a constant pace.
 
@@ -611,6 +612,8 @@ def route_guess(
             (default ``tuning.route_clearance``).
         fractions: node times as fractions of tf (a graded mesh); default evenly spaced.
         tuning: the planner's :class:`~.tuning.Tuning`.
+        targets: per vehicle, the circle its route ends in instead of the goal (its goal
+            slot, :func:`~.fleet.slot_targets`); default the goal for all.
 
     Raises:
         NoRouteError: a vehicle cannot reach the goal; the message and ``vehicle`` name it.
@@ -625,9 +628,10 @@ def route_guess(
     plan_route = _turning_route if graded else _route_for
     if clearance is None:
         clearance = tuning.route_clearance
+    ends = list(targets) if targets is not None else [scenario.goal] * scenario.vehicle_count
     routes = [
-        plan_route(scenario, name, pose, clearance)
-        for name, pose in zip(scenario.vehicle_names, scenario.starts, strict=True)
+        plan_route(scenario, name, pose, clearance, end)
+        for name, pose, end in zip(scenario.vehicle_names, scenario.starts, ends, strict=True)
     ]
     final_time = _route_final_time(scenario, [route_length(r) for r in routes],
                                    tuning.graded_guess_time_factor if graded
@@ -681,9 +685,11 @@ def node_guess(
 
 
 def straight_guess(
-    scenario: Scenario, nodes: int | None = None, fractions: Sequence[float] = ()
+    scenario: Scenario, nodes: int | None = None, fractions: Sequence[float] = (),
+    targets: Sequence[Circle] | None = None,
 ) -> InitialGuess:
-    """Every vehicle on the straight line from its start to the goal centre, steering 0.
+    """Every vehicle on the straight line from its start to the goal centre (to its
+    ``targets`` circle's centre if given), steering 0.
 
     tf is the longest distance / V. Yaw is the bearing to the goal (taken within pi of the start
     yaw), except at node 0, which keeps the start yaw to match the start constraint.
@@ -692,12 +698,15 @@ def straight_guess(
         scenario: the problem.
         nodes: number of nodes N (>= 2); default ``scenario.nodes``.
         fractions: node times as fractions of tf (a graded mesh); default evenly spaced.
+        targets: per vehicle, the circle whose centre it drives to (its goal slot,
+            :func:`~.fleet.slot_targets`); default the goal for all.
     """
     count = scenario.nodes if nodes is None else nodes
-    goal = np.array([scenario.goal.x, scenario.goal.y])
+    ends = list(targets) if targets is not None else [scenario.goal] * scenario.vehicle_count
     share = np.asarray(fractions, dtype=float) if len(fractions) else np.linspace(0.0, 1.0, count)
     xs, ys, yaws, distances = [], [], [], []
-    for pose in scenario.starts:
+    for pose, end in zip(scenario.starts, ends, strict=True):
+        goal = np.array([end.x, end.y])
         start = np.array([pose.x, pose.y])
         delta = goal - start
         distances.append(float(np.hypot(*delta)))

@@ -144,6 +144,10 @@ class Tuning:
         5, "The same on a graded mesh (far goals), where the prioritised guess lost 2- and "
            "3-vehicle far goals of the training corpus (docs/tuning.md, 'Every fleet its goal "
            "slots').")
+    slot_guess_vehicles: int = _why(
+        2, "From this many vehicles on, the route and straight guesses end each vehicle in "
+           "its own goal slot, not all on the goal centre (docs/tuning.md, 'Route and "
+           "straight guesses end in goal slots').")
     screen_tolerance: float = _why(
         0.01, "Screened candidates within this fraction of the best coarse cost get a fine "
               "solve.")

@@ -29,7 +29,6 @@ from collections.abc import Callable
 
 import numpy as np
 
-from collocation_planner.guesses.fleet import PRIORITISED
 from collocation_planner.guesses.initial import NoRouteError
 from collocation_planner.guesses.pair_watch import node_rows_near
 from collocation_planner.problem.collocation_method import CollocationMethod
@@ -37,7 +36,13 @@ from collocation_planner.problem.scenario import Scenario, SolverSettings
 from collocation_planner.problem.tuning import DEFAULT_TUNING, Tuning
 from collocation_planner.simulation.result import PlanResult, Progress
 from collocation_planner.solve.continuation import continues, fleet_margins, tie_broken
-from collocation_planner.solve.screening import Candidate, Stopped, candidates, resumed
+from collocation_planner.solve.screening import (
+    Candidate,
+    Stopped,
+    candidates,
+    has_fallback,
+    resumed,
+)
 from collocation_planner.solve.session import CONVERGED, Session, Solution
 from collocation_planner.solve.verification import solve_verified
 from collocation_planner.transcriptions.base import (
@@ -394,10 +399,12 @@ class Planner:
             solutions += self._solve_candidates(session, scenario, transcription, starts)
             if (not any(s.verified for s in solutions) and not session.stop_reason
                     and not transcription.shape.watched_pairs
-                    and any(label == PRIORITISED for label, _, _ in starts)):
-                # The prioritised guess stood in for the route and straight guesses; its
-                # plan failed, so they get their turn (a 2-vehicle world of the moving
-                # training corpus, docs/tuning.md). An NLP that watches pairs is planned
+                    and has_fallback(scenario, self.tuning, bool(transcription.shape.mesh))):
+                # The guesses to the goal slots (the prioritised one, or the route and
+                # straight ones to the slots) stood in for the route and straight ones to
+                # the goal centre; their plans failed, so those get their turn (a 2-vehicle
+                # world of the moving training corpus, the seed field to (-500, -300);
+                # docs/tuning.md). An NLP that watches pairs is planned
                 # again with every pair first (plan()).
                 more = method.cold_candidates(session, scenario, transcription, self, stopped,
                                               fallback=True)

@@ -16,9 +16,9 @@ from collections.abc import Callable
 
 import numpy as np
 
-from collocation_planner.guesses.fleet import prioritised_guess
+from collocation_planner.guesses.fleet import goal_slots, prioritised_guess, slot_targets
 from collocation_planner.guesses.initial import InitialGuess, route_guess, straight_guess
-from collocation_planner.problem.scenario import Scenario
+from collocation_planner.problem.scenario import Circle, Scenario
 from collocation_planner.problem.tuning import DEFAULT_TUNING, Tuning
 from collocation_planner.solve.active_set import initial_world
 from collocation_planner.solve.continuation import continues, screen_proximal_weight
@@ -27,7 +27,7 @@ from collocation_planner.solve.session import CONVERGED, Session, Solution, solv
 from collocation_planner.transcriptions.hermite_simpson.transcription import Transcription
 from collocation_planner.transcriptions.mesh import route_time
 
-__all__ = ["Candidate", "Stopped", "candidates", "guesses", "resumed"]
+__all__ = ["Candidate", "Stopped", "candidates", "guesses", "has_fallback", "resumed"]
 
 # The coarse mesh's nodes, the screening caps, the candidates' tolerance, the detour test and
 # the fleet size that screens the prioritised guess alone are :class:`.tuning.Tuning`'s
@@ -46,31 +46,58 @@ def guesses(
     scenario: Scenario, nodes: int | None = None, fractions: tuple[float, ...] = (),
     tuning: Tuning = DEFAULT_TUNING, fallback: bool = False, far_goal: bool = False,
 ) -> list[InitialGuess]:
-    """The initial guesses ``scenario.solver.initial_guess`` asks for, route first; in
-    ``best`` mode, for a fleet of ``tuning.fleet_vehicles`` or more (``graded_fleet_vehicles``
-    for a ``far_goal``, a plan on a graded mesh), the prioritised guess alone if its goal
-    slots fit. Route and
-    straight guesses are made at the node times ``fractions`` (of tf) of a graded mesh if
-    given; the prioritised one is interpolated onto them. ``fallback``: the guesses the
-    prioritised one stood in for (route and straight), for a plan whose prioritised
-    candidate did not verify; none if it stood in for none.
+    """The initial guesses ``scenario.solver.initial_guess`` asks for, route first.
+
+    In ``best`` mode a fleet whose goal slots fit (:func:`~.fleet.goal_slots`) is screened
+    on guesses that end each vehicle in its own slot: from ``tuning.fleet_vehicles``
+    vehicles on (``graded_fleet_vehicles`` for a ``far_goal``, a plan on a graded mesh) the
+    prioritised guess alone, else from ``slot_guess_vehicles`` on the route and straight
+    guesses to the slots. ``fallback``: the guesses those stood in for, for a plan whose
+    candidates did not verify (see :func:`has_fallback`): the route and straight guesses to
+    the goal centre, as without slots.
+
+    Route and straight guesses are made at the node times ``fractions`` (of tf) of a graded
+    mesh if given; the prioritised one is interpolated onto them.
 
     Raises:
         NoRouteError: the route guess finds no way to the goal.
     """
     mode = scenario.solver.initial_guess
-    found: list[InitialGuess] = []
     fleet = tuning.graded_fleet_vehicles if far_goal else tuning.fleet_vehicles
     prioritised = (prioritised_guess(scenario, nodes, tuning)
                    if mode == "best" and scenario.vehicle_count >= fleet else None)
-    if prioritised is not None and not fallback:
+    # An explicit "route" or "straight" asks for that guess as documented, to the goal centre.
+    targets = (slot_targets(scenario, tuning) if mode == "best"
+               and scenario.vehicle_count >= tuning.slot_guess_vehicles else None)
+    if fallback:
+        stood_in = prioritised is not None or targets is not None
+        return _route_and_straight(scenario, nodes, fractions, tuning, None) if stood_in else []
+    if prioritised is not None:
         return [prioritised.on(np.array(fractions)) if len(fractions) else prioritised]
-    if fallback and prioritised is None:
-        return []
+    return _route_and_straight(scenario, nodes, fractions, tuning, targets)
+
+
+def has_fallback(scenario: Scenario, tuning: Tuning = DEFAULT_TUNING,
+                 far_goal: bool = False) -> bool:
+    """Whether :func:`guesses` has ``fallback`` guesses: its first ones end in goal slots."""
+    fleet = tuning.graded_fleet_vehicles if far_goal else tuning.fleet_vehicles
+    return (scenario.solver.initial_guess == "best"
+            and scenario.vehicle_count >= min(fleet, tuning.slot_guess_vehicles)
+            and goal_slots(scenario, tuning) is not None)
+
+
+def _route_and_straight(
+    scenario: Scenario, nodes: int | None, fractions: tuple[float, ...], tuning: Tuning,
+    targets: list[Circle] | None,
+) -> list[InitialGuess]:
+    """The route and straight guesses the mode asks for, to ``targets`` (None: the goal)."""
+    mode = scenario.solver.initial_guess
+    found: list[InitialGuess] = []
     if mode in ("best", "route"):
-        found.append(route_guess(scenario, nodes, fractions=fractions, tuning=tuning))
+        found.append(route_guess(scenario, nodes, fractions=fractions, tuning=tuning,
+                                 targets=targets))
     if mode in ("best", "straight"):
-        found.append(straight_guess(scenario, nodes, fractions))
+        found.append(straight_guess(scenario, nodes, fractions, targets))
     return found
 
 
