@@ -819,3 +819,24 @@ def test_a_warm_replan_after_every_start_moved_half_a_metre_finds_the_cold_plans
     reference = Planner().plan(moved)  # the moved world planned cold, from nothing
     assert reference.success, reference.message
     assert warm.final_time == pytest.approx(reference.final_time, rel=1e-3)
+
+
+def test_verification_gives_up_on_margins_that_leave_the_fleet_no_room_in_its_goal(
+    seed_scenario: Scenario,
+) -> None:
+    # A far goal's fine plan whose replay ended 30 m from the goal (training world far 128)
+    # asked for a goal shrink larger than the goal; its next NLP was infeasible by the
+    # packing bound and took hundreds of iterations to say so. The rule on its own:
+    from collocation_planner.solve.verification import leaves_no_room
+
+    radius, wider = seed_scenario.goal.radius, 0.1
+    needed = (seed_scenario.min_separation + wider) / 2  # two vehicles side by side
+    assert not leaves_no_room((0.0, 0.0, 0.0), seed_scenario)
+    assert not leaves_no_room((1.0, wider, radius - needed - 0.01), seed_scenario)
+    assert leaves_no_room((0.0, wider, radius - needed + 0.01), seed_scenario)
+    assert leaves_no_room((0.0, 2 * radius, 0.0), seed_scenario)  # the separation alone
+    lone = seed_scenario.replace(vehicle_names=seed_scenario.vehicle_names[:1],
+                                 starts=seed_scenario.starts[:1])
+    assert not leaves_no_room((0.0, 0.0, 2 * radius), lone)  # a 1 mm goal still holds one
+    released = seed_scenario.replace(separation_release_radius=1.0)
+    assert not leaves_no_room((0.0, 0.0, 2 * radius), released)  # the pair may share it

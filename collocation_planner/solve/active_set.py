@@ -21,7 +21,10 @@ from collocation_planner.transcriptions.base import CollocationTranscription
 from collocation_planner.transcriptions.layout import WorldParameters
 from collocation_planner.transcriptions.trajectory import VehiclePlan
 
-__all__ = ["ActiveSet", "assign", "initial_world", "point_positions", "world_parameters"]
+__all__ = [
+    "ActiveSet", "assign", "initial_world", "point_positions", "shrunk_goal_radius",
+    "world_parameters",
+]
 
 
 @dataclass(frozen=True)
@@ -103,6 +106,12 @@ def point_positions(
                    for v, plan in enumerate(vehicles)]
 
 
+def shrunk_goal_radius(scenario: Scenario, goal_shrink: float) -> float:
+    """The goal radius [m] an NLP solved with verification shrink ``goal_shrink`` [m] asks
+    its vehicles to end within (never below 1 mm, so that its row stays well defined)."""
+    return max(scenario.goal.radius - goal_shrink, 1e-3)
+
+
 def world_parameters(
     scenario: Scenario,
     active: ActiveSet,
@@ -116,7 +125,7 @@ def world_parameters(
     return WorldParameters(
         starts=np.array([[p.x, p.y, p.yaw] for p in scenario.starts]),
         goal=np.array(
-            [scenario.goal.x, scenario.goal.y, max(scenario.goal.radius - goal_shrink, 1e-3)]
+            [scenario.goal.x, scenario.goal.y, shrunk_goal_radius(scenario, goal_shrink)]
         ),
         obstacles=np.array(
             [[o.x, o.y, r + obstacle_extra] for o, r in zip(scenario.obstacles, radius)]

@@ -14,6 +14,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from collocation_planner.problem.packing import goal_packing_error
 from collocation_planner.problem.scenario import Scenario
 from collocation_planner.simulation.replay import (
     GOAL_TOLERANCE,
@@ -22,12 +23,20 @@ from collocation_planner.simulation.replay import (
     check_paths,
     simulate_plan,
 )
-from collocation_planner.solve.active_set import assign, point_positions, world_parameters
+from collocation_planner.solve.active_set import (
+    assign,
+    point_positions,
+    shrunk_goal_radius,
+    world_parameters,
+)
 from collocation_planner.solve.session import CONVERGED, Session, Solution, solve_once
 from collocation_planner.transcriptions.base import CollocationTranscription
 from collocation_planner.transcriptions.trajectory import VehiclePlan
 
-__all__ = ["VerifiedChecks", "describe_checks", "solve_verified", "unwatched_pair_gap"]
+__all__ = [
+    "VerifiedChecks", "describe_checks", "leaves_no_room", "solve_verified",
+    "unwatched_pair_gap",
+]
 
 # The clearance target (stricter than the 1e-3 m users check against, so that a plan that
 # passes here passes there), the rounds and the buffer added to each shortfall are
@@ -146,6 +155,15 @@ def solve_verified(
             separation_extra += separation_gap + buffer
         if goal_gap > 0:
             goal_shrink += goal_gap + buffer
+        if leaves_no_room((obstacle_extra, separation_extra, goal_shrink), scenario):
+            # A replay this far off its plan is not closed by margins, and the next NLP
+            # would be infeasible: move on to the next candidate instead of solving it.
+            solution.status = "verification_failed"
+            solution.note = (
+                "the simulated paths ask for margins that leave the goal no room for the "
+                f"fleet (separation {separation_extra:.3f} m wider, goal {goal_shrink:.3f} m "
+                "smaller): " + describe_checks(scenario, solution))
+            return solution
     assert solution is not None
     solution.status = "verification_failed"
     solution.note = (
@@ -153,6 +171,17 @@ def solve_verified(
         f"{tuning.verify_rounds} tightened solves: " + describe_checks(scenario, solution)
     )
     return solution
+
+
+def leaves_no_room(margins: tuple[float, float, float], scenario: Scenario) -> bool:
+    """Whether verification ``margins`` (obstacle extra, separation extra, goal shrink [m])
+    make ``scenario``'s NLP infeasible by the packing bound: its vehicles, kept the widened
+    separation apart, cannot all end inside the shrunk goal (:mod:`.problem.packing`)."""
+    _, separation_extra, goal_shrink = margins
+    return goal_packing_error(
+        scenario.vehicle_count, scenario.min_separation + separation_extra,
+        shrunk_goal_radius(scenario, goal_shrink), scenario.separation_release_radius,
+    ) is not None
 
 
 def unwatched_pair_gap(
