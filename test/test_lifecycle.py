@@ -68,15 +68,8 @@ class Lifecycle(harness.NodeGroup):
 
     def diagnostics(self, name: str, since: float) -> DiagnosticStatus:
         """The latest status called ``name`` published after ``since`` [s, this clock]."""
-        def latest() -> DiagnosticStatus | None:
-            for array in reversed(self.test.received("/diagnostics")):
-                if array.header.stamp.sec + array.header.stamp.nanosec * 1e-9 < since:
-                    continue
-                for status in array.status:
-                    if status.name == name:
-                        return status
-            return None
-        return harness.wait_until(latest, 10.0, what=f"a diagnostics status '{name}'")
+        return harness.wait_until(lambda: harness.latest_status(self.test, name, since), 10.0,
+                                  what=f"a diagnostics status '{name}'")
 
 
 @pytest.fixture(scope="module")

@@ -831,12 +831,12 @@ def test_verification_gives_up_on_margins_that_leave_the_fleet_no_room_in_its_go
 
     radius, wider = seed_scenario.goal.radius, 0.1
     needed = (seed_scenario.min_separation + wider) / 2  # two vehicles side by side
-    assert not leaves_no_room((0.0, 0.0, 0.0), seed_scenario)
-    assert not leaves_no_room((1.0, wider, radius - needed - 0.01), seed_scenario)
-    assert leaves_no_room((0.0, wider, radius - needed + 0.01), seed_scenario)
-    assert leaves_no_room((0.0, 2 * radius, 0.0), seed_scenario)  # the separation alone
+    assert not leaves_no_room(seed_scenario, (0.0, 0.0, 0.0))
+    assert not leaves_no_room(seed_scenario, (1.0, wider, radius - needed - 0.01))
+    assert leaves_no_room(seed_scenario, (0.0, wider, radius - needed + 0.01))
+    assert leaves_no_room(seed_scenario, (0.0, 2 * radius, 0.0))  # the separation alone
     lone = seed_scenario.replace(vehicle_names=seed_scenario.vehicle_names[:1],
                                  starts=seed_scenario.starts[:1])
-    assert not leaves_no_room((0.0, 0.0, 2 * radius), lone)  # a 1 mm goal still holds one
+    assert not leaves_no_room(lone, (0.0, 0.0, 2 * radius))  # a 1 mm goal still holds one
     released = seed_scenario.replace(separation_release_radius=1.0)
-    assert not leaves_no_room((0.0, 0.0, 2 * radius), released)  # the pair may share it
+    assert not leaves_no_room(released, (0.0, 0.0, 2 * radius))  # the pair may share it

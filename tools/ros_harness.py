@@ -265,7 +265,6 @@ class TestNode:
         self.executor.add_node(self.node)
         self._lock = threading.Lock()
         self.messages: dict[str, list[Any]] = {}
-        self._collected: set[str] = set()
         self._clients: dict[str, Any] = {}
         self._spinner = threading.Thread(target=self._spin, daemon=True)
         self._spinner.start()
@@ -289,10 +288,9 @@ class TestNode:
             qos = QoSProfile(depth=1, durability=DurabilityPolicy.TRANSIENT_LOCAL)
         key = topic
         with self._lock:
-            if key in self._collected:
+            if key in self.messages:
                 return self.messages[key]
-            self._collected.add(key)
-            self.messages.setdefault(key, [])
+            self.messages[key] = []
 
         def keep(msg: Any) -> None:
             with self._lock:
@@ -306,8 +304,10 @@ class TestNode:
             return list(self.messages.get(topic, []))
 
     def clear(self, topic: str) -> None:
+        """Forget the messages of a collected ``topic`` so far (the list collect returned)."""
         with self._lock:
-            self.messages[topic] = []
+            if topic in self.messages:
+                self.messages[topic].clear()
 
     def publisher(self, msg_type: Any, topic: str, latched: bool = False) -> Any:
         from rclpy.qos import DurabilityPolicy, QoSProfile
@@ -555,6 +555,8 @@ def wait_until_connected(
     """
     from diagnostic_msgs.msg import DiagnosticArray
 
+    from collocation_planner.ros.diagnostics import NO_VALUE, pose_age_key, pose_status_name
+
     node = test_node.node
     test_node.collect(DiagnosticArray, "/diagnostics")
 
@@ -574,17 +576,26 @@ def wait_until_connected(
 
     wait_until(connected, timeout, what="planner and simulator on each other's topics")
     time.sleep(settle)
-    status_name = f"{namespace}/collocation_planner: poses"
+    status_name = pose_status_name(f"{namespace}/collocation_planner")
 
     def poses_heard() -> bool:
-        for array in reversed(test_node.received("/diagnostics")):
-            for status in array.status:
-                if status.name == status_name:
-                    ages = {kv.key: kv.value for kv in status.values}
-                    return all(ages.get(f"{v}_age_s", "none") != "none" for v in vehicles)
-        return False
+        status = latest_status(test_node, status_name)
+        ages = {kv.key: kv.value for kv in status.values} if status is not None else {}
+        return all(ages.get(pose_age_key(v), NO_VALUE) != NO_VALUE for v in vehicles)
 
     wait_until(poses_heard, timeout, what=f"{status_name} with a pose of every vehicle")
+
+
+def latest_status(test_node: TestNode, name: str, since: float = -math.inf) -> Any | None:
+    """The latest ``/diagnostics`` status called ``name`` that ``test_node`` collected,
+    published at or after ``since`` [s, ROS clock], or None."""
+    for array in reversed(test_node.received("/diagnostics")):
+        if array.header.stamp.sec + array.header.stamp.nanosec * 1e-9 < since:
+            continue
+        for status in array.status:
+            if status.name == name:
+                return status
+    return None
 
 
 def wait_for_report(

@@ -590,6 +590,11 @@ def _turning_route(
     return np.concatenate([arc, rest[1:]])
 
 
+def _guess_ends(scenario: Scenario, targets: Sequence[Circle] | None) -> list[Circle]:
+    """Per vehicle, the circle its guess ends in: its ``targets`` entry, else the goal."""
+    return list(targets) if targets is not None else [scenario.goal] * scenario.vehicle_count
+
+
 def route_guess(
     scenario: Scenario, nodes: int | None = None, *, clearance: float | None = None,
     fractions: Sequence[float] = (), tuning: Tuning = DEFAULT_TUNING,
@@ -628,7 +633,7 @@ def route_guess(
     plan_route = _turning_route if graded else _route_for
     if clearance is None:
         clearance = tuning.route_clearance
-    ends = list(targets) if targets is not None else [scenario.goal] * scenario.vehicle_count
+    ends = _guess_ends(scenario, targets)
     routes = [
         plan_route(scenario, name, pose, clearance, end)
         for name, pose, end in zip(scenario.vehicle_names, scenario.starts, ends, strict=True)
@@ -702,7 +707,7 @@ def straight_guess(
             :func:`~.fleet.slot_targets`); default the goal for all.
     """
     count = scenario.nodes if nodes is None else nodes
-    ends = list(targets) if targets is not None else [scenario.goal] * scenario.vehicle_count
+    ends = _guess_ends(scenario, targets)
     share = np.asarray(fractions, dtype=float) if len(fractions) else np.linspace(0.0, 1.0, count)
     xs, ys, yaws, distances = [], [], [], []
     for pose, end in zip(scenario.starts, ends, strict=True):

@@ -15,9 +15,10 @@ from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
-__all__ = ["DIAGNOSTICS_PERIOD", "DIAGNOSTICS_TOPIC", "ERROR", "FAILURES_FOR_ERROR", "OK",
-           "WARN", "PlanRecord", "PlannerHealth", "SimulatorHealth", "Status",
-           "diagnostic_array", "planner_statuses", "simulator_statuses"]
+__all__ = ["DIAGNOSTICS_PERIOD", "DIAGNOSTICS_TOPIC", "ERROR", "FAILURES_FOR_ERROR", "NO_VALUE",
+           "OK", "WARN", "PlanRecord", "PlannerHealth", "SimulatorHealth", "Status",
+           "diagnostic_array", "planner_statuses", "pose_age_key", "pose_status_name",
+           "simulator_statuses"]
 
 #: How often the nodes publish their diagnostics [s].
 DIAGNOSTICS_PERIOD = 1.0
@@ -29,6 +30,8 @@ OK, WARN, ERROR = 0, 1, 2
 FAILURES_FOR_ERROR = 3
 #: A refused or stale steering stream is reported for this long after it came [s].
 STREAM_MEMORY = 10.0
+#: A value with no number (a pose never heard, a plan never made).
+NO_VALUE = "none"
 #: Outcomes that say nothing about the planner's health (the caller's or the node's choice).
 _NOT_FAILURES = {"cancelled", "preempted", "busy", "inactive"}
 
@@ -96,8 +99,18 @@ class PlannerHealth:
     pose_timeout_s: float
 
 
+def pose_status_name(node: str) -> str:
+    """The name of the planner ``node``'s (fully qualified) poses status."""
+    return f"{node}: poses"
+
+
+def pose_age_key(vehicle: str) -> str:
+    """The key of ``vehicle``'s pose age [s] in the poses status (:data:`NO_VALUE`: unheard)."""
+    return f"{vehicle}_age_s"
+
+
 def _seconds(value: float | None) -> str:
-    return "none" if value is None or not math.isfinite(value) else f"{value:.3f}"
+    return NO_VALUE if value is None or not math.isfinite(value) else f"{value:.3f}"
 
 
 def planner_statuses(health: PlannerHealth) -> list[Status]:
@@ -155,8 +168,8 @@ def _solver_status(health: PlannerHealth) -> Status:
 
 
 def _pose_status(health: PlannerHealth) -> Status:
-    name = f"{health.node}: poses"
-    values = {f"{vehicle}_age_s": _seconds(age) for vehicle, age in health.pose_ages_s.items()}
+    name = pose_status_name(health.node)
+    values = {pose_age_key(vehicle): _seconds(age) for vehicle, age in health.pose_ages_s.items()}
     timeout = health.pose_timeout_s
     stale = {v: age for v, age in health.pose_ages_s.items()
              if age is not None and timeout > 0.0 and age > timeout}

@@ -16,7 +16,12 @@ from collections.abc import Callable
 
 import numpy as np
 
-from collocation_planner.guesses.fleet import goal_slots, prioritised_guess, slot_targets
+from collocation_planner.guesses.fleet import (
+    PRIORITISED,
+    goal_slots,
+    prioritised_guess,
+    slot_targets,
+)
 from collocation_planner.guesses.initial import InitialGuess, route_guess, straight_guess
 from collocation_planner.problem.scenario import Circle, Scenario
 from collocation_planner.problem.tuning import DEFAULT_TUNING, Tuning
@@ -62,28 +67,42 @@ def guesses(
     Raises:
         NoRouteError: the route guess finds no way to the goal.
     """
-    mode = scenario.solver.initial_guess
-    fleet = tuning.graded_fleet_vehicles if far_goal else tuning.fleet_vehicles
-    prioritised = (prioritised_guess(scenario, nodes, tuning)
-                   if mode == "best" and scenario.vehicle_count >= fleet else None)
-    # An explicit "route" or "straight" asks for that guess as documented, to the goal centre.
-    targets = (slot_targets(scenario, tuning) if mode == "best"
-               and scenario.vehicle_count >= tuning.slot_guess_vehicles else None)
     if fallback:
-        stood_in = prioritised is not None or targets is not None
-        return _route_and_straight(scenario, nodes, fractions, tuning, None) if stood_in else []
-    if prioritised is not None:
-        return [prioritised.on(np.array(fractions)) if len(fractions) else prioritised]
+        return (_route_and_straight(scenario, nodes, fractions, tuning, None)
+                if has_fallback(scenario, tuning, far_goal) else [])
+    stand_in = _slot_guesses(scenario, tuning, far_goal)
+    if stand_in == PRIORITISED:
+        prioritised = prioritised_guess(scenario, nodes, tuning)
+        if prioritised is not None:
+            return [prioritised.on(np.array(fractions)) if len(fractions) else prioritised]
+    targets = slot_targets(scenario, tuning) if stand_in == _SLOT_ENDED else None
     return _route_and_straight(scenario, nodes, fractions, tuning, targets)
 
 
 def has_fallback(scenario: Scenario, tuning: Tuning = DEFAULT_TUNING,
                  far_goal: bool = False) -> bool:
     """Whether :func:`guesses` has ``fallback`` guesses: its first ones end in goal slots."""
-    fleet = tuning.graded_fleet_vehicles if far_goal else tuning.fleet_vehicles
-    return (scenario.solver.initial_guess == "best"
-            and scenario.vehicle_count >= min(fleet, tuning.slot_guess_vehicles)
+    return (_slot_guesses(scenario, tuning, far_goal) is not None
             and goal_slots(scenario, tuning) is not None)
+
+
+#: The stand-in of :func:`_slot_guesses` that is the route and straight guesses to the slots.
+_SLOT_ENDED = "slot-ended route and straight"
+
+
+def _slot_guesses(scenario: Scenario, tuning: Tuning, far_goal: bool) -> str | None:
+    """Which guesses to the goal slots ``best`` mode screens in place of the route and
+    straight guesses to the goal centre, by fleet size (if the slots fit):
+    :data:`~.fleet.PRIORITISED`, :data:`_SLOT_ENDED`, or None (those to the centre)."""
+    # An explicit "route" or "straight" asks for that guess as documented, to the goal centre.
+    if scenario.solver.initial_guess != "best":
+        return None
+    fleet = tuning.graded_fleet_vehicles if far_goal else tuning.fleet_vehicles
+    if scenario.vehicle_count >= fleet:
+        return PRIORITISED
+    if scenario.vehicle_count >= tuning.slot_guess_vehicles:
+        return _SLOT_ENDED
+    return None
 
 
 def _route_and_straight(

@@ -155,7 +155,7 @@ def solve_verified(
             separation_extra += separation_gap + buffer
         if goal_gap > 0:
             goal_shrink += goal_gap + buffer
-        if leaves_no_room((obstacle_extra, separation_extra, goal_shrink), scenario):
+        if leaves_no_room(scenario, (obstacle_extra, separation_extra, goal_shrink)):
             # A replay this far off its plan is not closed by margins, and the next NLP
             # would be infeasible: move on to the next candidate instead of solving it.
             solution.status = "verification_failed"
@@ -173,7 +173,7 @@ def solve_verified(
     return solution
 
 
-def leaves_no_room(margins: tuple[float, float, float], scenario: Scenario) -> bool:
+def leaves_no_room(scenario: Scenario, margins: tuple[float, float, float]) -> bool:
     """Whether verification ``margins`` (obstacle extra, separation extra, goal shrink [m])
     make ``scenario``'s NLP infeasible by the packing bound: its vehicles, kept the widened
     separation apart, cannot all end inside the shrunk goal (:mod:`.problem.packing`)."""
