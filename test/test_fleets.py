@@ -11,7 +11,12 @@ import pytest
 from collocation_planner.bench.fleet import fleet_family
 from collocation_planner.bench.speed import moved_starts
 from collocation_planner.bench.worlds import world
-from collocation_planner.guesses.fleet import assign_slots, goal_slots, prioritised_guess
+from collocation_planner.guesses.fleet import (
+    assign_slots,
+    goal_slots,
+    prioritised_guess,
+    slot_targets,
+)
 from collocation_planner.problem.scenario import load_scenario
 from collocation_planner.problem.tuning import Tuning
 from collocation_planner.simulation.replay import simulate_plan
@@ -75,6 +80,9 @@ def test_a_far_fleets_route_and_straight_guesses_end_each_vehicle_in_its_own_slo
         assert np.all(np.hypot(ends[:, 0] - s.goal.x, ends[:, 1] - s.goal.y) < s.goal.radius)
         gap = min(np.hypot(*(a - b)) for a, b in itertools.combinations(ends, 2))
         assert gap > s.min_separation, (guess.label, gap)
+        # Each in the slot the prioritised guess would give it (its centre for straight).
+        for end, slot in zip(ends, slot_targets(s, TUNING), strict=True):
+            assert np.hypot(end[0] - slot.x, end[1] - slot.y) <= slot.radius + 1e-9
     # Their fallback, and a fleet below slot_guess_vehicles, drive to the goal centre.
     fallback = guesses(s, COARSE_NODES, tuning=TUNING, fallback=True, far_goal=True)[1]
     piled = guesses(s, COARSE_NODES, tuning=dataclasses.replace(TUNING, slot_guess_vehicles=4),
