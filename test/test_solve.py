@@ -498,10 +498,13 @@ def test_a_far_goals_second_guess_is_screened_for_the_minimum_cap_only(
 ) -> None:
     # On a graded mesh the route's coarse solve is long (to (0, 300) 99 iterations before
     # its rows were scaled; to (900, -400) 55 with the chord floor); the straight guess used
-    # to get as many and never converged in them. It now runs past screen_min_cap only while
-    # nearly feasible, and the plan is verified. The guesses end on the goal centre, as when
-    # the cap was made: to the rovers' goal slots the route's coarse solve is shorter than it.
-    tuning = dataclasses.replace(Tuning(), slot_guess_vehicles=99)
+    # to get as many and never converged in them. Where it is screened after a converged
+    # guess (the detour's and the rescreen's screens, or a graded_screen_cap) it runs past
+    # the cap only while nearly feasible, and the plan is verified. The guesses end on the
+    # goal centre, as when the cap was made: to the rovers' goal slots the route's coarse
+    # solve is shorter than it.
+    tuning = dataclasses.replace(Tuning(), slot_guess_vehicles=99,
+                                 graded_screen_cap=Tuning().screen_min_cap)
 
     scenario = seed_scenario.replace(goal=Circle(900.0, -400.0, seed_scenario.goal.radius))
     seen: list = []
@@ -513,6 +516,45 @@ def test_a_far_goals_second_guess_is_screened_for_the_minimum_cap_only(
     assert straight and max(p.iteration for p in straight) < max(p.iteration for p in route)
     late = [p for p in straight[:-1] if p.iteration >= tuning.screen_min_cap]
     assert all(p.infeasibility <= tuning.near_feasible for p in late)
+
+
+@pytest.mark.parametrize("nudge", [0.0, 1e-9, 1e-6])
+def test_a_far_goals_later_guesses_wait_unscreened_and_resume_from_their_guess_point(
+    nudge: float, seed_scenario: Scenario,
+) -> None:
+    # Far 1-199 (training): where both converged, the straight guess's coarse optimum was
+    # the route's in 130 of 138 screens, and screening it took 27 % of the iterations. On a
+    # graded mesh a guess after one that converged is not screened: it waits at its guess
+    # point for the fallback that resumes stopped guesses, which solves it from there.
+    from collocation_planner.solve.refinement import guess_point
+    from collocation_planner.solve.screening import candidates, guesses, resumed
+    from collocation_planner.solve.session import Session
+
+    planner = Planner()
+    tuning = planner.tuning
+    starts = tuple(dataclasses.replace(p, x=p.x + nudge, y=p.y - nudge)
+                   for p in seed_scenario.starts)
+    scenario = seed_scenario.replace(goal=Circle(900.0, -400.0, seed_scenario.goal.radius),
+                                     starts=starts)
+    coarse_scenario = scenario.replace(nodes=tuning.coarse_nodes)
+    coarse = planner.screening_nlp(coarse_scenario)
+    fine = planner.coarse_nlp(scenario)
+    assert fine.shape.mesh  # graded
+    order = guesses(coarse_scenario, tuning.coarse_nodes, coarse.shape.mesh, tuning,
+                    far_goal=True)
+    assert [g.label for g in order] == ["route", "straight"]
+    session = Session(started=time.perf_counter(), deadline=math.inf, max_iterations=3000,
+                      cancel=None, progress=None, tuning=tuning)
+    stopped: list = []
+    found = candidates(session, scenario, fine, planner.screening_nlp, stopped)
+    assert len(found) == 1  # the first guess to converge, alone
+    first = [g.label for g in order].index(found[0][0])
+    waiting = [entry for entry in stopped if entry[3] is None]
+    assert [label for label, *_ in waiting] == [g.label for g in order[first + 1:]]
+    for (_, z, _, _), guess in zip(waiting, order[first + 1:], strict=True):
+        np.testing.assert_array_equal(z, guess_point(coarse_scenario, coarse, guess))
+    more = resumed(session, scenario, fine, planner.screening_nlp, waiting)
+    assert [label for label, _, _ in more] == [label for label, *_ in waiting]
 
 
 def _solution(status: str, verified: bool = False):
@@ -578,7 +620,8 @@ def test_a_guess_stopped_at_the_screening_cap_resumes_from_its_last_iterate(
     assert capped.status not in CONVERGED  # the cap stopped it
 
     cap = None
-    more = resumed(session, seed_scenario, fine, lambda _: coarse, [("straight", capped)])
+    more = resumed(session, seed_scenario, fine, lambda _: coarse,
+                   [("straight", capped.decision, capped.world, capped.multipliers)])
     assert [label for label, _, _ in more] == ["straight"]  # it converged when resumed
     label, z, multipliers = more[0]
     assert z.size == fine.layout.size and multipliers is not None
@@ -664,11 +707,12 @@ def test_a_far_goal_stops_a_wandering_fine_solve_for_its_next_fallback(
     # iterations). Stopped at fine_cap the same plan came in 2051. The later fixes (and the
     # stop after a feasible point, which would answer first) are turned off to keep the cap
     # tested on the case it was made for (so are the multipliers of an acceptable stop,
-    # which its verification rounds were measured with, and the guesses to the goal slots);
-    # with them the goal plans in 118.
+    # which its verification rounds were measured with, the guesses to the goal slots and
+    # the later guess that waits unscreened); with them the goal plans in 118.
     tuning = dataclasses.replace(Tuning(), graded_options=MappingProxyType({}),
                                  screen_chord_reach=None, after_feasible=None,
-                                 acceptable_multipliers=True, slot_guess_vehicles=99)
+                                 acceptable_multipliers=True, slot_guess_vehicles=99,
+                                 graded_screen_cap=Tuning().screen_min_cap)
     seen: list = []
     _far_plan(seed_scenario, (900.0, -400.0), 2500, seen, tuning)
     fine = [p.iteration for p in seen if p.is_iteration and p.stage == "fine_solve"]
@@ -733,7 +777,7 @@ def test_a_far_goal_past_the_obstacle_field_plans_near_its_route_time_in_one_scr
     coarse = {p.candidate for p in seen if p.is_iteration and p.stage == "coarse_screening"}
     starts = [p for p in seen if p.is_iteration and p.iteration == 0
               and p.stage == "coarse_screening"]
-    assert coarse == {"route (coarse)", "straight (coarse)"} and len(starts) == 2  # one screen
+    assert len(starts) == len(coarse)  # one screen: no guess screened again
 
 
 def test_a_far_goal_answers_with_its_first_verified_plan(seed_scenario: Scenario) -> None:

@@ -153,8 +153,14 @@ class Tuning:
               "solve.")
     screen_min_cap: int = _why(
         40, "A later guess is stopped after at least this many coarse iterations while far "
-            "from feasible once one has converged; on a graded mesh after exactly this many "
+            "from feasible once one has converged; on a graded mesh without a fallback to "
+            "resume it (the detour's and the rescreen's screens) after exactly this many "
             "(docs/performance.md, 'Screening caps' and 'Far goals').")
+    graded_screen_cap: int = _why(
+        0, "On a graded mesh the coarse iterations a later guess gets once one converged; 0: "
+           "it waits unscreened, resumed only if no plan verifies (far 1-199: the straight "
+           "guess's coarse optimum was the route's in 130 of 138 converged screens; "
+           "docs/tuning.md, 'Later guesses on a graded mesh wait').")
     screen_cap_factor: float = _why(
         1.0, "On an even mesh a later guess gets this many times the converged guess's "
              "coarse iterations (at least screen_min_cap).")

@@ -410,7 +410,7 @@ class Planner:
                                               fallback=True)
                 solutions += self._solve_candidates(session, scenario, transcription, more)
             # A far goal whose candidates converged but all failed the simulation: the
-            # guesses the screening cap stopped get their full coarse solve and a fine one,
+            # guesses the screening stopped or left waiting get a full coarse solve and a fine one,
             # whose plan may pass. Never reached when one verifies (the far-goal benchmark's
             # plans are unchanged), nor after an infeasible one (there the fine mesh, not the
             # guess, failed; docs/performance.md, "Far goals").
@@ -517,7 +517,7 @@ class Planner:
 def resumes_stopped(
     stopped: list[Stopped], solutions: list[Solution], stop_reason: str = ""
 ) -> bool:
-    """Whether a cold plan resumes the guesses the screening cap ``stopped``
+    """Whether a cold plan resumes the guesses the screening cap ``stopped`` or left waiting
     (:func:`.screening.resumed`): some candidate's plan converged but failed the simulation
     and none verified, so the guess may be what failed; not after a timeout or cancel
     (``stop_reason``), nor when every candidate was infeasible (there the fine mesh, not

@@ -4,10 +4,10 @@ Each guess is first solved on a coarse mesh: that settles which side of each obs
 takes at a fraction of the cost, the coarse optimum (with its multipliers) is a far better
 start for the fine mesh than the raw guess, and candidates whose coarse cost is clearly
 worse than the best are dropped. Once one guess has converged, a later one that is still
-far from feasible after as many iterations (on a far goal's graded mesh: after the tuning's
-``screen_min_cap``) is stopped: it has a converged candidate to fall back on. On a graded
-mesh the planner resumes such a stopped guess (:func:`resumed`) if every candidate's plan
-fails the simulation.
+far from feasible after as many iterations is stopped: it has a converged candidate to fall
+back on. On a far goal's graded mesh a later guess gets the tuning's ``graded_screen_cap``
+iterations only (none: it waits unscreened), and the planner resumes such a stopped guess
+(:func:`resumed`) if every candidate's plan fails the simulation.
 """
 
 from __future__ import annotations
@@ -30,21 +30,23 @@ from collocation_planner.solve.continuation import continues, screen_proximal_we
 from collocation_planner.solve.refinement import guess_point, refine, refine_multipliers
 from collocation_planner.solve.session import CONVERGED, Session, Solution, solve_once
 from collocation_planner.transcriptions.hermite_simpson.transcription import Transcription
+from collocation_planner.transcriptions.layout import WorldParameters
 from collocation_planner.transcriptions.mesh import route_time
 
 __all__ = ["Candidate", "Stopped", "candidates", "guesses", "has_fallback", "resumed"]
 
 # The coarse mesh's nodes, the screening caps, the candidates' tolerance, the detour test and
 # the fleet size that screens the prioritised guess alone are :class:`.tuning.Tuning`'s
-# ``coarse_nodes``, ``screen_min_cap`` / ``screen_cap_factor``, ``screen_tolerance``,
-# ``detour`` and ``fleet_vehicles``. On a graded mesh (a far goal) a later guess gets
-# ``screen_min_cap`` iterations only, however long the first took: there the count reflects
-# the long intervals, not how near a guess is (docs/performance.md, "Far goals").
+# ``coarse_nodes``, ``screen_min_cap`` / ``screen_cap_factor`` / ``graded_screen_cap``,
+# ``screen_tolerance``, ``detour`` and ``fleet_vehicles``. On a graded mesh (a far goal) a
+# later guess's cap does not scale with the first's count: there the count reflects the long
+# intervals, not how near a guess is (docs/performance.md, "Far goals").
 
 #: A fine-mesh starting point: (label, decision vector, multipliers or None).
 Candidate = tuple[str, np.ndarray, tuple[np.ndarray, np.ndarray] | None]
-#: A guess stopped at the screening cap on a graded mesh: (label, its last coarse iterate).
-Stopped = tuple[str, Solution]
+#: A guess stopped at the screening cap on a graded mesh, or never screened: (label, its last
+#: coarse iterate or its guess point, the NLP parameters there, the multipliers or None).
+Stopped = tuple[str, np.ndarray, WorldParameters, tuple[np.ndarray, np.ndarray] | None]
 
 
 def guesses(
@@ -186,9 +188,14 @@ def _screened(
             break
         z0 = guess_point(coarse_scenario, coarse, guess)
         world = initial_world(coarse_scenario, coarse, z0)
+        graded = bool(coarse.shape.mesh)
+        if fastest is not None and graded and stopped is not None and not tuning.graded_screen_cap:
+            # Another guess converged: this one waits, unscreened, for the fallback.
+            stopped.append((guess.label, z0, world, None))
+            continue
         if fastest is not None:
             session.solve_cap = (
-                tuning.screen_min_cap if coarse.shape.mesh
+                (tuning.graded_screen_cap or tuning.screen_min_cap) if graded
                 else max(tuning.screen_min_cap, int(tuning.screen_cap_factor * fastest)))
         before = session.iterations
         try:
@@ -200,9 +207,10 @@ def _screened(
         finally:
             # A capped solve ends as Maximum_Iterations_Exceeded: it is simply not kept.
             session.solve_cap, session.capped = None, False
-        if (stopped is not None and coarse.shape.mesh and solution.status not in CONVERGED
+        if (stopped is not None and graded and solution.status not in CONVERGED
                 and not session.stop_reason):
-            stopped.append((guess.label, solution))
+            stopped.append((guess.label, solution.decision, solution.world,
+                            solution.multipliers))
         if solution.status in CONVERGED:
             used = session.iterations - before
             fastest = used if fastest is None else min(fastest, used)
@@ -227,19 +235,19 @@ def resumed(
     stopped: list[Stopped],
 ) -> list[Candidate]:
     """The ``stopped`` guesses of a far goal screened on without the cap, each from its last
-    iterate and multipliers: the planner's fallback when no screened candidate verified
+    iterate and multipliers (one that waited unscreened: from its guess point): the planner's
+    fallback when no screened candidate verified
     (measured: the seed field to (400, -200), where the route's fine plan swaps the rovers'
     lanes inside a long interval, between the separation's check points; docs/performance.md,
     "Far goals"; resuming cost a third of the iterations of a restart from the guess)."""
     coarse_scenario = scenario.replace(nodes=session.tuning.coarse_nodes)
     coarse = built(coarse_scenario)
     screened: list[tuple[float, str, Solution]] = []
-    for label, capped in stopped:
+    for label, decision, world, multipliers in stopped:
         if session.stop_reason:
             break
         solution = solve_once(session, coarse_scenario, coarse, f"{label} (coarse)",
-                              capped.decision, capped.world, capped.multipliers,
-                              stage="coarse_screening")
+                              decision, world, multipliers, stage="coarse_screening")
         if solution.status in CONVERGED:
             screened.append((solution.objective, label, solution))
     return _refined(session, scenario, transcription, coarse, screened) if screened else []
