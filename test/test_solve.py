@@ -526,6 +526,7 @@ def test_a_far_goals_later_guesses_wait_unscreened_and_resume_from_their_guess_p
     # the route's in 130 of 138 screens, and screening it took 27 % of the iterations. On a
     # graded mesh a guess after one that converged is not screened: it waits at its guess
     # point for the fallback that resumes stopped guesses, which solves it from there.
+    from collocation_planner.solve.planner import row_scaled
     from collocation_planner.solve.refinement import guess_point
     from collocation_planner.solve.screening import candidates, guesses, resumed
     from collocation_planner.solve.session import Session
@@ -538,7 +539,8 @@ def test_a_far_goals_later_guesses_wait_unscreened_and_resume_from_their_guess_p
                                      starts=starts)
     coarse_scenario = scenario.replace(nodes=tuning.coarse_nodes)
     coarse = planner.screening_nlp(coarse_scenario)
-    fine = planner.coarse_nlp(scenario)
+    fine = planner.transcription(planner.shape_for(scenario), scenario.solver.tolerance,
+                                 row_scaled(scenario, tuning))[0]
     assert fine.shape.mesh  # graded
     order = guesses(coarse_scenario, tuning.coarse_nodes, coarse.shape.mesh, tuning,
                     far_goal=True)
