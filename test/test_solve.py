@@ -551,12 +551,17 @@ def test_a_far_goals_later_guesses_wait_unscreened_and_resume_from_their_guess_p
     found = candidates(session, scenario, fine, planner.screening_nlp, stopped)
     assert len(found) == 1  # the first guess to converge, alone
     first = [g.label for g in order].index(found[0][0])
+    # The last Ipopt solve was that guess's: none of the later ones was screened.
+    assert session.candidate == f"{found[0][0]} (coarse)"
     waiting = [entry for entry in stopped if entry[3] is None]
+    assert waiting, "a later guess waits"
     assert [label for label, *_ in waiting] == [g.label for g in order[first + 1:]]
     for (_, z, _, _), guess in zip(waiting, order[first + 1:], strict=True):
         np.testing.assert_array_equal(z, guess_point(coarse_scenario, coarse, guess))
+    before = session.iterations
     more = resumed(session, scenario, fine, planner.screening_nlp, waiting)
     assert [label for label, _, _ in more] == [label for label, *_ in waiting]
+    assert session.iterations > before  # solved only now, from its guess point
 
 
 def _solution(status: str, verified: bool = False):

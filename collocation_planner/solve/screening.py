@@ -177,26 +177,25 @@ def _screened(
 ) -> list[tuple[float, str, Solution]]:
     """Every guess solved on the ``coarse`` NLP, a later one capped once one converged:
     (cost, label, solution) of those that converged. On a graded mesh the guesses stopped
-    at the cap are appended to ``stopped``. ``proximal_weight``: the tie-break's weight in
+    at the cap, or left waiting unscreened (:func:`_later_cap` 0), are appended to
+    ``stopped``. ``proximal_weight``: the tie-break's weight in
     these solves [1/rad^2] if the NLP has one (default: the NLP's own)."""
     screened: list[tuple[float, str, Solution]] = []
     fastest: int | None = None
     tuning = session.tuning
+    graded = bool(coarse.shape.mesh)
     for guess in guesses(coarse_scenario, tuning.coarse_nodes, coarse.shape.mesh, tuning,
                          fallback, far_goal):
         if session.stop_reason:
             break
         z0 = guess_point(coarse_scenario, coarse, guess)
         world = initial_world(coarse_scenario, coarse, z0)
-        graded = bool(coarse.shape.mesh)
-        if fastest is not None and graded and stopped is not None and not tuning.graded_screen_cap:
+        cap = _later_cap(tuning, fastest, graded, resumable=stopped is not None)
+        if graded and cap == 0 and stopped is not None:
             # Another guess converged: this one waits, unscreened, for the fallback.
             stopped.append((guess.label, z0, world, None))
             continue
-        if fastest is not None:
-            session.solve_cap = (
-                (tuning.graded_screen_cap or tuning.screen_min_cap) if graded
-                else max(tuning.screen_min_cap, int(tuning.screen_cap_factor * fastest)))
+        session.solve_cap = cap
         before = session.iterations
         try:
             with coarse.weighted(proximal_weight):
@@ -216,6 +215,19 @@ def _screened(
             fastest = used if fastest is None else min(fastest, used)
             screened.append((solution.objective, guess.label, solution))
     return screened
+
+
+def _later_cap(tuning: Tuning, fastest: int | None, graded: bool, resumable: bool
+               ) -> int | None:
+    """The coarse iterations a guess gets once one converged in ``fastest`` (None: none has,
+    no cap): on an even mesh as many, at least ``screen_min_cap``; on a graded mesh
+    ``graded_screen_cap`` where a stopped guess can be resumed (0: it is not screened), else
+    ``screen_min_cap``."""
+    if fastest is None:
+        return None
+    if not graded:
+        return max(tuning.screen_min_cap, int(tuning.screen_cap_factor * fastest))
+    return tuning.graded_screen_cap if resumable else tuning.screen_min_cap
 
 
 def _is_detour(scenario: Scenario, solution: Solution, tuning: Tuning) -> bool:
