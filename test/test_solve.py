@@ -493,6 +493,22 @@ def test_the_rescreen_mesh_of_a_far_goal_keeps_its_tighter_bound(
     assert tuple(mesh) != mesh_fractions(scenario, 17)  # a different shape, a new screen
 
 
+def test_a_first_screen_stopped_at_its_cap_plans_from_the_raw_guess(
+    seed_scenario: Scenario,
+) -> None:
+    # A first screen that never converges (training fleet 38's ran 2003 coarse iterations)
+    # is stopped at first_screen_cap while far from feasible; the guess then starts the
+    # fine solve raw and the plan is verified as any other.
+    tuning = dataclasses.replace(Tuning(), first_screen_cap=3)
+    seen: list = []
+    result = Planner(tuning=tuning).plan(seed_scenario, progress=seen.append)
+    assert result.success, result.message
+    coarse = [p for p in seen if p.stage == "coarse_screening" and p.is_iteration]
+    assert coarse
+    assert all(p.infeasibility <= tuning.near_feasible for p in coarse if p.iteration > 3)
+    assert any(p.stage == "fine_solve" and p.is_iteration for p in seen)
+
+
 def test_a_far_goals_second_guess_is_screened_for_the_minimum_cap_only(
     seed_scenario: Scenario,
 ) -> None:

@@ -53,7 +53,8 @@ class Tuning:
         "ipopt.mumps_pivot_order": 6,
         # Iterative refinement only when the residual asks for it: same iterations, less time.
         "ipopt.min_refinement_steps": 0,
-        # The NLP is scaled by its units (m, rad, s ~ 1-150); MUMPS's scaling only costs time.
+        # The NLP is scaled by its units (m, rad, s ~ 1-150); MUMPS's scaling only costs time
+        # (but see fleet_scaling_options).
         "ipopt.mumps_scaling": 0,
         # Start from the given multipliers (zeros on a cold start) with a small barrier: fewer
         # cold iterations, and warm replans a few iterations long.
@@ -108,6 +109,12 @@ class Tuning:
         "The fine NLP of a continued fleet: a constant constraint regularisation where the "
         "active separation rows make the Jacobian rank-deficient (docs/performance.md, "
         "'Fleets').")
+    fleet_scaling_options: IpoptOptions = _why(
+        {"ipopt.mumps_scaling": 77},
+        "Every NLP whose separation rows sit at the nodes (separation_node_vehicles): MUMPS's "
+        "own scaling, where the unscaled KKT system of a fleet delayed pivots until single "
+        "iterations took 0.3 s (docs/tuning.md, 'Fleets: MUMPS's scaling where separation "
+        "rows sit at the nodes').")
     fleet_ordering_options: IpoptOptions = _why(
         {"ipopt.mumps_pivot_order": 5},
         "Every NLP of a continued fleet: METIS ordering, cheaper steps where every vehicle's "
@@ -151,6 +158,12 @@ class Tuning:
     screen_tolerance: float = _why(
         0.01, "Screened candidates within this fraction of the best coarse cost get a fine "
               "solve.")
+    first_screen_cap: int = _why(
+        750, "A guess screened before any converged is stopped after this many coarse "
+             "iterations while far from feasible, for the next guess or the raw guesses on "
+             "the fine mesh: twice the longest converged screen of the training corpus (371, "
+             "fleet 15); fleet 38's screen ran to 2003 without converging (docs/tuning.md, "
+             "'Fleets: MUMPS's scaling where separation rows sit at the nodes').")
     screen_min_cap: int = _why(
         40, "A later guess is stopped after at least this many coarse iterations while far "
             "from feasible once one has converged; on a graded mesh without a fallback to "

@@ -37,7 +37,8 @@ __all__ = ["Candidate", "Stopped", "candidates", "guesses", "has_fallback", "res
 
 # The coarse mesh's nodes, the screening caps, the candidates' tolerance, the detour test and
 # the fleet size that screens the prioritised guess alone are :class:`.tuning.Tuning`'s
-# ``coarse_nodes``, ``screen_min_cap`` / ``screen_cap_factor`` / ``graded_screen_cap``,
+# ``coarse_nodes``, ``first_screen_cap``, ``screen_min_cap`` / ``screen_cap_factor`` /
+# ``graded_screen_cap``,
 # ``screen_tolerance``, ``detour`` and ``fleet_vehicles``. On a graded mesh (a far goal) a
 # later guess's cap does not scale with the first's count: there the count reflects the long
 # intervals, not how near a guess is (docs/performance.md, "Far goals").
@@ -175,9 +176,9 @@ def _screened(
     fallback: bool = False,
     far_goal: bool = False,
 ) -> list[tuple[float, str, Solution]]:
-    """Every guess solved on the ``coarse`` NLP, a later one capped once one converged:
-    (cost, label, solution) of those that converged. On a graded mesh the guesses stopped
-    at the cap, or left waiting unscreened (:func:`_later_cap` 0), are appended to
+    """Every guess solved on the ``coarse`` NLP, capped (:func:`_screen_cap`): (cost, label,
+    solution) of those that converged. On a graded mesh the guesses stopped
+    at the cap, or left waiting unscreened (:func:`_screen_cap` 0), are appended to
     ``stopped``. ``proximal_weight``: the tie-break's weight in
     these solves [1/rad^2] if the NLP has one (default: the NLP's own)."""
     screened: list[tuple[float, str, Solution]] = []
@@ -190,7 +191,7 @@ def _screened(
             break
         z0 = guess_point(coarse_scenario, coarse, guess)
         world = initial_world(coarse_scenario, coarse, z0)
-        cap = _later_cap(tuning, fastest, graded, resumable=stopped is not None)
+        cap = _screen_cap(tuning, fastest, graded, resumable=stopped is not None)
         if graded and cap == 0 and stopped is not None:
             # Another guess converged: this one waits, unscreened, for the fallback.
             stopped.append((guess.label, z0, world, None))
@@ -217,14 +218,13 @@ def _screened(
     return screened
 
 
-def _later_cap(tuning: Tuning, fastest: int | None, graded: bool, resumable: bool
-               ) -> int | None:
-    """The coarse iterations a guess gets once one converged in ``fastest`` (None: none has,
-    no cap): on an even mesh as many, at least ``screen_min_cap``; on a graded mesh
-    ``graded_screen_cap`` where a stopped guess can be resumed (0: it is not screened), else
-    ``screen_min_cap``."""
+def _screen_cap(tuning: Tuning, fastest: int | None, graded: bool, resumable: bool) -> int:
+    """The coarse iterations a guess gets while far from feasible: ``first_screen_cap``
+    before any converged (``fastest`` None); once one converged in ``fastest``, on an even
+    mesh as many, at least ``screen_min_cap``; on a graded mesh ``graded_screen_cap`` where a
+    stopped guess can be resumed (0: it is not screened), else ``screen_min_cap``."""
     if fastest is None:
-        return None
+        return tuning.first_screen_cap
     if not graded:
         return max(tuning.screen_min_cap, int(tuning.screen_cap_factor * fastest))
     return tuning.graded_screen_cap if resumable else tuning.screen_min_cap
