@@ -206,24 +206,6 @@ def test_a_large_fleets_nlps_are_ordered_by_metis_unless_the_planner_says_otherw
     assert built.solver_options[order] == 6
 
 
-def test_a_fleets_nlps_are_scaled_by_mumps_where_separation_rows_sit_at_the_nodes(
-    eight, seed_scenario,
-):
-    # Unscaled, a fleet's KKT system delayed pivots until single coarse iterations took
-    # 0.3 s (training fleet 2); the seed's small NLP only pays for the scaling.
-    scaling = "ipopt.mumps_scaling"
-    planner = Planner()
-    fleet_shape = planner.shape_for(eight.replace(nodes=COARSE_NODES))
-    assert fleet_shape.separation_at_nodes
-    fleet, _ = planner.transcription(fleet_shape)
-    assert fleet.solver_options[scaling] == TUNING.fleet_scaling_options[scaling]
-    seed_shape = planner.shape_for(seed_scenario.replace(nodes=COARSE_NODES))
-    assert not seed_shape.separation_at_nodes
-    seed, _ = planner.transcription(seed_shape)
-    assert (seed.solver_options[scaling] == TUNING.solver_options[scaling]
-            != TUNING.fleet_scaling_options[scaling])
-
-
 def test_eight_vehicles_replan_warm_after_their_starts_moved(eight):
     # Issue #11's warm replan: every start 0.5 m along its heading, from the cold plan's
     # solution and multipliers, without falling back to a cold plan.

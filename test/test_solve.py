@@ -841,6 +841,11 @@ def test_a_far_goal_on_an_even_fine_mesh_is_scaled_as_its_coarse_screen(
     assert built.solver_options[scaling] == Tuning().graded_options[scaling]
     near, _ = planner.transcription(planner.shape_for(seed_scenario))
     assert scaling not in near.solver_options
+    # Its rows are scaled by Ipopt, so not by MUMPS as well; every other NLP is (unscaled,
+    # fleets' and mixed fleets' factorisations delayed pivots until an iteration took 0.3 s).
+    mumps = "ipopt.mumps_scaling"
+    assert built.solver_options[mumps] == Tuning().graded_options[mumps] == 0
+    assert near.solver_options[mumps] == Tuning().solver_options[mumps] != 0
 
 
 def test_a_far_goal_that_fails_says_how_long_its_intervals_are(

@@ -53,9 +53,10 @@ class Tuning:
         "ipopt.mumps_pivot_order": 6,
         # Iterative refinement only when the residual asks for it: same iterations, less time.
         "ipopt.min_refinement_steps": 0,
-        # The NLP is scaled by its units (m, rad, s ~ 1-150); MUMPS's scaling only costs time
-        # (but see fleet_scaling_options).
-        "ipopt.mumps_scaling": 0,
+        # MUMPS's automatic scaling: unscaled, the KKT systems of fleets and of mixed vehicles
+        # delayed pivots until single iterations took 0.3 s (a far goal's rows are scaled by
+        # Ipopt instead, graded_options).
+        "ipopt.mumps_scaling": 77,
         # Start from the given multipliers (zeros on a cold start) with a small barrier: fewer
         # cold iterations, and warm replans a few iterations long.
         "ipopt.warm_start_init_point": "yes",
@@ -64,7 +65,8 @@ class Tuning:
         # iterations at the acceptable level instead of wandering along it.
         "ipopt.acceptable_iter": 3,
         "ipopt.acceptable_tol": 1e-5,
-    }, "Every NLP's Ipopt options: MUMPS without MC64 scaling (50x slower steps), QAMD "
+    }, "Every NLP's Ipopt options: MUMPS without MC64 scaling (50x slower steps) but with "
+       "its automatic scaling (docs/tuning.md, 'MUMPS's scaling'), QAMD "
        "ordering for the quasi-dense tf row, refinement on demand, start from the given "
        "multipliers with a small barrier (docs/performance.md, 'MUMPS options'), stop 3 "
        "iterations into the acceptable level (docs/tuning.md, 'Tuned on the corpus'); the "
@@ -95,10 +97,11 @@ class Tuning:
             "screened on the coarse mesh, a continued fleet's fine solve); none of the sets "
             "tried helped the training corpus (docs/tuning.md, 'Tried on the corpus').")
     graded_options: IpoptOptions = _why(
-        {"ipopt.nlp_scaling_max_gradient": 1.0},
+        {"ipopt.nlp_scaling_max_gradient": 1.0, "ipopt.mumps_scaling": 0},
         "Every NLP of a far goal (row_scaled): its rows span three orders of magnitude in "
-        "their largest derivative, so scale each to 1 at the start (docs/performance.md, "
-        "'Far goals').")
+        "their largest derivative, so scale each to 1 at the start, and without MUMPS's "
+        "scaling on top, with which its solves went astray (docs/performance.md, 'Far "
+        "goals').")
     graded_cold_options: IpoptOptions = _why(
         {"ipopt.warm_start_init_point": "no", "ipopt.mu_init": 0.1},
         "Cold solves on a graded mesh: zero multipliers leave the Hessian without constraint "
@@ -109,12 +112,6 @@ class Tuning:
         "The fine NLP of a continued fleet: a constant constraint regularisation where the "
         "active separation rows make the Jacobian rank-deficient (docs/performance.md, "
         "'Fleets').")
-    fleet_scaling_options: IpoptOptions = _why(
-        {"ipopt.mumps_scaling": 77},
-        "Every NLP whose separation rows sit at the nodes (separation_node_vehicles): MUMPS's "
-        "own scaling, where the unscaled KKT system of a fleet delayed pivots until single "
-        "iterations took 0.3 s (docs/tuning.md, 'Fleets: MUMPS's scaling where separation "
-        "rows sit at the nodes').")
     fleet_ordering_options: IpoptOptions = _why(
         {"ipopt.mumps_pivot_order": 5},
         "Every NLP of a continued fleet: METIS ordering, cheaper steps where every vehicle's "
@@ -163,7 +160,7 @@ class Tuning:
              "iterations while far from feasible, for the next guess or the raw guesses on "
              "the fine mesh: twice the longest converged screen of the training corpus (371, "
              "fleet 15); fleet 38's screen ran to 2003 without converging (docs/tuning.md, "
-             "'Fleets: MUMPS's scaling where separation rows sit at the nodes').")
+             "'MUMPS's scaling').")
     screen_min_cap: int = _why(
         40, "A later guess is stopped after at least this many coarse iterations while far "
             "from feasible once one has converged; on a graded mesh without a fallback to "

@@ -192,8 +192,6 @@ class Planner:
         continued = shape.continued(tuning)
         # The defaults, then what the shape asks for, then this Planner's own options.
         sets = ["solver_options"]
-        if shape.separation_at_nodes:
-            sets.append("fleet_scaling_options")
         if shape.fleet_ordered(tuning):
             sets.append("fleet_ordering_options")
         if continued:
