@@ -23,6 +23,10 @@ from collocation_planner.transcriptions.hermite_simpson.transcription import (
     problem_shape,
 )
 
+#: A far goal's NLP options without its row scaling (``graded_options`` less
+#: ``nlp_scaling_max_gradient``), for the rules measured before that scaling.
+NO_MUMPS_SCALING = {"ipopt.mumps_scaling": 0}
+
 
 def _far_plan(
     seed_scenario: Scenario, goal: tuple[float, float], max_iterations: int | None,
@@ -731,8 +735,9 @@ def test_a_far_goal_stops_a_wandering_fine_solve_for_its_next_fallback(
     # stop after a feasible point, which would answer first) are turned off to keep the cap
     # tested on the case it was made for (so are the multipliers of an acceptable stop,
     # which its verification rounds were measured with, the guesses to the goal slots and
-    # the later guess that waits unscreened); with them the goal plans in 118.
-    tuning = dataclasses.replace(Tuning(), graded_options=MappingProxyType({}),
+    # the later guess that waits unscreened); with them the goal plans in 118. Without the
+    # row scaling MUMPS's stays off, as on a far goal's NLPs when this was measured.
+    tuning = dataclasses.replace(Tuning(), graded_options=MappingProxyType(NO_MUMPS_SCALING),
                                  screen_chord_reach=None, after_feasible=None,
                                  acceptable_multipliers=True, slot_guess_vehicles=99,
                                  graded_screen_cap=Tuning().screen_min_cap)
@@ -751,10 +756,11 @@ def test_a_far_goal_whose_fine_solve_wanders_off_a_feasible_point_answers_with_i
     # the verification re-solve from it ends at tf 2483.0 s. With the far NLP's rows scaled
     # that fine solve converges in 73, so the scaling is turned off here to keep the rule
     # tested, and so is the chord floor of the first screen (with it the route's coarse
-    # optimum is another one); an acceptable stop's multipliers are kept, as when measured.
+    # optimum is another one); an acceptable stop's multipliers are kept, as when measured
+    # (and MUMPS's scaling stays off, as on far goals' NLPs).
     from collocation_planner.transcriptions.mesh import route_time
 
-    tuning = dataclasses.replace(Tuning(), graded_options=MappingProxyType({}),
+    tuning = dataclasses.replace(Tuning(), graded_options=MappingProxyType(NO_MUMPS_SCALING),
                                  screen_chord_reach=None, acceptable_multipliers=True)
     seen: list = []
     scenario, result = _far_plan(seed_scenario, (350.0, 350.0), 700, seen, tuning)
