@@ -23,9 +23,12 @@ from collocation_planner.transcriptions.hermite_simpson.transcription import (
     problem_shape,
 )
 
-#: A far goal's NLP options without its row scaling (``graded_options`` less
-#: ``nlp_scaling_max_gradient``), for the rules measured before that scaling.
-NO_MUMPS_SCALING = {"ipopt.mumps_scaling": 0}
+#: A far goal's NLP options without its row scaling, for the rules measured before that
+#: scaling: ``graded_options`` less ``nlp_scaling_max_gradient`` (MUMPS's scaling stays off).
+UNSCALED_ROWS = MappingProxyType({
+    name: value for name, value in Tuning().graded_options.items()
+    if name != "ipopt.nlp_scaling_max_gradient"
+})
 
 
 def _far_plan(
@@ -737,7 +740,7 @@ def test_a_far_goal_stops_a_wandering_fine_solve_for_its_next_fallback(
     # which its verification rounds were measured with, the guesses to the goal slots and
     # the later guess that waits unscreened); with them the goal plans in 118. Without the
     # row scaling MUMPS's stays off, as on a far goal's NLPs when this was measured.
-    tuning = dataclasses.replace(Tuning(), graded_options=MappingProxyType(NO_MUMPS_SCALING),
+    tuning = dataclasses.replace(Tuning(), graded_options=UNSCALED_ROWS,
                                  screen_chord_reach=None, after_feasible=None,
                                  acceptable_multipliers=True, slot_guess_vehicles=99,
                                  graded_screen_cap=Tuning().screen_min_cap)
@@ -760,7 +763,7 @@ def test_a_far_goal_whose_fine_solve_wanders_off_a_feasible_point_answers_with_i
     # (and MUMPS's scaling stays off, as on far goals' NLPs).
     from collocation_planner.transcriptions.mesh import route_time
 
-    tuning = dataclasses.replace(Tuning(), graded_options=MappingProxyType(NO_MUMPS_SCALING),
+    tuning = dataclasses.replace(Tuning(), graded_options=UNSCALED_ROWS,
                                  screen_chord_reach=None, acceptable_multipliers=True)
     seen: list = []
     scenario, result = _far_plan(seed_scenario, (350.0, 350.0), 700, seen, tuning)

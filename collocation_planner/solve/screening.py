@@ -38,10 +38,9 @@ __all__ = ["Candidate", "Stopped", "candidates", "guesses", "has_fallback", "res
 # The coarse mesh's nodes, the screening caps, the candidates' tolerance, the detour test and
 # the fleet size that screens the prioritised guess alone are :class:`.tuning.Tuning`'s
 # ``coarse_nodes``, ``first_screen_cap``, ``screen_min_cap`` / ``screen_cap_factor`` /
-# ``graded_screen_cap``,
-# ``screen_tolerance``, ``detour`` and ``fleet_vehicles``. On a graded mesh (a far goal) a
-# later guess's cap does not scale with the first's count: there the count reflects the long
-# intervals, not how near a guess is (docs/performance.md, "Far goals").
+# ``graded_screen_cap``, ``screen_tolerance``, ``detour`` and ``fleet_vehicles``. On a graded
+# mesh (a far goal) a later guess's cap does not scale with the first's count: there the count
+# reflects the long intervals, not how near a guess is (docs/performance.md, "Far goals").
 
 #: A fine-mesh starting point: (label, decision vector, multipliers or None).
 Candidate = tuple[str, np.ndarray, tuple[np.ndarray, np.ndarray] | None]
