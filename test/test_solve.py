@@ -515,6 +515,33 @@ def test_a_first_screen_stopped_at_its_cap_plans_from_the_raw_guess(
     assert all(p.infeasibility <= tuning.near_feasible for p in coarse if p.iteration > 3)
     assert any(p.stage == "fine_solve" and p.is_iteration for p in seen)
 
+    # The fine solve starts where it does without a screen (a coarse mesh no coarser than
+    # the fine one is skipped): at the raw guess's point.
+    unscreened: list = []
+    Planner(tuning=dataclasses.replace(Tuning(), coarse_nodes=seed_scenario.nodes)).plan(
+        seed_scenario, progress=unscreened.append)
+
+    def first_fine(progress: list) -> tuple:
+        start = next(p for p in progress if p.stage == "fine_solve" and p.is_iteration)
+        return start.candidate, start.iteration, (start.objective, start.infeasibility)
+
+    label, iteration, values = first_fine(seen)
+    assert (label, iteration) == first_fine(unscreened)[:2]
+    assert values == pytest.approx(first_fine(unscreened)[2], rel=1e-9)
+
+
+def test_a_far_goals_first_guess_is_screened_whatever_its_cap(
+    seed_scenario: Scenario,
+) -> None:
+    # On a graded mesh a guess waits unscreened only once another converged; a first
+    # screen's cap of 0 stops it at once but does not skip it.
+    tuning = dataclasses.replace(Tuning(), first_screen_cap=0)
+    scenario = seed_scenario.replace(goal=Circle(900.0, -400.0, seed_scenario.goal.radius))
+    seen: list = []
+    result = Planner(tuning=tuning).plan(scenario, progress=seen.append)
+    assert result.success, result.message
+    assert any(p.stage == "coarse_screening" and p.is_iteration for p in seen)
+
 
 def test_a_far_goals_second_guess_is_screened_for_the_minimum_cap_only(
     seed_scenario: Scenario,

@@ -191,7 +191,7 @@ def _screened(
         z0 = guess_point(coarse_scenario, coarse, guess)
         world = initial_world(coarse_scenario, coarse, z0)
         cap = _screen_cap(tuning, fastest, graded, resumable=stopped is not None)
-        if graded and cap == 0 and stopped is not None:
+        if graded and fastest is not None and cap == 0 and stopped is not None:
             # Another guess converged: this one waits, unscreened, for the fallback.
             stopped.append((guess.label, z0, world, None))
             continue
