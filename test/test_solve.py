@@ -24,7 +24,8 @@ from collocation_planner.transcriptions.hermite_simpson.transcription import (
 )
 
 #: A far goal's NLP options without its row scaling, for the rules measured before that
-#: scaling: ``graded_options`` less ``nlp_scaling_max_gradient`` (MUMPS's scaling stays off).
+#: scaling: ``graded_options`` less ``nlp_scaling_max_gradient`` (MUMPS's scaling stays off on
+#: these 2-rover NLPs: ``graded_few_vehicles_options``).
 UNSCALED_ROWS = MappingProxyType({
     name: value for name, value in Tuning().graded_options.items()
     if name != "ipopt.nlp_scaling_max_gradient"
@@ -880,8 +881,30 @@ def test_a_far_goal_on_an_even_fine_mesh_is_scaled_as_its_coarse_screen(
     # Its rows are scaled by Ipopt, so not by MUMPS as well; every other NLP is (unscaled,
     # fleets' and mixed fleets' factorisations delayed pivots until an iteration took 0.3 s).
     mumps = "ipopt.mumps_scaling"
-    assert built.solver_options[mumps] == Tuning().graded_options[mumps] == 0
+    assert built.solver_options[mumps] == Tuning().graded_few_vehicles_options[mumps] == 0
     assert near.solver_options[mumps] == Tuning().solver_options[mumps] != 0
+
+
+@pytest.mark.parametrize("vehicles", [1, 3, 4, 5, 8, 16])
+def test_a_fleets_far_goal_keeps_mumps_scaling_under_the_row_scaling(vehicles: int) -> None:
+    # Fleets (separation rows at the nodes) need MUMPS's scaling on a graded mesh too
+    # (training fleet 2, 11 vehicles: 200 iterations in 40 s without it, 234 in 14.7 s with);
+    # far goals of fewer vehicles keep it off under the row scaling.
+    from collocation_planner.solve.planner import nlp_options
+
+    tuning = Tuning()
+    shape = problem_shape(
+        Scenario(vehicle_names=tuple(f"v{i}" for i in range(vehicles)),
+                 starts=tuple(Pose(0.0, -6.0 * i, 0.0) for i in range(vehicles)),
+                 goal=Circle(0.0, 600.0, 30.0)).replace(nodes=tuning.coarse_nodes),
+        tuning=tuning)
+    scaled, even = nlp_options(shape, tuning, scaled=True), nlp_options(shape, tuning)
+    fleet = vehicles >= tuning.separation_node_vehicles
+    assert shape.separation_at_nodes == fleet
+    assert scaled["ipopt.nlp_scaling_max_gradient"] == 1.0
+    assert "ipopt.nlp_scaling_max_gradient" not in even
+    assert (scaled["ipopt.mumps_scaling"] != 0) == fleet
+    assert even["ipopt.mumps_scaling"] == tuning.solver_options["ipopt.mumps_scaling"] != 0
 
 
 def test_a_far_goal_that_fails_says_how_long_its_intervals_are(

@@ -54,8 +54,8 @@ class Tuning:
         # Iterative refinement only when the residual asks for it: same iterations, less time.
         "ipopt.min_refinement_steps": 0,
         # MUMPS's automatic scaling: unscaled, the KKT systems of fleets and of mixed vehicles
-        # delayed pivots until single iterations took 0.3 s (a far goal's rows are scaled by
-        # Ipopt instead, graded_options).
+        # delayed pivots until single iterations took 0.3 s (a small fleet's far goal has its
+        # rows scaled by Ipopt instead, graded_few_vehicles_options).
         "ipopt.mumps_scaling": 77,
         # Start from the given multipliers (zeros on a cold start) with a small barrier: fewer
         # cold iterations, and warm replans a few iterations long.
@@ -97,11 +97,16 @@ class Tuning:
             "screened on the coarse mesh, a continued fleet's fine solve); none of the sets "
             "tried helped the training corpus (docs/tuning.md, 'Tried on the corpus').")
     graded_options: IpoptOptions = _why(
-        {"ipopt.nlp_scaling_max_gradient": 1.0, "ipopt.mumps_scaling": 0},
+        {"ipopt.nlp_scaling_max_gradient": 1.0},
         "Every NLP of a far goal (row_scaled): its rows span three orders of magnitude in "
-        "their largest derivative, so scale each to 1 at the start, and without MUMPS's "
-        "scaling on top, with which its solves went astray (docs/performance.md, 'Far "
-        "goals').")
+        "their largest derivative, so scale each to 1 at the start (docs/performance.md, "
+        "'Far goals').")
+    graded_few_vehicles_options: IpoptOptions = _why(
+        {"ipopt.mumps_scaling": 0},
+        "Over graded_options where separation rows sit at every point (fewer than "
+        "separation_node_vehicles): far goals of 1-3 vehicles went astray with MUMPS's "
+        "scaling on top of the row scaling; fleets keep it (training fleet 2: 200 iterations "
+        "in 40.0 s without, 234 in 14.7 s with; docs/tuning.md, 'MUMPS's scaling').")
     graded_cold_options: IpoptOptions = _why(
         {"ipopt.warm_start_init_point": "no", "ipopt.mu_init": 0.1},
         "Cold solves on a graded mesh: zero multipliers leave the Hessian without constraint "

@@ -58,7 +58,7 @@ from collocation_planner.transcriptions.mesh import (
 )
 from collocation_planner.transcriptions.nlp_cache import NlpCache
 
-__all__ = ["Planner", "plan", "resumes_stopped", "row_scaled", "scenario_shape"]
+__all__ = ["Planner", "nlp_options", "plan", "resumes_stopped", "row_scaled", "scenario_shape"]
 
 _LOG = logging.getLogger(__name__)
 
@@ -83,6 +83,23 @@ def row_scaled(scenario: Scenario, tuning: Tuning = DEFAULT_TUNING) -> bool:
     wandered for thousands of iterations (docs/performance.md, "Far goals")."""
     return (implementation(scenario.collocation.name).far_goal_scaling
             and bool(mesh_fractions(scenario, tuning.coarse_nodes, tuning=tuning)))
+
+
+def nlp_options(shape: TranscriptionShape, tuning: Tuning = DEFAULT_TUNING,
+                scaled: bool = False) -> dict:
+    """The Ipopt options (``"ipopt.<name>": value``) of ``shape``'s NLP: the tuning's
+    ``solver_options``, then the sets the shape asks for; ``scaled``: a far goal's
+    (:func:`row_scaled`)."""
+    sets = ["solver_options"]
+    if shape.fleet_ordered(tuning):
+        sets.append("fleet_ordering_options")
+    if shape.continued(tuning):
+        sets.append("fleet_fine_options")
+    if scaled:
+        sets.append("graded_options")
+        if not shape.separation_at_nodes:
+            sets.append("graded_few_vehicles_options")
+    return tuning.ipopt(*sets)
 
 
 class Planner:
@@ -190,15 +207,8 @@ class Planner:
         started = time.perf_counter()
         tuning = self.tuning
         continued = shape.continued(tuning)
-        # The defaults, then what the shape asks for, then this Planner's own options.
-        sets = ["solver_options"]
-        if shape.fleet_ordered(tuning):
-            sets.append("fleet_ordering_options")
-        if continued:
-            sets.append("fleet_fine_options")
-        if scaled:
-            sets.append("graded_options")
-        options = tuning.ipopt(*sets)
+        # The tuning's sets for the shape, then this Planner's own options.
+        options = nlp_options(shape, tuning, scaled)
         options.update(self._solver_options)
         options["ipopt.tol"] = tolerance
         warm_sets = ["warm_options"]
