@@ -145,6 +145,26 @@ def test_the_corpus_benchmark_records_a_world_against_the_seed() -> None:
     assert "cluttered (1 worlds" in format_corpus(report)
 
 
+def test_the_corpus_workers_plan_with_one_blas_thread_each(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    # Two planning processes with numpy's default BLAS threads (one per core) took 36 % more
+    # wall time over twelve training fleets than with one each: the workers get one, the
+    # report says so, and the caller's environment is left as it was.
+    import os
+
+    from collocation_planner.bench.corpus import BLAS_THREADS, format_corpus, run_corpus
+
+    monkeypatch.delenv(BLAS_THREADS, raising=False)
+    report = run_corpus(["cluttered"], 1004, 2, processes=2, restarts=False,
+                        say=lambda message: None)
+    assert BLAS_THREADS not in os.environ
+    assert report["blas_threads"] == "1"  # as the worker processes saw it
+    assert [w["seed"] for w in report["families"]["cluttered"]["worlds"]] == [1004, 1005]
+    assert all(w["cold"]["verified"] for w in report["families"]["cluttered"]["worlds"])
+    assert f"2 processes with {BLAS_THREADS}=1" in format_corpus(report)
+
+
 def test_the_corpus_benchmark_refuses_an_unknown_family() -> None:
     done = subprocess.run(
         [sys.executable, "-m", "collocation_planner", "bench", "--corpus", "cluttered,forest"],

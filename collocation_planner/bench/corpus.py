@@ -18,8 +18,9 @@ seed's under the same load. Per world it then records:
   within :data:`SAME_ITERATIONS` of the cold plan.
 
 With ``--jobs 2`` the worlds are shared between two worker processes (each times its own seed
-plans). Percentiles are numpy's linear interpolation; with 8 worlds the p90 lies between the
-two slowest.
+plans), each with one BLAS thread unless ``OPENBLAS_NUM_THREADS`` says otherwise
+(:data:`BLAS_THREADS`). Percentiles are numpy's linear interpolation; with 8 worlds the p90
+lies between the two slowest.
 """
 
 from __future__ import annotations
@@ -27,6 +28,7 @@ from __future__ import annotations
 import dataclasses
 import math
 import multiprocessing
+import os
 import sys
 import time
 from collections.abc import Callable, Sequence
@@ -260,8 +262,21 @@ def _fleet_targets(records: list[dict]) -> list[dict]:
 # ---------------------------------------------------------------------------------------------
 
 
+#: The variable that sets numpy's BLAS threads in the worker processes (1 unless set): with a
+#: thread per core in each, the threads of one process spun on the core the other plans on
+#: (docs/performance.md, "BLAS threads in the corpus workers").
+BLAS_THREADS = "OPENBLAS_NUM_THREADS"
+
+
+def _blas_threads() -> str | None:
+    """This process's :data:`BLAS_THREADS` setting (None: numpy's default)."""
+    return os.environ.get(BLAS_THREADS)
+
+
 def _run_worlds(jobs: list[tuple[str, int]], processes: int, restarts: bool,
-                time_limit_s: float | None, say: Callable[[str], None]) -> list[dict]:
+                time_limit_s: float | None, say: Callable[[str], None]
+                ) -> tuple[list[dict], str | None]:
+    """The world records, and the planning processes' :data:`BLAS_THREADS` setting."""
     def told(record: dict) -> dict:
         cold = record["cold"]
         say(f"corpus: {record['family']} {record['seed']}: {record['vehicles']} vehicles, "
@@ -272,12 +287,21 @@ def _run_worlds(jobs: list[tuple[str, int]], processes: int, restarts: bool,
 
     if processes <= 1:
         return [told(world_record(family, seed, restarts, time_limit_s))
-                for family, seed in jobs]
+                for family, seed in jobs], _blas_threads()
     context = multiprocessing.get_context("spawn")
-    with ProcessPoolExecutor(max_workers=processes, mp_context=context) as pool:
-        futures = [pool.submit(world_record, family, seed, restarts, time_limit_s)
-                   for family, seed in jobs]
-        return [told(f.result()) for f in futures]
+    # Spawned workers read the environment when they load numpy.
+    unset = BLAS_THREADS not in os.environ
+    if unset:
+        os.environ[BLAS_THREADS] = "1"
+    try:
+        with ProcessPoolExecutor(max_workers=processes, mp_context=context) as pool:
+            threads = pool.submit(_blas_threads)
+            futures = [pool.submit(world_record, family, seed, restarts, time_limit_s)
+                       for family, seed in jobs]
+            return [told(f.result()) for f in futures], threads.result()
+    finally:
+        if unset:
+            del os.environ[BLAS_THREADS]
 
 
 def run_corpus(families: Sequence[str], seed: int, count: int, processes: int = 1,
@@ -291,8 +315,10 @@ def run_corpus(families: Sequence[str], seed: int, count: int, processes: int = 
     if unknown:
         raise ValueError(f"unknown world families {unknown}: choose from {', '.join(FAMILIES)}")
     jobs = [(family, seed + k) for family in families for k in range(count)]
-    records = _run_worlds(jobs, processes, restarts, time_limit_s, say)
+    records, blas_threads = _run_worlds(jobs, processes, restarts, time_limit_s, say)
     report: dict = {"schema": SCHEMA, "machine": machine_facts(), "processes": processes,
+                    # The planning processes' BLAS threads (None: numpy's default).
+                    "blas_threads": blas_threads,
                     "seeds": [seed, seed + count - 1], "restarts": restarts,
                     "time_limit_s": time_limit_s, "families": {}}
     for family in families:
@@ -309,13 +335,20 @@ def _triple(spread: dict, digits: int = 0, suffix: str = "") -> str:
     return " / ".join(f"{spread[k]:.{digits}f}{suffix}" for k in ("median", "p90", "max"))
 
 
+def _blas(report: dict) -> str:
+    """How many BLAS threads the worker processes had, if the report says."""
+    threads = report.get("blas_threads")
+    return f" with {BLAS_THREADS}={threads}" if threads is not None else ""
+
+
 def format_corpus(report: dict) -> str:
     """The per-family tables of a corpus report."""
     first, last = report["seeds"]
     limit = report.get("time_limit_s")
     restarts = "restarts: route, straight" if report.get("restarts", True) else "no restarts"
     lines = [f"Generated-world corpus, seeds {first}-{last}, worlds planned in "
-             f"{report['processes']} process{'es' if report['processes'] > 1 else ''}; "
+             f"{report['processes']} process{'es' if report['processes'] > 1 else ''}"
+             f"{_blas(report)}; "
              "each world's wall time over the seed's cold plan timed just before it; "
              f"{restarts}; plans limited to "
              f"{'the worlds own 120 s' if limit is None else f'{limit:g} s'}"]
