@@ -3,6 +3,8 @@
 import dataclasses
 import math
 import pickle
+import re
+from collections.abc import Mapping
 from pathlib import Path
 
 import pytest
@@ -62,3 +64,34 @@ def test_a_solver_process_plans_with_its_tuning() -> None:
     assert result.success, result.message
     assert result.obstacle_slots.shape[2] == 2
     assert Planner().plan(seed).obstacle_slots.shape[2] == 3
+
+
+def _shown(value: object, nested: bool = False) -> str:
+    """A default as docs/tuning.md's table shows it: option sets without their ``ipopt.``
+    prefix, top-level floats to six digits, floats inside a set or tuple as Python writes
+    them."""
+    if isinstance(value, Mapping):
+        return ", ".join(f"{name.removeprefix('ipopt.')}={_shown(v, True)}"
+                         for name, v in value.items()) or "(none)"
+    if isinstance(value, tuple):
+        return "(" + ", ".join(_shown(v, True) for v in value) + ")"
+    if isinstance(value, float) and not nested:
+        return f"{value:g}"
+    return str(value)
+
+
+def test_the_documented_field_table_is_the_tuning_table() -> None:
+    # docs/tuning.md lists every field with its default and its why, as the code has them:
+    # a default changed in the code and not in the docs (or back) fails here.
+    text = (Path(__file__).resolve().parent.parent / "docs" / "tuning.md").read_text(
+        encoding="utf-8")
+    rows = {}
+    for line in text.split("### The fields", 1)[1].splitlines():
+        row = re.match(r"^\| `([a-z_0-9]+)` \| (.*?) \| (.*) \|$", line)
+        if row:
+            rows[row.group(1)] = (row.group(2), row.group(3))
+    tuning = Tuning()
+    fields = [field.name for field in dataclasses.fields(Tuning)]
+    assert sorted(rows) == sorted(fields)
+    for name in fields:
+        assert rows[name] == (_shown(getattr(tuning, name)), Tuning.why(name)), name
