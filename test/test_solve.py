@@ -755,27 +755,33 @@ def test_a_far_goal_whose_coarse_optimum_is_a_detour_plans_near_its_route_time(
     assert len(route_screens) == 2  # the first screen and the detour's
 
 
-@pytest.mark.slow
 def test_a_far_goal_stops_a_wandering_fine_solve_for_its_next_fallback(
     seed_scenario: Scenario,
 ) -> None:
-    # To (900, -400), before the far NLP's rows were scaled and its first screen floored,
-    # the route's plan failed verification; the resumed straight guess's fine solve then
-    # wandered for the whole 3000-iteration limit before the rescreen's plan verified (3549
-    # iterations). Stopped at fine_cap the same plan came in 2051. The later fixes (and the
-    # stop after a feasible point, which would answer first) are turned off to keep the cap
-    # tested on the case it was made for (so are the multipliers of an acceptable stop,
-    # which its verification rounds were measured with, the guesses to the goal slots and
-    # the later guess that waits unscreened); with them the goal plans in 118. Without the
-    # row scaling MUMPS's stays off, as on a far goal's NLPs when this was measured.
-    tuning = dataclasses.replace(Tuning(), graded_options=UNSCALED_ROWS,
-                                 screen_chord_reach=None, after_feasible=None,
-                                 acceptable_multipliers=True, slot_guess_vehicles=99,
-                                 graded_screen_cap=Tuning().screen_min_cap)
+    # To (900, -400), before the far NLP's rows were scaled and its first screen floored, the
+    # resumed straight guess's fine solve wandered for the whole 3000-iteration limit; stopped
+    # at fine_cap the plan came in 2051 (docs/performance.md, "Far goals"). Whether a solve
+    # wanders that long moves with rounding (it did not with one BLAS thread), so the rule is
+    # tested by a cap every fine solve of this goal reaches far from feasible (its
+    # violation at iteration 2 is 0.11-0.18 on starts nudged 0 to 1e-6 m, with one BLAS
+    # thread or numpy's default): each is stopped there, the next fallback gets its turn,
+    # and the plan answers with the stop rather than running to the iteration limit.
+    tuning = dataclasses.replace(Tuning(), fine_cap=2)
+    scenario = seed_scenario.replace(goal=Circle(900.0, -400.0, seed_scenario.goal.radius))
     seen: list = []
-    _far_plan(seed_scenario, (900.0, -400.0), 2500, seen, tuning)
-    fine = [p.iteration for p in seen if p.is_iteration and p.stage == "fine_solve"]
-    assert max(fine) == tuning.fine_cap  # a fine solve stopped at the cap, then the plan
+    result = Planner(tuning=tuning).plan(scenario, progress=seen.append)
+    solves: list[list] = []
+    for p in seen:
+        if p.is_iteration and p.stage == "fine_solve":
+            if p.iteration == 0:
+                solves.append([])
+            solves[-1].append(p)
+    assert len(solves) >= 2  # stopped, then a fallback
+    for solve in solves:
+        assert solve[-1].iteration == tuning.fine_cap
+        assert solve[-1].infeasibility > tuning.near_feasible
+    assert not result.success and result.status == "Maximum_Iterations_Exceeded"
+    assert result.iterations < 500
 
 
 def test_a_far_goal_whose_fine_solve_wanders_off_a_feasible_point_answers_with_it(
