@@ -51,6 +51,14 @@ def _far_plan(
     return scenario, result
 
 
+def _progress_to(seed_scenario: Scenario, goal: tuple[float, float], tuning: Tuning
+                 ) -> tuple[PlanResult, list]:
+    """The seed field planned to ``goal`` [m] with ``tuning``, and every progress report."""
+    seen: list = []
+    scenario = seed_scenario.replace(goal=Circle(*goal, seed_scenario.goal.radius))
+    return Planner(tuning=tuning).plan(scenario, progress=seen.append), seen
+
+
 def _assert_replay_holds(scenario: Scenario, result: PlanResult) -> None:
     """The re-simulated plan reaches the goal, clear of the obstacles and of each other
     (to 1 mm: the collocation error of a verified plan)."""
@@ -536,10 +544,8 @@ def test_a_far_goals_first_guess_is_screened_whatever_its_cap(
 ) -> None:
     # On a graded mesh a guess waits unscreened only once another converged; a first
     # screen's cap of 0 stops it at once but does not skip it.
-    tuning = dataclasses.replace(Tuning(), first_screen_cap=0)
-    scenario = seed_scenario.replace(goal=Circle(900.0, -400.0, seed_scenario.goal.radius))
-    seen: list = []
-    result = Planner(tuning=tuning).plan(scenario, progress=seen.append)
+    result, seen = _progress_to(seed_scenario, (900.0, -400.0),
+                                dataclasses.replace(Tuning(), first_screen_cap=0))
     assert result.success, result.message
     assert any(p.stage == "coarse_screening" and p.is_iteration for p in seen)
 
@@ -767,9 +773,7 @@ def test_a_far_goal_stops_a_wandering_fine_solve_for_its_next_fallback(
     # thread or numpy's default): each is stopped there, the next fallback gets its turn,
     # and the plan answers with the stop rather than running to the iteration limit.
     tuning = dataclasses.replace(Tuning(), fine_cap=2)
-    scenario = seed_scenario.replace(goal=Circle(900.0, -400.0, seed_scenario.goal.radius))
-    seen: list = []
-    result = Planner(tuning=tuning).plan(scenario, progress=seen.append)
+    result, seen = _progress_to(seed_scenario, (900.0, -400.0), tuning)
     solves: list[list] = []
     for p in seen:
         if p.is_iteration and p.stage == "fine_solve":
