@@ -6,7 +6,6 @@ import pickle
 import threading
 import time
 from pathlib import Path
-from types import MappingProxyType
 
 import numpy as np
 import pytest
@@ -22,14 +21,6 @@ from collocation_planner.transcriptions.hermite_simpson.transcription import (
     WorldParameters,
     problem_shape,
 )
-
-#: A far goal's NLP options without its row scaling, for the rules measured before that
-#: scaling: ``graded_options`` less ``nlp_scaling_max_gradient`` (MUMPS's scaling stays off on
-#: these 2-rover NLPs: ``graded_few_vehicles_options``).
-UNSCALED_ROWS = MappingProxyType({
-    name: value for name, value in Tuning().graded_options.items()
-    if name != "ipopt.nlp_scaling_max_gradient"
-})
 
 
 def _far_plan(
@@ -550,6 +541,23 @@ def test_a_far_goals_first_guess_is_screened_whatever_its_cap(
     assert any(p.stage == "coarse_screening" and p.is_iteration for p in seen)
 
 
+def test_the_screening_cap_rule_by_stage_and_mesh() -> None:
+    # A first screen gets first_screen_cap whatever its value and mesh; only a later guess
+    # on a graded mesh with a fallback to resume it can wait unscreened (None).
+    from collocation_planner.solve.screening import _screen_cap
+
+    tuning = dataclasses.replace(Tuning(), first_screen_cap=0)
+    for graded in (False, True):
+        assert _screen_cap(tuning, None, graded, resumable=True) == 0
+    assert _screen_cap(tuning, 10, True, resumable=True) is None  # graded_screen_cap 0
+    assert _screen_cap(tuning, 10, True, resumable=False) == tuning.screen_min_cap
+    assert _screen_cap(tuning, 10, False, resumable=True) == tuning.screen_min_cap
+    assert _screen_cap(tuning, 100, False, resumable=True) == int(
+        tuning.screen_cap_factor * 100)
+    later = dataclasses.replace(tuning, graded_screen_cap=25)
+    assert _screen_cap(later, 10, True, resumable=True) == 25
+
+
 def test_a_far_goals_second_guess_is_screened_for_the_minimum_cap_only(
     seed_scenario: Scenario,
 ) -> None:
@@ -785,7 +793,8 @@ def test_a_far_goal_stops_a_wandering_fine_solve_for_its_next_fallback(
         assert solve[-1].iteration == tuning.fine_cap
         assert solve[-1].infeasibility > tuning.near_feasible
     assert not result.success and result.status == "Maximum_Iterations_Exceeded"
-    assert result.iterations < 500
+    # Stopped by the caps, not by the scenario's own iteration limit.
+    assert result.iterations < seed_scenario.solver.max_iterations
 
 
 def test_a_far_goal_whose_fine_solve_wanders_off_a_feasible_point_answers_with_it(
@@ -798,10 +807,10 @@ def test_a_far_goal_whose_fine_solve_wanders_off_a_feasible_point_answers_with_i
     # that fine solve converges in 73, so the scaling is turned off here to keep the rule
     # tested, and so is the chord floor of the first screen (with it the route's coarse
     # optimum is another one); an acceptable stop's multipliers are kept, as when measured
-    # (and MUMPS's scaling stays off, as on far goals' NLPs).
+    # (MUMPS's scaling stays off on these 2-rover NLPs: graded_few_vehicles_options).
     from collocation_planner.transcriptions.mesh import route_time
 
-    tuning = dataclasses.replace(Tuning(), graded_options=UNSCALED_ROWS,
+    tuning = dataclasses.replace(Tuning(), graded_options={},
                                  screen_chord_reach=None, acceptable_multipliers=True)
     seen: list = []
     scenario, result = _far_plan(seed_scenario, (350.0, 350.0), 700, seen, tuning)

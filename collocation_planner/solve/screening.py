@@ -177,7 +177,7 @@ def _screened(
 ) -> list[tuple[float, str, Solution]]:
     """Every guess solved on the ``coarse`` NLP, capped (:func:`_screen_cap`): (cost, label,
     solution) of those that converged. On a graded mesh the guesses stopped
-    at the cap, or left waiting unscreened (:func:`_screen_cap` 0), are appended to
+    at the cap, or left waiting unscreened (:func:`_screen_cap` None), are appended to
     ``stopped``. ``proximal_weight``: the tie-break's weight in
     these solves [1/rad^2] if the NLP has one (default: the NLP's own)."""
     screened: list[tuple[float, str, Solution]] = []
@@ -191,7 +191,7 @@ def _screened(
         z0 = guess_point(coarse_scenario, coarse, guess)
         world = initial_world(coarse_scenario, coarse, z0)
         cap = _screen_cap(tuning, fastest, graded, resumable=stopped is not None)
-        if graded and fastest is not None and cap == 0 and stopped is not None:
+        if cap is None:
             # Another guess converged: this one waits, unscreened, for the fallback.
             stopped.append((guess.label, z0, world, None))
             continue
@@ -217,16 +217,20 @@ def _screened(
     return screened
 
 
-def _screen_cap(tuning: Tuning, fastest: int | None, graded: bool, resumable: bool) -> int:
+def _screen_cap(tuning: Tuning, fastest: int | None, graded: bool,
+                resumable: bool) -> int | None:
     """The coarse iterations a guess gets while far from feasible: ``first_screen_cap``
     before any converged (``fastest`` None); once one converged in ``fastest``, on an even
     mesh as many, at least ``screen_min_cap``; on a graded mesh ``graded_screen_cap`` where a
-    stopped guess can be resumed (0: it is not screened), else ``screen_min_cap``."""
+    stopped guess can be resumed (None if that is 0: the guess waits unscreened), else
+    ``screen_min_cap``."""
     if fastest is None:
         return tuning.first_screen_cap
     if not graded:
         return max(tuning.screen_min_cap, int(tuning.screen_cap_factor * fastest))
-    return tuning.graded_screen_cap if resumable else tuning.screen_min_cap
+    if not resumable:
+        return tuning.screen_min_cap
+    return tuning.graded_screen_cap or None
 
 
 def _is_detour(scenario: Scenario, solution: Solution, tuning: Tuning) -> bool:
