@@ -500,19 +500,21 @@ def test_the_rescreen_mesh_of_a_far_goal_keeps_its_tighter_bound(
     assert tuple(mesh) != mesh_fractions(scenario, 17)  # a different shape, a new screen
 
 
-def test_a_first_screen_stopped_at_its_cap_plans_from_the_raw_guess(
-    seed_scenario: Scenario,
+@pytest.mark.parametrize("stop", [{"first_screen_cap": 3}, {"screen_stall": 1}],
+                         ids=["at_its_cap", "on_a_stall"])
+def test_a_first_screen_stopped_far_from_feasible_plans_from_the_raw_guess(
+    seed_scenario: Scenario, stop: dict,
 ) -> None:
     # A first screen that never converges (training fleet 38's ran 2003 coarse iterations)
-    # is stopped at first_screen_cap while far from feasible; the guess then starts the
-    # fine solve raw and the plan is verified as any other.
-    tuning = dataclasses.replace(Tuning(), first_screen_cap=3)
+    # is stopped while far from feasible, at first_screen_cap or once its violation stops
+    # halving for screen_stall iterations; the guess then starts the fine solve raw, which
+    # no stall stops, and the plan is verified as any other.
+    tuning = dataclasses.replace(Tuning(), **stop)
     seen: list = []
     result = Planner(tuning=tuning).plan(seed_scenario, progress=seen.append)
     assert result.success, result.message
     coarse = [p for p in seen if p.stage == "coarse_screening" and p.is_iteration]
-    assert coarse
-    assert all(p.infeasibility <= tuning.near_feasible for p in coarse if p.iteration > 3)
+    assert coarse and coarse[-1].infeasibility > tuning.near_feasible
     assert any(p.stage == "fine_solve" and p.is_iteration for p in seen)
 
     # The fine solve starts where it does without a screen (a coarse mesh no coarser than
@@ -539,6 +541,35 @@ def test_a_far_goals_first_guess_is_screened_whatever_its_cap(
                                 dataclasses.replace(Tuning(), first_screen_cap=0))
     assert result.success, result.message
     assert any(p.stage == "coarse_screening" and p.is_iteration for p in seen)
+
+
+def test_a_solves_headway_stalls_only_while_far_from_feasible() -> None:
+    # The stall rule by itself: a violation that keeps halving, or that stays low, is never
+    # stalled; one that hovers far from feasible is, after exactly the window; every new
+    # solve (iteration 0) starts afresh.
+    from collocation_planner.solve.session import Headway
+
+    near = Tuning().near_feasible
+
+    def stalled_at(violations: list[float], window: int) -> int | None:
+        headway = Headway()
+        for iteration, violation in enumerate(violations):
+            headway.update(iteration, violation)
+            if headway.stalled(iteration, window, near):
+                return iteration
+        return None
+
+    halving = [3.0 * 0.45 ** k for k in range(40)]
+    assert stalled_at(halving, 2) is None
+    hovering = [3.0, 1.0, 0.45] + [0.3 + 0.2 * (k % 2) for k in range(50)]
+    assert stalled_at(hovering, 10) == 2 + 10  # 0.45 was the last halving (below 1.0 / 2)
+    assert stalled_at([3.0, 1e-3] + [5e-3] * 50, 10) is None  # near feasible: runs on
+    headway = Headway()
+    for iteration, violation in enumerate(hovering):
+        headway.update(iteration, violation)
+    headway.update(0, 0.5)
+    assert not headway.stalled(10, 11, near)
+    assert headway.stalled(11, 11, near)
 
 
 def test_the_screening_cap_rule_by_stage_and_mesh() -> None:

@@ -166,6 +166,12 @@ class Tuning:
              "the fine mesh: twice the longest converged screen of the training corpus (371, "
              "fleet 15); fleet 38's screen ran to 2003 without converging (docs/tuning.md, "
              "'MUMPS's scaling').")
+    screen_stall: int | None = _why(
+        320, "A screen whose largest violation has not halved in this many iterations, while "
+             "far from feasible, is stopped as at a cap: twice the longest such stall of a "
+             "converged screen in the training corpus (160, moving 33); fleet 38's stalled at "
+             "0.3-0.6 from iteration 85 to its 750 cap (None: never; docs/tuning.md, 'A "
+             "screen that stalls').")
     screen_min_cap: int = _why(
         40, "A later guess is stopped after at least this many coarse iterations while far "
             "from feasible once one has converged; on a graded mesh without a fallback to "

@@ -507,10 +507,11 @@ class Planner:
             session.stop_reason = "timeout"
             return True
         near_feasible = session.tuning.near_feasible
-        if (
-            session.solve_cap is not None
-            and iteration >= session.solve_cap
-            and infeasibility > near_feasible
+        session.headway.update(iteration, infeasibility)
+        if infeasibility > near_feasible and (
+            (session.solve_cap is not None and iteration >= session.solve_cap)
+            or (session.stall_window is not None
+                and session.headway.stalled(iteration, session.stall_window, near_feasible))
         ):
             session.capped = True
             return True

@@ -5,9 +5,10 @@ takes at a fraction of the cost, the coarse optimum (with its multipliers) is a 
 start for the fine mesh than the raw guess, and candidates whose coarse cost is clearly
 worse than the best are dropped. Once one guess has converged, a later one that is still
 far from feasible after as many iterations is stopped: it has a converged candidate to fall
-back on. On a far goal's graded mesh a later guess gets the tuning's ``graded_screen_cap``
-iterations only (none: it waits unscreened), and the planner resumes such a stopped guess
-(:func:`resumed`) if every candidate's plan fails the simulation.
+back on; a screen whose violation stops halving for the tuning's ``screen_stall`` iterations
+is stopped as well. On a far goal's graded mesh a later guess gets the tuning's
+``graded_screen_cap`` iterations only (none: it waits unscreened), and the planner resumes
+such a stopped guess (:func:`resumed`) if every candidate's plan fails the simulation.
 """
 
 from __future__ import annotations
@@ -195,7 +196,7 @@ def _screened(
             # Another guess converged: this one waits, unscreened, for the fallback.
             stopped.append((guess.label, z0, world, None))
             continue
-        session.solve_cap = cap
+        session.solve_cap, session.stall_window = cap, tuning.screen_stall
         before = session.iterations
         try:
             with coarse.weighted(proximal_weight):
@@ -204,8 +205,9 @@ def _screened(
                     stage="coarse_screening",
                 )
         finally:
-            # A capped solve ends as Maximum_Iterations_Exceeded: it is simply not kept.
-            session.solve_cap, session.capped = None, False
+            # A capped (or stalled) solve ends as Maximum_Iterations_Exceeded: it is simply
+            # not kept.
+            session.solve_cap, session.stall_window, session.capped = None, None, False
         if (stopped is not None and graded and solution.status not in CONVERGED
                 and not session.stop_reason):
             stopped.append((guess.label, solution.decision, solution.world,

@@ -12,7 +12,7 @@ import math
 import threading
 import time
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -25,7 +25,7 @@ from collocation_planner.transcriptions.layout import WorldParameters
 from collocation_planner.transcriptions.trajectory import VehiclePlan
 
 __all__ = [
-    "CONVERGED", "FEASIBLE_POINT_KEPT", "Session", "Solution", "solve_once",
+    "CONVERGED", "FEASIBLE_POINT_KEPT", "Headway", "Session", "Solution", "solve_once",
     "vehicle_plans",
 ]
 
@@ -38,6 +38,30 @@ FEASIBLE_POINT_KEPT = "Feasible_Point_Kept"
 
 #: Statuses that mean a usable solution: Ipopt's two for an optimum, and a kept feasible point.
 CONVERGED = ("Solve_Succeeded", "Solved_To_Acceptable_Level", FEASIBLE_POINT_KEPT)
+
+
+@dataclass
+class Headway:
+    """A solve's way toward feasibility: the largest violation at its last halving.
+
+    Attributes:
+        level: the violation [m, rad, m^2] when it last fell below half the level before
+            (at the solve's first iterate: that iterate's).
+        at: the iteration it did so.
+    """
+
+    level: float = math.inf
+    at: int = 0
+
+    def update(self, iteration: int, violation: float) -> None:
+        """Take iterate ``iteration`` of the solve (0: a new solve) with its ``violation``."""
+        if iteration == 0 or violation < 0.5 * self.level:
+            self.level, self.at = violation, iteration
+
+    def stalled(self, iteration: int, window: int, near_feasible: float) -> bool:
+        """Whether the violation has not halved for ``window`` iterations up to ``iteration``
+        while its level stays above ``near_feasible`` [m, rad, m^2]."""
+        return iteration - self.at >= window and self.level > near_feasible
 
 
 @dataclass
@@ -57,6 +81,9 @@ class Session:
         build_time: time spent building NLPs during the plan [s].
         solve_cap: iteration cap of the current screening or warm solve (None: only
             ``max_iterations``); ``capped`` says whether the hook stopped a solve there.
+        stall_window: a solve whose violation has not halved in this many iterations while
+            far from feasible is stopped as at the cap (None: never; see ``headway``).
+        headway: the current solve's way toward feasibility (:class:`Headway`).
         after_feasible: a solve infeasible again this many iterations after its first
             feasible iterate (within the tuning's ``feasible``, at ``feasible_at``) is
             stopped and ends at its cheapest feasible iterate (None: never).
@@ -76,6 +103,8 @@ class Session:
     build_time: float = 0.0
     solve_cap: int | None = None
     capped: bool = False
+    stall_window: int | None = None
+    headway: Headway = field(default_factory=Headway)
     after_feasible: int | None = None
     feasible_at: int | None = None
     warm: bool = False
