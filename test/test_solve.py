@@ -660,6 +660,57 @@ def test_a_far_goals_later_guesses_wait_unscreened_and_resume_from_their_guess_p
     assert session.iterations > before  # solved only now, from its guess point
 
 
+@pytest.mark.parametrize("goal", [None, (900.0, -400.0)], ids=["even_mesh", "far_goal"])
+def test_a_plan_that_starts_again_reuses_its_screens(
+    goal: tuple[float, float] | None, seed_scenario: Scenario,
+) -> None:
+    # A plan that starts again (other watched pairs, then every pair: training fleets 15,
+    # 62, 66 screened the same guesses two or three times) gets the screens it made: the
+    # same fine starts and stopped guesses, no Ipopt iteration. A new plan screens afresh;
+    # a screen cut short by a timeout is not kept.
+    from collocation_planner.solve.planner import row_scaled
+    from collocation_planner.solve.screening import candidates
+    from collocation_planner.solve.session import Session
+
+    planner = Planner()
+    tuning = planner.tuning
+    scenario = (seed_scenario if goal is None else seed_scenario.replace(
+        goal=Circle(*goal, seed_scenario.goal.radius)))
+    fine = planner.transcription(planner.shape_for(scenario), scenario.solver.tolerance,
+                                 row_scaled(scenario, tuning))[0]
+
+    def screen(session: Session) -> tuple[list, list]:
+        stopped: list = []
+        planner._session = session  # the iteration hook's (deadline, caps) as in plan()
+        try:
+            return candidates(session, scenario, fine, planner.screening_nlp, stopped), stopped
+        finally:
+            planner._session = None
+
+    def new_session(deadline: float = math.inf) -> Session:
+        return Session(started=time.perf_counter(), deadline=deadline, max_iterations=3000,
+                       cancel=None, progress=None, tuning=tuning)
+
+    session = new_session()
+    first, first_stopped = screen(session)
+    solved = session.iterations
+    assert first and solved > 0
+    again, again_stopped = screen(session)
+    assert session.iterations == solved
+    assert [label for label, _, _ in again] == [label for label, _, _ in first]
+    for (_, z_again, _), (_, z_first, _) in zip(again, first, strict=True):
+        np.testing.assert_array_equal(z_again, z_first)
+    assert [entry[0] for entry in again_stopped] == [entry[0] for entry in first_stopped]
+    assert bool(first_stopped) == (goal is not None)  # the far goal's later guess waits
+
+    fresh = new_session()
+    screen(fresh)
+    assert fresh.iterations > 0
+    late = new_session(deadline=time.perf_counter())
+    screen(late)
+    assert late.stop_reason == "timeout" and not late.screens
+
+
 def _solution(status: str, verified: bool = False):
     """A stand-in Solution with only what the planner's fallback rules read."""
     from collocation_planner.solve.session import Solution

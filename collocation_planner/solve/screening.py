@@ -180,7 +180,18 @@ def _screened(
     solution) of those that converged. On a graded mesh the guesses stopped
     at the cap, or left waiting unscreened (:func:`_screen_cap` None), are appended to
     ``stopped``. ``proximal_weight``: the tie-break's weight in
-    these solves [1/rad^2] if the NLP has one (default: the NLP's own)."""
+    these solves [1/rad^2] if the NLP has one (default: the NLP's own).
+
+    A screen this plan already made (the same guesses on the same coarse NLP: the plan
+    starts again watching other pairs, or every pair) is not solved again: its outcome is
+    the same, and the session keeps it (:attr:`.session.Session.screens`)."""
+    key = (id(coarse), coarse.shape, proximal_weight, fallback, far_goal, stopped is not None)
+    if key in session.screens:
+        kept, waiting = session.screens[key]
+        if stopped is not None:
+            stopped.extend(waiting)
+        return list(kept)
+    first_stopped = len(stopped) if stopped is not None else 0
     screened: list[tuple[float, str, Solution]] = []
     fastest: int | None = None
     tuning = session.tuning
@@ -216,6 +227,9 @@ def _screened(
             used = session.iterations - before
             fastest = used if fastest is None else min(fastest, used)
             screened.append((solution.objective, guess.label, solution))
+    if not session.stop_reason:  # a screen cut short by a timeout or cancel is not kept
+        session.screens[key] = (list(screened),
+                                list(stopped[first_stopped:]) if stopped is not None else [])
     return screened
 
 

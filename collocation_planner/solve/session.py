@@ -89,6 +89,10 @@ class Session:
             stopped and ends at its cheapest feasible iterate (None: never).
         tuning: the plan's :class:`~.tuning.Tuning`, which every stage reads its caps,
             margins and thresholds from.
+        screens: the coarse screens this plan has made, by their inputs (the coarse NLP,
+            the tie-break weight, which guesses): their converged (cost, label, solution)
+            and the guesses they stopped; a plan that starts again (other watched pairs)
+            reuses them instead of solving the same NLPs from the same points again.
     """
 
     started: float
@@ -109,6 +113,7 @@ class Session:
     feasible_at: int | None = None
     warm: bool = False
     tuning: Tuning = DEFAULT_TUNING
+    screens: dict = field(default_factory=dict)
 
     def report(self, iteration: int, objective: float, infeasibility: float) -> None:
         """Hand one :class:`Progress` to the callback; a failing callback is logged, since a
