@@ -395,10 +395,12 @@ def test_a_plan_the_watched_pairs_cannot_verify_watches_the_rows_it_came_near(
         assert set(missing) < set(result.watched_pairs)
         assert result.initial_guess == "prioritised"  # its own candidate, not a user's start
     else:
-        # Two cold plans, each screened on the coarse mesh first: the watched one, then this.
+        # Two cold plans, the watched one, then this: the second takes the first's coarse
+        # screen (the same guess on the same coarse NLP) instead of solving it again.
         entered = [b for a, b in zip(["start"] + stages, stages) if a != b]
         assert result.watched_pairs == ()
-        assert entered.count("coarse_screening") == 2, entered
+        assert entered.count("route_search") == 2, entered
+        assert entered.count("coarse_screening") == 1, entered
 
 
 def test_a_large_fleet_with_no_route_fails_as_no_route():
