@@ -132,7 +132,10 @@ def test_the_corpus_benchmark_records_a_world_against_the_seed() -> None:
     assert record["vehicles"] == scenario.vehicle_count
     assert record["seed_plan"]["verified"] and record["cold"]["verified"]
     assert record["nudged"]["verified"]
-    assert record["wall_over_seed"] > 0.0
+    # The ratio is to the median of three seed plans timed around the world's.
+    samples = record["seed_plan"]["wall_samples_s"]
+    assert len(samples) == 3 and record["seed_plan"]["wall_s"] == sorted(samples)[1]
+    assert record["wall_over_seed"] == pytest.approx(record["cold"]["wall_s"] / sorted(samples)[1])
     # The nudge keeps the optimum: the perturbation probe's own verdict.
     assert record["nudged_same_answer"]
     summary = summarise([record])

@@ -3,9 +3,10 @@
 Worlds ``seed`` .. ``seed + count - 1`` of each family
 (:mod:`collocation_planner.bench.worlds`) are planned, one world at a time, each by a fresh
 :class:`~collocation_planner.solve.planner.Planner` (no on-disk NLP cache, so every cold plan
-builds). Each world's cold plan is timed right after
-a cold plan of the seed scenario in the same process, so that its wall time is a ratio to the
-seed's under the same load. Per world it then records:
+builds). Each world's cold plan is timed between cold plans of the seed scenario in the same
+process (one before it, one right after it, one after the world's other plans), so that its
+wall time is a ratio to the seed's under the same load: to the median of the three, since one
+seed plan of 0.3 s swings by half with the other worker's load. Per world it then records:
 
 * an independent replay: the plan's steering integrated again
   (:func:`~collocation_planner.simulation.replay.simulate_plan`) and checked against the goal, the
@@ -133,6 +134,7 @@ def world_record(family: str, seed: int, restarts: bool = True,
     seed_scenario = _seed()
     _, seed_result, seed_wall = _cold(seed_scenario)
     planner, result, wall = _cold(scenario)
+    seed_walls = [seed_wall, _cold(seed_scenario)[2]]
     record = {
         "family": family,
         "seed": seed,
@@ -141,9 +143,7 @@ def world_record(family: str, seed: int, restarts: bool = True,
         "obstacles": len(scenario.obstacles),
         "moving_obstacles": sum(o.moving for o in scenario.obstacles),
         "goal_distance_m": round(math.hypot(scenario.goal.x, scenario.goal.y), 1),
-        "seed_plan": _record(seed_result, seed_scenario, seed_wall),
         "cold": _record(result, scenario, wall),
-        "wall_over_seed": wall / seed_wall,
         "restarts": {},
     }
     if restarts:
@@ -153,6 +153,11 @@ def world_record(family: str, seed: int, restarts: bool = True,
             record["restarts"][guess] = _record(planner.plan(forced), forced)
     probe = nudged(scenario, seed)
     record["nudged"] = _record(Planner(cache=NlpCache(None)).plan(probe), probe)
+    seed_walls.append(_cold(seed_scenario)[2])
+    typical = float(np.median(seed_walls))
+    record["seed_plan"] = {**_record(seed_result, seed_scenario, typical),
+                           "wall_samples_s": seed_walls}
+    record["wall_over_seed"] = wall / typical
     record.update(_comparisons(record))
     return record
 
