@@ -509,12 +509,26 @@ def test_a_first_screen_stopped_far_from_feasible_plans_from_the_raw_guess(
     # is stopped while far from feasible, at first_screen_cap or once its violation stops
     # halving for screen_stall iterations; the guess then starts the fine solve raw, which
     # no stall stops, and the plan is verified as any other.
+    from collocation_planner.solve.session import Headway
+
     tuning = dataclasses.replace(Tuning(), **stop)
+    near = tuning.near_feasible
     seen: list = []
     result = Planner(tuning=tuning).plan(seed_scenario, progress=seen.append)
     assert result.success, result.message
     coarse = [p for p in seen if p.stage == "coarse_screening" and p.is_iteration]
-    assert coarse and coarse[-1].infeasibility > tuning.near_feasible
+    assert coarse and coarse[-1].infeasibility > near
+    # Stopped at the first iterate its rule names, not later (and not earlier).
+    if "first_screen_cap" in stop:
+        assert coarse[-1].iteration == tuning.first_screen_cap
+        assert all(p.infeasibility <= near for p in coarse if p.iteration > 3)
+    else:
+        headway, stalls = Headway(), []
+        for p in coarse:
+            headway.update(p.iteration, p.infeasibility)
+            stalls.append(p.infeasibility > near
+                          and headway.stalled(p.iteration, tuning.screen_stall, near))
+        assert stalls.index(True) == len(coarse) - 1
     assert any(p.stage == "fine_solve" and p.is_iteration for p in seen)
 
     # The fine solve starts where it does without a screen (a coarse mesh no coarser than

@@ -185,7 +185,7 @@ def _screened(
     A screen this plan already made (the same guesses on the same coarse NLP: the plan
     starts again watching other pairs, or every pair) is not solved again: its outcome is
     the same, and the session keeps it (:attr:`.session.Session.screens`)."""
-    key = (id(coarse), coarse.shape, proximal_weight, fallback, far_goal, stopped is not None)
+    key = (coarse, proximal_weight, fallback, far_goal, stopped is not None)
     if key in session.screens:
         kept, waiting = session.screens[key]
         if stopped is not None:

@@ -113,7 +113,7 @@ class Session:
     feasible_at: int | None = None
     warm: bool = False
     tuning: Tuning = DEFAULT_TUNING
-    screens: dict = field(default_factory=dict)
+    screens: dict[tuple, tuple[list, list]] = field(default_factory=dict)
 
     def report(self, iteration: int, objective: float, infeasibility: float) -> None:
         """Hand one :class:`Progress` to the callback; a failing callback is logged, since a
