@@ -1086,3 +1086,39 @@ def test_verification_gives_up_on_margins_that_leave_the_fleet_no_room_in_its_go
     assert not leaves_no_room(lone, (0.0, 0.0, 2 * radius))  # a 1 mm goal still holds one
     released = seed_scenario.replace(separation_release_radius=1.0)
     assert not leaves_no_room(released, (0.0, 0.0, 2 * radius))  # the pair may share it
+
+
+def test_a_verification_margin_is_scaled_by_the_share_its_last_step_gave_back() -> None:
+    """The margin rule called directly: a replay whose dip rises by a fixed share of each
+    margin step (a fleet's pair passing between its separation rows) is closed in two steps,
+    where adding the bare shortfall takes more rounds than verification has."""
+    from collocation_planner.solve.verification import margin_response, margin_step
+
+    tuning = Tuning()
+    buffer, floor = tuning.margin_buffer, tuning.margin_response_floor
+    assert 0.0 < floor < 1.0
+    # No step yet, or a shortfall that did not fall (another pair is now the closest): the
+    # bare shortfall.
+    assert margin_step(0.017, 0.0, 0.0, tuning) == pytest.approx(0.017 + buffer)
+    assert margin_response(0.004, 0.003, 0.0035) is None
+    assert margin_step(0.004, 0.003, 0.0035, tuning) == pytest.approx(0.004 + buffer)
+    # A step that gave back more than itself is not taken to shrink the next one; one that
+    # gave back almost nothing is not taken at its word.
+    assert margin_step(0.001, 0.010, 0.005, tuning) == pytest.approx(0.001 + buffer)
+    assert margin_step(0.0099, 0.010, 0.0105, tuning) == pytest.approx(0.0099 / floor + buffer)
+
+    def rounds(share: float, rule: Tuning) -> int:
+        dip_at_zero, margin, last_gap, last_step = -0.017, 0.0, 0.0, 0.0
+        for count in range(1, 50):
+            gap = -(dip_at_zero + share * margin)
+            if gap <= 0.0:
+                return count - 1
+            step = margin_step(gap, last_gap, last_step, rule)
+            last_gap, last_step, margin = gap, step, margin + step
+        raise AssertionError("never closed")
+
+    bare = dataclasses.replace(tuning, margin_response_floor=1.0)
+    for share in (floor, 0.4, 0.6, 0.65, 0.8, 1.0):
+        assert rounds(share, tuning) <= 2, share
+    assert rounds(0.65, bare) >= tuning.verify_rounds  # 66's rate: the rounds ran out
+    assert rounds(1.0, bare) == 1

@@ -304,6 +304,11 @@ class Tuning:
     margin_buffer: float = _why(
         5e-4, "Added to each measured shortfall [m] when a verification round tightens a "
               "margin.")
+    margin_response_floor: float = _why(
+        0.25, "Least share of a margin's last step a replay is taken to have given back: a "
+              "round adds the shortfall over the share measured, clipped to [this, 1] (1: the "
+              "bare shortfall); about half the least share measured on the training corpus "
+              "(0.45; docs/tuning.md, 'Margins by their measured effect').")
     acceptable_multipliers: bool = _why(
         False, "Whether a verification round re-solves from the multipliers of a solve that "
                "stopped at Ipopt's acceptable level: unsettled, they led training world "

@@ -16,6 +16,7 @@ import numpy as np
 
 from collocation_planner.problem.packing import goal_packing_error
 from collocation_planner.problem.scenario import Scenario
+from collocation_planner.problem.tuning import DEFAULT_TUNING, Tuning
 from collocation_planner.simulation.replay import (
     GOAL_TOLERANCE,
     PlanChecks,
@@ -34,13 +35,14 @@ from collocation_planner.transcriptions.base import CollocationTranscription
 from collocation_planner.transcriptions.trajectory import VehiclePlan
 
 __all__ = [
-    "VerifiedChecks", "describe_checks", "leaves_no_room", "solve_verified",
-    "unwatched_pair_gap",
+    "VerifiedChecks", "describe_checks", "leaves_no_room", "margin_response", "margin_step",
+    "solve_verified", "unwatched_pair_gap",
 ]
 
 # The clearance target (stricter than the 1e-3 m users check against, so that a plan that
-# passes here passes there), the rounds and the buffer added to each shortfall are
-# :class:`.tuning.Tuning`'s ``clearance_target``, ``verify_rounds`` and ``margin_buffer``.
+# passes here passes there), the rounds, the buffer added to each shortfall and the least
+# response a margin is scaled by are :class:`.tuning.Tuning`'s ``clearance_target``,
+# ``verify_rounds``, ``margin_buffer`` and ``margin_response_floor``.
 
 
 @dataclass(frozen=True)
@@ -104,10 +106,12 @@ def solve_verified(
     is False (a large fleet, :mod:`.continuation`, whose re-solves stall on them)."""
     obstacle_extra, separation_extra, goal_shrink = margins
     tuning = session.tuning
-    target, buffer = tuning.clearance_target, tuning.margin_buffer
+    target = tuning.clearance_target
     z = z0
     active, _ = assign(scenario, transcription, z, None)
     solution: Solution | None = None
+    # Each margin's last shortfall [m] and the step [m] added for it (0: none).
+    last_gaps, last_steps = (0.0, 0.0, 0.0), (0.0, 0.0, 0.0)
     for round_ in range(tuning.verify_rounds):
         used = (obstacle_extra, separation_extra, goal_shrink)
         world = world_parameters(scenario, active, used)
@@ -143,18 +147,22 @@ def solve_verified(
             solution.note = (f"vehicles {unwatched[0]} and {unwatched[1]} come "
                              f"{unwatched[2]:.3f} m apart where the NLP does not watch them")
             return solution
-        clearance_gap = target - checks.min_obstacle_clearance_inflated
-        separation_gap = (scenario.min_separation + target) - checks.min_separation
-        goal_gap = checks.final_goal_distance - scenario.goal.radius - GOAL_TOLERANCE
-        if clearance_gap <= 0 and separation_gap <= 0 and goal_gap <= 0 and not active_changed:
+        gaps = (
+            target - checks.min_obstacle_clearance_inflated,
+            (scenario.min_separation + target) - checks.min_separation,
+            checks.final_goal_distance - scenario.goal.radius - GOAL_TOLERANCE,
+        )
+        if all(gap <= 0 for gap in gaps) and not active_changed:
             solution.verified = True
             return solution
-        if clearance_gap > 0:
-            obstacle_extra += clearance_gap + buffer
-        if separation_gap > 0:
-            separation_extra += separation_gap + buffer
-        if goal_gap > 0:
-            goal_shrink += goal_gap + buffer
+        steps = tuple(
+            margin_step(gap, last_gap, last_step, tuning) if gap > 0 else 0.0
+            for gap, last_gap, last_step in zip(gaps, last_gaps, last_steps)
+        )
+        last_gaps, last_steps = gaps, steps
+        obstacle_extra += steps[0]
+        separation_extra += steps[1]
+        goal_shrink += steps[2]
         if leaves_no_room(scenario, (obstacle_extra, separation_extra, goal_shrink)):
             # A replay this far off its plan is not closed by margins, and the next NLP
             # would be infeasible: move on to the next candidate instead of solving it.
@@ -171,6 +179,33 @@ def solve_verified(
         f"{tuning.verify_rounds} tightened solves: " + describe_checks(scenario, solution)
     )
     return solution
+
+
+def margin_response(shortfall: float, last_shortfall: float, last_step: float) -> float | None:
+    """How much of a margin's last ``last_step`` [m] the replay gave back: the fall of the
+    shortfall [m] from ``last_shortfall`` to ``shortfall`` per metre of margin; None without
+    a step, or where the shortfall did not fall (another pair or obstacle may now be the
+    closest, so the ratio says nothing about this one)."""
+    if last_step <= 0.0 or last_shortfall <= 0.0 or shortfall >= last_shortfall:
+        return None
+    return (last_shortfall - shortfall) / last_step
+
+
+def margin_step(shortfall: float, last_shortfall: float, last_step: float,
+                tuning: Tuning = DEFAULT_TUNING) -> float:
+    """The margin [m] a verification round adds for a replay ``shortfall`` [m] > 0: the
+    shortfall over the response the last step measured (:func:`margin_response`, clipped to
+    [``margin_response_floor``, 1]; 1 without one), plus ``margin_buffer``.
+
+    Where a fleet's pair passes between its separation rows, the NLP meets a wider margin
+    partly by moving the pass along the interval rather than apart, so the dip between the
+    rows rises by only a share of each step; adding the bare shortfall then closes it by that
+    share a round, and the rounds can run out a fraction of a millimetre short."""
+    response = margin_response(shortfall, last_shortfall, last_step)
+    if response is None:
+        response = 1.0
+    response = min(1.0, max(tuning.margin_response_floor, response))
+    return shortfall / response + tuning.margin_buffer
 
 
 def leaves_no_room(scenario: Scenario, margins: tuple[float, float, float]) -> bool:
