@@ -355,22 +355,24 @@ def test_a_large_fleet_watches_only_the_pairs_that_come_near(eight):
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("rows_near", [True, False])
+@pytest.mark.parametrize(("rows_near", "warm_cap"), [(True, None), (True, 1), (False, None)])
 def test_a_plan_the_watched_pairs_cannot_verify_watches_the_rows_it_came_near(
-    monkeypatch, rows_near,
+    monkeypatch, rows_near, warm_cap,
 ):
     # An NLP that misses the rows of the three pairs the guess brings nearest lets them
     # overlap. The replay, which checks every pair, rejects that plan; no margin can mend a
     # missing row, so the planner solves it again from where it ended, also watching the
     # rows its own paths come near (13 vehicles at N = 33; from there, or cold if that does
-    # not verify). Should that add no row, it plans again with every row.
+    # not verify). Should that add no row, it plans again with every row. That restart is
+    # not a warm replan: a warm cap of one iteration does not send it to a cold plan.
     from collocation_planner.guesses import pair_watch
     from collocation_planner.solve import planner as planner_module
 
     sixteen = load_scenario(CONFIG / "fleet16_scenario.yaml")
     thirteen = sixteen.replace(vehicle_names=sixteen.vehicle_names[:13],
                                starts=sixteen.starts[:13], nodes=33)
-    planner = Planner(cache=NlpCache(None))
+    tuning = TUNING if warm_cap is None else dataclasses.replace(TUNING, warm_cap=warm_cap)
+    planner = Planner(cache=NlpCache(None), tuning=tuning)
     real = pair_watch._watched.__wrapped__
     checks = planner.shape_for(thirteen).checks_per_interval
 
@@ -391,13 +393,14 @@ def test_a_plan_the_watched_pairs_cannot_verify_watches_the_rows_it_came_near(
     assert result.success, result.message
     assert result.checks.min_separation >= thirteen.min_separation
     assert result.margins[1] < 0.25 * thirteen.min_separation  # a row, not a margin
+    entered = [b for a, b in zip(["start"] + stages, stages) if a != b]
     if rows_near:
         assert set(missing) < set(result.watched_pairs)
         assert result.initial_guess == "prioritised"  # its own candidate, not a user's start
+        assert entered.count("route_search") == 1, entered  # verified from where it ended
     else:
         # Two cold plans, the watched one, then this: the second takes the first's coarse
         # screen (the same guess on the same coarse NLP) instead of solving it again.
-        entered = [b for a, b in zip(["start"] + stages, stages) if a != b]
         assert result.watched_pairs == ()
         assert entered.count("route_search") == 2, entered
         assert entered.count("coarse_screening") == 1, entered

@@ -345,7 +345,8 @@ class Planner:
                 rewatched = self._rewatched(scenario, transcription.shape, result)
                 if rewatched != transcription.shape:
                     result = self._plan(session, scenario, self._built(scenario, rewatched),
-                                        result, warm_label=result.initial_guess)
+                                        result, warm_label=result.initial_guess,
+                                        restart=True)
             if (not result.success and not session.stop_reason
                     and transcription.shape.watched_pairs):
                 # Still not: planned again with every row.
@@ -369,10 +370,11 @@ class Planner:
         warm_start: PlanResult | None,
         cold: bool = True,
         warm_label: str = "warm",
+        restart: bool = False,
     ) -> PlanResult | None:
         """The plan from ``warm_start`` if it verifies, else (if ``cold``, else None) the
         cold plan in the time left; its solve from ``warm_start`` is labelled
-        ``warm_label``."""
+        ``warm_label``, and is a ``restart`` of this plan's own (:func:`_warm_solve`)."""
         solutions: list[Solution] = []
         method = _method(transcription)
         if (warm_start is not None and warm_start.decision is None
@@ -395,7 +397,8 @@ class Planner:
                 # Multipliers of other rows (another NLP of the same variables) fit none of
                 # these: the solution alone is the start.
                 warm_start = dataclasses.replace(warm_start, multipliers=None)
-            warm = _warm_solve(session, scenario, transcription, warm_start, warm_label)
+            warm = _warm_solve(session, scenario, transcription, warm_start, warm_label,
+                               restart)
             if warm is not None:
                 solutions.append(warm)
         # A warm start that gave no verified plan (stuck at its cap, or converged to one the
@@ -555,17 +558,25 @@ def _candidate_verified(
 
 def _warm_solve(
     session: Session, scenario: Scenario, transcription: CollocationTranscription,
-    warm_start: PlanResult, label: str = "warm",
+    warm_start: PlanResult, label: str = "warm", restart: bool = False,
 ) -> Solution | None:
     """The verified solve from ``warm_start`` (labelled ``label``); None if it was stuck at
     the tuning's ``warm_cap`` (from a non-unique minimum-time path a warm solve can take far
     longer than planning afresh; docs/performance.md, "Warm replans").
 
+    A ``restart`` (this plan's own plan, rejected for pairs its NLP did not watch, solved
+    again watching them) is stopped by the tuning's ``screen_stall`` instead: planning
+    afresh on the larger NLP is no cheaper there (docs/tuning.md, "A restart runs while it
+    makes headway").
+
     A replan of a nearby world has nearly the same collocation error, so it starts from the
     margins its predecessor needed instead of measuring them again.
     """
     tuning = session.tuning
-    session.solve_cap, session.warm = tuning.warm_cap, True
+    if restart:
+        session.stall_window, session.warm = tuning.screen_stall, True
+    else:
+        session.solve_cap, session.warm = tuning.warm_cap, True
     weight = (tuning.warm_proximal_weight
               if scenario.vehicle_count < tuning.continuation_vehicles else None)
     try:
@@ -575,7 +586,7 @@ def _warm_solve(
                 warm_start.multipliers, warm_start.margins,
             )
     finally:
-        session.solve_cap, session.warm = None, False
+        session.solve_cap, session.stall_window, session.warm = None, None, False
     capped, session.capped = session.capped, False
     return None if capped else warm  # a stuck warm solve is not worth reporting
 
