@@ -470,10 +470,9 @@ class Planner:
             # docs/performance.md, "Far goals").
             if graded and any(s.verified for s in solutions):
                 break
-            if graded:
-                session.solve_cap = tuning.fine_cap
-                session.after_feasible = tuning.after_feasible
-            try:
+            rules = ({"solve_cap": tuning.fine_cap, "after_feasible": tuning.after_feasible}
+                     if graded else {})
+            with session.stop_rules(**rules):
                 solution = _candidate_verified(session, scenario, transcription, label, z0,
                                                multipliers)
                 # A fleet's tie-break keeps each verification round near the previous one,
@@ -486,9 +485,6 @@ class Planner:
                     with transcription.weighted(0.0):
                         solution = _candidate_verified(session, scenario, transcription,
                                                        label, z0, multipliers)
-            finally:
-                session.solve_cap, session.capped = None, False
-                session.after_feasible = None
             solutions.append(solution)
             if solution.status in ("timeout", "cancelled"):
                 break
@@ -573,21 +569,16 @@ def _warm_solve(
     margins its predecessor needed instead of measuring them again.
     """
     tuning = session.tuning
-    if restart:
-        session.stall_window, session.warm = tuning.screen_stall, True
-    else:
-        session.solve_cap, session.warm = tuning.warm_cap, True
+    stop = ({"stall_window": tuning.screen_stall} if restart
+            else {"solve_cap": tuning.warm_cap})
     weight = (tuning.warm_proximal_weight
               if scenario.vehicle_count < tuning.continuation_vehicles else None)
-    try:
-        with transcription.weighted(weight):
-            warm = solve_verified(
-                session, scenario, transcription, label, warm_start.decision,
-                warm_start.multipliers, warm_start.margins,
-            )
-    finally:
-        session.solve_cap, session.stall_window, session.warm = None, None, False
-    capped, session.capped = session.capped, False
+    with session.stop_rules(**stop, warm=True), transcription.weighted(weight):
+        warm = solve_verified(
+            session, scenario, transcription, label, warm_start.decision,
+            warm_start.multipliers, warm_start.margins,
+        )
+        capped = session.capped
     return None if capped else warm  # a stuck warm solve is not worth reporting
 
 

@@ -207,18 +207,15 @@ def _screened(
             # Another guess converged: this one waits, unscreened, for the fallback.
             stopped.append((guess.label, z0, world, None))
             continue
-        session.solve_cap, session.stall_window = cap, tuning.screen_stall
         before = session.iterations
-        try:
-            with coarse.weighted(proximal_weight):
-                solution = solve_once(
-                    session, coarse_scenario, coarse, f"{guess.label} (coarse)", z0, world,
-                    stage="coarse_screening",
-                )
-        finally:
-            # A capped (or stalled) solve ends as Maximum_Iterations_Exceeded: it is simply
-            # not kept.
-            session.solve_cap, session.stall_window, session.capped = None, None, False
+        # A capped (or stalled) solve ends as Maximum_Iterations_Exceeded: it is simply not
+        # kept.
+        with (session.stop_rules(solve_cap=cap, stall_window=tuning.screen_stall),
+              coarse.weighted(proximal_weight)):
+            solution = solve_once(
+                session, coarse_scenario, coarse, f"{guess.label} (coarse)", z0, world,
+                stage="coarse_screening",
+            )
         if (stopped is not None and graded and solution.status not in CONVERGED
                 and not session.stop_reason):
             stopped.append((guess.label, solution.decision, solution.world,

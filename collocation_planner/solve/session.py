@@ -7,11 +7,12 @@ one candidate, the building block of screening, the fine solves and verification
 
 from __future__ import annotations
 
+import contextlib
 import logging
 import math
 import threading
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -81,6 +82,8 @@ class Session:
         build_time: time spent building NLPs during the plan [s].
         solve_cap: iteration cap of the current screening or warm solve (None: only
             ``max_iterations``); ``capped`` says whether the hook stopped a solve there.
+            It, ``stall_window``, ``after_feasible`` and ``warm`` are set for a block of
+            solves by :meth:`stop_rules`.
         stall_window: a solve whose violation has not halved in this many iterations while
             far from feasible is stopped as at the cap (None: never; see ``headway``).
         headway: the current solve's way toward feasibility (:class:`Headway`).
@@ -128,6 +131,22 @@ class Session:
             self.progress(update)
         except Exception:
             _LOG.exception("progress callback failed")
+
+    @contextlib.contextmanager
+    def stop_rules(
+        self, *, solve_cap: int | None = None, stall_window: int | None = None,
+        after_feasible: int | None = None, warm: bool = False,
+    ) -> Iterator[None]:
+        """The rules that stop the solves made inside the block (``solve_cap``,
+        ``stall_window``, ``after_feasible``) and whether they are ``warm``; all cleared on
+        leaving, with ``capped``, which the caller reads inside the block."""
+        self.solve_cap, self.stall_window = solve_cap, stall_window
+        self.after_feasible, self.warm, self.capped = after_feasible, warm, False
+        try:
+            yield
+        finally:
+            self.solve_cap = self.stall_window = self.after_feasible = None
+            self.warm = self.capped = False
 
     def begin(self, stage: str, candidate: str | None = None) -> None:
         """Enter ``stage`` (for ``candidate``, if given) and report its start."""
