@@ -66,6 +66,19 @@ def test_the_prioritised_guess_ends_every_vehicle_in_its_own_slot(eight):
     assert np.allclose(guess.yaw[:, 0], [p.yaw for p in eight.starts])
 
 
+def test_a_prioritised_guess_asked_for_again_is_the_same_and_its_own(eight):
+    """A plan asks for the same guess more than once (its screen, its watched rows): each
+    caller gets equal values in arrays of its own, so one that edits its guess cannot
+    change another's."""
+    first = prioritised_guess(eight, 17)
+    second = prioritised_guess(eight, 17)
+    for name in ("x", "y", "yaw", "steering"):
+        assert np.array_equal(getattr(first, name), getattr(second, name))
+        assert not np.shares_memory(getattr(first, name), getattr(second, name))
+    first.x[:, -1] += 100.0
+    assert np.array_equal(prioritised_guess(eight, 17).x, second.x)
+
+
 @pytest.mark.parametrize("far_seed", [37, 2, 16])
 def test_a_far_fleets_route_and_straight_guesses_end_each_vehicle_in_its_own_slot(far_seed):
     """On a graded mesh (a far goal of 2-4 vehicles) the route and straight guesses are

@@ -30,6 +30,7 @@ the shared final time and every hard constraint stay the joint problem's.
 
 from __future__ import annotations
 
+import dataclasses
 import functools
 import math
 from collections.abc import Callable
@@ -206,9 +207,18 @@ def _driven_yaw(
                     yaw + _spin_rate(vehicle) * (times - delay - travel), yaw)
 
 
-def _gap(path: np.ndarray, others: list[np.ndarray]) -> float:
-    """Least distance [m] of ``path`` to any of ``others`` at the same samples (inf if none)."""
-    return min((float(np.hypot(*(path - other).T).min()) for other in others), default=math.inf)
+def _gap(path: np.ndarray, others: np.ndarray) -> float:
+    """Least distance [m] of ``path`` (samples, 2) to any of ``others`` (paths, samples, 2) at
+    the same samples (inf if none)."""
+    if not len(others):
+        return math.inf
+    return float(np.hypot(*(path - others).transpose(2, 0, 1)).min())
+
+
+def _stacked(paths: list[np.ndarray]) -> np.ndarray:
+    """``paths`` (each (samples, 2)) as one (paths, samples, 2) array: one distance
+    computation for a whole fleet instead of one per vehicle."""
+    return np.array(paths) if paths else np.empty((0, 0, 2))
 
 
 def _best_delay(
@@ -219,8 +229,9 @@ def _best_delay(
     (``path_of(delay)``) keeps ``clearance`` [m] from ``others``, else the one that comes
     closest; ``best``, a (delay, gap [m]) already had, is kept unless one beats it."""
     best_delay, best_gap = best
+    others_array = _stacked(others)
     for delay in np.linspace(0.0, slack, steps):
-        gap = _gap(path_of(float(delay)), others)
+        gap = _gap(path_of(float(delay)), others_array)
         if gap > best_gap + 1e-9:
             best_delay, best_gap = float(delay), gap
         if gap >= clearance:
@@ -252,7 +263,7 @@ def _retimed(
         changed = False
         for v in order:
             others = [paths[u] for u in order if u != v]
-            gap = _gap(paths[v], others)
+            gap = _gap(paths[v], _stacked(others))
             if gap >= clearance:
                 continue
             delay = _best_delay(functools.partial(path_of, v), others, slack[v],
@@ -307,7 +318,17 @@ def prioritised_guess(
     Raises:
         NoRouteError: a vehicle cannot reach its slot or the goal.
     """
-    count = scenario.nodes if nodes is None else nodes
+    guess = _prioritised(scenario, scenario.nodes if nodes is None else nodes, tuning)
+    if guess is None:
+        return None
+    return dataclasses.replace(guess, x=guess.x.copy(), y=guess.y.copy(), yaw=guess.yaw.copy(),
+                               steering=guess.steering.copy())
+
+
+@functools.lru_cache(maxsize=8)
+def _prioritised(scenario: Scenario, count: int, tuning: Tuning) -> InitialGuess | None:
+    # Cached: a fleet's plan asks for the same guess for its coarse screen and for the rows
+    # its coarse NLP watches (:mod:`.pair_watch`), and at 16 vehicles it takes 0.2-0.6 s.
     targets = slot_targets(scenario, tuning)
     if targets is None:
         return None
