@@ -20,6 +20,7 @@ method they hold, and a new method is its own module(s) plus a row of that table
 from __future__ import annotations
 
 import contextlib
+import dataclasses
 import importlib
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass
@@ -45,9 +46,14 @@ from collocation_planner.transcriptions.layout import (
     pack_parameters,
     parameter_sizes,
     parameter_slice,
+    vehicle_parameter_index,
 )
 from collocation_planner.transcriptions.nlp_cache import DERIVATIVES, NlpCache, NlpSizes, cache_key
-from collocation_planner.transcriptions.separation_derivatives import incidence, nlp_derivatives
+from collocation_planner.transcriptions.separation_derivatives import (
+    VehicleSplit,
+    incidence,
+    nlp_derivatives,
+)
 from collocation_planner.transcriptions.trajectory import VehiclePlan
 
 __all__ = [
@@ -96,6 +102,23 @@ class CollocationTranscription:
     ) -> None:
         self.shape = shape
         self._feasible = feasible
+        nlp, parameters = self._symbolic(proximal_weight)
+        self._g_function = ca.Function("g", [nlp["x"], nlp["p"]], [nlp["g"]])
+        self.variable_count = nlp["x"].numel()
+        self.constraint_count = nlp["g"].numel()
+        self._solver, self._monitor = self._build_solver(
+            nlp, nlp["p"].numel(), solver_options, on_iteration, cache,
+            self._closed_form(parameters["separation_mask"]),
+        )
+        # Ipopt fixes its options when built: solves that want others get a solver of their
+        # own, built on first use from the same NLP and derivative functions (cheap).
+        self._variant_options = {"cold": cold_options, "warm": warm_options}
+        self._variants: dict[str, ca.Function] = {}
+
+    def _symbolic(self, proximal_weight: float) -> tuple[dict[str, ca.SX], dict[str, ca.SX]]:
+        """The NLP of :attr:`shape` as expressions ({x, p, f, g}) and its parameters by name;
+        sets the row blocks, bounds and labels of g."""
+        shape = self.shape
         self.layout = shape.layout
         decision = {name: ca.SX.sym(name, *size) for name, size in self.layout.shapes.items()}
         z = ca.vertcat(*(ca.vec(block) for block in decision.values()))
@@ -164,18 +187,7 @@ class CollocationTranscription:
             ]
         )
         self._labels = self._constraint_labels()
-        self._g_function = ca.Function("g", [z, p], [g])
-        self.variable_count = z.numel()
-        self.constraint_count = g.numel()
-        nlp = {"x": z, "p": p, "f": cost, "g": g}
-        self._solver, self._monitor = self._build_solver(
-            nlp, p.numel(), solver_options, on_iteration, cache,
-            self._closed_form(parameters["separation_mask"]),
-        )
-        # Ipopt fixes its options when built: solves that want others get a solver of their
-        # own, built on first use from the same NLP and derivative functions (cheap).
-        self._variant_options = {"cold": cold_options, "warm": warm_options}
-        self._variants: dict[str, ca.Function] = {}
+        return {"x": z, "p": p, "f": cost, "g": g}, parameters
 
     def _closed_form(self, separation_mask: ca.SX) -> tuple[ca.DM, ca.DM, ca.SX] | None:
         """(E_x, E_y, mask) of the separation rows whose derivatives are built in closed form
@@ -184,6 +196,34 @@ class CollocationTranscription:
             return None
         e_x, e_y = incidence(self.shape, self.separation_index)
         return e_x, e_y, separation_mask[[int(i) for i in self.separation_index]]
+
+    def _vehicle_split(self) -> VehicleSplit | None:
+        """This NLP as one vehicle's NLP per vehicle (:class:`~.separation_derivatives.
+        VehicleSplit`), where it is one: without the penalty (its pair terms couple
+        vehicles) and rows that interleave vehicles (turn bounds); else None."""
+        if self.shape.penalty or self.shape.turn_bounds:
+            return None
+        one = type(self).__new__(type(self))
+        one.shape = dataclasses.replace(self.shape, vehicles=1, watched_pairs=())
+        one._feasible = self._feasible
+        vehicle_nlp, _ = one._symbolic(self.proximal_weight)
+        vehicles = self.shape.vehicles
+        rows = []
+        for v in range(vehicles):
+            own = []
+            for name, block in one.rows.items():
+                fleet = self.rows[name]
+                size = block.stop - block.start
+                if size and fleet.stop - fleet.start != vehicles * size:
+                    return None  # not a block of one share per vehicle
+                own.append(fleet.start + v * size + np.arange(size))
+            rows.append(np.concatenate(own))
+        return VehicleSplit(
+            vehicle_nlp,
+            np.array([self.layout.vehicle_index(v) for v in range(vehicles)]),
+            np.array([vehicle_parameter_index(self.shape, v) for v in range(vehicles)]),
+            np.array(rows),
+        )
 
     def _separation_columns(self) -> np.ndarray:
         """The clearance points (columns of the pair-major (pairs, points) grid) where every
@@ -270,7 +310,8 @@ class CollocationTranscription:
             else:
                 self.unsaved = (key, sizes, cache)
         if closed_form is not None and not self.from_cache:
-            options.update(nlp_derivatives(nlp, self.rows["separation"], *closed_form))
+            options.update(nlp_derivatives(nlp, self.rows["separation"], *closed_form,
+                                           split=self._vehicle_split()))
         self._oracle, self._options = oracle, options
         return ca.nlpsol("collocation", "ipopt", oracle, options), monitor
 

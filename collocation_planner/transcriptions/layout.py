@@ -4,6 +4,7 @@ and callers computing shapes share one layout instead of index arithmetic of the
 
 from __future__ import annotations
 
+import dataclasses
 import itertools
 from dataclasses import dataclass
 from typing import Any, ClassVar
@@ -24,6 +25,7 @@ __all__ = [
     "parameter_sizes",
     "parameter_slice",
     "problem_shape",
+    "vehicle_parameter_index",
 ]
 
 # How many obstacle slots a clearance point has, the fleet sizes from which separation rows
@@ -121,6 +123,20 @@ class DecisionLayout:
     @property
     def size(self) -> int:
         return sum(rows * columns for rows, columns in self.shapes.values())
+
+    def vehicle_index(self, v: int) -> np.ndarray:
+        """Where vehicle ``v``'s variables sit in ``z``, in the order of a one-vehicle
+        layout's ``z``: a block with a row per vehicle (or several) gives v's rows, one whose
+        rows do not grow with the fleet (tf) is shared."""
+        one = dataclasses.replace(self, vehicles=1).shapes
+        index, offset = [], 0
+        for name, (rows, columns) in self.shapes.items():
+            per_vehicle = one[name][0]
+            first = 0 if rows == per_vehicle else per_vehicle * v
+            grid = offset + np.arange(columns)[:, None] * rows + first + np.arange(per_vehicle)
+            index.append(grid.ravel())
+            offset += rows * columns
+        return np.concatenate(index)
 
     #: Where each block sits in ``z``: ``z[layout.steering]`` is the steering, node-major.
     tf = property(lambda self: self._slices()["tf"])
@@ -363,6 +379,25 @@ def parameter_sizes(shape: ProblemShape) -> dict[str, int]:
         sizes["steering_reference"] = nv * shape.nodes
         sizes["proximal_weight"] = 1
     return sizes
+
+
+def vehicle_parameter_index(shape: ProblemShape, v: int) -> np.ndarray:
+    """Where the parameters of vehicle ``v`` sit in ``shape``'s parameter vector, in the
+    order of a one-vehicle shape's (its start, the obstacle slots of its points, its speed,
+    wheelbase and steering reference; the goal, separation, weights and the tie-break's
+    weight shared; a one-vehicle shape has no separation mask)."""
+    nv = shape.vehicles
+    index, offset = [], 0
+    for name, size in parameter_sizes(shape).items():
+        if name in ("starts", "obstacle_slots", "speed", "wheelbase"):
+            per_vehicle = size // nv  # vehicle-major: a contiguous share each
+            index.append(offset + per_vehicle * v + np.arange(per_vehicle))
+        elif name == "steering_reference":  # (vehicles, nodes) column-major
+            index.append(offset + v + nv * np.arange(size // nv))
+        elif name != "separation_mask":
+            index.append(offset + np.arange(size))
+        offset += size
+    return np.concatenate(index)
 
 
 def parameter_slice(shape: ProblemShape, name: str) -> slice:

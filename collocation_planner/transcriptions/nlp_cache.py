@@ -582,15 +582,17 @@ _CHUNK = ("__attribute__((visibility(\"hidden\"))) void nlpc_chunk{}"
 def _sources(build: Path, key: str, functions: dict[str, ca.Function]) -> list[str]:
     """Write the entry's C sources into ``build``; their file names, main unit first.
 
-    CasADi writes each function as one flat list of single-line statements on a heap work
+    CasADi writes each SX function as one flat list of single-line statements on a heap work
     vector (``avoid_stack``); those lists are cut into chunk functions, which cannot change
     what is computed, and the chunks spread over units that share the file's preamble (its
-    helpers renamed per unit by CasADi's own prefix macro, so that they do not collide).
+    helpers renamed per unit by CasADi's own prefix macro, so that they do not collide). An
+    MX function (a fleet's derivatives evaluated per vehicle) is expanded to SX first.
     """
     name = f"nlp_{key[:16]}"
     generator = ca.CodeGenerator(f"{name}.c", {"with_header": False, "avoid_stack": True})
     for solver_name, _ in DERIVATIVES:
-        generator.add(functions[solver_name])
+        function = functions[solver_name]
+        generator.add(function if function.is_a("SXFunction") else function.expand())
     generator.generate(str(build) + os.sep)
     lines = (build / f"{name}.c").read_text(encoding="utf-8").split("\n")
     preamble = lines[: lines.index("/* Configuration this file was compiled with */")]
