@@ -21,7 +21,7 @@ import pytest
 from collocation_planner.solve.planner import Planner
 from collocation_planner.transcriptions import nlp_cache
 from collocation_planner.transcriptions.hermite_simpson.transcription import Transcription
-from collocation_planner.transcriptions.layout import problem_shape
+from collocation_planner.transcriptions.layout import ProblemShape, problem_shape
 from collocation_planner.transcriptions.nlp_cache import (
     CACHE_ENV,
     DERIVATIVES,
@@ -193,6 +193,31 @@ def test_radau_nlps_are_cached_too(tmp_path):
     np.testing.assert_array_equal(
         warm.constraints_and_jacobian(z, p)[1], cold.constraints_and_jacobian(z, p)[1]
     )
+
+
+def test_a_fleets_per_vehicle_derivatives_are_cached_too(tmp_path):
+    """A fleet's Jacobian and Hessian are MX functions evaluating one vehicle's per vehicle
+    (separation_derivatives.py); the cache stores them expanded and loads what they give."""
+    import casadi as ca
+
+    shape = ProblemShape(vehicles=5, obstacles=1, nodes=6, separation_at_nodes=True,
+                         proximal=True)
+    cache = NlpCache(tmp_path)
+    cold = Transcription(shape, cache=cache)
+    cold.save_derivatives()
+    cache.wait()
+    assert cache.stores == 1
+    warm = Transcription(shape, cache=NlpCache(tmp_path))
+    assert warm.from_cache and not cold.from_cache
+    rng = np.random.default_rng(5)
+    z = rng.normal(size=warm.variable_count)
+    p = rng.uniform(0.5, 2.0, size=warm._solver.size1_in(1))
+    lam_g = rng.normal(size=warm.constraint_count)
+    for name, arguments in (("nlp_jac_g", [z, p]), ("nlp_hess_l", [z, p, 0.7, lam_g])):
+        loaded, built = (t._solver.get_function(name) for t in (warm, cold))
+        for ours, expected in zip(loaded.call(arguments), built.call(arguments)):
+            np.testing.assert_allclose(np.asarray(ca.DM(ours)), np.asarray(ca.DM(expected)),
+                                       rtol=1e-12, atol=1e-12)
 
 
 def test_the_environment_chooses_the_folder(monkeypatch, tmp_path):
