@@ -177,25 +177,29 @@ def test_separation_multipliers_keep_their_force_per_unit_time_onto_a_finer_mesh
     np.testing.assert_allclose(fine_lam_g[fine.rows["separation"]], per_row)
 
 
-@pytest.mark.parametrize("vehicles, obstacles, penalty, watched", [
-    (4, 1, False, ()),
-    (4, 1, True, ()),
-    (6, 2, False, (1, 9, 3 * 10 + 5, 14 * 10 + 9)),
+@pytest.mark.parametrize("vehicles, obstacles, penalty, watched, graded", [
+    (4, 1, False, (), False),
+    (4, 1, True, (), False),
+    (6, 2, False, (1, 9, 3 * 10 + 5, 14 * 10 + 9), False),
+    (5, 1, False, (), True),
 ])
 def test_a_fleets_closed_form_derivatives_are_the_nlps_own(vehicles, obstacles, penalty,
-                                                           watched):
+                                                           watched, graded):
     # The node separation rows' Jacobian and Hessian are built in closed form, the rest per
     # vehicle where it is one vehicle's NLP per vehicle (no penalty) (separation_derivatives.py);
     # CasADi's AD of the same NLP is the reference, at a random point with random parameters
     # (every vehicle its own speed, wheelbase, start and slots; a separation mask of zeros and
-    # ones) and multipliers.
+    # ones) and multipliers; a graded mesh with turn bounds (rows interleaving the vehicles)
+    # keeps the whole-fleet derivatives.
     import casadi as ca
 
     from collocation_planner.transcriptions.layout import parameter_slice
 
+    mesh = (0.0, 0.05, 0.15, 0.35, 0.65, 1.0) if graded else ()
     shape = ProblemShape(vehicles=vehicles, obstacles=obstacles, nodes=6,
                          separation_at_nodes=True, penalty=penalty, proximal=True,
-                         watched_pairs=watched)
+                         watched_pairs=watched, mesh=mesh,
+                         turn_bounds=(math.inf, 0.5, math.inf, 0.5, 0.5) if graded else ())
     built = Transcription(shape)
     reference = ca.nlpsol("reference", "ipopt", built._oracle,
                           {"print_time": False, "ipopt.print_level": 0})
