@@ -198,13 +198,16 @@ class CollocationTranscription:
         return e_x, e_y, separation_mask[[int(i) for i in self.separation_index]]
 
     def _vehicle_split(self) -> VehicleSplit | None:
-        """This NLP as one vehicle's NLP per vehicle (:class:`~.separation_derivatives.
-        VehicleSplit`), where it is one: without the penalty (its pair terms couple
-        vehicles) and rows that interleave vehicles (turn bounds); else None."""
+        """This NLP as one vehicle's NLP per vehicle (a
+        :class:`~.separation_derivatives.VehicleSplit`), where it is one: without the
+        penalty (its pair terms couple vehicles) and rows that interleave vehicles (turn
+        bounds); else None."""
         if self.shape.penalty or self.shape.turn_bounds:
             return None
+        # Only the one-vehicle NLP's expressions and row blocks are wanted, not a solver.
         one = type(self).__new__(type(self))
-        one.shape = dataclasses.replace(self.shape, vehicles=1, watched_pairs=())
+        changes = {"vehicles": 1, **({"watched_pairs": ()} if self.shape.watched_pairs else {})}
+        one.shape = dataclasses.replace(self.shape, **changes)
         one._feasible = self._feasible
         vehicle_nlp, _ = one._symbolic(self.proximal_weight)
         vehicles = self.shape.vehicles
