@@ -222,16 +222,16 @@ def _stacked(paths: list[np.ndarray]) -> np.ndarray:
 
 
 def _best_delay(
-    path_of: Callable[[float], np.ndarray], others: list[np.ndarray], slack: float,
+    path_of: Callable[[float], np.ndarray], others: np.ndarray, slack: float,
     steps: int, clearance: float, best: tuple[float, float] = (0.0, -math.inf),
 ) -> float:
     """The earliest of ``steps`` start delays [s] over ``slack`` [s] whose path
-    (``path_of(delay)``) keeps ``clearance`` [m] from ``others``, else the one that comes
-    closest; ``best``, a (delay, gap [m]) already had, is kept unless one beats it."""
+    (``path_of(delay)``) keeps ``clearance`` [m] from ``others`` ((paths, samples, 2), see
+    :func:`_stacked`), else the one that comes closest; ``best``, a (delay, gap [m]) already
+    had, is kept unless one beats it."""
     best_delay, best_gap = best
-    others_array = _stacked(others)
     for delay in np.linspace(0.0, slack, steps):
-        gap = _gap(path_of(float(delay)), others_array)
+        gap = _gap(path_of(float(delay)), others)
         if gap > best_gap + 1e-9:
             best_delay, best_gap = float(delay), gap
         if gap >= clearance:
@@ -262,8 +262,8 @@ def _retimed(
     for _ in range(_RETIME_ROUNDS):
         changed = False
         for v in order:
-            others = [paths[u] for u in order if u != v]
-            gap = _gap(paths[v], _stacked(others))
+            others = _stacked([paths[u] for u in order if u != v])
+            gap = _gap(paths[v], others)
             if gap >= clearance:
                 continue
             delay = _best_delay(functools.partial(path_of, v), others, slack[v],
@@ -350,7 +350,7 @@ def _prioritised(scenario: Scenario, count: int, tuning: Tuning) -> InitialGuess
     timed: list[np.ndarray] = []  # positions at ``samples`` of the vehicles timed so far
     delays: dict[int, float] = {}
     for v in order:
-        delays[v] = _best_delay(functools.partial(path_of, v), timed,
+        delays[v] = _best_delay(functools.partial(path_of, v), _stacked(timed),
                                    final_time - travels[v], _DELAY_STEPS, clearance)
         timed.append(path_of(v, delays[v]))
 

@@ -91,7 +91,6 @@ def nlp_derivatives(
     dx, dy = ca.mtimes(e_x, z), ca.mtimes(e_y, z)
     jacobian_separation = (ca.mtimes(ca.diag(2 * mask * dx), e_x)
                            + ca.mtimes(ca.diag(2 * mask * dy), e_y))
-    lam_f = ca.SX.sym("lam_f")
     lam_g = ca.SX.sym("lam_g", count)
     weight = ca.diag(2 * mask * lam_g[rows.start:rows.stop])
     hessian_separation = (ca.mtimes([e_x.T, weight, e_x]) + ca.mtimes([e_y.T, weight, e_y]))
@@ -104,6 +103,7 @@ def nlp_derivatives(
     before = rows.start
     jacobian = ca.vertcat(jacobian_rest[:before, :], jacobian_separation,
                           jacobian_rest[before:, :])
+    lam_f = ca.SX.sym("lam_f")
     lagrangian_rest = lam_f * f + ca.dot(lam_g[rest], g_rest)
     hessian_rest, _ = ca.hessian(lagrangian_rest, z)
     hessian = hessian_rest + hessian_separation
