@@ -5,6 +5,8 @@ import math
 import numpy as np
 import pytest
 
+from collocation_planner.problem.scenario import Circle, Pose, Scenario
+from collocation_planner.solve.refinement import refine
 from collocation_planner.transcriptions.hermite_simpson.transcription import (
     ProblemShape,
     Transcription,
@@ -109,6 +111,36 @@ def test_wrong_motion_is_not_feasible():
     )
     g = transcription.constraints(z, parameters((0.0, 0.0, 0.0)))
     assert np.abs(g[transcription.rows["defects"]]).max() > 0.1
+
+
+def test_a_plan_keeps_a_turn_of_more_than_half_a_circle_between_two_nodes():
+    # A coarse optimum can turn a vehicle by more than pi between two nodes (a slow vehicle
+    # loops to wait for the fleet). Its plan must carry the NLP's heading as it is: unwrapped
+    # to within pi of the previous node, the next mesh started from a heading a turn off,
+    # defects of 2 pi on every interval after it.
+    transcription, parameters = _one_vehicle(5)
+    start, tf, steering = (1.0, -2.0, 0.3), 240.0, 0.6
+    n = transcription.shape.nodes
+    rate = 0.2 / 2.0 * math.sin(steering)
+    assert rate * tf / (n - 1) > math.pi  # each interval turns more than half a circle
+    t = np.linspace(0.0, tf, n)
+    yaw = start[2] + rate * t
+    ground = 0.2 * math.cos(steering)
+    x = start[0] + ground / rate * (np.sin(yaw) - math.sin(start[2]))
+    y = start[1] - ground / rate * (np.cos(yaw) - math.cos(start[2]))
+    z = transcription.initial_point(
+        tf, x[None], y[None], yaw[None], np.full((1, n), steering), 0.2, 2.0
+    )
+    scenario = Scenario(vehicle_names=("rover",), starts=(Pose(*start),),
+                        goal=Circle(0.0, 0.0, 1.0), nodes=n)
+    (plan,) = transcription.vehicle_plans(scenario, z)
+    np.testing.assert_allclose(plan.yaw, yaw, rtol=0, atol=1e-12)
+    again = refine(scenario, transcription, (plan,))
+    np.testing.assert_allclose(again, z, rtol=0, atol=1e-9)
+    g = transcription.constraints(again, parameters(start))
+    before = transcription.constraints(z, parameters(start))
+    rows = transcription.rows["defects"]
+    assert np.abs(g[rows]).max() <= np.abs(before[rows]).max() + 1e-9
 
 
 def _three_vehicles(nodes: int, at_nodes: bool) -> Transcription:

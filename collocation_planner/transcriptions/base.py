@@ -515,12 +515,17 @@ class CollocationTranscription:
 
     def vehicle_plans(self, scenario: Scenario, z: np.ndarray) -> tuple[VehiclePlan, ...]:
         """The node trajectories of decision vector ``z``, named after the scenario's
-        vehicles (the cubic Hermite interpolant through the nodes)."""
+        vehicles (the cubic Hermite interpolant through the nodes).
+
+        The heading is the NLP's as it is: two nodes may be more than pi apart (a vehicle
+        with time to spare loops between them), and unwrapping that reversed the turn in the
+        plan and in the next mesh's start (docs/performance.md, "A plan's heading is its
+        NLP's")."""
         starts = np.array([[p.x, p.y, p.yaw] for p in scenario.starts])
         tf, x, y, yaw, steering = self.layout.node_values(z, starts)
         t = tf * self.shape.node_fractions
         return tuple(
-            VehiclePlan(name, t, x[v], y[v], np.unwrap(yaw[v]), steering[v])
+            VehiclePlan(name, t, x[v], y[v], yaw[v], steering[v])
             for v, name in enumerate(scenario.vehicle_names)
         )
 

@@ -37,7 +37,8 @@ class VehiclePlan:
         name: vehicle name.
         t: node times from the plan start [s], shape (N,).
         x, y: node positions [m].
-        yaw: node headings [rad], CCW from +x, unwrapped.
+        yaw: node headings [rad], CCW from +x, continuous: the NLP's own, so two nodes
+            may be more than pi apart (a loop between them).
         steering: node steering angles [rad], + = left.
     """
 

@@ -317,7 +317,7 @@ class RadauTranscription(CollocationTranscription):
         tf, x, y, yaw, steering = self.layout.node_values(z, starts)
         t = self.node_times(tf)
         return tuple(
-            RadauVehiclePlan(name, t, x[v], y[v], np.unwrap(yaw[v]), steering[v],
+            RadauVehiclePlan(name, t, x[v], y[v], yaw[v], steering[v],
                              degree=self.shape.degree)
             for v, name in enumerate(scenario.vehicle_names)
         )
