@@ -63,8 +63,8 @@ def _one_vehicle(nodes: int) -> tuple[Transcription, callable]:
     return transcription, parameters
 
 
-def _defects(transcription, parameters, start, tf, steering):
-    """Defect rows of g for the exact motion under constant ``steering``."""
+def _exact_point(transcription, start, tf, steering):
+    """Decision vector of the exact motion (V 0.2 m/s, L 2 m) under constant ``steering``."""
     n = transcription.shape.nodes
     t = np.linspace(0.0, tf, n)
     x0, y0, yaw0 = start
@@ -79,10 +79,15 @@ def _defects(transcription, parameters, start, tf, steering):
         yaw = yaw0 + rate * t
         x = x0 + ground / rate * (np.sin(yaw) - math.sin(yaw0))
         y = y0 - ground / rate * (np.cos(yaw) - math.cos(yaw0))
-    z = transcription.initial_point(
-        tf, x[None], y[None], yaw[None], np.full((1, n), steering), 0.2, 2.0
+    return transcription.initial_point(
+        tf, x[None], y[None], yaw[None], np.full((1, n), steering), speed, wheelbase
     )
-    g = transcription.constraints(z, parameters(start))
+
+
+def _defects(transcription, parameters, start, tf, steering):
+    """Defect rows of g for the exact motion under constant ``steering``."""
+    g = transcription.constraints(_exact_point(transcription, start, tf, steering),
+                                  parameters(start))
     return g[transcription.rows["defects"]]
 
 
@@ -123,14 +128,8 @@ def test_a_plan_keeps_a_turn_of_more_than_half_a_circle_between_two_nodes():
     n = transcription.shape.nodes
     rate = 0.2 / 2.0 * math.sin(steering)
     assert rate * tf / (n - 1) > math.pi  # each interval turns more than half a circle
-    t = np.linspace(0.0, tf, n)
-    yaw = start[2] + rate * t
-    ground = 0.2 * math.cos(steering)
-    x = start[0] + ground / rate * (np.sin(yaw) - math.sin(start[2]))
-    y = start[1] - ground / rate * (np.cos(yaw) - math.cos(start[2]))
-    z = transcription.initial_point(
-        tf, x[None], y[None], yaw[None], np.full((1, n), steering), 0.2, 2.0
-    )
+    yaw = start[2] + rate * np.linspace(0.0, tf, n)
+    z = _exact_point(transcription, start, tf, steering)
     scenario = Scenario(vehicle_names=("rover",), starts=(Pose(*start),),
                         goal=Circle(0.0, 0.0, 1.0), nodes=n)
     (plan,) = transcription.vehicle_plans(scenario, z)
