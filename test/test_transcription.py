@@ -119,8 +119,8 @@ def test_wrong_motion_is_not_feasible():
 
 
 def test_a_plan_keeps_a_turn_of_more_than_half_a_circle_between_two_nodes():
-    # A coarse optimum can turn a vehicle by more than pi between two nodes (a slow vehicle
-    # loops to wait for the fleet). Its plan must carry the NLP's heading as it is: unwrapped
+    # A coarse optimum can turn a vehicle by more than pi between two nodes (a loop inside
+    # one interval). Its plan must carry the NLP's heading as it is: unwrapped
     # to within pi of the previous node, the next mesh started from a heading a turn off,
     # defects of 2 pi on every interval after it.
     transcription, parameters = _one_vehicle(5)

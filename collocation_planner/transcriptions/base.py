@@ -518,7 +518,7 @@ class CollocationTranscription:
         vehicles (the cubic Hermite interpolant through the nodes).
 
         The heading is the NLP's as it is: two nodes may be more than pi apart (a vehicle
-        with time to spare loops between them), and unwrapping that reversed the turn in the
+        loops between them on a coarse mesh), and unwrapping that reversed the turn in the
         plan and in the next mesh's start (docs/performance.md, "A plan's heading is its
         NLP's")."""
         starts = np.array([[p.x, p.y, p.yaw] for p in scenario.starts])
