@@ -134,6 +134,11 @@ def test_a_plan_keeps_a_turn_of_more_than_half_a_circle_between_two_nodes():
                         goal=Circle(0.0, 0.0, 1.0), nodes=n)
     (plan,) = transcription.vehicle_plans(scenario, z)
     np.testing.assert_allclose(plan.yaw, yaw, rtol=0, atol=1e-12)
+    # Between the nodes too: the heading cubic follows the turn (linear in time here), the
+    # way the next mesh's start reads it.
+    middles = 0.5 * (plan.t[:-1] + plan.t[1:])
+    _, _, middle_yaw = plan.states_at(middles, scenario.vehicle)
+    np.testing.assert_allclose(middle_yaw, start[2] + rate * middles, rtol=0, atol=1e-9)
     again = refine(scenario, transcription, (plan,))
     np.testing.assert_allclose(again, z, rtol=0, atol=1e-9)
     g = transcription.constraints(again, parameters(start))
