@@ -1088,6 +1088,20 @@ def test_verification_gives_up_on_margins_that_leave_the_fleet_no_room_in_its_go
     assert not leaves_no_room(released, (0.0, 0.0, 2 * radius))  # the pair may share it
 
 
+def test_an_arrival_is_the_first_entry_into_the_goal() -> None:
+    from collocation_planner.simulation.replay import SimulatedPath, arrival_spread, arrival_time
+
+    goal = Circle(10.0, 0.0, 2.0)
+    t = np.linspace(5.0, 15.0, 101)  # 1 m/s along x from x = 0, entering at x = 8 (t = 13)
+    x, y = t - 5.0, np.zeros_like(t)
+    assert arrival_time(t, x, y, goal) == pytest.approx(8.0)
+    assert arrival_time(t, x, y, Circle(10.0, 0.0, 20.0)) == 0.0  # starts inside
+    assert math.isnan(arrival_time(t, x, y + 5.0, goal))  # passes by
+    early = SimulatedPath("a", t, x + 4.0, y, np.zeros_like(t))  # enters 4 s sooner
+    late = SimulatedPath("b", t, x, y, np.zeros_like(t))
+    assert arrival_spread((early, late), goal) == pytest.approx(4.0)
+
+
 def test_a_verification_margin_is_scaled_by_the_share_its_last_step_gave_back() -> None:
     """The margin rule called directly: a replay whose dip rises by a fixed share of each
     margin step (a fleet's pair passing between its separation rows) is closed in two steps,

@@ -140,12 +140,16 @@ def test_the_corpus_benchmark_records_a_world_against_the_seed() -> None:
     assert record["nudged_same_answer"]
     summary = summarise([record])
     assert (summary["worlds"], summary["planned"], summary["verified"]) == (1, 1, 1)
+    # Both vehicles reach the goal in the replay, so the spread of their arrivals is known.
+    assert 0.0 <= record["cold"]["arrival_spread_s"] < record["cold"]["final_time"]
+    assert summary["arrival_spread_s"]["max"] == record["cold"]["arrival_spread_s"]
     targets = corpus_targets("cluttered", [record], summary)
     assert targets[0]["pass"] is True  # planned and verified
     report = {"seeds": [1004, 1004], "processes": 1,
               "families": {"cluttered": {"summary": summary, "worlds": [record],
                                          "targets": targets}}}
     assert "cluttered (1 worlds" in format_corpus(report)
+    assert "| arrival spread (replay, first entry into the goal)" in format_corpus(report)
 
 
 def test_the_corpus_workers_plan_with_one_blas_thread_each(

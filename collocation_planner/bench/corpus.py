@@ -41,7 +41,7 @@ from collocation_planner.bench.machine import machine_facts, warm_up_solver
 from collocation_planner.bench.scenarios import seed_scenario_path
 from collocation_planner.bench.worlds import FAMILIES, layout_of, world
 from collocation_planner.problem.scenario import Pose, Scenario, load_scenario
-from collocation_planner.simulation.replay import check_paths, simulate_plan
+from collocation_planner.simulation.replay import arrival_spread, check_paths, simulate_plan
 from collocation_planner.simulation.result import PlanResult, json_safe
 from collocation_planner.solve.planner import Planner
 from collocation_planner.transcriptions.nlp_cache import NlpCache
@@ -86,18 +86,27 @@ def nudged(scenario: Scenario, seed: int, distance: float = NUDGE_M) -> Scenario
 def replay_verified(scenario: Scenario, result: PlanResult) -> bool:
     """Whether ``result``'s steering, integrated again, reaches the goal and keeps clear of
     the obstacles and of the other vehicles (to :data:`REPLAY_TOLERANCE`)."""
+    return _replayed(scenario, result)[0]
+
+
+def _replayed(scenario: Scenario, result: PlanResult) -> tuple[bool, float | None]:
+    """(:func:`replay_verified`, the replay's arrival spread [s]; None without a plan)."""
     if not result.success or not result.vehicles:
-        return False
-    checks = check_paths(scenario, simulate_plan(scenario, result.vehicles), result.vehicles)
-    return bool(checks.goal_reached
-                and checks.min_obstacle_clearance >= -REPLAY_TOLERANCE
-                and checks.min_separation >= scenario.min_separation - REPLAY_TOLERANCE)
+        return False, None
+    simulated = simulate_plan(scenario, result.vehicles)
+    checks = check_paths(scenario, simulated, result.vehicles)
+    verified = bool(checks.goal_reached
+                    and checks.min_obstacle_clearance >= -REPLAY_TOLERANCE
+                    and checks.min_separation >= scenario.min_separation - REPLAY_TOLERANCE)
+    return verified, json_safe(arrival_spread(simulated, scenario.goal))
 
 
 def _record(result: PlanResult, scenario: Scenario, wall_s: float | None = None) -> dict:
+    verified, spread = _replayed(scenario, result)
     return {
         "success": result.success,
-        "verified": replay_verified(scenario, result),
+        "verified": verified,
+        "arrival_spread_s": spread,
         "status": result.status,
         "iterations": result.iterations,
         "final_time": json_safe(result.final_time),
@@ -203,6 +212,8 @@ def summarise(records: list[dict]) -> dict:
         "planned": sum(r["cold"]["success"] for r in records),
         "verified": sum(r["cold"]["verified"] for r in records),
         "iterations": _spread([r["cold"]["iterations"] for r in records]),
+        "arrival_spread_s": _spread([r["cold"]["arrival_spread_s"] for r in records
+                                     if r["cold"].get("arrival_spread_s") is not None]),
         "wall_over_seed": _spread([r["wall_over_seed"] for r in records]),
         "seed_wall_s_median": float(np.median(seed_walls)) if seed_walls else None,
         "seed_iterations": records[0]["seed_plan"]["iterations"] if records else None,
@@ -373,6 +384,8 @@ def format_corpus(report: dict) -> str:
             f"| tf over best of cold + restarts median / p90 / max | "
             f"{_triple({k: None if v is None else 100 * v for k, v in gap.items()}, 2, ' %')} "
             f"(cold is best on {s['cold_is_best']}/{n}) |",
+            f"| arrival spread (replay, first entry into the goal) median / p90 / max | "
+            f"{_triple(s['arrival_spread_s'], 1, ' s')} |",
             f"| nudged 1e-6 m: verified / same tf (0.1 %) / iterations within 30 % | "
             f"{s['nudged_verified']}/{n} / {s['nudged_same_answer']}/{n} / "
             f"{s['nudged_same_iterations']}/{n} |",

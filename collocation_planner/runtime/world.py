@@ -39,6 +39,7 @@ from collocation_planner.problem.scenario import (
 from collocation_planner.runtime.inputs import MarkerKey, obstacle_store, obstacles_from_store
 from collocation_planner.simulation.replay import (
     GOAL_TOLERANCE,
+    arrival_time,
     integrate_intervals,
     integrate_pieces,
     max_deviation,
@@ -542,8 +543,7 @@ class World:
              for other in self.tracks.values() if other.name != name),
             default=math.inf,
         )
-        inside = np.hypot(mx - goal.x, my - goal.y) <= goal.radius + GOAL_TOLERANCE
-        arrival = float(mt[np.argmax(inside)] - mt[0]) if inside.any() else math.nan
+        arrival = arrival_time(mt, mx, my, goal)
         deviation = math.nan
         plan = self.plans[name].get(replay.stamp_key)
         if plan is not None:

@@ -26,6 +26,8 @@ from collocation_planner.transcriptions.trajectory import VehiclePlan
 __all__ = [
     "PlanChecks",
     "SimulatedPath",
+    "arrival_spread",
+    "arrival_time",
     "check_paths",
     "integrate_fleet",
     "integrate_intervals",
@@ -353,6 +355,20 @@ def max_deviation(x: np.ndarray, y: np.ndarray, px: np.ndarray, py: np.ndarray) 
     NaN without samples."""
     gaps = np.hypot(np.asarray(x, dtype=float) - px, np.asarray(y, dtype=float) - py)
     return float(gaps.max()) if gaps.size else math.nan
+
+
+def arrival_time(t: np.ndarray, x: np.ndarray, y: np.ndarray, goal: Circle) -> float:
+    """When a path first enters ``goal`` (to :data:`GOAL_TOLERANCE`) [s after ``t[0]``];
+    NaN if it never does. A vehicle that arrives early circles in the goal until tf."""
+    inside = np.hypot(np.asarray(x) - goal.x, np.asarray(y) - goal.y) <= (
+        goal.radius + GOAL_TOLERANCE)
+    return float(t[np.argmax(inside)] - t[0]) if inside.any() else math.nan
+
+
+def arrival_spread(simulated: Sequence[SimulatedPath], goal: Circle) -> float:
+    """The latest :func:`arrival_time` minus the earliest [s] (NaN if one never arrives)."""
+    arrivals = [arrival_time(p.t, p.x, p.y, goal) for p in simulated]
+    return max(arrivals) - min(arrivals) if arrivals else math.nan
 
 
 def check_paths(
