@@ -1088,6 +1088,28 @@ def test_verification_gives_up_on_margins_that_leave_the_fleet_no_room_in_its_go
     assert not leaves_no_room(released, (0.0, 0.0, 2 * radius))  # the pair may share it
 
 
+def test_a_replay_that_meets_an_obstacle_its_nlp_did_not_watch_asks_for_no_margin(
+    seed_scenario,
+) -> None:
+    """The shortfall rule called directly: after a solve whose obstacle slots changed, an
+    obstacle dip is the new slots' to hold off (a 1.47 m dip taken as a margin kept every path
+    1.47 m further from every obstacle); the other margins are asked for either way."""
+    from collocation_planner.solve.verification import VerifiedChecks, margin_shortfalls
+
+    tuning = Tuning()
+    goal = seed_scenario.goal
+    checks = VerifiedChecks(
+        goal_reached=False, min_obstacle_clearance=-1.47, min_separation=0.0,
+        max_plan_deviation=0.0, min_obstacle_clearance_inflated=-1.47,
+        final_goal_distance=goal.radius + 0.01,
+    )
+    kept = margin_shortfalls(seed_scenario, checks, tuning)
+    moved = margin_shortfalls(seed_scenario, checks, tuning, slots_changed=True)
+    assert kept[0] == pytest.approx(1.47 + tuning.clearance_target)
+    assert moved[0] == 0.0
+    assert moved[1:] == kept[1:] and all(gap > 0 for gap in kept[1:])
+
+
 def test_an_arrival_is_the_first_entry_into_the_goal() -> None:
     from collocation_planner.simulation.replay import SimulatedPath, arrival_spread, arrival_time
 

@@ -35,8 +35,8 @@ from collocation_planner.transcriptions.base import CollocationTranscription
 from collocation_planner.transcriptions.trajectory import VehiclePlan
 
 __all__ = [
-    "VerifiedChecks", "describe_checks", "leaves_no_room", "margin_response", "margin_step",
-    "solve_verified", "unwatched_pair_gap",
+    "VerifiedChecks", "describe_checks", "leaves_no_room", "margin_response",
+    "margin_shortfalls", "margin_step", "solve_verified", "unwatched_pair_gap",
 ]
 
 # The clearance target (stricter than the 1e-3 m users check against, so that a plan that
@@ -106,7 +106,6 @@ def solve_verified(
     is False (a large fleet, :mod:`.continuation`, whose re-solves stall on them)."""
     obstacle_extra, separation_extra, goal_shrink = margins
     tuning = session.tuning
-    target = tuning.clearance_target
     z = z0
     active, _ = assign(scenario, transcription, z, None)
     solution: Solution | None = None
@@ -147,11 +146,7 @@ def solve_verified(
             solution.note = (f"vehicles {unwatched[0]} and {unwatched[1]} come "
                              f"{unwatched[2]:.3f} m apart where the NLP does not watch them")
             return solution
-        gaps = (
-            target - checks.min_obstacle_clearance_inflated,
-            (scenario.min_separation + target) - checks.min_separation,
-            checks.final_goal_distance - scenario.goal.radius - GOAL_TOLERANCE,
-        )
+        gaps = margin_shortfalls(scenario, checks, tuning, active_changed)
         if all(gap <= 0 for gap in gaps) and not active_changed:
             solution.verified = True
             return solution
@@ -179,6 +174,25 @@ def solve_verified(
         f"{tuning.verify_rounds} tightened solves: " + describe_checks(scenario, solution)
     )
     return solution
+
+
+def margin_shortfalls(
+    scenario: Scenario, checks: VerifiedChecks, tuning: Tuning = DEFAULT_TUNING,
+    slots_changed: bool = False,
+) -> tuple[float, float, float]:
+    """How far the replay ``checks`` fall short [m] of the obstacle clearance (inflated,
+    ``tuning.clearance_target``), the separation (``min_separation`` plus that target) and
+    the goal; > 0 asks for that margin. After a solve whose obstacle slots changed
+    (``slots_changed``) the obstacle's is 0: the replay may have met an obstacle the NLP did
+    not watch, which the new slots hold off, where a margin would keep every path that much
+    further from every obstacle (docs/tuning.md, "The fine solve's tie-break for every
+    fleet")."""
+    target = tuning.clearance_target
+    return (
+        0.0 if slots_changed else target - checks.min_obstacle_clearance_inflated,
+        (scenario.min_separation + target) - checks.min_separation,
+        checks.final_goal_distance - scenario.goal.radius - GOAL_TOLERANCE,
+    )
 
 
 def margin_response(shortfall: float, last_shortfall: float, last_step: float) -> float | None:
