@@ -170,8 +170,8 @@ def test_the_continuation_gate_takes_sixteen_vehicles_and_leaves_eight_alone(eig
     assert fleet_margins(sixteen)[1] > 0  # separation extra from the start
     assert not continues(eight)
     assert fleet_margins(eight) == (0.0, 0.0, 0.0)
-    # With its proximal tie-break on, eight start with their own small margins; four (no
-    # tie-break) and sixteen (continued) keep theirs.
+    # With its proximal tie-break on, eight start with their own small margins; sixteen
+    # (continued) keeps its own.
     assert fleet_margins(eight, proximal=True) == TUNING.proximal_margins
     assert fleet_margins(sixteen, proximal=True) == fleet_margins(sixteen)
     assert tie_broken(eight) is eight
@@ -247,16 +247,30 @@ def test_sixteen_vehicles_replan_warm_after_their_starts_moved_back():
     assert warm.iterations <= cold.iterations / 2
 
 
-def test_only_fleets_of_five_or_more_get_the_proximal_term(eight):
+def test_every_fleet_gets_the_proximal_term_and_only_larger_fleets_screen_with_it(eight):
     sixteen = load_scenario(CONFIG / "fleet16_scenario.yaml")
+    seed = load_scenario(CONFIG / "seed_scenario.yaml")
     four = fleet_family(sixteen, 4)
-    for fleet in (eight, sixteen):
+    for fleet in (seed, four, eight, sixteen):
         assert problem_shape(fleet).proximal
         assert "steering_reference" in parameter_sizes(problem_shape(fleet))
-    # Smaller fleets and the seed keep their NLP as measured.
-    for other in (four, load_scenario(CONFIG / "seed_scenario.yaml")):
-        assert not problem_shape(other).proximal
-        assert "steering_reference" not in parameter_sizes(problem_shape(other))
+    # A vehicle alone fixes tf itself: its path is unique and its NLP has no tie-break.
+    alone = seed.replace(vehicle_names=seed.vehicle_names[:1], starts=seed.starts[:1])
+    assert not problem_shape(alone).proximal
+    assert "steering_reference" not in parameter_sizes(problem_shape(alone))
+    # A small fleet to a far goal (a graded fine mesh) keeps its NLP without it, as measured;
+    # eight there have it.
+    def far(fleet):
+        return fleet.replace(goal=dataclasses.replace(fleet.goal, x=fleet.goal.x + 900.0))
+
+    assert problem_shape(far(seed)).mesh and not problem_shape(far(seed)).proximal
+    assert problem_shape(far(eight)).mesh and problem_shape(far(eight)).proximal
+    # Below screen_proximal_vehicles the screen solves the scenario's own cost, from five on
+    # the coarse NLP's weight, and the gate moves with the tuning.
+    assert screen_proximal_weight(seed) == screen_proximal_weight(four) == 0.0
+    assert screen_proximal_weight(eight) is None
+    assert screen_proximal_weight(
+        four, dataclasses.replace(TUNING, screen_proximal_vehicles=4)) is None
 
 
 def test_a_tie_broken_fleet_candidate_that_fails_to_verify_is_solved_again_from_its_start(eight):

@@ -226,10 +226,19 @@ class Tuning:
         5, "From this many vehicles on, separation rows sit at the nodes only: there they "
            "dominate the factorisation (docs/performance.md, 'Fleets').")
     proximal_vehicles: int = _why(
-        5, "From this many vehicles on the NLP's cost has the proximal tie-break: only the last "
-           "vehicle fixes tf and Ipopt wandered along the others' non-unique paths "
-           "(docs/performance.md, 'Fleets: a tie-break on every stage'). Smaller fleets "
-           "arrive together without it (docs/tuning.md, 'Every fleet its goal slots').")
+        2, "From this many vehicles on the NLP's cost has the proximal tie-break: only the last "
+           "vehicle fixes tf and Ipopt wandered along the others' non-unique paths, a run a "
+           "1e-6 m nudge changed (docs/tuning.md, 'The fine solve's tie-break for every "
+           "fleet').")
+    graded_proximal_vehicles: int = _why(
+        5, "The same on a graded mesh (far goals): on the training corpus's far fleets of 2-4 "
+           "there it took 12 % more iterations for 2 of 83 steadier nudges (docs/tuning.md, "
+           "'The fine solve's tie-break for every fleet').")
+    screen_proximal_vehicles: int = _why(
+        5, "From this many vehicles on the coarse screen has the tie-break too; a smaller "
+           "fleet's screen is the scenario's own cost: the fine solve keeps the screen's "
+           "arrivals, and a screen pulled to the guess spread them further (docs/tuning.md, "
+           "'The fine solve's tie-break for every fleet').")
     proximal_weight: float = _why(
         0.1, "Weight [1/rad^2] of the proximal tie-break, pulling each solve's steering to "
              "its start.")

@@ -28,13 +28,17 @@ __all__ = [
 # :class:`.tuning.Tuning`: ``continuation_vehicles`` (the fleets that get it),
 # ``fleet_fine_options`` and ``fleet_ordering_options``, ``fleet_control_weight``,
 # ``fleet_margins``, ``fleet_screen_proximal``, ``fleet_fine_proximal`` and, for the smaller
-# proximal fleets, ``proximal_margins``.
+# proximal fleets, ``proximal_margins`` (and ``screen_proximal_vehicles``: whose screens keep
+# the tie-break).
 
 
 def screen_proximal_weight(scenario: Scenario, tuning: Tuning = DEFAULT_TUNING) -> float | None:
     """The proximal weight of ``scenario``'s coarse screen: ``tuning.fleet_screen_proximal``
-    if it :func:`continues`, else None (the coarse NLP's own)."""
-    return tuning.fleet_screen_proximal if continues(scenario, tuning) else None
+    if it :func:`continues`, 0 (the scenario's own cost) for a fleet of fewer than
+    ``tuning.screen_proximal_vehicles``, else None (the coarse NLP's own)."""
+    if continues(scenario, tuning):
+        return tuning.fleet_screen_proximal
+    return 0.0 if scenario.vehicle_count < tuning.screen_proximal_vehicles else None
 
 
 def fleet_margins(

@@ -274,8 +274,9 @@ def resumed(
     for label, decision, world, multipliers in stopped:
         if session.stop_reason:
             break
-        solution = solve_once(session, coarse_scenario, coarse, f"{label} (coarse)",
-                              decision, world, multipliers, stage="coarse_screening")
+        with coarse.weighted(screen_proximal_weight(scenario, session.tuning)):
+            solution = solve_once(session, coarse_scenario, coarse, f"{label} (coarse)",
+                                  decision, world, multipliers, stage="coarse_screening")
         if solution.status in CONVERGED:
             screened.append((solution.objective, label, solution))
     return _refined(session, scenario, transcription, coarse, screened) if screened else []

@@ -31,7 +31,8 @@ __all__ = [
 # How many obstacle slots a clearance point has, the fleet sizes from which separation rows
 # sit at the nodes only and the cost gets the proximal tie-break, and its weight, are
 # :class:`.tuning.Tuning`'s ``obstacle_slots``, ``separation_node_vehicles``,
-# ``proximal_vehicles`` and ``proximal_weight``. The tie-break: only the vehicle that arrives
+# ``proximal_vehicles`` (``graded_proximal_vehicles`` on a graded mesh) and
+# ``proximal_weight``. The tie-break: only the vehicle that arrives
 # last sets tf, so the others' minimum-time paths are not unique (at the 8-vehicle optimum
 # the only active inequality is that vehicle's goal row) and Ipopt wandered along them
 # (docs/performance.md, "Fleets: a tie-break on every stage").
@@ -314,7 +315,8 @@ def problem_shape(
         mesh=mesh,
         separation_at_nodes=at_nodes,
         turn_bounds=turn_bounds(scenario, mesh, tuning),
-        proximal=scenario.vehicle_count >= tuning.proximal_vehicles,
+        proximal=scenario.vehicle_count >= (tuning.graded_proximal_vehicles if mesh
+                                            else tuning.proximal_vehicles),
         watched_pairs=(watched_pairs(scenario, checks_per_interval, tuning)
                        if at_nodes and not mesh else ()),
     )
