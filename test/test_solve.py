@@ -1122,6 +1122,9 @@ def test_an_arrival_is_the_first_entry_into_the_goal() -> None:
     early = SimulatedPath("a", t, x + 4.0, y, np.zeros_like(t))  # enters 4 s sooner
     late = SimulatedPath("b", t, x, y, np.zeros_like(t))
     assert arrival_spread((early, late), goal) == pytest.approx(4.0)
+    astray = SimulatedPath("c", t, x, y + 5.0, np.zeros_like(t))
+    assert math.isnan(arrival_spread((late, astray), goal))
+    assert math.isnan(arrival_spread((astray, late), goal))
 
 
 def test_a_verification_margin_is_scaled_by_the_share_its_last_step_gave_back() -> None:

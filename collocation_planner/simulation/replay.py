@@ -367,8 +367,8 @@ def arrival_time(t: np.ndarray, x: np.ndarray, y: np.ndarray, goal: Circle) -> f
 
 def arrival_spread(simulated: Sequence[SimulatedPath], goal: Circle) -> float:
     """The latest :func:`arrival_time` minus the earliest [s] (NaN if one never arrives)."""
-    arrivals = [arrival_time(p.t, p.x, p.y, goal) for p in simulated]
-    return max(arrivals) - min(arrivals) if arrivals else math.nan
+    arrivals = np.array([arrival_time(p.t, p.x, p.y, goal) for p in simulated])
+    return float(np.ptp(arrivals)) if arrivals.size else math.nan
 
 
 def check_paths(
