@@ -3,6 +3,7 @@ documented report. No timing is asserted here: the speed targets live in the ben
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import math
 import re
@@ -15,6 +16,7 @@ from collocation_planner import Circle, Planner, Pose, Scenario, SolverSettings
 from collocation_planner.bench.baselines import slsqp_plan, textbook_opti_plan
 from collocation_planner.bench.speed import SCHEMA, fleet_scenario_path, main, moved_starts
 from collocation_planner.problem.scenario import load_scenario, scenario_to_parameters
+from collocation_planner.problem.tuning import Tuning
 
 #: The planner from the same straight-line guess as the baselines, without verification
 #: margins, so all three solve the same NLP from the same point.
@@ -46,8 +48,13 @@ def one_rover(nodes: int) -> Scenario:
     )
 
 
-def planner_final_time(scenario: Scenario) -> float:
-    result = Planner().plan(scenario)
+#: The planner without the proximal tie-break of a small fleet's fine solve, whose pull to
+#: the solve's start and starting margins leave tf a little above the NLP's own minimum.
+UNTIED = dataclasses.replace(Tuning(), proximal_vehicles=3)
+
+
+def planner_final_time(scenario: Scenario, tuning: Tuning = UNTIED) -> float:
+    result = Planner(tuning=tuning).plan(scenario)
     assert result.success, result.message
     return result.final_time
 
@@ -70,6 +77,10 @@ def test_textbook_opti_reaches_the_planners_optimum(scenario: Scenario, rtol: fl
     assert record["iterations"] > 0
     assert record["total_s"] == pytest.approx(record["build_s"] + record["solve_s"])
     assert record["final_time"] == pytest.approx(planner_final_time(scenario), rel=rtol)
+    # With its tie-break (the default) the planner stays within 3e-4 of tf above it: the
+    # tie-break's pull and its 3 mm starting separation margin (two rovers: 2.0e-4).
+    tied, untied = planner_final_time(scenario, Tuning()), record["final_time"]
+    assert untied * (1.0 - rtol) <= tied <= untied * (1.0 + 3e-4 + rtol)
 
 
 def test_slsqp_solves_the_planners_nlp() -> None:

@@ -26,6 +26,7 @@ from collocation_planner.solve.continuation import (
     fleet_margins,
     screen_proximal_weight,
     tie_broken,
+    warm_proximal_weight,
 )
 from collocation_planner.solve.planner import Planner
 from collocation_planner.solve.refinement import guess_point
@@ -260,17 +261,22 @@ def test_every_fleet_gets_the_proximal_term_and_only_larger_fleets_screen_with_i
     assert "steering_reference" not in parameter_sizes(problem_shape(alone))
     # A small fleet to a far goal (a graded fine mesh) keeps its NLP without it, as measured;
     # eight there have it.
+
     def far(fleet):
         return fleet.replace(goal=dataclasses.replace(fleet.goal, x=fleet.goal.x + 900.0))
 
     assert problem_shape(far(seed)).mesh and not problem_shape(far(seed)).proximal
     assert problem_shape(far(eight)).mesh and problem_shape(far(eight)).proximal
-    # Below screen_proximal_vehicles the screen solves the scenario's own cost, from five on
+    # Below tied_fleet_vehicles the screen and the warm replans solve the scenario's own cost
+    # (the fine solve keeps its tie-break's margins); from five on the coarse NLP's weight.
     # the coarse NLP's weight, and the gate moves with the tuning.
     assert screen_proximal_weight(seed) == screen_proximal_weight(four) == 0.0
     assert screen_proximal_weight(eight) is None
     assert screen_proximal_weight(
-        four, dataclasses.replace(TUNING, screen_proximal_vehicles=4)) is None
+        four, dataclasses.replace(TUNING, tied_fleet_vehicles=4)) is None
+    assert warm_proximal_weight(seed) == warm_proximal_weight(four) == 0.0
+    assert warm_proximal_weight(eight) == TUNING.warm_proximal_weight
+    assert fleet_margins(four, proximal=True) == TUNING.proximal_margins
 
 
 def test_a_tie_broken_fleet_candidate_that_fails_to_verify_is_solved_again_from_its_start(eight):

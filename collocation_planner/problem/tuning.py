@@ -234,11 +234,11 @@ class Tuning:
         5, "The same on a graded mesh (far goals): on the training corpus's far fleets of 2-4 "
            "there it took 12 % more iterations for 2 of 83 steadier nudges (docs/tuning.md, "
            "'The fine solve's tie-break for every fleet').")
-    screen_proximal_vehicles: int = _why(
-        5, "From this many vehicles on the coarse screen has the tie-break too; a smaller "
-           "fleet's screen is the scenario's own cost: the fine solve keeps the screen's "
-           "arrivals, and a screen pulled to the guess spread them further (docs/tuning.md, "
-           "'The fine solve's tie-break for every fleet').")
+    tied_fleet_vehicles: int = _why(
+        5, "From this many vehicles on every stage has the tie-break (coarse screen, warm "
+           "replans); a smaller fleet's cold fine solve alone: the fine solve keeps the "
+           "screen's arrivals, a screen pulled to the guess and tied warm replans spread them "
+           "further (docs/tuning.md, 'The fine solve's tie-break for every fleet').")
     proximal_weight: float = _why(
         0.1, "Weight [1/rad^2] of the proximal tie-break, pulling each solve's steering to "
              "its start.")

@@ -22,23 +22,34 @@ from collocation_planner.transcriptions.layout import continued_size
 
 __all__ = [
     "continued_size", "continues", "fleet_margins", "screen_proximal_weight", "tie_broken",
+    "warm_proximal_weight",
 ]
 
 # The transfer's thresholds, margins, weights and Ipopt options are fields of
 # :class:`.tuning.Tuning`: ``continuation_vehicles`` (the fleets that get it),
 # ``fleet_fine_options`` and ``fleet_ordering_options``, ``fleet_control_weight``,
 # ``fleet_margins``, ``fleet_screen_proximal``, ``fleet_fine_proximal`` and, for the smaller
-# proximal fleets, ``proximal_margins`` (and ``screen_proximal_vehicles``: whose screens keep
-# the tie-break).
+# proximal fleets, ``proximal_margins`` (and ``tied_fleet_vehicles``: the fleets whose every
+# stage has the tie-break).
 
 
 def screen_proximal_weight(scenario: Scenario, tuning: Tuning = DEFAULT_TUNING) -> float | None:
     """The proximal weight of ``scenario``'s coarse screen: ``tuning.fleet_screen_proximal``
     if it :func:`continues`, 0 (the scenario's own cost) for a fleet of fewer than
-    ``tuning.screen_proximal_vehicles``, else None (the coarse NLP's own)."""
+    ``tuning.tied_fleet_vehicles``, else None (the coarse NLP's own)."""
     if continues(scenario, tuning):
         return tuning.fleet_screen_proximal
-    return 0.0 if scenario.vehicle_count < tuning.screen_proximal_vehicles else None
+    return 0.0 if scenario.vehicle_count < tuning.tied_fleet_vehicles else None
+
+
+def warm_proximal_weight(scenario: Scenario, tuning: Tuning = DEFAULT_TUNING) -> float | None:
+    """The proximal weight of ``scenario``'s warm replans: 0 (the scenario's own cost) for a
+    fleet of fewer than ``tuning.tied_fleet_vehicles``, ``tuning.warm_proximal_weight`` below
+    ``continuation_vehicles``, else None (the fine NLP's own)."""
+    if scenario.vehicle_count < tuning.tied_fleet_vehicles:
+        return 0.0
+    return (tuning.warm_proximal_weight
+            if scenario.vehicle_count < tuning.continuation_vehicles else None)
 
 
 def fleet_margins(

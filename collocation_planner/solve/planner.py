@@ -35,7 +35,12 @@ from collocation_planner.problem.collocation_method import CollocationMethod
 from collocation_planner.problem.scenario import Scenario, SolverSettings
 from collocation_planner.problem.tuning import DEFAULT_TUNING, Tuning
 from collocation_planner.simulation.result import PlanResult, Progress
-from collocation_planner.solve.continuation import continues, fleet_margins, tie_broken
+from collocation_planner.solve.continuation import (
+    continues,
+    fleet_margins,
+    tie_broken,
+    warm_proximal_weight,
+)
 from collocation_planner.solve.screening import (
     Candidate,
     Stopped,
@@ -212,7 +217,7 @@ class Planner:
         options.update(self._solver_options)
         options["ipopt.tol"] = tolerance
         warm_sets = ["warm_options"]
-        if shape.proximal:
+        if shape.proximal and shape.vehicles >= tuning.tied_fleet_vehicles:
             warm_sets.append("fleet_warm_options")
         kind = implementation(shape.method).transcription
         built = kind(shape, options, on_iteration=self._on_iteration, cache=self.cache,
@@ -571,9 +576,8 @@ def _warm_solve(
     tuning = session.tuning
     stop = ({"stall_window": tuning.screen_stall} if restart
             else {"solve_cap": tuning.warm_cap})
-    weight = (tuning.warm_proximal_weight
-              if scenario.vehicle_count < tuning.continuation_vehicles else None)
-    with session.stop_rules(**stop, warm=True), transcription.weighted(weight):
+    with (session.stop_rules(**stop, warm=True),
+          transcription.weighted(warm_proximal_weight(scenario, tuning))):
         warm = solve_verified(
             session, scenario, transcription, label, warm_start.decision,
             warm_start.multipliers, warm_start.margins,
