@@ -385,10 +385,21 @@ def test_coarse_multipliers_carried_to_the_same_mesh_are_unchanged(seed_scenario
         scenario, transcription, result.decision, transcription, result.multipliers,
         world.obstacle_slots,
     )
-    # A plan re-timed over its whole window is the plan: the same multipliers again (up to
-    # the order in which far, inactive obstacles fill the slots).
+    # A plan re-timed over its whole window is the plan: the same multipliers again, up to
+    # the far, inactive obstacles, which may fill the slots of a point in another order or
+    # give their slot to another such obstacle: the obstacle rows are compared sorted over the
+    # slots of each point, to within their own size (the barrier's last, 1e-9 to 4e-8 here).
     again = retimed_multipliers(scenario, transcription, result.decision, result)
-    np.testing.assert_allclose(again[1], result.multipliers[1], atol=1e-9)
+    shape = transcription.shape
+    rows = transcription.rows["obstacles"]
+
+    def by_point(lam_g: np.ndarray) -> np.ndarray:
+        return np.sort(lam_g[rows].reshape(shape.vehicles, shape.obstacles, -1), axis=1)
+
+    others = np.ones(lam_g.size, dtype=bool)
+    others[rows] = False
+    np.testing.assert_allclose(again[1][others], result.multipliers[1][others], atol=1e-9)
+    np.testing.assert_allclose(by_point(again[1]), by_point(result.multipliers[1]), atol=1e-8)
     np.testing.assert_allclose(lam_g, result.multipliers[1], atol=1e-12)
     steering = transcription.layout.steering
     np.testing.assert_allclose(lam_x[steering], result.multipliers[0][steering], atol=1e-12)
