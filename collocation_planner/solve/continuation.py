@@ -22,7 +22,7 @@ from collocation_planner.transcriptions.layout import continued_size
 
 __all__ = [
     "continued_size", "continues", "fleet_margins", "screen_proximal_weight", "tie_broken",
-    "warm_proximal_weight",
+    "tied_fleet", "warm_proximal_weight",
 ]
 
 # The transfer's thresholds, margins, weights and Ipopt options are fields of
@@ -39,14 +39,20 @@ def screen_proximal_weight(scenario: Scenario, tuning: Tuning = DEFAULT_TUNING) 
     ``tuning.tied_fleet_vehicles``, else None (the coarse NLP's own)."""
     if continues(scenario, tuning):
         return tuning.fleet_screen_proximal
-    return 0.0 if scenario.vehicle_count < tuning.tied_fleet_vehicles else None
+    return None if tied_fleet(scenario.vehicle_count, tuning) else 0.0
+
+
+def tied_fleet(vehicles: int, tuning: Tuning = DEFAULT_TUNING) -> bool:
+    """Whether a fleet of ``vehicles`` has the tie-break in every stage (its screens and warm
+    replans too, ``tuning.tied_fleet_vehicles``), not only in its cold fine solve."""
+    return vehicles >= tuning.tied_fleet_vehicles
 
 
 def warm_proximal_weight(scenario: Scenario, tuning: Tuning = DEFAULT_TUNING) -> float | None:
     """The proximal weight of ``scenario``'s warm replans: 0 (the scenario's own cost) for a
     fleet of fewer than ``tuning.tied_fleet_vehicles``, ``tuning.warm_proximal_weight`` below
     ``continuation_vehicles``, else None (the fine NLP's own)."""
-    if scenario.vehicle_count < tuning.tied_fleet_vehicles:
+    if not tied_fleet(scenario.vehicle_count, tuning):
         return 0.0
     return (tuning.warm_proximal_weight
             if scenario.vehicle_count < tuning.continuation_vehicles else None)

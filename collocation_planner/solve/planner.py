@@ -39,6 +39,7 @@ from collocation_planner.solve.continuation import (
     continues,
     fleet_margins,
     tie_broken,
+    tied_fleet,
     warm_proximal_weight,
 )
 from collocation_planner.solve.screening import (
@@ -217,7 +218,7 @@ class Planner:
         options.update(self._solver_options)
         options["ipopt.tol"] = tolerance
         warm_sets = ["warm_options"]
-        if shape.proximal and shape.vehicles >= tuning.tied_fleet_vehicles:
+        if shape.proximal and tied_fleet(shape.vehicles, tuning):
             warm_sets.append("fleet_warm_options")
         kind = implementation(shape.method).transcription
         built = kind(shape, options, on_iteration=self._on_iteration, cache=self.cache,
