@@ -1138,6 +1138,41 @@ def test_an_arrival_is_the_first_entry_into_the_goal() -> None:
     assert math.isnan(arrival_spread((astray, late), goal))
 
 
+def test_inside_the_goal_is_one_rule_for_the_checks_the_arrivals_and_the_nodes() -> None:
+    """A point on the goal circle's rim plus less than the tolerance counts in, everywhere a
+    vehicle is counted in: the replay's goal check, the arrival time, the world's report and
+    the node's "already there" answer all call :func:`inside_goal`."""
+    from collocation_planner.problem.scenario import load_scenario
+    from collocation_planner.runtime.inputs import vehicles_in_goal
+    from collocation_planner.simulation.replay import (
+        GOAL_TOLERANCE,
+        SimulatedPath,
+        arrival_time,
+        check_paths,
+        inside_goal,
+    )
+
+    scenario = load_scenario(Path(__file__).resolve().parent.parent / "config"
+                             / "seed_scenario.yaml")
+    goal = scenario.goal
+    rim, beyond = goal.radius + 0.5 * GOAL_TOLERANCE, goal.radius + 2.0 * GOAL_TOLERANCE
+    assert inside_goal(goal.x + rim, goal.y, goal) is True
+    assert inside_goal(goal.x, goal.y - beyond, goal) is False
+    assert inside_goal(goal.x + np.array([rim, beyond]), np.full(2, goal.y), goal).tolist() == [
+        True, False]
+    t = np.array([0.0, 1.0])
+    for edge, counted in ((rim, True), (beyond, False)):
+        x, y = np.array([goal.x + 50.0, goal.x + edge]), np.full(2, goal.y)
+        paths = [SimulatedPath(f"v{k}", t, x, y, np.zeros(2))
+                 for k in range(scenario.vehicle_count)]
+        assert check_paths(scenario, paths).goal_reached is counted
+        assert (arrival_time(t, x, y, goal) == 1.0) is counted
+        angles = np.linspace(0.0, 2.0 * math.pi, scenario.vehicle_count, endpoint=False)
+        there = scenario.with_starts(Pose(goal.x + edge * math.cos(a), goal.y + edge * math.sin(a),
+                                          0.0) for a in angles)
+        assert vehicles_in_goal(there) is counted
+
+
 def test_a_verification_margin_is_scaled_by_the_share_its_last_step_gave_back() -> None:
     """The margin rule called directly: a replay whose dip rises by a fixed share of each
     margin step (a fleet's pair passing between its separation rows) is closed in two steps,

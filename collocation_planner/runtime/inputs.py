@@ -17,7 +17,7 @@ from typing import Any
 
 from collocation_planner.problem.scenario import Circle, Pose, Scenario, ScenarioError
 from collocation_planner.runtime.receding import ReplanRequest, replan_world
-from collocation_planner.simulation.replay import GOAL_TOLERANCE
+from collocation_planner.simulation.replay import inside_goal
 
 __all__ = [
     "OBSTACLE_LOG_PERIOD",
@@ -101,15 +101,14 @@ def world_scenario(
 
 def vehicles_in_goal(scenario: Scenario) -> bool:
     """Whether every vehicle of ``scenario`` starts inside its goal circle, as a plan's
-    checks count one in (within
-    :data:`~collocation_planner.simulation.replay.GOAL_TOLERANCE` [m]): nothing to plan.
+    checks count one in (:func:`~collocation_planner.simulation.replay.inside_goal`):
+    nothing to plan.
 
     Such a plan would be a few hundredths of a second long, its stream points closer than
     any follower accepts; a node answers it at once instead (docs/answer_limits.md).
     """
     goal = scenario.goal
-    return all(math.hypot(start.x - goal.x, start.y - goal.y) <= goal.radius + GOAL_TOLERANCE
-               for start in scenario.starts)
+    return all(inside_goal(start.x, start.y, goal) for start in scenario.starts)
 
 
 def warm_start_allowed(previous: Scenario, scenario: Scenario,

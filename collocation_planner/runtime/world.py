@@ -38,8 +38,8 @@ from collocation_planner.problem.scenario import (
 )
 from collocation_planner.runtime.inputs import MarkerKey, obstacle_store, obstacles_from_store
 from collocation_planner.simulation.replay import (
-    GOAL_TOLERANCE,
     arrival_time,
+    inside_goal,
     integrate_intervals,
     integrate_pieces,
     max_deviation,
@@ -553,7 +553,7 @@ class World:
             "command_stamp": replay.command.stamp_ns * 1e-9,
             "start_pose": _pose_dict(replay.start.x, replay.start.y, replay.start.yaw),
             "final_pose": _pose_dict(x[-1], y[-1], yaw[-1]),
-            "inside_goal": bool(goal_distance <= goal.radius + GOAL_TOLERANCE),
+            "inside_goal": inside_goal(x[-1], y[-1], goal),
             "goal_distance": goal_distance,
             "min_obstacle_clearance": json_safe(clearance),
             "min_separation": json_safe(separation),

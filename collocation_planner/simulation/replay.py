@@ -29,6 +29,7 @@ __all__ = [
     "arrival_spread",
     "arrival_time",
     "check_paths",
+    "inside_goal",
     "integrate_fleet",
     "integrate_intervals",
     "integrate_pieces",
@@ -357,11 +358,19 @@ def max_deviation(x: np.ndarray, y: np.ndarray, px: np.ndarray, py: np.ndarray) 
     return float(gaps.max()) if gaps.size else math.nan
 
 
+def inside_goal(x: float | np.ndarray, y: float | np.ndarray, goal: Circle
+                ) -> bool | np.ndarray:
+    """Whether the point ``x``, ``y`` [m] is inside ``goal``, as every check counts a vehicle
+    in: within :data:`GOAL_TOLERANCE` [m] of its circle (elementwise for arrays)."""
+    inside = np.hypot(np.asarray(x, dtype=float) - goal.x,
+                      np.asarray(y, dtype=float) - goal.y) <= goal.radius + GOAL_TOLERANCE
+    return bool(inside) if inside.ndim == 0 else inside
+
+
 def arrival_time(t: np.ndarray, x: np.ndarray, y: np.ndarray, goal: Circle) -> float:
-    """When a path first enters ``goal`` (to :data:`GOAL_TOLERANCE`) [s after ``t[0]``];
-    NaN if it never does. A vehicle that arrives early circles in the goal until tf."""
-    inside = np.hypot(np.asarray(x) - goal.x, np.asarray(y) - goal.y) <= (
-        goal.radius + GOAL_TOLERANCE)
+    """When a path first enters ``goal`` (:func:`inside_goal`) [s after ``t[0]``]; NaN if it
+    never does. A vehicle that arrives early circles in the goal until tf."""
+    inside = inside_goal(x, y, goal)
     return float(t[np.argmax(inside)] - t[0]) if inside.any() else math.nan
 
 
@@ -382,10 +391,7 @@ def check_paths(
     Without ``plans`` the deviation is reported as NaN.
     """
     goal = scenario.goal
-    goal_reached = all(
-        math.hypot(p.x[-1] - goal.x, p.y[-1] - goal.y) <= goal.radius + GOAL_TOLERANCE
-        for p in simulated
-    )
+    goal_reached = all(inside_goal(p.x[-1], p.y[-1], goal) for p in simulated)
     clearance = min(
         (min_obstacle_clearance(p.x, p.y, scenario.obstacles, p.t) for p in simulated),
         default=math.inf,
