@@ -206,8 +206,8 @@ class CollocationTranscription:
             return None
         # Only the one-vehicle NLP's expressions and row blocks are wanted, not a solver.
         one = type(self).__new__(type(self))
-        changes = {"vehicles": 1, **({"watched_pairs": ()} if self.shape.watched_pairs else {})}
-        one.shape = dataclasses.replace(self.shape, **changes)
+        # One vehicle has no pairs: the fleet's watched cells index none of its rows.
+        one.shape = dataclasses.replace(self.shape, vehicles=1, watched_pairs=())
         one._feasible = self._feasible
         vehicle_nlp, _ = one._symbolic(self.proximal_weight)
         vehicles = self.shape.vehicles

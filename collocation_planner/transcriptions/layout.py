@@ -32,10 +32,10 @@ __all__ = [
 # sit at the nodes only and the cost gets the proximal tie-break, and its weight, are
 # :class:`.tuning.Tuning`'s ``obstacle_slots``, ``separation_node_vehicles``,
 # ``proximal_vehicles`` (``graded_proximal_vehicles`` on a graded mesh) and
-# ``proximal_weight``. The tie-break: only the vehicle that arrives
-# last sets tf, so the others' minimum-time paths are not unique (at the 8-vehicle optimum
-# the only active inequality is that vehicle's goal row) and Ipopt wandered along them
-# (docs/performance.md, "Fleets: a tie-break on every stage").
+# ``proximal_weight``. The tie-break: only the vehicle that arrives last sets tf, so the
+# others' minimum-time paths are not unique (at the 8-vehicle optimum the only active
+# inequality is that vehicle's goal row) and Ipopt wandered along them (docs/performance.md,
+# "Fleets: a tie-break on every stage").
 
 #: NLP parameters per clearance point and obstacle slot: x, y [m] at plan time 0, vx, vy
 #: [m/s], constraint radius [m], penalty radius [m], speed |v| [m/s] (given, not computed in
