@@ -612,6 +612,33 @@ def test_the_screening_cap_rule_by_stage_and_mesh() -> None:
         tuning.screen_cap_factor * 100)
     later = dataclasses.replace(tuning, graded_screen_cap=25)
     assert _screen_cap(later, 10, True, resumable=True) == 25
+    # After a screen that loops inside a coarse interval the next guess does not wait.
+    assert _screen_cap(tuning, 10, True, resumable=True, looped=True) == tuning.screen_min_cap
+    assert _screen_cap(tuning, 10, False, resumable=True, looped=True) == tuning.screen_min_cap
+
+
+def test_a_screen_loops_when_a_vehicle_turns_more_than_the_loop_turn_between_two_nodes(
+) -> None:
+    from collocation_planner.solve.screening import loops
+    from collocation_planner.transcriptions.trajectory import VehiclePlan
+
+    tuning = Tuning()
+    t = np.linspace(0.0, 30.0, 4)
+
+    def screen(*yaws: list[float]):
+        plans = tuple(VehiclePlan(f"v{k}", t, t, t, np.array(yaw), np.zeros(4))
+                      for k, yaw in enumerate(yaws))
+        return dataclasses.replace(_solution("Solve_Succeeded"), vehicles=plans)
+
+    turn = tuning.loop_turn
+    assert not loops(screen([0.0, 0.5, 1.0, 1.2]), tuning)
+    # Headings are continuous: a full turn over three intervals is no loop, the same turn
+    # between two nodes is, in either direction and in any vehicle of the fleet.
+    assert not loops(screen([0.0, 0.9 * turn, 1.8 * turn, 2.0 * math.pi]), tuning)
+    assert loops(screen([0.0, 0.1, 0.1 - 1.05 * turn, 0.0]), tuning)
+    assert loops(screen([0.0, 0.1, 0.2, 0.3], [1.0, 1.0 + 1.05 * turn, 1.0, 1.0]), tuning)
+    assert not loops(screen([0.0, 0.1, 0.2, 0.3]),
+                     dataclasses.replace(tuning, loop_turn=math.inf))
 
 
 def test_a_far_goals_second_guess_is_screened_for_the_minimum_cap_only(

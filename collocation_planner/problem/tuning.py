@@ -182,6 +182,11 @@ class Tuning:
            "it waits unscreened, resumed only if no plan verifies (far 1-199: the straight "
            "guess's coarse optimum was the route's in 130 of 138 converged screens; "
            "docs/tuning.md, 'Later guesses on a graded mesh wait').")
+    loop_turn: float = _why(
+        math.pi, "On a graded mesh a converged screen that turns a vehicle more than this [rad] "
+                 "between two nodes loops inside a coarse interval, and the waiting guesses are "
+                 "screened too: half a turn (far 1-199's route and straight screens turned at "
+                 "most 91 degrees; docs/tuning.md, 'A coarse loop').")
     screen_cap_factor: float = _why(
         1.0, "On an even mesh a later guess gets this many times the converged guess's "
              "coarse iterations (at least screen_min_cap).")

@@ -34,7 +34,9 @@ from collocation_planner.transcriptions.hermite_simpson.transcription import Tra
 from collocation_planner.transcriptions.layout import WorldParameters
 from collocation_planner.transcriptions.mesh import route_time
 
-__all__ = ["Candidate", "Stopped", "candidates", "guesses", "has_fallback", "resumed"]
+__all__ = [
+    "Candidate", "Stopped", "candidates", "guesses", "has_fallback", "loops", "resumed",
+]
 
 # The coarse mesh's nodes, the screening caps, the candidates' tolerance, the detour test and
 # the fleet size that screens the prioritised guess alone are :class:`.tuning.Tuning`'s
@@ -202,7 +204,8 @@ def _screened(
             break
         z0 = guess_point(coarse_scenario, coarse, guess)
         world = initial_world(coarse_scenario, coarse, z0)
-        cap = _screen_cap(tuning, fastest, graded, resumable=stopped is not None)
+        cap = _screen_cap(tuning, fastest, graded, resumable=stopped is not None,
+                          looped=all(loops(s, tuning) for _, _, s in screened))
         if cap is None:
             # Another guess converged: this one waits, unscreened, for the fallback.
             stopped.append((guess.label, z0, world, None))
@@ -231,19 +234,29 @@ def _screened(
 
 
 def _screen_cap(tuning: Tuning, fastest: int | None, graded: bool,
-                resumable: bool) -> int | None:
+                resumable: bool, looped: bool = False) -> int | None:
     """The coarse iterations a guess gets while far from feasible: ``first_screen_cap``
     before any converged (``fastest`` None); once one converged in ``fastest``, on an even
     mesh as many, at least ``screen_min_cap``; on a graded mesh ``graded_screen_cap`` where a
     stopped guess can be resumed (None if that is 0: the guess waits unscreened), else
-    ``screen_min_cap``."""
+    ``screen_min_cap``, as also when every converged screen ``looped`` (:func:`loops`)."""
     if fastest is None:
         return tuning.first_screen_cap
     if not graded:
         return max(tuning.screen_min_cap, int(tuning.screen_cap_factor * fastest))
-    if not resumable:
+    if not resumable or looped:
+        # A loop inside a coarse interval is a turn the coarse mesh does not resolve, and
+        # often a local optimum the next guess does not share (one vehicle 3.7 % slower, a
+        # 1e-6 m nudge of its start took the loop away; docs/tuning.md, "A coarse loop").
         return tuning.screen_min_cap
     return tuning.graded_screen_cap or None
+
+
+def loops(solution: Solution, tuning: Tuning = DEFAULT_TUNING) -> bool:
+    """Whether ``solution`` turns some vehicle more than ``tuning.loop_turn`` [rad] between two
+    consecutive nodes: a loop inside one interval."""
+    return any(v.yaw.size > 1 and float(np.max(np.abs(np.diff(v.yaw)))) > tuning.loop_turn
+               for v in solution.vehicles)
 
 
 def _is_detour(scenario: Scenario, solution: Solution, tuning: Tuning) -> bool:
