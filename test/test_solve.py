@@ -188,7 +188,12 @@ def test_cancel_stops_a_running_solve_within_a_second(seed_scenario):
 
 
 def test_time_limit_ends_a_long_solve(seed_scenario):
-    limited = seed_scenario.replace(solver=SolverSettings(max_solve_time=0.2))
+    # A tenth of what the same cold plan takes here, so that the limit ends it on a fast
+    # machine as on a slow one (a fixed 0.2 s stopped nothing once the seed planned in less).
+    started = time.perf_counter()
+    assert Planner().plan(seed_scenario).success
+    limit = 0.1 * (time.perf_counter() - started)
+    limited = seed_scenario.replace(solver=SolverSettings(max_solve_time=limit))
     result = Planner().plan(limited)
     assert result.status == "timeout" and not result.success
     assert "max_solve_time" in result.message
@@ -1068,8 +1073,12 @@ def test_a_far_goal_that_fails_says_how_long_its_intervals_are(
     import dataclasses
 
     scenario = seed_scenario.replace(goal=Circle(800.0, 200.0, seed_scenario.goal.radius))
+    started = time.perf_counter()
+    Planner().plan(scenario)
+    # A tenth of the whole plan here, so that the limit stops it on any machine.
+    limit = 0.1 * (time.perf_counter() - started)
     for solver in (dataclasses.replace(scenario.solver, max_iterations=5),
-                   dataclasses.replace(scenario.solver, max_solve_time=0.1)):
+                   dataclasses.replace(scenario.solver, max_solve_time=limit)):
         result = Planner().plan(scenario.replace(solver=solver))
         assert not result.success
         assert "the goal is far for N = 65" in result.message, result.message
