@@ -65,14 +65,14 @@ class Building(harness.NodeGroup):
         match = BUILT_LINE.search(self.planner.log())
         return float(match.group(1)) if match else None
 
-    def answered_during_the_build(self, call: harness.GoalCall, asked_at: float,
+    def answered_during_the_build(self, call: harness.GoalCall, due: float,
                                   what: str) -> None:
         """Fail if ``call``'s answer came after the build ended; skip if the build had ended
-        before the goal was asked (``asked_at`` [s since the epoch]): then nothing tells an
+        before the answer was due (``due`` [s since the epoch]): then nothing tells an
         answer that waited from one that did not."""
         built_at = self.built_at()
-        if built_at is not None and built_at < asked_at:
-            pytest.skip(f"the start-up build (N = {BIG_NODES}) ended before {what}")
+        if built_at is not None and built_at < due:
+            pytest.skip(f"the start-up build (N = {BIG_NODES}) ended before {what} was due")
         assert call.ended_at is not None
         assert built_at is None or call.ended_at < built_at, (
             f"{what}: the answer waited for the start-up build")
@@ -84,11 +84,14 @@ def building(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Building]:
 
 
 def test_goals_during_the_start_up_build_answer_at_once_and_keep_it(building: Building) -> None:
-    # A goal with a short limit: answered "timeout" while the build still runs.
-    asked_at = time.time()
+    # A goal with a short limit: answered "timeout" while the build still runs. It is due
+    # SHORT_LIMIT after it went out, which is after the action server was found (on a
+    # loaded machine that took seconds of the build).
     call = building.send(max_solve_time=SHORT_LIMIT)
     status, result = call.result(60.0)
-    building.answered_during_the_build(call, asked_at, "the goal with a short limit")
+    assert call.sent_at is not None
+    building.answered_during_the_build(call, call.sent_at + SHORT_LIMIT,
+                                       "the goal with a short limit")
     assert status == GoalStatus.STATUS_ABORTED
     assert result.error_code == Result.TIMEOUT, result.error_msg
     solver = _children(building.planner.pid)

@@ -404,8 +404,10 @@ class GoalCall:
         self._handle: Any = None
         self._result: Any = None
         self._accepted_event = threading.Event()
-        #: Wall time [s since the epoch] the result arrived (None before): the clock the
-        #: nodes' log lines are stamped with.
+        #: Wall time [s since the epoch] the goal went out, after the server was found
+        #: (None before), and the result arrived (None before): the clock the nodes' log
+        #: lines are stamped with.
+        self.sent_at: float | None = None
         self.ended_at: float | None = None
 
     def on_feedback(self, message: Any) -> None:
@@ -413,6 +415,7 @@ class GoalCall:
 
     def sent(self, future: Any) -> None:
         """Runs on the executor thread, as the callback below does."""
+        self.sent_at = time.time()
         future.add_done_callback(self._answered)
 
     def _answered(self, future: Any) -> None:
