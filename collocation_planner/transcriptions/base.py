@@ -99,13 +99,20 @@ class CollocationTranscription:
         warm_options: dict | None = None,
         proximal_weight: float = DEFAULT_TUNING.proximal_weight,
         feasible: float = DEFAULT_TUNING.feasible,
+        solver: bool = True,
     ) -> None:
+        """``solver`` False: the expressions (:attr:`expressions`) and row blocks only, no
+        Ipopt solver (a fleet NLP's one-vehicle share, :meth:`_vehicle_split`)."""
         self.shape = shape
         self._feasible = feasible
         nlp, parameters = self._symbolic(proximal_weight)
-        self._g_function = ca.Function("g", [nlp["x"], nlp["p"]], [nlp["g"]])
         self.variable_count = nlp["x"].numel()
         self.constraint_count = nlp["g"].numel()
+        if not solver:
+            #: The NLP's expressions {x, p, f, g} (kept only without a solver).
+            self.expressions = nlp
+            return
+        self._g_function = ca.Function("g", [nlp["x"], nlp["p"]], [nlp["g"]])
         self._solver, self._monitor = self._build_solver(
             nlp, nlp["p"].numel(), solver_options, on_iteration, cache,
             self._closed_form(parameters["separation_mask"]),
@@ -204,12 +211,11 @@ class CollocationTranscription:
         bounds); else None."""
         if self.shape.penalty or self.shape.turn_bounds:
             return None
-        # Only the one-vehicle NLP's expressions and row blocks are wanted, not a solver.
-        one = type(self).__new__(type(self))
         # One vehicle has no pairs: the fleet's watched cells index none of its rows.
-        one.shape = dataclasses.replace(self.shape, vehicles=1, watched_pairs=())
-        one._feasible = self._feasible
-        vehicle_nlp, _ = one._symbolic(self.proximal_weight)
+        one = type(self)(dataclasses.replace(self.shape, vehicles=1, watched_pairs=()),
+                         proximal_weight=self.proximal_weight, feasible=self._feasible,
+                         solver=False)
+        vehicle_nlp = one.expressions
         vehicles = self.shape.vehicles
         rows = []
         for v in range(vehicles):
@@ -314,7 +320,8 @@ class CollocationTranscription:
                 self.unsaved = (key, sizes, cache)
         if closed_form is not None and not self.from_cache:
             options.update(nlp_derivatives(nlp, self.rows["separation"], *closed_form,
-                                           split=self._vehicle_split()))
+                                           split=self._vehicle_split(),
+                                           constraints=self._g_function))
         self._oracle, self._options = oracle, options
         return ca.nlpsol("collocation", "ipopt", oracle, options), monitor
 

@@ -80,12 +80,13 @@ class VehicleSplit:
 
 def nlp_derivatives(
     nlp: dict[str, ca.SX], rows: slice, e_x: ca.DM, e_y: ca.DM, mask: ca.SX,
-    split: VehicleSplit | None = None,
+    split: VehicleSplit | None = None, constraints: ca.Function | None = None,
 ) -> dict[str, ca.Function]:
     """The ``jac_g`` and ``hess_lag`` functions Ipopt's nlpsol takes as options, for the NLP
     ``nlp`` (x, p, f, g) whose g ``rows`` are the separation rows ``mask * (|E p|^2 - d^2)``
     (``mask``: their mask parameters, (len(rows), 1)); the rest of it differentiated per
-    vehicle with a ``split``."""
+    vehicle with a ``split``, whose ``jac_g`` evaluates g by ``constraints`` ((x, p) -> g,
+    the transcription's own; built here without one)."""
     z, p, f, g = nlp["x"], nlp["p"], nlp["f"], nlp["g"]
     count = g.numel()
     dx, dy = ca.mtimes(e_x, z), ca.mtimes(e_y, z)
@@ -96,7 +97,7 @@ def nlp_derivatives(
     hessian_separation = (ca.mtimes([e_x.T, weight, e_x]) + ca.mtimes([e_y.T, weight, e_y]))
     if split is not None:
         return _split_derivatives(nlp, rows, jacobian_separation, hessian_separation, lam_g,
-                                  split)
+                                  split, constraints)
     rest = np.r_[0:rows.start, rows.stop:count].tolist()
     g_rest = g[rest]
     jacobian_rest = ca.jacobian(g_rest, z)
@@ -118,6 +119,7 @@ def nlp_derivatives(
 def _split_derivatives(
     nlp: dict[str, ca.SX], rows: slice, jacobian_separation: ca.SX,
     hessian_separation: ca.SX, lam_g: ca.SX, split: VehicleSplit,
+    constraints: ca.Function | None = None,
 ) -> dict[str, ca.Function]:
     """:func:`nlp_derivatives` with the rest generated for one vehicle (``split``) and
     evaluated for each, as MX functions around the one-vehicle SX ones."""
@@ -131,7 +133,8 @@ def _split_derivatives(
                                   [one_hessian])
     separation_jacobian = ca.Function("separation_jac_g", [z, p], [jacobian_separation])
     separation_hessian = ca.Function("separation_hess_l", [z, p, lam_g], [hessian_separation])
-    constraints = ca.Function("g", [z, p], [g])
+    if constraints is None:
+        constraints = ca.Function("g", [z, p], [g])
     vehicles = split.variables.shape[0]
     x, q = ca.MX.sym("x", z.numel()), ca.MX.sym("p", p.numel())
     mx_lam_f, mx_lam_g = ca.MX.sym("lam_f"), ca.MX.sym("lam_g", g.numel())
