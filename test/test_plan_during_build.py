@@ -20,8 +20,11 @@ from collocation_planner_msgs.action import PlanPaths
 pytestmark = pytest.mark.ros
 
 ACTION = "/collocation_planner/plan_paths"
-#: The seed at this size takes 4-8 s to build here, far longer than SHORT_LIMIT.
+#: The seed at this size takes 4-8 s to build here, far longer than SHORT_LIMIT; with the
+#: penalty term (PENALTY) 6-8 s, which outlasts the seconds the test node can take to find
+#: the planner's action server after it started building (3.1 s after "ready" once).
 BIG_NODES = 1025
+PENALTY = 1e-3
 BUILT = "NLP built in"
 #: The limit [s] of a goal sent during the build: an answer within it cannot have waited.
 SHORT_LIMIT = 0.3
@@ -52,7 +55,7 @@ class Building(harness.NodeGroup):
 
     def __init__(self, tmp: Path) -> None:
         super().__init__(tmp, 167, "build_test", with_simulator=False,
-                         planner={"collocation.nodes": BIG_NODES})
+                         planner={"collocation.nodes": BIG_NODES, "weights.penalty": PENALTY})
 
     def send(self, **fields: object) -> harness.GoalCall:
         return self.test.send_goal(PlanPaths, ACTION, PlanPaths.Goal(**fields), 60.0)
