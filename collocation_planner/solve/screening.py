@@ -246,8 +246,8 @@ def _screen_cap(tuning: Tuning, fastest: int | None, graded: bool,
         return max(tuning.screen_min_cap, int(tuning.screen_cap_factor * fastest))
     if not resumable or looped:
         # A loop inside a coarse interval is a turn the coarse mesh does not resolve, and
-        # often a local optimum the next guess does not share (one vehicle 3.7 % slower, a
-        # 1e-6 m nudge of its start took the loop away; docs/tuning.md, "A coarse loop").
+        # often a local optimum the next guess does not share, which a nudge of the starts
+        # can take away (docs/tuning.md, "A coarse loop").
         return tuning.screen_min_cap
     return tuning.graded_screen_cap or None
 
