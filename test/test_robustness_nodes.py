@@ -643,7 +643,22 @@ class TestWorld:
             return msg
 
         long = straight(20000.0, 0.0)  # 20 s of wall time at TIME_SCALE
-        world.publish(JointTrajectory, "/rover2/steering", long, settle=0.5)
+        world.test.clear("/rover2/pose")
+
+        def along() -> bool:
+            return any(p.pose.position.x > 20.0 for p in world.test.received("/rover2/pose"))
+
+        # Sent again each second until rover2 is 20 m along: a reader that has not matched
+        # this writer yet drops the sample, and matching has taken seconds on a loaded CI
+        # machine (the start pose then was where the long replay never began).
+        for _ in range(10):
+            world.publish(JointTrajectory, "/rover2/steering", long, settle=0.0)
+            try:
+                harness.wait_until(along, 1.0, what="rover2 20 m along +x")
+                break
+            except TimeoutError:
+                continue
+        assert along(), "the long replay never moved rover2"
         short = straight(100.0, -0.2)
         world.publish(JointTrajectory, "/rover2/steering", short, settle=0.0)
         report = harness.wait_for_report(world.test, ["rover2"],
