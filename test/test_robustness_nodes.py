@@ -691,8 +691,18 @@ class TestWorld:
             lambda: next((m for m in driven if abs(stamp_to_seconds(m.header.stamp) - stamp)
                           < 1e-6), None), 10.0, what="rover2's simulated path")
         time.sleep(1.0)
-        world.publish(PathMsg, "/rover2/plan", path, settle=0.0)  # the plan it drove exactly
-        report = harness.wait_for_report(world.test, ["rover2"], stamp, 10.0, planned=True)
+        # The plan it drove exactly, sent again each second until a report compares it: this
+        # test's /rover2/plan writer is new, and a reader that has not matched it yet drops it.
+        for _ in range(10):
+            world.publish(PathMsg, "/rover2/plan", path, settle=0.0)
+            try:
+                report = harness.wait_for_report(world.test, ["rover2"], stamp, 1.0,
+                                                 planned=True)
+                break
+            except TimeoutError:
+                continue
+        else:
+            raise AssertionError("no report compared the late plan with its replay")
         assert report["vehicles"]["rover2"]["max_plan_deviation"] < 1e-6, report
         assert "rover2: the plan came after its replay ended" in world.simulator.log()
         world.alive()
