@@ -189,6 +189,20 @@ class Group(harness.NodeGroup):
             publisher.publish(msg)
         time.sleep(settle)
 
+    def publish_until(self, msg_type: Any, topic: str, message: Any,
+                      arrived: Callable[[float], Any], what: str, tries: int = 10) -> Any:
+        """Publish ``message`` once a second until ``arrived(1.0)`` returns (it raises
+        TimeoutError while ``message`` has had no effect); its value. A reader that has not
+        matched this writer yet drops the sample, and matching has taken seconds on a loaded
+        CI machine."""
+        for _ in range(tries):
+            self.publish(msg_type, topic, message, settle=0.0)
+            try:
+                return arrived(1.0)
+            except TimeoutError:
+                continue
+        raise AssertionError(f"{what}: not after {tries} sends of one {topic} message")
+
     def wait_for_log(self, process: harness.NodeProcess, needle: str, timeout: float = 10.0,
                      times: int = 1) -> str:
         """The log once ``needle`` is in it ``times`` times."""
@@ -648,17 +662,10 @@ class TestWorld:
         def along() -> bool:
             return any(p.pose.position.x > 20.0 for p in world.test.received("/rover2/pose"))
 
-        # Sent again each second until rover2 is 20 m along: a reader that has not matched
-        # this writer yet drops the sample, and matching has taken seconds on a loaded CI
-        # machine (the start pose then was where the long replay never began).
-        for _ in range(10):
-            world.publish(JointTrajectory, "/rover2/steering", long, settle=0.0)
-            try:
-                harness.wait_until(along, 1.0, what="rover2 20 m along +x")
-                break
-            except TimeoutError:
-                continue
-        assert along(), "the long replay never moved rover2"
+        # Until rover2 is 20 m along (else the short stream starts where the long never began).
+        world.publish_until(JointTrajectory, "/rover2/steering", long,
+                            lambda s: harness.wait_until(along, s, what="rover2 along +x"),
+                            "the long replay moving rover2 20 m")
         short = straight(100.0, -0.2)
         world.publish(JointTrajectory, "/rover2/steering", short, settle=0.0)
         report = harness.wait_for_report(world.test, ["rover2"],
@@ -691,18 +698,11 @@ class TestWorld:
             lambda: next((m for m in driven if abs(stamp_to_seconds(m.header.stamp) - stamp)
                           < 1e-6), None), 10.0, what="rover2's simulated path")
         time.sleep(1.0)
-        # The plan it drove exactly, sent again each second until a report compares it: this
-        # test's /rover2/plan writer is new, and a reader that has not matched it yet drops it.
-        for _ in range(10):
-            world.publish(PathMsg, "/rover2/plan", path, settle=0.0)
-            try:
-                report = harness.wait_for_report(world.test, ["rover2"], stamp, 1.0,
-                                                 planned=True)
-                break
-            except TimeoutError:
-                continue
-        else:
-            raise AssertionError("no report compared the late plan with its replay")
+        # The plan it drove exactly, until a report compares it (this /rover2/plan writer is new).
+        report = world.publish_until(
+            PathMsg, "/rover2/plan", path,
+            lambda s: harness.wait_for_report(world.test, ["rover2"], stamp, s, planned=True),
+            "a report comparing the late plan with its replay")
         assert report["vehicles"]["rover2"]["max_plan_deviation"] < 1e-6, report
         assert "rover2: the plan came after its replay ended" in world.simulator.log()
         world.alive()

@@ -1175,9 +1175,10 @@ def test_an_arrival_is_the_first_entry_into_the_goal() -> None:
 
 
 def test_inside_the_goal_is_one_rule_for_the_checks_the_arrivals_and_the_nodes() -> None:
-    """A point on the goal circle's rim plus less than the tolerance counts in, everywhere a
-    vehicle is counted in: the replay's goal check, the arrival time, the world's report and
-    the node's "already there" answer all call :func:`inside_goal`."""
+    """A point on the goal circle's rim plus less than the tolerance counts in, one beyond it
+    does not, in :func:`inside_goal` and in three of its callers: the replay's goal check,
+    the arrival time and the node's "already there" answer (the simulator world's report,
+    the fourth, is not exercised here)."""
     from collocation_planner.problem.scenario import load_scenario
     from collocation_planner.runtime.inputs import vehicles_in_goal
     from collocation_planner.simulation.replay import (

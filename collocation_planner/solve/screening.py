@@ -205,7 +205,8 @@ def _screened(
         z0 = guess_point(coarse_scenario, coarse, guess)
         world = initial_world(coarse_scenario, coarse, z0)
         cap = _screen_cap(tuning, fastest, graded, resumable=stopped is not None,
-                          looped=all(loops(s, tuning) for _, _, s in screened))
+                          looped=bool(screened) and all(loops(s, tuning)
+                                                        for _, _, s in screened))
         if cap is None:
             # Another guess converged: this one waits, unscreened, for the fallback.
             stopped.append((guess.label, z0, world, None))
