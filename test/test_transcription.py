@@ -250,3 +250,20 @@ def test_a_fleets_closed_form_derivatives_are_the_nlps_own(vehicles, obstacles, 
         for ours, expected in zip(mine.call(arguments), theirs.call(arguments)):
             np.testing.assert_allclose(np.asarray(ca.DM(ours)), np.asarray(ca.DM(expected)),
                                        rtol=1e-10, atol=1e-9)
+
+
+def test_an_nlp_built_without_a_solver_evaluates_g_and_refuses_to_solve_by_name():
+    # A fleet's one-vehicle share is built with solver=False (expressions only): its g is the
+    # NLP's own, and asking it to solve says what it is instead of a missing attribute.
+    shape = ProblemShape(vehicles=1, obstacles=1, nodes=6)
+    full, bare = Transcription(shape), Transcription(shape, solver=False)
+    rng = np.random.default_rng(5)
+    z = rng.normal(size=full.variable_count)
+    p = rng.uniform(0.5, 2.0, size=full._oracle.size1_in(1))
+    np.testing.assert_array_equal(bare.constraints(z, p), full.constraints(z, p))
+    lbx, ubx = full.bounds(0.5)
+    for call in (lambda: bare.solve(z, p, lbx, ubx),
+                 lambda: bare.objective_and_gradient(z, p),
+                 lambda: bare.constraints_and_jacobian(z, p)):
+        with pytest.raises(RuntimeError, match="solver=False"):
+            call()

@@ -108,12 +108,14 @@ class CollocationTranscription:
         nlp, parameters = self._symbolic(proximal_weight)
         self.variable_count = nlp["x"].numel()
         self.constraint_count = nlp["g"].numel()
+        self._g_function = ca.Function("g", [nlp["x"], nlp["p"]], [nlp["g"]])
         if not solver:
             #: The NLP's expressions {x, p, f, g} (kept only without a solver).
             self.expressions = nlp
+            self._built, self._monitor, self._options = None, None, {}
+            self._variant_options, self._variants = {}, {}
             return
-        self._g_function = ca.Function("g", [nlp["x"], nlp["p"]], [nlp["g"]])
-        self._solver, self._monitor = self._build_solver(
+        self._built, self._monitor = self._build_solver(
             nlp, nlp["p"].numel(), solver_options, on_iteration, cache,
             self._closed_form(parameters["separation_mask"]),
         )
@@ -324,6 +326,16 @@ class CollocationTranscription:
                                            constraints=self._g_function))
         self._oracle, self._options = oracle, options
         return ca.nlpsol("collocation", "ipopt", oracle, options), monitor
+
+    @property
+    def _solver(self) -> ca.Function:
+        """The main Ipopt solver; an NLP built with ``solver=False`` has none to solve or
+        evaluate with, and says so rather than failing on a missing attribute."""
+        if self._built is None:
+            raise RuntimeError(
+                f"this {type(self).__name__} was built with solver=False: it holds the NLP's "
+                "expressions only and cannot solve or evaluate")
+        return self._built
 
     def _solver_for(self, kind: str | None) -> ca.Function:
         """The solver of ``kind`` (``"cold"``, ``"warm"``; the main one when None or when no
