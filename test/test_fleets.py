@@ -385,6 +385,9 @@ def test_a_large_fleet_watches_only_the_pairs_that_come_near(eight):
         rows = index * shape.points + np.arange(shape.nodes - 1) * stride + stride - 1
         assert all((int(r) in kept) == (gap < reach) for r, gap in zip(rows, gaps))
     assert Planner().shape_for(eight).watched_pairs == ()
+    # The gate is the tuning's: a fleet below watched_pair_vehicles keeps every row.
+    every_row = dataclasses.replace(TUNING, watched_pair_vehicles=sixteen.vehicle_count + 1)
+    assert Planner(tuning=every_row).shape_for(sixteen).watched_pairs == ()
 
 
 @pytest.mark.slow

@@ -2,9 +2,9 @@
 
 Every pair of vehicles meets at every node's separation rows, so a fleet's KKT system
 couples each vehicle with every other and an iteration grows with the square of the fleet
-(16 vehicles: 80 ms on the fine mesh against 20 ms for 8). Along the re-timed prioritised
-guess (:mod:`.fleet_guess`) most pairs stay metres apart at most nodes: a fleet of
-:attr:`~.tuning.Tuning.watched_pair_vehicles` or more keeps a node's row for a pair only
+(16 vehicles: 80 ms on the fine mesh against 20 ms for 8). Along the prioritised guess
+(:mod:`.fleet`, re-timed for the largest fleets) most pairs stay metres apart at most nodes:
+a fleet of :attr:`~.tuning.Tuning.watched_pair_vehicles` or more keeps a node's row for a pair only
 where the guess has them closer than ``min_separation + pair_watch_margin`` (16 vehicles: a
 third of the rows). No guarantee is given up: the verification replay checks every pair at
 every sample; a plan of the watched rows that it does not verify is solved again from where
@@ -30,8 +30,8 @@ from collocation_planner.problem.tuning import DEFAULT_TUNING, Tuning
 __all__ = ["node_rows_near", "watched_pairs"]
 
 # The fleet size that watches pairs and the margin are :class:`.tuning.Tuning`'s
-# ``watched_pair_vehicles`` (the pairs are read off the re-timed guess, which those fleets
-# get: the same size as ``retimed_vehicles``) and ``pair_watch_margin``: at 3.75 m (6 m for
+# ``watched_pair_vehicles`` (the pairs are read off the prioritised guess, re-timed from
+# ``retimed_vehicles`` on) and ``pair_watch_margin``: at 3.75 m (6 m for
 # the 16-vehicle file) the rows left out are at least 4.29 m apart in that fleet's plan
 # (docs/performance.md, "Fleets: watched pairs").
 

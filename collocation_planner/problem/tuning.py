@@ -279,9 +279,10 @@ class Tuning:
             "(docs/performance.md, 'Fleets: the 16-vehicle coarse screen with the "
             "tie-break').")
     watched_pair_vehicles: int = _why(
-        13, "From this many vehicles on, the NLP keeps a pair's separation rows only where "
-            "the re-timed guess brings them near (docs/performance.md, 'Fleets: watched "
-            "pairs').")
+        9, "From this many vehicles on, the NLP keeps a pair's separation rows only where "
+           "the prioritised guess brings them near: fleets of 9-12 plan in less time "
+           "(held out: 13 % in an interleaved run), those of 5-8 no faster (docs/tuning.md, "
+           "'Watched pairs from 9 vehicles'; docs/performance.md, 'Fleets: watched pairs').")
     pair_watch_margin: float = _why(
         3.75, "A pair's row is watched where the guess has it closer than min_separation "
               "plus this [m] (docs/performance.md, 'Fleets: watched pairs').")
