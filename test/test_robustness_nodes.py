@@ -190,18 +190,11 @@ class Group(harness.NodeGroup):
         time.sleep(settle)
 
     def publish_until(self, msg_type: Any, topic: str, message: Any,
-                      arrived: Callable[[float], Any], what: str, tries: int = 10) -> Any:
-        """Publish ``message`` once a second until ``arrived(1.0)`` returns (it raises
-        TimeoutError while ``message`` has had no effect); its value. A reader that has not
-        matched this writer yet drops the sample, and matching has taken seconds on a loaded
-        CI machine."""
-        for _ in range(tries):
-            self.publish(msg_type, topic, message, settle=0.0)
-            try:
-                return arrived(1.0)
-            except TimeoutError:
-                continue
-        raise AssertionError(f"{what}: not after {tries} sends of one {topic} message")
+                      arrived: Callable[[float], Any]) -> Any:
+        """Publish ``message`` once a second until ``arrived`` says it took effect
+        (:func:`harness.publish_until`); its value."""
+        return harness.publish_until(self.publisher(msg_type, topic), message, arrived,
+                                     timeout=10.0, resend=1.0)
 
     def wait_for_log(self, process: harness.NodeProcess, needle: str, timeout: float = 10.0,
                      times: int = 1) -> str:
@@ -664,8 +657,7 @@ class TestWorld:
 
         # Until rover2 is 20 m along (else the short stream starts where the long never began).
         world.publish_until(JointTrajectory, "/rover2/steering", long,
-                            lambda s: harness.wait_until(along, s, what="rover2 along +x"),
-                            "the long replay moving rover2 20 m")
+                            lambda s: harness.wait_until(along, s, what="rover2 along +x"))
         short = straight(100.0, -0.2)
         world.publish(JointTrajectory, "/rover2/steering", short, settle=0.0)
         report = harness.wait_for_report(world.test, ["rover2"],
@@ -701,8 +693,7 @@ class TestWorld:
         # The plan it drove exactly, until a report compares it (this /rover2/plan writer is new).
         report = world.publish_until(
             PathMsg, "/rover2/plan", path,
-            lambda s: harness.wait_for_report(world.test, ["rover2"], stamp, s, planned=True),
-            "a report comparing the late plan with its replay")
+            lambda s: harness.wait_for_report(world.test, ["rover2"], stamp, s, planned=True))
         assert report["vehicles"]["rover2"]["max_plan_deviation"] < 1e-6, report
         assert "rover2: the plan came after its replay ended" in world.simulator.log()
         world.alive()

@@ -628,31 +628,41 @@ def wait_for_report(
     return wait_until(complete, timeout, what=f"a report of plan {stamp} for {list(vehicles)}")
 
 
+def publish_until(
+    publisher: Any, msg: Any, arrived: Callable[[float], Any], timeout: float = 15.0,
+    resend: float = 2.0,
+) -> Any:
+    """Publish ``msg`` every ``resend`` [s] until ``arrived(seconds)`` returns (it raises
+    TimeoutError while ``msg`` has had no effect), for at most ``timeout`` [s]; its value.
+
+    A volatile writer matches a reader before the reader matches it back, and a sample sent
+    in that gap is dropped (matching took seconds on a loaded CI machine). Re-sending (the
+    world topics are idempotent) until the effect shows removes the race instead of sleeping
+    past it.
+    """
+    deadline = time.monotonic() + timeout
+    while True:
+        publisher.publish(msg)
+        try:
+            return arrived(min(resend, max(deadline - time.monotonic(), 0.0)))
+        except TimeoutError:
+            if time.monotonic() >= deadline:
+                raise
+
+
 def publish_until_logged(
     publisher: Any, msg: Any, processes: Sequence[NodeProcess], needle: str,
     timeout: float = 15.0, resend: float = 2.0,
 ) -> None:
-    """Publish ``msg`` until every process has logged ``needle`` once more than before.
-
-    A volatile writer matches a reader before the reader matches it back; a sample sent in
-    that gap is dropped. Re-sending (the world topics are idempotent) every ``resend`` [s]
-    until the nodes say they heard it removes the race instead of sleeping past it.
-    """
+    """Publish ``msg`` (:func:`publish_until`) until every process has logged ``needle``
+    once more than before."""
     before = [process.log().count(needle) for process in processes]
 
     def heard() -> bool:
         return all(p.log().count(needle) > n for p, n in zip(processes, before))
 
-    deadline = time.monotonic() + timeout
-    while True:
-        publisher.publish(msg)
-        try:
-            wait_until(heard, min(resend, max(deadline - time.monotonic(), 0.0)),
-                       what=f"'{needle}' in the logs")
-            return
-        except TimeoutError:
-            if time.monotonic() >= deadline:
-                raise
+    publish_until(publisher, msg, lambda seconds: wait_until(
+        heard, seconds, what=f"'{needle}' in the logs"), timeout, resend)
 
 
 def set_parameter(test: TestNode, node: str, name: str, value: Any) -> Any:

@@ -112,8 +112,8 @@ class CollocationTranscription:
         if not solver:
             #: The NLP's expressions {x, p, f, g} (kept only without a solver).
             self.expressions = nlp
-            self._built, self._monitor, self._options = None, None, {}
-            self._variant_options, self._variants = {}, {}
+            # No solver, monitor, options or variants: the solver calls raise (:attr:`_solver`).
+            self._built, self._monitor, self._options, self._variant_options = None, None, {}, {}
             return
         self._built, self._monitor = self._build_solver(
             nlp, nlp["p"].numel(), solver_options, on_iteration, cache,
@@ -340,11 +340,12 @@ class CollocationTranscription:
     def _solver_for(self, kind: str | None) -> ca.Function:
         """The solver of ``kind`` (``"cold"``, ``"warm"``; the main one when None or when no
         options were given for it)."""
+        main = self._solver
         extra = self._variant_options.get(kind) if kind else None
         if not extra:
-            return self._solver
+            return main
         if kind not in self._variants:
-            derivatives = {option: self._solver.get_function(name) for name, option in DERIVATIVES}
+            derivatives = {option: main.get_function(name) for name, option in DERIVATIVES}
             self._variants[kind] = ca.nlpsol(f"collocation_{kind}", "ipopt", self._built_oracle(),
                                              {**self._options, **extra, **derivatives})
         return self._variants[kind]
