@@ -267,3 +267,6 @@ def test_an_nlp_built_without_a_solver_evaluates_g_and_refuses_to_solve_by_name(
                  lambda: bare.constraints_and_jacobian(z, p)):
         with pytest.raises(RuntimeError, match="solver=False"):
             call()
+    # It generated no derivatives: none came from a cache and there are none to store.
+    assert not bare.from_cache
+    bare.save_derivatives()

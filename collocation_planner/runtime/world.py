@@ -39,6 +39,7 @@ from collocation_planner.problem.scenario import (
 from collocation_planner.runtime.inputs import MarkerKey, obstacle_store, obstacles_from_store
 from collocation_planner.simulation.replay import (
     arrival_time,
+    goal_distance,
     inside_goal,
     integrate_intervals,
     integrate_pieces,
@@ -531,7 +532,6 @@ class World:
             return None
         t_rel, x, y, yaw = replay.arrays()
         goal = self.goal
-        goal_distance = math.hypot(x[-1] - goal.x, y[-1] - goal.y)
         # Clearance and separation over the whole mission (every stream it followed).
         mt, mx, my = track.mission()
         origin = self.mission_origin if self.mission_origin is not None else 0.0
@@ -554,7 +554,7 @@ class World:
             "start_pose": _pose_dict(replay.start.x, replay.start.y, replay.start.yaw),
             "final_pose": _pose_dict(x[-1], y[-1], yaw[-1]),
             "inside_goal": inside_goal(x[-1], y[-1], goal),
-            "goal_distance": goal_distance,
+            "goal_distance": goal_distance(x[-1], y[-1], goal),
             "min_obstacle_clearance": json_safe(clearance),
             "min_separation": json_safe(separation),
             "max_plan_deviation": json_safe(deviation),

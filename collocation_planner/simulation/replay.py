@@ -29,6 +29,7 @@ __all__ = [
     "arrival_spread",
     "arrival_time",
     "check_paths",
+    "goal_distance",
     "inside_goal",
     "integrate_fleet",
     "integrate_intervals",
@@ -358,12 +359,20 @@ def max_deviation(x: np.ndarray, y: np.ndarray, px: np.ndarray, py: np.ndarray) 
     return float(gaps.max()) if gaps.size else math.nan
 
 
+def goal_distance(x: float | np.ndarray, y: float | np.ndarray, goal: Circle
+                  ) -> float | np.ndarray:
+    """Distance [m] from the point ``x``, ``y`` [m] to the centre of ``goal`` (elementwise
+    for arrays); the one distance :func:`inside_goal` and every report use."""
+    distance = np.hypot(np.asarray(x, dtype=float) - goal.x, np.asarray(y, dtype=float) - goal.y)
+    return float(distance) if distance.ndim == 0 else distance
+
+
 def inside_goal(x: float | np.ndarray, y: float | np.ndarray, goal: Circle
                 ) -> bool | np.ndarray:
     """Whether the point ``x``, ``y`` [m] is inside ``goal``, as every check counts a vehicle
-    in: within :data:`GOAL_TOLERANCE` [m] of its circle (elementwise for arrays)."""
-    inside = np.hypot(np.asarray(x, dtype=float) - goal.x,
-                      np.asarray(y, dtype=float) - goal.y) <= goal.radius + GOAL_TOLERANCE
+    in: its :func:`goal_distance` within :data:`GOAL_TOLERANCE` [m] of the circle
+    (elementwise for arrays)."""
+    inside = np.asarray(goal_distance(x, y, goal)) <= goal.radius + GOAL_TOLERANCE
     return bool(inside) if inside.ndim == 0 else inside
 
 

@@ -22,6 +22,7 @@ from collocation_planner.simulation.replay import (
     PlanChecks,
     SimulatedPath,
     check_paths,
+    goal_distance,
     simulate_plan,
 )
 from collocation_planner.solve.active_set import (
@@ -59,9 +60,7 @@ class VerifiedChecks(PlanChecks):
         plans: tuple[VehiclePlan, ...],
     ) -> VerifiedChecks:
         base = check_paths(scenario, simulated, plans)
-        final = max(
-            math.hypot(p.x[-1] - scenario.goal.x, p.y[-1] - scenario.goal.y) for p in simulated
-        )
+        final = max(goal_distance(p.x[-1], p.y[-1], scenario.goal) for p in simulated)
         inflated = base.min_obstacle_clearance - scenario.obstacle_margin
         return cls(
             goal_reached=base.goal_reached,

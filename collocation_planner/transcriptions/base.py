@@ -112,8 +112,10 @@ class CollocationTranscription:
         if not solver:
             #: The NLP's expressions {x, p, f, g} (kept only without a solver).
             self.expressions = nlp
-            # No solver, monitor, options or variants: the solver calls raise (:attr:`_solver`).
+            # No solver, monitor, options or variants: the solver calls raise (:attr:`_solver`);
+            # no derivatives were generated, so none came from a cache or wait to be saved.
             self._built, self._monitor, self._options, self._variant_options = None, None, {}, {}
+            self.from_cache, self.unsaved = False, None
             return
         self._built, self._monitor = self._build_solver(
             nlp, nlp["p"].numel(), solver_options, on_iteration, cache,
