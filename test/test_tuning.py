@@ -95,3 +95,28 @@ def test_the_documented_field_table_is_the_tuning_table() -> None:
     assert sorted(rows) == sorted(fields)
     for name in fields:
         assert rows[name] == (_shown(getattr(tuning, name)), Tuning.why(name)), name
+
+
+def _deepest_iterations(tuning: Tuning, scenario) -> dict[str, int]:
+    """The highest Ipopt iteration any solve of each stage reached in a plan of
+    ``scenario`` (which must succeed)."""
+    reached: dict[str, int] = {}
+
+    def progress(update) -> None:
+        if update.is_iteration:
+            reached[update.stage] = max(reached.get(update.stage, 0), update.iteration)
+
+    result = Planner(tuning=tuning).plan(scenario, progress=progress)
+    assert result.success, result.message
+    return reached
+
+
+def test_the_screen_options_reach_the_coarse_screens_and_no_other_solve() -> None:
+    # An iteration limit of one in screen_options stops every coarse screen after its first
+    # iteration; the fine solve, with the main options, iterates on and plans the seed.
+    seed = load_scenario(CONFIG / "seed_scenario.yaml")
+    one = dataclasses.replace(Tuning(), screen_options={"ipopt.max_iter": 1})
+    limited = _deepest_iterations(one, seed)
+    assert limited["coarse_screening"] == 1
+    assert limited["fine_solve"] > 1
+    assert _deepest_iterations(Tuning(), seed)["coarse_screening"] > 1

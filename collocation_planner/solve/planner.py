@@ -225,6 +225,7 @@ class Planner:
                      cold_options=tuning.ipopt(
                          "cold_options", *(("graded_cold_options",) if shape.mesh else ())),
                      warm_options=tuning.ipopt(*warm_sets),
+                     screen_options=tuning.screen_options,
                      proximal_weight=(tuning.fleet_fine_proximal if continued
                                       else tuning.proximal_weight),
                      feasible=tuning.feasible)

@@ -212,12 +212,13 @@ def solve_once(
     stage: str = "fine_solve",
 ) -> Solution:
     """One Ipopt solve of candidate ``label`` from ``z0`` (clipped to the bounds) in
-    ``world``, reported as ``stage``; its iterations count towards the session's."""
+    ``world``, reported as ``stage``; its iterations count towards the session's. A
+    ``coarse_screening`` solve is a screen (the tuning's ``screen_options``)."""
     session.candidate, session.stage = label, stage
     p = transcription.pack(world)
     lbx, ubx = transcription.bounds(scenario.per_vehicle("max_steering"))
     result, stats = transcription.solve(np.clip(z0, lbx, ubx), p, lbx, ubx, multipliers,
-                                        warm=session.warm)
+                                        warm=session.warm, screen=stage == "coarse_screening")
     session.iterations += int(stats.get("iter_count", 0))
     status = session.stop_reason or str(stats.get("return_status", "unknown"))
     if status == "User_Requested_Stop":  # the hook's iteration limit, not a cancel

@@ -97,6 +97,7 @@ class CollocationTranscription:
         cache: NlpCache | None = None,
         cold_options: dict | None = None,
         warm_options: dict | None = None,
+        screen_options: dict | None = None,
         proximal_weight: float = DEFAULT_TUNING.proximal_weight,
         feasible: float = DEFAULT_TUNING.feasible,
         solver: bool = True,
@@ -124,6 +125,8 @@ class CollocationTranscription:
         # Ipopt fixes its options when built: solves that want others get a solver of their
         # own, built on first use from the same NLP and derivative functions (cheap).
         self._variant_options = {"cold": cold_options, "warm": warm_options}
+        if screen_options:
+            self._variant_options["screen"] = {**(cold_options or {}), **screen_options}
         self._variants: dict[str, ca.Function] = {}
 
     def _symbolic(self, proximal_weight: float) -> tuple[dict[str, ca.SX], dict[str, ca.SX]]:
@@ -340,8 +343,8 @@ class CollocationTranscription:
         return self._built
 
     def _solver_for(self, kind: str | None) -> ca.Function:
-        """The solver of ``kind`` (``"cold"``, ``"warm"``; the main one when None or when no
-        options were given for it)."""
+        """The solver of ``kind`` (``"cold"``, ``"warm"``, ``"screen"``; the main one when
+        None or when no options were given for it)."""
         main = self._solver
         extra = self._variant_options.get(kind) if kind else None
         if not extra:
@@ -423,15 +426,18 @@ class CollocationTranscription:
         ubx: np.ndarray,
         multipliers: tuple[np.ndarray, np.ndarray] | None = None,
         warm: bool = False,
+        screen: bool = False,
     ) -> tuple[dict, dict]:
         """One Ipopt solve: (solution dict with x, f, g, lam_x, lam_g; solver stats).
 
         ``multipliers`` (lam_x, lam_g) of a nearby solution make a warm start; without them
         the multipliers start at zero, or as the ``cold_options`` solver sets them. A ``warm``
         solve (a replan from a previous plan) with multipliers uses the ``warm_options``
-        solver. On a :attr:`~.layout.TranscriptionShape.proximal` shape the steering reference
-        in ``p`` is replaced by ``x0``'s steering, and ``f`` is the cost without that term
-        (Ipopt's progress reports include it).
+        solver; a ``screen`` (a guess's coarse screen) without them the ``cold_options``
+        with the ``screen_options`` over them. On a
+        :attr:`~.layout.TranscriptionShape.proximal` shape the steering reference in ``p`` is
+        replaced by ``x0``'s steering, and ``f`` is the cost without that term (Ipopt's
+        progress reports include it).
         """
         if self._monitor is not None:
             self._monitor.iteration, self._monitor.feasible = 0, None
@@ -441,7 +447,9 @@ class CollocationTranscription:
         # The warm solver keeps a start near its bounds because its multipliers say which
         # are active; without them (a re-timed Radau plan) that start stalls (38 iterations
         # against 13 on the seed), so it gets the solver of a start without multipliers.
-        kind = "cold" if multipliers is None else "warm" if warm else None
+        screened = screen and "screen" in self._variant_options
+        kind = (("screen" if screened else "cold") if multipliers is None
+                else "warm" if warm else None)
         solver = self._solver_for(kind)
         self._tie_break = None
         if self._reference is not None:
