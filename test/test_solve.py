@@ -936,6 +936,23 @@ def test_a_far_goal_stops_a_wandering_fine_solve_for_its_next_fallback(
     assert result.iterations < seed_scenario.solver.max_iterations
 
 
+def test_the_fine_solves_stop_rules_hold_on_an_even_mesh_too(seed_scenario: Scenario) -> None:
+    # The cap and the stop after a feasible point were made on far goals' graded meshes and
+    # now stop every cold plan's fine solve. The seed's mesh is even; with every violation
+    # counted as far from feasible, a cap of two stops each of its fine solves there.
+    assert not Planner().shape_for(seed_scenario).mesh
+    tuning = dataclasses.replace(Tuning(), fine_cap=2, near_feasible=0.0)
+    result = Planner(tuning=tuning).plan(seed_scenario, progress=(seen := []).append)
+    solves: list[list] = []
+    for p in seen:
+        if p.is_iteration and p.stage == "fine_solve":
+            if p.iteration == 0:
+                solves.append([])
+            solves[-1].append(p.iteration)
+    assert solves and all(solve[-1] == tuning.fine_cap for solve in solves)
+    assert not result.success
+
+
 def test_a_far_goal_whose_fine_solve_wanders_off_a_feasible_point_answers_with_it(
     seed_scenario: Scenario,
 ) -> None:

@@ -134,13 +134,14 @@ class Tuning:
         30, "A warm replan still far from feasible after this many iterations gives way to a "
             "cold plan (docs/performance.md, 'Warm cap').")
     fine_cap: int | None = _why(
-        1500, "On a graded mesh a fine solve still far from feasible after this many "
-              "iterations had wandered off: stop it for the next fallback (None: never; "
-              "docs/performance.md, 'Far goals').")
+        1500, "A cold plan's fine solve still far from feasible after this many iterations "
+              "had wandered off (measured on graded meshes): stop it for the next candidate "
+              "(None: never; docs/performance.md, 'Far goals').")
     after_feasible: int | None = _why(
-        200, "On a graded mesh a fine solve infeasible again this many iterations after its "
-             "first feasible iterate answers with that iterate (None: never; "
-             "docs/performance.md, 'Far goals').")
+        200, "A cold plan's fine solve infeasible again this many iterations after its "
+             "first feasible iterate answers with that iterate, on every mesh (None: never; "
+             "docs/performance.md, 'Far goals'; docs/tuning.md, 'A feasible point, then "
+             "lost').")
     near_feasible: float = _why(
         1e-2, "A cap stops a solve only while its largest violation [m, rad, m^2] exceeds "
               "this: a nearly feasible solve runs on.")

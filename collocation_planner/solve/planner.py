@@ -477,9 +477,8 @@ class Planner:
             # docs/performance.md, "Far goals").
             if graded and any(s.verified for s in solutions):
                 break
-            rules = ({"solve_cap": tuning.fine_cap, "after_feasible": tuning.after_feasible}
-                     if graded else {})
-            with session.stop_rules(**rules):
+            with session.stop_rules(solve_cap=tuning.fine_cap,
+                                    after_feasible=tuning.after_feasible):
                 solution = _candidate_verified(session, scenario, transcription, label, z0,
                                                multipliers)
                 # A fleet's tie-break keeps each verification round near the previous one,
