@@ -97,12 +97,11 @@ class Tuning:
             "screened on the coarse mesh, a continued fleet's fine solve); none of the sets "
             "tried helped the training corpus (docs/tuning.md, 'Tried on the corpus').")
     screen_options: IpoptOptions = _why(
-        {"ipopt.recalc_y": "yes"},
-        "Over cold_options (and graded_cold_options) for a guess's coarse screen: "
-        "least-squares multipliers once nearly feasible, where a screen close to its optimum "
-        "had its steps rejected into the restoration phase (training far 72: 226 -> 52 "
-        "coarse iterations); no training family's iteration sum rose by more than 0.4 % "
-        "(docs/tuning.md, 'Least-squares multipliers in the screens').")
+        {},
+        "Over cold_options (and graded_cold_options) for a guess's coarse screen; none "
+        "kept: least-squares multipliers (recalc_y) shortened training screens (far 1-199 "
+        "10364 -> 10008 iterations) but lengthened held-out mixed ones (2000-2031: 2778 -> "
+        "2872, p90 151 -> 199; docs/tuning.md, 'Least-squares multipliers in the screens').")
     graded_options: IpoptOptions = _why(
         {"ipopt.nlp_scaling_max_gradient": 1.0},
         "Every NLP of a far goal (row_scaled): its rows span three orders of magnitude in "
