@@ -50,6 +50,17 @@ def _progress_to(seed_scenario: Scenario, goal: tuple[float, float], tuning: Tun
     return Planner(tuning=tuning).plan(scenario, progress=seen.append), seen
 
 
+def _fine_solves(seen: list) -> list[list]:
+    """The iteration reports of each fine solve among the progress reports ``seen``."""
+    solves: list[list] = []
+    for p in seen:
+        if p.is_iteration and p.stage == "fine_solve":
+            if p.iteration == 0:
+                solves.append([])
+            solves[-1].append(p)
+    return solves
+
+
 def _assert_replay_holds(scenario: Scenario, result: PlanResult) -> None:
     """The re-simulated plan reaches the goal, clear of the obstacles and of each other
     (to 1 mm: the collocation error of a verified plan)."""
@@ -921,12 +932,7 @@ def test_a_far_goal_stops_a_wandering_fine_solve_for_its_next_fallback(
     # and the plan answers with the stop rather than running to the iteration limit.
     tuning = dataclasses.replace(Tuning(), fine_cap=2)
     result, seen = _progress_to(seed_scenario, (900.0, -400.0), tuning)
-    solves: list[list] = []
-    for p in seen:
-        if p.is_iteration and p.stage == "fine_solve":
-            if p.iteration == 0:
-                solves.append([])
-            solves[-1].append(p)
+    solves = _fine_solves(seen)
     assert len(solves) >= 2  # stopped, then a fallback
     for solve in solves:
         assert solve[-1].iteration == tuning.fine_cap
@@ -942,14 +948,10 @@ def test_the_fine_solves_stop_rules_hold_on_an_even_mesh_too(seed_scenario: Scen
     # counted as far from feasible, a cap of two stops each of its fine solves there.
     assert not Planner().shape_for(seed_scenario).mesh
     tuning = dataclasses.replace(Tuning(), fine_cap=2, near_feasible=0.0)
-    result = Planner(tuning=tuning).plan(seed_scenario, progress=(seen := []).append)
-    solves: list[list] = []
-    for p in seen:
-        if p.is_iteration and p.stage == "fine_solve":
-            if p.iteration == 0:
-                solves.append([])
-            solves[-1].append(p.iteration)
-    assert solves and all(solve[-1] == tuning.fine_cap for solve in solves)
+    goal = seed_scenario.goal
+    result, seen = _progress_to(seed_scenario, (goal.x, goal.y), tuning)
+    solves = _fine_solves(seen)
+    assert solves and all(solve[-1].iteration == tuning.fine_cap for solve in solves)
     assert not result.success
 
 
