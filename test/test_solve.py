@@ -15,6 +15,7 @@ from collocation_planner.problem.tuning import Tuning
 from collocation_planner.simulation.replay import check_paths, simulate_plan
 from collocation_planner.simulation.result import STAGES, PlanResult
 from collocation_planner.solve.planner import Planner
+from collocation_planner.solve.session import FEASIBLE_POINT_KEPT
 from collocation_planner.transcriptions.hermite_simpson.transcription import (
     ProblemShape,
     Transcription,
@@ -945,14 +946,24 @@ def test_a_far_goal_stops_a_wandering_fine_solve_for_its_next_fallback(
 def test_the_fine_solves_stop_rules_hold_on_an_even_mesh_too(seed_scenario: Scenario) -> None:
     # The cap and the stop after a feasible point were made on far goals' graded meshes and
     # now stop every cold plan's fine solve. The seed's mesh is even; with every violation
-    # counted as far from feasible, a cap of two stops each of its fine solves there.
+    # counted as far from feasible, a cap of two stops each of its fine solves there, and a
+    # window of none stops each at its first feasible iterate (or the next, should that one
+    # violate nothing at all), which is then its answer.
     assert not Planner().shape_for(seed_scenario).mesh
-    tuning = dataclasses.replace(Tuning(), fine_cap=2, near_feasible=0.0)
-    goal = seed_scenario.goal
-    result, seen = _progress_to(seed_scenario, (goal.x, goal.y), tuning)
+    goal = (seed_scenario.goal.x, seed_scenario.goal.y)
+    capped = dataclasses.replace(Tuning(), fine_cap=2, near_feasible=0.0)
+    result, seen = _progress_to(seed_scenario, goal, capped)
     solves = _fine_solves(seen)
-    assert solves and all(solve[-1].iteration == tuning.fine_cap for solve in solves)
+    assert solves and all(solve[-1].iteration == capped.fine_cap for solve in solves)
     assert not result.success
+    at_once = dataclasses.replace(Tuning(), after_feasible=0, near_feasible=0.0)
+    result, seen = _progress_to(seed_scenario, goal, at_once)
+    solves = _fine_solves(seen)
+    assert solves
+    for solve in solves:
+        first = next(i for i, p in enumerate(solve) if p.infeasibility <= at_once.feasible)
+        assert len(solve) - 1 - first <= 1
+    assert result.status == FEASIBLE_POINT_KEPT
 
 
 def test_a_far_goal_whose_fine_solve_wanders_off_a_feasible_point_answers_with_it(
